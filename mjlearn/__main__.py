@@ -1,0 +1,5 @@
+import sys
+
+from mjlearn.cli import main
+
+sys.exit(main())

@@ -1,0 +1,1 @@
+"""Controllers: reset() at episode start, act(observation) -> action once per control step."""

@@ -1,0 +1,143 @@
+"""The PID hover controller of eqs. (7)-(9).
+
+Three discrete PIDs, on altitude, roll and pitch (plus yaw for robots with yaw authority), each
+k_p + k_i T_s / (z - 1) + k_d N / (1 + N T_s / (z - 1)) on the error, mapped to thrust changes around
+the hover equilibrium by the K vectors of eq. (9) and saturated to the actuator range.
+
+With eq. (5)'s rotor layout, eq. (9)'s K_pitch = (1, -1, -1, 1) is the pattern that produces a pure
+torque about body x and K_roll = (1, 1, -1, -1) a pure torque about body y: the paper's pitch and
+roll names are swapped relative to the ZYX convention used here (roll about x). The K vectors are
+therefore derived from the robot's mixer (the thrust pattern that moves one wrench component alone),
+and tests check that they are eq. (9)'s up to scale. Default gains are derived from the compiled
+model's mass and inertia for chosen closed-loop frequencies, so any robot gets working gains.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjlearn.errors import ConfigError
+from mjlearn.robots import Robot
+from mjlearn.state import STATE_NAMES, wrap_angle
+
+AXES = ("z", "roll", "pitch", "yaw")
+_WRENCH_ROW = {"z": 0, "yaw": 1, "pitch": 2, "roll": 3}  # rows of the mixer [T_z, tau_z, tau_y, tau_x]
+
+
+@dataclass(frozen=True)
+class PIDGains:
+    """One loop of eq. (7), acting on error = desired - measured."""
+
+    kp: float  # proportional gain (thruster newtons per unit error)
+    ki: float  # integral gain (per unit error-second)
+    kd: float  # derivative gain (per unit error-rate)
+    n: float  # derivative filter coefficient N (1/s); stable for N * T_s < 2
+
+
+@dataclass(frozen=True)
+class PIDConfig:
+    """Closed-loop design targets from which gains are derived; explicit gains override them."""
+
+    z_frequency: float = 0.04  # altitude loop natural frequency, in radians per control step
+    attitude_frequency: float = 0.15  # roll/pitch/yaw natural frequency, in radians per control step
+    damping: float = 0.9  # damping ratio of every loop
+    integral_ratio: float = 0.1  # k_i / k_p, in multiples of the loop's natural frequency
+    filter_per_step: float = 0.5  # N * T_s of the derivative filter
+    yaw: bool = True  # hold yaw too, when the robot has yaw authority
+    gains: tuple[tuple[str, PIDGains], ...] = ()  # explicit gains per axis, e.g. (("z", PIDGains(...)),)
+
+
+def thrust_patterns(robot: Robot) -> dict[str, np.ndarray]:
+    """K vectors: thrust changes that move one wrench component alone (unit max-norm, eq. 9)."""
+    inverse = np.linalg.pinv(robot.mixer)
+    patterns = {}
+    for axis, row in _WRENCH_ROW.items():
+        column = inverse[:, row]
+        peak = np.abs(column).max()
+        patterns[axis] = column / peak if peak > 0 else column
+    return patterns
+
+
+def derived_gains(robot: Robot, config: PIDConfig) -> dict[str, PIDGains]:
+    """Gains placing each loop's poles at the configured frequency and damping, for this robot."""
+    dt = robot.control_dt
+    patterns = thrust_patterns(robot)
+    inertia = {"roll": robot.inertia[0], "pitch": robot.inertia[1], "yaw": robot.inertia[2]}
+    gains = {}
+    for axis in AXES:
+        effect = robot.mixer[_WRENCH_ROW[axis]] @ patterns[axis]  # wrench per unit loop output
+        if effect == 0.0:
+            continue
+        omega = (config.z_frequency if axis == "z" else config.attitude_frequency) / dt
+        plant = robot.mass if axis == "z" else inertia[axis]
+        kp = plant * omega**2 / effect
+        gains[axis] = PIDGains(
+            kp=kp,
+            ki=kp * config.integral_ratio * omega,
+            kd=plant * 2.0 * config.damping * omega / effect,
+            n=config.filter_per_step / dt,
+        )
+    return gains
+
+
+class PIDController:
+    """Hover at a target: altitude, roll and pitch (and yaw) PIDs around the hover thrust."""
+
+    def __init__(
+        self,
+        robot: Robot,
+        target: np.ndarray | None = None,
+        config: PIDConfig = PIDConfig(),
+        observation_key: str = "state",
+    ):
+        if not 0 < config.filter_per_step < 2:
+            raise ConfigError(f"filter_per_step must lie in (0, 2) for a stable filter, got {config.filter_per_step}")
+        self.robot = robot
+        self.config = config
+        self.target = np.array([0.0, 0.0, robot.param("hover_height")]) if target is None else np.asarray(target)
+        self.key = observation_key
+        gains = derived_gains(robot, config)
+        gains.update(dict(config.gains))
+        if not (config.yaw and robot.has_yaw_authority):
+            gains.pop("yaw", None)
+        self.gains = gains
+        patterns = thrust_patterns(robot)
+        self._axes = tuple(gains)
+        self._k = np.stack([patterns[a] for a in self._axes], axis=1)  # 4 x n_axes
+        self._kp = np.array([gains[a].kp for a in self._axes])
+        self._ki = np.array([gains[a].ki for a in self._axes])
+        self._kd = np.array([gains[a].kd for a in self._axes])
+        self._n = np.array([gains[a].n for a in self._axes])
+        self._index = np.array([STATE_NAMES.index(a) for a in self._axes])
+        self.reset()
+
+    def reset(self) -> None:
+        self._integral = np.zeros(len(self._axes))
+        self._derivative = np.zeros(len(self._axes))
+        self._last_error: np.ndarray | None = None
+
+    def error(self, state: np.ndarray) -> np.ndarray:
+        desired = np.zeros(len(self._axes))
+        desired[np.array(self._axes) == "z"] = self.target[2]
+        error = desired - state[self._index]
+        angles = np.array([a != "z" for a in self._axes])
+        error[angles] = wrap_angle(error[angles])
+        return error
+
+    def act(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
+        dt = self.robot.control_dt
+        error = self.error(np.asarray(observation[self.key]))
+        if self._last_error is None:
+            self._last_error = error
+        # eq. (7), forward Euler: I[k+1] = I[k] + T_s e[k];  D[k+1] = (1 - N T_s) D[k] + N (e[k+1] - e[k])
+        self._derivative = (1.0 - self._n * dt) * self._derivative + self._n * (error - self._last_error)
+        self._last_error = error
+        output = self._kp * error + self._ki * self._integral + self._kd * self._derivative
+        action = self.robot.hover_thrust + self._k @ output  # eqs. (8)-(9): sum of K_i u_i
+        saturated = np.clip(action, self.robot.ctrl_low, self.robot.ctrl_high)
+        if np.array_equal(saturated, action):  # anti-windup: integrate only while unsaturated
+            self._integral = self._integral + dt * error
+        return saturated

@@ -1,0 +1,222 @@
+"""Transition datasets: episodes of states, observations and actions, and their file format.
+
+File format (`.npz`, format version 1), arrays with episodes stored back to back:
+- `states`       (S, 12) float64: ground-truth 12-state (eq. 10), T_e + 1 rows per episode
+- `observations` (S, d)  float64: what the sensors saw, same rows as `states`
+- `actions`      (A, 4)  float64: thrusts applied (N), T_e rows per episode
+- `lengths`      (E,)    int64:   control steps T_e per episode (S = A + E)
+- `metadata`     ()      str:     JSON record: format, version, robot, physics_dt, control_dt,
+                                   variables and units (of `observations`), state_variables,
+                                   controller and its config, observation config, seed,
+                                   end_reasons per episode, mjlearn_version
+Transitions never cross an episode boundary: (x_t, u_t, x_{t+1}) are taken within each episode.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from mjlearn.errors import ConfigError, DatasetError
+from mjlearn.fileio import atomic_write
+
+FORMAT = "mjlearn.dataset"
+VERSION = 1
+_ARRAYS = ("states", "observations", "actions", "lengths")
+
+
+@dataclass(frozen=True, eq=False)
+class Dataset:
+    """Episodes of transitions; see the module docstring for the layout."""
+
+    states: np.ndarray  # (S, 12) ground-truth states
+    observations: np.ndarray  # (S, d) sensor observations
+    actions: np.ndarray  # (A, 4) actions
+    lengths: np.ndarray  # (E,) control steps per episode
+    metadata: dict = field(default_factory=dict)  # see module docstring
+
+    def __post_init__(self) -> None:
+        lengths = np.asarray(self.lengths)
+        if lengths.ndim != 1 or np.any(lengths < 0):
+            raise DatasetError(f"lengths must be a 1-d array of non-negative step counts, got {lengths!r}")
+        n_actions, n_states = int(lengths.sum()), int(lengths.sum() + lengths.size)
+        if self.actions.shape[0] != n_actions or self.states.shape[0] != n_states:
+            raise DatasetError(
+                f"episode lengths {lengths.sum()} steps in {lengths.size} episodes need {n_actions} "
+                f"actions and {n_states} states, got {self.actions.shape[0]} and {self.states.shape[0]}"
+            )
+        if self.observations.shape[0] != n_states:
+            raise DatasetError(
+                f"observations must have one row per state ({n_states}), got {self.observations.shape[0]}"
+            )
+
+    # -- structure -------------------------------------------------------------------------------
+    @property
+    def n_episodes(self) -> int:
+        return int(self.lengths.size)
+
+    @property
+    def n_transitions(self) -> int:
+        return int(self.lengths.sum())
+
+    @property
+    def variables(self) -> tuple[str, ...]:
+        """Names of the observation columns."""
+        return tuple(self.metadata.get("variables", ()))
+
+    @property
+    def robot(self) -> str:
+        return str(self.metadata.get("robot", ""))
+
+    @property
+    def seconds(self) -> float:
+        """Simulated flight time in the dataset."""
+        return self.n_transitions * float(self.metadata.get("control_dt", 0.0))
+
+    def _offsets(self) -> tuple[np.ndarray, np.ndarray]:
+        action_start = np.concatenate([[0], np.cumsum(self.lengths)[:-1]]).astype(int)
+        state_start = action_start + np.arange(self.n_episodes)
+        return state_start, action_start
+
+    def episode(self, index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(states (T+1, 12), observations (T+1, d), actions (T, 4)) of one episode."""
+        s0, a0 = (o[index] for o in self._offsets())
+        t = int(self.lengths[index])
+        return self.states[s0 : s0 + t + 1], self.observations[s0 : s0 + t + 1], self.actions[a0 : a0 + t]
+
+    def transitions(self, source: str = "observations") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x_t, u_t, x_{t+1}) within episodes, from `observations` or ground-truth `states`."""
+        if source not in ("observations", "states"):
+            raise ConfigError(f"source must be 'observations' or 'states', got {source!r}")
+        rows = getattr(self, source)
+        keep = np.ones(rows.shape[0], dtype=bool)
+        state_start, _ = self._offsets()
+        keep[state_start + self.lengths] = False  # the last state of an episode starts no transition
+        before = np.flatnonzero(keep)
+        return rows[before], self.actions, rows[before + 1]
+
+    # -- combining -------------------------------------------------------------------------------
+    def select(self, episodes) -> Dataset:
+        """A dataset holding only the given episodes, in the given order."""
+        parts = [self.episode(int(i)) for i in episodes]
+        reasons = self.metadata.get("end_reasons")
+        meta = dict(self.metadata)
+        if reasons is not None:
+            meta["end_reasons"] = [reasons[int(i)] for i in episodes]
+        return _from_parts(parts, meta, like=self)
+
+    def split(self, fractions=(0.8, 0.1, 0.1), seed: int = 0) -> tuple[Dataset, ...]:
+        """Split by whole episodes (shuffled by `seed`) into parts of the given fractions."""
+        fractions = np.asarray(fractions, dtype=float)
+        if np.any(fractions < 0) or not np.isclose(fractions.sum(), 1.0):
+            raise ConfigError(f"split fractions must be non-negative and sum to 1, got {fractions.tolist()}")
+        if self.n_episodes < len(fractions):
+            raise ConfigError(f"cannot split {self.n_episodes} episodes into {len(fractions)} parts")
+        order = np.random.default_rng(seed).permutation(self.n_episodes)
+        counts = np.floor(fractions * self.n_episodes).astype(int)
+        counts[np.argmax(fractions)] += self.n_episodes - counts.sum()
+        for i in np.flatnonzero((counts == 0) & (fractions > 0)):  # every asked-for part gets one
+            donor = int(np.argmax(counts))
+            counts[donor] -= 1
+            counts[i] += 1
+        bounds = np.concatenate([[0], np.cumsum(counts)])
+        return tuple(self.select(order[a:b]) for a, b in zip(bounds[:-1], bounds[1:]))
+
+    def concatenate(self, *others: Dataset) -> Dataset:
+        """This dataset's episodes followed by the others' (same robot and variables required)."""
+        for other in others:
+            for key in ("robot", "variables", "control_dt"):
+                if other.metadata.get(key) != self.metadata.get(key):
+                    raise DatasetError(
+                        f"cannot concatenate datasets with different {key}: "
+                        f"{self.metadata.get(key)!r} and {other.metadata.get(key)!r}"
+                    )
+        sets = (self, *others)
+        meta = dict(self.metadata)
+        meta["end_reasons"] = [r for d in sets for r in d.metadata.get("end_reasons", [None] * d.n_episodes)]
+        meta["sources"] = [d.metadata.get("controller") for d in sets]
+        return replace(
+            self,
+            states=np.concatenate([d.states for d in sets]),
+            observations=np.concatenate([d.observations for d in sets]),
+            actions=np.concatenate([d.actions for d in sets]),
+            lengths=np.concatenate([d.lengths for d in sets]),
+            metadata=meta,
+        )
+
+    # -- files -----------------------------------------------------------------------------------
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write atomically to `path` (.npz); returns the path."""
+        path = Path(path)
+        meta = {"format": FORMAT, "version": VERSION, **self.metadata}
+        with atomic_write(path) as handle:
+            np.savez(
+                handle,
+                states=self.states,
+                observations=self.observations,
+                actions=self.actions,
+                lengths=self.lengths.astype(np.int64),
+                metadata=np.array(json.dumps(meta, default=_plain)),
+            )
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str], robot: str | None = None) -> Dataset:
+        """Read a dataset, refusing missing, corrupt or foreign files (and another robot's data)."""
+        path = Path(path)
+        if not path.is_file():
+            raise DatasetError(f"dataset file {str(path)!r} does not exist: expected a .npz made by mjlearn collect")
+        try:
+            with np.load(path, allow_pickle=False) as archive:
+                missing = [k for k in (*_ARRAYS, "metadata") if k not in archive.files]
+                if missing:
+                    raise DatasetError(f"{path.name} is not an mjlearn dataset: it lacks {', '.join(missing)}")
+                arrays = {k: archive[k] for k in _ARRAYS}
+                meta = json.loads(str(archive["metadata"]))
+        except DatasetError:
+            raise
+        except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as error:
+            raise DatasetError(f"{path.name} is truncated or corrupt ({type(error).__name__}: {error})") from None
+        if meta.get("format") != FORMAT:
+            raise DatasetError(f"{path.name} is not an mjlearn dataset (format {meta.get('format')!r})")
+        if meta.get("version") != VERSION:
+            raise DatasetError(
+                f"{path.name} has dataset format version {meta.get('version')!r}; this mjlearn reads version {VERSION}"
+            )
+        if robot is not None and meta.get("robot") != robot:
+            raise DatasetError(f"{path.name} holds data for robot {meta.get('robot')!r}, not {robot!r}")
+        meta.pop("format")
+        meta.pop("version")
+        dataset = cls(metadata=meta, **arrays)
+        if not all(np.all(np.isfinite(a)) for a in (dataset.states, dataset.observations, dataset.actions)):
+            raise DatasetError(f"{path.name} contains NaN or inf values")
+        return dataset
+
+
+def _from_parts(parts, metadata: dict, like: Dataset) -> Dataset:
+    if not parts:
+        return Dataset(
+            states=like.states[:0], observations=like.observations[:0], actions=like.actions[:0],
+            lengths=np.zeros(0, dtype=np.int64), metadata=metadata,
+        )
+    states, observations, actions = zip(*parts)
+    return Dataset(
+        states=np.concatenate(states),
+        observations=np.concatenate(observations),
+        actions=np.concatenate(actions),
+        lengths=np.array([a.shape[0] for a in actions], dtype=np.int64),
+        metadata=metadata,
+    )
+
+
+def _plain(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return str(value)

@@ -1,0 +1,86 @@
+"""Headless OpenGL selection: settle MUJOCO_GL before mujoco or dm_control is imported.
+
+The user's MUJOCO_GL is respected. Otherwise EGL is used when an EGL display can be initialised
+(Mesa's llvmpipe works without a GPU), falling back to OSMesa; when neither library loads, rendering
+raises `RenderBackendError` naming both, while physics still works.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+
+from mjlearn.errors import MjlearnError
+
+
+class RenderBackendError(MjlearnError):
+    """No headless OpenGL backend could be started."""
+
+
+def _egl_works() -> bool:
+    """Whether libEGL loads and a device display initialises, as MuJoCo's EGL context does it."""
+    name = ctypes.util.find_library("EGL") or "libEGL.so.1"
+    try:
+        egl = ctypes.CDLL(name)
+    except OSError:
+        return False
+    egl.eglGetProcAddress.restype = ctypes.c_void_p
+    egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+    query_ptr = egl.eglGetProcAddress(b"eglQueryDevicesEXT")
+    display_ptr = egl.eglGetProcAddress(b"eglGetPlatformDisplayEXT")
+    if not (query_ptr and display_ptr):
+        return False
+    query = ctypes.CFUNCTYPE(ctypes.c_uint, ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(ctypes.c_int))(
+        query_ptr
+    )
+    get_display = ctypes.CFUNCTYPE(ctypes.c_void_p, ctypes.c_uint, ctypes.c_void_p, ctypes.c_void_p)(
+        display_ptr
+    )
+    devices = (ctypes.c_void_p * 8)()
+    count = ctypes.c_int()
+    if not query(8, devices, ctypes.byref(count)) or count.value == 0:
+        return False
+    egl.eglInitialize.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+    egl.eglTerminate.argtypes = [ctypes.c_void_p]
+    platform_device = 0x313F  # EGL_PLATFORM_DEVICE_EXT
+    for device in devices[: count.value]:
+        display = get_display(platform_device, device, None)
+        major, minor = ctypes.c_int(), ctypes.c_int()
+        if display and egl.eglInitialize(display, ctypes.byref(major), ctypes.byref(minor)):
+            egl.eglTerminate(display)
+            return True
+    return False
+
+
+def _osmesa_works() -> bool:
+    name = ctypes.util.find_library("OSMesa") or "libOSMesa.so.8"
+    try:
+        ctypes.CDLL(name)
+    except OSError:
+        return False
+    return True
+
+
+def select_backend() -> str | None:
+    """Set MUJOCO_GL (and PYOPENGL_PLATFORM) unless the user already did; return the backend or None."""
+    chosen = os.environ.get("MUJOCO_GL")
+    if chosen:
+        return chosen
+    for backend, works in (("egl", _egl_works), ("osmesa", _osmesa_works)):
+        if works():
+            os.environ["MUJOCO_GL"] = backend
+            os.environ.setdefault("PYOPENGL_PLATFORM", backend)
+            return backend
+    return None
+
+
+def require_backend() -> str:
+    """The GL backend in use, or a clear error when neither EGL nor OSMesa could be found."""
+    backend = os.environ.get("MUJOCO_GL")
+    if not backend:
+        raise RenderBackendError(
+            "no headless OpenGL backend: EGL (libEGL, e.g. Debian's libegl1 + libegl-mesa0) did not "
+            "initialise and OSMesa (Debian's libosmesa6) is not installed; install one, or set MUJOCO_GL"
+        )
+    return backend

@@ -1,0 +1,27 @@
+"""dm_control tasks for every robot: `load(robot, task)` mirrors `dm_control.suite.load`."""
+
+from __future__ import annotations
+
+from dm_control.rl import control
+
+from mjlearn.errors import UnknownNameError
+from mjlearn.robots import available_robots, load_robot
+from mjlearn.suite.flyer import TASKS, FlyerTask, Physics
+
+ALL_TASKS: tuple[tuple[str, str], ...] = tuple(
+    (robot, task) for robot in available_robots() for task in sorted(TASKS)
+)
+
+
+def load(
+    robot: str, task: str, task_kwargs: dict | None = None, environment_kwargs: dict | None = None
+) -> control.Environment:
+    """An Environment for `robot` (name or MJCF path) on `task`; seed with task_kwargs={"random": seed}."""
+    from mjlearn.suite.flyer import make_environment
+
+    if task not in TASKS:
+        raise UnknownNameError("task", task, TASKS)
+    return make_environment(load_robot(robot), task, task_kwargs, environment_kwargs)
+
+
+__all__ = ["ALL_TASKS", "TASKS", "FlyerTask", "Physics", "load"]

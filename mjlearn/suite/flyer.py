@@ -1,0 +1,171 @@
+"""The flying-robot domain: one Physics for every robot in models_xml/, and its tasks.
+
+After dm_control's suite/cartpole.py: a `Physics` subclass with small named getters, `Task`s with
+initialize_episode / get_observation / get_reward / get_termination, and a registry of tasks.
+"""
+
+from __future__ import annotations
+
+import collections
+from collections.abc import Callable
+
+import numpy as np
+from dm_control import mujoco
+from dm_control.rl import control
+from dm_control.suite import base
+from dm_control.utils import rewards
+from dm_env import specs
+
+from mjlearn import state as state_lib
+from mjlearn.errors import ActionError
+from mjlearn.robots import Robot
+
+TASKS: dict[str, Callable[..., base.Task]] = {}
+
+
+def register_task(name: str):
+    """Class decorator adding a task to TASKS under `name`."""
+
+    def wrap(cls):
+        TASKS[name] = cls
+        return cls
+
+    return wrap
+
+
+class Physics(mujoco.Physics):
+    """Physics with named getters for a robot's free body and IMU."""
+
+    def qpos_qvel(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.data.qpos[0:7], self.data.qvel[0:6]
+
+    def state(self) -> np.ndarray:
+        """The 12-state of eq. (10)."""
+        return state_lib.state_from_qpos_qvel(self.data.qpos[0:7], self.data.qvel[0:6])
+
+    def set_state12(self, state: np.ndarray) -> None:
+        qpos, qvel = state_lib.qpos_qvel_from_state(state)
+        self.data.qpos[0:7], self.data.qvel[0:6] = qpos, qvel
+
+    def position(self) -> np.ndarray:
+        return self.data.qpos[0:3].copy()
+
+    def gyro(self) -> np.ndarray:
+        return self.named.data.sensordata["gyro"].copy()
+
+    def accelerometer(self) -> np.ndarray:
+        return self.named.data.sensordata["accelerometer"].copy()
+
+    def orientation(self) -> np.ndarray:
+        return self.named.data.sensordata["orientation"].copy()
+
+
+class FlyerTask(base.Task):
+    """Shared mechanics of every flying task: start near hover, observe, end on tip-over or escape."""
+
+    def __init__(self, robot: Robot, target: np.ndarray | None = None, perturb: bool = True, random=None):
+        """`target`: world position to hold (default: above the origin at the robot's hover height)."""
+        super().__init__(random=random)
+        self.robot = robot
+        height = robot.param("hover_height")
+        self.target = np.array([0.0, 0.0, height]) if target is None else np.asarray(target, float)
+        self.perturb = perturb
+        self.end_reason: str | None = None
+        self.clipped_actions = 0
+
+    def action_spec(self, physics: Physics) -> specs.BoundedArray:
+        return specs.BoundedArray(
+            shape=(4,), dtype=np.float64, minimum=self.robot.ctrl_low, maximum=self.robot.ctrl_high,
+            name="thrust",
+        )
+
+    def initialize_episode(self, physics: Physics) -> None:
+        """Start at the target with a random perturbation drawn from the task's seed."""
+        robot, rng = self.robot, self.random
+        x0 = np.zeros(12)
+        x0[state_lib.POSITION] = self.target
+        if self.perturb:
+            x0[0:3] += rng.normal(0.0, robot.param("init_position_noise"), 3)
+            x0[3:6] = rng.normal(0.0, robot.param("init_velocity_noise"), 3)
+            x0[6:9] = rng.normal(0.0, robot.param("init_angle_noise"), 3)
+            x0[9:12] = rng.normal(0.0, robot.param("init_rate_noise"), 3)
+        physics.set_state12(x0)
+        physics.data.ctrl[:] = robot.hover_thrust
+        self.end_reason = None
+        self.clipped_actions = 0
+        super().initialize_episode(physics)
+
+    def before_step(self, action, physics: Physics) -> None:
+        """Refuse malformed actions before MuJoCo sees them; clip out-of-range ones and count them."""
+        action = np.asarray(action, dtype=float)
+        if action.shape != (4,):
+            raise ActionError(f"action must have shape (4,) (one thrust per actuator), got {action.shape}")
+        if not np.all(np.isfinite(action)):
+            raise ActionError(f"action must be finite, got {action.tolist()}")
+        clipped = np.clip(action, self.robot.ctrl_low, self.robot.ctrl_high)
+        if np.any(clipped != action):
+            self.clipped_actions += 1
+        physics.set_control(clipped)
+
+    def get_observation(self, physics: Physics) -> collections.OrderedDict:
+        """The 12-state (ground truth) and the raw IMU sensors."""
+        obs = collections.OrderedDict()
+        obs["state"] = physics.state()
+        obs["gyro"] = physics.gyro()
+        obs["accelerometer"] = physics.accelerometer()
+        obs["orientation"] = physics.orientation()
+        return obs
+
+    def get_termination(self, physics: Physics) -> float | None:
+        """Discount 0 when the robot tips over, leaves its flight box, or the physics diverges."""
+        x = physics.state()
+        box = np.asarray(self.robot.params["flight_box"])
+        offset = x[0:3] - self.target
+        if not np.all(np.isfinite(x)):
+            self.end_reason = "physics_divergence"
+        elif state_lib.tilt(x[6:9]) > self.robot.param("tilt_limit"):
+            self.end_reason = "tilt"
+        elif np.any(np.abs(offset) > box) or x[2] <= 0.0:
+            self.end_reason = "left_box"
+        else:
+            return None
+        return 0.0
+
+    def _upright(self, physics: Physics) -> float:
+        tilt = state_lib.tilt(physics.state()[6:9])
+        return float(rewards.tolerance(tilt, bounds=(0.0, 0.05), margin=self.robot.param("tilt_limit")))
+
+
+@register_task("hover")
+class Hover(FlyerTask):
+    """Hold the target position, level: reward 1 within a robot length of it, decaying outside."""
+
+    def get_reward(self, physics: Physics) -> float:
+        scale = self.robot.param("length_scale")
+        distance = np.linalg.norm(physics.position() - self.target)
+        near = rewards.tolerance(distance, bounds=(0.0, scale), margin=10 * scale, sigmoid="gaussian")
+        return float(near) * self._upright(physics)
+
+
+@register_task("fly-out")
+class FlyOut(FlyerTask):
+    """Fly outward in x-y at the hover height: reward grows with horizontal distance, level and at height."""
+
+    def get_reward(self, physics: Physics) -> float:
+        scale = self.robot.param("length_scale")
+        x = physics.position()
+        box = np.asarray(self.robot.params["flight_box"])
+        outward = min(np.linalg.norm(x[0:2] - self.target[0:2]) / np.linalg.norm(box[0:2]), 1.0)
+        height = rewards.tolerance(x[2] - self.target[2], bounds=(-scale, scale), margin=10 * scale)
+        return float(outward * height) * self._upright(physics)
+
+
+def make_environment(
+    robot: Robot, task: str, task_kwargs: dict | None = None, environment_kwargs: dict | None = None
+) -> control.Environment:
+    """A dm_control Environment flying `robot` on `task`, control step from the robot's MJCF."""
+    physics = Physics.from_xml_path(str(robot.xml_path))
+    task_obj = TASKS[task](robot, **(task_kwargs or {}))
+    kwargs = {"time_limit": robot.param("episode_seconds"), "control_timestep": robot.control_dt}
+    kwargs.update(environment_kwargs or {})
+    return control.Environment(physics, task_obj, **kwargs)
