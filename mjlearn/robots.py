@@ -34,6 +34,7 @@ DEFAULT_PARAMS: dict[str, tuple[float, ...]] = {
     "exploration_sigma": (0.01,),  # newtons: default sigma_u of random exploration around hover
     "length_scale": (0.05,),  # metres: the robot's size, scales rewards and tolerances
     "episode_seconds": (10.0,),  # seconds: default episode length of a task
+    "hover_bound": (0.15,),  # metres: a hover succeeds if the robot never strays further from the target
 }
 
 

@@ -28,6 +28,8 @@
     <numeric name="init_rate_noise" data="0.1"/>
     <numeric name="exploration_sigma" data="0.01"/>
     <numeric name="length_scale" data="0.05"/>
+    <numeric name="episode_seconds" data="10.0"/>
+    <numeric name="hover_bound" data="0.15"/>
   </custom>
 
   <worldbody>

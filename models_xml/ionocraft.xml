@@ -25,6 +25,8 @@
     <numeric name="init_rate_noise" data="0.05"/>
     <numeric name="exploration_sigma" data="2.5e-5"/>
     <numeric name="length_scale" data="0.01"/>
+    <numeric name="episode_seconds" data="5.0"/>
+    <numeric name="hover_bound" data="0.05"/>
   </custom>
 
   <worldbody>
