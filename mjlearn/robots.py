@@ -95,7 +95,7 @@ def load_robot(name_or_path: str | os.PathLike[str]) -> Robot:
     return _robot_from_path(path.resolve())
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _robot_from_path(path: Path) -> Robot:
     model = _compile(path)
     body_id = _free_body(model, path)

@@ -30,7 +30,9 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="mjlearn", description="Learn flying-robot dynamics in MuJoCo and fly them with MPC.")
+    parser = _Parser(
+        prog="mjlearn", description="Learn flying-robot dynamics in MuJoCo and fly them with MPC."
+    )
     parser.add_argument("--debug", action="store_true", help="show tracebacks for errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for verb, module_name in COMMANDS.items():

@@ -1,0 +1,98 @@
+"""`mjlearn compare`: models and planners side by side on robots over seeds (the oracle included)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+
+from mjlearn.cli.run import parse_options
+from mjlearn.experiments.compare import CompareConfig
+from mjlearn.experiments.config import RunConfig
+from mjlearn.experiments.grid import BACKENDS, GridOptions
+
+HELP = "compare models x planners on robots over seeds; writes table.md, results.json and compare.png"
+
+
+def _names(text: str) -> tuple[str, ...]:
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    if not names:
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list of names, got {text!r}")
+    return names
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    d = CompareConfig()
+    parser.add_argument(
+        "--robots", type=_names, default=d.robots, help="comma-separated (default: crazyflie,ionocraft)"
+    )
+    parser.add_argument(
+        "--models", type=_names, default=d.models, help="comma-separated (default: lstsq,mlp,ensemble)"
+    )
+    parser.add_argument(
+        "--planners", type=_names, default=d.planners, help="comma-separated (default: shooting,cem)"
+    )
+    parser.add_argument(
+        "--seeds", type=int, default=d.seeds, help="seeds per combination (default: %(default)s)"
+    )
+    parser.add_argument("--task", default=d.task)
+    parser.add_argument(
+        "--seconds", type=float, default=None, help="flight length (default: each robot's episode)"
+    )
+    parser.add_argument("--explore-episodes", type=int, default=None)
+    parser.add_argument("--iterations", type=int, default=0)
+    parser.add_argument("--model-option", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--planner-option", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--backend", choices=BACKENDS, default="local")
+    parser.add_argument(
+        "--workers", type=int, default=None, help="local worker processes (default: all cores)"
+    )
+    parser.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray instance)")
+    parser.add_argument("--resume", action="store_true", help="skip cells already complete in --out")
+    parser.add_argument("--device", default="cpu", help="cpu, cuda or auto (models and MPC)")
+    parser.add_argument("--gpus-per-cell", type=float, default=0.0, help="Ray GPU resources per cell")
+    parser.add_argument("--out", type=Path, default=Path("runs/compare"))
+
+
+def main(args: argparse.Namespace) -> int:
+    from mjlearn.errors import ConfigError
+    from mjlearn.experiments.compare import compare
+
+    if args.seeds < 1:
+        raise ConfigError(f"--seeds must be >= 1, got {args.seeds}")
+    base = RunConfig(
+        video=False,
+        seconds=args.seconds,
+        explore_episodes=args.explore_episodes,
+        iterations=args.iterations,
+        device=args.device,
+        model_options=parse_options(args.model_option, "--model-option"),
+        planner_options=parse_options(args.planner_option, "--planner-option"),
+    )
+    config = CompareConfig(
+        robots=args.robots,
+        models=args.models,
+        planners=args.planners,
+        seeds=args.seeds,
+        task=args.task,
+        base=base,
+    )
+    for robot in config.robots:  # fail fast on bad names or values, before any cell runs
+        for model in config.models:
+            for planner in config.planners:
+                dataclasses.replace(
+                    base, robot=robot, model=model, planner=planner, task=config.task
+                ).resolve()
+    options = GridOptions(
+        backend=args.backend,
+        workers=args.workers,
+        resume=args.resume,
+        address=args.address,
+        gpus_per_cell=args.gpus_per_cell,
+        progress=sys.stderr.isatty(),
+    )
+    compare(config, args.out, options)
+    print((args.out / "table.md").read_text(), end="")
+    print(f"wrote {args.out / 'table.md'}, {args.out / 'results.json'}, {args.out / 'compare.png'}")
+    return 0

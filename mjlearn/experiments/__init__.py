@@ -1,0 +1,1 @@
+"""Experiments built from the whole stack: data, models, control, comparisons and sweeps."""

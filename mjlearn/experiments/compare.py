@@ -1,0 +1,140 @@
+"""Comparisons: robots x models x planners x seeds (the oracle always included), as a table and a plot."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from mjlearn.experiments.config import RunConfig
+from mjlearn.experiments.grid import Cell, GridOptions, run_grid
+from mjlearn.experiments.plots import plt, save_figure
+from mjlearn.experiments.run import run_experiment
+from mjlearn.fileio import atomic_write, write_json
+
+ORACLE = "oracle"
+
+
+@dataclasses.dataclass(frozen=True)
+class CompareConfig:
+    """A comparison grid; each cell is one `mjlearn run` without video."""
+
+    robots: tuple[str, ...] = ("crazyflie", "ionocraft")  # robots compared
+    models: tuple[str, ...] = ("lstsq", "mlp", "ensemble")  # learned models compared (the oracle is added)
+    planners: tuple[str, ...] = ("shooting", "cem")  # planners compared
+    seeds: int = 5  # seeds 0 .. seeds-1 per combination
+    task: str = "hover"  # task flown
+    base: RunConfig = RunConfig(video=False)  # everything else, as for mjlearn run
+
+
+def cells(config: CompareConfig) -> list[Cell]:
+    """One cell per robot x (models + oracle) x planner x seed."""
+    grid = []
+    for robot in config.robots:
+        for model in (*config.models, ORACLE):
+            for planner in config.planners:
+                for seed in range(config.seeds):
+                    run = dataclasses.replace(
+                        config.base, robot=robot, model=model, planner=planner, seed=seed, task=config.task
+                    )
+                    grid.append(Cell(f"{Path(robot).stem}-{model}-{planner}-seed{seed}", run))
+    return grid
+
+
+def run_cell(config: RunConfig, folder: Path) -> dict:
+    """A grid cell: the full stack, quietly."""
+    return run_experiment(config, folder)
+
+
+def compare(config: CompareConfig, out_dir: Path, options: GridOptions = GridOptions()) -> list[dict]:
+    """Run the grid and write results.json, table.md and compare.png into out_dir; return the rows."""
+    out_dir = Path(out_dir)
+    grid = cells(config)
+    results = run_grid(grid, run_cell, out_dir / "cells", options)
+    rows = summarise(grid, results)
+    write_json(out_dir / "results.json", {"rows": rows, "cells": results})
+    with atomic_write(out_dir / "table.md", "w") as handle:
+        handle.write(markdown_table(rows))
+    plot_comparison(out_dir / "compare.png", rows)
+    return rows
+
+
+def _spread(values) -> dict:
+    values = np.asarray([v for v in values if v is not None and np.isfinite(v)], dtype=float)
+    if values.size == 0:
+        return {"mean": None, "std": None}
+    return {"mean": float(values.mean()), "std": float(values.std())}
+
+
+def summarise(grid: list[Cell], results: dict[str, dict]) -> list[dict]:
+    """One row per robot x model x planner, aggregated over seeds (failed cells count as failures)."""
+    groups: dict[tuple, list[dict]] = {}
+    for cell in grid:
+        c = cell.config
+        groups.setdefault((Path(c.robot).stem, c.model, c.planner), []).append(results[cell.name])
+    rows = []
+    for (robot, model, planner), runs in groups.items():
+        ok = [r for r in runs if "error" not in r]
+        rows.append(
+            {
+                "robot": robot,
+                "model": model,
+                "planner": planner,
+                "seeds": len(runs),
+                "success": sum(bool(r.get("success")) for r in ok),
+                "success_rate": sum(bool(r.get("success")) for r in ok) / len(runs),
+                "errors": [r["error"] for r in runs if "error" in r],
+                "seconds_aloft": _spread(r["seconds_aloft"] for r in ok),
+                "pos_rms_m": _spread(r["pos_rms_m"] for r in ok),
+                "tilt_rms_rad": _spread(r["tilt_rms_rad"] for r in ok),
+                "data_seconds": _spread(r["data_seconds"] for r in ok),
+                "mpc_ms_median": _spread(r["mpc_ms_median"] for r in ok),
+            }
+        )
+    return rows
+
+
+def _fmt(spread: dict, scale: float = 1.0, digits: int = 2) -> str:
+    if spread["mean"] is None:
+        return "-"
+    return f"{spread['mean'] * scale:.{digits}f} ± {spread['std'] * scale:.{digits}f}"
+
+
+def markdown_table(rows: list[dict]) -> str:
+    lines = [
+        "| robot | model | planner | success | seconds aloft | pos RMS (cm) | tilt RMS (deg) | data (s) | MPC ms |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['robot']} | {r['model']} | {r['planner']} | {r['success']}/{r['seeds']} | "
+            f"{_fmt(r['seconds_aloft'])} | {_fmt(r['pos_rms_m'], 100)} | {_fmt(r['tilt_rms_rad'], 180 / np.pi)} | "
+            f"{_fmt(r['data_seconds'], digits=1)} | {_fmt(r['mpc_ms_median'], digits=1)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def plot_comparison(path: Path, rows: list[dict]) -> None:
+    """Success rate and position RMS per model x planner, one column of panels per robot."""
+    robots = sorted({r["robot"] for r in rows})
+    fig, axes = plt.subplots(2, len(robots), figsize=(5.5 * len(robots), 6.5), squeeze=False)
+    for column, robot in enumerate(robots):
+        mine = [r for r in rows if r["robot"] == robot]
+        labels = [f"{r['model']}\n{r['planner']}" for r in mine]
+        x = np.arange(len(mine))
+        colours = ["tab:gray" if r["model"] == ORACLE else "tab:blue" for r in mine]
+        axes[0, column].bar(x, [r["success_rate"] for r in mine], color=colours)
+        axes[0, column].set_ylim(0, 1.05)
+        axes[0, column].set_ylabel("success rate")
+        axes[0, column].set_title(robot)
+        means = [r["pos_rms_m"]["mean"] or np.nan for r in mine]
+        stds = [r["pos_rms_m"]["std"] or 0.0 for r in mine]
+        axes[1, column].bar(x, np.asarray(means) * 100, yerr=np.asarray(stds) * 100, color=colours, capsize=3)
+        axes[1, column].set_ylabel("position RMS (cm)")
+        for ax in axes[:, column]:
+            ax.set_xticks(x, labels, fontsize=8)
+            ax.grid(axis="y", alpha=0.3)
+    fig.suptitle("MPC on learned models vs the oracle (grey): mean ± std over seeds")
+    fig.tight_layout()
+    save_figure(fig, path)

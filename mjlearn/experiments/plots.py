@@ -1,0 +1,103 @@
+"""Plots of a flight: states and inputs over time (the paper's Fig. 2), and predicted against flown."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from mjlearn.fileio import atomic_write  # noqa: E402
+from mjlearn.robots import Robot  # noqa: E402
+
+
+def _length_unit(robot: Robot) -> tuple[float, str]:
+    """Millimetres for centimetre-sized robots, centimetres otherwise."""
+    return (1e3, "mm") if robot.param("length_scale") < 0.02 else (1e2, "cm")
+
+
+def _force_unit(robot: Robot) -> tuple[float, str]:
+    return (1e3, "mN") if robot.ctrl_high.max() < 0.01 else (1.0, "N")
+
+
+def save_figure(fig, path: Path) -> None:
+    with atomic_write(path) as handle:
+        fig.savefig(handle, format="png", dpi=110)
+    plt.close(fig)
+
+
+def plot_flight(
+    path: Path, robot: Robot, states: np.ndarray, actions: np.ndarray, target: np.ndarray, title: str
+) -> None:
+    """Position error, attitude, body velocity and thrust inputs over time."""
+    t = np.arange(states.shape[0]) * robot.control_dt
+    length, length_unit = _length_unit(robot)
+    force, force_unit = _force_unit(robot)
+    fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True)
+    colours = ("tab:red", "tab:green", "tab:blue", "tab:purple")
+    for i, name in enumerate(("x", "y", "z")):
+        axes[0, 0].plot(t, (states[:, i] - target[i]) * length, color=colours[i], label=name)
+    axes[0, 0].set_ylabel(f"position error ({length_unit})")
+    for i, name in enumerate(("roll", "pitch", "yaw")):
+        axes[0, 1].plot(t, np.rad2deg(np.unwrap(states[:, 6 + i])), color=colours[i], label=name)
+    axes[0, 1].set_ylabel("attitude (deg)")
+    for i, name in enumerate(("vx", "vy", "vz")):
+        axes[1, 0].plot(t, states[:, 3 + i] * length, color=colours[i], label=name)
+    axes[1, 0].set_ylabel(f"body velocity ({length_unit}/s)")
+    for i in range(actions.shape[1]):
+        axes[1, 1].step(
+            t[:-1], actions[:, i] * force, where="post", color=colours[i], lw=0.8, label=f"u{i + 1}"
+        )
+    axes[1, 1].axhline(robot.hover_thrust.mean() * force, color="k", ls="--", lw=0.8, label="hover")
+    axes[1, 1].axhline(robot.ctrl_high.max() * force, color="grey", ls=":", lw=0.8, label="limit")
+    axes[1, 1].set_ylabel(f"thrust ({force_unit})")
+    for ax in axes.flat:
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8, ncol=2)
+    for ax in axes[1]:
+        ax.set_xlabel("time (s)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def plot_prediction(
+    path: Path,
+    robot: Robot,
+    variables: tuple[str, ...],
+    flown: np.ndarray,
+    predictions: list[tuple[int, np.ndarray]],
+    title: str,
+) -> None:
+    """Flown trajectory with open-loop model predictions branching from several start steps (Fig. 5)."""
+    shown = [v for v in ("x", "z", "roll", "pitch", "vx", "wx") if v in variables][:4] or list(variables[:4])
+    t = np.arange(flown.shape[0]) * robot.control_dt
+    length, length_unit = _length_unit(robot)
+    fig, axes = plt.subplots(len(shown), 1, figsize=(10, 2.2 * len(shown)), sharex=True, squeeze=False)
+    for ax, name in zip(axes[:, 0], shown):
+        column = variables.index(name)
+        scale, unit = (length, length_unit) if name in ("x", "y", "z") else (1.0, "")
+        if name in ("roll", "pitch", "yaw"):
+            scale, unit = 180 / np.pi, "deg"
+        ax.plot(t, flown[:, column] * scale, color="k", lw=1.2, label="flown (MuJoCo)")
+        for n, (start, predicted) in enumerate(predictions):
+            steps = np.arange(start, start + predicted.shape[0]) * robot.control_dt
+            ax.plot(
+                steps,
+                predicted[:, column] * scale,
+                color="tab:orange",
+                lw=1.0,
+                alpha=0.9,
+                label="model, open loop" if n == 0 else None,
+            )
+            ax.plot(steps[0], predicted[0, column] * scale, "o", color="tab:orange", ms=3)
+        ax.set_ylabel(f"{name} ({unit})" if unit else name)
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    axes[-1, 0].set_xlabel("time (s)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    save_figure(fig, path)

@@ -1,0 +1,181 @@
+"""The full stack: explore -> fit -> fly the true robot with MPC on the model -> evaluate.
+
+`run_experiment(config, out_dir)` writes, in order, each file atomically:
+config.json (resolved), data.npz, model.pt, flight.npz, flight.mp4, flight.png, prediction.png and
+metrics.json last (its presence marks a complete run).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import mjlearn
+from mjlearn import suite
+from mjlearn.collect import CollectConfig, collect
+from mjlearn.controllers.mpc import MPCController
+from mjlearn.data import Dataset
+from mjlearn.device import resolve_device
+from mjlearn.experiments import plots
+from mjlearn.experiments.config import RunConfig
+from mjlearn.experiments.metrics import flight_metrics
+from mjlearn.fileio import write_json
+from mjlearn.models import make_model
+from mjlearn.objectives import make_objective
+from mjlearn.planners import make_planner
+from mjlearn.recorder import Recorder
+from mjlearn.robots import Robot
+from mjlearn.rollout import run_episode
+
+FLIGHT_SEED_OFFSET = 10_000  # the evaluation flight's initial state never repeats an exploration episode's
+
+
+@dataclasses.dataclass(frozen=True)
+class Flight:
+    """One MPC flight of the true robot."""
+
+    dataset: Dataset  # what was flown (states, observations, actions)
+    metrics: dict  # flight metrics plus MPC statistics
+    frames: list  # video frames (empty without video)
+
+
+def run_experiment(config: RunConfig, out_dir: Path, progress: bool = False, log=None) -> dict:
+    """Run the full stack for one config; return metrics (also written to out_dir/metrics.json)."""
+    say = log or (lambda message: None)
+    config = config.resolve()
+    robot = config.robot_spec()
+    device = resolve_device(config.device)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_json(out_dir / "config.json", {"mjlearn_version": mjlearn.__version__, **config.to_json()})
+    torch.manual_seed(config.seed)
+    started = time.perf_counter()
+
+    model, data, fit_info = None, None, {}
+    if config.model != "oracle":
+        say(
+            f"exploring: {config.explore_episodes} episodes x {config.explore_steps} steps ({config.explore_controller})"
+        )
+        data, summary = collect(
+            CollectConfig(
+                robot=config.robot,
+                controller=config.explore_controller,
+                episodes=config.explore_episodes,
+                steps=config.explore_steps,
+                sigma=config.sigma,
+                obs=config.obs,
+                seed=config.seed,
+            ),
+            progress=progress,
+        )
+        data.save(out_dir / "data.npz")
+        say(f"fitting {config.model} on {data.n_transitions} transitions ({data.seconds:.2f} s of flight)")
+        model, fit_info = _fit(config, data, device, progress)
+        model.save(out_dir / "model.pt")
+
+    rounds = []
+    for round_index in range(config.iterations + 1):
+        last = round_index == config.iterations
+        say(f"flying {config.seconds:g} s with {config.planner} MPC on {config.model} (round {round_index})")
+        flight = _fly(config, robot, model, device, video=last and config.video)
+        rounds.append({"round": round_index, **flight.metrics})
+        if not last:
+            data = data.concatenate(flight.dataset)
+            model, fit_info = _fit(config, data, device, progress)
+            model.save(out_dir / "model.pt")
+
+    flight.dataset.save(out_dir / "flight.npz")
+    if flight.frames:
+        from mjlearn.render import write_video
+
+        write_video(out_dir / "flight.mp4", flight.frames, fps=config.fps)
+    target = _target(robot)
+    states, _, actions = flight.dataset.episode(0)
+    title = f"{robot.name} {config.task}: {config.planner} MPC on {config.model} (seed {config.seed})"
+    plots.plot_flight(out_dir / "flight.png", robot, states, actions, target, title)
+    if model is not None:
+        _plot_prediction(out_dir / "prediction.png", robot, model, flight.dataset, title)
+
+    metrics = {
+        **flight.metrics,
+        "model": config.model,
+        "planner": config.planner,
+        "robot": robot.name,
+        "task": config.task,
+        "seed": config.seed,
+        "data_seconds": float(data.seconds) if data is not None else 0.0,
+        "data_transitions": int(data.n_transitions) if data is not None else 0,
+        "fit": fit_info,
+        "rounds": rounds,
+        "wall_s": time.perf_counter() - started,
+    }
+    write_json(out_dir / "metrics.json", metrics)
+    return metrics
+
+
+def _target(robot: Robot) -> np.ndarray:
+    return np.array([0.0, 0.0, robot.param("hover_height")])
+
+
+def _fit(config: RunConfig, data: Dataset, device: torch.device, progress: bool):
+    train, validation = data.split((0.85, 0.15), seed=config.seed) if data.n_episodes >= 2 else (data, None)
+    model = make_model(
+        config.model,
+        robot=data.robot,
+        variables=data.variables,
+        seed=config.seed,
+        device=str(device),
+        **dict(config.model_options),
+    )
+    history = model.fit(train, validation, progress=progress)
+    return model, _summarise_fit(history)
+
+
+def _summarise_fit(history) -> dict:
+    if not isinstance(history, dict):
+        return {}
+    return {k: v for k, v in history.items() if isinstance(v, (int, float, str, bool))}
+
+
+def _fly(config: RunConfig, robot: Robot, model, device: torch.device, video: bool) -> Flight:
+    env = suite.load(
+        config.robot,
+        config.task,
+        task_kwargs={"random": config.seed + FLIGHT_SEED_OFFSET},
+        environment_kwargs={"time_limit": config.seconds},
+    )
+    variables = model.variables if model is not None else None
+    objective = make_objective(config.objective, robot, variables=variables, target=_target(robot))
+    planner = make_planner(config.planner, robot, seed=config.seed, **dict(config.planner_options))
+    controller = MPCController(robot, model, planner, objective, device=device)
+    recorder = Recorder({"robot": robot.name, "control_dt": robot.control_dt, "controller": {"name": "mpc"}})
+    callbacks = [recorder]
+    if video:
+        from mjlearn.render import VideoRecorder
+
+        camera = VideoRecorder(camera=config.camera, fps=config.fps, width=config.width, height=config.height)
+        callbacks.append(camera)
+    record = run_episode(env, controller, callbacks)
+    dataset = recorder.dataset(robot=robot.name, control_dt=robot.control_dt, physics_dt=robot.physics_dt)
+    states, _, _ = dataset.episode(0)
+    metrics = flight_metrics(robot, config.task, states, record, env.task.target, config.seconds)
+    latencies = np.asarray(controller.latencies_ms)
+    metrics["mpc_ms_median"] = float(np.median(latencies)) if latencies.size else 0.0
+    metrics["mpc_fallbacks"] = int(controller.fallbacks)
+    return Flight(dataset=dataset, metrics=metrics, frames=list(camera.frames) if video else [])
+
+
+def _plot_prediction(path: Path, robot: Robot, model, flight: Dataset, title: str) -> None:
+    from mjlearn.evaluation import open_loop
+
+    states, observations, actions = flight.episode(0)
+    horizon = min(20, max(1, actions.shape[0] // 5))
+    starts = np.linspace(0, max(0, actions.shape[0] - horizon), 6).astype(int)
+    predictions = [(int(s), open_loop(model, observations[s], actions[s : s + horizon])) for s in starts]
+    plots.plot_prediction(
+        path, robot, tuple(model.variables), observations, predictions, f"{title}: predicted vs flown"
+    )
