@@ -8,8 +8,7 @@ import sys
 from pathlib import Path
 
 from mjlearn.cli.run import parse_options
-from mjlearn.experiments.compare import CompareConfig
-from mjlearn.experiments.config import RunConfig
+from mjlearn.experiments.config import CompareConfig, RunConfig
 from mjlearn.experiments.grid import BACKENDS, GridOptions
 
 HELP = "compare models x planners on robots over seeds; writes table.md, results.json and compare.png"

@@ -7,25 +7,13 @@ from pathlib import Path
 
 import numpy as np
 
-from mjlearn.experiments.config import RunConfig
+from mjlearn.experiments.config import CompareConfig, RunConfig
 from mjlearn.experiments.grid import Cell, GridOptions, run_grid
 from mjlearn.experiments.plots import plt, save_figure
 from mjlearn.experiments.run import run_experiment
 from mjlearn.fileio import atomic_write, write_json
 
 ORACLE = "oracle"
-
-
-@dataclasses.dataclass(frozen=True)
-class CompareConfig:
-    """A comparison grid; each cell is one `mjlearn run` without video."""
-
-    robots: tuple[str, ...] = ("crazyflie", "ionocraft")  # robots compared
-    models: tuple[str, ...] = ("lstsq", "mlp", "ensemble")  # learned models compared (the oracle is added)
-    planners: tuple[str, ...] = ("shooting", "cem")  # planners compared
-    seeds: int = 5  # seeds 0 .. seeds-1 per combination
-    task: str = "hover"  # task flown
-    base: RunConfig = RunConfig(video=False)  # everything else, as for mjlearn run
 
 
 def cells(config: CompareConfig) -> list[Cell]:

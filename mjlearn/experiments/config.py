@@ -80,3 +80,15 @@ class RunConfig:
         data["model_options"] = dict(self.model_options)
         data["planner_options"] = dict(self.planner_options)
         return data
+
+
+@dataclass(frozen=True)
+class CompareConfig:
+    """A comparison grid; each cell is one `mjlearn run` without video."""
+
+    robots: tuple[str, ...] = ("crazyflie", "ionocraft")  # robots compared
+    models: tuple[str, ...] = ("lstsq", "mlp", "ensemble")  # learned models compared (the oracle is added)
+    planners: tuple[str, ...] = ("shooting", "cem")  # planners compared
+    seeds: int = 5  # seeds 0 .. seeds-1 per combination
+    task: str = "hover"  # task flown
+    base: RunConfig = RunConfig(video=False)  # everything else, as for mjlearn run
