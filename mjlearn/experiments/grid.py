@@ -128,7 +128,12 @@ def _run_ray(cells, fn, out_dir: Path, options: GridOptions):
         if options.address:
             ray.init(address=options.address, log_to_driver=False)
         else:
-            ray.init(num_cpus=options.workers or os.cpu_count(), log_to_driver=False, include_dashboard=False)
+            ray.init(  # a local instance on loopback only
+                num_cpus=options.workers or os.cpu_count(),
+                log_to_driver=False,
+                include_dashboard=False,
+                _node_ip_address="127.0.0.1",
+            )
         started = True
     try:
         remote = ray.remote(num_cpus=options.threads_per_cell, num_gpus=options.gpus_per_cell)(_run_cell)
