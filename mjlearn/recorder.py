@@ -20,11 +20,14 @@ class Recorder(BaseCallback):
 
     def __init__(self, metadata: Mapping | None = None):
         self.metadata = dict(metadata or {})
-        self._states: list[np.ndarray] = []
-        self._observations: list[np.ndarray] = []
-        self._actions: list[np.ndarray] = []
-        self._lengths: list[int] = []
-        self.records: list[EpisodeRecord] = []
+        # one tuple (states, observations, actions, record) per finished episode: a single append, so
+        # a KeyboardInterrupt can never leave a half-added episode behind
+        self._episodes: list[tuple[np.ndarray, np.ndarray, np.ndarray, EpisodeRecord]] = []
+
+    @property
+    def records(self) -> list[EpisodeRecord]:
+        """What happened in each finished episode."""
+        return [episode[3] for episode in self._episodes]
 
     @staticmethod
     def _seen(observation: Mapping[str, np.ndarray]) -> np.ndarray:
@@ -41,11 +44,14 @@ class Recorder(BaseCallback):
         self._ep_actions.append(transition.action)
 
     def on_episode_end(self, record: EpisodeRecord) -> None:
-        self._states.append(np.stack(self._ep_states))
-        self._observations.append(np.stack(self._ep_observations))
-        self._actions.append(np.stack(self._ep_actions) if self._ep_actions else np.zeros((0, 4)))
-        self._lengths.append(len(self._ep_actions))
-        self.records.append(record)
+        actions = np.stack(self._ep_actions) if self._ep_actions else np.zeros((0, 4))
+        self.add_episode(np.stack(self._ep_states), np.stack(self._ep_observations), actions, record)
+
+    def add_episode(
+        self, states: np.ndarray, observations: np.ndarray, actions: np.ndarray, record: EpisodeRecord
+    ) -> None:
+        """Add a whole episode (T+1 states and observations, T actions), as the fast path does."""
+        self._episodes.append((states, observations, actions, record))
 
     def dataset(self, **metadata) -> Dataset:
         """The episodes recorded so far, with `metadata` added to the record."""
@@ -58,11 +64,16 @@ class Recorder(BaseCallback):
             **metadata,
             "end_reasons": [r.end_reason for r in self.records],
         }
-        width = self._observations[0].shape[1] if self._observations else len(meta["variables"])
+        if not self._episodes:
+            width = len(meta["variables"])
+            return Dataset(
+                np.zeros((0, 12)), np.zeros((0, width)), np.zeros((0, 4)), np.zeros(0, np.int64), meta
+            )
+        states, observations, actions, _ = zip(*self._episodes)
         return Dataset(
-            states=np.concatenate(self._states) if self._states else np.zeros((0, 12)),
-            observations=np.concatenate(self._observations) if self._observations else np.zeros((0, width)),
-            actions=np.concatenate(self._actions) if self._actions else np.zeros((0, 4)),
-            lengths=np.array(self._lengths, dtype=np.int64),
+            states=np.concatenate(states),
+            observations=np.concatenate(observations),
+            actions=np.concatenate(actions),
+            lengths=np.array([len(a) for a in actions], dtype=np.int64),
             metadata=meta,
         )

@@ -21,6 +21,7 @@ from mjlearn.errors import ActionError
 from mjlearn.robots import Robot
 
 TASKS: dict[str, Callable[..., base.Task]] = {}
+TERMINATIONS = ("physics_divergence", "tilt", "left_box")  # end reasons, in order of precedence
 
 
 def register_task(name: str):
@@ -40,8 +41,14 @@ class Physics(mujoco.Physics):
         return self.data.qpos[0:7], self.data.qvel[0:6]
 
     def state(self) -> np.ndarray:
-        """The 12-state of eq. (10)."""
-        return state_lib.state_from_qpos_qvel(self.data.qpos[0:7], self.data.qvel[0:6])
+        """The 12-state of eq. (10), computed once per physics state (observation, reward and
+        termination all ask for it after every step)."""
+        qpos, qvel = self.data.qpos[0:7], self.data.qvel[0:6]
+        key = qpos.tobytes() + qvel.tobytes()
+        if key != getattr(self, "_state_key", None):
+            self._state = state_lib.state_from_qpos_qvel(qpos, qvel)
+            self._state_key = key
+        return self._state.copy()
 
     def set_state12(self, state: np.ndarray) -> None:
         qpos, qvel = state_lib.qpos_qvel_from_state(state)
@@ -75,12 +82,19 @@ class FlyerTask(base.Task):
 
     def action_spec(self, physics: Physics) -> specs.BoundedArray:
         return specs.BoundedArray(
-            shape=(4,), dtype=np.float64, minimum=self.robot.ctrl_low, maximum=self.robot.ctrl_high,
+            shape=(4,),
+            dtype=np.float64,
+            minimum=self.robot.ctrl_low,
+            maximum=self.robot.ctrl_high,
             name="thrust",
         )
 
-    def initialize_episode(self, physics: Physics) -> None:
-        """Start at the target with a random perturbation drawn from the task's seed."""
+    def seed(self, seed: int) -> None:
+        """Re-seed the initial-state draws, so that each episode of a collection has its own seed."""
+        self._random = np.random.RandomState(seed)
+
+    def initial_state(self) -> np.ndarray:
+        """The target with a random perturbation drawn from the task's seed (the episode's x_0)."""
         robot, rng = self.robot, self.random
         x0 = np.zeros(12)
         x0[state_lib.POSITION] = self.target
@@ -89,8 +103,16 @@ class FlyerTask(base.Task):
             x0[3:6] = rng.normal(0.0, robot.param("init_velocity_noise"), 3)
             x0[6:9] = rng.normal(0.0, robot.param("init_angle_noise"), 3)
             x0[9:12] = rng.normal(0.0, robot.param("init_rate_noise"), 3)
+        return x0
+
+    def place(self, physics: Physics, x0: np.ndarray) -> None:
+        """Put the robot at 12-state `x0`, thrusts at hover (inside `physics.reset_context()`)."""
         physics.set_state12(x0)
-        physics.data.ctrl[:] = robot.hover_thrust
+        physics.data.ctrl[:] = self.robot.hover_thrust
+
+    def initialize_episode(self, physics: Physics) -> None:
+        """Start at `initial_state()`."""
+        self.place(physics, self.initial_state())
         self.end_reason = None
         self.clipped_actions = 0
         super().initialize_episode(physics)
@@ -118,17 +140,10 @@ class FlyerTask(base.Task):
 
     def get_termination(self, physics: Physics) -> float | None:
         """Discount 0 when the robot tips over, leaves its flight box, or the physics diverges."""
-        x = physics.state()
-        box = np.asarray(self.robot.params["flight_box"])
-        offset = x[0:3] - self.target
-        if not np.all(np.isfinite(x)):
-            self.end_reason = "physics_divergence"
-        elif state_lib.tilt(x[6:9]) > self.robot.param("tilt_limit"):
-            self.end_reason = "tilt"
-        elif np.any(np.abs(offset) > box) or x[2] <= 0.0:
-            self.end_reason = "left_box"
-        else:
+        code = int(termination_codes(physics.state(), self.robot, self.target))
+        if code == 0:
             return None
+        self.end_reason = TERMINATIONS[code - 1]
         return 0.0
 
     def _upright(self, physics: Physics) -> float:
@@ -158,6 +173,19 @@ class FlyOut(FlyerTask):
         outward = min(np.linalg.norm(x[0:2] - self.target[0:2]) / np.linalg.norm(box[0:2]), 1.0)
         height = rewards.tolerance(x[2] - self.target[2], bounds=(-scale, scale), margin=10 * scale)
         return float(outward * height) * self._upright(physics)
+
+
+def termination_codes(states: np.ndarray, robot: Robot, target: np.ndarray) -> np.ndarray:
+    """Per (..., 12) state: 0 while flying, else 1 + the index in TERMINATIONS of the first that applies.
+
+    Vectorised, so that the fast path ends its episodes exactly where the loop's task would.
+    """
+    states = np.asarray(states, dtype=float)
+    box = np.asarray(robot.params["flight_box"])
+    finite = np.all(np.isfinite(states), axis=-1)
+    tilted = state_lib.tilt(states[..., 6:9]) > robot.param("tilt_limit")
+    outside = np.any(np.abs(states[..., 0:3] - target) > box, axis=-1) | (states[..., 2] <= 0.0)
+    return np.select([~finite, tilted, outside], [1, 2, 3], 0)
 
 
 def make_environment(

@@ -1,0 +1,175 @@
+"""Collecting exploration data: fly many seeded episodes and record them as one `Dataset`.
+
+Episode i draws its seeds (task initial state, controller noise, sensor noise) from
+`SeedSequence(config.seed, spawn_key=(i,))`, so the same config gives a bit-identical dataset and
+episode i does not depend on how many episodes are asked for. Ctrl-C stops collection cleanly: the
+episodes finished so far are returned (the CLI then writes them).
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+from tqdm import tqdm
+
+from mjlearn import suite
+from mjlearn.controllers.exploration import CONTROLLERS, OPEN_LOOP, make_controller
+from mjlearn.data import Dataset
+from mjlearn.errors import ConfigError, UnknownNameError
+from mjlearn.fastpath import OpenLoopRunner
+from mjlearn.recorder import Recorder
+from mjlearn.robots import load_robot
+from mjlearn.rollout import run_episode
+from mjlearn.sensors import ObservationModel
+
+
+@dataclass(frozen=True)
+class CollectConfig:
+    """What to collect. Defaults reproduce Table I for the Ionocraft (250 x 100 steps, sigma_u 25 uN)."""
+
+    robot: str = "ionocraft"  # robot name (models_xml/) or path to an MJCF file
+    controller: str = "random"  # exploration controller: random, pid-noise, uniform (or pid)
+    episodes: int = 250  # sequences to fly (Table I: 250 training samples)
+    steps: int = 100  # control steps per sequence (Table I: sequence length 100)
+    sigma: float | None = None  # N, std of the thrust noise; None: the robot's exploration_sigma
+    obs: str = "full"  # observation set: full, imu, or comma-separated variables
+    noise: float | tuple[float, ...] = 0.0  # sensor noise std: one for all variables, or one per variable
+    rate_hz: float | None = None  # sensor measurement rate (zero-order hold); None: every control step
+    seed: int = 0  # base seed; episode i uses SeedSequence(seed, spawn_key=(i,))
+    task: str = "hover"  # task whose initial states and termination the episodes use
+    fast: bool = False  # step open-loop controllers (random, uniform) in batches through mujoco.rollout
+    nthread: int | None = None  # fast-path threads; None: all cores
+
+    def __post_init__(self) -> None:
+        for name in ("episodes", "steps"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
+                raise ConfigError(f"{name} must be a whole number >= 1, got {value!r}")
+        if self.sigma is not None and not (np.isfinite(self.sigma) and self.sigma >= 0):
+            raise ConfigError(f"sigma must be a finite number of newtons >= 0, got {self.sigma!r}")
+        if not np.all(np.isfinite(self.noise)) or np.any(np.asarray(self.noise) < 0):
+            raise ConfigError(f"sensor noise std must be finite and >= 0, got {self.noise!r}")
+        if self.rate_hz is not None and not (np.isfinite(self.rate_hz) and self.rate_hz > 0):
+            raise ConfigError(f"measurement rate must be a number of Hz > 0, got {self.rate_hz!r}")
+        if not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise ConfigError(f"seed must be a whole number >= 0, got {self.seed!r}")
+        if self.controller not in CONTROLLERS:
+            raise UnknownNameError("controller", self.controller, CONTROLLERS)
+        if self.task not in suite.TASKS:
+            raise UnknownNameError("task", self.task, suite.TASKS)
+        if self.fast and self.controller not in OPEN_LOOP:
+            raise ConfigError(
+                f"the fast path runs open-loop controllers ({', '.join(OPEN_LOOP)}), not {self.controller!r}"
+            )
+        if self.nthread is not None and self.nthread < 1:
+            raise ConfigError(f"nthread must be >= 1 (or None for all cores), got {self.nthread!r}")
+
+
+@dataclass(frozen=True)
+class CollectSummary:
+    """What a collection produced."""
+
+    episodes: int  # episodes finished (and in the dataset)
+    transitions: int  # control steps recorded
+    seconds: float  # simulated flight time
+    early_ends: dict[str, int]  # episodes that ended before `steps`, counted per end reason
+    interrupted: bool  # Ctrl-C stopped the collection before all episodes were flown
+
+    def lines(self) -> list[str]:
+        """A human-readable summary."""
+        early = sum(self.early_ends.values())
+        why = ", ".join(f"{reason} {count}" for reason, count in sorted(self.early_ends.items()))
+        return [
+            f"episodes: {self.episodes}" + (" (interrupted)" if self.interrupted else ""),
+            f"transitions: {self.transitions}",
+            f"flight seconds: {self.seconds:.6g}",
+            f"episodes ended early: {early}" + (f" ({why})" if why else ""),
+        ]
+
+
+def episode_seeds(seed: int, episode: int) -> tuple[int, int, int]:
+    """(task, controller, sensor) seeds of one episode."""
+    task, controller, sensor = np.random.SeedSequence(seed, spawn_key=(episode,)).generate_state(3)
+    return int(task), int(controller), int(sensor)
+
+
+def collect(config: CollectConfig, progress: bool = False) -> tuple[Dataset, CollectSummary]:
+    """Fly `config.episodes` episodes and return them as a Dataset, with a summary.
+
+    `progress` shows a tqdm bar on stderr. Ctrl-C returns the episodes finished so far.
+    """
+    robot = load_robot(config.robot)
+    env = suite.load(config.robot, config.task)
+    observer = ObservationModel(config.obs, config.noise, config.rate_hz)
+    sigma = make_controller(config.controller, robot, config.sigma).sigma
+    recorder = Recorder(
+        {
+            "robot": robot.name,
+            "task": config.task,
+            "physics_dt": robot.physics_dt,
+            "control_dt": robot.control_dt,
+            "variables": list(observer.variables),
+            "units": list(observer.units),
+            "controller": config.controller,
+            "controller_config": {"sigma": sigma},
+            "observation": observer.config(),
+            "seed": config.seed,
+            "collect_config": dataclasses.asdict(config),
+        }
+    )
+    interrupted = False
+    with tqdm(total=config.episodes, disable=not progress, file=sys.stderr, unit="episode") as bar:
+        try:
+            if config.fast:
+                _fly_fast(config, env, observer, recorder, bar)
+            else:
+                _fly_loop(config, env, observer, recorder, bar)
+        except KeyboardInterrupt:
+            interrupted = True
+    records = recorder.records
+    early = collections.Counter(r.end_reason for r in records if r.steps < config.steps)
+    summary = CollectSummary(
+        episodes=len(records),
+        transitions=sum(r.steps for r in records),
+        seconds=sum(r.steps for r in records) * robot.control_dt,
+        early_ends=dict(early),
+        interrupted=interrupted,
+    )
+    return recorder.dataset(), summary
+
+
+def _fly_loop(config: CollectConfig, env, observer: ObservationModel, recorder: Recorder, bar) -> None:
+    seconds = config.steps * env.control_timestep()
+    for i in range(config.episodes):
+        task_seed, controller_seed, sensor_seed = episode_seeds(config.seed, i)
+        env.task.seed(task_seed)
+        controller = make_controller(config.controller, env.task.robot, config.sigma, controller_seed)
+        run_episode(
+            env, controller, [recorder], seconds=seconds, observer=observer, observer_seed=sensor_seed
+        )
+        bar.update(1)
+
+
+def _fly_fast(config: CollectConfig, env, observer: ObservationModel, recorder: Recorder, bar) -> None:
+    runner = OpenLoopRunner(env, config.nthread)
+    chunk = max(16, 8 * runner.nthread)  # episodes per rollout call: progress and Ctrl-C act between them
+    for first in range(0, config.episodes, chunk):
+        seeds = [episode_seeds(config.seed, i) for i in range(first, min(first + chunk, config.episodes))]
+        initial, actions = [], []
+        for task_seed, controller_seed, _ in seeds:
+            env.task.seed(task_seed)
+            initial.append(env.task.initial_state())
+            controller = make_controller(config.controller, env.task.robot, config.sigma, controller_seed)
+            actions.append(controller.open_loop(config.steps))
+        runner.run(
+            np.stack(initial),
+            np.stack(actions),
+            recorder,
+            observer=observer,
+            observer_seeds=[s[2] for s in seeds],
+        )
+        bar.update(len(seeds))

@@ -1,0 +1,102 @@
+"""Exploration controllers that gather training data, and the registry that names them.
+
+`random` is the paper's exploration ("bubbling", section II.C): hover thrust plus N(0, sigma_u) per
+actuator, clipped to range and held for one control step. `pid-noise` adds the same noise to a weak
+PID hover controller, which keeps the robot aloft for longer and so explores further (Fig. 4).
+`uniform` draws thrusts uniformly over the actuator range. Every controller owns a seeded numpy
+Generator; `reset()` keeps its stream going, so a fresh controller per seed gives fresh noise.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+
+import numpy as np
+
+from mjlearn.controllers.pid import PIDController
+from mjlearn.errors import ConfigError, UnknownNameError
+from mjlearn.robots import Robot
+
+
+class _Exploration:
+    """Shared parts: the robot, the noise scale and the seeded generator."""
+
+    def __init__(self, robot: Robot, sigma: float | None = None, seed: int = 0):
+        sigma = robot.param("exploration_sigma") if sigma is None else float(sigma)
+        if not (np.isfinite(sigma) and sigma >= 0):
+            raise ConfigError(f"exploration sigma_u must be a finite number of newtons >= 0, got {sigma!r}")
+        self.robot = robot
+        self.sigma = sigma  # newtons, std of the thrust noise per actuator
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self) -> None:
+        pass
+
+    def config(self) -> dict:
+        """What to write beside a dataset so that its exploration can be repeated."""
+        return {"sigma": self.sigma, "seed": self.seed}
+
+
+class RandomController(_Exploration):
+    """u = u_hover + N(0, sigma_u) per actuator, clipped to the actuator range."""
+
+    def act(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
+        return self.open_loop(1)[0]
+
+    def open_loop(self, steps: int) -> np.ndarray:
+        """The next `steps` actions at once (steps x 4): the same draws `act` would make in turn."""
+        noise = self.rng.normal(0.0, self.sigma, (steps, len(self.robot.actuators)))
+        return np.clip(self.robot.hover_thrust + noise, self.robot.ctrl_low, self.robot.ctrl_high)
+
+
+class UniformController(_Exploration):
+    """Thrusts uniform over the actuator range (sigma unused): the widest open-loop exploration."""
+
+    def act(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
+        return self.open_loop(1)[0]
+
+    def open_loop(self, steps: int) -> np.ndarray:
+        """The next `steps` actions at once (steps x 4): the same draws `act` would make in turn."""
+        return self.rng.uniform(self.robot.ctrl_low, self.robot.ctrl_high, (steps, len(self.robot.actuators)))
+
+
+class PIDNoiseController(_Exploration):
+    """The PID hover controller of eqs. (7)-(9) plus N(0, sigma_u) thrust noise, clipped to range."""
+
+    def __init__(self, robot: Robot, sigma: float | None = None, seed: int = 0):
+        super().__init__(robot, sigma, seed)
+        self.pid = PIDController(robot)
+
+    def reset(self) -> None:
+        self.pid.reset()
+
+    def act(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
+        noise = self.rng.normal(0.0, self.sigma, len(self.robot.actuators))
+        return np.clip(self.pid.act(observation) + noise, self.robot.ctrl_low, self.robot.ctrl_high)
+
+
+class PIDOnly(PIDNoiseController):
+    """The plain PID hover controller (no noise), under the exploration interface."""
+
+    def __init__(self, robot: Robot, sigma: float | None = None, seed: int = 0):
+        super().__init__(robot, 0.0, seed)
+
+    def act(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
+        return self.pid.act(observation)
+
+
+CONTROLLERS: dict[str, Callable[..., _Exploration]] = {
+    "random": RandomController,
+    "pid-noise": PIDNoiseController,
+    "uniform": UniformController,
+    "pid": PIDOnly,
+}
+OPEN_LOOP = ("random", "uniform")  # controllers that ignore observations (the fast path can run them)
+
+
+def make_controller(name: str, robot: Robot, sigma: float | None = None, seed: int = 0) -> _Exploration:
+    """A controller by registry name; sigma (N) defaults to the robot's `exploration_sigma`."""
+    if name not in CONTROLLERS:
+        raise UnknownNameError("controller", name, CONTROLLERS)
+    return CONTROLLERS[name](robot, sigma, seed)

@@ -1,0 +1,138 @@
+"""The fast path: open-loop exploration of many episodes at once through `mujoco.rollout`.
+
+Open-loop controllers (random, uniform) do not look at observations, so whole episodes can be
+stepped in C, one MjData per thread, instead of one control step at a time in the rollout loop. The
+result is the loop's dataset for the same initial states and actions: the task still places the
+robot (`FlyerTask.place`), the states, the IMU readings (as dm_control's stepping leaves them: gyro
+and framequat at the new state, the accelerometer from the last physics step's forward pass) and the
+end of each episode (`termination_codes`, the task's own tilt / flight-box / divergence checks) are
+taken from the rollout. MuJoCo resets diverged data inside a rollout; the fast path detects that
+(the clock jumps back, or the state is not finite) and drops the control step where it happened,
+as the loop does on a PhysicsError. Rewards are not computed here (records carry NaN).
+"""
+
+from __future__ import annotations
+
+import os
+
+import mujoco
+import numpy as np
+from dm_control.rl import control
+from mujoco import rollout as mj_rollout
+
+from mjlearn.errors import ConfigError
+from mjlearn.recorder import Recorder
+from mjlearn.rollout import EpisodeRecord, Observer
+from mjlearn.state import state_from_qpos_qvel
+from mjlearn.suite.flyer import TERMINATIONS, termination_codes
+
+_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS  # time, qpos, qvel, act, ... (what rollout records)
+
+
+class OpenLoopRunner:
+    """Runs batches of open-loop episodes of `env`'s task with `nthread` threads (default: all cores)."""
+
+    def __init__(self, env: control.Environment, nthread: int | None = None):
+        self.env = env
+        self.physics, self.task = env.physics, env.task
+        self.model = self.physics.model.ptr
+        self.nthread = nthread or os.cpu_count() or 1
+        self.datas = [mujoco.MjData(self.model) for _ in range(self.nthread)]
+        self.n_sub = int(round(env.control_timestep() / self.physics.timestep()))
+        self.nstate = mujoco.mj_stateSize(self.model, _SPEC)
+        nq = self.model.nq
+        self._qpos, self._qvel = slice(1, 1 + 7), slice(1 + nq, 1 + nq + 6)  # the free joint's, after time
+        self._sensor = {name: self.model.sensor(name) for name in ("gyro", "accelerometer", "orientation")}
+
+    def start(self, x0: np.ndarray) -> tuple[np.ndarray, dict]:
+        """Place the robot at `x0` as an episode start does; (full physics state, first observation)."""
+        with self.physics.reset_context():
+            self.task.place(self.physics, x0)
+        state = np.empty(self.nstate)
+        mujoco.mj_getState(self.model, self.physics.data.ptr, state, _SPEC)
+        return state, dict(self.task.get_observation(self.physics))
+
+    def run(
+        self,
+        initial_states: np.ndarray,
+        actions: np.ndarray,
+        recorder: Recorder,
+        *,
+        observer: Observer | None = None,
+        observer_seeds=None,
+    ) -> list[EpisodeRecord]:
+        """Fly E episodes from (E, 12) `initial_states` under (E, T, 4) `actions`, adding them to `recorder`."""
+        initial_states, actions = np.asarray(initial_states, float), np.asarray(actions, float)
+        n_ep, steps = actions.shape[:2]
+        if initial_states.shape != (n_ep, 12) or actions.shape != (n_ep, steps, 4) or steps < 1:
+            raise ConfigError(
+                f"fast path needs (E, 12) initial states and (E, T >= 1, 4) actions, got "
+                f"{initial_states.shape} and {actions.shape}"
+            )
+        robot = self.task.robot
+        applied = np.clip(actions, robot.ctrl_low, robot.ctrl_high)
+        starts = [self.start(x0) for x0 in initial_states]
+        start_states = np.stack([s for s, _ in starts])
+        control_seq = np.repeat(applied, self.n_sub, axis=1)
+        control_seq = np.concatenate([control_seq, control_seq[:, -1:]], axis=1)  # +1: sensors at the end
+        with mj_rollout.Rollout(nthread=self.nthread) as runner:
+            physics_states, sensordata = runner.rollout(self.model, self.datas, start_states, control_seq)
+        after = np.arange(1, steps + 1) * self.n_sub - 1  # rollout rows at the control-step boundaries
+        boundary = physics_states[:, after]
+        states = state_from_qpos_qvel(boundary[..., self._qpos], boundary[..., self._qvel])
+        readings = {
+            "gyro": self._read(sensordata[:, after + 1], "gyro"),
+            "accelerometer": self._read(sensordata[:, after], "accelerometer"),
+            "orientation": self._read(sensordata[:, after + 1], "orientation"),
+        }
+        lengths, reasons, diverged = self._ends(
+            states, start_states[:, 0], physics_states[:, : steps * self.n_sub]
+        )
+        records = []
+        for e, (_, first) in enumerate(starts):
+            n = int(lengths[e])
+            episode = {"state": states[e, :n]} | {k: v[e, :n] for k, v in readings.items()}
+            episode = {k: np.concatenate([np.asarray(first[k], float)[None], v]) for k, v in episode.items()}
+            times = np.concatenate([start_states[e, :1], boundary[e, :n, 0]])
+            if observer is None:
+                seen = episode["state"]
+            else:
+                observer.reset(None if observer_seeds is None else observer_seeds[e])
+                seen = observer.measure(episode, times)
+            tried = n + int(diverged[e])  # the loop clips (and counts) the action of a diverging step too
+            clipped = int(np.any(applied[e, :tried] != actions[e, :tried], axis=-1).sum())
+            record = EpisodeRecord(
+                steps=n,
+                seconds=n * self.env.control_timestep(),
+                end_reason=str(reasons[e]),
+                clipped_actions=clipped,
+                total_reward=float("nan"),
+                message="MuJoCo reset diverged physics inside the rollout" if diverged[e] else "",
+            )
+            recorder.add_episode(episode["state"], seen, applied[e, :n], record)
+            records.append(record)
+        return records
+
+    def _read(self, sensordata: np.ndarray, name: str) -> np.ndarray:
+        sensor = self._sensor[name]
+        return sensordata[..., sensor.adr[0] : sensor.adr[0] + sensor.dim[0]]
+
+    def _ends(self, states: np.ndarray, start_times: np.ndarray, physics_states: np.ndarray):
+        """Per episode: control steps kept, end reason, and whether the physics diverged."""
+        n_ep, steps = states.shape[:2]
+        dt = self.physics.timestep()
+        expected = start_times[:, None] + dt * np.arange(1, physics_states.shape[1] + 1)  # after each step
+        clock_back = physics_states[..., 0] < expected - dt / 2  # MuJoCo reset the data in this step
+        bad = clock_back | ~np.all(np.isfinite(physics_states), axis=-1)
+        first_bad = np.where(bad.any(axis=1), bad.argmax(axis=1), physics_states.shape[1])
+        kept_before_divergence = first_bad // self.n_sub
+        codes = termination_codes(states, self.task.robot, self.task.target)
+        ended = codes > 0
+        first_end = np.where(ended.any(axis=1), ended.argmax(axis=1) + 1, steps + 1)
+        lengths = np.minimum(np.minimum(first_end, kept_before_divergence), steps)
+        reasons = np.full(n_ep, "time_limit", dtype=object)
+        by_task = first_end <= np.minimum(kept_before_divergence, steps)
+        reasons[by_task] = [TERMINATIONS[codes[e, first_end[e] - 1] - 1] for e in np.flatnonzero(by_task)]
+        diverged = ~by_task & (kept_before_divergence < steps)
+        reasons[diverged] = "physics_divergence"
+        return lengths, reasons, diverged

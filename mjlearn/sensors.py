@@ -1,0 +1,138 @@
+"""Observation sets and sensor models: what the robot's sensors report, beside the ground truth.
+
+An `ObservationModel` is the rollout loop's `Observer`. It picks variables from the task's
+observation (the true 12-state and the raw IMU sensors), adds Gaussian noise and samples at its own
+measurement rate, holding the last measurement in between (zero-order hold), like the Ionocraft's
+9-axis IMU at 100 Hz. Sets:
+- `full`: the ground-truth 12-state of eq. (10) (`mjlearn.state.STATE_NAMES`);
+- `imu`: accelerometer (ax, ay, az), gyro (gx, gy, gz) and the Euler angles roll, pitch, yaw
+  computed from the IMU's framequat sensor;
+- any comma-separated subset of the variables below. In a named subset roll/pitch/yaw are the IMU's
+  (framequat) angles, the only attitude sensor; they equal the state's Euler angles up to rounding.
+A measurement due at time k / rate is taken at the first control step at or after it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from mjlearn.errors import ConfigError, UnknownNameError
+from mjlearn.state import STATE_NAMES, STATE_UNITS, quat_to_euler
+
+IMU_NAMES = ("ax", "ay", "az", "gx", "gy", "gz", "roll", "pitch", "yaw")
+IMU_UNITS = ("m/s^2", "m/s^2", "m/s^2", "rad/s", "rad/s", "rad/s", "rad", "rad", "rad")
+_IMU_SOURCES = [("accelerometer", i) for i in range(3)] + [("gyro", i) for i in range(3)]
+_IMU_SOURCES += [("euler", i) for i in range(3)]
+
+# variable -> (source in the observation, column, unit); "euler" is derived from "orientation"
+VARIABLES: dict[str, tuple[str, int, str]] = {
+    name: ("state", i, unit) for i, (name, unit) in enumerate(zip(STATE_NAMES, STATE_UNITS))
+}
+VARIABLES.update({n: (*src, u) for n, src, u in zip(IMU_NAMES, _IMU_SOURCES, IMU_UNITS)})
+SETS: dict[str, tuple[tuple[str, str, int], ...]] = {  # set -> (name, source, column) per variable
+    "full": tuple((n, "state", i) for i, n in enumerate(STATE_NAMES)),
+    "imu": tuple((n, *src) for n, src in zip(IMU_NAMES, _IMU_SOURCES)),
+}
+_TIME_SLACK = 1e-9  # seconds: a measurement due at t counts as taken at t - slack (float rounding)
+
+
+def _resolve(spec: str | Sequence[str]) -> tuple[tuple[str, str, int], ...]:
+    if isinstance(spec, str) and spec in SETS:
+        return SETS[spec]
+    names = [n.strip() for n in spec.split(",")] if isinstance(spec, str) else list(spec)
+    if not names or any(not n for n in names):
+        raise ConfigError(f"observation set must be full, imu or comma-separated variables, got {spec!r}")
+    for name in names:
+        if name not in VARIABLES:
+            raise UnknownNameError("observation variable", name, [*SETS, *VARIABLES])
+    if len(set(names)) != len(names):
+        raise ConfigError(f"observation variables must not repeat, got {spec!r}")
+    return tuple((n, VARIABLES[n][0], VARIABLES[n][1]) for n in names)
+
+
+class ObservationModel:
+    """Sensors: chosen variables, Gaussian noise per variable, sampled at `rate_hz` with a hold."""
+
+    def __init__(
+        self,
+        spec: str | Sequence[str] = "full",
+        noise: float | Sequence[float] = 0.0,
+        rate_hz: float | None = None,
+    ):
+        columns = _resolve(spec)
+        self.spec = spec if isinstance(spec, str) else ",".join(spec)
+        self.variables = tuple(c[0] for c in columns)
+        self.units = tuple(VARIABLES[c[0]][2] for c in columns)
+        std = np.asarray(noise, dtype=float)
+        std = np.full(len(columns), float(std)) if std.ndim == 0 else std
+        if std.shape != (len(columns),):
+            raise ConfigError(
+                f"noise must be one std or one per variable ({len(columns)}: {', '.join(self.variables)}), "
+                f"got {std.size}"
+            )
+        if not np.all(np.isfinite(std) & (std >= 0)):
+            raise ConfigError(f"noise std must be finite and >= 0, got {std.tolist()}")
+        if rate_hz is not None and not (np.isfinite(rate_hz) and rate_hz > 0):
+            raise ConfigError(
+                f"measurement rate must be a finite number of Hz > 0 (or None), got {rate_hz!r}"
+            )
+        self.noise = std.copy()  # std per variable, in the variable's units
+        self.rate_hz = None if rate_hz is None else float(rate_hz)  # None: measure every control step
+        self._sources = {
+            s: np.array([c[2] for c in columns if c[1] == s]) for s in dict.fromkeys(c[1] for c in columns)
+        }
+        order = [i for s in self._sources for i, c in enumerate(columns) if c[1] == s]
+        self._order = np.argsort(order)  # source-grouped columns -> variable order
+        self.reset(None)
+
+    def config(self) -> dict:
+        """The observation config, as written into dataset metadata."""
+        return {
+            "obs": self.spec,
+            "variables": list(self.variables),
+            "units": list(self.units),
+            "noise": self.noise.tolist(),
+            "rate_hz": self.rate_hz,
+        }
+
+    def reset(self, seed: int | None) -> None:
+        self.rng = np.random.default_rng(seed)
+        self._held: np.ndarray | None = None
+        self._sample: int | None = None  # index k of the last measurement, due at k / rate
+
+    def true_values(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
+        """(T, d) noise-free variables from task observations with a leading (T,) axis."""
+        parts = []
+        for source, columns in self._sources.items():
+            values = quat_to_euler(observations["orientation"]) if source == "euler" else observations[source]
+            parts.append(np.asarray(values, dtype=float)[..., columns])
+        return np.concatenate(parts, axis=-1)[..., self._order]
+
+    def measure(self, observations: Mapping[str, np.ndarray], times: np.ndarray) -> np.ndarray:
+        """(T, d) what the sensors report at the (T,) `times`, continuing this episode's stream."""
+        true = self.true_values(observations)
+        times = np.asarray(times, dtype=float)
+        if self.rate_hz is None:
+            fresh = np.ones(len(times), dtype=bool)
+        else:
+            sample = np.floor(times * self.rate_hz + _TIME_SLACK * self.rate_hz).astype(np.int64)
+            previous = np.concatenate([[-1 if self._sample is None else self._sample], sample[:-1]])
+            fresh = sample != previous
+            self._sample = int(sample[-1]) if len(sample) else self._sample
+        rows = np.flatnonzero(fresh)
+        measured = true[rows]
+        if np.any(self.noise > 0):
+            measured = measured + self.rng.normal(0.0, 1.0, measured.shape) * self.noise
+        slot = np.cumsum(fresh) - 1  # index into `measured` of each row's latest measurement
+        out = np.empty_like(true)
+        out[slot >= 0] = measured[slot[slot >= 0]]
+        out[slot < 0] = self._held  # held from the previous call (the first call always measures)
+        if len(out):
+            self._held = out[-1].copy()
+        return out
+
+    def __call__(self, observation: Mapping[str, np.ndarray], time: float) -> np.ndarray:
+        """One measurement at `time` (the rollout loop's Observer protocol)."""
+        return self.measure({k: np.asarray(v)[None] for k, v in observation.items()}, np.array([time]))[0]
