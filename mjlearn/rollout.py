@@ -65,8 +65,9 @@ class Callback(Protocol):
 class BaseCallback:
     """No-op defaults; subclass and override what you need.
 
-    Set `wants_physics_steps = True` and override `after_physics_step` to be called after every
-    physics step (this makes the loop step physics one step at a time, so it is slower).
+    Set `wants_physics_steps = True` (at the latest in `on_episode_start`) and override
+    `after_physics_step` to be called after every physics step (this makes the loop step physics one
+    step at a time, so it is slower).
     """
 
     wants_physics_steps = False
@@ -111,7 +112,6 @@ def run_episode(
     n_sub = int(round(control_dt / physics.timestep()))
     limit = env._step_limit if seconds is None else seconds / control_dt  # noqa: SLF001 (dm_control's own)
     max_steps = int(round(limit)) if np.isfinite(limit) else np.iinfo(np.int64).max
-    per_physics = [cb for cb in callbacks if getattr(cb, "wants_physics_steps", False)]
 
     def observe(obs) -> dict:
         obs = dict(obs)
@@ -126,6 +126,7 @@ def run_episode(
     observation = observe(timestep.observation)
     for cb in callbacks:
         cb.on_episode_start(env, observation)
+    per_physics = [cb for cb in callbacks if getattr(cb, "wants_physics_steps", False)]  # read after start
 
     steps, total_reward, reason, message = 0, 0.0, "time_limit", ""
     while steps < max_steps:

@@ -32,10 +32,16 @@
     <numeric name="hover_bound" data="0.15"/>
   </custom>
 
+  <asset>
+    <!-- 0.25 m checks (texrepeat 2 per metre, 2 checks per texture): a few robot lengths each. -->
+    <material name="floor" texture="grid" texuniform="true" texrepeat="2 2" reflectance="0"/>
+  </asset>
+
   <worldbody>
-    <geom name="floor" type="plane" size="4 4 0.05" material="floor" contype="1" conaffinity="1"/>
+    <!-- size[2] = 0.5: spacing of the render grid; a fine grid costs frames/s on software GL. -->
+    <geom name="floor" type="plane" size="8 8 0.5" material="floor" contype="1" conaffinity="1"/>
     <light name="sun" pos="0 0 5" dir="0 0 -1" directional="true" diffuse="0.5 0.5 0.5" castshadow="false"/>
-    <camera name="overview" pos="0.9 -0.9 1.45" xyaxes="0.707 0.707 0 -0.3 0.3 0.905" fovy="45"/>
+    <camera name="overview" pos="0.45 -0.45 1.25" xyaxes="0.707 0.707 0 -0.34 0.34 0.875" fovy="45"/>
     <body name="crazyflie" pos="0 0 1">
       <freejoint name="root"/>
       <inertial pos="0 0 0" mass="0.027" diaginertia="1.4e-5 1.4e-5 2.17e-5"/>
@@ -47,11 +53,11 @@
       <geom name="prop_2" type="cylinder" pos="-0.028 0.028 0.006" size="0.022 0.0008" material="back" mass="0" contype="0" conaffinity="0"/>
       <geom name="prop_3" type="cylinder" pos="0.028 0.028 0.006" size="0.022 0.0008" material="front" mass="0" contype="0" conaffinity="0"/>
       <geom name="prop_4" type="cylinder" pos="0.028 -0.028 0.006" size="0.022 0.0008" material="front" mass="0" contype="0" conaffinity="0"/>
-      <site name="imu" pos="0 0 0"/>
-      <site name="rotor_1" pos="-0.028 -0.028 0" size="0.003"/>
-      <site name="rotor_2" pos="-0.028 0.028 0" size="0.003"/>
-      <site name="rotor_3" pos="0.028 0.028 0" size="0.003"/>
-      <site name="rotor_4" pos="0.028 -0.028 0" size="0.003"/>
+      <site name="imu" pos="0 0 0" size="0.002" group="4"/>
+      <site name="rotor_1" pos="-0.028 -0.028 0" size="0.003" group="4"/>
+      <site name="rotor_2" pos="-0.028 0.028 0" size="0.003" group="4"/>
+      <site name="rotor_3" pos="0.028 0.028 0" size="0.003" group="4"/>
+      <site name="rotor_4" pos="0.028 -0.028 0" size="0.003" group="4"/>
     </body>
   </worldbody>
 

@@ -2,8 +2,9 @@
   Parameters and their sources:
   - mass 67 mg with IMU and flex board: Drew, Lambert, Pister et al., "Toward controlled flight of the
     ionocraft" (RA-L 2018) and the seed paper, section II.
-  - diaginertia 5.5833e-10 5.5833e-10 1.1167e-9 kg m^2: a 1 cm flat plate of 67 mg (m a^2/12, m a^2/6).
-    MuJoCo rejects the rounded triple because A + B >= C fails by 4e-14, so Izz = 1.1166e-9 here.
+  - diaginertia 5.5833e-10 5.5833e-10 1.1166e-9 kg m^2: a 1 cm flat plate of 67 mg (m a^2/12, m a^2/6).
+    Not the rounded 1.1167e-9: a flat plate lies exactly on the bound Izz = Ixx + Iyy, and rounding Ixx
+    down but Izz up breaks MuJoCo's check A + B >= C by 4e-14 (the model fails to compile).
   - thrusters at the corners of a 1 cm square, i.e. (+-0.005, +-0.005) m, pointing along body z.
   - force 0 .. 0.25 mN per thruster: seed paper, section II.B ("approximately 0.25 mN").
   - yaw gear exactly 0: EHD thrusters have no rotating mass, so no reaction torque (eq. 6).
@@ -29,25 +30,36 @@
     <numeric name="hover_bound" data="0.05"/>
   </custom>
 
+  <visual>
+    <!-- near clip ~0.35 mm (znear is a fraction of the model extent, ~0.7 m): cameras are cm away. -->
+    <map znear="0.0005"/>
+  </visual>
+
+  <asset>
+    <!-- 2.5 cm checks (texrepeat 20 per metre): the robot is 1 cm, a metre-scale floor would read as flat. -->
+    <material name="floor" texture="grid" texuniform="true" texrepeat="20 20" reflectance="0"/>
+  </asset>
+
   <worldbody>
-    <geom name="floor" type="plane" size="1 1 0.01" material="floor" contype="1" conaffinity="1"/>
+    <!-- size[2] = 0.1: spacing of the render grid; a fine grid costs frames/s on software GL. -->
+    <geom name="floor" type="plane" size="2 2 0.1" material="floor" contype="1" conaffinity="1"/>
     <light name="sun" pos="0 0 2" dir="0 0 -1" directional="true" diffuse="0.5 0.5 0.5" castshadow="false"/>
-    <camera name="overview" pos="0.06 -0.06 0.535" xyaxes="0.707 0.707 0 -0.36 0.36 0.86" fovy="45"/>
+    <camera name="overview" pos="0.05 -0.05 0.53" xyaxes="0.707 0.707 0 -0.36 0.36 0.86" fovy="45"/>
     <body name="ionocraft" pos="0 0 0.5">
       <freejoint name="root"/>
       <inertial pos="0 0 0" mass="6.7e-5" diaginertia="5.5833e-10 5.5833e-10 1.1166e-9"/>
-      <camera name="track" mode="trackcom" pos="0.045 -0.045 0.03" xyaxes="0.707 0.707 0 -0.38 0.38 0.84" fovy="45"/>
+      <camera name="track" mode="trackcom" pos="0.03 -0.03 0.02" xyaxes="0.707 0.707 0 -0.38 0.38 0.84" fovy="45"/>
       <geom name="board" type="box" size="0.005 0.005 0.0003" material="board" mass="0" contype="1" conaffinity="1"/>
       <geom name="imu_chip" type="box" pos="0 0 0.0005" size="0.0012 0.0012 0.0002" material="frame" mass="0" contype="0" conaffinity="0"/>
       <geom name="emitter_1" type="box" pos="-0.0025 -0.0025 0.0006" size="0.002 0.002 0.0003" material="back" mass="0" contype="0" conaffinity="0"/>
       <geom name="emitter_2" type="box" pos="-0.0025 0.0025 0.0006" size="0.002 0.002 0.0003" material="back" mass="0" contype="0" conaffinity="0"/>
       <geom name="emitter_3" type="box" pos="0.0025 0.0025 0.0006" size="0.002 0.002 0.0003" material="front" mass="0" contype="0" conaffinity="0"/>
       <geom name="emitter_4" type="box" pos="0.0025 -0.0025 0.0006" size="0.002 0.002 0.0003" material="front" mass="0" contype="0" conaffinity="0"/>
-      <site name="imu" pos="0 0 0"/>
-      <site name="thruster_1" pos="-0.005 -0.005 0" size="0.0005"/>
-      <site name="thruster_2" pos="-0.005 0.005 0" size="0.0005"/>
-      <site name="thruster_3" pos="0.005 0.005 0" size="0.0005"/>
-      <site name="thruster_4" pos="0.005 -0.005 0" size="0.0005"/>
+      <site name="imu" pos="0 0 0" size="0.0005" group="4"/>
+      <site name="thruster_1" pos="-0.005 -0.005 0" size="0.0005" group="4"/>
+      <site name="thruster_2" pos="-0.005 0.005 0" size="0.0005" group="4"/>
+      <site name="thruster_3" pos="0.005 0.005 0" size="0.0005" group="4"/>
+      <site name="thruster_4" pos="0.005 -0.005 0" size="0.0005" group="4"/>
     </body>
   </worldbody>
 

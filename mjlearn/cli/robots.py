@@ -1,0 +1,38 @@
+"""`mjlearn robots`: the robots and the numbers derived from their compiled MJCF."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from mjlearn.robots import WRENCH_NAMES, Robot, available_robots, load_robot
+
+HELP = "list robots with their derived mass, hover thrust, timesteps and thrust-to-wrench mixer"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("paths", nargs="*", metavar="PATH.xml", help="MJCF files to describe as well")
+
+
+def describe(robot: Robot) -> list[str]:
+    """Lines describing one robot: a summary line, then the mixer's rows."""
+    hover = robot.hover_thrust[0]
+    lines = [
+        f"{robot.name}: mass {robot.mass * 1e3:.4g} g, hover thrust {hover * 1e3:.6g} mN per actuator "
+        f"(range {robot.ctrl_low[0] * 1e3:.4g}..{robot.ctrl_high[0] * 1e3:.4g} mN), "
+        f"physics {robot.physics_dt * 1e3:.4g} ms, control {robot.control_dt * 1e3:.4g} ms, "
+        f"yaw authority {'yes' if robot.has_yaw_authority else 'no'}",
+        f"  mixer (per N of {', '.join(robot.actuators)}):",
+    ]
+    for name, row in zip(WRENCH_NAMES, robot.mixer, strict=True):
+        cells = "".join(f"{v:>10.4g}" for v in np.where(row == 0.0, 0.0, row))  # no "-0"
+        lines.append(f"    {name:<5}  {cells}")
+    return lines
+
+
+def main(args: argparse.Namespace) -> int:
+    robots = [load_robot(target) for target in (*available_robots(), *args.paths)]  # all errors first
+    for robot in robots:
+        print("\n".join(describe(robot)))
+    return 0

@@ -1,0 +1,74 @@
+"""`mjlearn rollout`: fly one episode of a task with a controller, summarise it, optionally film it."""
+
+from __future__ import annotations
+
+import argparse
+
+from mjlearn import suite
+from mjlearn.controllers import exploration
+from mjlearn.controllers.pid import PIDController
+from mjlearn.errors import UnknownNameError, check_positive
+from mjlearn.experiments.metrics import flight_metrics
+from mjlearn.recorder import Recorder
+from mjlearn.render import VideoConfig, VideoRecorder
+from mjlearn.robots import Robot, load_robot
+from mjlearn.rollout import run_episode
+
+HELP = "fly one episode (e.g. PID hover), print how it went and optionally write an mp4"
+
+
+def controller_names() -> tuple[str, ...]:
+    """`pid` (the hover PID on the task's target) and the exploration controllers' names."""
+    return tuple(dict.fromkeys(("pid", *exploration.CONTROLLERS)))
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    video = VideoConfig()
+    parser.add_argument("--robot", default="crazyflie", help="robot name or path to an MJCF .xml")
+    parser.add_argument("--task", default="hover", help=f"task: {', '.join(sorted(suite.TASKS))}")
+    parser.add_argument("--controller", default="pid", help=f"controller: {', '.join(controller_names())}")
+    parser.add_argument("--seconds", type=float, help="simulated seconds (default: the robot's episode)")
+    parser.add_argument("--seed", type=int, default=0, help="seeds the initial state and the controller")
+    parser.add_argument("--video", metavar="OUT.mp4", help="write an mp4 of the flight here")
+    parser.add_argument("--camera", default=video.camera, help="camera name in the MJCF")
+    parser.add_argument("--fps", type=float, default=video.fps, help="video frames per simulated second")
+    parser.add_argument("--width", type=int, default=video.width, help="video width, pixels")
+    parser.add_argument("--height", type=int, default=video.height, help="video height, pixels")
+
+
+def make_controller(name: str, robot: Robot, target, seed: int):
+    """The named controller; `pid` holds the task's target."""
+    if name == "pid":
+        return PIDController(robot, target=target)
+    if name not in exploration.CONTROLLERS:
+        raise UnknownNameError("controller", name, controller_names())
+    return exploration.make_controller(name, robot, seed=seed)
+
+
+def main(args: argparse.Namespace) -> int:
+    robot = load_robot(args.robot)
+    seconds = robot.param("episode_seconds") if args.seconds is None else args.seconds
+    check_positive("--seconds", seconds)
+    env = suite.load(args.robot, args.task, task_kwargs={"random": args.seed})
+    controller = make_controller(args.controller, robot, env.task.target, args.seed)
+    recorder = Recorder()
+    callbacks = [recorder]
+    if args.video:
+        video = VideoRecorder(VideoConfig(args.camera, args.fps, args.width, args.height))
+        callbacks.append(video)
+    record = run_episode(env, controller, callbacks, seconds=seconds)
+    metrics = flight_metrics(robot, args.task, recorder.dataset().states, record, env.task.target, seconds)
+    print(
+        f"{robot.name} {args.task} with {args.controller} (seed {args.seed}): flew {record.seconds:.3f} s "
+        f"of {seconds:.3f} s, ended by {record.end_reason}"
+        + (f" ({record.message})" if record.message else "")
+    )
+    print(
+        f"altitude error RMS {metrics['alt_rms_m']:.4g} m (max {metrics['alt_max_m']:.4g} m), "
+        f"tilt RMS {metrics['tilt_rms_rad']:.4g} rad (max {metrics['tilt_max_rad']:.4g} rad), "
+        f"clipped actions {record.clipped_actions}"
+    )
+    if args.video:
+        path = video.write(args.video)
+        print(f"video {path}: {len(video.frames)} frames, {args.width}x{args.height}, {args.fps:g} fps")
+    return 0

@@ -1,0 +1,159 @@
+"""Headless rendering: still frames, a video-recording rollout callback and atomic mp4 export.
+
+The GL backend (MUJOCO_GL) is settled in `mjlearn.gl` when mjlearn is imported, before mujoco; here
+a renderer that cannot start becomes a `RenderBackendError` naming both EGL and OSMesa.
+Video frames are taken on simulation time, frame k at t = k / fps after the episode start: at the
+first control step at or after that time, or at physics steps when fps exceeds the control rate.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import mediapy
+import mujoco
+import numpy as np
+
+from mjlearn.errors import ConfigError, check_positive
+from mjlearn.gl import RenderBackendError, require_backend
+from mjlearn.rollout import BaseCallback, Transition
+
+_TIME_TOLERANCE = 1e-9  # seconds: physics time accumulates rounding error over many steps
+
+
+@dataclass(frozen=True)
+class VideoConfig:
+    """What a video looks like."""
+
+    camera: str = "track"  # camera name in the robot's MJCF
+    fps: float = 30.0  # frames per second of simulation time (and of the mp4)
+    width: int = 320  # pixels
+    height: int = 240  # pixels
+
+
+def make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
+    """A mujoco.Renderer, with size and backend failures turned into clear errors."""
+    backend = require_backend()
+    if not (isinstance(width, int) and isinstance(height, int) and width > 0 and height > 0):
+        raise ConfigError(f"image size must be positive integers, got {width}x{height}")
+    limit = (model.vis.global_.offwidth, model.vis.global_.offheight)
+    if width > limit[0] or height > limit[1]:
+        raise ConfigError(
+            f"image size {width}x{height} exceeds the model's offscreen buffer {limit[0]}x{limit[1]} "
+            "(<visual><global offwidth offheight>)"
+        )
+    try:
+        return mujoco.Renderer(model, height, width)
+    except Exception as error:  # mujoco raises assorted errors when a GL context cannot be made
+        raise RenderBackendError(
+            f"could not start OpenGL with MUJOCO_GL={backend!r} ({error}); headless rendering needs EGL "
+            "(libegl1 + libegl-mesa0) or OSMesa (libosmesa6): install one and set MUJOCO_GL=egl or osmesa"
+        ) from None
+
+
+def camera_id(model: mujoco.MjModel, camera: str) -> int:
+    """The id of a named camera, or a ConfigError listing the cameras the model has."""
+    index = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+    if index < 0:
+        names = [model.camera(i).name for i in range(model.ncam)]
+        raise ConfigError(f"no camera {camera!r} in the model: expected one of {', '.join(names)}")
+    return index
+
+
+def render_frame(
+    model: mujoco.MjModel, data: mujoco.MjData, camera: str = "track", width: int = 320, height: int = 240
+) -> np.ndarray:
+    """One (height, width, 3) uint8 image of `data` seen from `camera`."""
+    cam = camera_id(model, camera)
+    with make_renderer(model, width, height) as renderer:
+        renderer.update_scene(data, camera=cam)
+        return renderer.render()
+
+
+@contextlib.contextmanager
+def _atomic_target(path: Path):
+    """A temporary name beside `path`, keeping its suffix (mediapy picks the format from it)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def write_video(path: str | os.PathLike[str], frames: Sequence[np.ndarray] | np.ndarray, fps: float) -> Path:
+    """Write frames as an h264 mp4, atomically: the file appears under `path` only when complete."""
+    path = Path(path)
+    check_positive("fps", fps)
+    if path.suffix.lower() != ".mp4":
+        raise ConfigError(f"video path must end in .mp4, got {str(path)!r}")
+    if len(frames) == 0:
+        raise ConfigError("no frames to write: the episode recorded no video frames")
+    with _atomic_target(path) as tmp:
+        mediapy.write_video(tmp, frames, fps=fps, codec="h264")
+    return path
+
+
+def write_image(path: str | os.PathLike[str], image: np.ndarray) -> Path:
+    """Write an image (PNG by suffix), atomically."""
+    path = Path(path)
+    with _atomic_target(path) as tmp:
+        mediapy.write_image(tmp, image)
+    return path
+
+
+class VideoRecorder(BaseCallback):
+    """Rollout callback collecting frames at `config.fps` of simulation time; `frames` after the episode."""
+
+    def __init__(self, config: VideoConfig = VideoConfig()):
+        check_positive("fps", config.fps)
+        self.config = config
+        self.frames: list[np.ndarray] = []
+        self._renderer: mujoco.Renderer | None = None
+
+    def on_episode_start(self, env, observation) -> None:
+        physics = env.physics
+        model = physics.model.ptr
+        self._camera = camera_id(model, self.config.camera)
+        self._renderer = make_renderer(model, self.config.width, self.config.height)
+        self._model, self._data = model, physics.data.ptr
+        # Above the control rate, frames must come from physics steps to show distinct instants.
+        self.wants_physics_steps = self.config.fps * env.control_timestep() > 1.0 + _TIME_TOLERANCE
+        self.frames = []
+        self._start = float(physics.data.time)
+        self._capture()
+
+    def _capture(self) -> None:
+        """Render once if frame times were reached; several reached at once (fps above the rate of
+        calls) share the frame."""
+        elapsed = float(self._data.time) - self._start
+        due = math.floor((elapsed + _TIME_TOLERANCE) * self.config.fps) + 1 - len(self.frames)
+        if due > 0:
+            self._renderer.update_scene(self._data, camera=self._camera)
+            self.frames.extend([self._renderer.render()] * due)
+
+    def after_physics_step(self, physics) -> None:
+        self._capture()
+
+    def after_control_step(self, transition: Transition) -> None:
+        if not self.wants_physics_steps:
+            self._capture()
+
+    def on_episode_end(self, record) -> None:
+        """Release the GL context: one per episode, none left for interpreter shutdown to tear down."""
+        self._renderer.close()
+        self._renderer = None
+
+    def write(self, path: str | os.PathLike[str]) -> Path:
+        """Write the last episode's frames as an mp4."""
+        return write_video(path, self.frames, self.config.fps)
