@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import json
 import sys
 from dataclasses import dataclass
 
@@ -118,7 +119,7 @@ def collect(config: CollectConfig, progress: bool = False) -> tuple[Dataset, Col
             "controller_config": {"sigma": sigma},
             "observation": observer.config(),
             "seed": config.seed,
-            "collect_config": dataclasses.asdict(config),
+            "collect_config": json.loads(json.dumps(dataclasses.asdict(config))),  # plain JSON types
         }
     )
     interrupted = False
@@ -156,7 +157,7 @@ def _fly_loop(config: CollectConfig, env, observer: ObservationModel, recorder: 
 
 def _fly_fast(config: CollectConfig, env, observer: ObservationModel, recorder: Recorder, bar) -> None:
     runner = OpenLoopRunner(env, config.nthread)
-    chunk = max(16, 8 * runner.nthread)  # episodes per rollout call: progress and Ctrl-C act between them
+    chunk = max(64, 16 * runner.nthread)  # episodes per rollout call: progress and Ctrl-C act between
     for first in range(0, config.episodes, chunk):
         seeds = [episode_seeds(config.seed, i) for i in range(first, min(first + chunk, config.episodes))]
         initial, actions = [], []

@@ -23,10 +23,11 @@ from mujoco import rollout as mj_rollout
 from mjlearn.errors import ConfigError
 from mjlearn.recorder import Recorder
 from mjlearn.rollout import EpisodeRecord, Observer
-from mjlearn.state import state_from_qpos_qvel
+from mjlearn.state import qpos_qvel_from_state, state_from_qpos_qvel
 from mjlearn.suite.flyer import TERMINATIONS, termination_codes
 
 _SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS  # time, qpos, qvel, act, ... (what rollout records)
+_MAX_VALUE = 1e10  # MuJoCo's mjMAXVAL: larger qpos / qvel entries make mj_step reset the data
 
 
 class OpenLoopRunner:
@@ -44,13 +45,28 @@ class OpenLoopRunner:
         self._qpos, self._qvel = slice(1, 1 + 7), slice(1 + nq, 1 + nq + 6)  # the free joint's, after time
         self._sensor = {name: self.model.sensor(name) for name in ("gyro", "accelerometer", "orientation")}
 
-    def start(self, x0: np.ndarray) -> tuple[np.ndarray, dict]:
-        """Place the robot at `x0` as an episode start does; (full physics state, first observation)."""
-        with self.physics.reset_context():
-            self.task.place(self.physics, x0)
-        state = np.empty(self.nstate)
-        mujoco.mj_getState(self.model, self.physics.data.ptr, state, _SPEC)
-        return state, dict(self.task.get_observation(self.physics))
+    def start(self, initial_states: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Place the robot at each (E, 12) initial state as an episode start does (dm_control's
+        `reset_context`: reset, `FlyerTask.place`, forward with actuation off); return the (E, nstate)
+        full physics states and the first observations (arrays with a leading E axis)."""
+        model, data = self.model, self.datas[0]
+        qpos, qvel = qpos_qvel_from_state(initial_states)
+        starts = np.empty((len(initial_states), self.nstate))
+        sensors = np.empty((len(initial_states), model.nsensordata))
+        flags = model.opt.disableflags
+        model.opt.disableflags = flags | mujoco.mjtDisableBit.mjDSBL_ACTUATION
+        try:
+            for e in range(len(initial_states)):
+                mujoco.mj_resetData(model, data)
+                data.qpos[0:7], data.qvel[0:6], data.ctrl[:] = qpos[e], qvel[e], self.task.robot.hover_thrust
+                mujoco.mj_forward(model, data)
+                mujoco.mj_getState(model, data, starts[e], _SPEC)
+                sensors[e] = data.sensordata
+        finally:
+            model.opt.disableflags = flags
+        first = {"state": state_from_qpos_qvel(starts[:, self._qpos], starts[:, self._qvel])}
+        first |= {name: self._read(sensors, name) for name in self._sensor}
+        return starts, first
 
     def run(
         self,
@@ -71,8 +87,7 @@ class OpenLoopRunner:
             )
         robot = self.task.robot
         applied = np.clip(actions, robot.ctrl_low, robot.ctrl_high)
-        starts = [self.start(x0) for x0 in initial_states]
-        start_states = np.stack([s for s, _ in starts])
+        start_states, first = self.start(initial_states)
         control_seq = np.repeat(applied, self.n_sub, axis=1)
         control_seq = np.concatenate([control_seq, control_seq[:, -1:]], axis=1)  # +1: sensors at the end
         with mj_rollout.Rollout(nthread=self.nthread) as runner:
@@ -85,14 +100,12 @@ class OpenLoopRunner:
             "accelerometer": self._read(sensordata[:, after], "accelerometer"),
             "orientation": self._read(sensordata[:, after + 1], "orientation"),
         }
-        lengths, reasons, diverged = self._ends(
-            states, start_states[:, 0], physics_states[:, : steps * self.n_sub]
-        )
+        lengths, reasons, diverged = self._ends(states, start_states, physics_states[:, : steps * self.n_sub])
         records = []
-        for e, (_, first) in enumerate(starts):
+        readings["state"] = states
+        for e in range(n_ep):
             n = int(lengths[e])
-            episode = {"state": states[e, :n]} | {k: v[e, :n] for k, v in readings.items()}
-            episode = {k: np.concatenate([np.asarray(first[k], float)[None], v]) for k, v in episode.items()}
+            episode = {k: np.concatenate([first[k][e : e + 1], v[e, :n]]) for k, v in readings.items()}
             times = np.concatenate([start_states[e, :1], boundary[e, :n, 0]])
             if observer is None:
                 seen = episode["state"]
@@ -117,13 +130,16 @@ class OpenLoopRunner:
         sensor = self._sensor[name]
         return sensordata[..., sensor.adr[0] : sensor.adr[0] + sensor.dim[0]]
 
-    def _ends(self, states: np.ndarray, start_times: np.ndarray, physics_states: np.ndarray):
+    def _ends(self, states: np.ndarray, start_states: np.ndarray, physics_states: np.ndarray):
         """Per episode: control steps kept, end reason, and whether the physics diverged."""
         n_ep, steps = states.shape[:2]
         dt = self.physics.timestep()
-        expected = start_times[:, None] + dt * np.arange(1, physics_states.shape[1] + 1)  # after each step
+        expected = start_states[:, :1] + dt * np.arange(1, physics_states.shape[1] + 1)  # after each step
         clock_back = physics_states[..., 0] < expected - dt / 2  # MuJoCo reset the data in this step
         bad = clock_back | ~np.all(np.isfinite(physics_states), axis=-1)
+        # a reset in the very first step leaves the clock right: catch it as MuJoCo's checks would
+        start = np.concatenate([start_states[:, self._qpos], start_states[:, self._qvel]], axis=1)
+        bad[:, 0] |= ~np.all(np.isfinite(start) & (np.abs(start) <= _MAX_VALUE), axis=1)
         first_bad = np.where(bad.any(axis=1), bad.argmax(axis=1), physics_states.shape[1])
         kept_before_divergence = first_bad // self.n_sub
         codes = termination_codes(states, self.task.robot, self.task.target)

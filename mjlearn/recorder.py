@@ -34,6 +34,8 @@ class Recorder(BaseCallback):
         return np.asarray(observation.get("measured", observation["state"]), dtype=float)
 
     def on_episode_start(self, env, observation) -> None:
+        spec = env.action_spec()
+        self._bounds = (spec.minimum, spec.maximum)  # actions are stored as applied: clipped, like the task
         self._ep_states = [np.asarray(observation["state"], dtype=float)]
         self._ep_observations = [self._seen(observation)]
         self._ep_actions: list[np.ndarray] = []
@@ -41,7 +43,7 @@ class Recorder(BaseCallback):
     def after_control_step(self, transition: Transition) -> None:
         self._ep_states.append(np.asarray(transition.next_observation["state"], dtype=float))
         self._ep_observations.append(self._seen(transition.next_observation))
-        self._ep_actions.append(transition.action)
+        self._ep_actions.append(np.clip(transition.action, *self._bounds))
 
     def on_episode_end(self, record: EpisodeRecord) -> None:
         actions = np.stack(self._ep_actions) if self._ep_actions else np.zeros((0, 4))

@@ -113,9 +113,9 @@ def run_episode(
     limit = env._step_limit if seconds is None else seconds / control_dt  # noqa: SLF001 (dm_control's own)
     max_steps = int(round(limit)) if np.isfinite(limit) else np.iinfo(np.int64).max
 
-    def observe(obs) -> dict:
-        obs = dict(obs)
+    def observe(obs) -> Mapping[str, np.ndarray]:
         if observer is not None:
+            obs = dict(obs)
             obs["measured"] = observer(obs, physics.data.time)
         return obs
 

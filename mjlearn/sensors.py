@@ -79,6 +79,7 @@ class ObservationModel:
                 f"measurement rate must be a finite number of Hz > 0 (or None), got {rate_hz!r}"
             )
         self.noise = std.copy()  # std per variable, in the variable's units
+        self._has_noise = bool(np.any(std > 0))
         self.rate_hz = None if rate_hz is None else float(rate_hz)  # None: measure every control step
         self._sources = {
             s: np.array([c[2] for c in columns if c[1] == s]) for s in dict.fromkeys(c[1] for c in columns)
@@ -113,25 +114,27 @@ class ObservationModel:
     def measure(self, observations: Mapping[str, np.ndarray], times: np.ndarray) -> np.ndarray:
         """(T, d) what the sensors report at the (T,) `times`, continuing this episode's stream."""
         true = self.true_values(observations)
-        times = np.asarray(times, dtype=float)
-        if self.rate_hz is None:
-            fresh = np.ones(len(times), dtype=bool)
+        if self.rate_hz is None:  # a fresh measurement at every call
+            out = self._noisy(true)
         else:
-            sample = np.floor(times * self.rate_hz + _TIME_SLACK * self.rate_hz).astype(np.int64)
+            sample = np.floor(np.asarray(times, dtype=float) * self.rate_hz + _TIME_SLACK * self.rate_hz)
+            sample = sample.astype(np.int64)
             previous = np.concatenate([[-1 if self._sample is None else self._sample], sample[:-1]])
             fresh = sample != previous
+            measured = self._noisy(true[fresh])
+            slot = np.cumsum(fresh) - 1  # index into `measured` of each row's latest measurement
+            out = np.empty_like(true)
+            out[slot >= 0] = measured[slot[slot >= 0]]
+            out[slot < 0] = self._held  # held from the previous call (the first call always measures)
             self._sample = int(sample[-1]) if len(sample) else self._sample
-        rows = np.flatnonzero(fresh)
-        measured = true[rows]
-        if np.any(self.noise > 0):
-            measured = measured + self.rng.normal(0.0, 1.0, measured.shape) * self.noise
-        slot = np.cumsum(fresh) - 1  # index into `measured` of each row's latest measurement
-        out = np.empty_like(true)
-        out[slot >= 0] = measured[slot[slot >= 0]]
-        out[slot < 0] = self._held  # held from the previous call (the first call always measures)
         if len(out):
             self._held = out[-1].copy()
         return out
+
+    def _noisy(self, values: np.ndarray) -> np.ndarray:
+        if not self._has_noise:
+            return values
+        return values + self.rng.normal(0.0, 1.0, values.shape) * self.noise
 
     def __call__(self, observation: Mapping[str, np.ndarray], time: float) -> np.ndarray:
         """One measurement at `time` (the rollout loop's Observer protocol)."""

@@ -38,27 +38,32 @@ class _Exploration:
         return {"sigma": self.sigma, "seed": self.seed}
 
 
-class RandomController(_Exploration):
+class _OpenLoop(_Exploration):
+    """Exploration that ignores observations, so a whole episode's actions can be drawn at once."""
+
+    def _draw(self, shape) -> np.ndarray:
+        raise NotImplementedError
+
+    def act(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
+        return _clip(self._draw(len(self.robot.actuators)), self.robot)
+
+    def open_loop(self, steps: int) -> np.ndarray:
+        """The next `steps` actions at once (steps x 4): the same draws `act` would make in turn."""
+        return _clip(self._draw((steps, len(self.robot.actuators))), self.robot)
+
+
+class RandomController(_OpenLoop):
     """u = u_hover + N(0, sigma_u) per actuator, clipped to the actuator range."""
 
-    def act(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
-        return self.open_loop(1)[0]
-
-    def open_loop(self, steps: int) -> np.ndarray:
-        """The next `steps` actions at once (steps x 4): the same draws `act` would make in turn."""
-        noise = self.rng.normal(0.0, self.sigma, (steps, len(self.robot.actuators)))
-        return np.clip(self.robot.hover_thrust + noise, self.robot.ctrl_low, self.robot.ctrl_high)
+    def _draw(self, shape) -> np.ndarray:
+        return self.robot.hover_thrust + self.rng.normal(0.0, self.sigma, shape)
 
 
-class UniformController(_Exploration):
+class UniformController(_OpenLoop):
     """Thrusts uniform over the actuator range (sigma unused): the widest open-loop exploration."""
 
-    def act(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
-        return self.open_loop(1)[0]
-
-    def open_loop(self, steps: int) -> np.ndarray:
-        """The next `steps` actions at once (steps x 4): the same draws `act` would make in turn."""
-        return self.rng.uniform(self.robot.ctrl_low, self.robot.ctrl_high, (steps, len(self.robot.actuators)))
+    def _draw(self, shape) -> np.ndarray:
+        return self.rng.uniform(self.robot.ctrl_low, self.robot.ctrl_high, shape)
 
 
 class PIDNoiseController(_Exploration):
@@ -73,7 +78,7 @@ class PIDNoiseController(_Exploration):
 
     def act(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
         noise = self.rng.normal(0.0, self.sigma, len(self.robot.actuators))
-        return np.clip(self.pid.act(observation) + noise, self.robot.ctrl_low, self.robot.ctrl_high)
+        return _clip(self.pid.act(observation) + noise, self.robot)
 
 
 class PIDOnly(PIDNoiseController):
@@ -84,6 +89,11 @@ class PIDOnly(PIDNoiseController):
 
     def act(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
         return self.pid.act(observation)
+
+
+def _clip(thrust: np.ndarray, robot: Robot) -> np.ndarray:
+    """Clip to the actuator range (np.clip's equal, at a fraction of its cost on four numbers)."""
+    return np.minimum(np.maximum(thrust, robot.ctrl_low), robot.ctrl_high)
 
 
 CONTROLLERS: dict[str, Callable[..., _Exploration]] = {

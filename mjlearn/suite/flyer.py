@@ -90,8 +90,9 @@ class FlyerTask(base.Task):
         )
 
     def seed(self, seed: int) -> None:
-        """Re-seed the initial-state draws, so that each episode of a collection has its own seed."""
-        self._random = np.random.RandomState(seed)
+        """Re-seed the initial-state draws (the task's RandomState, in place: a new one costs 100x more),
+        so that each episode of a collection has its own seed."""
+        self.random.seed(seed)
 
     def initial_state(self) -> np.ndarray:
         """The target with a random perturbation drawn from the task's seed (the episode's x_0)."""
@@ -185,7 +186,7 @@ def termination_codes(states: np.ndarray, robot: Robot, target: np.ndarray) -> n
     finite = np.all(np.isfinite(states), axis=-1)
     tilted = state_lib.tilt(states[..., 6:9]) > robot.param("tilt_limit")
     outside = np.any(np.abs(states[..., 0:3] - target) > box, axis=-1) | (states[..., 2] <= 0.0)
-    return np.select([~finite, tilted, outside], [1, 2, 3], 0)
+    return np.where(~finite, 1, np.where(tilted, 2, np.where(outside, 3, 0)))
 
 
 def make_environment(

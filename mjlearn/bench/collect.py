@@ -1,0 +1,131 @@
+"""Speed of data collection: the rollout loop and the fast path, each beside its bare reference.
+
+- `loop_vs_dm_control`: control steps/s of `run_episode` with a controller and a Recorder over a
+  bare dm_control `env.step` loop (constant hover thrust) on the same task (target >= 0.9).
+- `loop_vs_mj_step`: physics steps/s of the loop over a bare Python loop of `mujoco.mj_step`.
+- `fastpath_vs_rollout`: physics steps/s of fast-path collection (seeds, actions, rollout, states,
+  sensors, termination, Dataset) over raw `mujoco.rollout` on the same work and threads (target >= 0.8).
+"""
+
+from __future__ import annotations
+
+import os
+
+import mujoco
+import numpy as np
+from mujoco import rollout as mj_rollout
+
+from mjlearn import suite
+from mjlearn.bench.timing import measure
+from mjlearn.collect import CollectConfig, collect
+from mjlearn.controllers.exploration import RandomController
+from mjlearn.recorder import Recorder
+from mjlearn.robots import load_robot
+from mjlearn.rollout import run_episode
+
+ROBOT = "ionocraft"  # Table I's robot: 10 physics steps per control step
+EPISODE_STEPS = 100  # control steps per episode (Table I)
+
+
+def _fly_loop(env, episodes: int):
+    """A function flying `episodes` recorded random-exploration episodes in the loop; it returns the steps."""
+    robot = env.task.robot
+
+    def fly() -> int:
+        recorder = Recorder()
+        for i in range(episodes):
+            env.task.seed(i)
+            run_episode(
+                env, RandomController(robot, seed=i), [recorder], seconds=EPISODE_STEPS * robot.control_dt
+            )
+        return sum(r.steps for r in recorder.records)
+
+    return fly
+
+
+def _paired(fast, slow, work_fast: float, work_slow: float, repeats: int) -> dict:
+    """Rates of two measurements taken in alternation (so load on a shared machine hits both alike).
+
+    The ratio is the median of the per-pair ratios; each side also gets its timing summary.
+    """
+    fast(), slow()  # warm-up
+    pairs = [(measure(fast, repeats=1, warmup=0), measure(slow, repeats=1, warmup=0)) for _ in range(repeats)]
+    ratios = np.array([(work_fast / f["median_s"]) / (work_slow / s["median_s"]) for f, s in pairs])
+    times_fast = np.array([f["median_s"] for f, _ in pairs])
+    times_slow = np.array([s["median_s"] for _, s in pairs])
+    return {
+        "ratio": float(np.median(ratios)),
+        "ratio_spread": float((ratios.max() - ratios.min()) / np.median(ratios)),
+        "rate": float(work_fast / np.median(times_fast)),
+        "reference_rate": float(work_slow / np.median(times_slow)),
+        "repeats": repeats,
+    }
+
+
+def loop_vs_dm_control(quick: bool = False) -> dict:
+    """Control steps/s of the loop (random controller + Recorder) over bare `env.step`."""
+    env = suite.load(ROBOT, "hover")
+    episodes = 3 if quick else 20
+    fly = _fly_loop(env, episodes)
+    hover = env.task.robot.hover_thrust
+
+    def bare() -> None:
+        for i in range(episodes):
+            env.task.seed(i)
+            env.reset()
+            for _ in range(EPISODE_STEPS):
+                if env.step(hover).last():
+                    break
+
+    result = _paired(fly, bare, fly(), episodes * EPISODE_STEPS, repeats=5 if quick else 9)
+    return {**result, "unit": "control steps/s", "target": 0.9}
+
+
+def loop_vs_mj_step(quick: bool = False) -> dict:
+    """Physics steps/s of the loop over a bare Python `mujoco.mj_step` loop."""
+    env = suite.load(ROBOT, "hover")
+    robot = env.task.robot
+    episodes = 3 if quick else 20
+    fly = _fly_loop(env, episodes)
+    model = robot.model()
+    data = mujoco.MjData(model)
+    n = episodes * EPISODE_STEPS * robot.n_substeps
+
+    def bare() -> None:
+        mujoco.mj_resetDataKeyframe(model, data, 0)
+        for _ in range(n):
+            mujoco.mj_step(model, data)
+
+    result = _paired(fly, bare, fly() * robot.n_substeps, n, repeats=5 if quick else 9)
+    return {**result, "unit": "physics steps/s"}
+
+
+def fastpath_vs_rollout(quick: bool = False) -> dict:
+    """Physics steps/s of `collect(fast=True)` over raw `mujoco.rollout`, same threads and work."""
+    robot = load_robot(ROBOT)
+    episodes = 128 if quick else 256
+    nthread = os.cpu_count() or 1
+    config = CollectConfig(robot=ROBOT, episodes=episodes, steps=EPISODE_STEPS, fast=True, nthread=nthread)
+    n_physics = EPISODE_STEPS * robot.n_substeps
+    dataset, _ = collect(config)
+
+    model = robot.model()
+    datas = [mujoco.MjData(model) for _ in range(nthread)]
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    mujoco.mj_resetDataKeyframe(model, datas[0], 0)
+    x0 = np.empty(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, datas[0], x0, spec)
+    initial = np.tile(x0, (episodes, 1))
+    if dataset.n_transitions == episodes * EPISODE_STEPS:
+        controls = np.repeat(dataset.actions.reshape(episodes, -1, 4), robot.n_substeps, axis=1)
+    else:  # some episodes ended early: their actions do not tile; hover thrust is the same work
+        controls = np.broadcast_to(robot.hover_thrust, (episodes, n_physics, 4)).copy()
+
+    def raw() -> None:
+        with mj_rollout.Rollout(nthread=nthread) as runner:
+            runner.rollout(model, datas, initial, controls)
+
+    fast = lambda: collect(config)  # noqa: E731
+    work = dataset.n_transitions * robot.n_substeps
+    result = _paired(fast, raw, work, episodes * n_physics, repeats=3 if quick else 7)
+    return {**result, "unit": "physics steps/s", "target": 0.8, "threads": nthread}

@@ -1,0 +1,82 @@
+"""`mjlearn collect`: fly exploration episodes and write them as a dataset (.npz).
+
+Flags left out take `CollectConfig`'s defaults, which reproduce Table I for the Ionocraft: 250
+sequences of 100 control steps, sigma_u 25 uN (the robot's `exploration_sigma`). Ctrl-C writes the
+episodes finished so far and exits 130.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from mjlearn.errors import ConfigError
+
+HELP = "fly exploration episodes (random, pid-noise or uniform) and write them as a dataset"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--robot", help="robot name or MJCF path (default: ionocraft)")
+    parser.add_argument(
+        "--controller", choices=("random", "pid-noise", "uniform", "pid"), help="default: random"
+    )
+    parser.add_argument("--episodes", type=int, help="sequences to fly (default: 250, Table I)")
+    parser.add_argument("--steps", type=int, help="control steps per sequence (default: 100, Table I)")
+    parser.add_argument(
+        "--sigma", type=float, help="thrust noise std in N (default: the robot's; Ionocraft 25e-6)"
+    )
+    parser.add_argument(
+        "--obs", help="observation set: full, imu or comma-separated variables (default: full)"
+    )
+    parser.add_argument("--noise", help="sensor noise std: one number, or one per variable comma-separated")
+    parser.add_argument(
+        "--rate", type=float, dest="rate_hz", help="sensor rate in Hz (default: every control step)"
+    )
+    parser.add_argument("--seed", type=int, help="base seed (default: 0)")
+    parser.add_argument("--task", help="hover or fly-out: initial states and termination (default: hover)")
+    parser.add_argument("--fast", action="store_true", help="batch open-loop episodes through mujoco.rollout")
+    parser.add_argument("--threads", type=int, dest="nthread", help="fast-path threads (default: all cores)")
+    parser.add_argument(
+        "--out", type=Path, default=Path("data.npz"), help="dataset file (default: %(default)s)"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
+
+def parse_noise(text: str | None) -> float | tuple[float, ...] | None:
+    """'0.01' -> 0.01; '0.01,0.02' -> (0.01, 0.02)."""
+    if text is None:
+        return None
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise ConfigError(f"--noise expects a number or comma-separated numbers, got {text!r}") from None
+    return values[0] if len(values) == 1 else values
+
+
+def main(args: argparse.Namespace) -> int:
+    from mjlearn.collect import CollectConfig, collect
+
+    given = {
+        "robot": args.robot,
+        "controller": args.controller,
+        "episodes": args.episodes,
+        "steps": args.steps,
+        "sigma": args.sigma,
+        "obs": args.obs,
+        "noise": parse_noise(args.noise),
+        "rate_hz": args.rate_hz,
+        "seed": args.seed,
+        "task": args.task,
+        "nthread": args.nthread,
+    }
+    config = CollectConfig(fast=args.fast, **{k: v for k, v in given.items() if v is not None})
+    dataset, summary = collect(config, progress=not args.no_progress)
+    for line in summary.lines():
+        print(line)
+    if dataset.n_episodes == 0:
+        print(f"mjlearn collect: no episode finished; {args.out} not written", file=sys.stderr)
+        return 130 if summary.interrupted else 1
+    dataset.save(args.out)
+    print(f"wrote {args.out}")
+    return 130 if summary.interrupted else 0

@@ -1,0 +1,118 @@
+"""The fast path gives the loop's dataset for the same initial states and actions."""
+
+import numpy as np
+import pytest
+
+import mjlearn  # noqa: F401  (sets MUJOCO_GL first)
+from mjlearn import suite
+from mjlearn.collect import CollectConfig, collect
+from mjlearn.controllers.exploration import make_controller
+from mjlearn.errors import ConfigError
+from mjlearn.fastpath import OpenLoopRunner
+from mjlearn.recorder import Recorder
+from mjlearn.rollout import run_episode
+from mjlearn.sensors import ObservationModel
+
+
+class Replay:
+    """Plays back a fixed action sequence."""
+
+    def __init__(self, actions):
+        self.actions = actions
+
+    def reset(self):
+        self.t = 0
+
+    def act(self, observation):
+        self.t += 1
+        return self.actions[self.t - 1]
+
+
+def both_ways(robot, initial_states, actions, observer_spec=("full", 0.0, None), nthread=2):
+    """Datasets of the loop and of the fast path from the same initial states and actions."""
+    env = suite.load(robot, "hover")
+    steps = actions.shape[1]
+    loop, fast = Recorder(), Recorder()
+    for e, (x0, u) in enumerate(zip(initial_states, actions)):
+        env.task.initial_state = lambda x0=x0: x0  # the loop's episode starts exactly at x0
+        observer = ObservationModel(*observer_spec)
+        run_episode(
+            env, Replay(u), [loop], seconds=steps * env.control_timestep(), observer=observer, observer_seed=e
+        )
+    del env.task.initial_state
+    runner = OpenLoopRunner(env, nthread)
+    records = runner.run(
+        initial_states,
+        actions,
+        fast,
+        observer=ObservationModel(*observer_spec),
+        observer_seeds=range(len(actions)),
+    )
+    return loop.dataset(), fast.dataset(), loop.records, records
+
+
+def assert_same(a, b):
+    for name in ("states", "observations", "actions", "lengths"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert a.metadata["end_reasons"] == b.metadata["end_reasons"]
+
+
+def initial_states(robot, n, seed):
+    env = suite.load(robot, "hover", task_kwargs={"random": seed})
+    return np.stack([env.task.initial_state() for _ in range(n)])
+
+
+def test_fast_path_equals_loop_for_identical_actions_and_initial_states():
+    robot = "ionocraft"
+    x0 = initial_states(robot, 3, seed=1)
+    controller = make_controller("random", suite.load(robot, "hover").task.robot, seed=2)
+    actions = np.stack([controller.open_loop(30) for _ in range(3)])
+    loop, fast, loop_records, fast_records = both_ways(robot, x0, actions, ("imu", 0.01, 250.0))
+    assert_same(loop, fast)
+    assert [r.steps for r in fast_records] == [30, 30, 30]
+
+
+def test_fast_path_truncates_episodes_where_the_task_ends_them():
+    robot = "crazyflie"
+    x0 = initial_states(robot, 4, seed=0)
+    controller = make_controller("uniform", suite.load(robot, "hover").task.robot, seed=0)
+    actions = np.stack([controller.open_loop(40) for _ in range(4)])
+    actions[0] = suite.load(robot, "hover").task.robot.hover_thrust  # one that lasts
+    actions[1, :, :2] *= 1.5  # out of range: clipped and counted
+    loop, fast, loop_records, fast_records = both_ways(robot, x0, actions, ("x,roll,gz,az", 0.0, None))
+    assert_same(loop, fast)
+    reasons = fast.metadata["end_reasons"]
+    assert reasons[0] == "time_limit" and set(reasons[1:]) <= {"tilt", "left_box"}
+    assert all(n < 40 for n in fast.lengths[1:])
+    assert [r.clipped_actions for r in loop_records] == [r.clipped_actions for r in fast_records]
+
+
+def test_diverged_physics_ends_the_episode_as_in_the_loop():
+    robot = "crazyflie"
+    x0 = initial_states(robot, 2, seed=0)
+    x0[1, 3] = 1e12  # MuJoCo refuses this velocity at the first step
+    hover = suite.load(robot, "hover").task.robot.hover_thrust
+    actions = np.broadcast_to(hover, (2, 5, 4)).copy()
+    loop, fast, loop_records, fast_records = both_ways(robot, x0, actions)
+    assert_same(loop, fast)
+    assert [r.end_reason for r in fast_records] == ["time_limit", "physics_divergence"]
+    assert fast.lengths.tolist() == [5, 0]
+
+
+@pytest.mark.parametrize("controller", ["random", "uniform"])
+def test_fast_collection_is_the_loop_collection(controller):
+    config = CollectConfig(robot="crazyflie", controller=controller, episodes=5, steps=25, obs="imu", seed=8)
+    slow, slow_summary = collect(config)
+    fast, fast_summary = collect(CollectConfig(**{**config.__dict__, "fast": True, "nthread": 2}))
+    assert_same(slow, fast)
+    assert (
+        slow_summary.early_ends == fast_summary.early_ends and slow_summary.transitions == fast.n_transitions
+    )
+
+
+def test_fast_path_refuses_closed_loop_controllers_and_bad_shapes():
+    with pytest.raises(ConfigError, match="open-loop"):
+        CollectConfig(controller="pid-noise", fast=True)
+    env = suite.load("ionocraft", "hover")
+    with pytest.raises(ConfigError, match="initial states"):
+        OpenLoopRunner(env, 1).run(np.zeros((2, 12)), np.zeros((3, 5, 4)), Recorder())
