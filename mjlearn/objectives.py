@@ -1,0 +1,291 @@
+"""Objectives J for MPC (section IV.C): predicted trajectories -> one cost per candidate.
+
+An objective maps predicted states (N, T, d) over named variables and actions (N, T, 4) to costs (N,),
+summed over the whole horizon (eq. 17). It is built from terms; each term takes the offsets of some
+variables from their references (position from the target, angles wrapped, thrusts from hover), a
+vector norm of them raised to a power, and adds (min) or subtracts (max) it, weighted. Offsets are taken
+in float64, so positions are measured from the target without float32 spacing problems (the Ionocraft
+moves ~1e-5 m per control step).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+
+import torch
+
+from mjlearn.errors import ConfigError, UnknownNameError, check_positive
+from mjlearn.robots import Robot
+from mjlearn.state import ANGLE_NAMES, STATE_NAMES
+
+ACTION_NAMES = ("u1", "u2", "u3", "u4")  # the thrusts, in actuator order; offsets are taken from hover
+POSITION_NAMES = ("x", "y", "z")
+_INVERSE_EPS = 1e-9  # keeps an inverse norm finite at zero offset
+
+
+@dataclass(frozen=True)
+class Term:
+    """One summand of an objective: weight * ||offsets of `names`||_norm ** power, per predicted step."""
+
+    sense: str  # "min" adds the term to the cost, "max" subtracts it
+    names: tuple[str, ...]  # state and/or action variables (ACTION_NAMES) the norm runs over
+    weight: float = 1.0  # scale of the term (>= 0)
+    norm: int = 2  # 1: sum of absolute offsets; 2: Euclidean norm
+    power: float = 2.0  # exponent of the norm: 2 quadratic (eq. 18), 1 the norm itself, -1 its inverse
+
+    def __post_init__(self) -> None:
+        if self.sense not in ("min", "max"):
+            raise ConfigError(f"objective term sense must be 'min' or 'max', got {self.sense!r}")
+        if not self.names:
+            raise ConfigError("objective term needs at least one variable name")
+        check_positive(f"weight of term on {','.join(self.names)}", self.weight, allow_zero=True)
+        if self.norm not in (1, 2):
+            raise ConfigError(f"objective term norm must be 1 or 2, got {self.norm!r}")
+        if self.power == 0 or not math.isfinite(self.power):
+            raise ConfigError(f"objective term power must be finite and non-zero, got {self.power!r}")
+
+
+class Objective:
+    """A sum of terms over the horizon: callable (states (N,T,d), actions (N,T,4)) -> cost (N,)."""
+
+    def __init__(
+        self,
+        terms: Iterable[Term],
+        variables: Sequence[str],
+        references: Mapping[str, float] | None = None,
+        name: str = "custom",
+    ):
+        """`references`: value each variable's offset is taken from (default 0; see `references_for`)."""
+        self.terms = tuple(t for t in terms if t.weight > 0)
+        self.variables = tuple(variables)
+        self.name = name
+        columns = self.variables + ACTION_NAMES
+        missing = sorted({n for t in self.terms for n in t.names if n not in columns})
+        if missing:
+            raise ConfigError(
+                f"objective {name!r} uses variables {missing} that the observation set lacks: "
+                f"expected names among {list(self.variables)} or the actions {list(ACTION_NAMES)}"
+            )
+        references = dict(references or {})
+        self._reference = torch.tensor([float(references.get(n, 0.0)) for n in columns], dtype=torch.float64)
+        self._angles = torch.tensor([n in ANGLE_NAMES for n in columns])
+        self._index = [torch.tensor([columns.index(n) for n in t.names]) for t in self.terms]
+
+    def __repr__(self) -> str:
+        return f"Objective({self.name!r}, terms={list(self.terms)})"
+
+    def offsets(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """(N, T, d + 4) float64 offsets of every state and action column from its reference."""
+        values = torch.cat([states.to(torch.float64), actions.to(torch.float64)], dim=-1)
+        offsets = values - self._reference.to(values.device)
+        wrapped = torch.remainder(offsets + math.pi, 2 * math.pi) - math.pi
+        return torch.where(self._angles.to(values.device), wrapped, offsets)
+
+    def per_step(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """(N, T) cost of each predicted step."""
+        if states.shape[-1] != len(self.variables) or actions.shape[-1] != len(ACTION_NAMES):
+            raise ConfigError(
+                f"objective {self.name!r} expects states (N, T, {len(self.variables)}) and actions "
+                f"(N, T, 4), got {tuple(states.shape)} and {tuple(actions.shape)}"
+            )
+        offsets = self.offsets(states, actions)
+        cost = torch.zeros(offsets.shape[:-1], dtype=torch.float64, device=offsets.device)
+        for term, index in zip(self.terms, self._index):
+            part = offsets[..., index.to(offsets.device)]
+            if term.norm == 2 and term.power == 2:
+                value = part.square().sum(-1)
+            else:
+                size = part.abs().sum(-1) if term.norm == 1 else part.square().sum(-1).sqrt()
+                value = (size + _INVERSE_EPS).pow(term.power) if term.power < 0 else size.pow(term.power)
+            cost = cost + (term.weight if term.sense == "min" else -term.weight) * value
+        return cost
+
+    def __call__(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """(N,) cost of each candidate: the per-step cost summed over the horizon."""
+        return self.per_step(states, actions).sum(-1)
+
+    @classmethod
+    def from_terms(
+        cls,
+        terms: Iterable[Term | tuple],
+        variables: Sequence[str],
+        references: Mapping[str, float] | None = None,
+        name: str = "custom",
+    ) -> Objective:
+        """From Terms or tuples (sense, names, weight[, norm[, power]]); names "x" or ("x", "y")."""
+        built = []
+        for term in terms:
+            if not isinstance(term, Term):
+                sense, names, *rest = term
+                names = (names,) if isinstance(names, str) else tuple(names)
+                term = Term(sense, names, *(float(v) if i == 0 else v for i, v in enumerate(rest)))
+            built.append(term)
+        return cls(built, variables, references, name)
+
+    @classmethod
+    def from_spec(
+        cls, spec: str, variables: Sequence[str], references: Mapping[str, float] | None = None
+    ) -> Objective:
+        """From a spec string: terms "sense:names[:weight[:norm[:power]]]" joined by commas.
+
+        Names inside a term are joined by "+", e.g. "min:z:10,max:x+y:1:2:1" (hold altitude, fly out).
+        """
+        terms = []
+        for part in filter(None, (p.strip() for p in spec.split(","))):
+            fields = part.split(":")
+            if len(fields) < 2 or len(fields) > 5:
+                raise ConfigError(
+                    f"objective term {part!r} must read sense:names[:weight[:norm[:power]]], "
+                    f"e.g. 'min:z:10' or 'max:x+y:1:2:1'"
+                )
+            try:
+                numbers = [float(fields[2]) if len(fields) > 2 else 1.0]
+                numbers += [int(fields[3])] if len(fields) > 3 else []
+                numbers += [float(fields[4])] if len(fields) > 4 else []
+            except ValueError:
+                raise ConfigError(f"objective term {part!r}: weight, norm and power must be numbers") from None
+            terms.append(Term(fields[0], tuple(fields[1].split("+")), *numbers))
+        if not terms:
+            raise ConfigError(f"objective spec {spec!r} holds no terms")
+        return cls(terms, variables, references, name=spec)
+
+
+# -- robot-scaled weights ------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class HoverWeights:
+    """Weights of the hover objective, per squared unit, relative to position in metres (weight 1)."""
+
+    angle: float  # roll and pitch (and yaw when the robot can turn it), per rad^2
+    velocity: float  # body velocity, per (m/s)^2
+    rate: float  # roll and pitch rates, per (rad/s)^2
+    yaw_rate: float  # yaw rate, per (rad/s)^2; 0 for robots without yaw authority
+    effort: float  # thrust offsets from hover, per N^2
+
+
+def hover_weights(robot: Robot) -> HoverWeights:
+    """Weights scaled to the robot from its size L (length_scale) and its hover thrust.
+
+    An angle of 1 rad costs like a position error of 2 L; a velocity costs like the distance it covers
+    in tau = 4 sqrt(L / g) (the robot's falling time scale: small robots must react faster); a rate
+    like the angle it turns in tau / 3, a yaw rate like the yaw it turns in a second; a thrust offset
+    of one hover thrust like 0.1 L, a tiebreak. For the Crazyflie this gives angles 0.01, |v|^2 0.08,
+    rates 9e-5; for the Ionocraft 4e-4, 0.016 and 7e-7: the weights a first study found to fly.
+    """
+    length = robot.param("length_scale")
+    tau = 4.0 * math.sqrt(length / robot.gravity)
+    angle = (2.0 * length) ** 2
+    return HoverWeights(
+        angle=angle,
+        velocity=tau**2,
+        rate=angle * (tau / 3.0) ** 2,
+        yaw_rate=angle if robot.has_yaw_authority else 0.0,
+        effort=(0.1 * length / float(robot.hover_thrust.mean())) ** 2,
+    )
+
+
+def references_for(robot: Robot, target: Sequence[float] | None = None) -> dict[str, float]:
+    """Offsets are from the target position (default: the robot's hover point) and from hover thrust."""
+    target = (0.0, 0.0, robot.param("hover_height")) if target is None else tuple(float(v) for v in target)
+    if len(target) != 3:
+        raise ConfigError(f"target must be a 3-vector (x, y, z) in metres, got {target!r}")
+    references = dict(zip(POSITION_NAMES, target))
+    references.update(zip(ACTION_NAMES, (float(u) for u in robot.hover_thrust)))
+    return references
+
+
+def _controllable_angles(robot: Robot) -> tuple[str, ...]:
+    return ANGLE_NAMES if robot.has_yaw_authority else ANGLE_NAMES[:2]  # yaw drifts freely otherwise
+
+
+def _observed(names: Iterable[str], variables: Sequence[str], weight: float) -> list[Term]:
+    """A min term on those of `names` that are observed (or actions); none if none are."""
+    names = tuple(n for n in names if n in variables or n in ACTION_NAMES)
+    return [Term("min", names, weight)] if names and weight > 0 else []
+
+
+def _stabilising_terms(robot: Robot, weights: HoverWeights, variables: Sequence[str]) -> list[Term]:
+    """Attitude, velocity, rate and effort terms of the hover cost, on whichever variables are observed."""
+    return [
+        *_observed(_controllable_angles(robot), variables, weights.angle),
+        *_observed(("vx", "vy", "vz"), variables, weights.velocity),
+        *_observed(("wx", "wy"), variables, weights.rate),
+        *_observed(("wz",), variables, weights.yaw_rate),
+        *_observed(ACTION_NAMES, variables, weights.effort),
+    ]
+
+
+def _hover(robot: Robot, variables: Sequence[str], target=None, **weights: float) -> Objective:
+    """Eq. (18) ||p - target||^2 plus robot-scaled attitude, velocity, rate and effort terms.
+
+    Built over whichever of these variables the observation set holds (an IMU-only set gets level flight).
+    """
+    chosen = HoverWeights(**{**hover_weights(robot).__dict__, **weights})
+    terms = [*_observed(POSITION_NAMES, variables, 1.0), *_stabilising_terms(robot, chosen, variables)]
+    return Objective(terms, variables, references_for(robot, target), name="hover")
+
+
+def _paper(robot: Robot, variables: Sequence[str], target=None, angle: float = 1.0) -> Objective:
+    """Eq. (18) plus the angles, as in section IV.C (kept for comparison; too weak at short horizons)."""
+    terms = [*_observed(POSITION_NAMES, variables, 1.0), *_observed(_controllable_angles(robot), variables, angle)]
+    return Objective(terms, variables, references_for(robot, target), name="paper")
+
+
+def _fly_out(
+    robot: Robot,
+    variables: Sequence[str],
+    target=None,
+    variant: str = "a",
+    norm: int = 2,
+    outward: float | None = None,
+    rest: float = 1.0,
+    height: float = 1.0,
+) -> Objective:
+    """Fly outward in x-y at the target height: section V's variants, plus the hover cost's stabiliser.
+
+    a: maximise ||(x, y)||; b: minimise 1 / ||(x, y)|| plus ||rest||; c: maximise ||(x, y)|| plus
+    1 / ||rest||, where rest is every other observed state variable (z from the target height). Each
+    variant adds (z - height)^2 and the hover objective's attitude, velocity and rate terms, so the
+    robot holds altitude and stays level while it moves out. `outward` weights the x-y term (default:
+    one robot length per metre flown out, i.e. length_scale), `rest` the rest term.
+    """
+    if variant not in ("a", "b", "c"):
+        raise ConfigError(f"fly-out variant must be 'a', 'b' or 'c', got {variant!r}")
+    outward = robot.param("length_scale") if outward is None else outward
+    planar = ("x", "y")
+    others = tuple(n for n in variables if n not in planar and (n != "yaw" or robot.has_yaw_authority))
+    terms = {
+        "a": [Term("max", planar, outward, norm, 1.0)],
+        "b": [Term("min", planar, outward, norm, -1.0), Term("min", others, rest, norm, 1.0)],
+        "c": [Term("max", planar, outward, norm, 1.0), Term("max", others, rest, norm, -1.0)],
+    }[variant]
+    terms.append(Term("min", ("z",), height))
+    terms += _stabilising_terms(robot, hover_weights(robot), variables)
+    return Objective(terms, variables, references_for(robot, target), name=f"fly-out-{variant}{norm}")
+
+
+OBJECTIVES: dict[str, Callable[..., Objective]] = {"hover": _hover, "paper": _paper, "fly-out": _fly_out}
+
+
+def register_objective(name: str, factory: Callable[..., Objective]) -> None:
+    """Add an objective factory(robot, variables, target=None, **kwargs) -> Objective."""
+    OBJECTIVES[name] = factory
+
+
+def make_objective(
+    name: str, robot: Robot, variables: Sequence[str] | None, target: Sequence[float] | None = None, **kwargs
+) -> Objective:
+    """A registered objective for `robot` over `variables` (None: the 12-state, as the oracle predicts);
+    a name holding ':' is read as a spec string."""
+    variables = STATE_NAMES if variables is None else tuple(variables)
+    if ":" in name:
+        return Objective.from_spec(name, variables, references_for(robot, target))
+    if name not in OBJECTIVES:
+        raise UnknownNameError("objective", name, OBJECTIVES)
+    try:
+        return OBJECTIVES[name](robot, variables, target, **kwargs)
+    except TypeError as error:
+        raise ConfigError(f"objective {name!r}: {error}") from None

@@ -1,0 +1,131 @@
+"""What every sampling planner shares: its config, scoring of candidates, warm starts.
+
+All N candidates are scored at once: actions are (N, T, 4) tensors, rolled through the trajectory
+dynamics in one batch and costed by the objective over the whole horizon; there is no loop over
+candidates (only over the T horizon steps, inside the dynamics).
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import torch
+
+from mjlearn.errors import ConfigError, check_positive
+from mjlearn.objectives import Objective
+from mjlearn.planners.dynamics import TrajectoryDynamics
+from mjlearn.robots import Robot
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Settings of the sampling planners (each reads the fields it needs)."""
+
+    samples: int = 1000  # N: candidate action sequences per iteration
+    horizon: int = 10  # T: control steps predicted per candidate
+    sigma: float = 0.01  # sigma_u: std of the random thrusts around the mean, newtons per actuator
+    iterations: int = 1  # refinement rounds (cem, mppi), each of `samples` candidates
+    elites: int = 50  # cem: best candidates the next sampling distribution is fitted to
+    temperature: float = 0.1  # mppi: softmax temperature, as a fraction of the candidates' cost spread
+    smoothing: float = 0.0  # cem: weight of the old mean and std when refitting (0: the elites alone)
+    min_sigma_fraction: float = 0.05  # cem: floor of the refitted std, as a fraction of sigma
+    correlation: float = 0.0  # random/cem/mppi: step-to-step correlation of the noise (0: white)
+    warm_start: bool = True  # random/cem/mppi: reuse the last plan, shifted one step
+    variance_weight: float = 0.0  # cost per unit of predicted variance (summed over steps and variables)
+    seed: int = 0  # seeds the planner's random numbers (reseeded on reset)
+
+    def __post_init__(self) -> None:
+        for name in ("samples", "horizon", "iterations", "elites"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ConfigError(f"planner {name} must be an integer >= 1, got {value!r}")
+        check_positive("planner sigma", self.sigma)
+        check_positive("planner temperature", self.temperature)
+        check_positive("planner variance_weight", self.variance_weight, allow_zero=True)
+        for name in ("smoothing", "min_sigma_fraction", "correlation"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and 0.0 <= value < 1.0):
+                raise ConfigError(f"planner {name} must lie in [0, 1), got {value!r}")
+        if self.elites > self.samples:
+            raise ConfigError(f"planner elites ({self.elites}) cannot exceed samples ({self.samples})")
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The chosen action sequence and what the dynamics predicted for it."""
+
+    actions: torch.Tensor  # (T, 4) float64 thrusts; actions[0] is applied now
+    states: torch.Tensor  # (T, d) float64 predicted states after each step (mean over particles)
+    cost: float  # its objective value; inf when no candidate had a finite cost
+
+    @property
+    def finite(self) -> bool:
+        return math.isfinite(self.cost)
+
+
+class Planner(ABC):
+    """Chooses an action sequence from the state x0 by sampling candidates through the dynamics."""
+
+    def __init__(self, robot: Robot, config: PlannerConfig):
+        self.robot, self.config = robot, config
+        self.hover = torch.tensor(robot.hover_thrust, dtype=torch.float64)
+        self.low = torch.tensor(robot.ctrl_low, dtype=torch.float64)
+        self.high = torch.tensor(robot.ctrl_high, dtype=torch.float64)
+        self.generator = torch.Generator()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the last plan and reseed, at each episode start."""
+        self.generator.manual_seed(self.config.seed)
+        self.last: torch.Tensor | None = None
+
+    @abstractmethod
+    def plan(self, dynamics: TrajectoryDynamics, objective: Objective, x0: torch.Tensor) -> Plan:
+        """The best action sequence found from x0 (d,) for this objective."""
+
+    # -- shared pieces ---------------------------------------------------------------------------
+    def noise(self, *shape: int) -> torch.Tensor:
+        """Unit Gaussian noise (*shape, 4); along a horizon axis, AR(1) with the configured correlation,
+        so a perturbation lasts long enough (a tilt held for a while) to move the robot somewhere."""
+        white = torch.randn(*shape, 4, generator=self.generator, dtype=torch.float64)
+        c = self.config.correlation
+        if len(shape) < 2 or c == 0.0:
+            return white
+        for t in range(1, shape[1]):
+            white[:, t] = c * white[:, t - 1] + (1.0 - c * c) ** 0.5 * white[:, t]
+        return white
+
+    def clamp(self, actions: torch.Tensor) -> torch.Tensor:
+        """Thrusts inside the actuator range, as the task would apply them."""
+        return torch.maximum(torch.minimum(actions, self.high), self.low)
+
+    def nominal(self) -> torch.Tensor:
+        """(T, 4) the last plan shifted one step (its last action repeated), or hover throughout."""
+        horizon = self.config.horizon
+        if self.last is None or not self.config.warm_start:
+            return self.hover.expand(horizon, 4).clone()
+        return torch.cat([self.last[1:], self.last[-1:]], dim=0)
+
+    def score(
+        self, dynamics: TrajectoryDynamics, objective: Objective, x0: torch.Tensor, actions: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(N,) costs (inf where not finite) and (N, T, d) predicted states of the candidates."""
+        n, horizon, _ = actions.shape
+        prediction = dynamics.rollout(x0, actions)
+        particles = prediction.particles
+        moves = actions.repeat_interleave(particles, dim=0) if particles > 1 else actions
+        cost = objective(prediction.states, moves).view(n, particles).mean(dim=1)
+        if self.config.variance_weight > 0 and prediction.variance is not None:
+            cost = cost + self.config.variance_weight * prediction.variance.sum(dim=(1, 2))
+        cost = torch.where(torch.isfinite(cost), cost, torch.full_like(cost, math.inf))
+        states = prediction.states.view(n, particles, horizon, -1).mean(dim=1)
+        return cost, states
+
+    def choose(self, actions: torch.Tensor, cost: torch.Tensor, states: torch.Tensor) -> Plan:
+        """The lowest-cost candidate, remembered for the next warm start."""
+        best = int(torch.argmin(cost))
+        plan = Plan(actions[best].clone(), states[best].clone(), float(cost[best]))
+        self.last = plan.actions if plan.finite else None
+        return plan

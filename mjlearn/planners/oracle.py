@@ -1,0 +1,68 @@
+"""The oracle: true MuJoCo dynamics behind the trajectory-dynamics interface, the upper bound.
+
+Candidates are rolled out by `mujoco.rollout` from the 12-state, each action held for the control
+step's physics steps, with one MjData per thread; the states after each control step are mapped back
+to the 12-state. Planners on the oracle are the same planners, seeing only `rollout`.
+"""
+
+from __future__ import annotations
+
+import os
+
+import mujoco
+import numpy as np
+import torch
+from mujoco import rollout as mj_rollout
+
+from mjlearn.errors import ConfigError
+from mjlearn.planners.dynamics import Prediction, TrajectoryDynamics
+from mjlearn.robots import Robot
+from mjlearn.state import STATE_NAMES, qpos_qvel_from_state, state_from_qpos_qvel
+
+_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+
+class OracleDynamics(TrajectoryDynamics):
+    """Batched trajectory prediction on the robot's own compiled MJCF."""
+
+    def __init__(self, robot: Robot, threads: int | None = None):
+        """`threads`: MjData (and worker threads) for mujoco.rollout, in `data`; default: all cores."""
+        threads = threads or os.cpu_count() or 1
+        if threads < 1:
+            raise ConfigError(f"oracle threads must be >= 1, got {threads}")
+        self.robot = robot
+        self.variables = STATE_NAMES
+        self.device = torch.device("cpu")
+        self.model = robot.model()
+        self.data = [mujoco.MjData(self.model) for _ in range(threads)]
+        self._n_state = mujoco.mj_stateSize(self.model, _SPEC)
+        self._substeps = robot.n_substeps
+        self._buffers: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+
+    def initial_state(self, x0: np.ndarray) -> np.ndarray:
+        """MuJoCo's full physics state at the 12-state x0 (time 0, hover thrust as the last control)."""
+        data = self.data[0]
+        mujoco.mj_resetData(self.model, data)
+        data.qpos[0:7], data.qvel[0:6] = qpos_qvel_from_state(x0)
+        state = np.empty(self._n_state)
+        mujoco.mj_getState(self.model, data, state, _SPEC)
+        return state
+
+    def rollout(self, x0: torch.Tensor, actions: torch.Tensor) -> Prediction:
+        n, horizon, _ = actions.shape
+        controls = np.repeat(actions.detach().cpu().numpy().astype(np.float64), self._substeps, axis=1)
+        if (n, horizon) not in self._buffers:
+            steps = horizon * self._substeps
+            self._buffers[(n, horizon)] = (
+                np.empty((n, steps, self._n_state)),
+                np.empty((n, steps, self.model.nsensordata)),
+            )
+        states, sensors = self._buffers[(n, horizon)]
+        mj_rollout.rollout(
+            self.model, self.data, self.initial_state(x0.detach().cpu().numpy()), controls,
+            state=states, sensordata=sensors, persistent_pool=True,
+        )
+        ends = states[:, self._substeps - 1 :: self._substeps]  # after each control step
+        nq = self.model.nq
+        x = state_from_qpos_qvel(ends[..., 1:8], ends[..., 1 + nq : 7 + nq])
+        return Prediction(torch.from_numpy(x), 1, None)

@@ -1,0 +1,33 @@
+"""Random shooting: Algorithm 1 (one action held over the horizon) and per-step random sequences."""
+
+from __future__ import annotations
+
+import torch
+
+from mjlearn.objectives import Objective
+from mjlearn.planners.base import Plan, Planner
+from mjlearn.planners.dynamics import TrajectoryDynamics
+
+
+class ShootingPlanner(Planner):
+    """Algorithm 1: N random actions around hover (sigma_u), each tiled over T; the best one's action."""
+
+    def plan(self, dynamics: TrajectoryDynamics, objective: Objective, x0: torch.Tensor) -> Plan:
+        n, horizon = self.config.samples, self.config.horizon
+        held = self.clamp(self.hover + self.config.sigma * self.noise(n))  # lines 1-3
+        actions = held.unsqueeze(1).expand(n, horizon, 4)  # line 4: tile to depth T
+        cost, states = self.score(dynamics, objective, x0, actions)  # lines 5-8
+        return self.choose(actions, cost, states)  # lines 9-10
+
+
+class RandomPlanner(Planner):
+    """N independent random sequences around hover, a fresh action per step; with a warm start the
+    last plan (shifted) is one more candidate, so a good plan is kept until a better one turns up."""
+
+    def plan(self, dynamics: TrajectoryDynamics, objective: Objective, x0: torch.Tensor) -> Plan:
+        n, horizon = self.config.samples, self.config.horizon
+        actions = self.clamp(self.hover + self.config.sigma * self.noise(n, horizon))
+        if self.last is not None and self.config.warm_start:
+            actions[0] = self.nominal()
+        cost, states = self.score(dynamics, objective, x0, actions)
+        return self.choose(actions, cost, states)

@@ -1,0 +1,166 @@
+"""Planners: Algorithm 1's argmin, CEM/MPPI beating shooting, the oracle matching MuJoCo, configs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from toy_dynamics import DisagreeingEnsemble, double_integrator, integrator
+
+import mjlearn  # noqa: F401
+from mjlearn import suite
+from mjlearn.errors import ConfigError, UnknownNameError
+from mjlearn.objectives import Objective, make_objective
+from mjlearn.planners import ModelDynamics, OracleDynamics, make_planner, planner_config
+from mjlearn.planners.dynamics import Prediction
+from mjlearn.robots import load_robot
+from mjlearn.rollout import BaseCallback, run_episode
+from mjlearn.state import STATE_NAMES
+
+CRAZYFLIE = load_robot("crazyflie")
+HOVER = torch.tensor(CRAZYFLIE.hover_thrust, dtype=torch.float64)
+
+
+def start(z: float = 1.0) -> torch.Tensor:
+    x0 = torch.zeros(12, dtype=torch.float64)
+    x0[2] = z
+    return x0
+
+
+class Recording(ModelDynamics):
+    """Model dynamics that keep the candidates they were asked to roll out."""
+
+    def rollout(self, x0, actions) -> Prediction:
+        self.actions = actions.clone()
+        return super().rollout(x0, actions)
+
+
+def test_shooting_is_algorithm_1_it_returns_the_argmin_of_tiled_random_actions():
+    # z' = z + sum(u - hover): from z = 0.9 the best held action is the one whose thrust offset sums to
+    # 0.1 / T; the planner must return exactly the candidate a brute-force scoring ranks first.
+    horizon = 4
+    dynamics = Recording(integrator(CRAZYFLIE))
+    objective = Objective.from_terms([("min", "z", 1.0)], STATE_NAMES, {"z": 1.0})
+    planner = make_planner("shooting", CRAZYFLIE, samples=64, horizon=horizon, sigma=0.01)
+    plan = planner.plan(dynamics, objective, start(0.9))
+    candidates = dynamics.actions
+    assert candidates.shape == (64, horizon, 4)
+    assert torch.equal(candidates, candidates[:, :1].expand(-1, horizon, -1))  # each held over T
+    offsets = (candidates[:, 0] - HOVER).sum(1)
+    z = 0.9 + offsets[:, None] * torch.arange(1, horizon + 1)
+    best = int(torch.argmin(((z - 1.0) ** 2).sum(1)))
+    torch.testing.assert_close(plan.actions, candidates[best])
+    assert plan.cost == pytest.approx(float(((z[best] - 1.0) ** 2).sum()))
+    torch.testing.assert_close(plan.states[:, 2], z[best])
+
+
+@pytest.mark.parametrize("name", ["cem", "mppi"])
+def test_cem_and_mppi_lower_the_cost_of_a_quadratic_problem_against_shooting_at_equal_budget(name):
+    # A double integrator in z from 10 cm low at rest: a held thrust overshoots or stays short, a
+    # sequence (push, then brake) does better; both refiners get the same number of rollouts.
+    dynamics = ModelDynamics(double_integrator(CRAZYFLIE))
+    objective = make_objective("paper", CRAZYFLIE, STATE_NAMES)
+    costs = {}
+    for planner_name, samples, iterations in (("shooting", 300, 1), (name, 100, 3)):
+        costs[planner_name] = np.mean([
+            make_planner(
+                planner_name, CRAZYFLIE, samples=samples, iterations=iterations, horizon=10, sigma=0.005,
+                elites=10, seed=seed,
+            ).plan(dynamics, objective, start(0.9)).cost
+            for seed in range(5)
+        ])
+    assert costs[name] < 0.8 * costs["shooting"]
+
+
+def test_planners_keep_candidates_inside_the_actuator_range():
+    dynamics = Recording(integrator(CRAZYFLIE))
+    objective = make_objective("hover", CRAZYFLIE, STATE_NAMES)
+    for name in ("shooting", "random", "cem", "mppi"):
+        make_planner(name, CRAZYFLIE, samples=50, horizon=3, sigma=1.0).plan(dynamics, objective, start())
+        assert float(dynamics.actions.min()) >= 0.0
+        assert float(dynamics.actions.max()) <= float(CRAZYFLIE.ctrl_high.max())
+
+
+def test_warm_start_shifts_the_last_plan_and_reset_forgets_it():
+    dynamics = ModelDynamics(double_integrator(CRAZYFLIE))
+    objective = make_objective("paper", CRAZYFLIE, STATE_NAMES)
+    planner = make_planner("random", CRAZYFLIE, samples=30, horizon=5, sigma=0.005)
+    first = planner.plan(dynamics, objective, start(0.9))
+    torch.testing.assert_close(planner.nominal()[:-1], first.actions[1:])
+    planner.reset()
+    torch.testing.assert_close(planner.nominal(), HOVER.expand(5, 4))
+    again = planner.plan(dynamics, objective, start(0.9))
+    torch.testing.assert_close(again.actions, first.actions)  # reset reseeds: same episode, same plan
+
+
+def test_ensemble_particles_ts_inf_and_ts1_and_the_variance_cost():
+    model = DisagreeingEnsemble(torch.eye(12), torch.zeros(12, 4), CRAZYFLIE.hover_thrust)
+    actions = (HOVER + torch.tensor([0.0, 0.01])[:, None]).unsqueeze(1).expand(2, 3, 4)  # hover, and off it
+    for propagation in ("tsinf", "ts1"):
+        prediction = ModelDynamics(model, propagation, particles=8, variance=True).rollout(start(), actions)
+        assert prediction.states.shape == (16, 3, 12) and prediction.particles == 8
+        assert float(prediction.variance[0].abs().max()) == 0.0  # members agree at hover
+        assert float(prediction.variance[1].max()) > 0.0
+    steps = ModelDynamics(model, "tsinf", particles=8).rollout(start(), actions).states[8:].diff(dim=1)
+    torch.testing.assert_close(steps[:, 0], steps[:, 1])  # TS-inf: a particle keeps its member
+    objective = Objective.from_terms([("max", "z", 1.0, 2, 1.0)], STATE_NAMES, {"z": 1.0})  # wants any |dz|
+    for weight, expect_hover in ((0.0, False), (1e3, True)):
+        planner = make_planner("shooting", CRAZYFLIE, samples=40, horizon=3, sigma=0.01, variance_weight=weight)
+        plan = planner.plan(ModelDynamics(model, "tsinf", particles=4, variance=True), objective, start())
+        off = abs(float((plan.actions[0] - HOVER).sum()))  # the members disagree in proportion to this
+        assert (off < 0.01) == expect_hover, (weight, off)
+
+
+def test_ensemble_propagation_needs_an_ensemble():
+    with pytest.raises(ConfigError, match="ensemble"):
+        ModelDynamics(integrator(CRAZYFLIE), "ts1")
+
+
+class Play:
+    """A controller replaying a fixed action sequence."""
+
+    def __init__(self, actions: np.ndarray):
+        self.actions = actions
+
+    def reset(self) -> None:
+        self.step = 0
+
+    def act(self, observation) -> np.ndarray:
+        self.step += 1
+        return self.actions[self.step - 1]
+
+
+class States(BaseCallback):
+    def on_episode_start(self, env, observation) -> None:
+        self.states = [observation["state"]]
+
+    def after_control_step(self, transition) -> None:
+        self.states.append(transition.next_observation["state"])
+
+
+@pytest.mark.parametrize("robot_name", ["crazyflie", "ionocraft"])
+def test_oracle_prediction_equals_what_mujoco_then_does(robot_name):
+    robot = load_robot(robot_name)
+    rng = np.random.default_rng(3)
+    actions = robot.hover_thrust + 0.2 * robot.hover_thrust * rng.standard_normal((3, 8, 4))
+    actions = np.clip(actions, robot.ctrl_low, robot.ctrl_high)
+    flown = []
+    for candidate in actions:
+        env = suite.load(robot_name, "hover", task_kwargs={"random": 7})
+        states = States()
+        run_episode(env, Play(candidate), [states], seconds=8 * robot.control_dt)
+        flown.append(np.stack(states.states))
+    x0 = torch.from_numpy(flown[0][0])
+    predicted = OracleDynamics(robot, threads=2).rollout(x0, torch.from_numpy(actions)).states.numpy()
+    np.testing.assert_allclose(predicted, np.stack(flown)[:, 1:], rtol=0, atol=1e-9)
+
+
+def test_make_planner_validates_names_and_values():
+    with pytest.raises(UnknownNameError, match="cem"):
+        make_planner("cme", CRAZYFLIE)
+    for bad in ({"horizon": 0}, {"samples": 0}, {"sigma": -1.0}, {"elites": 500, "samples": 100},
+                {"temperature": 0.0}, {"smoothing": 1.0}, {"samples": 2.5}, {"colour": 1}):
+        with pytest.raises(ConfigError):
+            make_planner("cem", CRAZYFLIE, **bad)
+    ionocraft = load_robot("ionocraft")
+    assert planner_config("shooting", ionocraft, samples=50, horizon=5).sigma == pytest.approx(25e-6)  # Table I
