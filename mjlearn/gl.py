@@ -1,8 +1,13 @@
 """Headless OpenGL selection: settle MUJOCO_GL before mujoco or dm_control is imported.
 
-The user's MUJOCO_GL is respected. Otherwise EGL is used when an EGL display can be initialised
+The user's MUJOCO_GL is respected (a PYOPENGL_PLATFORM contradicting it, e.g. inherited from a parent
+process, is made to agree, as PyOpenGL would otherwise refuse it); a lone PYOPENGL_PLATFORM of egl or
+osmesa counts as the user's choice. Otherwise EGL is used when an EGL display can be initialised
 (Mesa's llvmpipe works without a GPU), falling back to OSMesa; when neither library loads, rendering
 raises `RenderBackendError` naming both, while physics still works.
+
+mujoco reads MUJOCO_GL once, when it is imported: a program that imports mujoco before mjlearn (and
+sets no MUJOCO_GL) gets a clear error on its first render instead of a GL failure deep inside mujoco.
 """
 
 from __future__ import annotations
@@ -10,8 +15,13 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import os
+import sys
 
 from mjlearn.errors import MjlearnError
+
+_HEADLESS = ("egl", "osmesa")
+# Whether mujoco was imported before a backend was chosen, so that it will not see our choice.
+_MUJOCO_IMPORTED_FIRST = "mujoco" in sys.modules and not os.environ.get("MUJOCO_GL")
 
 
 class RenderBackendError(MjlearnError):
@@ -64,13 +74,17 @@ def _osmesa_works() -> bool:
 
 def select_backend() -> str | None:
     """Set MUJOCO_GL (and PYOPENGL_PLATFORM) unless the user already did; return the backend or None."""
-    chosen = os.environ.get("MUJOCO_GL")
+    chosen = os.environ.get("MUJOCO_GL") or (
+        os.environ.get("PYOPENGL_PLATFORM") if os.environ.get("PYOPENGL_PLATFORM") in _HEADLESS else None
+    )
     if chosen:
+        os.environ["MUJOCO_GL"] = chosen
+        if chosen in _HEADLESS:
+            os.environ["PYOPENGL_PLATFORM"] = chosen
         return chosen
     for backend, works in (("egl", _egl_works), ("osmesa", _osmesa_works)):
         if works():
-            os.environ["MUJOCO_GL"] = backend
-            os.environ.setdefault("PYOPENGL_PLATFORM", backend)
+            os.environ["MUJOCO_GL"] = os.environ["PYOPENGL_PLATFORM"] = backend
             return backend
     return None
 
@@ -82,5 +96,10 @@ def require_backend() -> str:
         raise RenderBackendError(
             "no headless OpenGL backend: EGL (libEGL, e.g. Debian's libegl1 + libegl-mesa0) did not "
             "initialise and OSMesa (Debian's libosmesa6) is not installed; install one, or set MUJOCO_GL"
+        )
+    if _MUJOCO_IMPORTED_FIRST:
+        raise RenderBackendError(
+            f"mujoco was imported before mjlearn, so it did not see MUJOCO_GL={backend} (EGL, with OSMesa "
+            "as the fallback) chosen by mjlearn: import mjlearn first, or set MUJOCO_GL=egl or osmesa"
         )
     return backend

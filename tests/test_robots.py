@@ -1,0 +1,132 @@
+"""The robot layer: the shipped MJCF files match their spec, a new robot is a new file, and malformed
+files fail with an error naming what is missing."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+import scaled_quad
+
+from mjlearn.errors import RobotSpecError, UnknownNameError
+from mjlearn.robots import MODELS_XML, available_robots, load_robot
+
+# name -> (mass kg, diaginertia, rotor offset m, max thrust N, yaw gear magnitude, physics s, control s)
+SPEC = {
+    "crazyflie": (0.027, (1.4e-5, 1.4e-5, 2.17e-5), 0.028, 0.149, 0.0251, 0.002, 0.02),
+    "ionocraft": (6.7e-5, (5.5833e-10, 5.5833e-10, 1.1166e-9), 0.005, 0.00025, 0.0, 0.0001, 0.001),
+}
+_NAMED = {
+    "body": mujoco.mjtObj.mjOBJ_BODY,
+    "jnt": mujoco.mjtObj.mjOBJ_JOINT,
+    "geom": mujoco.mjtObj.mjOBJ_GEOM,
+    "site": mujoco.mjtObj.mjOBJ_SITE,
+    "u": mujoco.mjtObj.mjOBJ_ACTUATOR,
+    "sensor": mujoco.mjtObj.mjOBJ_SENSOR,
+    "cam": mujoco.mjtObj.mjOBJ_CAMERA,
+    "light": mujoco.mjtObj.mjOBJ_LIGHT,
+}
+
+
+def test_shipped_robots() -> None:
+    assert set(SPEC) <= set(available_robots())
+
+
+@pytest.mark.parametrize("name", sorted(SPEC))
+def test_mjcf_matches_spec(name: str) -> None:
+    mass, inertia, arm, max_thrust, yaw, physics_dt, control_dt = SPEC[name]
+    robot = load_robot(name)
+    model = robot.model()
+    body = model.body(robot.body)
+    assert model.njnt == 1 and model.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
+    assert model.jnt_bodyid[0] == body.id
+    assert robot.mass == pytest.approx(mass, rel=1e-12)
+    np.testing.assert_allclose(model.body_inertia[body.id], inertia, rtol=1e-12)
+    assert robot.physics_dt == physics_dt and robot.control_dt == pytest.approx(control_dt, rel=1e-12)
+    expected_xy = [(-arm, -arm), (-arm, arm), (arm, arm), (arm, -arm)]  # eq. (5)'s rotor order
+    for i, (x, y) in enumerate(expected_xy):
+        actuator = model.actuator(robot.actuators[i])
+        assert actuator.trntype[0] == mujoco.mjtTrn.mjTRN_SITE
+        site = actuator.trnid[0]
+        assert model.site_bodyid[site] == body.id
+        np.testing.assert_allclose(model.site_pos[site], (x, y, 0.0), atol=1e-15)
+        sign = (-1) ** (i + 1)  # -c, +c, -c, +c
+        np.testing.assert_array_equal(actuator.gear, (0, 0, 1, 0, 0, sign * yaw if yaw else 0.0))
+        np.testing.assert_array_equal(actuator.ctrlrange, (0.0, max_thrust))
+    if name == "ionocraft":
+        assert np.all(model.actuator_gear[:, 5] == 0.0)  # exactly zero yaw gear, not merely small
+
+
+@pytest.mark.parametrize("name", sorted(SPEC))
+def test_every_element_named_and_scene_parts(name: str) -> None:
+    model = load_robot(name).model()
+    for prefix, obj in _NAMED.items():
+        count = getattr(model, f"n{prefix}")
+        start = 1 if prefix == "body" else 0  # the world body is MuJoCo's
+        for i in range(start, count):
+            assert mujoco.mj_id2name(model, obj, i), f"unnamed {obj.name} {i} in {name}"
+    cameras = [model.camera(i) for i in range(model.ncam)]
+    modes = {int(cam.mode[0]) for cam in cameras}
+    assert len(cameras) >= 2
+    assert mujoco.mjtCamLight.mjCAMLIGHT_FIXED in modes and mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM in modes
+    sensors = {model.sensor(i).name: model.sensor(i) for i in range(model.nsensor)}
+    imu = model.site("imu").id
+    for sensor_name, kind in (
+        ("gyro", mujoco.mjtSensor.mjSENS_GYRO),
+        ("accelerometer", mujoco.mjtSensor.mjSENS_ACCELEROMETER),
+        ("orientation", mujoco.mjtSensor.mjSENS_FRAMEQUAT),
+    ):
+        assert sensors[sensor_name].type[0] == kind and sensors[sensor_name].objid[0] == imu
+    assert model.vis.quality.shadowsize == 0 and model.vis.quality.offsamples == 0
+    assert model.key("hover").id == 0
+    assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TEXTURE, "sky") >= 0
+
+
+def test_load_by_name_or_path_is_the_same_robot() -> None:
+    by_name = load_robot("crazyflie")
+    by_path = load_robot(MODELS_XML / "crazyflie.xml")
+    assert by_path.xml_path == by_name.xml_path
+    np.testing.assert_array_equal(by_path.mixer, by_name.mixer)
+
+
+def test_unknown_robot_name_suggests() -> None:
+    with pytest.raises(UnknownNameError, match="crazyflie"):
+        load_robot("crazyfly")
+    with pytest.raises(RobotSpecError, match="does not exist"):
+        load_robot("no/such/robot.xml")
+
+
+def test_a_new_robot_is_a_new_xml_file(tmp_path) -> None:
+    robot = load_robot(scaled_quad.write_quad(tmp_path))
+    g = 9.81
+    assert robot.name == "bigquad"
+    assert robot.mass == scaled_quad.MASS
+    np.testing.assert_allclose(robot.hover_thrust, scaled_quad.MASS * g / 4, rtol=1e-12)
+    assert robot.n_substeps == round(scaled_quad.CONTROL_DT / scaled_quad.PHYSICS_DT)
+    assert robot.has_yaw_authority
+    assert robot.param("hover_height") == 1.0  # a parameter the file leaves out takes mjlearn's default
+
+
+@pytest.mark.parametrize(
+    ("breakage", "message"),
+    [
+        ({"joint": ""}, "free joint"),
+        ({"joint": '<joint name="slide" type="slide"/>'}, "free joint"),
+        ({"n_rotors": 3}, "four thrust actuators"),
+        ({"imu_site": "sensor_site"}, "site named 'imu'"),
+        ({"gyro": False}, "gyro sensor"),
+        ({"control_dt": 0.005}, "whole number of physics steps"),
+        ({"control_dt": 0.001}, "whole number of physics steps"),
+    ],
+)
+def test_malformed_mjcf_names_what_is_missing(tmp_path, breakage: dict, message: str) -> None:
+    path = scaled_quad.write_quad(tmp_path, **breakage)
+    with pytest.raises(RobotSpecError, match=message):
+        load_robot(path)
+
+
+def test_mjcf_that_does_not_compile(tmp_path) -> None:
+    path = tmp_path / "broken.xml"
+    path.write_text("<mujoco><worldbody><body></mujoco>")
+    with pytest.raises(RobotSpecError, match="does not compile"):
+        load_robot(path)
