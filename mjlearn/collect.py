@@ -157,7 +157,7 @@ def _fly_loop(config: CollectConfig, env, observer: ObservationModel, recorder: 
 
 def _fly_fast(config: CollectConfig, env, observer: ObservationModel, recorder: Recorder, bar) -> None:
     runner = OpenLoopRunner(env, config.nthread)
-    chunk = max(64, 16 * runner.nthread)  # episodes per rollout call: progress and Ctrl-C act between
+    chunk = max(128, 16 * runner.nthread)  # episodes per rollout call: progress and Ctrl-C act between
     for first in range(0, config.episodes, chunk):
         seeds = [episode_seeds(config.seed, i) for i in range(first, min(first + chunk, config.episodes))]
         initial, actions = [], []
