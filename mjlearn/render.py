@@ -25,6 +25,9 @@ from mjlearn.gl import RenderBackendError, require_backend
 from mjlearn.rollout import BaseCallback, Transition
 
 _TIME_TOLERANCE = 1e-9  # seconds: physics time accumulates rounding error over many steps
+# x264 "superfast" at mediapy's default quality (qp 20): ~3x the frames/s of the default "medium"
+# preset for about the same file size on these flat-shaded scenes.
+_H264_ARGS = {"qp": 20, "ffmpeg_args": ["-preset", "superfast"]}
 
 
 @dataclass(frozen=True)
@@ -100,7 +103,7 @@ def write_video(path: str | os.PathLike[str], frames: Sequence[np.ndarray] | np.
     if len(frames) == 0:
         raise ConfigError("no frames to write: the episode recorded no video frames")
     with _atomic_target(path) as tmp:
-        mediapy.write_video(tmp, frames, fps=fps, codec="h264")
+        mediapy.write_video(tmp, frames, fps=fps, codec="h264", **_H264_ARGS)
     return path
 
 
