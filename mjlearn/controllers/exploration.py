@@ -27,15 +27,10 @@ class _Exploration:
             raise ConfigError(f"exploration sigma_u must be a finite number of newtons >= 0, got {sigma!r}")
         self.robot = robot
         self.sigma = sigma  # newtons, std of the thrust noise per actuator
-        self.seed = seed
         self.rng = np.random.default_rng(seed)
 
     def reset(self) -> None:
         pass
-
-    def config(self) -> dict:
-        """What to write beside a dataset so that its exploration can be repeated."""
-        return {"sigma": self.sigma, "seed": self.seed}
 
 
 class _OpenLoop(_Exploration):
