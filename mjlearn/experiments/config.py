@@ -21,7 +21,7 @@ class RunConfig:
     robot: str = "ionocraft"  # robot name or MJCF path
     task: str = "hover"  # task flown by the MPC: hover or fly-out
     model: str = "mlp"  # dynamics model (lstsq, mlp, ensemble, structured, gp) or "oracle" (true physics)
-    planner: str = "cem"  # MPC planner: shooting (Algorithm 1), random, cem, mppi
+    planner: str = "mppi"  # MPC planner: shooting (Algorithm 1), random, cem, mppi
     objective: str | None = None  # MPC cost; default: the task's own (hover or fly-out)
     seed: int = 0  # seeds exploration, training, the flight's initial state and the planner
     seconds: float | None = None  # flight length; default: the robot's episode_seconds

@@ -150,14 +150,14 @@ def _fly(config: RunConfig, robot: Robot, model, device: torch.device, video: bo
     )
     variables = model.variables if model is not None else None
     objective = make_objective(config.objective, robot, variables=variables, target=_target(robot))
-    planner = make_planner(config.planner, robot, seed=config.seed, **dict(config.planner_options))
+    planner = make_planner(config.planner, robot, **{"seed": config.seed, **dict(config.planner_options)})
     controller = MPCController(robot, model, planner, objective, device=device)
     recorder = Recorder({"robot": robot.name, "control_dt": robot.control_dt, "controller": {"name": "mpc"}})
     callbacks = [recorder]
     if video:
-        from mjlearn.render import VideoRecorder
+        from mjlearn.render import VideoConfig, VideoRecorder
 
-        camera = VideoRecorder(camera=config.camera, fps=config.fps, width=config.width, height=config.height)
+        camera = VideoRecorder(VideoConfig(config.camera, config.fps, config.width, config.height))
         callbacks.append(camera)
     record = run_episode(env, controller, callbacks)
     dataset = recorder.dataset(robot=robot.name, control_dt=robot.control_dt, physics_dt=robot.physics_dt)
