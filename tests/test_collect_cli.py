@@ -1,6 +1,7 @@
 """`mjlearn collect` end to end: output file, summary, errors, Ctrl-C and SIGKILL."""
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -119,7 +120,7 @@ class Collecting:
         self.process = subprocess.Popen(
             [*command, "--steps", "50", "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE
         )
-        self.stderr = b""
+        self.stderr, self.episodes = b"", episodes
         threading.Thread(target=self._read, daemon=True).start()
 
     def _read(self):
@@ -129,7 +130,9 @@ class Collecting:
     def wait_for_episodes(self, n, timeout=60.0):
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            done = [int(part.split(b"/")[0].split()[-1]) for part in self.stderr.split(b"\r") if b"/" in part]
+            done = [
+                int(n) for n in re.findall(rb"(\d+)/%d " % self.episodes, self.stderr)
+            ]  # tqdm's "n/total"
             if done and done[-1] >= n:
                 return
             assert self.process.poll() is None, self.stderr.decode()

@@ -31,12 +31,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--noise", help="sensor noise std: one number, or one per variable comma-separated")
     parser.add_argument(
-        "--rate", type=float, dest="rate_hz", help="sensor rate in Hz (default: every control step)"
+        "--rate",
+        type=float,
+        dest="rate_hz",
+        metavar="HZ",
+        help="sensor rate in Hz (default: every control step)",
     )
     parser.add_argument("--seed", type=int, help="base seed (default: 0)")
     parser.add_argument("--task", help="hover or fly-out: initial states and termination (default: hover)")
     parser.add_argument("--fast", action="store_true", help="batch open-loop episodes through mujoco.rollout")
-    parser.add_argument("--threads", type=int, dest="nthread", help="fast-path threads (default: all cores)")
+    parser.add_argument(
+        "--threads", type=int, dest="nthread", metavar="N", help="fast-path threads (default: all cores)"
+    )
     parser.add_argument(
         "--out", type=Path, default=Path("data.npz"), help="dataset file (default: %(default)s)"
     )
