@@ -87,16 +87,33 @@ def test_fast_path_truncates_episodes_where_the_task_ends_them():
     assert [r.clipped_actions for r in loop_records] == [r.clipped_actions for r in fast_records]
 
 
-def test_diverged_physics_ends_the_episode_as_in_the_loop():
+def test_diverged_or_escaped_robots_end_the_episode_as_in_the_loop():
     robot = "crazyflie"
-    x0 = initial_states(robot, 2, seed=0)
+    x0 = initial_states(robot, 3, seed=0)
     x0[1, 3] = 1e12  # MuJoCo refuses this velocity at the first step
+    x0[2, 0] = 2.05  # just inside the 2 m flight box, flying out at 1 m/s
+    x0[2, 3:6] = (1.0, 0.0, 0.0)
     hover = suite.load(robot, "hover").task.robot.hover_thrust
-    actions = np.broadcast_to(hover, (2, 5, 4)).copy()
+    actions = np.broadcast_to(hover, (3, 5, 4)).copy()
     loop, fast, loop_records, fast_records = both_ways(robot, x0, actions)
     assert_same(loop, fast)
-    assert [r.end_reason for r in fast_records] == ["time_limit", "physics_divergence"]
-    assert fast.lengths.tolist() == [5, 0]
+    assert [r.end_reason for r in fast_records] == ["time_limit", "physics_divergence", "left_box"]
+    assert fast.lengths.tolist() == [5, 0, 1]
+
+
+def test_a_reset_inside_the_rollout_drops_the_control_step_it_happened_in():
+    env = suite.load("crazyflie", "hover")
+    runner = OpenLoopRunner(env, 1)
+    starts, _ = runner.start(initial_states("crazyflie", 2, seed=0))
+    steps, n_sub, dt = 4, runner.n_sub, env.physics.timestep()
+    physics_states = np.repeat(starts[:, None], steps * n_sub, axis=1)
+    physics_states[..., 0] = dt * np.arange(1, steps * n_sub + 1)
+    physics_states[1, 25:, 0] -= 25 * dt  # MuJoCo reset episode 1's data in physics step 26
+    states = np.zeros((2, steps, 12))
+    states[..., 2] = env.task.target[2]  # hovering at the target throughout
+    lengths, reasons, diverged = runner._ends(states, starts, physics_states)
+    assert lengths.tolist() == [4, 2] and reasons.tolist() == ["time_limit", "physics_divergence"]
+    assert diverged.tolist() == [False, True]
 
 
 @pytest.mark.parametrize("controller", ["random", "uniform"])
