@@ -1,0 +1,266 @@
+"""Honest evaluation of dynamics models on held-out episodes.
+
+- one-step error per variable, as normalised MSE = MSE / variance of the true change (1 = no better
+  than predicting the average change; predicting no change scores >= 1);
+- k-step open-loop error: from many start points in test episodes the model is fed the true actions
+  and its own predictions for k steps; normalised by the variance of the true k-step change, so k = 1
+  is the one-step error (a better one-step model need not be a better k-step model);
+- calibration of predicted variance (ensemble, GP): the fraction of true next states within 1 and 2
+  predicted standard deviations (0.683 and 0.954 for a calibrated Gaussian) and the mean z^2 (1);
+- the plots: predicted vs true trajectories diverging (the paper's Fig. 5) and k-step error vs k.
+Variables whose true change is pure rounding (see models.features.informative) are reported as None
+and left out of averages. States are accumulated in float64.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from mjlearn.data import Dataset
+from mjlearn.errors import ConfigError, DatasetError
+from mjlearn.models.base import DynamicsModel
+from mjlearn.models.features import informative, wrap_angles
+from mjlearn.state import STATE_NAMES
+
+GROUPS = {"position": STATE_NAMES[0:3], "velocity": STATE_NAMES[3:6], "attitude": STATE_NAMES[6:9],
+          "rates": STATE_NAMES[9:12]}
+
+
+def variable_groups(variables: Sequence[str]) -> dict[str, list[str]]:
+    """Variables by group: the 12-state's four, other names by their prefix before '_'."""
+    groups: dict[str, list[str]] = {}
+    for name in variables:
+        group = next((g for g, members in GROUPS.items() if name in members), name.split("_")[0])
+        groups.setdefault(group, []).append(name)
+    return groups
+
+
+def _difference(a: np.ndarray, b: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    diff = np.asarray(a, np.float64) - np.asarray(b, np.float64)
+    diff[..., angles] = wrap_angles(diff[..., angles])
+    return diff
+
+
+def _normalised(mse: np.ndarray, change: np.ndarray) -> list[float | None]:
+    """MSE / variance of the true change per column; None where the change is pure rounding."""
+    variance = change.var(axis=0)
+    keep = informative(np.sqrt(variance))
+    return [float(m / v) if k else None for m, v, k in zip(mse, variance, keep)]
+
+
+def _mean(values: Sequence[float | None]) -> float | None:
+    kept = [v for v in values if v is not None]
+    return float(np.mean(kept)) if kept else None
+
+
+def one_step(model: DynamicsModel, data: Dataset) -> dict:
+    """Held-out one-step errors per variable: nmse, mse and the predict-no-change baseline's nmse."""
+    t = model.transitions(data)
+    predicted = model.predict(torch.as_tensor(t.x), torch.as_tensor(t.u)).cpu().numpy()
+    error = _difference(predicted, t.x + t.dx, model.angles)
+    mse = (error**2).mean(0)
+    nmse = _normalised(mse, t.dx)
+    zero = _normalised((t.dx**2).mean(0), t.dx)
+    names = model.variables
+    return {
+        "n": int(t.x.shape[0]),
+        "nmse": dict(zip(names, nmse)),
+        "mse": dict(zip(names, mse.tolist())),
+        "zero_change_nmse": dict(zip(names, zero)),
+        "mean_nmse": _mean(nmse),
+        "zero_change_mean_nmse": _mean(zero),
+    }
+
+
+@torch.no_grad()
+def rollout(model: DynamicsModel, x0, actions, member=None) -> np.ndarray:
+    """Open-loop prediction: (N, d) starts and (N, T, 4) actions -> (N, T + 1, d) states, float64."""
+    x = torch.as_tensor(np.asarray(x0, np.float64), device=model.device)
+    actions = torch.as_tensor(np.asarray(actions, np.float64), device=model.device)
+    states = [x]
+    for k in range(actions.shape[1]):
+        x = model.predict(x, actions[:, k], member)
+        states.append(x)
+    return torch.stack(states, 1).cpu().numpy()
+
+
+def open_loop(model: DynamicsModel, x0: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """One trajectory: (d,) start and (T, 4) actions -> (T + 1, d) predicted states, start included."""
+    return rollout(model, np.asarray(x0)[None], np.asarray(actions)[None])[0]
+
+
+def _windows(data: Dataset, horizon: int, n_starts: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """True (N, K + 1, d) observation windows and their (N, K, 4) actions from random start points."""
+    candidates = [(e, t) for e in range(data.n_episodes) for t in range(int(data.lengths[e]) - horizon + 1)]
+    if not candidates:
+        raise DatasetError(f"no test episode has {horizon} steps; use a shorter horizon")
+    rng = np.random.default_rng(seed)
+    picks = rng.choice(len(candidates), size=min(n_starts, len(candidates)), replace=False)
+    windows, actions = [], []
+    for i in sorted(picks):
+        e, t = candidates[i]
+        _, observations, acts = data.episode(e)
+        windows.append(observations[t : t + horizon + 1])
+        actions.append(acts[t : t + horizon])
+    return np.stack(windows), np.stack(actions)
+
+
+def kstep(model: DynamicsModel, data: Dataset, horizon: int = 50, n_starts: int = 200, seed: int = 0) -> dict:
+    """Open-loop k-step error for k = 1..horizon, per variable and per group (see module docstring)."""
+    if horizon < 1:
+        raise ConfigError(f"horizon must be >= 1, got {horizon}")
+    model.transitions(data)  # checks robot and variables
+    horizon = min(horizon, int(data.lengths.max()))
+    true, actions = _windows(data, horizon, n_starts, seed)
+    predicted = rollout(model, true[:, 0], actions)
+    error = _difference(predicted[:, 1:], true[:, 1:], model.angles)  # (N, K, d)
+    change = _difference(true[:, 1:], true[:, :1], model.angles)
+    nmse = np.array([[np.nan if v is None else v for v in _normalised((error[:, k] ** 2).mean(0), change[:, k])]
+                     for k in range(horizon)])  # (K, d)
+    rmse = np.sqrt((error**2).mean(0))
+    names = model.variables
+    groups = {
+        group: np.nanmean(nmse[:, [names.index(v) for v in members]], axis=1).tolist()
+        for group, members in variable_groups(names).items()
+        if not np.all(np.isnan(nmse[:, [names.index(v) for v in members]]))
+    }
+    return {
+        "model": model.name,
+        "horizon": horizon,
+        "n_starts": int(true.shape[0]),
+        "k": list(range(1, horizon + 1)),
+        "nmse": {v: [None if np.isnan(e) else float(e) for e in nmse[:, i]] for i, v in enumerate(names)},
+        "rmse": {v: rmse[:, i].tolist() for i, v in enumerate(names)},
+        "groups": groups,
+    }
+
+
+def calibration(model: DynamicsModel, data: Dataset) -> dict:
+    """How well predicted variances match one-step errors (meaningful for ensemble and GP)."""
+    t = model.transitions(data)
+    mean, variance = model.predict_with_variance(torch.as_tensor(t.x), torch.as_tensor(t.u))
+    error = _difference(mean.cpu().numpy(), t.x + t.dx, model.angles)
+    variance = variance.cpu().numpy()
+    keep = informative(t.dx.std(0)) & np.all(variance > 0, axis=0)
+    if not keep.any():
+        return {"calibrated_variables": [], "within_1sigma": None, "within_2sigma": None, "mean_z2": None}
+    z = error[:, keep] / np.sqrt(variance[:, keep])
+    names = [v for v, k in zip(model.variables, keep) if k]
+    return {
+        "calibrated_variables": names,
+        "within_1sigma": float(np.mean(np.abs(z) < 1)),
+        "within_2sigma": float(np.mean(np.abs(z) < 2)),
+        "mean_z2": float(np.mean(z**2)),
+        "per_variable": {v: {"within_1sigma": float(np.mean(np.abs(z[:, i]) < 1)),
+                             "within_2sigma": float(np.mean(np.abs(z[:, i]) < 2)),
+                             "mean_z2": float(np.mean(z[:, i] ** 2))} for i, v in enumerate(names)},
+    }
+
+
+def evaluate(model: DynamicsModel, data: Dataset, horizon: int = 50, n_starts: int = 200, seed: int = 0) -> dict:
+    """One-step, k-step and (for models with variance) calibration results in one record."""
+    result = {"one_step": one_step(model, data), "kstep": kstep(model, data, horizon, n_starts, seed)}
+    if model.name in ("ensemble", "gp"):
+        result["calibration"] = calibration(model, data)
+    return result
+
+
+# -- plots -------------------------------------------------------------------------------------------
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot
+
+    return pyplot
+
+
+def _save(fig, path: str | os.PathLike[str]) -> Path:
+    from mjlearn.fileio import atomic_write
+
+    path = Path(path)
+    with atomic_write(path) as handle:
+        fig.savefig(handle, format="png", dpi=110)
+    _pyplot().close(fig)
+    return path
+
+
+def plot_trajectories(
+    models: Mapping[str, DynamicsModel], data: Dataset, path: str | os.PathLike[str], horizon: int = 50,
+    episode: int = 0, start: int = 0, title: str = "",
+) -> Path:
+    """Fig. 5: true and open-loop predicted trajectories of every variable from one start point."""
+    plt = _pyplot()
+    _, observations, actions = data.episode(episode)
+    horizon = min(horizon, actions.shape[0] - start)
+    if horizon < 1:
+        raise DatasetError(f"episode {episode} has no steps after {start}")
+    variables = data.variables
+    units = data.metadata.get("units") or [""] * len(variables)
+    dt = float(data.metadata.get("control_dt", 1.0))
+    time_ms = (start + np.arange(horizon + 1)) * dt * 1e3
+    true = observations[start : start + horizon + 1]
+    columns = 3 if len(variables) % 3 == 0 else 4
+    rows = int(np.ceil(len(variables) / columns))
+    fig, axes = plt.subplots(rows, columns, figsize=(3.6 * columns, 2.3 * rows), sharex=True, squeeze=False)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for name, colour in zip(models, colours):
+        predicted = open_loop(models[name], true[0], actions[start : start + horizon])
+        for i, ax in enumerate(axes.flat[: len(variables)]):
+            ax.plot(time_ms, _display(predicted[:, i], variables[i]), color=colour, lw=1.3, label=name)
+    for i, ax in enumerate(axes.flat):
+        if i >= len(variables):
+            ax.set_visible(False)
+            continue
+        ax.plot(time_ms, _display(true[:, i], variables[i]), color="black", lw=2.0, ls="--", label="true")
+        unit = "deg" if variables[i] in ("roll", "pitch", "yaw") else units[i]
+        ax.set_title(f"{variables[i]} [{unit}]", fontsize=9)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time [ms]", fontsize=8)
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper right", ncol=len(labels), fontsize=8, frameon=False)
+    fig.suptitle(title or f"{data.robot}: open-loop prediction from the true actions (episode {episode})",
+                 fontsize=10, x=0.02, ha="left")
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    return _save(fig, path)
+
+
+def _display(values: np.ndarray, name: str) -> np.ndarray:
+    """Angles in degrees, unwrapped so a crossing of +-180 deg draws as a continuous line."""
+    if name in ("roll", "pitch", "yaw"):
+        return np.degrees(np.unwrap(values))
+    return values
+
+
+def plot_kstep(results: Mapping[str, dict], path: str | os.PathLike[str], title: str = "") -> Path:
+    """k-step normalised MSE vs k per variable group, one line per model (results from `kstep`)."""
+    plt = _pyplot()
+    groups = list(dict.fromkeys(g for r in results.values() for g in r["groups"]))
+    columns = min(4, len(groups))
+    rows = int(np.ceil(len(groups) / columns))
+    fig, axes = plt.subplots(rows, columns, figsize=(3.8 * columns, 3.2 * rows), squeeze=False, sharey=True)
+    for ax, group in zip(axes.flat, groups):
+        for name, result in results.items():
+            if group in result["groups"]:
+                ax.plot(result["k"], result["groups"][group], lw=1.6, label=name)
+        ax.axhline(1.0, color="grey", lw=1.0, ls=":")
+        ax.set_yscale("log")
+        ax.set_title(group, fontsize=10)
+        ax.set_xlabel("prediction steps k", fontsize=8)
+        ax.grid(alpha=0.3, which="both")
+        ax.tick_params(labelsize=7)
+    for ax in axes.flat[len(groups):]:
+        ax.set_visible(False)
+    axes[0, 0].set_ylabel("MSE / var(true k-step change)", fontsize=8)
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(title or "open-loop k-step error (dotted: as good as predicting the mean change)",
+                 fontsize=10, x=0.02, ha="left")
+    fig.tight_layout(rect=(0, 0, 1, 0.94))
+    return _save(fig, path)

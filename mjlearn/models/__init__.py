@@ -1,0 +1,37 @@
+"""Learned dynamics models behind one interface (base.DynamicsModel), by registry name.
+
+lstsq: eqs. (13)-(14); mlp: eqs. (15)-(16); ensemble: PETS; structured: eq. (12); gp: exact GP.
+Add a model by adding a module with a `@register_model` class and importing it here.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+
+from mjlearn.models import ensemble, gp, lstsq, mlp, structured  # noqa: F401  (registers the models)
+from mjlearn.models.base import MODELS, DynamicsModel, config_from_dict, model_class, register_model
+
+
+def available_models() -> tuple[str, ...]:
+    """Registered model names."""
+    return tuple(sorted(MODELS))
+
+
+def make_model(
+    name: str, robot: str, variables: Sequence[str], seed: int = 0, device: str = "cpu", **overrides
+) -> DynamicsModel:
+    """An unfitted model `name` for `robot` and observation `variables`; `overrides` set config fields."""
+    cls = model_class(name)
+    return cls(robot, variables, config_from_dict(cls, overrides), seed=seed, device=device)
+
+
+def load_model(
+    path: str | os.PathLike[str], robot: str | None = None, variables: Sequence[str] | None = None,
+    device: str = "cpu",
+) -> DynamicsModel:
+    """A saved model; refuses files for another robot or observation set (ModelFileError)."""
+    return DynamicsModel.load(path, robot=robot, variables=variables, device=device)
+
+
+__all__ = ["DynamicsModel", "MODELS", "available_models", "load_model", "make_model", "register_model"]

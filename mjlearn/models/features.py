@@ -1,0 +1,88 @@
+"""Model inputs of eq. (15) and the normalisation shared by every learned model.
+
+Angles enter as (cos, sin) so that -pi and pi are the same input. Inputs and targets are scaled to
+zero mean and unit variance with statistics of the training split only. A target whose spread is
+pure rounding (the Ionocraft's yaw-rate change has std ~1e-17 because it has no yaw torque) is held
+constant at its mean instead: scaled to unit variance it would be amplified noise that dominates
+the loss.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from mjlearn.state import ANGLE_NAMES
+
+CONSTANT_RATIO = 1e-9  # a target with std below this fraction of the largest target std is constant
+INPUT_FLOOR = 1e-12  # an input with std below this (relative to 1 + |mean|) is not rescaled
+
+
+def angle_mask(variables: Sequence[str]) -> np.ndarray:
+    """Which observation columns are angles (named roll, pitch or yaw)."""
+    return np.array([v in ANGLE_NAMES for v in variables], dtype=bool)
+
+
+def wrap_angles(angle):
+    """Angles (numpy or torch) wrapped into [-pi, pi)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def encode(x: torch.Tensor, u: torch.Tensor, angles: torch.Tensor) -> torch.Tensor:
+    """Eq. (15): [non-angle x, cos(angles), sin(angles), u], in x's dtype."""
+    theta = x[..., angles]
+    return torch.cat([x[..., ~angles], torch.cos(theta), torch.sin(theta), u.to(x.dtype)], dim=-1)
+
+
+def n_features(n_variables: int, n_angles: int) -> int:
+    """Width of `encode`'s output for d variables of which n_angles are angles, plus 4 actions."""
+    return n_variables + n_angles + 4
+
+
+def informative(std: np.ndarray) -> np.ndarray:
+    """Which targets vary by more than rounding (see the module docstring)."""
+    std = np.asarray(std, dtype=np.float64)
+    return std > CONSTANT_RATIO * max(float(std.max(initial=0.0)), np.finfo(float).tiny)
+
+
+@dataclass(frozen=True, eq=False)
+class Normalizer:
+    """Per-column affine scaling: z = (v - mean) / scale; constant target columns have scale 0."""
+
+    mean: torch.Tensor  # (k,) float64 column means of the training split
+    scale: torch.Tensor  # (k,) float64 column stds (0 for a constant target)
+
+    @classmethod
+    def for_inputs(cls, values: torch.Tensor) -> Normalizer:
+        mean, std = values.double().mean(0), values.double().std(0, correction=0)
+        return cls(mean, torch.where(std > INPUT_FLOOR * (1.0 + mean.abs()), std, torch.ones_like(std)))
+
+    @classmethod
+    def for_targets(cls, values: torch.Tensor) -> Normalizer:
+        mean, std = values.double().mean(0), values.double().std(0, correction=0)
+        keep = torch.as_tensor(informative(std.cpu().numpy()), device=std.device)
+        return cls(mean, torch.where(keep, std, torch.zeros_like(std)))
+
+    @property
+    def weights(self) -> torch.Tensor:
+        """1 for learned columns, 0 for constant ones."""
+        return (self.scale > 0).double()
+
+    def normalize(self, values: torch.Tensor) -> torch.Tensor:
+        safe = torch.where(self.scale > 0, self.scale, torch.ones_like(self.scale))
+        return (values - self.mean.to(values.dtype)) / safe.to(values.dtype) * self.weights.to(values.dtype)
+
+    def denormalize(self, values: torch.Tensor) -> torch.Tensor:
+        return values * self.scale.to(values.dtype) + self.mean.to(values.dtype)
+
+    def to_json(self) -> dict:
+        return {"mean": self.mean.tolist(), "scale": self.scale.tolist()}
+
+    @classmethod
+    def from_json(cls, stats: dict, device: torch.device) -> Normalizer:
+        as_tensor = lambda key: torch.tensor(stats[key], dtype=torch.float64, device=device)  # noqa: E731
+        return cls(as_tensor("mean"), as_tensor("scale"))

@@ -1,0 +1,18 @@
+"""The paper's neural network model, eqs. (15)-(16): an MLP on [x (angles as cos/sin), u] -> change of x."""
+
+from __future__ import annotations
+
+import torch
+
+from mjlearn.models.base import register_model
+from mjlearn.models.neural import NeuralModel
+
+
+@register_model
+class MLPModel(NeuralModel):
+    """ReLU MLP trained with MSE on normalised changes (Table I: 2 hidden layers of 100, lr 1e-3)."""
+
+    name = "mlp"
+
+    def _delta(self, x: torch.Tensor, u: torch.Tensor, member: torch.Tensor | None) -> torch.Tensor:
+        return self._change(self._learned(x, u)[0])

@@ -1,0 +1,93 @@
+"""The training loop shared by every network model: minibatch Adam, best validation epoch kept.
+
+Batches are gathered from tensors already on the device by index (faster here than a DataLoader).
+Each member of an ensemble walks its own index set (a bootstrap), so one step trains all members.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+from tqdm import tqdm
+
+from mjlearn.errors import ConfigError, check_positive
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """A network and how it is trained (defaults: the paper's Table I)."""
+
+    hidden: int = 100  # units per hidden layer
+    layers: int = 2  # hidden layers
+    lr: float = 1e-3  # Adam learning rate
+    epochs: int = 100  # passes over the training set
+    batch_size: int = 256  # transitions per Adam step
+    weight_decay: float = 0.0  # L2 penalty in Adam
+
+    def validate(self) -> None:
+        for name in ("hidden", "layers", "epochs", "batch_size"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ConfigError(f"{name} must be a whole number >= 1, got {value!r}")
+        check_positive("lr", self.lr)
+        check_positive("weight_decay", self.weight_decay, allow_zero=True)
+
+
+def train(
+    module: torch.nn.Module,
+    batch_loss: Callable[[torch.Tensor], torch.Tensor],
+    index_sets: torch.Tensor,
+    config: NetworkConfig,
+    generator: torch.Generator,
+    validate: Callable[[], float] | None = None,
+    progress: bool = False,
+    description: str = "fit",
+) -> dict:
+    """Train `module` on `batch_loss(indices (E, B))` over `index_sets` (E, n); return the history.
+
+    With `validate` (a loss on held-out data, lower is better) the parameters of the best epoch are
+    restored at the end.
+    """
+    config.validate()
+    params = [p for p in module.parameters() if p.requires_grad]
+    optimizer = torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay, fused=True)
+    n = index_sets.shape[1]
+    steps = math.ceil(n / config.batch_size)
+    history: dict = {"train_loss": [], "val_loss": []}
+    best, best_state = math.inf, None
+    bar = tqdm(range(config.epochs), desc=description, disable=not progress, leave=False)
+    for _ in bar:
+        order = torch.argsort(torch.rand(index_sets.shape, generator=generator), dim=1).to(index_sets.device)
+        shuffled = torch.gather(index_sets, 1, order)
+        total = torch.zeros((), device=index_sets.device)
+        module.train()
+        for step in range(steps):
+            loss = batch_loss(shuffled[:, step * config.batch_size : (step + 1) * config.batch_size])
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            total += loss.detach()
+        history["train_loss"].append(float(total) / steps)
+        if not math.isfinite(history["train_loss"][-1]):
+            raise ConfigError(f"{description}: training diverged (loss {history['train_loss'][-1]}); lower lr")
+        if validate is not None:
+            module.eval()
+            with torch.no_grad():
+                value = float(validate())
+            history["val_loss"].append(value)
+            if value < best:
+                best, best_state = value, copy.deepcopy(module.state_dict())
+            bar.set_postfix(train=f"{history['train_loss'][-1]:.4g}", val=f"{value:.4g}")
+        else:
+            bar.set_postfix(train=f"{history['train_loss'][-1]:.4g}")
+    module.eval()
+    if best_state is not None:
+        module.load_state_dict(best_state)
+        history["best_epoch"] = int(min(range(len(history["val_loss"])), key=history["val_loss"].__getitem__)) + 1
+        history["best_val_loss"] = best
+    history["final_train_loss"] = history["train_loss"][-1] if history["train_loss"] else math.nan
+    return history
