@@ -12,6 +12,7 @@ from __future__ import annotations
 import functools
 import os
 import tempfile
+import time
 
 import mujoco
 import numpy as np
@@ -68,8 +69,15 @@ def render_fps(quick: bool = False) -> dict:
         model, data, qpos = _hover_poses(name, n)
         with make_renderer(model, WIDTH, HEIGHT) as renderer:
             camera = model.camera(CAMERA).id
+            cpu_start = time.process_time()
             timing = measure(functools.partial(_render_all, model, data, renderer, qpos, camera), repeats=3)
-        result[name] = {"fps": n / timing["median_s"], "spread": timing["spread"]}
+            cpu_s = time.process_time() - cpu_start
+        result[name] = {
+            "fps": n / timing["median_s"],
+            "spread": timing["spread"],
+            # frames per CPU-second of this process (all GL threads): steadier than wall time under load
+            "cpu_fps": n * (timing["repeats"] + 1) / cpu_s,
+        }
     return result
 
 

@@ -1,11 +1,12 @@
 <!-- Scene parts shared by every robot: headless-friendly visual quality, sky and floor textures, light.
      shadowsize="0" offsamples="0": MuJoCo's default 4096 shadow map and 4x MSAA render ~14 frames/s on
-     software GL (llvmpipe) at 320x240; without them ~500 frames/s.
+     software GL (llvmpipe) at 320x240; without them ~500 frames/s. Coarser tessellation (16 slices,
+     4 stacks, 1 quad) cuts the Crazyflie's CPU time per frame by a third and looks the same at 320x240.
      Each robot defines its own "floor" material (texrepeat sets the checker size to suit the robot's
      scale) and puts its sites in group 4, which MuJoCo does not draw by default. -->
 <mujoco>
   <visual>
-    <quality shadowsize="0" offsamples="0"/>
+    <quality shadowsize="0" offsamples="0" numslices="16" numstacks="4" numquads="1"/>
     <global offwidth="1280" offheight="720"/>
     <headlight ambient="0.4 0.4 0.4" diffuse="0.6 0.6 0.6" specular="0.1 0.1 0.1"/>
   </visual>
