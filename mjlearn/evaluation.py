@@ -28,14 +28,14 @@ from mjlearn.models.features import informative, wrap_angles
 from mjlearn.state import STATE_NAMES
 
 GROUPS = {"position": STATE_NAMES[0:3], "velocity": STATE_NAMES[3:6], "attitude": STATE_NAMES[6:9],
-          "rates": STATE_NAMES[9:12]}
+          "rates": STATE_NAMES[9:12], "accelerometer": ("ax", "ay", "az"), "gyro": ("gx", "gy", "gz")}
 
 
 def variable_groups(variables: Sequence[str]) -> dict[str, list[str]]:
-    """Variables by group: the 12-state's four, other names by their prefix before '_'."""
+    """Variables by group: the 12-state's four, the IMU's two, any other name on its own."""
     groups: dict[str, list[str]] = {}
     for name in variables:
-        group = next((g for g, members in GROUPS.items() if name in members), name.split("_")[0])
+        group = next((g for g, members in GROUPS.items() if name in members), name)
         groups.setdefault(group, []).append(name)
     return groups
 

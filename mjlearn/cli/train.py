@@ -1,0 +1,84 @@
+"""`mjlearn train`: fit a dynamics model to a dataset and report its held-out error."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+from mjlearn.data import Dataset
+from mjlearn.errors import ConfigError
+from mjlearn.fileio import write_json
+
+HELP = "fit a dynamics model (lstsq, mlp, ensemble, structured, gp) to a dataset; write DIR/model.pt"
+_OPTIONS = ("epochs", "hidden", "layers", "lr")  # flags mapped onto the model's config when given
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from mjlearn.models import available_models
+
+    parser.add_argument("--data", required=True, help="dataset .npz (split by episode into train/val/test)")
+    parser.add_argument("--model", required=True, choices=available_models(), help="model to fit")
+    parser.add_argument("--out", required=True, type=Path, help="output directory")
+    parser.add_argument("--val-data", help="separate validation dataset (then --data splits into train/test)")
+    parser.add_argument("--epochs", type=int, help="training epochs (network models)")
+    parser.add_argument("--hidden", type=int, help="units per hidden layer (network models)")
+    parser.add_argument("--layers", type=int, help="hidden layers (network models)")
+    parser.add_argument("--lr", type=float, help="learning rate")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the split and the model (default 0)")
+    parser.add_argument("--device", default="cpu", help="cpu, cuda or auto (default cpu)")
+    parser.add_argument("--progress", action="store_true", help="show a progress bar while fitting")
+
+
+def main(args: argparse.Namespace) -> int:
+    from mjlearn.evaluation import one_step
+    from mjlearn.models import make_model
+
+    data = Dataset.load(args.data)
+    if args.val_data:
+        validation = Dataset.load(args.val_data, robot=data.robot)
+        train, test = _split(data, (0.9, 0.1), args.seed)
+    else:
+        train, validation, test = _split(data, (0.8, 0.1, 0.1), args.seed)
+    overrides = {k: getattr(args, k) for k in _OPTIONS if getattr(args, k) is not None}
+    model = make_model(args.model, data.robot, data.variables, seed=args.seed, device=args.device, **overrides)
+    history = model.fit(train, validation, progress=args.progress)
+    test_metrics = one_step(model, test)
+    args.out.mkdir(parents=True, exist_ok=True)
+    model.save(args.out / "model.pt")
+    write_json(args.out / "metrics.json", {
+        "model": model.name,
+        "config": dataclasses.asdict(model.config),
+        "robot": model.robot,
+        "variables": list(model.variables),
+        "seed": args.seed,
+        "data": str(args.data),
+        "episodes": {"train": train.n_episodes, "validation": validation.n_episodes, "test": test.n_episodes},
+        "fit": history,
+        "validation": one_step(model, validation),
+        "test": test_metrics,
+    })
+    print(format_one_step(test_metrics, f"{model.name} on {test.n_episodes} held-out episodes"))
+    print(f"wrote {args.out / 'model.pt'} and {args.out / 'metrics.json'}")
+    return 0
+
+
+def _split(data: Dataset, fractions: tuple[float, ...], seed: int) -> tuple[Dataset, ...]:
+    if data.n_episodes < len(fractions):
+        raise ConfigError(
+            f"{data.n_episodes} episode(s) cannot be split by episode into {len(fractions)} parts; "
+            "record more episodes or pass --val-data"
+        )
+    return data.split(fractions, seed=seed)
+
+
+def format_one_step(metrics: dict, title: str) -> str:
+    """A table of per-variable one-step normalised MSE and the predict-no-change baseline."""
+    lines = [f"{title}: one-step normalised MSE (MSE / var of true change; no-change baseline)"]
+    for name, value in metrics["nmse"].items():
+        zero = metrics["zero_change_nmse"][name]
+        text = "constant" if value is None else f"{value:10.4g}   ({zero:.3g})"
+        lines.append(f"  {name:>14s} {text}")
+    if metrics["mean_nmse"] is not None:
+        lines.append(f"  {'mean':>14s} {metrics['mean_nmse']:10.4g}   ({metrics['zero_change_mean_nmse']:.3g})")
+    return "\n".join(lines)
