@@ -43,7 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
                 raise
             continue
         command = sub.add_parser(verb, help=module.HELP, description=module.HELP)
-        command.add_argument("--debug", action="store_true", help="show tracebacks for errors")
+        command.add_argument(  # SUPPRESS: a --debug before the verb is not reset by the verb's default
+            "--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks for errors"
+        )
         module.add_arguments(command)
         command.set_defaults(_main=module.main)
     return parser

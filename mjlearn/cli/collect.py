@@ -18,9 +18,7 @@ HELP = "fly exploration episodes (random, pid-noise or uniform) and write them a
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot", help="robot name or MJCF path (default: ionocraft)")
-    parser.add_argument(
-        "--controller", choices=("random", "pid-noise", "uniform", "pid"), help="default: random"
-    )
+    parser.add_argument("--controller", help="random, pid-noise, uniform or pid (default: random)")
     parser.add_argument("--episodes", type=int, help="sequences to fly (default: 250, Table I)")
     parser.add_argument("--steps", type=int, help="control steps per sequence (default: 100, Table I)")
     parser.add_argument(

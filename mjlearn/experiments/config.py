@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from mjlearn.errors import ConfigError, check_positive
+from mjlearn.errors import ConfigError, UnknownNameError, check_positive
 from mjlearn.robots import Robot, load_robot
 
 # Exploration flight budget per robot when not given: Table I for the Ionocraft (25 x 100 steps of
@@ -47,6 +47,7 @@ class RunConfig:
     def resolve(self) -> RunConfig:
         """Fill robot-dependent defaults and validate; the result is what runs and what is written."""
         robot = load_robot(self.robot)
+        self._check_names(robot)
         if self.explore_steps < 1:
             raise ConfigError(f"explore_steps must be >= 1, got {self.explore_steps}")
         if self.iterations < 0:
@@ -71,6 +72,30 @@ class RunConfig:
             sigma=float(sigma),
             objective=self.objective or self.task,
         )
+
+    def _check_names(self, robot: Robot) -> None:
+        """Unknown names and bad settings fail here, before any exploring or fitting."""
+        from mjlearn.controllers.exploration import CONTROLLERS
+        from mjlearn.device import resolve_device
+        from mjlearn.models import MODELS, config_from_dict
+        from mjlearn.objectives import OBJECTIVES
+        from mjlearn.planners import planner_config
+        from mjlearn.sensors import ObservationModel
+        from mjlearn.suite import TASKS
+
+        if self.task not in TASKS:
+            raise UnknownNameError("task", self.task, TASKS)
+        if self.model != "oracle":
+            if self.model not in MODELS:
+                raise UnknownNameError("model", self.model, [*MODELS, "oracle"])
+            config_from_dict(MODELS[self.model], dict(self.model_options))
+        planner_config(self.planner, robot, **dict(self.planner_options))
+        if self.objective is not None and ":" not in self.objective and self.objective not in OBJECTIVES:
+            raise UnknownNameError("objective", self.objective, OBJECTIVES)
+        if self.explore_controller not in CONTROLLERS:
+            raise UnknownNameError("exploration controller", self.explore_controller, CONTROLLERS)
+        ObservationModel(self.obs)
+        resolve_device(self.device)
 
     def robot_spec(self) -> Robot:
         return load_robot(self.robot)

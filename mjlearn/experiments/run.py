@@ -30,6 +30,7 @@ from mjlearn.planners import make_planner
 from mjlearn.recorder import Recorder
 from mjlearn.robots import Robot
 from mjlearn.rollout import run_episode
+from mjlearn.sensors import ObservationModel
 
 FLIGHT_SEED_OFFSET = 10_000  # the evaluation flight's initial state never repeats an exploration episode's
 
@@ -151,7 +152,7 @@ def _fly(config: RunConfig, robot: Robot, model, device: torch.device, video: bo
     variables = model.variables if model is not None else None
     objective = make_objective(config.objective, robot, variables=variables, target=_target(robot))
     planner = make_planner(config.planner, robot, **{"seed": config.seed, **dict(config.planner_options)})
-    controller = MPCController(robot, model, planner, objective, device=device)
+    controller = MPCController(robot, model, planner, objective, observation_key="measured", device=device)
     recorder = Recorder({"robot": robot.name, "control_dt": robot.control_dt, "controller": {"name": "mpc"}})
     callbacks = [recorder]
     if video:
@@ -159,7 +160,8 @@ def _fly(config: RunConfig, robot: Robot, model, device: torch.device, video: bo
 
         camera = VideoRecorder(VideoConfig(config.camera, config.fps, config.width, config.height))
         callbacks.append(camera)
-    record = run_episode(env, controller, callbacks)
+    observer = ObservationModel(config.obs)  # the MPC sees what the model was trained on
+    record = run_episode(env, controller, callbacks, observer=observer, observer_seed=config.seed)
     dataset = recorder.dataset(robot=robot.name, control_dt=robot.control_dt, physics_dt=robot.physics_dt)
     states, _, _ = dataset.episode(0)
     metrics = flight_metrics(robot, config.task, states, record, env.task.target, config.seconds)
