@@ -46,6 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--obs", default=d.obs, help="observation set the model learns on: full, imu or variables"
     )
     parser.add_argument("--device", default=d.device, help="cpu, cuda or auto")
+    parser.add_argument("--threads", type=int, default=d.torch_threads, help="torch CPU threads (default: 1)")
     parser.add_argument("--no-video", action="store_true", help="skip flight.mp4")
     parser.add_argument("--camera", default=d.camera)
     parser.add_argument("--fps", type=int, default=d.fps)
@@ -95,6 +96,7 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         sigma=args.sigma,
         obs=args.obs,
         device=args.device,
+        torch_threads=args.threads,
         video=not args.no_video,
         camera=args.camera,
         fps=args.fps,

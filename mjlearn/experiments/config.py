@@ -37,6 +37,9 @@ class RunConfig:
     width: int = 320  # video width in pixels
     height: int = 240  # video height in pixels
     device: str = "cpu"  # torch device for the model and MPC: cpu, cuda or auto
+    torch_threads: int = (
+        1  # CPU threads for torch: MPC makes many tiny ops, where OpenMP threads only contend
+    )
     model_options: tuple[
         tuple[str, object], ...
     ] = ()  # overrides of the model's config, e.g. (("epochs", 50),)
@@ -52,7 +55,7 @@ class RunConfig:
             raise ConfigError(f"explore_steps must be >= 1, got {self.explore_steps}")
         if self.iterations < 0:
             raise ConfigError(f"iterations must be >= 0, got {self.iterations}")
-        for name in ("fps", "width", "height"):
+        for name in ("fps", "width", "height", "torch_threads"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
         seconds = robot.param("episode_seconds") if self.seconds is None else self.seconds

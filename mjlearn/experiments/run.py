@@ -54,6 +54,7 @@ def run_experiment(config: RunConfig, out_dir: Path, progress: bool = False, log
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(out_dir / "config.json", {"mjlearn_version": mjlearn.__version__, **config.to_json()})
     torch.manual_seed(config.seed)
+    torch.set_num_threads(config.torch_threads)
     started = time.perf_counter()
 
     model, data, fit_info = None, None, {}
