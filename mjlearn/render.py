@@ -22,6 +22,7 @@ import numpy as np
 
 from mjlearn.errors import ConfigError, check_positive
 from mjlearn.gl import RenderBackendError, require_backend
+from mjlearn.robots import Robot
 from mjlearn.rollout import BaseCallback, Transition
 
 _TIME_TOLERANCE = 1e-9  # seconds: physics time accumulates rounding error over many steps
@@ -113,6 +114,19 @@ def write_image(path: str | os.PathLike[str], image: np.ndarray) -> Path:
     with _atomic_target(path) as tmp:
         mediapy.write_image(tmp, image)
     return path
+
+
+def write_still(
+    path: str | os.PathLike[str], robot: Robot, camera: str = "track", width: int = 640, height: int = 480
+) -> Path:
+    """A PNG of `robot` at its `hover` keyframe (its initial pose when it has none)."""
+    model = robot.model()
+    data = mujoco.MjData(model)
+    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "hover")
+    if key >= 0:
+        mujoco.mj_resetDataKeyframe(model, data, key)
+    mujoco.mj_forward(model, data)
+    return write_image(path, render_frame(model, data, camera, width, height))
 
 
 class VideoRecorder(BaseCallback):

@@ -42,7 +42,7 @@ DEFAULT_PARAMS: dict[str, tuple[float, ...]] = {
 class Robot:
     """A flying robot, with the quantities the rest of mjlearn needs derived from its MJCF."""
 
-    name: str  # the MJCF model name (file stem for files in models_xml/)
+    name: str  # the file stem: the name load_robot finds it by in models_xml/
     xml_path: Path  # the MJCF file
     body: str  # the free-floating body
     actuators: tuple[str, ...]  # the four thrust actuators, in mixer column order

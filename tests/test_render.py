@@ -16,7 +16,7 @@ from mjlearn import suite
 from mjlearn.controllers.pid import PIDController
 from mjlearn.errors import ConfigError
 from mjlearn.gl import RenderBackendError, require_backend
-from mjlearn.render import VideoConfig, VideoRecorder, render_frame, write_image, write_video
+from mjlearn.render import VideoConfig, VideoRecorder, render_frame, write_still, write_video
 from mjlearn.robots import load_robot
 from mjlearn.rollout import run_episode
 
@@ -46,7 +46,10 @@ def test_robot_is_visible_with_front_and_back_colours(name: str, camera: str, tm
     red = (robot_pixels[:, 0] > 150) & (robot_pixels[:, 2] < 100)
     blue = (robot_pixels[:, 2] > 150) & (robot_pixels[:, 0] < 100)
     assert red.sum() > 20 and blue.sum() > 20, "front (red) and back (blue) must both show"
-    assert write_image(tmp_path / "still.png", frame).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    still = write_still(tmp_path / "still.png", load_robot(name), camera, 320, 240)
+    assert still.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    np.testing.assert_array_equal(mediapy.read_image(still), frame)  # the same view, losslessly
+    assert sorted(os.listdir(tmp_path)) == ["still.png"]
 
 
 def _film(name: str, config: VideoConfig, seconds: float, target_rise: float = 0.0) -> VideoRecorder:
