@@ -47,7 +47,7 @@ def _difference(a: np.ndarray, b: np.ndarray, angles: np.ndarray) -> np.ndarray:
 
 
 def _normalised(mse: np.ndarray, change: np.ndarray) -> list[float | None]:
-    """MSE / variance of the true change per column; None where the change is pure rounding."""
+    """MSE / variance of `change` per column; None where the change is pure rounding."""
     variance = change.var(axis=0)
     keep = informative(np.sqrt(variance))
     return [float(m / v) if k else None for m, v, k in zip(mse, variance, keep)]
@@ -58,14 +58,19 @@ def _mean(values: Sequence[float | None]) -> float | None:
     return float(np.mean(kept)) if kept else None
 
 
-def one_step(model: DynamicsModel, data: Dataset) -> dict:
-    """Held-out one-step errors per variable: nmse, mse and the predict-no-change baseline's nmse."""
+def one_step(model: DynamicsModel, data: Dataset, reference: Dataset | None = None) -> dict:
+    """Held-out one-step errors per variable: nmse, mse and the predict-no-change baseline's nmse.
+
+    The variance normalising the MSE is that of `data`'s true change, or of `reference`'s (the
+    training split, say) so that errors on several splits share one scale.
+    """
     t = model.transitions(data)
     predicted = model.predict(torch.as_tensor(t.x), torch.as_tensor(t.u)).cpu().numpy()
     error = _difference(predicted, t.x + t.dx, model.angles)
     mse = (error**2).mean(0)
-    nmse = _normalised(mse, t.dx)
-    zero = _normalised((t.dx**2).mean(0), t.dx)
+    scale = t.dx if reference is None else model.transitions(reference).dx
+    nmse = _normalised(mse, scale)
+    zero = _normalised((t.dx**2).mean(0), scale)
     names = model.variables
     return {
         "n": int(t.x.shape[0]),

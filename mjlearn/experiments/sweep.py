@@ -1,7 +1,8 @@
 """The hyperparameter sweep of the paper's Fig. 6: layers, hidden units, learning rate and epochs.
 
 Each panel varies one setting of the MLP (eqs. 15-16) around the others and reports the training,
-validation and test loss (mean one-step normalised MSE) of the fitted model. Models here are fitted
+validation and test loss of the fitted model: its training objective, the mean one-step MSE of the
+changes normalised by the training split's variance (so the three share one scale). Models here are fitted
 without best-epoch selection, so the panels show what each setting does, over-fitting included.
 Data: noisy-PID hover flights, split by episode into train / validation / test.
 """
@@ -91,7 +92,7 @@ def sweep(config: SweepConfig = SweepConfig(), data: Dataset | None = None, prog
                 "curve": curve,
                 "options": options,
                 **{
-                    f"{name}_loss": one_step(model, part)["mean_nmse"]
+                    f"{name}_loss": one_step(model, part, reference=train)["mean_nmse"]
                     for name, part in (("train", train), ("val", validation), ("test", test))
                 },
             }
@@ -99,7 +100,7 @@ def sweep(config: SweepConfig = SweepConfig(), data: Dataset | None = None, prog
     return {
         "config": dataclasses.asdict(config),
         "episodes": {"train": train.n_episodes, "validation": validation.n_episodes, "test": test.n_episodes},
-        "loss": "mean one-step normalised MSE (MSE / variance of the true change)",
+        "loss": "mean one-step MSE / variance of the training split's true change",
         "panels": panels,
     }
 
@@ -140,7 +141,7 @@ def plot_sweep(result: dict, path: str | os.PathLike[str]) -> Path:
         ticks = sorted({r["value"] for r in rows})
         ax.set_xticks(ticks, [f"{v:g}" for v in ticks], fontsize=8, minor=False)
         ax.set_xticks([], minor=True)
-    axes[0].set_ylabel("one-step MSE / var(true change)", fontsize=8)
+    axes[0].set_ylabel("one-step MSE / var(training change)", fontsize=8)
     config = result["config"]
     fig.suptitle(
         f"MLP hyperparameters on {config['robot']} noisy-PID flights "

@@ -1,0 +1,109 @@
+"""Dynamics-model speed: training seconds per epoch and batched prediction throughput, per model.
+
+Each figure sits beside its reference measured in the same run: a bare torch 2 x 100 MLP trained with
+fused Adam on the same tensors (s/epoch), and the same MLP's bare forward pass (samples/s).
+Data are random states near hover: the speed, not the skill, is measured.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch
+
+from mjlearn.bench.timing import measure
+from mjlearn.data import Dataset
+from mjlearn.models import available_models, make_model
+from mjlearn.robots import load_robot
+from mjlearn.state import STATE_NAMES
+
+ROBOT = "crazyflie"
+TRANSITIONS = 25_000  # training-set size of the s/epoch figures
+BATCHES = (1000, 5000)  # N of the throughput figures
+
+
+def _dataset(n: int, seed: int = 0) -> Dataset:
+    robot = load_robot(ROBOT)
+    rng = np.random.default_rng(seed)
+    episodes, steps = 50, n // 50
+    hover = np.zeros(12)
+    hover[2] = robot.param("hover_height")
+    states = hover + 0.05 * rng.standard_normal((episodes * (steps + 1), 12))
+    actions = robot.hover_thrust + robot.param("exploration_sigma") * rng.standard_normal((episodes * steps, 4))
+    meta = {"robot": robot.name, "variables": list(STATE_NAMES), "control_dt": robot.control_dt}
+    return Dataset(states, states.copy(), actions, np.full(episodes, steps), meta)
+
+
+def _bare_mlp() -> torch.nn.Module:
+    torch.manual_seed(0)
+    layers = [torch.nn.Linear(19, 100), torch.nn.ReLU(), torch.nn.Linear(100, 100), torch.nn.ReLU()]
+    return torch.nn.Sequential(*layers, torch.nn.Linear(100, 12))
+
+
+def _bare_epoch_s(n: int) -> float:
+    net, x, y = _bare_mlp(), torch.randn(n, 19), torch.randn(n, 12)
+    optimizer = torch.optim.Adam(net.parameters(), lr=1e-3, fused=True)
+
+    def epoch() -> None:
+        order = torch.randperm(n)
+        for start in range(0, n, 256):
+            index = order[start : start + 256]
+            loss = torch.mean((net(x[index]) - y[index]) ** 2)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+
+    return measure(epoch, repeats=3, warmup=1)["median_s"]
+
+
+def _options(name: str, epochs: int, quick: bool) -> dict:
+    if name in ("mlp", "ensemble", "structured"):
+        return {"epochs": epochs}
+    return {"max_points": 500} if name == "gp" and quick else {}
+
+
+def train_s_per_epoch(quick: bool = False) -> dict:
+    """Seconds per training epoch on 25k transitions (lstsq and gp: seconds per whole fit).
+
+    `quick`: 5k transitions, and the GP on 500 points instead of its default 2000.
+    """
+    n = 5_000 if quick else TRANSITIONS
+    data = _dataset(n)
+    epochs = 2 if quick else 5
+    results: dict = {"transitions": data.n_transitions, "torch_threads": torch.get_num_threads(),
+                     "reference_bare_mlp_adam_s_per_epoch": _bare_epoch_s(data.n_transitions)}
+    for name in available_models():
+        model = make_model(name, ROBOT, STATE_NAMES, **_options(name, epochs, quick))
+        start = time.perf_counter()
+        model.fit(data)
+        seconds = time.perf_counter() - start
+        if name in ("lstsq", "gp"):
+            results[f"{name}.fit_s"] = seconds
+        else:
+            results[f"{name}.s_per_epoch"] = seconds / epochs
+    return results
+
+
+def predict_throughput(quick: bool = False) -> dict:
+    """Model-steps per second of `predict` at N = 1000 and 5000 (float64 states in), per model."""
+    data = _dataset(2_000)
+    results: dict = {"torch_threads": torch.get_num_threads()}
+    rng = np.random.default_rng(1)
+    repeats = 5 if quick else 20
+    net = _bare_mlp()
+    for n in BATCHES:
+        features = torch.randn(n, 19)
+        with torch.no_grad():
+            bare = measure(lambda: net(features), repeats=repeats, warmup=2)["median_s"]  # noqa: B023
+        results[f"reference_bare_mlp_forward.N{n}"] = n / bare
+    for name in available_models():
+        model = make_model(name, ROBOT, STATE_NAMES, **_options(name, 1, quick))
+        model.fit(data)
+        for n in BATCHES:
+            rows = rng.integers(0, data.states.shape[0], n)
+            x = torch.as_tensor(data.states[rows])
+            u = torch.as_tensor(data.actions[rows % data.actions.shape[0]])
+            seconds = measure(lambda: model.predict(x, u), repeats=repeats, warmup=2)["median_s"]  # noqa: B023
+            results[f"{name}.N{n}"] = n / seconds
+    return results
