@@ -140,3 +140,14 @@ def test_importing_mujoco_first_is_a_clear_error() -> None:
     out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, timeout=120)
     assert out.returncode != 0
     assert "RenderBackendError: mujoco was imported before mjlearn" in out.stderr
+
+
+@pytest.mark.slow
+def test_render_benchmarks_report_their_figures() -> None:
+    from mjlearn.bench.render import encode_fps, render_fps, rollout_throughput
+
+    rendered = render_fps(quick=True)
+    assert rendered["crazyflie"]["fps"] > 0 and rendered["ionocraft"]["cpu_fps"] > 0
+    assert encode_fps(quick=True)["fps"] > 0
+    throughput = rollout_throughput(quick=True)["ionocraft"]
+    assert throughput["physics_steps_per_s"] == pytest.approx(10 * throughput["control_steps_per_s"])
