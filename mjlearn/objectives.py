@@ -71,7 +71,13 @@ class Objective:
         references = dict(references or {})
         self._reference = torch.tensor([float(references.get(n, 0.0)) for n in columns], dtype=torch.float64)
         self._angles = torch.tensor([n in ANGLE_NAMES for n in columns])
-        self._index = [torch.tensor([columns.index(n) for n in t.names]) for t in self.terms]
+        quadratic = [t for t in self.terms if t.sense == "min" and t.norm == 2 and t.power == 2]
+        self._quadratic = torch.zeros(len(columns), dtype=torch.float64)  # all quadratic terms: one matmul
+        for term in quadratic:
+            for n in term.names:
+                self._quadratic[columns.index(n)] += term.weight
+        self._others = [t for t in self.terms if t not in quadratic]
+        self._index = [torch.tensor([columns.index(n) for n in t.names]) for t in self._others]
 
     def __repr__(self) -> str:
         return f"Objective({self.name!r}, terms={list(self.terms)})"
@@ -91,14 +97,11 @@ class Objective:
                 f"(N, T, 4), got {tuple(states.shape)} and {tuple(actions.shape)}"
             )
         offsets = self.offsets(states, actions)
-        cost = torch.zeros(offsets.shape[:-1], dtype=torch.float64, device=offsets.device)
-        for term, index in zip(self.terms, self._index):
+        cost = offsets.square() @ self._quadratic.to(offsets.device)
+        for term, index in zip(self._others, self._index):
             part = offsets[..., index.to(offsets.device)]
-            if term.norm == 2 and term.power == 2:
-                value = part.square().sum(-1)
-            else:
-                size = part.abs().sum(-1) if term.norm == 1 else part.square().sum(-1).sqrt()
-                value = (size + _INVERSE_EPS).pow(term.power) if term.power < 0 else size.pow(term.power)
+            size = part.abs().sum(-1) if term.norm == 1 else part.square().sum(-1).sqrt()
+            value = (size + _INVERSE_EPS).pow(term.power) if term.power < 0 else size.pow(term.power)
             cost = cost + (term.weight if term.sense == "min" else -term.weight) * value
         return cost
 

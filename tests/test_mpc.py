@@ -12,7 +12,7 @@ from mjlearn import suite
 from mjlearn.controllers.mpc import MPCController
 from mjlearn.errors import ConfigError
 from mjlearn.objectives import make_objective
-from mjlearn.planners import OracleDynamics, make_planner
+from mjlearn.planners import DEFAULT_PLANNER, OracleDynamics, make_planner
 from mjlearn.robots import load_robot
 from mjlearn.rollout import BaseCallback, run_episode
 from mjlearn.state import STATE_NAMES
@@ -76,7 +76,7 @@ def test_mismatched_variables_are_refused():
 def test_oracle_mpc_holds_the_crazyflie_in_hover():
     robot = CRAZYFLIE
     controller = MPCController(
-        robot, None, make_planner("mppi", robot, samples=40), make_objective("hover", robot, None)
+        robot, None, make_planner(DEFAULT_PLANNER, robot, samples=40), make_objective("hover", robot, None)
     )
     positions = Positions()
     env = suite.load("crazyflie", "hover", task_kwargs={"random": 1})

@@ -155,6 +155,19 @@ def test_oracle_prediction_equals_what_mujoco_then_does(robot_name):
     np.testing.assert_allclose(predicted, np.stack(flown)[:, 1:], rtol=0, atol=1e-9)
 
 
+def test_a_coarser_oracle_stays_close_to_the_exact_one():
+    robot = load_robot("ionocraft")
+    rng = np.random.default_rng(0)
+    actions = torch.from_numpy(np.clip(robot.hover_thrust + 25e-6 * rng.standard_normal((4, 20, 4)), 0, None))
+    x0 = torch.zeros(12, dtype=torch.float64)
+    x0[2], x0[6], x0[9] = 0.5, 0.02, 0.05
+    exact = OracleDynamics(robot, threads=2).rollout(x0, actions).states
+    coarse = OracleDynamics(robot, threads=2, physics_steps=1).rollout(x0, actions).states
+    moved = (exact[:, -1] - x0).abs()
+    assert float((coarse[:, -1, 0:3] - exact[:, -1, 0:3]).abs().max()) < 0.1 * float(moved[:, 0:3].max())
+    assert float((coarse - exact).abs().max()) > 0.0  # it is a different integration, not the same one
+
+
 def test_make_planner_validates_names_and_values():
     with pytest.raises(UnknownNameError, match="cem"):
         make_planner("cme", CRAZYFLIE)
@@ -162,5 +175,7 @@ def test_make_planner_validates_names_and_values():
                 {"temperature": 0.0}, {"smoothing": 1.0}, {"samples": 2.5}, {"colour": 1}):
         with pytest.raises(ConfigError):
             make_planner("cem", CRAZYFLIE, **bad)
+    with pytest.raises(ConfigError, match="physics_steps"):
+        OracleDynamics(CRAZYFLIE, physics_steps=0)
     ionocraft = load_robot("ionocraft")
     assert planner_config("shooting", ionocraft, samples=50, horizon=5).sigma == pytest.approx(25e-6)  # Table I

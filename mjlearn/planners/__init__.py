@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 
 from mjlearn.errors import ConfigError, UnknownNameError
 from mjlearn.planners.base import Plan, Planner, PlannerConfig
@@ -23,12 +24,31 @@ PLANNERS: dict[str, type[Planner]] = {
     "cem": CEMPlanner,
     "mppi": MPPIPlanner,
 }
-DEFAULT_PLANNER = "mppi"  # the planner that held both robots in hover on the oracle (see README)
+DEFAULT_PLANNER = "random"  # held both robots in hover on the oracle (README: MPC, planners and objectives)
 
-# Per-robot defaults, as multiples of the robot's own scales: the horizon in seconds (rounded to control
-# steps) and sigma in multiples of the robot's exploration sigma. Tuned on the oracle (README).
-_HORIZON_SECONDS = {"shooting": 0.2, "random": 0.2, "cem": 0.2, "mppi": 0.2}
-_IONOCRAFT_HORIZON_STEPS = 20
+
+@dataclass(frozen=True)
+class RobotDefaults:
+    """Planner settings tuned on the oracle for one robot (the hover task, 10 seeds)."""
+
+    samples: int  # N
+    horizon: int  # T, control steps
+    sigma_fraction: float  # sigma_u as a fraction of the robot's exploration_sigma
+
+
+# Crazyflie: 0.2 s horizon, sigma 2 mN (20% of its 10 mN exploration sigma: per-step noise of the full
+# 10 mN tumbles it within the horizon). Ionocraft: Table I's N = 50 and sigma 25 uN, horizon 20 ms.
+ROBOT_DEFAULTS = {
+    "crazyflie": RobotDefaults(samples=100, horizon=10, sigma_fraction=0.2),
+    "ionocraft": RobotDefaults(samples=50, horizon=20, sigma_fraction=1.0),
+}
+_HORIZON_SECONDS = 0.2  # other robots: this horizon, and the Crazyflie's N and sigma fraction
+
+
+def robot_defaults(robot: Robot) -> RobotDefaults:
+    """The tuned defaults of a shipped robot; for any other MJCF, the Crazyflie's scaled to its control step."""
+    steps = max(1, round(_HORIZON_SECONDS / robot.control_dt))
+    return ROBOT_DEFAULTS.get(robot.name, RobotDefaults(samples=100, horizon=steps, sigma_fraction=0.2))
 
 
 def planner_config(name: str, robot: Robot, **overrides) -> PlannerConfig:
@@ -39,17 +59,16 @@ def planner_config(name: str, robot: Robot, **overrides) -> PlannerConfig:
     unknown = sorted(set(overrides) - fields)
     if unknown:
         raise ConfigError(f"unknown planner settings {unknown}: expected some of {sorted(fields)}")
-    steps = max(1, round(_HORIZON_SECONDS[name] / robot.control_dt))
-    if robot.name == "ionocraft":
-        steps = _IONOCRAFT_HORIZON_STEPS
+    tuned = robot_defaults(robot)
     defaults = {
-        "samples": 200,
-        "horizon": steps,
-        "sigma": robot.param("exploration_sigma"),
+        "samples": tuned.samples,
+        "horizon": tuned.horizon,
+        "sigma": tuned.sigma_fraction * robot.param("exploration_sigma"),
         "iterations": 2 if name == "cem" else 1,
     }
     chosen = {**defaults, **overrides}
-    chosen.setdefault("elites", max(1, min(20, chosen["samples"] // 5)) if isinstance(chosen["samples"], int) else 20)
+    samples = chosen["samples"]
+    chosen.setdefault("elites", max(1, min(20, samples // 5)) if isinstance(samples, int) else 20)
     return PlannerConfig(**chosen)
 
 
@@ -65,7 +84,7 @@ def register_planner(name: str, cls: type[Planner]) -> None:
 
 
 __all__ = [
-    "DEFAULT_PLANNER", "PLANNERS", "CEMPlanner", "MPPIPlanner", "ModelDynamics", "OracleDynamics", "Plan",
+    "DEFAULT_PLANNER", "PLANNERS", "ROBOT_DEFAULTS", "RobotDefaults", "robot_defaults", "CEMPlanner", "MPPIPlanner", "ModelDynamics", "OracleDynamics", "Plan",
     "Planner", "PlannerConfig", "Prediction", "RandomPlanner", "ShootingPlanner", "TrajectoryDynamics",
     "make_planner", "planner_config", "register_planner",
 ]

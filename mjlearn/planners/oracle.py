@@ -25,18 +25,27 @@ _SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 class OracleDynamics(TrajectoryDynamics):
     """Batched trajectory prediction on the robot's own compiled MJCF."""
 
-    def __init__(self, robot: Robot, threads: int | None = None):
-        """`threads`: MjData (and worker threads) for mujoco.rollout, in `data`; default: all cores."""
+    def __init__(self, robot: Robot, threads: int | None = None, physics_steps: int | None = None):
+        """`threads`: MjData (and worker threads) for mujoco.rollout, in `data`; default: all cores.
+
+        `physics_steps`: integration steps per control step; default the robot's own (exactly what the
+        simulator does). Fewer, with a proportionally longer timestep, trade integration accuracy
+        for speed (the Ionocraft's 10 physics steps per 1 ms control step make long horizons costly).
+        """
         threads = threads or os.cpu_count() or 1
         if threads < 1:
             raise ConfigError(f"oracle threads must be >= 1, got {threads}")
+        physics_steps = robot.n_substeps if physics_steps is None else physics_steps
+        if not isinstance(physics_steps, int) or physics_steps < 1:
+            raise ConfigError(f"oracle physics_steps must be an integer >= 1, got {physics_steps!r}")
         self.robot = robot
         self.variables = STATE_NAMES
         self.device = torch.device("cpu")
         self.model = robot.model()
+        self.model.opt.timestep = robot.control_dt / physics_steps
         self.data = [mujoco.MjData(self.model) for _ in range(threads)]
         self._n_state = mujoco.mj_stateSize(self.model, _SPEC)
-        self._substeps = robot.n_substeps
+        self._substeps = physics_steps
         self._buffers: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
 
     def initial_state(self, x0: np.ndarray) -> np.ndarray:
