@@ -199,7 +199,11 @@ def plot_trajectories(
     models: Mapping[str, DynamicsModel], data: Dataset, path: str | os.PathLike[str], horizon: int = 50,
     episode: int = 0, start: int = 0, title: str = "",
 ) -> Path:
-    """Fig. 5: true and open-loop predicted trajectories of every variable from one start point."""
+    """Fig. 5: true and open-loop predicted trajectories of every variable from one start point.
+
+    Each panel's range is the true trajectory's, widened by its span on both sides: a model that
+    diverges further leaves the frame instead of flattening the others.
+    """
     plt = _pyplot()
     _, observations, actions = data.episode(episode)
     horizon = min(horizon, actions.shape[0] - start)
@@ -222,7 +226,10 @@ def plot_trajectories(
         if i >= len(variables):
             ax.set_visible(False)
             continue
-        ax.plot(time_ms, _display(true[:, i], variables[i]), color="black", lw=2.0, ls="--", label="true")
+        shown = _display(true[:, i], variables[i])
+        ax.plot(time_ms, shown, color="black", lw=2.0, ls="--", label="true")
+        span = max(np.ptp(shown), 1e-3 * abs(shown).max(), 1e-12)
+        ax.set_ylim(shown.min() - span, shown.max() + span)  # a diverging model leaves the frame
         unit = "deg" if variables[i] in ("roll", "pitch", "yaw") else units[i]
         ax.set_title(f"{variables[i]} [{unit}]", fontsize=9)
         ax.tick_params(labelsize=7)
