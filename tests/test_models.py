@@ -117,9 +117,12 @@ def test_same_seed_gives_the_same_model(name):
     train, _, test = _split()
     x, u, _ = test.transitions()
     x, u = torch.as_tensor(x), torch.as_tensor(u)
-    first, again, other = (_fit(name, train, seed=s).predict(x, u) for s in (3, 3, 4))
-    assert torch.equal(first, again)
-    assert not torch.equal(first, other)
+    first, again, other = (_fit(name, train, seed=s) for s in (3, 3, 4))
+    assert torch.equal(first.predict(x, u), again.predict(x, u))
+    assert not torch.equal(first.predict(x, u), other.predict(x, u))
+    expected = first.predict(x, u)
+    first.fit(train)  # a refit starts afresh from the seed
+    assert torch.equal(first.predict(x, u), expected)
 
 
 def test_states_accumulate_in_float64():

@@ -7,8 +7,6 @@ Data are random states near hover: the speed, not the skill, is measured.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import torch
 
@@ -70,18 +68,19 @@ def train_s_per_epoch(quick: bool = False) -> dict:
     """
     n = 5_000 if quick else TRANSITIONS
     data = _dataset(n)
-    epochs = 2 if quick else 5
+    epochs = 1 if quick else 3
     results: dict = {"transitions": data.n_transitions, "torch_threads": torch.get_num_threads(),
                      "reference_bare_mlp_adam_s_per_epoch": _bare_epoch_s(data.n_transitions)}
     for name in available_models():
-        model = make_model(name, ROBOT, STATE_NAMES, **_options(name, epochs, quick))
-        start = time.perf_counter()
-        model.fit(data)
-        seconds = time.perf_counter() - start
-        if name in ("lstsq", "gp"):
-            results[f"{name}.fit_s"] = seconds
-        else:
-            results[f"{name}.s_per_epoch"] = seconds / epochs
+        options = _options(name, epochs, quick)
+        closed_form = name in ("lstsq", "gp")  # one fit, not epochs; the GP is too slow to repeat
+
+        def fit() -> None:
+            make_model(name, ROBOT, STATE_NAMES, **options).fit(data)  # noqa: B023
+
+        timing = measure(fit, repeats=1 if closed_form else 3, warmup=0 if closed_form else 1)
+        key = f"{name}.fit_s" if closed_form else f"{name}.s_per_epoch"
+        results[key] = timing["median_s"] / (1 if closed_form else epochs)
     return results
 
 
@@ -104,6 +103,8 @@ def predict_throughput(quick: bool = False) -> dict:
             rows = rng.integers(0, data.states.shape[0], n)
             x = torch.as_tensor(data.states[rows])
             u = torch.as_tensor(data.actions[rows % data.actions.shape[0]])
-            seconds = measure(lambda: model.predict(x, u), repeats=repeats, warmup=2)["median_s"]  # noqa: B023
+            slow = name == "gp"  # ~1e3 samples/s: a few repeats suffice
+            seconds = measure(lambda: model.predict(x, u), repeats=3 if slow else repeats,  # noqa: B023
+                              warmup=1 if slow else 2)["median_s"]
             results[f"{name}.N{n}"] = n / seconds
     return results

@@ -67,14 +67,17 @@ class Normalizer:
         keep = torch.as_tensor(informative(std.cpu().numpy()), device=std.device)
         return cls(mean, torch.where(keep, std, torch.zeros_like(std)))
 
+    def __post_init__(self) -> None:
+        safe = torch.where(self.scale > 0, self.scale, torch.ones_like(self.scale))
+        object.__setattr__(self, "_inverse", self.weights / safe)  # 1/scale, 0 for constant columns
+
     @property
     def weights(self) -> torch.Tensor:
         """1 for learned columns, 0 for constant ones."""
         return (self.scale > 0).double()
 
     def normalize(self, values: torch.Tensor) -> torch.Tensor:
-        safe = torch.where(self.scale > 0, self.scale, torch.ones_like(self.scale))
-        return (values - self.mean.to(values.dtype)) / safe.to(values.dtype) * self.weights.to(values.dtype)
+        return (values - self.mean.to(values.dtype)) * self._inverse.to(values.dtype)
 
     def denormalize(self, values: torch.Tensor) -> torch.Tensor:
         return values * self.scale.to(values.dtype) + self.mean.to(values.dtype)

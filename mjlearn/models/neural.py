@@ -65,6 +65,7 @@ class NeuralModel(DynamicsModel):
         return encode(x, u, self._angles_t), dx[:, self.columns]
 
     def _fit(self, train_data: Transitions, validation: Transitions | None, progress: bool) -> dict:
+        self._build()  # a refit starts afresh from the seed, like a new model
         features, change = self._tensors(train_data)
         self.inputs, self.targets = Normalizer.for_inputs(features), Normalizer.for_targets(change)
         inputs = self.inputs.normalize(features).float()
