@@ -70,7 +70,7 @@ class Objective:
             )
         references = dict(references or {})
         self._reference = torch.tensor([float(references.get(n, 0.0)) for n in columns], dtype=torch.float64)
-        self._angles = torch.tensor([n in ANGLE_NAMES for n in columns])
+        self._angles = torch.tensor([i for i, n in enumerate(columns) if n in ANGLE_NAMES], dtype=torch.long)
         quadratic = [t for t in self.terms if t.sense == "min" and t.norm == 2 and t.power == 2]
         self._quadratic = torch.zeros(len(columns), dtype=torch.float64)  # all quadratic terms: one matmul
         for term in quadratic:
@@ -85,9 +85,10 @@ class Objective:
     def offsets(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """(N, T, d + 4) float64 offsets of every state and action column from its reference."""
         values = torch.cat([states.to(torch.float64), actions.to(torch.float64)], dim=-1)
-        offsets = values - self._reference.to(values.device)
-        wrapped = torch.remainder(offsets + math.pi, 2 * math.pi) - math.pi
-        return torch.where(self._angles.to(values.device), wrapped, offsets)
+        offsets = values.sub_(self._reference.to(values.device))
+        angles = self._angles.to(values.device)
+        wrapped = torch.remainder(offsets.index_select(-1, angles) + math.pi, 2 * math.pi) - math.pi
+        return offsets.index_copy_(-1, angles, wrapped)
 
     def per_step(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """(N, T) cost of each predicted step."""

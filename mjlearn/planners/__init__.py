@@ -36,13 +36,14 @@ class RobotDefaults:
     sigma_fraction: float  # sigma_u as a fraction of the robot's exploration_sigma
 
 
-# Crazyflie: 0.2 s horizon, sigma 2 mN (20% of its 10 mN exploration sigma: per-step noise of the full
-# 10 mN tumbles it within the horizon). Ionocraft: Table I's N = 50 and sigma 25 uN, horizon 20 ms.
+# Crazyflie: 0.3 s horizon (at 0.2 s one seed in 10 swung into a growing roll/pitch oscillation and
+# tipped over), sigma 2 mN (20% of its 10 mN exploration sigma: per-step noise of the full 10 mN tumbles
+# it within the horizon). Ionocraft: Table I's N = 50 and sigma 25 uN, horizon 20 ms.
 ROBOT_DEFAULTS = {
-    "crazyflie": RobotDefaults(samples=100, horizon=10, sigma_fraction=0.2),
+    "crazyflie": RobotDefaults(samples=100, horizon=15, sigma_fraction=0.2),
     "ionocraft": RobotDefaults(samples=50, horizon=20, sigma_fraction=1.0),
 }
-_HORIZON_SECONDS = 0.2  # other robots: this horizon, and the Crazyflie's N and sigma fraction
+_HORIZON_SECONDS = 0.3  # other robots: this horizon, and the Crazyflie's N and sigma fraction
 
 
 def robot_defaults(robot: Robot) -> RobotDefaults:

@@ -115,12 +115,18 @@ class Planner(ABC):
         n, horizon, _ = actions.shape
         prediction = dynamics.rollout(x0, actions)
         particles = prediction.particles
-        moves = actions.repeat_interleave(particles, dim=0) if particles > 1 else actions
-        cost = objective(prediction.states, moves).view(n, particles).mean(dim=1)
+        moves = actions.to(prediction.states.device)  # sampling stays on the CPU; a model may not
+        moves = moves.repeat_interleave(particles, dim=0) if particles > 1 else moves
+        cost = objective(prediction.states, moves)
+        if particles > 1:
+            cost = cost.view(n, particles).mean(dim=1)
         if self.config.variance_weight > 0 and prediction.variance is not None:
             cost = cost + self.config.variance_weight * prediction.variance.sum(dim=(1, 2))
+        cost = cost.cpu()
         cost = torch.where(torch.isfinite(cost), cost, torch.full_like(cost, math.inf))
-        states = prediction.states.view(n, particles, horizon, -1).mean(dim=1)
+        states = prediction.states
+        if particles > 1:
+            states = states.view(n, particles, horizon, -1).mean(dim=1)
         return cost, states
 
     def choose(self, actions: torch.Tensor, cost: torch.Tensor, states: torch.Tensor) -> Plan:

@@ -66,6 +66,7 @@ class ModelDynamics(TrajectoryDynamics):
         n, horizon, _ = actions.shape
         rows = n * self.particles
         x = x0.to(self.device, torch.float64).expand(rows, -1)
+        actions = actions.to(self.device)
         if self.particles > 1:
             actions = actions.repeat_interleave(self.particles, dim=0)
         states = torch.empty((rows, horizon, x.shape[-1]), dtype=torch.float64, device=self.device)
