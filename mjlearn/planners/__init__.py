@@ -34,14 +34,16 @@ class RobotDefaults:
     samples: int  # N
     horizon: int  # T, control steps
     sigma_fraction: float  # sigma_u as a fraction of the robot's exploration_sigma
+    correlation: float  # step-to-step correlation of the sampled noise
 
 
 # Crazyflie: 0.3 s horizon (at 0.2 s one seed in 10 swung into a growing roll/pitch oscillation and
 # tipped over), sigma 2 mN (20% of its 10 mN exploration sigma: per-step noise of the full 10 mN tumbles
-# it within the horizon). Ionocraft: Table I's N = 50 and sigma 25 uN, horizon 20 ms.
+# it within the horizon), correlated noise (a tilt held long enough to move it back faster).
+# Ionocraft: Table I's N = 50 and sigma 25 uN, horizon 20 ms, white noise.
 ROBOT_DEFAULTS = {
-    "crazyflie": RobotDefaults(samples=100, horizon=15, sigma_fraction=0.2),
-    "ionocraft": RobotDefaults(samples=50, horizon=20, sigma_fraction=1.0),
+    "crazyflie": RobotDefaults(samples=100, horizon=15, sigma_fraction=0.2, correlation=0.8),
+    "ionocraft": RobotDefaults(samples=50, horizon=20, sigma_fraction=1.0, correlation=0.0),
 }
 _HORIZON_SECONDS = 0.3  # other robots: this horizon, and the Crazyflie's N and sigma fraction
 
@@ -49,7 +51,7 @@ _HORIZON_SECONDS = 0.3  # other robots: this horizon, and the Crazyflie's N and 
 def robot_defaults(robot: Robot) -> RobotDefaults:
     """The tuned defaults of a shipped robot; for any other MJCF, the Crazyflie's scaled to its control step."""
     steps = max(1, round(_HORIZON_SECONDS / robot.control_dt))
-    return ROBOT_DEFAULTS.get(robot.name, RobotDefaults(samples=100, horizon=steps, sigma_fraction=0.2))
+    return ROBOT_DEFAULTS.get(robot.name, RobotDefaults(samples=100, horizon=steps, sigma_fraction=0.2, correlation=0.8))
 
 
 def planner_config(name: str, robot: Robot, **overrides) -> PlannerConfig:
@@ -66,6 +68,7 @@ def planner_config(name: str, robot: Robot, **overrides) -> PlannerConfig:
         "horizon": tuned.horizon,
         "sigma": tuned.sigma_fraction * robot.param("exploration_sigma"),
         "iterations": 2 if name == "cem" else 1,
+        "correlation": tuned.correlation,
     }
     chosen = {**defaults, **overrides}
     samples = chosen["samples"]
