@@ -170,18 +170,24 @@ class Dataset:
         """Read a dataset, refusing missing, corrupt or foreign files (and another robot's data)."""
         path = Path(path)
         if not path.is_file():
-            raise DatasetError(f"dataset file {str(path)!r} does not exist: expected a .npz made by mjlearn collect")
+            raise DatasetError(
+                f"dataset file {str(path)!r} does not exist: expected a .npz made by mjlearn collect"
+            )
         try:
             with np.load(path, allow_pickle=False) as archive:
                 missing = [k for k in (*_ARRAYS, "metadata") if k not in archive.files]
                 if missing:
-                    raise DatasetError(f"{path.name} is not an mjlearn dataset: it lacks {', '.join(missing)}")
+                    raise DatasetError(
+                        f"{path.name} is not an mjlearn dataset: it lacks {', '.join(missing)}"
+                    )
                 arrays = {k: archive[k] for k in _ARRAYS}
                 meta = json.loads(str(archive["metadata"]))
         except DatasetError:
             raise
         except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as error:
-            raise DatasetError(f"{path.name} is truncated or corrupt ({type(error).__name__}: {error})") from None
+            raise DatasetError(
+                f"{path.name} is truncated or corrupt ({type(error).__name__}: {error})"
+            ) from None
         if meta.get("format") != FORMAT:
             raise DatasetError(f"{path.name} is not an mjlearn dataset (format {meta.get('format')!r})")
         if meta.get("version") != VERSION:
@@ -201,8 +207,11 @@ class Dataset:
 def _from_parts(parts, metadata: dict, like: Dataset) -> Dataset:
     if not parts:
         return Dataset(
-            states=like.states[:0], observations=like.observations[:0], actions=like.actions[:0],
-            lengths=np.zeros(0, dtype=np.int64), metadata=metadata,
+            states=like.states[:0],
+            observations=like.observations[:0],
+            actions=like.actions[:0],
+            lengths=np.zeros(0, dtype=np.int64),
+            metadata=metadata,
         )
     states, observations, actions = zip(*parts)
     return Dataset(

@@ -94,10 +94,14 @@ class PIDController:
         observation_key: str = "state",
     ):
         if not 0 < config.filter_per_step < 2:
-            raise ConfigError(f"filter_per_step must lie in (0, 2) for a stable filter, got {config.filter_per_step}")
+            raise ConfigError(
+                f"filter_per_step must lie in (0, 2) for a stable filter, got {config.filter_per_step}"
+            )
         self.robot = robot
         self.config = config
-        self.target = np.array([0.0, 0.0, robot.param("hover_height")]) if target is None else np.asarray(target)
+        self.target = (
+            np.array([0.0, 0.0, robot.param("hover_height")]) if target is None else np.asarray(target)
+        )
         self.key = observation_key
         gains = derived_gains(robot, config)
         gains.update(dict(config.gains))
