@@ -69,12 +69,13 @@ class ModelDynamics(TrajectoryDynamics):
         actions = actions.to(self.device)
         if self.particles > 1:
             actions = actions.repeat_interleave(self.particles, dim=0)
+        per_step = actions.transpose(0, 1).contiguous()  # (T, rows, 4): each step's batch is contiguous
         states = torch.empty((rows, horizon, x.shape[-1]), dtype=torch.float64, device=self.device)
         own_variance = self.variance and self.propagation == "mean"
         variance = torch.empty_like(states) if own_variance else None
         member = self._spread_members(rows) if self.propagation == "tsinf" else None
         for t in range(horizon):
-            u = actions[:, t]
+            u = per_step[t]
             if own_variance:
                 x, variance[:, t] = self.model.predict_with_variance(x, u)
             elif self.propagation == "mean":
