@@ -13,6 +13,17 @@ from mjlearn.robots import Robot, load_robot
 EXPLORE_SECONDS = {"ionocraft": 2.5, "crazyflie": 30.0}
 DEFAULT_EXPLORE_SECONDS = 30.0
 
+# What the full stack trains with unless --model-option says otherwise: what flies, not the paper's
+# letter. Invariant inputs (no X, Y, Z, yaw; the paper notes X, Y, Z "were not all necessary"): a
+# network fed them from data gathered near one point and heading extrapolates as soon as the robot
+# drifts, and the Ionocraft's yaw always drifts. 300 epochs: 25 episodes are ~10 Adam steps per epoch,
+# and 100 epochs left the MLP undertrained.
+STACK_MODEL_OPTIONS: dict[str, dict[str, object]] = {
+    "mlp": {"epochs": 300, "invariant_inputs": True},
+    "ensemble": {"invariant_inputs": True},
+    "structured": {"invariant_inputs": True},
+}
+
 
 @dataclass(frozen=True)
 class RunConfig:
@@ -21,7 +32,9 @@ class RunConfig:
     robot: str = "ionocraft"  # robot name or MJCF path
     task: str = "hover"  # task flown by the MPC: hover or fly-out
     model: str = "mlp"  # dynamics model (lstsq, mlp, ensemble, structured, gp) or "oracle" (true physics)
-    planner: str = "mppi"  # MPC planner: shooting (Algorithm 1), random, cem, mppi
+    planner: str = (
+        "random"  # MPC planner: shooting (Algorithm 1), random, cem, mppi (= planners.DEFAULT_PLANNER)
+    )
     objective: str | None = None  # MPC cost; default: the task's own (hover or fly-out)
     seed: int = 0  # seeds exploration, training, the flight's initial state and the planner
     seconds: float | None = None  # flight length; default: the robot's episode_seconds
@@ -68,8 +81,10 @@ class RunConfig:
             raise ConfigError(f"explore_episodes must be >= 1, got {episodes}")
         sigma = robot.param("exploration_sigma") if self.sigma is None else self.sigma
         check_positive("sigma", sigma, allow_zero=True)
+        options = {**STACK_MODEL_OPTIONS.get(self.model, {}), **dict(self.model_options)}
         return dataclasses.replace(
             self,
+            model_options=tuple(options.items()),
             seconds=float(seconds),
             explore_episodes=int(episodes),
             sigma=float(sigma),

@@ -15,6 +15,12 @@ from mjlearn.models.features import Normalizer, encode, n_features
 from mjlearn.models.networks import BatchedMLP
 from mjlearn.models.training import NetworkConfig, train
 
+# Variables the rigid-body dynamics of body-frame velocity, rates, roll and pitch do not depend on:
+# where the robot is and which way it faces. Fed to a network trained near one point and heading,
+# they are inputs it extrapolates in as soon as the robot drifts (the Ionocraft's yaw always drifts:
+# it has no yaw authority). With invariant_inputs they are left out.
+INVARIANT = ("x", "y", "z", "yaw")
+
 
 def masked_mse(prediction: torch.Tensor, target: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     """Mean squared error over the learned (weight 1) columns."""
@@ -38,7 +44,9 @@ class NeuralModel(DynamicsModel):
         self.config.validate()
         self._generator = torch.Generator().manual_seed(self.seed)
         self.columns = torch.as_tensor(self._target_columns(), device=self.device)
-        n_in = n_features(len(self.variables), int(self.angles.sum()))
+        keep = np.array([not (self.config.invariant_inputs and v in INVARIANT) for v in self.variables])
+        self._keep_t = torch.as_tensor(keep, device=self.device)
+        n_in = n_features(int(keep.sum()), int(self.angles[keep].sum()))
         self.module = self._make_module(n_in, len(self.columns) * self.heads, self._generator).to(self.device)
         self.inputs: Normalizer | None = None
         self.targets: Normalizer | None = None
@@ -62,7 +70,7 @@ class NeuralModel(DynamicsModel):
         x = torch.as_tensor(data.x, device=self.device)
         u = torch.as_tensor(data.u, device=self.device)
         dx = torch.as_tensor(data.dx, device=self.device)
-        return encode(x, u, self._angles_t), dx[:, self.columns]
+        return self._encode(x, u), dx[:, self.columns]
 
     def _fit(self, train_data: Transitions, validation: Transitions | None, progress: bool) -> dict:
         self._build()  # a refit starts afresh from the seed, like a new model
@@ -85,16 +93,30 @@ class NeuralModel(DynamicsModel):
                 mean = self._means(self._forward(val_inputs)).mean(0)
                 return float(masked_mse(mean, val_targets, weights))
 
-        history = train(self.module, batch_loss, self._index_sets(inputs.shape[0]), self.config,
-                        self._generator, validate, progress, description=self.name)
+        history = train(
+            self.module,
+            batch_loss,
+            self._index_sets(inputs.shape[0]),
+            self.config,
+            self._generator,
+            validate,
+            progress,
+            description=self.name,
+        )
         history["n_train"] = int(inputs.shape[0])
-        history["constant_targets"] = [self.variables[int(c)] for c, w in zip(self.columns, weights) if w == 0]
+        history["constant_targets"] = [
+            self.variables[int(c)] for c, w in zip(self.columns, weights) if w == 0
+        ]
         return history
 
     # -- predicting ----------------------------------------------------------------------------------
     def _learned(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         """(E, N, k) raw network output for states x and actions u."""
-        return self._forward(self.inputs.normalize(encode(x, u, self._angles_t)).float())
+        return self._forward(self.inputs.normalize(self._encode(x, u)).float())
+
+    def _encode(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        """Eq. (15) features of the fed columns (all, or all but INVARIANT ones)."""
+        return encode(x[..., self._keep_t], u, self._angles_t[self._keep_t])
 
     def _change(self, means: torch.Tensor) -> torch.Tensor:
         """Normalised means (..., k) -> change of the target columns in state units (float32)."""

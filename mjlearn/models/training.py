@@ -27,6 +27,7 @@ class NetworkConfig:
     epochs: int = 100  # passes over the training set
     batch_size: int = 256  # transitions per Adam step
     weight_decay: float = 0.0  # L2 penalty in Adam
+    invariant_inputs: bool = False  # leave X, Y, Z and yaw out of eq. (15)'s inputs (see neural.INVARIANT)
 
     def validate(self) -> None:
         for name in ("hidden", "layers", "epochs", "batch_size"):
@@ -73,7 +74,9 @@ def train(
             total += loss.detach()
         history["train_loss"].append(float(total) / steps)
         if not math.isfinite(history["train_loss"][-1]):
-            raise ConfigError(f"{description}: training diverged (loss {history['train_loss'][-1]}); lower lr")
+            raise ConfigError(
+                f"{description}: training diverged (loss {history['train_loss'][-1]}); lower lr"
+            )
         if validate is not None:
             module.eval()
             with torch.no_grad():
@@ -87,7 +90,9 @@ def train(
     module.eval()
     if best_state is not None:
         module.load_state_dict(best_state)
-        history["best_epoch"] = int(min(range(len(history["val_loss"])), key=history["val_loss"].__getitem__)) + 1
+        history["best_epoch"] = (
+            int(min(range(len(history["val_loss"])), key=history["val_loss"].__getitem__)) + 1
+        )
         history["best_val_loss"] = best
     history["final_train_loss"] = history["train_loss"][-1] if history["train_loss"] else math.nan
     return history
