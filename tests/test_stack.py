@@ -35,23 +35,7 @@ OUTPUTS = (
 
 def test_mjlearn_run_flies_the_crazyflie_on_a_learned_mlp(tmp_path, capsys):
     out = tmp_path / "run"
-    code = main(
-        [
-            "run",
-            "--robot",
-            "crazyflie",
-            "--model",
-            "mlp",
-            "--seconds",
-            "3",
-            "--explore-episodes",
-            "8",
-            "--model-option",
-            "epochs=40",
-            "--out",
-            str(out),
-        ]
-    )
+    code = main(["run", "--robot", "crazyflie", "--model", "mlp", "--seconds", "3", "--out", str(out)])
     summary = capsys.readouterr().out
     assert code == 0, summary
     assert summary.startswith("SUCCESS")
@@ -73,9 +57,17 @@ def test_mjlearn_run_flies_the_crazyflie_on_a_learned_mlp(tmp_path, capsys):
         assert key in metrics, key
     assert metrics["success"] and metrics["seconds_aloft"] == pytest.approx(3.0)
     assert metrics["pos_rms_m"] <= 0.05
-    assert metrics["data_seconds"] == pytest.approx(8 * 100 * 0.02, rel=0.05)
+    assert metrics["data_seconds"] <= 30.0  # the Crazyflie's exploration budget
+    assert metrics["planner"] == "random" and metrics["model"] == "mlp"
     config = json.loads((out / "config.json").read_text())
-    assert config["robot"] == "crazyflie" and config["explore_episodes"] == 8 and config["mjlearn_version"]
+    assert config["robot"] == "crazyflie" and config["explore_episodes"] == 15 and config["mjlearn_version"]
+    assert config["model_options"] == {"epochs": 300, "invariant_inputs": True}  # resolved stack defaults
+
+
+def test_run_defaults_match_the_packages_defaults():
+    from mjlearn.planners import DEFAULT_PLANNER
+
+    assert RunConfig().planner == DEFAULT_PLANNER
 
 
 def test_same_seed_same_bytes_same_model_same_metrics(tmp_path):
