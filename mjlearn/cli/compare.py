@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from pathlib import Path
 
@@ -56,7 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from mjlearn.errors import ConfigError
-    from mjlearn.experiments.compare import compare
+    from mjlearn.experiments.compare import cells, compare
 
     if args.seeds < 1:
         raise ConfigError(f"--seeds must be >= 1, got {args.seeds}")
@@ -77,12 +76,8 @@ def main(args: argparse.Namespace) -> int:
         task=args.task,
         base=base,
     )
-    for robot in config.robots:  # fail fast on bad names or values, before any cell runs
-        for model in config.models:
-            for planner in config.planners:
-                dataclasses.replace(
-                    base, robot=robot, model=model, planner=planner, task=config.task
-                ).resolve()
+    for cell in cells(config):  # fail fast on bad names or values, before any cell runs
+        cell.config.resolve()
     options = GridOptions(
         backend=args.backend,
         workers=args.workers,

@@ -24,10 +24,26 @@ def cells(config: CompareConfig) -> list[Cell]:
             for planner in config.planners:
                 for seed in range(config.seeds):
                     run = dataclasses.replace(
-                        config.base, robot=robot, model=model, planner=planner, seed=seed, task=config.task
+                        config.base,
+                        robot=robot,
+                        model=model,
+                        planner=planner,
+                        seed=seed,
+                        task=config.task,
+                        model_options=_options_for(model, config.base.model_options),
                     )
                     grid.append(Cell(f"{Path(robot).stem}-{model}-{planner}-seed{seed}", run))
     return grid
+
+
+def _options_for(model: str, options: tuple[tuple[str, object], ...]) -> tuple[tuple[str, object], ...]:
+    """The model options that `model` has (a grid's --model-option epochs=50 skips lstsq and the oracle)."""
+    from mjlearn.models import MODELS
+
+    if model not in MODELS:
+        return ()
+    fields = {f.name for f in dataclasses.fields(MODELS[model].Config)}
+    return tuple((k, v) for k, v in options if k in fields)
 
 
 def run_cell(config: RunConfig, folder: Path) -> dict:
