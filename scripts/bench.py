@@ -35,6 +35,7 @@ SECTIONS = {
     "mpc_floor_ms": ("mpc", "mpc_floor_ms"),
     "oracle_ms": ("mpc", "oracle_ms"),
     "run_s": ("stack", "run_s"),
+    "grid_cells_per_min": ("grid", "grid_cells_per_min"),
 }
 
 

@@ -27,4 +27,5 @@ if ! "$PYTHON" -c "import torch" >/dev/null 2>&1; then
   fi
 fi
 "$PYTHON" -m pip install -q -e ".[dev,ray]"
+command -v pyenv >/dev/null 2>&1 && pyenv rehash  # make the new `mjlearn` command visible
 echo "setup: done ($("$PYTHON" -c 'import torch, mujoco; print("torch", torch.__version__, "mujoco", mujoco.__version__)'))"

@@ -6,25 +6,12 @@ import json
 
 import pytest
 
+from mjlearn.bench.grid import small_grid
 from mjlearn.cli import main
 from mjlearn.experiments.compare import cells, compare
-from mjlearn.experiments.config import CompareConfig, RunConfig
 from mjlearn.experiments.grid import GridOptions
 
-TINY = CompareConfig(
-    robots=("crazyflie", "ionocraft"),
-    models=("lstsq", "mlp"),
-    planners=("random",),
-    seeds=2,
-    base=RunConfig(
-        video=False,
-        seconds=0.1,
-        explore_episodes=2,
-        explore_steps=20,
-        model_options=(("epochs", 3),),
-        planner_options=(("samples", 20), ("horizon", 3)),
-    ),
-)
+TINY = small_grid(quick=True)  # 2 robots x (lstsq, mlp, oracle) x 2 seeds of 0.1 s flights
 TIMING = ("mpc_ms_median",)
 
 

@@ -31,6 +31,7 @@ def cells(config: CompareConfig) -> list[Cell]:
                         seed=seed,
                         task=config.task,
                         model_options=_options_for(model, config.base.model_options),
+                        oracle_threads=config.base.oracle_threads or 1,  # one core per cell, as torch
                     )
                     grid.append(Cell(f"{Path(robot).stem}-{model}-{planner}-seed{seed}", run))
     return grid

@@ -32,9 +32,7 @@ class RunConfig:
     robot: str = "ionocraft"  # robot name or MJCF path
     task: str = "hover"  # task flown by the MPC: hover or fly-out
     model: str = "mlp"  # dynamics model (lstsq, mlp, ensemble, structured, gp) or "oracle" (true physics)
-    planner: str = (
-        "random"  # MPC planner: shooting (Algorithm 1), random, cem, mppi (= planners.DEFAULT_PLANNER)
-    )
+    planner: str = "random"  # MPC planner: shooting (Algorithm 1), random, cem, mppi (DEFAULT_PLANNER)
     objective: str | None = None  # MPC cost; default: the task's own (hover or fly-out)
     seed: int = 0  # seeds exploration, training, the flight's initial state and the planner
     seconds: float | None = None  # flight length; default: the robot's episode_seconds
@@ -50,15 +48,10 @@ class RunConfig:
     width: int = 320  # video width in pixels
     height: int = 240  # video height in pixels
     device: str = "cpu"  # torch device for the model and MPC: cpu, cuda or auto
-    torch_threads: int = (
-        1  # CPU threads for torch: MPC makes many tiny ops, where OpenMP threads only contend
-    )
-    model_options: tuple[
-        tuple[str, object], ...
-    ] = ()  # overrides of the model's config, e.g. (("epochs", 50),)
-    planner_options: tuple[
-        tuple[str, object], ...
-    ] = ()  # overrides of the planner's config, e.g. (("samples", 500),)
+    torch_threads: int = 1  # torch CPU threads: MPC is many tiny ops, and OpenMP threads only contend
+    oracle_threads: int | None = None  # mujoco.rollout threads of the oracle planner (None: all cores)
+    model_options: tuple[tuple[str, object], ...] = ()  # model config overrides: (("epochs", 50),)
+    planner_options: tuple[tuple[str, object], ...] = ()  # planner config overrides: (("samples", 500),)
 
     def resolve(self) -> RunConfig:
         """Fill robot-dependent defaults and validate; the result is what runs and what is written."""

@@ -26,7 +26,7 @@ from mjlearn.experiments.metrics import flight_metrics
 from mjlearn.fileio import write_json
 from mjlearn.models import make_model
 from mjlearn.objectives import make_objective
-from mjlearn.planners import make_planner
+from mjlearn.planners import OracleDynamics, make_planner
 from mjlearn.recorder import Recorder
 from mjlearn.robots import Robot
 from mjlearn.rollout import run_episode
@@ -153,7 +153,8 @@ def _fly(config: RunConfig, robot: Robot, model, device: torch.device, video: bo
     variables = model.variables if model is not None else None
     objective = make_objective(config.objective, robot, variables=variables, target=_target(robot))
     planner = make_planner(config.planner, robot, **{"seed": config.seed, **dict(config.planner_options)})
-    controller = MPCController(robot, model, planner, objective, observation_key="measured", device=device)
+    dynamics = model if model is not None else OracleDynamics(robot, threads=config.oracle_threads)
+    controller = MPCController(robot, dynamics, planner, objective, observation_key="measured", device=device)
     recorder = Recorder({"robot": robot.name, "control_dt": robot.control_dt, "controller": {"name": "mpc"}})
     callbacks = [recorder]
     if video:

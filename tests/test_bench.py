@@ -1,0 +1,56 @@
+"""scripts/bench.py --quick: every section measured, every figure a finite number (no speed asserted)."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "bench.py"
+REQUIRED = (
+    "loop_vs_dm_control",
+    "loop_vs_mj_step",
+    "fastpath_vs_rollout",
+    "mpc_ms",
+    "mpc_floor_ms",
+    "oracle_ms",
+    "train_s_per_epoch",
+    "render_fps",
+    "encode_fps",
+    "run_s",
+    "machine",
+)
+POSITIVE = ("ratio", "fps", "_ms", "s_per_epoch", "N1000", "N5000", "seconds", "rate", "gflops")
+
+
+def leaves(prefix: str, value):
+    if isinstance(value, dict):
+        for key, item in value.items():
+            yield from leaves(f"{prefix}.{key}", item)
+    else:
+        yield prefix, value
+
+
+def test_quick_bench_writes_every_figure(tmp_path):
+    out = tmp_path / "bench.json"
+    done = subprocess.run(
+        [sys.executable, str(SCRIPT), "--quick", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    results = json.loads(out.read_text())
+    for key in REQUIRED:
+        assert key in results and "error" not in results[key], key
+    numbers = [
+        (k, v) for k, v in leaves("", results) if isinstance(v, (int, float)) and not isinstance(v, bool)
+    ]
+    assert len(numbers) > 40
+    for name, value in numbers:
+        assert math.isfinite(value) and value >= 0, name
+        if any(tag in name.rsplit(".", 1)[-1] for tag in POSITIVE):
+            assert value > 0, name
+    assert "loop_vs_dm_control.ratio" in done.stdout  # the table names every figure
