@@ -97,6 +97,11 @@ def test_iterations_add_flown_data_and_refit(tmp_path):
     assert metrics["data_transitions"] == explored + first_flight
 
 
+def mjlearn_run(*flags: str) -> list[str]:
+    """argv of `mjlearn run` on the Crazyflie in a fresh interpreter."""
+    return [sys.executable, "-m", "mjlearn", "run", "--robot", "crazyflie", *flags]
+
+
 def _readable(path: Path) -> bool:
     if path.suffix == ".json":
         json.loads(path.read_text())
@@ -109,20 +114,7 @@ def _readable(path: Path) -> bool:
 
 def test_killing_mjlearn_run_leaves_finished_outputs_intact(tmp_path):
     """SIGKILL at several moments: every file under a final name is complete, none is partial."""
-    argv = [
-        sys.executable,
-        "-m",
-        "mjlearn",
-        "run",
-        "--robot",
-        "crazyflie",
-        "--seconds",
-        "2",
-        "--explore-episodes",
-        "8",
-        "--model-option",
-        "epochs=40",
-    ]
+    argv = mjlearn_run("--seconds", "2", "--explore-episodes", "8", "--model-option", "epochs=40")
     rng = np.random.default_rng(0)
     seen: set[str] = set()
     for attempt, delay in enumerate(sorted(rng.uniform(3.0, 14.0, 4))):
@@ -146,13 +138,7 @@ def test_killing_mjlearn_run_leaves_finished_outputs_intact(tmp_path):
 def test_sigint_ends_mjlearn_run_cleanly(tmp_path):
     out = tmp_path / "run"
     process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "mjlearn",
-            "run",
-            "--robot",
-            "crazyflie",
+        mjlearn_run(
             "--seconds",
             "60",
             "--explore-episodes",
@@ -162,7 +148,7 @@ def test_sigint_ends_mjlearn_run_cleanly(tmp_path):
             "--no-video",
             "--out",
             str(out),
-        ],
+        ),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
