@@ -47,10 +47,16 @@ def plot_flight(
     for i, name in enumerate(("vx", "vy", "vz")):
         axes[1, 0].plot(t, states[:, 3 + i] * length, color=colours[i], label=name)
     axes[1, 0].set_ylabel(f"body velocity ({length_unit}/s)")
+    window = max(1, actions.shape[0] // 100)  # long flights: raw thrusts faint, a moving mean on top
     for i in range(actions.shape[1]):
-        axes[1, 1].step(
-            t[:-1], actions[:, i] * force, where="post", color=colours[i], lw=0.8, label=f"u{i + 1}"
-        )
+        raw = actions[:, i] * force
+        if window == 1:
+            axes[1, 1].step(t[:-1], raw, where="post", color=colours[i], lw=0.8, label=f"u{i + 1}")
+            continue
+        axes[1, 1].plot(t[:-1], raw, color=colours[i], lw=0.3, alpha=0.25)
+        mean = np.convolve(raw, np.ones(window) / window, mode="valid")
+        centred = t[(window - 1) // 2 :][: mean.size]
+        axes[1, 1].plot(centred, mean, color=colours[i], lw=1.2, label=f"u{i + 1} ({window}-step mean)")
     axes[1, 1].axhline(robot.hover_thrust.mean() * force, color="k", ls="--", lw=0.8, label="hover")
     axes[1, 1].axhline(robot.ctrl_high.max() * force, color="grey", ls=":", lw=0.8, label="limit")
     axes[1, 1].set_ylabel(f"thrust ({force_unit})")
