@@ -41,7 +41,7 @@ def test_two_workers_give_the_same_results_from_two_processes(tmp_path):
     one = run_grid(_cells(4), square_cell, tmp_path / "one", GridOptions(workers=1, progress=False))
     two = run_grid(_cells(4), square_cell, tmp_path / "two", GridOptions(workers=2, progress=False))
     assert [r["value"] for r in one.values()] == [r["value"] for r in two.values()]
-    assert len({r["pid"] for r in two.values()}) >= 1 and all(r["pid"] != os.getpid() for r in two.values())
+    assert all(r["pid"] != os.getpid() for r in two.values())  # the cells ran in worker processes
 
 
 def test_resume_recomputes_only_missing_cells(tmp_path):

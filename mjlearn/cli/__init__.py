@@ -18,7 +18,6 @@ COMMANDS = {
     "evaluate": "evaluate",
     "run": "run",
     "compare": "compare",
-    "sweep": "sweep",
 }
 
 
@@ -36,12 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show tracebacks for errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for verb, module_name in COMMANDS.items():
-        try:
-            module = importlib.import_module(f"mjlearn.cli.{module_name}")
-        except ModuleNotFoundError as error:
-            if error.name != f"mjlearn.cli.{module_name}":
-                raise
-            continue
+        module = importlib.import_module(f"mjlearn.cli.{module_name}")
         command = sub.add_parser(verb, help=module.HELP, description=module.HELP)
         command.add_argument(  # SUPPRESS: a --debug before the verb is not reset by the verb's default
             "--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks for errors"

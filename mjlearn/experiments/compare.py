@@ -135,7 +135,9 @@ def plot_comparison(path: Path, rows: list[dict]) -> None:
         axes[0, column].set_title(robot)
         means = [r["pos_rms_m"]["mean"] or np.nan for r in mine]
         stds = [r["pos_rms_m"]["std"] or 0.0 for r in mine]
-        axes[1, column].bar(x, np.asarray(means) * 100, yerr=np.asarray(stds) * 100, color=colours, capsize=3)
+        means, stds = np.asarray(means) * 100, np.asarray(stds) * 100
+        below = np.minimum(stds, np.nan_to_num(means))  # an RMS is never negative: clip the bar's lower arm
+        axes[1, column].bar(x, means, yerr=[below, stds], color=colours, capsize=3)
         axes[1, column].set_ylabel("position RMS (cm)")
         for ax in axes[:, column]:
             ax.set_xticks(x, labels, fontsize=8)
