@@ -111,6 +111,8 @@ def collect(config: CollectConfig, progress: bool = False) -> tuple[Dataset, Col
     recorder = Recorder(
         DatasetMeta(
             robot=robot.name,
+            robot_digest=robot.digest,
+            robot_file=str(robot.xml_path),
             task=config.task,
             physics_dt=robot.physics_dt,
             control_dt=robot.control_dt,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from mjlearn.errors import DeviceError
+from mjlearn.errors import DeviceError, UnknownNameError
 
 DEVICES = ("auto", "cpu", "cuda")
 
@@ -22,4 +22,4 @@ def resolve_device(name: str = "cpu") -> torch.device:
                 "use --device cpu or auto, or install a CUDA build of torch"
             )
         return torch.device(name)
-    raise DeviceError(f"unknown device {name!r}: expected one of {', '.join(DEVICES)}")
+    raise UnknownNameError("device", name, DEVICES)

@@ -1,7 +1,8 @@
 """Errors that say what was wrong and what was expected.
 
 Every error the project raises for bad input derives from `MjlearnError`, so the CLI can print it in
-one line and exit non-zero, while genuine bugs still show a traceback.
+one line and exit non-zero, while genuine bugs still show a traceback. Each class carries the exit
+code the CLI ends with (docs/errors.md): 2 bad input, 3 bad file, 4 the machine (environment or I/O).
 """
 
 from __future__ import annotations
@@ -9,11 +10,19 @@ from __future__ import annotations
 import difflib
 from collections.abc import Iterable
 
+# The CLI's exit codes (docs/errors.md).
+EXIT_FAILED = 1  # the flight or experiment ran and failed
+EXIT_BAD_INPUT = 2  # a name, value, flag or output path that cannot work
+EXIT_BAD_FILE = 3  # an input file (dataset, model) that is missing, corrupt, hostile or for another robot
+EXIT_ENVIRONMENT = 4  # the machine: a missing program, no GL, no GPU, a full disk, a read-only path
+EXIT_INTERNAL = 70  # a bug in mjlearn (its traceback is shown)
+EXIT_INTERRUPTED = 130  # Ctrl-C (SIGINT)
+
 
 class MjlearnError(Exception):
     """Base class for errors caused by bad input, bad files or bad configuration."""
 
-    exit_code = 2
+    exit_code = EXIT_BAD_INPUT
 
 
 class UnknownNameError(MjlearnError, KeyError):
@@ -45,16 +54,28 @@ class ActionError(MjlearnError, ValueError):
 class DatasetError(MjlearnError):
     """A dataset file that is missing, truncated, corrupt, of another version or for another robot."""
 
-    exit_code = 3
+    exit_code = EXIT_BAD_FILE
 
 
 class ModelFileError(MjlearnError):
     """A saved model that is missing, corrupt, of another version or for another robot/observation set."""
 
-    exit_code = 3
+    exit_code = EXIT_BAD_FILE
 
 
-class DeviceError(MjlearnError):
+class EnvironmentIOError(MjlearnError):
+    """The machine, not the input: a missing program (ffmpeg), no GL, a full disk, a read-only or
+    forbidden path."""
+
+    exit_code = EXIT_ENVIRONMENT
+
+
+class OutputPathError(ConfigError):
+    """An output path that names something other than a regular file or a folder (a device, a FIFO,
+    a symlink), or a folder where a file is expected (and the reverse)."""
+
+
+class DeviceError(EnvironmentIOError):
     """A compute device that was asked for but is not available."""
 
 

@@ -1,24 +1,46 @@
 """Writing results: atomic files (a file appears under its final name only when complete) and JSON.
 
 Every output of mjlearn goes through `atomic_path` (for writers that need a file name, such as
-ffmpeg) or `atomic_write` (for writers that take a handle); both give the finished file the usual
-permissions (0666 minus the umask), whatever the temporary file had. `to_jsonable` is the one
-converter of numpy values and paths to JSON types.
+ffmpeg) or `atomic_write` (for writers that take a handle). Both
+- write only over a regular file or where nothing exists (`check_output_file`): a device, a FIFO, a
+  symlink or a folder under an output's name is refused, never replaced;
+- give the finished file the usual permissions (0666 minus the umask), whatever the temporary had, so
+  every output shares one mode;
+- remove the temporaries a killed writer left in the same folder (`clean_stale_temporaries`);
+- turn an OS error (full disk, read-only file system, permissions) into `EnvironmentIOError` naming the
+  path and the reason, and leave the target untouched.
+
+JSON is strict (`dumps`): NaN and infinities, which strict parsers reject, are written as null, and a
+top-level object gains `nonfinite_as_null` listing the keys where that happened.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
+import hashlib
 import json
+import math
 import os
+import re
+import socket
+import stat
 import tempfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
+from mjlearn.errors import EnvironmentIOError, OutputPathError
+
 _UMASK = os.umask(0)
 os.umask(_UMASK)
-PARTIAL_SUFFIX = ".partial"  # temporary files are named .NAME.XXXX.partial[.ext] beside their target
+FILE_MODE = 0o666 & ~_UMASK  # the mode of every finished output
+PARTIAL_SUFFIX = ".partial"  # temporary files are named .NAME.HOST-PID.XXXX.partial[.ext] beside their target
+STALE_AFTER_S = 24 * 3600  # a temporary this old is stale whoever made it (another host, an old mjlearn)
+NONFINITE_KEY = "nonfinite_as_null"  # the note strict JSON adds: which keys held NaN or inf
+_HOST = hashlib.sha256(socket.gethostname().encode()).hexdigest()[:8]
+_TAG = re.compile(r"\.(?P<host>[0-9a-f]{8})-(?P<pid>\d+)\.[^.]*" + re.escape(PARTIAL_SUFFIX))
 
 
 def is_partial(name: str) -> bool:
@@ -26,23 +48,178 @@ def is_partial(name: str) -> bool:
     return name.startswith(".") and PARTIAL_SUFFIX in name
 
 
+def describe_os_error(error: OSError) -> str:
+    """The reason of an OS error in words, e.g. 'No space left on device (ENOSPC)'."""
+    name = errno.errorcode.get(error.errno or 0)
+    reason = error.strerror or str(error)
+    return f"{reason} ({name})" if name else reason
+
+
+def io_error(action: str, path: str | os.PathLike[str], error: OSError) -> EnvironmentIOError:
+    """An EnvironmentIOError naming what was tried, on which path, and why it failed."""
+    return EnvironmentIOError(f"cannot {action} {str(path)!r}: {describe_os_error(error)}")
+
+
+def _kind(mode: int) -> str:
+    for test, name in (
+        (stat.S_ISLNK, "a symlink"),
+        (stat.S_ISDIR, "a folder"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISFIFO, "a FIFO"),
+        (stat.S_ISSOCK, "a socket"),
+    ):
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+def _check_writable_ancestor(path: Path) -> None:
+    """The nearest existing ancestor of `path` must be a folder this process may write into."""
+    ancestor = path.parent
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise OutputPathError(f"cannot write {str(path)!r}: {str(ancestor)!r} is not a folder")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        reason = "read-only file system" if _read_only(ancestor) else "permission denied"
+        raise EnvironmentIOError(f"cannot write {str(path)!r}: {str(ancestor)!r} is not writable ({reason})")
+
+
+def _read_only(folder: Path) -> bool:
+    try:
+        return bool(os.statvfs(folder).f_flag & os.ST_RDONLY)
+    except OSError:
+        return False
+
+
+def check_output_file(path: str | os.PathLike[str]) -> Path:
+    """Raise unless `path` may receive an output file: nothing there, or a regular file; a writable folder.
+
+    Raises OutputPathError (a device, FIFO, socket, symlink or folder under that name) or
+    EnvironmentIOError (a read-only or forbidden folder).
+    """
+    path = Path(path)
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        mode = None
+    except OSError as error:
+        raise io_error("write", path, error) from None
+    if mode is not None and not stat.S_ISREG(mode):
+        raise OutputPathError(
+            f"output {str(path)!r} is {_kind(mode)}: mjlearn writes only over regular files "
+            "(or where nothing exists); choose another path"
+        )
+    _check_writable_ancestor(path)
+    return path
+
+
+def check_output_dir(path: str | os.PathLike[str]) -> Path:
+    """Raise unless `path` is a folder (or a symlink to one) or can be made one, in a writable place.
+
+    Raises OutputPathError (something else under that name) or EnvironmentIOError (not writable).
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        mode = os.lstat(path).st_mode
+        raise OutputPathError(
+            f"output folder {str(path)!r} is {_kind(mode)}, not a folder; choose another path"
+        )
+    if path.is_dir():
+        if not os.access(path, os.W_OK | os.X_OK):
+            reason = "read-only file system" if _read_only(path) else "permission denied"
+            raise EnvironmentIOError(f"cannot write into {str(path)!r} ({reason})")
+    else:
+        _check_writable_ancestor(path)
+    return path
+
+
+def make_dir(path: str | os.PathLike[str]) -> Path:
+    """Create an output folder (and its parents), checked by `check_output_dir`."""
+    path = check_output_dir(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise io_error("create folder", path, error) from None
+    return path
+
+
+def remove_output(path: str | os.PathLike[str]) -> None:
+    """Remove an earlier output (a folder's completion marker, say) before new work replaces it."""
+    path = check_output_file(path)
+    try:
+        path.unlink(missing_ok=True)
+    except OSError as error:
+        raise io_error("remove", path, error) from None
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def clean_stale_temporaries(folder: str | os.PathLike[str]) -> list[str]:
+    """Remove the temporaries of writers that are gone: made on this host by a process that no longer
+    exists, or older than STALE_AFTER_S; return their names. A live writer's temporary is kept."""
+    removed = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    now = time.time()
+    for entry in entries:
+        if not is_partial(entry.name):
+            continue
+        match = _TAG.search(entry.name)
+        try:
+            if match and match["host"] == _HOST and int(match["pid"]) != os.getpid():
+                stale = not _alive(int(match["pid"]))
+            else:
+                stale = now - entry.stat(follow_symlinks=False).st_mtime > STALE_AFTER_S
+            if stale and entry.is_file(follow_symlinks=False):
+                os.unlink(entry.path)
+                removed.append(entry.name)
+        except OSError:
+            continue  # another cleaner got there first, or it is not ours to remove
+    return removed
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     """A temporary path beside `path`, keeping its suffix; renamed onto `path` when the block succeeds.
 
-    On any error (or KeyboardInterrupt) the temporary file is removed and `path` is untouched.
+    On any error (or KeyboardInterrupt) the temporary file is removed and `path` is untouched; an
+    OSError becomes EnvironmentIOError naming `path`. Raises OutputPathError when `path` is not a
+    regular file (see check_output_file).
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=PARTIAL_SUFFIX + path.suffix, dir=path.parent)
-    os.close(fd)
+    path = check_output_file(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        clean_stale_temporaries(path.parent)
+        fd, tmp = tempfile.mkstemp(
+            prefix=f".{path.name}.{_HOST}-{os.getpid()}.",
+            suffix=PARTIAL_SUFFIX + path.suffix,
+            dir=path.parent,
+        )
+        os.close(fd)
+    except OSError as error:
+        raise io_error("write", path, error) from None
     try:
         yield Path(tmp)
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; a finished file gets the usual permissions
+        check_output_file(path)  # nothing else appeared under the name while we wrote
+        os.chmod(tmp, FILE_MODE)  # mkstemp makes 0600; a finished file gets the usual permissions
         os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
+    except BaseException as error:
+        with contextlib.suppress(OSError):
             os.unlink(tmp)
+        if isinstance(error, OSError):
+            raise io_error("write", path, error) from error
         raise
 
 
@@ -68,13 +245,39 @@ def to_jsonable(value):
     raise TypeError(f"cannot write {type(value).__name__} to JSON")
 
 
+def strict_json(obj) -> tuple[object, list[str]]:
+    """`obj` in plain JSON types with every NaN/inf replaced by None, and the keys where that happened
+    (as `a.b[2].c`)."""
+    found: list[str] = []
+
+    def clean(value, where: str):
+        if isinstance(value, dict):
+            return {k: clean(v, f"{where}.{k}" if where else str(k)) for k, v in value.items()}
+        if isinstance(value, (list, tuple)):
+            return [clean(v, f"{where}[{i}]") for i, v in enumerate(value)]
+        if isinstance(value, (str, int, bool)) or value is None:
+            return value
+        if isinstance(value, float):
+            if math.isfinite(value):
+                return value
+            found.append(where or "(value)")
+            return None
+        return clean(to_jsonable(value), where)
+
+    return clean(obj, ""), found
+
+
 def dumps(obj, indent: int | None = None) -> str:
-    """`obj` as JSON text (numpy values and paths converted)."""
-    return json.dumps(obj, indent=indent, default=to_jsonable)
+    """`obj` as strict JSON text: numpy values and paths converted, NaN/inf written as null; a dict
+    gains `nonfinite_as_null` listing those keys."""
+    clean, found = strict_json(obj)
+    if found and isinstance(clean, dict):
+        clean[NONFINITE_KEY] = found
+    return json.dumps(clean, indent=indent, allow_nan=False)
 
 
 def write_json(path: str | os.PathLike[str], obj) -> None:
-    """Write `obj` as indented JSON, atomically."""
+    """Write `obj` as indented strict JSON, atomically."""
     with atomic_write(path, "w") as handle:
         handle.write(dumps(obj, indent=2))
         handle.write("\n")

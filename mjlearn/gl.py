@@ -17,14 +17,14 @@ import ctypes.util
 import os
 import sys
 
-from mjlearn.errors import MjlearnError
+from mjlearn.errors import EnvironmentIOError
 
 _HEADLESS = ("egl", "osmesa")
 # Whether mujoco was imported before a backend was chosen, so that it will not see our choice.
 _MUJOCO_IMPORTED_FIRST = "mujoco" in sys.modules and not os.environ.get("MUJOCO_GL")
 
 
-class RenderBackendError(MjlearnError):
+class RenderBackendError(EnvironmentIOError):
     """No headless OpenGL backend could be started."""
 
 

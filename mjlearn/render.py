@@ -18,8 +18,8 @@ import mediapy
 import mujoco
 import numpy as np
 
-from mjlearn.errors import ConfigError, check_positive
-from mjlearn.fileio import atomic_path
+from mjlearn.errors import ConfigError, EnvironmentIOError, check_positive
+from mjlearn.fileio import atomic_path, check_output_file
 from mjlearn.gl import RenderBackendError, require_backend
 from mjlearn.loop import BaseCallback, Transition
 from mjlearn.robots import Robot
@@ -86,16 +86,46 @@ def render_frame(
         return renderer.render()
 
 
-def write_video(path: str | os.PathLike[str], frames: Sequence[np.ndarray] | np.ndarray, fps: float) -> Path:
-    """Write frames as an h264 mp4, atomically: the file appears under `path` only when complete."""
+def require_ffmpeg(without: str = "pass --no-video") -> None:
+    """Raise EnvironmentIOError, saying how to get one (or do `without`), unless mediapy finds ffmpeg."""
+    if not mediapy.video_is_available():
+        raise EnvironmentIOError(
+            f"video needs ffmpeg, which is not on PATH: install it (apt install ffmpeg) or {without}"
+        )
+
+
+def check_video_path(path: str | os.PathLike[str]) -> Path:
+    """An mp4 output path that may be written (ConfigError, OutputPathError or EnvironmentIOError)."""
     path = Path(path)
-    check_positive("fps", fps)
     if path.suffix.lower() != ".mp4":
         raise ConfigError(f"video path must end in .mp4, got {str(path)!r}")
+    return check_output_file(path)
+
+
+def check_video(model: mujoco.MjModel, config: VideoConfig, without: str = "pass --no-video") -> None:
+    """Everything filming `model` needs, checked before any work: the camera, the image size, a GL
+    context that starts, and ffmpeg. Raises ConfigError or EnvironmentIOError (RenderBackendError)."""
+    camera_id(model, config.camera)
+    make_renderer(model, config.width, config.height).close()
+    require_ffmpeg(without)
+
+
+def write_video(path: str | os.PathLike[str], frames: Sequence[np.ndarray] | np.ndarray, fps: float) -> Path:
+    """Write frames as an h264 mp4, atomically: the file appears under `path` only when complete.
+
+    Raises EnvironmentIOError when ffmpeg is missing or fails (the target is then untouched).
+    """
+    path = check_video_path(path)
+    check_positive("fps", fps)
     if len(frames) == 0:
         raise ConfigError("no frames to write: the episode recorded no video frames")
+    require_ffmpeg()
     with atomic_path(path) as tmp:
-        mediapy.write_video(tmp, frames, fps=fps, codec="h264", **_H264_ARGS)
+        try:
+            mediapy.write_video(tmp, frames, fps=fps, codec="h264", **_H264_ARGS)
+        except (RuntimeError, OSError) as error:  # ffmpeg exited early, crashed or was killed
+            detail = " ".join(str(error).replace(str(tmp), path.name).split())[:300]
+            raise EnvironmentIOError(f"ffmpeg could not write {str(path)!r}: {detail}") from error
     return path
 
 

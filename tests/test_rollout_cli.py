@@ -62,5 +62,5 @@ def test_robots_lists_derived_numbers() -> None:
     ).stdout
     assert "crazyflie: mass 27 g, hover thrust 66.2175 mN per actuator" in out
     assert "ionocraft: mass 0.067 g, hover thrust 0.164317 mN per actuator" in out
-    assert "yaw authority no" in out
+    assert "yaw authority: no (no yaw torque)" in out
     assert "tau_z     -0.0251    0.0251   -0.0251    0.0251" in out

@@ -1,4 +1,9 @@
-"""The `mjlearn` command: one subcommand module per verb, each with add_arguments() and main()."""
+"""The `mjlearn` command: one subcommand module per verb, each with add_arguments() and main().
+
+Exit codes (docs/errors.md): 0 success, 1 the flight or experiment failed, 2 bad input, 3 bad file,
+4 the machine (environment or I/O: no ffmpeg, a full disk, a read-only path), 70 an internal error
+(a bug: its traceback is shown), 130 interrupted. Every error but a bug is one line on stderr.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +12,9 @@ import importlib
 import sys
 import traceback
 
-from mjlearn.errors import MjlearnError
+from mjlearn.cli.interrupts import Interrupts, caused_by_interrupt
+from mjlearn.errors import EXIT_ENVIRONMENT, EXIT_INTERNAL, EXIT_INTERRUPTED, MjlearnError
+from mjlearn.fileio import describe_os_error
 
 # verb -> module under mjlearn.cli; each module defines HELP, add_arguments(parser) and main(args) -> int
 COMMANDS = {
@@ -48,21 +55,56 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.command is None:
-        parser.print_help()
-        return 0
+    """Run one verb and return its exit code. Ctrl-C at any moment, imports included, returns 130
+    after one line; with `argv` None (the `mjlearn` program) SIGINT stays ignored afterwards."""
+    words = sys.argv[1:] if argv is None else argv
+    verb = next((w for w in words if not w.startswith("-")), None)  # named in messages before parsing
+    call = argparse.Namespace(command=verb if verb in COMMANDS else None, debug=False)
+    interrupts = Interrupts(final=argv is None)
+    with interrupts:
+        try:
+            code = _run(argv, call)
+        except KeyboardInterrupt:
+            code = EXIT_INTERRUPTED
+        if code == EXIT_INTERRUPTED or interrupts.received:
+            _say(call, "interrupted")
+            code = EXIT_INTERRUPTED
+    return code
+
+
+def _say(call: argparse.Namespace, message: str) -> None:
+    print(f"mjlearn {call.command}: {message}" if call.command else f"mjlearn: {message}", file=sys.stderr)
+
+
+def _run(argv: list[str] | None, call: argparse.Namespace) -> int:
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        call.command, call.debug = args.command, getattr(args, "debug", False)
+        if args.command is None:
+            parser.print_help()
+            return 0
         return int(args._main(args) or 0)
     except MjlearnError as error:
-        if args.debug:
+        if call.debug:
             traceback.print_exc()
-        print(f"mjlearn {args.command}: error: {error}", file=sys.stderr)
+        _say(call, f"error: {error}")
         return error.exit_code
-    except KeyboardInterrupt:
-        print(f"mjlearn {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except OSError as error:  # what no check could foresee: the disk filled, a file vanished
+        if call.debug:
+            traceback.print_exc()
+        where = f"{error.filename!r}: " if error.filename else ""
+        _say(call, f"error: {where}{describe_os_error(error)}")
+        return EXIT_ENVIRONMENT
+    except MemoryError:
+        _say(call, "error: out of memory: ask for less (episodes, samples, model size) or free memory")
+        return EXIT_ENVIRONMENT
+    except Exception as error:  # a bug: show where, and say it is one
+        if caused_by_interrupt(error):
+            raise KeyboardInterrupt from None
+        traceback.print_exc()
+        _say(call, f"internal error (a bug in mjlearn, please report it): {type(error).__name__}: {error}")
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

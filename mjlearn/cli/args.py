@@ -12,6 +12,7 @@ import argparse
 import dataclasses
 import json
 import sys
+from pathlib import Path
 
 from mjlearn.errors import ConfigError
 from mjlearn.errors import check_seed as _check_seed
@@ -28,6 +29,16 @@ def names(text: str) -> tuple[str, ...]:
 def check_seed(seed: int, flag: str = "--seed") -> int:
     """Raise ConfigError unless the seed is one numpy accepts after mjlearn's offsets."""
     return _check_seed(seed, flag)
+
+
+def check_outputs(folder: Path | None, *files: Path) -> None:
+    """Before any work: the output folder (if any) and each output file may be written (fileio checks)."""
+    from mjlearn.fileio import check_output_dir, check_output_file
+
+    if folder is not None:
+        check_output_dir(folder)
+    for path in files:
+        check_output_file(path if folder is None else folder / path)
 
 
 def defaults(config_class) -> argparse.Namespace:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from mjlearn.cli.args import names
+from mjlearn.cli.args import check_outputs, names
 from mjlearn.errors import UnknownNameError
 
 HELP = "measure speed (loop, fast path, render, models, MPC, grid) beside references; write JSON"
@@ -28,6 +28,7 @@ def main(args: argparse.Namespace) -> int:
     for key in args.only:
         if key not in SECTIONS:
             raise UnknownNameError("benchmark section", key, SECTIONS)
+    check_outputs(None, args.out)
     results, failed = run_sections(list(args.only or SECTIONS), args.quick)
     write_json(args.out, results)
     print(table(results))

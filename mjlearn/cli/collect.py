@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from mjlearn.cli.args import check_seed, resolve_threads
+from mjlearn.cli.args import check_outputs, check_seed, resolve_threads
 from mjlearn.errors import ConfigError
 
 HELP = "fly exploration episodes (random, pid-noise or uniform) and write them as a dataset"
@@ -67,6 +67,7 @@ def main(args: argparse.Namespace) -> int:
     resolve_threads(args, "collect")
     if args.seed is not None:
         check_seed(args.seed)
+    check_outputs(None, args.out)
     given = {
         "robot": args.robot,
         "controller": args.controller,

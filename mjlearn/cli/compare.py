@@ -9,6 +9,7 @@ from pathlib import Path
 from mjlearn.cli.args import (
     add_option_flags,
     add_thread_flags,
+    check_outputs,
     defaults,
     names,
     parse_options,
@@ -54,7 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from mjlearn.experiments.compare import cells, compare
+    from mjlearn.experiments.compare import OUTPUTS, cells, compare
 
     resolve_threads(args, "compare")
     base = RunConfig(
@@ -65,7 +66,6 @@ def main(args: argparse.Namespace) -> int:
         device=args.device,
         torch_threads=args.torch_threads,
         sim_threads=args.sim_threads,
-        model_options=parse_options(args.model_option, "--model-option"),
         planner_options=parse_options(args.planner_option, "--planner-option"),
     )
     config = CompareConfig(
@@ -75,9 +75,10 @@ def main(args: argparse.Namespace) -> int:
         seeds=args.seeds,
         task=args.task,
         base=base,
+        model_options=parse_options(args.model_option, "--model-option"),
     )
-    for cell in cells(config):  # fail fast on bad names or values, before any cell runs
-        cell.config.resolve()
+    cells(config)  # fail fast on bad names or values, before any cell runs
+    check_outputs(args.out, *(Path(name) for name in OUTPUTS))
     options = GridOptions(
         backend=args.backend,
         workers=args.workers,
@@ -87,7 +88,7 @@ def main(args: argparse.Namespace) -> int:
         threads_per_cell=args.torch_threads,
         progress=sys.stderr.isatty(),
     )
-    compare(config, args.out, options)
+    compare(config, args.out, options, log=lambda line: print(line, file=sys.stderr))
     print((args.out / "table.md").read_text(), end="")
     print(f"wrote {args.out / 'table.md'}, {args.out / 'results.json'}, {args.out / 'compare.png'}")
     return 0

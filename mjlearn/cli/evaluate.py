@@ -5,8 +5,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from mjlearn.cli.args import check_outputs, check_seed
 from mjlearn.data import Dataset
-from mjlearn.fileio import write_json
+from mjlearn.fileio import make_dir, remove_output, write_json
+
+OUTPUTS = ("kstep.json", "trajectories.png", "kstep.png")
 
 HELP = "evaluate a trained model on a dataset: DIR2/kstep.json, trajectories.png and kstep.png"
 
@@ -30,11 +33,14 @@ def main(args: argparse.Namespace) -> int:
     from mjlearn.evaluation import format_one_step
     from mjlearn.models import load_model
 
+    check_seed(args.seed)
+    check_outputs(args.out, *map(Path, OUTPUTS))
     data = Dataset.load(args.data)
     path = args.model / "model.pt" if args.model.is_dir() else args.model
     model = load_model(path, robot=data.robot, variables=data.variables, device=args.device)
     result = evaluation.evaluate(model, data, args.horizon, args.starts, args.seed)
-    args.out.mkdir(parents=True, exist_ok=True)
+    make_dir(args.out)
+    remove_output(args.out / "kstep.json")
     write_json(args.out / "kstep.json", {"model_file": str(path), "data": str(args.data), **result})
     title = f"{model.name} on {data.robot}"
     evaluation.plot_trajectories(

@@ -22,7 +22,7 @@ def describe(robot: Robot) -> list[str]:
         f"{robot.name}: mass {robot.mass * 1e3:.4g} g, hover thrust {hover * 1e3:.6g} mN per actuator "
         f"(range {robot.ctrl_low[0] * 1e3:.4g}..{robot.ctrl_high[0] * 1e3:.4g} mN), "
         f"physics {robot.physics_dt * 1e3:.4g} ms, control {robot.control_dt * 1e3:.4g} ms, "
-        f"yaw authority {'yes' if robot.has_yaw_authority else 'no'}",
+        f"yaw authority: {'yes' if robot.has_yaw_authority else f'no ({robot.yaw_authority_reason})'}",
         f"  mixer (per N of {', '.join(robot.actuators)}):",
     ]
     for name, row in zip(WRENCH_NAMES, robot.mixer, strict=True):

@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 
 from mjlearn import suite
+from mjlearn.cli.args import check_seed
 from mjlearn.controllers.registry import CONTROLLERS, make_controller
 from mjlearn.errors import check_positive
 from mjlearn.evaluation import flight_metrics
 from mjlearn.loop import run_episode
 from mjlearn.recorder import Recorder
-from mjlearn.render import VideoConfig, VideoRecorder
+from mjlearn.render import VideoConfig, VideoRecorder, check_video, check_video_path
 from mjlearn.robots import load_robot
 
 HELP = "fly one episode (e.g. PID hover), print how it went and optionally write an mp4"
@@ -31,6 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    check_seed(args.seed)
     robot = load_robot(args.robot)
     seconds = robot.param("episode_seconds") if args.seconds is None else args.seconds
     check_positive("--seconds", seconds)
@@ -38,8 +40,11 @@ def main(args: argparse.Namespace) -> int:
     controller = make_controller(args.controller, robot, target=env.task.target, seed=args.seed)
     recorder = Recorder()
     callbacks = [recorder]
-    if args.video:
-        video = VideoRecorder(VideoConfig(args.camera, args.fps, args.width, args.height))
+    if args.video:  # everything the video needs is checked before the flight
+        config = VideoConfig(args.camera, args.fps, args.width, args.height)
+        check_video_path(args.video)
+        check_video(robot.model(), config, without="leave out --video")
+        video = VideoRecorder(config)
         callbacks.append(video)
     record = run_episode(env, controller, callbacks, seconds=seconds)
     metrics = flight_metrics(robot, args.task, recorder.dataset().states, record, env.task.target, seconds)

@@ -14,6 +14,7 @@ from mjlearn.cli.args import (
     parse_options,
     resolve_threads,
 )
+from mjlearn.errors import EXIT_ENVIRONMENT, EXIT_FAILED
 from mjlearn.experiments.config import RunConfig
 
 HELP = "explore -> fit a model -> fly the true robot with MPC on it -> metrics, plots and video"
@@ -120,4 +121,10 @@ def main(args: argparse.Namespace) -> int:
         f"{metrics['yaw_drift_rad']:.3f} rad, MPC {metrics['mpc_ms_median']:.1f} ms/decision, "
         f"data {metrics['data_seconds']:.2f} s, wall {metrics['wall_s']:.0f} s -> {out}"
     )
-    return 0 if metrics["success"] else 1
+    failed = metrics["failed_outputs"]
+    if failed:  # the results are in metrics.json; say what is missing, in one line
+        missing = "; ".join(f"{name}: {reason}" for name, reason in failed.items())
+        print(f"mjlearn run: error: not written (recorded in metrics.json): {missing}", file=sys.stderr)
+    if not metrics["success"]:
+        return EXIT_FAILED
+    return EXIT_ENVIRONMENT if failed else 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from mjlearn.cli.args import check_seed
+from mjlearn.cli.args import check_outputs, check_seed
 
 HELP = "sweep the MLP's layers, width, learning rate and epochs (Fig. 6); write sweep.json and sweep.png"
 
@@ -28,6 +28,7 @@ def main(args: argparse.Namespace) -> int:
     from mjlearn.robots import load_robot
 
     check_seed(args.seed)
+    check_outputs(args.out, Path("sweep.json"), Path("sweep.png"))
     load_robot(args.robot)  # a bad name fails before any flight
     config = dataclasses.replace(QUICK if args.quick else SweepConfig(), robot=args.robot, seed=args.seed)
     result = sweep(config, progress=True)

@@ -6,10 +6,17 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from mjlearn.cli.args import add_option_flags, add_thread_flags, check_seed, parse_options, resolve_threads
+from mjlearn.cli.args import (
+    add_option_flags,
+    add_thread_flags,
+    check_outputs,
+    check_seed,
+    parse_options,
+    resolve_threads,
+)
 from mjlearn.data import Dataset
 from mjlearn.errors import ConfigError
-from mjlearn.fileio import write_json
+from mjlearn.fileio import make_dir, remove_output, write_json
 
 HELP = "fit a dynamics model (lstsq, mlp, ensemble, structured, gp) to a dataset; write DIR/model.pt"
 SHORTCUTS = ("epochs", "hidden", "layers", "lr")  # --epochs N is --model-option epochs=N
@@ -41,6 +48,7 @@ def main(args: argparse.Namespace) -> int:
 
     resolve_threads(args, "train")
     check_seed(args.seed)
+    check_outputs(args.out, Path("model.pt"), Path("metrics.json"))
     options = dict(parse_options(args.model_option, "--model-option"))
     options.update({k: getattr(args, k) for k in SHORTCUTS if getattr(args, k) is not None})
     if args.torch_threads:
@@ -54,7 +62,8 @@ def main(args: argparse.Namespace) -> int:
     model = make_model(args.model, data.robot, data.variables, seed=args.seed, device=args.device, **options)
     history = model.fit(train, validation, progress=args.progress)
     test_metrics = one_step(model, test)
-    args.out.mkdir(parents=True, exist_ok=True)
+    make_dir(args.out)
+    remove_output(args.out / "metrics.json")  # written last: the folder is complete when it is back
     model.save(args.out / "model.pt")
     write_json(
         args.out / "metrics.json",

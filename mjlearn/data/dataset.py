@@ -9,6 +9,11 @@ File format (`.npz`, format version 1), arrays with episodes stored back to back
                                    (robot, control_dt, variables and units of `observations`,
                                    controller, observation config, seed, end_reasons, ...)
 Transitions never cross an episode boundary: (x_t, u_t, x_{t+1}) are taken within each episode.
+
+`Dataset.load` trusts nothing it has not checked: each array's header (kind, shape) is read and checked
+against the others and against its real size in the file before any array is read, so a damaged or
+hostile file (wrong types, a header claiming 1e11 rows) is refused with a DatasetError, not a
+MemoryError; then the metadata's types, the values' finiteness and the robot it was made for.
 """
 
 from __future__ import annotations
@@ -26,10 +31,17 @@ import numpy as np
 from mjlearn.data.meta import DatasetMeta
 from mjlearn.errors import ConfigError, DatasetError
 from mjlearn.fileio import atomic_write, dumps
+from mjlearn.robots.digest import RobotIdentity
 
 FORMAT = "mjlearn.dataset"
 VERSION = 1
 _ARRAYS = ("states", "observations", "actions", "lengths")
+_KINDS = {"states": "f", "observations": "f", "actions": "f", "lengths": "iu", "metadata": "U"}
+_HEADER_READERS = {
+    (1, 0): np.lib.format.read_array_header_1_0,
+    (2, 0): np.lib.format.read_array_header_2_0,
+}
+_MAX_DEFLATE_RATIO = 1100  # deflate cannot expand more than ~1032:1, so a member claiming more lies
 
 
 @dataclass(frozen=True, eq=False)
@@ -165,6 +177,9 @@ class Dataset:
                         f"cannot concatenate datasets with different {key}: "
                         f"{getattr(self.meta, key)!r} and {getattr(other.meta, key)!r}"
                     )
+            self.meta.robot_identity.check(
+                other.meta.robot_identity, "a dataset to concatenate", DatasetError
+            )
         sets = (self, *others)
         meta = self.meta.replace(
             end_reasons=tuple(r for d in sets for r in (d.meta.end_reasons or (None,) * d.n_episodes)),
@@ -196,20 +211,17 @@ class Dataset:
         return path
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str], robot: str | None = None) -> Dataset:
-        """Read a dataset, refusing missing, corrupt or foreign files (and another robot's data)."""
+    def load(cls, path: str | os.PathLike[str], robot: str | RobotIdentity | None = None) -> Dataset:
+        """Read a dataset, refusing missing, corrupt, hostile or foreign files, and another robot's data:
+        `robot` is a name, or a RobotIdentity (`Robot.identity`) whose MJCF digest must match too."""
         path = Path(path)
         if not path.is_file():
             raise DatasetError(
                 f"dataset file {str(path)!r} does not exist: expected a .npz made by mjlearn collect"
             )
         try:
+            _check_headers(path)
             with np.load(path, allow_pickle=False) as archive:
-                missing = [k for k in (*_ARRAYS, "metadata") if k not in archive.files]
-                if missing:
-                    raise DatasetError(
-                        f"{path.name} is not an mjlearn dataset: it lacks {', '.join(missing)}"
-                    )
                 arrays = {k: archive[k] for k in _ARRAYS}
                 meta = json.loads(str(archive["metadata"]))
         except DatasetError:
@@ -218,17 +230,75 @@ class Dataset:
             raise DatasetError(
                 f"{path.name} is truncated or corrupt ({type(error).__name__}: {error})"
             ) from None
+        if not isinstance(meta, dict):
+            raise DatasetError(f"{path.name} is not an mjlearn dataset (its metadata is not a JSON object)")
         if meta.get("format") != FORMAT:
             raise DatasetError(f"{path.name} is not an mjlearn dataset (format {meta.get('format')!r})")
         if meta.get("version") != VERSION:
             raise DatasetError(
                 f"{path.name} has dataset format version {meta.get('version')!r}; this mjlearn reads version {VERSION}"
             )
-        if robot is not None and meta.get("robot") != robot:
-            raise DatasetError(f"{path.name} holds data for robot {meta.get('robot')!r}, not {robot!r}")
         meta.pop("format")
         meta.pop("version")
-        dataset = cls(meta=DatasetMeta.from_json(meta, path.name), **arrays)
+        info = DatasetMeta.from_json(meta, path.name)
+        if robot is not None:
+            wanted = robot if isinstance(robot, RobotIdentity) else RobotIdentity(str(robot))
+            wanted.check(info.robot_identity, path.name, DatasetError)
+        if len(info.variables) != arrays["observations"].shape[1]:
+            raise DatasetError(
+                f"{path.name}: metadata names {len(info.variables)} observation variables for "
+                f"{arrays['observations'].shape[1]} columns"
+            )
+        dataset = cls(meta=info, **arrays)
         if not all(np.all(np.isfinite(a)) for a in (dataset.states, dataset.observations, dataset.actions)):
             raise DatasetError(f"{path.name} contains NaN or inf values")
         return dataset
+
+
+def _check_headers(path: Path) -> None:
+    """Refuse a dataset whose arrays are missing, of the wrong kind, inconsistent in shape or larger than
+    the file can hold, from the .npy headers alone (nothing is allocated). Raises DatasetError."""
+    with zipfile.ZipFile(path) as archive:
+        members = {Path(info.filename).stem: info for info in archive.infolist()}
+        missing = [k for k in (*_ARRAYS, "metadata") if k not in members]
+        if missing:
+            raise DatasetError(f"{path.name} is not an mjlearn dataset: it lacks {', '.join(missing)}")
+        shapes = {}
+        for name, kinds in _KINDS.items():
+            info = members[name]
+            with archive.open(info) as handle:
+                version = np.lib.format.read_magic(handle)
+                if version not in _HEADER_READERS:
+                    raise DatasetError(
+                        f"{path.name}: array {name!r} has .npy format {version}, expected 1.0 or 2.0"
+                    )
+                shape, _, dtype = _HEADER_READERS[version](handle)
+                header = handle.tell()
+            if dtype.kind not in kinds or dtype.hasobject:
+                raise DatasetError(f"{path.name}: array {name!r} holds {dtype}, expected kind {kinds!r}")
+            size = header + int(np.prod(shape, dtype=object)) * dtype.itemsize
+            ratio = 1 if info.compress_type == zipfile.ZIP_STORED else _MAX_DEFLATE_RATIO
+            if info.file_size != size or size > ratio * max(info.compress_size, 1) + header:
+                raise DatasetError(
+                    f"{path.name}: array {name!r} claims shape {shape} ({size} bytes) but the file holds "
+                    f"{info.file_size} bytes for it: truncated, corrupt or hostile"
+                )
+            shapes[name] = shape
+    _check_shapes(path, shapes)
+
+
+def _check_shapes(path: Path, shapes: dict[str, tuple[int, ...]]) -> None:
+    states, observations, actions, lengths = (shapes[k] for k in _ARRAYS)
+    expected = {
+        "states": len(states) == 2 and states[1] == 12,
+        "observations": len(observations) == 2 and observations[0] == (states or (0,))[0],
+        "actions": len(actions) == 2 and actions[1] == 4,
+        "lengths": len(lengths) == 1,
+        "metadata": shapes["metadata"] == (),
+    }
+    wrong = [k for k, ok in expected.items() if not ok]
+    if wrong or states[0] != actions[0] + lengths[0]:
+        raise DatasetError(
+            f"{path.name}: array shapes do not fit together (states {states}, observations {observations}, "
+            f"actions {actions}, lengths {lengths}; expected (S, 12), (S, d), (A, 4), (E,) with S = A + E)"
+        )

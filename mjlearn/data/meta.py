@@ -11,7 +11,27 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from mjlearn.errors import DatasetError
+from mjlearn.robots.digest import RobotIdentity
 from mjlearn.state import STATE_NAMES, STATE_UNITS
+
+# The kind each stored field must have (a hostile or damaged file is refused before use).
+_NUMBER = (int, float)
+_KINDS: dict[str, tuple[type, ...]] = {
+    "robot": (str,),
+    "robot_digest": (str,),
+    "robot_file": (str,),
+    "control_dt": _NUMBER,
+    "physics_dt": (*_NUMBER, type(None)),
+    "task": (str, type(None)),
+    "controller": (str, type(None)),
+    "controller_config": (dict,),
+    "observation": (dict,),
+    "seed": (int, type(None)),
+    "collect_config": (dict,),
+    "mjlearn_version": (str,),
+    "extra": (dict,),
+}
+_STRING_LISTS = ("variables", "units", "state_variables")
 
 
 @dataclass(frozen=True)
@@ -19,6 +39,8 @@ class DatasetMeta:
     """Metadata of a `Dataset` (see mjlearn.data.dataset for the file layout)."""
 
     robot: str = ""  # robot name (its MJCF file stem)
+    robot_digest: str = ""  # the robot's MJCF digest (mjlearn.robots.digest); "" where unknown
+    robot_file: str = ""  # the robot's MJCF file when the data were made; "" where unknown
     control_dt: float = 0.0  # seconds per control step (one transition)
     physics_dt: float | None = None  # seconds per physics step, for simulated data
     task: str | None = None  # task whose initial states and termination the episodes used
@@ -41,6 +63,11 @@ class DatasetMeta:
                 f"dataset metadata has {len(self.variables)} variables but {len(self.units)} units"
             )
 
+    @property
+    def robot_identity(self) -> RobotIdentity:
+        """The robot the data were made on (name, MJCF digest, file)."""
+        return RobotIdentity(self.robot, self.robot_digest, self.robot_file)
+
     def replace(self, **changes) -> DatasetMeta:
         """A copy with `changes` applied."""
         return dataclasses.replace(self, **changes)
@@ -58,14 +85,29 @@ class DatasetMeta:
 
         Raises DatasetError when a field has the wrong kind of value.
         """
+        if not isinstance(values, dict):
+            raise DatasetError(f"{source}: metadata must be a JSON object, got {type(values).__name__}")
         names = {f.name for f in dataclasses.fields(cls)}
         known = {k: v for k, v in values.items() if k in names}
+        for key, kinds in _KINDS.items():
+            if key in known and (not isinstance(known[key], kinds) or isinstance(known[key], bool)):
+                raise DatasetError(f"{source}: metadata {key!r} has the wrong type: {known[key]!r}")
         extra = {**known.pop("extra", {}), **{k: v for k, v in values.items() if k not in names}}
-        for key in ("variables", "units", "state_variables", "end_reasons", "sources"):
+        for key in (*_STRING_LISTS, "end_reasons", "sources"):
             if key in known:
                 if not isinstance(known[key], (list, tuple)):
                     raise DatasetError(f"{source}: metadata {key!r} must be a list, got {known[key]!r}")
+                allowed = (str,) if key in _STRING_LISTS else (str, type(None))
+                if not all(isinstance(v, allowed) for v in known[key]):
+                    raise DatasetError(
+                        f"{source}: metadata {key!r} must be a list of names, got {known[key]!r}"
+                    )
                 known[key] = tuple(known[key])
+        control_dt = known.get("control_dt", 0.0)
+        if not (control_dt == control_dt and 0 <= control_dt < float("inf")):
+            raise DatasetError(
+                f"{source}: metadata control_dt must be a finite number >= 0, got {control_dt!r}"
+            )
         try:
             return cls(**known, extra=extra)
         except TypeError as error:

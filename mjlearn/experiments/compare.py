@@ -10,13 +10,16 @@ import numpy as np
 from mjlearn.dynamics import ORACLE
 from mjlearn.evaluation.experiment_plots import plot_comparison
 from mjlearn.experiments.config import CompareConfig, RunConfig
-from mjlearn.experiments.grid import Cell, GridOptions, run_grid
+from mjlearn.experiments.grid import Cell, GridOptions, resume_plan, run_grid
 from mjlearn.experiments.run import run_experiment
-from mjlearn.fileio import atomic_write, write_json
+from mjlearn.fileio import atomic_write, check_output_dir, make_dir, remove_output, write_json
+
+OUTPUTS = ("results.json", "table.md", "compare.png")  # results.json first removed, then written last
 
 
 def cells(config: CompareConfig) -> list[Cell]:
-    """One cell per robot x (models + oracle) x planner x seed."""
+    """One cell per robot x (models + oracle) x planner x seed, each config resolved (so that its resume
+    hash covers what it will run). Raises MjlearnError for any name or value no cell can run."""
     grid = []
     for robot in config.robots:
         for model in (*config.models, ORACLE):
@@ -29,15 +32,16 @@ def cells(config: CompareConfig) -> list[Cell]:
                         planner=planner,
                         seed=seed,
                         task=config.task,
-                        model_options=_options_for(model, config.base.model_options),
+                        model_options=_options_for(model, config.all_model_options),
                         sim_threads=config.base.sim_threads or 1,  # one core per cell, as torch
                     )
-                    grid.append(Cell(f"{Path(robot).stem}-{model}-{planner}-seed{seed}", run))
+                    grid.append(Cell(f"{Path(robot).stem}-{model}-{planner}-seed{seed}", run.resolve()))
     return grid
 
 
 def _options_for(model: str, options: tuple[tuple[str, object], ...]) -> tuple[tuple[str, object], ...]:
-    """The model options that `model` has (a grid's --model-option epochs=50 skips lstsq and the oracle)."""
+    """The model options that `model` has (a grid's --model-option epochs=50 skips lstsq and the oracle;
+    CompareConfig refuses a key that no model of the grid has)."""
     from mjlearn.models import MODELS
 
     if model not in MODELS:
@@ -51,16 +55,29 @@ def run_cell(config: RunConfig, folder: Path) -> dict:
     return run_experiment(config, folder)
 
 
-def compare(config: CompareConfig, out_dir: Path, options: GridOptions = GridOptions()) -> list[dict]:
-    """Run the grid and write results.json, table.md and compare.png into out_dir; return the rows."""
+def compare(
+    config: CompareConfig, out_dir: Path, options: GridOptions = GridOptions(), log=None
+) -> list[dict]:
+    """Run the grid and write results.json, table.md and compare.png into out_dir; return the rows.
+
+    With `options.resume`, `log` (a callable taking a line) hears how many cells are reused and how
+    many are rerun because their config changed; results.json records the same under "resume".
+    """
     out_dir = Path(out_dir)
     grid = cells(config)
+    check_output_dir(out_dir / "cells")
+    make_dir(out_dir)
+    remove_output(out_dir / "results.json")  # the folder is complete again when this grid has finished
+    plan = resume_plan(grid, out_dir / "cells") if options.resume else None
+    if plan is not None and log is not None:
+        log(plan.line())
     results = run_grid(grid, run_cell, out_dir / "cells", options)
     rows = summarise(grid, results)
-    write_json(out_dir / "results.json", {"rows": rows, "cells": results})
     with atomic_write(out_dir / "table.md", "w") as handle:
         handle.write(markdown_table(rows))
     plot_comparison(out_dir / "compare.png", rows)
+    resume = None if plan is None else {k: len(getattr(plan, k)) for k in ("reused", "rerun", "missing")}
+    write_json(out_dir / "results.json", {"rows": rows, "cells": results, "resume": resume})
     return rows
 
 

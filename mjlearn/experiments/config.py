@@ -125,6 +125,10 @@ class RunConfig:
     def robot_spec(self) -> Robot:
         return load_robot(self.robot)
 
+    def fingerprint(self) -> dict:
+        """What identifies this run's work (a grid's resume hash): the config and its robot's MJCF digest."""
+        return {**self.to_json(), "robot_digest": self.robot_spec().digest}
+
     def to_json(self) -> dict:
         data = dataclasses.asdict(self)
         data["model_options"] = dict(self.model_options)
@@ -142,10 +146,35 @@ class CompareConfig:
     seeds: int = 5  # seeds 0 .. seeds-1 per combination
     task: str = "hover"  # task flown
     base: RunConfig = dataclasses.field(default_factory=lambda: RunConfig(video=False))  # as for mjlearn run
+    model_options: tuple[tuple[str, object], ...] = ()  # each model gets the keys it has (with base's)
 
     def __post_init__(self) -> None:
+        """Raises ConfigError for no seeds, an empty axis, or a model option no model in the grid has."""
         if not isinstance(self.seeds, int) or isinstance(self.seeds, bool) or self.seeds < 1:
             raise ConfigError(f"--seeds must be >= 1, got {self.seeds!r}")
         for name in ("robots", "models", "planners"):
             if not getattr(self, name):
                 raise ConfigError(f"a comparison needs at least one of {name}")
+        self._check_model_options()
+
+    @property
+    def all_model_options(self) -> tuple[tuple[str, object], ...]:
+        """The base run's model options, then the grid's."""
+        return (*self.base.model_options, *self.model_options)
+
+    def _check_model_options(self) -> None:
+        from mjlearn.dynamics import ORACLE, is_oracle
+        from mjlearn.models import MODELS
+
+        for model in self.models:
+            if not is_oracle(model) and model not in MODELS:
+                raise UnknownNameError("model", model, [*MODELS, ORACLE])
+        fields = {
+            m: {f.name for f in dataclasses.fields(MODELS[m].Config)} for m in self.models if m in MODELS
+        }
+        for key, _ in self.all_model_options:
+            if not any(key in names for names in fields.values()):
+                known = "; ".join(f"{m}: {', '.join(sorted(names))}" for m, names in fields.items())
+                raise ConfigError(
+                    f"--model-option {key}: no model in this comparison has it (options of {known or 'none'})"
+                )

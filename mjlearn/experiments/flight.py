@@ -66,6 +66,8 @@ def fly(config: RunConfig, robot: Robot, model, device: torch.device, video: boo
     recorder = Recorder(
         DatasetMeta(
             robot=robot.name,
+            robot_digest=robot.digest,
+            robot_file=str(robot.xml_path),
             task=config.task,
             control_dt=robot.control_dt,
             physics_dt=robot.physics_dt,

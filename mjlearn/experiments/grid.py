@@ -1,16 +1,29 @@
 """A grid of independent cells run on a process pool or a Ray cluster, resumable.
 
 A cell is a pure function of its config that writes its own folder; `metrics.json` is written last
-(atomically), so its presence marks the cell complete and `resume=True` skips it. Every cell runs
-with a fixed number of torch threads, so results do not depend on the backend or the worker count.
+(atomically), so its presence marks the cell complete. Before a cell runs, the grid removes its old
+metrics.json and records in `cell.json` a hash of the config it runs (`config_hash`); `resume=True`
+reuses a finished cell only when that hash matches, and reruns it otherwise (`resume_plan` says which).
+Every cell runs with a fixed number of torch threads, so results do not depend on the backend or the
+worker count.
+
+Process control of the local pool: workers ignore SIGINT (the parent decides) and exit on their own
+when the parent is gone (SIGKILL, SIGTERM, a crash), so none is left running; on Ctrl-C or any error
+the parent cancels every queued cell at once and kills the workers, keeping the finished cells.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
+import dataclasses
+import hashlib
 import json
 import multiprocessing
 import os
+import signal
+import threading
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,11 +31,14 @@ from typing import Literal, get_args
 
 from tqdm import tqdm
 
-from mjlearn.errors import ConfigError, MjlearnError
+from mjlearn.errors import ConfigError, EnvironmentIOError, MjlearnError
+from mjlearn.fileio import make_dir, remove_output, strict_json, write_json
 
 Backend = Literal["local", "ray"]  # a process pool on this machine, or Ray
 BACKENDS: tuple[str, ...] = get_args(Backend)
 METRICS_FILE = "metrics.json"
+CELL_FILE = "cell.json"  # {"config_hash": ..., "config": ...}: what the cell in this folder ran with
+PARENT_POLL_S = 0.5  # how often a worker checks that its parent is still there
 
 
 @dataclass(frozen=True)
@@ -56,26 +72,82 @@ class GridOptions:
             raise ConfigError(f"--gpus-per-cell must be >= 0, got {self.gpus_per_cell}")
 
 
-def _run_cell(fn: Callable[[object, Path], dict], cell: Cell, folder: Path, threads: int) -> dict:
-    """Run one cell in this process with a fixed thread count; errors become a failed cell, not a crash."""
+def config_fingerprint(config) -> object:
+    """What identifies a cell's work: `config.fingerprint()` where the config defines it (RunConfig
+    adds its robot's MJCF digest), else its dataclass fields, else the config itself (a dict, say)."""
+    if hasattr(config, "fingerprint"):
+        return config.fingerprint()
+    if dataclasses.is_dataclass(config) and not isinstance(config, type):
+        return dataclasses.asdict(config)
+    return config
+
+
+def config_hash(config) -> str:
+    """sha256 of the config's fingerprint as canonical JSON (sorted keys)."""
+    clean, _ = strict_json(config_fingerprint(config))
+    return hashlib.sha256(json.dumps(clean, sort_keys=True).encode()).hexdigest()
+
+
+def _run_cell(
+    fn: Callable[[object, Path], dict], cell: Cell, folder: Path, threads: int, digest: str
+) -> dict:
+    """Run one cell in this process with a fixed thread count; errors become a failed cell, not a crash.
+
+    The folder first loses its old metrics.json and records the config hash, so that a cell killed
+    in flight is never taken for finished, nor a finished one for another config's.
+    """
     import torch
 
     torch.set_num_threads(threads)
     try:
+        make_dir(folder)
+        remove_output(folder / METRICS_FILE)
+        write_json(folder / CELL_FILE, {"config_hash": digest, "config": config_fingerprint(cell.config)})
         return fn(cell.config, folder)
     except MjlearnError as error:
         return {"error": f"{type(error).__name__}: {error}"}
 
 
-def completed(folder: Path) -> dict | None:
-    """The metrics of a completed cell folder, or None."""
+def completed(folder: Path, digest: str | None = None) -> dict | None:
+    """The metrics of a completed cell folder (that ran the config hashed `digest`, when given), or None."""
     path = folder / METRICS_FILE
     if not path.is_file():
         return None
     try:
+        if digest is not None and json.loads((folder / CELL_FILE).read_text()).get("config_hash") != digest:
+            return None
         return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
+    except (OSError, json.JSONDecodeError, AttributeError):
         return None
+
+
+@dataclass(frozen=True)
+class ResumePlan:
+    """What `--resume` does with each cell of a grid."""
+
+    reused: tuple[str, ...]  # finished with the same config: kept
+    rerun: tuple[str, ...]  # finished, but with another config (or an unrecorded one): run again
+    missing: tuple[str, ...]  # never finished: run
+
+    def line(self) -> str:
+        return (
+            f"resume: {len(self.reused)} cells reused, {len(self.rerun)} rerun (their config changed), "
+            f"{len(self.missing)} not finished before"
+        )
+
+
+def resume_plan(cells: Sequence[Cell], out_dir: Path) -> ResumePlan:
+    """Sort a grid's cells by what `resume=True` will do with them in `out_dir`."""
+    reused, rerun, missing = [], [], []
+    for cell in cells:
+        folder = Path(out_dir) / cell.name
+        if completed(folder, config_hash(cell.config)) is not None:
+            reused.append(cell.name)
+        elif completed(folder) is not None:
+            rerun.append(cell.name)
+        else:
+            missing.append(cell.name)
+    return ResumePlan(tuple(reused), tuple(rerun), tuple(missing))
 
 
 def run_grid(
@@ -88,11 +160,11 @@ def run_grid(
     names = [c.name for c in cells]
     if len(set(names)) != len(names):
         raise ConfigError("grid cells must have unique names")
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = make_dir(out_dir)
     results: dict[str, dict] = {}
     todo = []
     for cell in cells:
-        done = completed(out_dir / cell.name) if options.resume else None
+        done = completed(out_dir / cell.name, config_hash(cell.config)) if options.resume else None
         if done is not None:
             results[cell.name] = done
         else:
@@ -110,18 +182,67 @@ def run_grid(
 
 def _run_local(cells, fn, out_dir: Path, options: GridOptions):
     workers = options.workers or os.cpu_count() or 1
+    threads = options.threads_per_cell
     if workers == 1 or len(cells) <= 1:
         for cell in cells:
-            yield cell.name, _run_cell(fn, cell, out_dir / cell.name, options.threads_per_cell)
+            yield cell.name, _run_cell(fn, cell, out_dir / cell.name, threads, config_hash(cell.config))
         return
     context = multiprocessing.get_context("spawn")  # no forked torch/OpenMP/GL state
-    with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        futures = {
-            pool.submit(_run_cell, fn, cell, out_dir / cell.name, options.threads_per_cell): cell.name
-            for cell in cells
-        }
+    before = set(multiprocessing.active_children())
+    pool = concurrent.futures.ProcessPoolExecutor(
+        max_workers=workers, mp_context=context, initializer=_worker_init, initargs=(os.getpid(),)
+    )
+    futures: dict[concurrent.futures.Future, str] = {}
+    try:
+        with _sigint_ignored():  # workers start with SIGINT ignored (inherited), before any import
+            for c in cells:
+                futures[pool.submit(_run_cell, fn, c, out_dir / c.name, threads, config_hash(c.config))] = (
+                    c.name
+                )
         for future in concurrent.futures.as_completed(futures):
             yield futures[future], future.result()
+    except BaseException as error:  # Ctrl-C, an error, or the consumer stopped: nothing more starts
+        for future in futures:
+            future.cancel()
+        started = set(multiprocessing.active_children()) - before
+        for process in started:
+            process.kill()
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in started:
+            process.join(timeout=10)
+        if isinstance(error, concurrent.futures.process.BrokenProcessPool):
+            raise EnvironmentIOError(
+                "a grid worker process died (killed, or out of memory); finished cells are kept: "
+                "rerun with --resume, with fewer --workers if memory is short"
+            ) from error
+        raise
+    pool.shutdown(wait=True)
+
+
+@contextlib.contextmanager
+def _sigint_ignored():
+    """SIGINT ignored in the main thread while workers are spawned (they inherit it across exec)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _worker_init(parent: int) -> None:
+    """In each local worker: SIGINT is the parent's to handle, and the worker exits when it is gone."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True, name="parent-watch").start()
+
+
+def _exit_with_parent(parent: int) -> None:
+    """Poll the parent's pid; once this worker has been handed to another (the parent died), exit."""
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL_S)
+    os._exit(1)
 
 
 def _run_ray(cells, fn, out_dir: Path, options: GridOptions):
@@ -143,16 +264,22 @@ def _run_ray(cells, fn, out_dir: Path, options: GridOptions):
                 _node_ip_address="127.0.0.1",
             )
         started = True
+    pending = []
     try:
         remote = ray.remote(num_cpus=options.threads_per_cell, num_gpus=options.gpus_per_cell)(_run_cell)
         refs = {
-            remote.remote(fn, cell, out_dir / cell.name, options.threads_per_cell): cell.name
-            for cell in cells
+            remote.remote(fn, c, out_dir / c.name, options.threads_per_cell, config_hash(c.config)): c.name
+            for c in cells
         }
         pending = list(refs)
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
             yield refs[ready[0]], ray.get(ready[0])
+    except BaseException:  # Ctrl-C or an error: stop every cell not finished, on a cluster too
+        for ref in pending:
+            with contextlib.suppress(Exception):
+                ray.cancel(ref, force=True)
+        raise
     finally:
         if started:
             ray.shutdown()

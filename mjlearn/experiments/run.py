@@ -3,10 +3,18 @@
 `run_experiment(config, out_dir)` writes, in order, each file atomically:
 config.json (resolved), data.npz, model.pt, flight.npz, flight.mp4, flight.png, prediction.png and
 metrics.json last (its presence marks a complete run).
+
+Everything the run will use is checked before the first episode (`check_run`): names and values (the
+config itself), the output folder and every file name in it, the planner's memory, and with video the
+camera, the image size, a GL context and ffmpeg. A run into an existing folder first removes that
+folder's metrics.json, so a folder is complete only when its own run finished. The late steps (video,
+plots) cannot cost the results: a failure there is recorded in metrics.json under `failed_outputs`
+(file name -> reason) and metrics.json is written all the same.
 """
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -18,22 +26,72 @@ from mjlearn.collect import CollectConfig, collect
 from mjlearn.data import Dataset
 from mjlearn.device import resolve_device
 from mjlearn.dynamics import is_oracle
+from mjlearn.errors import ConfigError, MjlearnError
 from mjlearn.evaluation import episode_open_loop, flight_plots
 from mjlearn.experiments.config import RunConfig
 from mjlearn.experiments.flight import fly, hover_target
-from mjlearn.fileio import write_json
+from mjlearn.fileio import check_output_dir, check_output_file, make_dir, remove_output, write_json
 from mjlearn.models import make_model
 from mjlearn.robots import Robot
 
+OUTPUTS = (
+    "config.json",
+    "data.npz",
+    "model.pt",
+    "flight.npz",
+    "flight.mp4",
+    "flight.png",
+    "prediction.png",
+    "metrics.json",
+)
+METRICS_FILE = "metrics.json"  # written last: its presence marks a complete run
+
+
+def check_run(config: RunConfig, out_dir: Path) -> None:
+    """Everything a resolved config's run needs that the config itself cannot know: the output paths,
+    the planner's memory, and with video a camera, image size, GL context and ffmpeg.
+
+    Raises OutputPathError / ConfigError (exit 2) or EnvironmentIOError (exit 4).
+    """
+    check_output_dir(out_dir)
+    for name in OUTPUTS:
+        check_output_file(Path(out_dir) / name)
+    robot = config.robot_spec()
+    _check_planner_memory(config, robot)
+    if config.video:
+        from mjlearn.render import VideoConfig, check_video
+
+        check_video(robot.model(), VideoConfig(config.camera, config.fps, config.width, config.height))
+
+
+def _check_planner_memory(config: RunConfig, robot: Robot) -> None:
+    """Refuse a planner whose candidate batch (N x T x (4 + 12) float64, a few copies) exceeds memory."""
+    from mjlearn.planners import planner_config
+
+    planner = planner_config(config.planner, robot, **dict(config.planner_options))
+    need = 4 * planner.samples * planner.horizon * (4 + 12) * 8
+    memory = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    if need > memory:
+        raise ConfigError(
+            f"planner samples {planner.samples} x horizon {planner.horizon} need about {need / 2**30:.3g} GiB "
+            f"per decision, more than this machine's {memory / 2**30:.3g} GiB: ask for fewer samples"
+        )
+
 
 def run_experiment(config: RunConfig, out_dir: Path, progress: bool = False, log=None) -> dict:
-    """Run the full stack for one config; return metrics (also written to out_dir/metrics.json)."""
+    """Run the full stack for one config; return metrics (also written to out_dir/metrics.json).
+
+    Raises MjlearnError subclasses before any work when something the run needs is wrong or missing
+    (see `check_run`), KeyboardInterrupt when interrupted (exploration included).
+    """
     say = log or (lambda message: None)
     config = config.resolve()
     robot = config.robot_spec()
     device = resolve_device(config.device)
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    check_run(config, out_dir)
+    make_dir(out_dir)
+    remove_output(out_dir / METRICS_FILE)  # the folder is complete again only when this run finishes
     write_json(out_dir / "config.json", {"mjlearn_version": mjlearn.__version__, **config.to_json()})
     torch.manual_seed(config.seed)
     torch.set_num_threads(config.torch_threads)
@@ -56,6 +114,8 @@ def run_experiment(config: RunConfig, out_dir: Path, progress: bool = False, log
             ),
             progress=progress,
         )
+        if summary.interrupted:
+            raise KeyboardInterrupt  # collect stops quietly on Ctrl-C; the run stops with it
         data.save(out_dir / "data.npz")
         say(f"fitting {config.model} on {data.n_transitions} transitions ({data.seconds:.2f} s of flight)")
         model, fit_info = _fit(config, data, device, progress)
@@ -73,17 +133,7 @@ def run_experiment(config: RunConfig, out_dir: Path, progress: bool = False, log
             model.save(out_dir / "model.pt")
 
     flight.dataset.save(out_dir / "flight.npz")
-    if flight.frames:
-        from mjlearn.render import write_video
-
-        write_video(out_dir / "flight.mp4", flight.frames, fps=config.fps)
-    target = hover_target(robot)
-    states, _, actions = flight.dataset.episode(0)
-    title = f"{robot.name} {config.task}: {config.planner} MPC on {config.model} (seed {config.seed})"
-    flight_plots.plot_flight(out_dir / "flight.png", robot, states, actions, target, title)
-    if model is not None:
-        _plot_prediction(out_dir / "prediction.png", robot, model, flight.dataset, title)
-
+    failed = _late_outputs(config, robot, model, flight, out_dir, say)
     metrics = {
         **flight.metrics,
         "model": config.model,
@@ -95,10 +145,41 @@ def run_experiment(config: RunConfig, out_dir: Path, progress: bool = False, log
         "data_transitions": int(data.n_transitions) if data is not None else 0,
         "fit": fit_info,
         "rounds": rounds,
+        "failed_outputs": failed,
         "wall_s": time.perf_counter() - started,
     }
-    write_json(out_dir / "metrics.json", metrics)
+    write_json(out_dir / METRICS_FILE, metrics)
     return metrics
+
+
+def _late_outputs(config: RunConfig, robot: Robot, model, flight, out_dir: Path, say) -> dict[str, str]:
+    """Write the video and the plots, each on its own: a failure is returned (file name -> reason), not
+    raised, so that metrics.json is written whatever happens here."""
+    title = f"{robot.name} {config.task}: {config.planner} MPC on {config.model} (seed {config.seed})"
+    states, _, actions = flight.dataset.episode(0)
+    steps = {}
+    if flight.frames:
+        from mjlearn.render import write_video
+
+        steps["flight.mp4"] = lambda path: write_video(path, flight.frames, fps=config.fps)
+    steps["flight.png"] = lambda path: flight_plots.plot_flight(
+        path, robot, states, actions, hover_target(robot), title
+    )
+    if model is not None:
+        steps["prediction.png"] = lambda path: _plot_prediction(path, robot, model, flight.dataset, title)
+    failed = {}
+    for name, write in steps.items():
+        try:
+            write(out_dir / name)
+        except Exception as error:  # whatever broke, the results are kept
+            failed[name] = _reason(error)
+            say(f"{name} not written: {failed[name]}")
+    return failed
+
+
+def _reason(error: Exception) -> str:
+    text = " ".join(str(error).split())
+    return text if isinstance(error, MjlearnError) else f"{type(error).__name__}: {text}"
 
 
 def _fit(config: RunConfig, data: Dataset, device: torch.device, progress: bool):

@@ -10,7 +10,11 @@ the window of the K previous observations and actions within the episode (mjlear
 first K steps of an episode are padded by repeating its first row), passed as `context` (N, K, d + 4).
 
 A saved model is one `torch.save` file holding only tensors and a JSON string, read back with
-`weights_only=True`: nothing is unpickled but tensors and plain containers.
+`weights_only=True`: nothing is unpickled but tensors and plain containers. Loading trusts nothing it
+has not checked: the metadata's keys and types, the size of the model it describes against the
+tensors the file really holds (measured on torch's "meta" device, so an absurd size allocates
+nothing), finite parameters, and the robot: its name and MJCF digest (a model records the digest of
+the data it was fitted on; `mjlearn.robots.digest`).
 """
 
 from __future__ import annotations
@@ -29,14 +33,19 @@ import torch
 import mjlearn
 from mjlearn.data import Dataset
 from mjlearn.device import resolve_device
-from mjlearn.errors import ConfigError, DatasetError, ModelFileError, UnknownNameError
-from mjlearn.fileio import atomic_write
+from mjlearn.errors import ConfigError, DatasetError, MjlearnError, ModelFileError, UnknownNameError
+from mjlearn.fileio import atomic_write, dumps
 from mjlearn.history import check_history, dataset_windows, pad
 from mjlearn.models.features import angle_mask
+from mjlearn.robots.digest import RobotIdentity
 from mjlearn.state import wrap_angle
 
 FORMAT = "mjlearn.model"
 VERSION = 1
+# What a model file's metadata must hold, and of which type (robot_digest/robot_file: optional).
+_META_KINDS = {"model": str, "config": dict, "robot": str, "variables": list, "seed": int, "stats": dict}
+_MAX_VARIABLES = 256  # observation columns; more is not a robot's sensor set
+_SLACK_BYTES = 1 << 20  # what a model may allocate beyond its stored tensors (index buffers, masks)
 MODELS: dict[str, type[DynamicsModel]] = {}  # registry: name -> model class
 
 
@@ -81,7 +90,10 @@ class DynamicsModel(ABC):
             raise ConfigError(f"{self.name}: a model needs at least one observation variable")
         self.config = self.Config() if config is None else config
         self.seed = int(seed)
-        self.device = resolve_device(str(device))
+        # "meta": shapes only, nothing allocated (load sizes a file's model that way before building it)
+        self.device = torch.device("meta") if str(device) == "meta" else resolve_device(str(device))
+        self.robot_digest = ""  # the MJCF digest of the data it was fitted on ("" until fitted)
+        self.robot_file = ""  # the MJCF file of that data
         self.angles = angle_mask(self.variables)
         self._angles_t = torch.as_tensor(self.angles, device=self.device)
         self.fitted = False
@@ -129,6 +141,7 @@ class DynamicsModel(ABC):
         history = self._fit(
             self.transitions(train), None if validation is None else self.transitions(validation), progress
         )
+        self.robot_digest, self.robot_file = train.meta.robot_digest, train.meta.robot_file
         self.fitted = True
         return history
 
@@ -175,26 +188,35 @@ class DynamicsModel(ABC):
             "model": self.name,
             "config": dataclasses.asdict(self.config),
             "robot": self.robot,
+            "robot_digest": self.robot_digest,
+            "robot_file": self.robot_file,
             "variables": list(self.variables),
             "seed": self.seed,
             "stats": stats,
             "mjlearn_version": mjlearn.__version__,
         }
-        payload = {"metadata": json.dumps(meta), "tensors": {k: v.detach().cpu() for k, v in tensors.items()}}
+        payload = {"metadata": dumps(meta), "tensors": {k: v.detach().cpu() for k, v in tensors.items()}}
         path = Path(path)
         with atomic_write(path) as handle:
             torch.save(payload, handle)
         return path
 
+    @property
+    def robot_identity(self) -> RobotIdentity:
+        """The robot the model was fitted for (name, MJCF digest, file)."""
+        return RobotIdentity(self.robot, self.robot_digest, self.robot_file)
+
     @classmethod
     def load(
         cls,
         path: str | os.PathLike[str],
-        robot: str | None = None,
+        robot: str | RobotIdentity | None = None,
         variables: Sequence[str] | None = None,
         device: str = "cpu",
     ) -> DynamicsModel:
-        """Read a saved model, refusing corrupt or foreign files and other robots or observation sets."""
+        """Read a saved model, refusing corrupt, hostile or foreign files and other robots or observation
+        sets. `robot` is a name, or a RobotIdentity (`Robot.identity`, `DatasetMeta.robot_identity`)
+        whose MJCF digest must match as well. Raises ModelFileError."""
         path = Path(path)
         if not path.is_file():
             raise ModelFileError(
@@ -215,8 +237,11 @@ class DynamicsModel(ABC):
             raise ModelFileError(
                 f"{path.name} has model format version {meta.get('version')!r}; this mjlearn reads {VERSION}"
             )
-        if robot is not None and meta["robot"] != robot:
-            raise ModelFileError(f"{path.name} was trained for robot {meta['robot']!r}, not {robot!r}")
+        _check_meta(path, meta, tensors)
+        made_on = RobotIdentity(meta["robot"], meta.get("robot_digest", ""), meta.get("robot_file", ""))
+        if robot is not None:
+            wanted = robot if isinstance(robot, RobotIdentity) else RobotIdentity(str(robot))
+            wanted.check(made_on, path.name, ModelFileError)
         if variables is not None and tuple(meta["variables"]) != tuple(variables):
             raise ModelFileError(
                 f"{path.name} was trained on observations {meta['variables']}, not {list(variables)}"
@@ -228,23 +253,33 @@ class DynamicsModel(ABC):
         model_cls = MODELS[meta["model"]]
         if cls is not DynamicsModel and not issubclass(model_cls, cls):
             raise ModelFileError(f"{path.name} holds a {meta['model']!r} model, not a {cls.name!r} model")
-        config = config_from_dict(model_cls, meta["config"])
+        try:
+            config = config_from_dict(model_cls, meta["config"])
+        except (ConfigError, TypeError, ValueError) as error:
+            raise ModelFileError(f"{path.name}: its model config is not valid ({error})") from None
+        _check_size(path, model_cls, meta, config, tensors)
         model = model_cls(meta["robot"], meta["variables"], config, seed=meta["seed"], device=device)
         try:
             model._restore(meta["stats"], {k: v.to(model.device) for k, v in tensors.items()})
-        except (KeyError, RuntimeError, ValueError, TypeError) as error:
+        except (KeyError, RuntimeError, ValueError, TypeError, AttributeError) as error:
             raise ModelFileError(
                 f"{path.name}: stored parameters do not fit a {meta['model']!r} model ({error})"
             ) from None
+        model.robot_digest, model.robot_file = made_on.digest, made_on.file
         model.fitted = True
         return model
 
     # -- shared mechanics ----------------------------------------------------------------------------
     def transitions(self, data: Dataset) -> Transitions:
-        """The dataset's observation transitions, checked against this model's robot and variables."""
+        """The dataset's observation transitions, checked against this model's robot (name and MJCF
+        digest) and variables."""
         if data.robot and data.robot != self.robot:
             raise DatasetError(
                 f"{self.name} model is for robot {self.robot!r}; the data is for {data.robot!r}"
+            )
+        if data.robot:
+            self.robot_identity.check(
+                data.meta.robot_identity, f"the data for this {self.name} model", DatasetError
             )
         if tuple(data.variables) != self.variables:
             raise DatasetError(
@@ -289,6 +324,71 @@ class DynamicsModel(ABC):
         x_next = x + delta.to(x.dtype)
         x_next[:, self._angles_t] = wrap_angle(x_next[:, self._angles_t])
         return x_next
+
+
+def _check_meta(path: Path, meta: dict, tensors: dict) -> None:
+    """Every key a model file needs, of the right type, and only finite tensors. Raises ModelFileError."""
+    for key, kind in _META_KINDS.items():
+        if key not in meta:
+            raise ModelFileError(f"{path.name}: model metadata lacks {key!r}")
+        if not isinstance(meta[key], kind) or isinstance(meta[key], bool):
+            raise ModelFileError(
+                f"{path.name}: model metadata {key!r} must be a {kind.__name__}, got {meta[key]!r}"
+            )
+    for key in ("robot_digest", "robot_file"):
+        if not isinstance(meta.get(key, ""), str):
+            raise ModelFileError(f"{path.name}: model metadata {key!r} must be a string")
+    names = meta["variables"]
+    if not names or len(names) > _MAX_VARIABLES or len(set(map(str, names))) != len(names):
+        raise ModelFileError(
+            f"{path.name}: model metadata 'variables' must be 1..{_MAX_VARIABLES} distinct names"
+        )
+    if not all(isinstance(n, str) for n in names):
+        raise ModelFileError(f"{path.name}: model metadata 'variables' must be names, got {names!r}")
+    for key, value in tensors.items():
+        if not isinstance(value, torch.Tensor):
+            raise ModelFileError(f"{path.name}: stored parameter {key!r} is not a tensor")
+        if value.is_floating_point() and not bool(torch.isfinite(value).all()):
+            raise ModelFileError(f"{path.name}: stored parameter {key!r} holds NaN or inf values")
+
+
+def _check_size(path: Path, model_cls, meta: dict, config, tensors: dict) -> None:
+    """Refuse metadata describing a model far larger than the tensors stored: its size is measured by
+    building it on torch's meta device, which allocates nothing. Raises ModelFileError."""
+    stored = sum(t.numel() * t.element_size() for t in tensors.values())
+    try:
+        with torch.device("meta"):
+            probe = model_cls(meta["robot"], meta["variables"], config, seed=meta["seed"], device="meta")
+    except MjlearnError as error:
+        raise ModelFileError(f"{path.name}: its metadata does not describe a valid model ({error})") from None
+    except (RuntimeError, NotImplementedError):
+        return  # a model that cannot be built on the meta device is sized by its own _restore checks
+    planned = sum(t.numel() * t.element_size() for t in _tensors_in(vars(probe)))
+    if planned > 2 * stored + _SLACK_BYTES:
+        raise ModelFileError(
+            f"{path.name}: its metadata describes a {meta['model']!r} model of {planned / 2**20:.4g} MiB, "
+            f"but the file stores {stored / 2**20:.4g} MiB of parameters: corrupt or hostile"
+        )
+
+
+def _tensors_in(value, seen: set[int] | None = None):
+    """Every tensor reachable from `value` (modules' parameters and buffers, containers), once each."""
+    seen = set() if seen is None else seen
+    if id(value) in seen:
+        return
+    seen.add(id(value))
+    if isinstance(value, torch.Tensor):
+        yield value
+    elif isinstance(value, torch.nn.Module):
+        yield from (
+            t for t in [*value.parameters(), *value.buffers()] if id(t) not in seen and not seen.add(id(t))
+        )
+    elif isinstance(value, dict):
+        for item in value.values():
+            yield from _tensors_in(item, seen)
+    elif isinstance(value, (list, tuple)):
+        for item in value:
+            yield from _tensors_in(item, seen)
 
 
 def config_from_dict(model_cls: type[DynamicsModel], values: dict):

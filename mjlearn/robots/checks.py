@@ -1,5 +1,7 @@
-"""What an MJCF must have to be a flying robot: compiles, one free body, four thrust actuators on sites,
-an IMU site with its sensors. Each check raises RobotSpecError naming what is missing.
+"""What an MJCF must have to be a flying robot: compiles, a positive timestep, gravity pointing down,
+finite `<custom>` values, one free body, four thrust actuators on sites that can lift it and set thrust,
+roll and pitch independently, an IMU site with its sensors. Each check raises RobotSpecError naming
+what is wrong.
 """
 
 from __future__ import annotations
@@ -7,8 +9,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import mujoco
+import numpy as np
 
 from mjlearn.errors import RobotSpecError
+from mjlearn.robots.mixer import independent_thrust_roll_pitch
 
 IMU_SENSORS = ("gyro", "accelerometer", "framequat")
 
@@ -63,3 +67,46 @@ def check_imu(model: mujoco.MjModel, path: Path) -> None:
 def sensor_name(kind: str) -> str:
     """The name mjlearn expects for a sensor of this kind."""
     return {"framequat": "orientation"}.get(kind, kind)
+
+
+def check_options(model: mujoco.MjModel, path: Path) -> None:
+    """A positive, finite timestep and gravity pointing straight down (-z), as the state convention needs."""
+    timestep = float(model.opt.timestep)
+    if not (np.isfinite(timestep) and timestep > 0):
+        raise RobotSpecError(
+            f"{path.name}: <option timestep> must be a number of seconds > 0, got {timestep}"
+        )
+    gravity = np.asarray(model.opt.gravity, dtype=float)
+    g = float(np.linalg.norm(gravity)) if np.all(np.isfinite(gravity)) else float("nan")
+    if not (g > 0 and gravity[2] < 0 and np.linalg.norm(gravity[:2]) <= 1e-9 * g):
+        raise RobotSpecError(
+            f"{path.name}: <option gravity> must point down (0 0 -g with g > 0), got {gravity.tolist()}"
+        )
+
+
+def check_numerics(model: mujoco.MjModel, path: Path) -> None:
+    """Every `<custom><numeric>` value finite (MuJoCo only warns about a NaN in the XML)."""
+    for i in range(model.nnumeric):
+        adr, size = model.numeric_adr[i], model.numeric_size[i]
+        values = model.numeric_data[adr : adr + size]
+        if not np.all(np.isfinite(values)):
+            raise RobotSpecError(
+                f"{path.name}: <custom><numeric name={model.numeric(i).name!r}> must be finite, "
+                f"got {values.tolist()}"
+            )
+
+
+def check_mixer(mixer: np.ndarray, ctrl_high: np.ndarray, weight: float, path: Path) -> None:
+    """The actuators at full range lift the robot, and set thrust, roll and pitch independently."""
+    full = float(mixer[0] @ ctrl_high)
+    if not full > weight:
+        raise RobotSpecError(
+            f"{path.name}: the thrust actuators at the top of their ctrlrange give {full:.4g} N of "
+            f"thrust, not enough to lift the robot's weight {weight:.4g} N: raise the ctrlrange or gear"
+        )
+    if not independent_thrust_roll_pitch(mixer):
+        raise RobotSpecError(
+            f"{path.name}: the thrust actuators cannot set thrust, roll and pitch independently "
+            "(their sites and gears make the mixer's T_z, tau_y and tau_x rows dependent): the robot "
+            "cannot be flown"
+        )

@@ -1,4 +1,6 @@
-"""The thrust-to-wrench mixer of eqs. (5)-(6), taken from MuJoCo's own actuator forces."""
+"""The thrust-to-wrench mixer of eqs. (5)-(6), taken from MuJoCo's own actuator forces, and what its
+rank says: thrust, roll and pitch must be independent to fly at all; yaw counts only when independent
+of them too (`yaw_authority`)."""
 
 from __future__ import annotations
 
@@ -25,3 +27,33 @@ def thrust_mixer(model: mujoco.MjModel, body_id: int, actuators: list[int]) -> n
         force, torque = data.qfrc_actuator[0:3] / scale, data.qfrc_actuator[3:6] / scale
         mixer[:, column] = (force[2], torque[2], torque[1], torque[0])
     return mixer
+
+
+def _rank(rows: np.ndarray) -> int:
+    """Rank of the mixer rows, each scaled to unit length first (thrust in N, torques in N m)."""
+    norms = np.linalg.norm(rows, axis=1, keepdims=True)
+    unit = np.divide(rows, norms, out=np.zeros_like(rows), where=norms > 0)
+    singular = np.linalg.svd(unit, compute_uv=False)
+    return int(np.sum(singular > _RANK_TOLERANCE * max(1.0, singular.max(initial=0.0))))
+
+
+_RANK_TOLERANCE = 1e-9
+_THRUST, _YAW, _PITCH, _ROLL = range(4)  # rows of the mixer (WRENCH_NAMES)
+
+
+def independent_thrust_roll_pitch(mixer: np.ndarray) -> bool:
+    """Whether the actuators can set total thrust, roll torque and pitch torque independently."""
+    return _rank(mixer[[_THRUST, _PITCH, _ROLL]]) == 3
+
+
+def yaw_authority(mixer: np.ndarray) -> tuple[bool, str]:
+    """(whether the robot can yaw at will, why not). Yaw counts only when its row of the mixer is
+    independent of the thrust, roll and pitch rows: a yaw torque that always comes with a roll torque
+    (the yaw column equal to the roll column) cannot be commanded without tipping the robot."""
+    if not np.any(mixer[_YAW]):
+        return False, "no yaw torque"
+    if _rank(mixer[[_YAW, _PITCH, _ROLL]]) < _rank(mixer[[_PITCH, _ROLL]]) + 1:
+        return False, "yaw not independent of roll/pitch"
+    if _rank(mixer) < 4:
+        return False, "yaw not independent of thrust/roll/pitch"
+    return True, ""

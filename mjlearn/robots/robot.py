@@ -16,8 +16,17 @@ import mujoco
 import numpy as np
 
 from mjlearn.errors import RobotSpecError, UnknownNameError
-from mjlearn.robots.checks import check_imu, compile_model, free_body, thrust_actuators
-from mjlearn.robots.mixer import thrust_mixer
+from mjlearn.robots.checks import (
+    check_imu,
+    check_mixer,
+    check_numerics,
+    check_options,
+    compile_model,
+    free_body,
+    thrust_actuators,
+)
+from mjlearn.robots.digest import RobotIdentity, mjcf_digest
+from mjlearn.robots.mixer import thrust_mixer, yaw_authority
 from mjlearn.robots.params import read_params
 
 MODELS_XML = Path(os.environ.get("MJLEARN_MODELS_XML", Path(__file__).resolve().parents[2] / "models_xml"))
@@ -49,8 +58,24 @@ class Robot:
 
     @property
     def has_yaw_authority(self) -> bool:
-        """Whether some thrust pattern produces a yaw torque (False for the Ionocraft, eq. 6)."""
-        return bool(np.abs(self.mixer[1]).max() > 0.0)
+        """Whether thrusts can set a yaw torque independently of thrust, roll and pitch (False for the
+        Ionocraft, eq. 6, and for a mixer whose yaw row depends on the others)."""
+        return yaw_authority(self.mixer)[0]
+
+    @property
+    def yaw_authority_reason(self) -> str:
+        """Why the robot has no yaw authority ("" when it has)."""
+        return yaw_authority(self.mixer)[1]
+
+    @functools.cached_property
+    def digest(self) -> str:
+        """The MJCF digest of the compiled model (mjlearn.robots.digest): what models and datasets record."""
+        return mjcf_digest(self.model())
+
+    @property
+    def identity(self) -> RobotIdentity:
+        """Name, MJCF digest and file: what a model or dataset made on this robot records."""
+        return RobotIdentity(self.name, self.digest, str(self.xml_path))
 
     def param(self, name: str) -> float:
         """A scalar robot parameter (see mjlearn.robots.params.DEFAULT_PARAMS)."""
@@ -83,6 +108,8 @@ def load_robot(name_or_path: str | os.PathLike[str]) -> Robot:
 @functools.cache
 def _robot_from_path(path: Path) -> Robot:
     model = compile_model(path)
+    check_options(model, path)
+    check_numerics(model, path)
     body_id = free_body(model, path)
     actuators = thrust_actuators(model, path)
     check_imu(model, path)
@@ -100,6 +127,7 @@ def _robot_from_path(path: Path) -> Robot:
     gravity = float(np.linalg.norm(model.opt.gravity))
     ctrl_low = model.actuator_ctrlrange[actuators, 0].copy()
     ctrl_high = model.actuator_ctrlrange[actuators, 1].copy()
+    check_mixer(mixer, ctrl_high, mass * gravity, path)
     hover = np.linalg.lstsq(mixer, np.array([mass * gravity, 0.0, 0.0, 0.0]), rcond=None)[0]
     if np.any(hover < ctrl_low) or np.any(hover > ctrl_high):
         raise RobotSpecError(
