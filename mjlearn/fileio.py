@@ -102,7 +102,7 @@ def check_output_file(path: str | os.PathLike[str]) -> Path:
     path = Path(path)
     try:
         mode = os.lstat(path).st_mode
-    except FileNotFoundError:
+    except (FileNotFoundError, NotADirectoryError):  # nothing there (a file in its way: see below)
         mode = None
     except OSError as error:
         raise io_error("write", path, error) from None
@@ -123,9 +123,8 @@ def check_output_dir(path: str | os.PathLike[str]) -> Path:
     path = Path(path)
     if path.exists() and not path.is_dir():
         mode = os.lstat(path).st_mode
-        raise OutputPathError(
-            f"output folder {str(path)!r} is {_kind(mode)}, not a folder; choose another path"
-        )
+        kind = "a file" if stat.S_ISREG(mode) else _kind(mode)
+        raise OutputPathError(f"output folder {str(path)!r} is {kind}, not a folder; choose another path")
     if path.is_dir():
         if not os.access(path, os.W_OK | os.X_OK):
             reason = "read-only file system" if _read_only(path) else "permission denied"

@@ -24,20 +24,31 @@ def quad_xml(
     imu_site: str = "imu",
     gyro: bool = True,
     control_dt: float = CONTROL_DT,
+    timestep: float = PHYSICS_DT,
+    gravity: str = "0 0 -9.81",
+    hover_height: str = "1.0",
+    max_thrust: float = MAX_THRUST,
+    rotor_xy: tuple[tuple[float, float], ...] | None = None,
+    yaw_gears: tuple[float, ...] | None = None,
 ) -> str:
-    """The quad's MJCF; the keywords break one part of it for error tests."""
+    """The quad's MJCF; the keywords break one part of it for error tests (rotor positions, yaw gears)."""
+    xy = rotor_xy or tuple((x, y) for x, y, _ in _ROTORS)
+    gears = yaw_gears or tuple(c for _, _, c in _ROTORS)
     sites = "\n".join(
         f'      <site name="rotor_{i + 1}" pos="{x} {y} 0" size="0.01" group="4"/>'
-        for i, (x, y, _) in enumerate(_ROTORS)
+        for i, (x, y) in enumerate(xy)
     )
     motors = "\n".join(
-        f'    <motor name="thrust_{i + 1}" site="rotor_{i + 1}" gear="0 0 1 0 0 {c}" ctrlrange="0 {MAX_THRUST}"/>'
-        for i, (_, _, c) in enumerate(_ROTORS[:n_rotors])
+        f'    <motor name="thrust_{i + 1}" site="rotor_{i + 1}" gear="0 0 1 0 0 {c}" ctrlrange="0 {max_thrust}"/>'
+        for i, c in enumerate(gears[:n_rotors])
     )
     gyro_xml = f'<gyro name="gyro" site="{imu_site}"/>' if gyro else ""
     return f"""<mujoco model="bigquad">
-  <option timestep="{PHYSICS_DT}"/>
-  <custom><numeric name="control_timestep" data="{control_dt}"/></custom>
+  <option timestep="{timestep}" gravity="{gravity}"/>
+  <custom>
+    <numeric name="control_timestep" data="{control_dt}"/>
+    <numeric name="hover_height" data="{hover_height}"/>
+  </custom>
   <worldbody>
     <geom name="floor" type="plane" size="5 5 0.5"/>
     <camera name="overview" pos="2 -2 2" xyaxes="0.707 0.707 0 -0.4 0.4 0.82"/>

@@ -71,4 +71,15 @@ def test_resume_recomputes_only_the_missing_cells(tmp_path, capsys):
     assert all(p.stat().st_mtime_ns == t for p, t in kept.items())
     results = json.loads((tmp_path / "results.json").read_text())
     assert len(results["cells"]) == 4
-    assert "| crazyflie | oracle | random |" in capsys.readouterr().out
+    assert results["resume"] == {"reused": 3, "rerun": 0, "missing": 1}
+    captured = capsys.readouterr()
+    assert "| crazyflie | oracle | random |" in captured.out
+    assert "resume: 3 cells reused, 0 rerun (their config changed), 1 not finished before" in captured.err
+    other = [a if a != "0.1" else "0.12" for a in argv]  # --seconds changed: no cell may be reused
+    assert main([*other, "--resume"]) == 0
+    assert (
+        "resume: 0 cells reused, 4 rerun (their config changed), 0 not finished before"
+        in capsys.readouterr().err
+    )
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert all(r["seconds_aloft"]["mean"] == pytest.approx(0.12) for r in results["rows"])

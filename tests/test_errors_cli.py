@@ -248,8 +248,61 @@ def test_model_for_another_robot_is_refused(capsys, tmp_path, tiny_dataset):
 @pytest.mark.skipif(__import__("torch").cuda.is_available(), reason="a GPU is present")
 def test_cuda_without_a_gpu(capsys):
     code, err = run_cli(capsys, "run", "--device", "cuda")
-    assert code == 2
+    assert code == 4  # the machine lacks it, as it might lack ffmpeg
     assert "torch sees no CUDA GPU" in one_line(err)
+
+
+@pytest.mark.parametrize(
+    "argv, code, gist",
+    [
+        (("run", "--width", "5000", "--out", "OUT"), 2, "exceeds the model's offscreen buffer"),
+        (("run", "--planner-option", "samples=100000000", "--out", "OUT"), 2, "planner samples 100000000 x"),
+        (
+            ("run", "--no-video", "--planner-option", "samples=100000000", "--out", "OUT"),
+            2,
+            "than this machine's",
+        ),
+        (("rollout", "--seed", str(2**40)), 2, "--seed must be a whole number in [0, 2147483647]"),
+        (("rollout", "--seed", "-1"), 2, "--seed must be a whole number in [0, 2147483647]"),
+        (
+            ("evaluate", "--model", "m", "--data", "d.npz", "--seed", "-1", "--out", "OUT"),
+            2,
+            "--seed must be",
+        ),
+        (
+            ("run", "--out", "OUT"),
+            4,
+            "video needs ffmpeg, which is not on PATH: install it (apt install ffmpeg) or pass --no-video",
+        ),
+        (
+            ("rollout", "--video", "OUT.mp4"),
+            4,
+            "video needs ffmpeg, which is not on PATH: install it (apt install ffmpeg) or leave out --video",
+        ),
+    ],
+)
+def test_what_used_to_fail_late_is_checked_before_any_work(capsys, tmp_path, monkeypatch, argv, code, gist):
+    if "ffmpeg" in gist:
+        monkeypatch.setenv("PATH", str(tmp_path / "bin-without-ffmpeg"))
+    got, err = run_cli(capsys, *(a.replace("OUT", str(tmp_path / "out")) for a in argv))
+    assert got == code, err
+    assert gist in one_line(err)
+    assert list(tmp_path.iterdir()) == []  # nothing explored, fitted or written
+
+
+def test_a_bug_is_exit_70_with_its_traceback_not_exit_1(capsys, monkeypatch):
+    import mjlearn.cli.robots
+
+    def broken(args):
+        raise TypeError("an internal mistake")
+
+    monkeypatch.setattr(mjlearn.cli.robots, "main", broken)
+    code, err = run_cli(capsys, "robots")
+    assert code == 70
+    assert "Traceback" in err
+    assert err.splitlines()[-1] == (
+        "mjlearn robots: internal error (a bug in mjlearn, please report it): TypeError: an internal mistake"
+    )
 
 
 def test_no_traceback_unless_debug():

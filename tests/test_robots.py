@@ -130,3 +130,67 @@ def test_mjcf_that_does_not_compile(tmp_path) -> None:
     path.write_text("<mujoco><worldbody><body></mujoco>")
     with pytest.raises(RobotSpecError, match="does not compile"):
         load_robot(path)
+
+
+A = scaled_quad.ARM
+
+
+@pytest.mark.parametrize(
+    ("breakage", "message"),
+    [
+        ({"timestep": 0}, r"<option timestep> must be a number of seconds > 0"),
+        ({"gravity": "0 0 9.81"}, r"<option gravity> must point down"),
+        ({"gravity": "3 0 -9.81"}, r"<option gravity> must point down"),
+        ({"gravity": "0 0 0"}, r"<option gravity> must point down"),
+        ({"hover_height": "nan"}, r"<custom><numeric name='hover_height'> must be finite"),
+        ({"hover_height": "inf"}, r"<custom><numeric name='hover_height'> must be finite"),
+        ({"max_thrust": 0.001}, r"not enough to lift the robot's weight"),
+        ({"max_thrust": 0.5}, r"not enough to lift the robot's weight"),  # 2 N at full range, 4.9 N weight
+        ({"rotor_xy": ((0, 0),) * 4}, r"cannot set thrust, roll and pitch independently"),
+        (
+            {"rotor_xy": ((-A, 0), (-A, 0), (A, 0), (A, 0))},
+            r"cannot set thrust, roll and pitch independently",
+        ),
+    ],
+)
+def test_mjcf_sanity_each_case_one_clear_error(tmp_path, breakage: dict, message: str) -> None:
+    with pytest.raises(RobotSpecError, match=message):
+        load_robot(scaled_quad.write_quad(tmp_path, **breakage))
+
+
+@pytest.mark.parametrize(
+    ("yaw_gears", "authority", "reason"),
+    [
+        ((-0.016, 0.016, -0.016, 0.016), True, ""),
+        ((0.0,) * 4, False, "no yaw torque"),
+        ((-A, A, A, -A), False, "yaw not independent of roll/pitch"),  # the yaw column is the roll column
+        ((A, A, -A, -A), False, "yaw not independent of roll/pitch"),  # ... or the pitch column
+        ((0.02,) * 4, False, "yaw not independent of thrust/roll/pitch"),  # yaw comes with thrust
+    ],
+)
+def test_yaw_counts_only_when_independent_of_thrust_roll_and_pitch(tmp_path, yaw_gears, authority, reason):
+    robot = load_robot(scaled_quad.write_quad(tmp_path, yaw_gears=yaw_gears))
+    assert robot.has_yaw_authority is authority
+    assert robot.yaw_authority_reason == reason
+    from mjlearn.cli.robots import describe
+    from mjlearn.controllers.pid import PIDController
+    from mjlearn.objectives import hover_weights
+
+    expected = "yaw authority: yes" if authority else f"yaw authority: no ({reason})"
+    assert describe(robot)[0].endswith(expected)
+    assert ("yaw" in PIDController(robot).gains) is authority  # the PID leaves an unactuated yaw alone
+    assert (hover_weights(robot).yaw_rate > 0) is authority  # and so does the hover objective
+
+
+def test_digest_follows_the_compiled_model_not_the_text(tmp_path) -> None:
+    for folder in "abc":
+        (tmp_path / folder).mkdir()
+    base = load_robot(scaled_quad.write_quad(tmp_path / "a"))
+    text = scaled_quad.quad_xml()
+    reformatted = tmp_path / "b" / "bigquad.xml"
+    reformatted.write_text("<!-- the same robot, written differently -->\n" + text.replace("  ", "\t"))
+    heavier = scaled_quad.write_quad(tmp_path / "c")
+    heavier.write_text(text.replace(f'mass="{scaled_quad.MASS}"', f'mass="{scaled_quad.MASS * 1.01}"'))
+    assert load_robot(reformatted).digest == base.digest
+    assert load_robot(heavier).digest != base.digest
+    assert base.digest != load_robot("crazyflie").digest

@@ -1,24 +1,23 @@
-"""The full stack end to end: `mjlearn run` flies, is reproducible, and loses nothing when killed."""
+"""The full stack end to end: `mjlearn run` flies, is reproducible, and loses nothing when killed
+(Ctrl-C at every stage: tests/test_interrupts.py)."""
 
 from __future__ import annotations
 
 import json
 import os
 import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from processes import Child, mjlearn_argv
 
 from mjlearn.cli import main
 from mjlearn.data import Dataset
 from mjlearn.experiments.config import RunConfig
 from mjlearn.experiments.run import run_experiment
-from mjlearn.fileio import is_partial
+from mjlearn.fileio import is_partial, write_json
 from mjlearn.models import load_model
 
 SMALL = dict(robot="crazyflie", model="mlp", seconds=2.0, explore_episodes=8, model_options=(("epochs", 40),))
@@ -98,11 +97,6 @@ def test_iterations_add_flown_data_and_refit(tmp_path):
     assert metrics["data_transitions"] == explored + first_flight
 
 
-def mjlearn_run(*flags: str) -> list[str]:
-    """argv of `mjlearn run` on the Crazyflie in a fresh interpreter."""
-    return [sys.executable, "-m", "mjlearn", "run", "--robot", "crazyflie", *flags]
-
-
 def _readable(path: Path) -> bool:
     if path.suffix == ".json":
         json.loads(path.read_text())
@@ -113,54 +107,25 @@ def _readable(path: Path) -> bool:
     return True
 
 
-def test_killing_mjlearn_run_leaves_finished_outputs_intact(tmp_path):
-    """SIGKILL at several moments: every file under a final name is complete, none is partial."""
-    argv = mjlearn_run("--seconds", "2", "--explore-episodes", "8", "--model-option", "epochs=40")
-    rng = np.random.default_rng(0)
-    seen: set[str] = set()
-    for attempt, delay in enumerate(sorted(rng.uniform(3.0, 14.0, 4))):
-        out = tmp_path / f"kill{attempt}"
-        process = subprocess.Popen(
-            [*argv, "--out", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
-        )
-        time.sleep(delay)
-        process.send_signal(signal.SIGKILL)
-        process.wait(timeout=30)
-        names = sorted(os.listdir(out)) if out.exists() else []
-        for name in names:
-            if is_partial(name):
-                continue  # a temporary name: never a final output
-            assert name in OUTPUTS, name
-            assert _readable(out / name), name
-            seen.add(name)
-    assert "config.json" in seen  # at least the early outputs were reached
-
-
-def test_sigint_ends_mjlearn_run_cleanly(tmp_path):
+@pytest.mark.parametrize("victim", ["flight.mp4", "prediction.png"])
+def test_killing_mjlearn_run_leaves_finished_outputs_intact(tmp_path, victim):
+    """SIGKILL while an output is being written: every file under a final name is complete, and the
+    next write into the folder removes the dead writer's temporary."""
     out = tmp_path / "run"
-    process = subprocess.Popen(
-        mjlearn_run(
-            "--seconds",
-            "60",
-            "--explore-episodes",
-            "4",
-            "--model-option",
-            "epochs=5",
-            "--no-video",
-            "--out",
-            str(out),
-        ),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    deadline = time.monotonic() + 120
-    while not (out / "model.pt").exists() and time.monotonic() < deadline:
-        time.sleep(0.2)
-    time.sleep(1.0)
-    process.send_signal(signal.SIGINT)
-    _, err = process.communicate(timeout=60)
-    assert process.returncode == 130
-    assert "interrupted" in err and "Traceback" not in err
-    assert _readable(out / "data.npz") and _readable(out / "model.pt")
+    flags = ("--seconds", "0.4", "--explore-episodes", "3", "--model-option", "epochs=20", "--out", str(out))
+    child = Child(mjlearn_argv("run", "--robot", "crazyflie", *flags))
+
+    def writing() -> bool:
+        return out.is_dir() and any(is_partial(n) and n.startswith(f".{victim}.") for n in os.listdir(out))
+
+    child.wait_for(writing, f"{victim} being written")
+    child.interrupt(signal.SIGKILL)
+    assert child.finish() == -signal.SIGKILL
+    names = sorted(os.listdir(out))
+    finished = [n for n in names if not is_partial(n)]
+    assert "metrics.json" not in finished and victim not in finished
+    for name in finished:
+        assert name in OUTPUTS and _readable(out / name), name
+    assert {"config.json", "data.npz", "model.pt", "flight.npz"} <= set(finished)
+    write_json(out / "config.json", {"the next run": "starts"})
     assert not [n for n in os.listdir(out) if is_partial(n)]

@@ -63,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     interrupts = Interrupts(final=argv is None)
     with interrupts:
         try:
-            code = _run(argv, call)
+            code = _report(call, lambda: _run(argv, call, interrupts))
         except KeyboardInterrupt:
             code = EXIT_INTERRUPTED
         if code == EXIT_INTERRUPTED or interrupts.received:
@@ -76,15 +76,26 @@ def _say(call: argparse.Namespace, message: str) -> None:
     print(f"mjlearn {call.command}: {message}" if call.command else f"mjlearn: {message}", file=sys.stderr)
 
 
-def _run(argv: list[str] | None, call: argparse.Namespace) -> int:
+def _run(argv: list[str] | None, call: argparse.Namespace, interrupts: Interrupts) -> int:
     try:
         parser = build_parser()
+        interrupts.checkpoint()  # a Ctrl-C during the imports stops here at the latest
         args = parser.parse_args(argv)
         call.command, call.debug = args.command, getattr(args, "debug", False)
         if args.command is None:
             parser.print_help()
             return 0
         return int(args._main(args) or 0)
+    except Exception:
+        if interrupts.received:  # whatever failed, it failed because of (or after) the Ctrl-C
+            raise KeyboardInterrupt from None
+        raise
+
+
+def _report(call: argparse.Namespace, run) -> int:
+    """The exit code of `run()`, with every error but a bug in one line."""
+    try:
+        return run()
     except MjlearnError as error:
         if call.debug:
             traceback.print_exc()

@@ -48,7 +48,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--workers", type=int, default=None, help="local worker processes (default: all cores)"
     )
     parser.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray instance)")
-    parser.add_argument("--resume", action="store_true", help="skip cells already complete in --out")
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="reuse cells complete in --out that ran the same config; rerun the others",
+    )
     parser.add_argument("--device", default="cpu", help="cpu, cuda or auto (models and MPC)")
     parser.add_argument("--gpus-per-cell", type=float, default=0.0, help="Ray GPU resources per cell")
     parser.add_argument("--out", type=Path, default=Path("runs/compare"))

@@ -37,7 +37,7 @@ def main(args: argparse.Namespace) -> int:
     check_outputs(args.out, *map(Path, OUTPUTS))
     data = Dataset.load(args.data)
     path = args.model / "model.pt" if args.model.is_dir() else args.model
-    model = load_model(path, robot=data.robot, variables=data.variables, device=args.device)
+    model = load_model(path, robot=data.meta.robot_identity, variables=data.variables, device=args.device)
     result = evaluation.evaluate(model, data, args.horizon, args.starts, args.seed)
     make_dir(args.out)
     remove_output(args.out / "kstep.json")

@@ -56,6 +56,12 @@ class Interrupts:
         self._raised = True
         raise KeyboardInterrupt
 
+    def checkpoint(self) -> None:
+        """Raise the KeyboardInterrupt of a SIGINT that is still waiting for its imports to end."""
+        if self.received and not self._raised:
+            self._raised = True
+            raise KeyboardInterrupt
+
     def _watch(self) -> None:
         if self._watcher is None or not self._watcher.is_alive():
             self._watcher = threading.Thread(target=self._deliver_after_imports, daemon=True)

@@ -55,7 +55,7 @@ def main(args: argparse.Namespace) -> int:
         torch.set_num_threads(args.torch_threads)
     data = Dataset.load(args.data)
     if args.val_data:
-        validation = Dataset.load(args.val_data, robot=data.robot)
+        validation = Dataset.load(args.val_data, robot=data.meta.robot_identity)
         train, test = _split(data, (0.9, 0.1), args.seed)
     else:
         train, validation, test = _split(data, (0.8, 0.1, 0.1), args.seed)

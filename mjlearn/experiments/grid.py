@@ -233,8 +233,13 @@ def _sigint_ignored():
 
 
 def _worker_init(parent: int) -> None:
-    """In each local worker: SIGINT is the parent's to handle, and the worker exits when it is gone."""
+    """In each local worker: SIGINT is the parent's to handle, and the worker exits when it is gone.
+
+    tqdm's lock is a thread lock here: its default multiprocessing lock is a named semaphore, which a
+    worker killed on Ctrl-C could not release (the resource tracker would then warn about it).
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    tqdm.set_lock(threading.RLock())
     threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True, name="parent-watch").start()
 
 

@@ -333,7 +333,7 @@ def _check_meta(path: Path, meta: dict, tensors: dict) -> None:
             raise ModelFileError(f"{path.name}: model metadata lacks {key!r}")
         if not isinstance(meta[key], kind) or isinstance(meta[key], bool):
             raise ModelFileError(
-                f"{path.name}: model metadata {key!r} must be a {kind.__name__}, got {meta[key]!r}"
+                f"{path.name}: model metadata {key!r} has the wrong type (expected {kind.__name__}): got {meta[key]!r}"
             )
     for key in ("robot_digest", "robot_file"):
         if not isinstance(meta.get(key, ""), str):
