@@ -17,7 +17,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-DEADLINE_S = 600.0  # generous: the machine running the tests may be slow and loaded
+# Generous: the machine running the tests may be slow and loaded (MJLEARN_TEST_DEADLINE_S to change).
+DEADLINE_S = float(os.environ.get("MJLEARN_TEST_DEADLINE_S", 600))
 POLL_S = 0.005
 
 

@@ -153,7 +153,8 @@ A = scaled_quad.ARM
         ),
     ],
 )
-def test_mjcf_sanity_each_case_one_clear_error(tmp_path, breakage: dict, message: str) -> None:
+def test_mjcf_sanity_each_case_one_clear_error(tmp_path, monkeypatch, breakage: dict, message: str) -> None:
+    monkeypatch.chdir(tmp_path)  # MuJoCo logs its NaN warning to MUJOCO_LOG.TXT in the working folder
     with pytest.raises(RobotSpecError, match=message):
         load_robot(scaled_quad.write_quad(tmp_path, **breakage))
 
