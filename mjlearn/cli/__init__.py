@@ -12,9 +12,8 @@ import importlib
 import sys
 import traceback
 
-from mjlearn.cli.interrupts import Interrupts, caused_by_interrupt
+from mjlearn.cli.interrupts import Interrupts, caused_by_interrupt  # before anything heavy is imported
 from mjlearn.errors import EXIT_ENVIRONMENT, EXIT_INTERNAL, EXIT_INTERRUPTED, MjlearnError
-from mjlearn.fileio import describe_os_error
 
 # verb -> module under mjlearn.cli; each module defines HELP, add_arguments(parser) and main(args) -> int
 COMMANDS = {
@@ -104,6 +103,10 @@ def _report(call: argparse.Namespace, run) -> int:
     except OSError as error:  # what no check could foresee: the disk filled, a file vanished
         if call.debug:
             traceback.print_exc()
+        from mjlearn.fileio import (
+            describe_os_error,
+        )  # not at the top: nothing slows the way to Ctrl-C handling
+
         where = f"{error.filename!r}: " if error.filename else ""
         _say(call, f"error: {where}{describe_os_error(error)}")
         return EXIT_ENVIRONMENT
