@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from processes import DEADLINE_S
+
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "bench.py"
 REQUIRED = (
     "loop_vs_dm_control",
@@ -39,7 +41,7 @@ def test_quick_bench_writes_every_figure(tmp_path):
         [sys.executable, str(SCRIPT), "--quick", "--out", str(out)],
         capture_output=True,
         text=True,
-        timeout=600,
+        timeout=3 * DEADLINE_S,  # the whole quick benchmark, on a possibly loaded machine
     )
     assert done.returncode == 0, done.stderr[-3000:]
     results = json.loads(out.read_text())

@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 import pytest
+from processes import DEADLINE_S
 
 import mjlearn  # noqa: F401  (sets MUJOCO_GL first)
 from mjlearn.cli import main
@@ -124,7 +125,7 @@ class Collecting:
         while chunk := self.process.stderr.read1(4096):
             self.stderr += chunk
 
-    def wait_for_episodes(self, n, timeout=600.0):
+    def wait_for_episodes(self, n, timeout=DEADLINE_S):
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             done = [
@@ -142,7 +143,7 @@ def test_ctrl_c_saves_the_finished_episodes(tmp_path):
     run = Collecting(out)
     run.wait_for_episodes(3)
     run.process.send_signal(signal.SIGINT)
-    stdout, _ = run.process.communicate(timeout=600)
+    stdout, _ = run.process.communicate(timeout=DEADLINE_S)
     assert run.process.returncode == 130
     data = Dataset.load(out)
     assert 3 <= data.n_episodes < 100000
@@ -158,7 +159,7 @@ def test_sigkill_leaves_the_previous_output_intact(tmp_path):
     run = Collecting(out)
     run.wait_for_episodes(2)
     os.kill(run.process.pid, signal.SIGKILL)
-    run.process.communicate(timeout=600)
+    run.process.communicate(timeout=DEADLINE_S)
     assert run.process.returncode == -signal.SIGKILL
     assert out.read_bytes() == previous
     assert Dataset.load(out).n_episodes == 1

@@ -8,6 +8,7 @@ import sys
 import numpy as np
 import pytest
 import torch
+from processes import DEADLINE_S
 from toy_dynamics import double_integrator
 
 import mjlearn  # noqa: F401
@@ -58,5 +59,5 @@ def test_importing_mjlearn_leaves_the_users_matplotlib_backend_alone():
         "import matplotlib; matplotlib.use('svg'); import mjlearn.evaluation, mjlearn.experiments.run; "
         "assert matplotlib.get_backend() == 'svg', matplotlib.get_backend()"
     )
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=DEADLINE_S)
     assert done.returncode == 0, done.stderr[-2000:]

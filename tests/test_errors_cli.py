@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from processes import DEADLINE_S
 
 from mjlearn.cli import main
 from mjlearn.robots import MODELS_XML
@@ -307,8 +308,10 @@ def test_a_bug_is_exit_70_with_its_traceback_not_exit_1(capsys, monkeypatch):
 
 def test_no_traceback_unless_debug():
     argv = [sys.executable, "-m", "mjlearn", "run", "--robot", "nosuchrobot"]
-    plain = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    plain = subprocess.run(argv, capture_output=True, text=True, timeout=DEADLINE_S)
     assert plain.returncode == 2
     assert plain.stderr.strip().count("\n") == 0 and "Traceback" not in plain.stderr
-    debug = subprocess.run(argv[:3] + ["--debug"] + argv[3:], capture_output=True, text=True, timeout=120)
+    debug = subprocess.run(
+        argv[:3] + ["--debug"] + argv[3:], capture_output=True, text=True, timeout=DEADLINE_S
+    )
     assert debug.returncode == 2 and "Traceback" in debug.stderr

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from processes import DEADLINE_S
 
 from mjlearn.cli import main
 from mjlearn.data import Dataset
@@ -44,7 +45,7 @@ def test_mjlearn_run_with_a_broken_ffmpeg_still_writes_every_result(tmp_path, br
         [*argv, "--seconds", "0.4", "--explore-episodes", "3", "--out", str(out)],
         capture_output=True,
         text=True,
-        timeout=900,
+        timeout=DEADLINE_S,
         env=env,
     )
     assert done.returncode == 4, done.stderr

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from processes import Child, stderr_lines
+from processes import DEADLINE_S, Child, stderr_lines
 
 from mjlearn.cli import main
 from mjlearn.errors import EnvironmentIOError, OutputPathError
@@ -155,7 +155,7 @@ def test_a_write_that_fails_late_names_the_path_and_the_reason_with_exit_4(tmp_p
         [*argv, "--no-progress", "--out", str(out)],
         capture_output=True,
         text=True,
-        timeout=600,
+        timeout=DEADLINE_S,
         preexec_fn=_small_file_limit,
     )
     assert done.returncode == 4, done.stderr

@@ -11,6 +11,7 @@ import mediapy
 import mujoco
 import numpy as np
 import pytest
+from processes import DEADLINE_S
 
 from mjlearn import suite
 from mjlearn.controllers.pid import PIDController
@@ -121,7 +122,9 @@ _PROBE = (
 def test_user_mujoco_gl_is_respected(backend: str) -> None:
     other = {"egl": "osmesa", "osmesa": "egl"}[backend]  # a stale PYOPENGL_PLATFORM from a parent
     env = {**os.environ, "MUJOCO_GL": backend, "PYOPENGL_PLATFORM": other}
-    out = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        [sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True, timeout=DEADLINE_S
+    )
     assert out.returncode == 0, out.stderr
     assert out.stdout.split()[:2] == [backend, backend]
     assert "(24, 32, 3) True" in out.stdout
@@ -129,7 +132,9 @@ def test_user_mujoco_gl_is_respected(backend: str) -> None:
 
 def test_backend_is_chosen_when_the_user_sets_none() -> None:
     env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
-    out = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        [sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True, timeout=DEADLINE_S
+    )
     assert out.returncode == 0, out.stderr
     assert out.stdout.split()[0] in ("egl", "osmesa")
 
@@ -137,7 +142,9 @@ def test_backend_is_chosen_when_the_user_sets_none() -> None:
 def test_importing_mujoco_first_is_a_clear_error() -> None:
     env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
     probe = "import mujoco; " + _PROBE
-    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        [sys.executable, "-c", probe], env=env, capture_output=True, text=True, timeout=DEADLINE_S
+    )
     assert out.returncode != 0
     assert "RenderBackendError: mujoco was imported before mjlearn" in out.stderr
 

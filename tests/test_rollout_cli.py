@@ -8,6 +8,7 @@ import sys
 import mediapy
 import pytest
 import scaled_quad
+from processes import DEADLINE_S
 
 from mjlearn.cli import main
 
@@ -58,7 +59,11 @@ def test_bad_input_is_one_line_and_nonzero(
 
 def test_robots_lists_derived_numbers() -> None:
     out = subprocess.run(
-        [sys.executable, "-m", "mjlearn", "robots"], capture_output=True, text=True, timeout=120, check=True
+        [sys.executable, "-m", "mjlearn", "robots"],
+        capture_output=True,
+        text=True,
+        timeout=DEADLINE_S,
+        check=True,
     ).stdout
     assert "crazyflie: mass 27 g, hover thrust 66.2175 mN per actuator" in out
     assert "ionocraft: mass 0.067 g, hover thrust 0.164317 mN per actuator" in out
