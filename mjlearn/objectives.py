@@ -4,8 +4,10 @@ An objective maps predicted states (N, T, d) over named variables and actions (N
 summed over the whole horizon (eq. 17). It is built from terms; each term takes the offsets of some
 variables from their references (position from the target, angles wrapped, thrusts from hover), a
 vector norm of them raised to a power, and adds (min) or subtracts (max) it, weighted. Offsets are taken
-in float64, so positions are measured from the target without float32 spacing problems (the Ionocraft
-moves ~1e-5 m per control step).
+in float64 from absolute states, so positions are measured from the target without float32 spacing
+problems (the Ionocraft moves ~1e-5 m per control step); planners pass states as offsets from the
+current state x0 instead (`relative_cost`), and then (x0 - reference) is taken once in float64 and the
+float32 offsets ride on it.
 """
 
 from __future__ import annotations
@@ -73,7 +75,10 @@ class Objective:
             )
         references = dict(references or {})
         self._reference = torch.tensor([float(references.get(n, 0.0)) for n in columns], dtype=torch.float64)
-        self._angles = torch.tensor([i for i, n in enumerate(columns) if n in ANGLE_NAMES], dtype=torch.long)
+        used = {n for t in self.terms for n in t.names}
+        self._angles = torch.tensor(  # angles no term uses need no wrapping
+            [i for i, n in enumerate(columns) if n in ANGLE_NAMES and n in used], dtype=torch.long
+        )
         quadratic = [t for t in self.terms if t.sense == "min" and t.norm == 2 and t.power == 2]
         self._quadratic = torch.zeros(len(columns), dtype=torch.float64)  # all quadratic terms: one matmul
         for term in quadratic:
@@ -81,6 +86,12 @@ class Objective:
                 self._quadratic[columns.index(n)] += term.weight
         self._others = [t for t in self.terms if t not in quadratic]
         self._index = [torch.tensor([columns.index(n) for n in t.names]) for t in self._others]
+        angles = self._angles.tolist()  # indexed by a slice (a view, no gather) when they are adjacent
+        adjacent = bool(angles) and angles == list(range(angles[0], angles[-1] + 1))
+        self._angle_index = (
+            (slice(angles[0], angles[-1] + 1) if adjacent else self._angles) if angles else None
+        )
+        self._tiled: dict[tuple, torch.Tensor] = {}  # quadratic weights repeated over a horizon
 
     def __repr__(self) -> str:
         return f"Objective({self.name!r}, terms={list(self.terms)})"
@@ -88,20 +99,86 @@ class Objective:
     def offsets(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """(N, T, d + 4) float64 offsets of every state and action column from its reference."""
         values = torch.cat([states.to(torch.float64), actions.to(torch.float64)], dim=-1)
-        offsets = values.sub_(self._reference.to(values.device))
-        angles = self._angles.to(values.device)
-        wrapped = wrap_angle(offsets.index_select(-1, angles))
-        return offsets.index_copy_(-1, angles, wrapped)
+        return self._wrapped(values.sub_(self._reference.to(values.device)))
+
+    def relative_offsets(
+        self, origin: torch.Tensor | float, offsets: torch.Tensor, actions: torch.Tensor
+    ) -> torch.Tensor:
+        """`offsets` but for states given as `origin` (d,) plus (N, T, d) offsets, in the offsets' dtype."""
+        reference = self._reference.to(offsets.device)
+        d = len(self.variables)
+        origin = torch.as_tensor(origin, dtype=torch.float64, device=offsets.device)
+        start = torch.cat([origin - reference[:d], -reference[d:]])  # float64: (x0 - target) is exact
+        values = torch.cat([offsets, actions.to(offsets.dtype)], dim=-1)
+        return self._wrapped(values.add_(start.to(offsets.dtype)))
+
+    def _wrapped(self, offsets: torch.Tensor) -> torch.Tensor:
+        if not len(self._angles):
+            return offsets
+        angles = self._angles.to(offsets.device)
+        return offsets.index_copy_(-1, angles, wrap_angle(offsets.index_select(-1, angles)))
 
     def per_step(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """(N, T) cost of each predicted step."""
+        self._check(states, actions)
+        return self._cost(self.offsets(states, actions))
+
+    def relative_cost(
+        self,
+        origin: torch.Tensor | float,
+        offsets: torch.Tensor,
+        actions: torch.Tensor,
+        particles: int = 1,
+    ) -> torch.Tensor:
+        """(N,) float64 cost of each candidate whose states are `origin` (d,) + `offsets`, summed over
+        the horizon: `offsets` (N * particles, T, d), candidate-major, in their own dtype (float32
+        suffices: see the module docstring); `actions` (N, T, 4), one row per candidate. A candidate's
+        cost is the mean over its particles.
+        """
+        self._check(offsets, actions)
+        if self._others:  # general terms may mix state and action columns: cost the rows whole
+            moves = actions.repeat_interleave(particles, dim=0) if particles > 1 else actions
+            cost = self._cost(self.relative_offsets(origin, offsets, moves)).sum(-1)
+            return (cost.view(-1, particles).mean(dim=1) if particles > 1 else cost).to(torch.float64)
+        rows, horizon, d = offsets.shape
+        reference = self._reference.to(offsets.device)
+        start = torch.as_tensor(origin, dtype=torch.float64, device=offsets.device) - reference[:d]
+        angles = self._angle_index
+        if angles is not None:
+            start[angles] = wrap_angle(start[angles])
+        weights = self._weights(0, d, horizon, offsets)
+        # cost of a step = sum w (s + e)^2 with s = x0 - reference: staying at x0 costs sum w s^2
+        # (float64, once), and the candidates differ by sum w e (e + 2 s), which float32 holds to its
+        # own precision however small the steps e are
+        still = horizon * float(start.square() @ self._quadratic[:d].to(start.device))
+        s = start.to(offsets.dtype)
+        change = torch.add(offsets, s, alpha=2.0).mul_(offsets)
+        if angles is not None:  # wrapped offsets from the reference: (s + e) wrapped, squared, minus s^2
+            change[..., angles] = wrap_angle(offsets[..., angles] + s[angles]).square_() - s[angles].square()
+        state = change.view(rows, horizon * d) @ weights
+        if particles > 1:
+            state = state.view(-1, particles).mean(dim=1)
+        moves = torch.sub(actions, reference[d:].to(actions.dtype)).square_()
+        effort = moves.view(actions.shape[0], -1) @ self._weights(d, d + 4, horizon, moves)
+        return (state.to(torch.float64) + still) + effort.to(torch.float64)
+
+    def _weights(self, start: int, stop: int, horizon: int, like: torch.Tensor) -> torch.Tensor:
+        """Quadratic weights of columns start:stop, repeated over the horizon, in `like`'s dtype."""
+        key = (start, stop, horizon, like.dtype, like.device)
+        if key not in self._tiled:
+            self._tiled[key] = self._quadratic[start:stop].repeat(horizon).to(like.device, like.dtype)
+        return self._tiled[key]
+
+    def _check(self, states: torch.Tensor, actions: torch.Tensor) -> None:
         if states.shape[-1] != len(self.variables) or actions.shape[-1] != len(ACTION_NAMES):
             raise ConfigError(
                 f"objective {self.name!r} expects states (N, T, {len(self.variables)}) and actions "
                 f"(N, T, 4), got {tuple(states.shape)} and {tuple(actions.shape)}"
             )
-        offsets = self.offsets(states, actions)
-        cost = offsets.square() @ self._quadratic.to(offsets.device)
+
+    def _cost(self, offsets: torch.Tensor) -> torch.Tensor:
+        """(N, T) cost of each step from the (N, T, d + 4) offsets from the references."""
+        cost = offsets.square() @ self._quadratic.to(offsets.device, offsets.dtype)
         for term, index in zip(self._others, self._index):
             part = offsets[..., index.to(offsets.device)]
             size = part.abs().sum(-1) if term.norm == 1 else part.square().sum(-1).sqrt()

@@ -18,6 +18,8 @@ from typing import Protocol, runtime_checkable
 
 import torch
 
+from mjlearn.state import wrap_angle
+
 
 @runtime_checkable
 class OneStepModel(Protocol):
@@ -47,15 +49,49 @@ class OneStepModel(Protocol):
         ...
 
 
+@runtime_checkable
+class HorizonModel(OneStepModel, Protocol):
+    """A one-step model that also predicts whole horizons at once, as float32 offsets from x0
+    (mjlearn's mlp and ensemble); ModelDynamics then uses `rollout` instead of iterating `predict`."""
+
+    def rollout(
+        self,
+        x0: torch.Tensor,
+        actions: torch.Tensor,
+        member: torch.Tensor | None = None,
+        window: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """(R, T, d) offsets x_t - x0 for (R, T, 4) actions from x0 (d,); `member` (R,) kept per row."""
+        ...
+
+
 @dataclass(frozen=True)
 class Prediction:
-    """Predicted states of N candidates, each rolled out by `particles` particles."""
+    """Predicted states of N candidates, each rolled out by `particles` particles, as offsets from x0.
 
-    states: (
-        torch.Tensor
-    )  # (N * particles, T, d) float64, candidate-major (particles of one candidate adjacent)
+    Planning in offsets from the current state lets float32 resolve the Ionocraft's 1e-5 m steps;
+    `states` adds them back in float64. With the default origin 0 the offsets are the states.
+    """
+
+    offsets: torch.Tensor  # (N * particles, T, d) states minus `origin`, candidate-major (particles adjacent)
     particles: int  # particles per candidate (1 unless an ensemble propagates particles)
     variance: torch.Tensor | None  # (N, T, d) predictive variance per candidate, when known
+    origin: torch.Tensor | float = 0.0  # (d,) float64 the offsets are from (the state x0), or 0
+    angles: tuple[int, ...] = ()  # angle columns, wrapped into [-pi, pi) in `states`
+
+    @property
+    def states(self) -> torch.Tensor:
+        """(N * particles, T, d) float64 predicted states."""
+        return absolute(self.offsets, self.origin, self.angles)
+
+
+def absolute(offsets: torch.Tensor, origin: torch.Tensor | float, angles: tuple[int, ...]) -> torch.Tensor:
+    """float64 origin + offsets, with the `angles` columns wrapped into [-pi, pi)."""
+    states = offsets.to(torch.float64) + origin
+    if angles:
+        index = torch.tensor(angles, device=states.device)
+        states.index_copy_(-1, index, wrap_angle(states.index_select(-1, index)))
+    return states
 
 
 class TrajectoryDynamics(ABC):

@@ -4,6 +4,10 @@ A model with history K sees at each horizon step the window of the K rows before
 the horizon: step k's window is the last K rows of (the window before x0, [x0, u0], ..., [x_{k-1},
 u_{k-1}]), predicted states included. Without a window (x0 has no past) each candidate's is padded
 with its own first row [x0, u0], as the first step of a training episode is (mjlearn.history).
+
+A model that predicts whole horizons itself (`HorizonModel`: mjlearn's mlp and ensemble) is asked
+once per call for float32 offsets from x0 (mjlearn.models.fused); any other model, and an ensemble's
+mean or TS1 propagation or its own variance, is iterated step by step through `predict` in float64.
 """
 
 from __future__ import annotations
@@ -12,9 +16,10 @@ from typing import Literal, get_args
 
 import torch
 
-from mjlearn.dynamics.base import OneStepModel, Prediction, TrajectoryDynamics
+from mjlearn.dynamics.base import HorizonModel, OneStepModel, Prediction, TrajectoryDynamics
 from mjlearn.errors import ConfigError
 from mjlearn.history import pad, shift
+from mjlearn.state import ANGLE_NAMES
 
 Propagation = Literal[
     "mean", "ts1", "tsinf"
@@ -55,7 +60,10 @@ class ModelDynamics(TrajectoryDynamics):
             raise ConfigError(f"particles must be >= 1, got {particles}")
         self.members, self.variance = members, variance
         self.history = int(model.history)
+        self.angles = tuple(i for i, v in enumerate(self.variables) if v in ANGLE_NAMES)
         self._generator = torch.Generator(device=self.device).manual_seed(seed)
+        whole = self.propagation == "tsinf" or (members == 1 and not variance)
+        self._horizons = isinstance(model, HorizonModel) and whole  # the model predicts whole horizons
 
     def with_history(self, window: torch.Tensor | None) -> TrajectoryDynamics:
         return _WithHistory(self, window) if self.history else self
@@ -67,10 +75,18 @@ class ModelDynamics(TrajectoryDynamics):
         docstring), for a model with history."""
         n, horizon, _ = actions.shape
         rows = n * self.particles
-        x = x0.to(self.device, torch.float64).expand(rows, -1)
+        x0 = x0.to(self.device, torch.float64)
         actions = actions.to(self.device)
         if self.particles > 1:
             actions = actions.repeat_interleave(self.particles, dim=0)
+        if self._horizons and rows % self.members == 0:
+            member = self._spread_members(rows) if self.propagation == "tsinf" else None
+            offsets = self.model.rollout(x0, actions, member, self._checked(window))
+            variance = None
+            if self.variance and self.particles > 1:
+                variance = offsets.view(n, self.particles, horizon, -1).var(dim=1)
+            return Prediction(offsets, self.particles, variance, origin=x0, angles=self.angles)
+        x = x0.expand(rows, -1)
         per_step = actions.transpose(0, 1).contiguous()  # (T, rows, 4): each step's batch is contiguous
         context = self._first_window(window, x, per_step[0])
         states = torch.empty((rows, horizon, x.shape[-1]), dtype=torch.float64, device=self.device)
@@ -104,6 +120,12 @@ class ModelDynamics(TrajectoryDynamics):
             return None
         if window is None:
             return pad(x, u, self.history)
+        return self._checked(window).expand(x.shape[0], -1, -1)
+
+    def _checked(self, window: torch.Tensor | None) -> torch.Tensor | None:
+        """The (K, d + 4) float64 window, or ConfigError for another shape (None passes)."""
+        if window is None or not self.history:
+            return None
         window = torch.as_tensor(window, device=self.device, dtype=torch.float64)
         expected = (self.history, len(self.variables) + 4)
         if window.shape != expected:
@@ -111,7 +133,7 @@ class ModelDynamics(TrajectoryDynamics):
                 f"history window must be (history, observation + action columns) = {expected}, "
                 f"got {tuple(window.shape)}"
             )
-        return window.expand(x.shape[0], -1, -1)
+        return window
 
     def _members(self, rows: int) -> torch.Tensor:
         """TS1: a random member per row, drawn afresh each step."""

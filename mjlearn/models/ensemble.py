@@ -19,7 +19,7 @@ from torch.nn import functional as F
 from mjlearn.errors import ConfigError
 from mjlearn.models.base import register_model
 from mjlearn.models.networks import BatchedMLP
-from mjlearn.models.neural import NeuralModel
+from mjlearn.models.neural import DirectNeuralModel
 from mjlearn.models.training import NetworkConfig
 
 
@@ -54,7 +54,7 @@ class GaussianEnsemble(nn.Module):
 
 
 @register_model
-class EnsembleModel(NeuralModel):
+class EnsembleModel(DirectNeuralModel):
     """E = 5 probabilistic members; `predict` is their mean unless `member` picks one per row."""
 
     name = "ensemble"
@@ -69,6 +69,9 @@ class EnsembleModel(NeuralModel):
     def _make_module(self, n_in: int, n_out: int, generator: torch.Generator) -> nn.Module:
         net = BatchedMLP(self.n_members, n_in, n_out, self.config.hidden, self.config.layers, generator)
         return GaussianEnsemble(net, n_out // 2)
+
+    def _network(self) -> BatchedMLP:
+        return self.module.net
 
     def _index_sets(self, n: int) -> torch.Tensor:
         if not self.config.bootstrap:

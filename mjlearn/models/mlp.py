@@ -5,11 +5,11 @@ from __future__ import annotations
 import torch
 
 from mjlearn.models.base import register_model
-from mjlearn.models.neural import NeuralModel
+from mjlearn.models.neural import DirectNeuralModel
 
 
 @register_model
-class MLPModel(NeuralModel):
+class MLPModel(DirectNeuralModel):
     """ReLU MLP trained with MSE on normalised changes (Table I: 2 hidden layers of 100, lr 1e-3)."""
 
     name = "mlp"

@@ -10,8 +10,10 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from mjlearn.errors import ConfigError
 from mjlearn.models.base import DynamicsModel, Transitions
 from mjlearn.models.features import Normalizer, encode_window, n_features
+from mjlearn.models.fused import FusedRollout, fold
 from mjlearn.models.networks import BatchedMLP
 from mjlearn.models.training import NetworkConfig, train
 
@@ -131,3 +133,78 @@ class NeuralModel(DynamicsModel):
         self.inputs = Normalizer.from_json(stats["inputs"], self.device)
         self.targets = Normalizer.from_json(stats["targets"], self.device)
         self.module.load_state_dict(tensors, strict=True)
+
+
+class DirectNeuralModel(NeuralModel):
+    """A network whose output is the change of every observation column (mlp, ensemble): it also
+    predicts whole horizons in few torch calls (`rollout`, through models.fused)."""
+
+    def _network(self) -> BatchedMLP:
+        """The batched layers whose first d outputs are the normalised change."""
+        return self.module
+
+    def _build(self) -> None:
+        super()._build()
+        self._fused: FusedRollout | None = (
+            None  # folded from the fitted weights on first use (a refit rebuilds)
+        )
+
+    def _restore(self, stats: dict, tensors: dict[str, torch.Tensor]) -> None:
+        super()._restore(stats, tensors)
+        self._fused = None
+
+    @torch.no_grad()
+    def rollout(
+        self,
+        x0: torch.Tensor,
+        actions: torch.Tensor,
+        member: torch.Tensor | None = None,
+        window: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """(R, T, d) float32 offsets x_t - x0 after each of the T steps of R rows of (R, T, 4) actions
+        from the state x0 (d,): the states `predict` iterated from x0 would give, to float32 rounding.
+
+        `member` (R,): the member each row keeps for the whole horizon (TS-inf; each member must get
+        the same number of rows); None for a single network. `window`: the (K, d + 4) or (R, K, d + 4)
+        rows before x0 for a model with history (None: no past, as in `predict`). Raises ConfigError
+        for an ensemble without `member` or uneven members.
+        """
+        if not self.fitted:
+            raise ConfigError(f"{self.name}: the model has not been fitted (call fit or load_model)")
+        d = len(self.variables)
+        rows = actions.shape[0]
+        if x0.shape != (d,) or actions.ndim != 3 or actions.shape[2] != 4:
+            raise ConfigError(
+                f"{self.name}: rollout expects x0 ({d},) and actions (R, T, 4), got "
+                f"{tuple(x0.shape)} and {tuple(actions.shape)}"
+            )
+        if self._fused is None:
+            net = self._network()
+            self._fused = FusedRollout(
+                fold(
+                    list(net.weights),
+                    list(net.biases),
+                    self.inputs.mean,
+                    self.inputs.scale,
+                    self.targets.mean,
+                    self.targets.scale,
+                    self._keep_t,
+                    self._angles_t,
+                    self.history,
+                )
+            )
+        x0, actions = x0.to(self.device), actions.to(self.device)
+        window = None if window is None else window.to(self.device, torch.float64)
+        if self.n_members == 1:
+            return self._fused.run(x0, actions, window, blocks=1).clone()
+        if member is None:
+            raise ConfigError(f"{self.name}: an ensemble's rollout needs a member per row (TS-inf)")
+        member = member.to(self.device)
+        order = torch.argsort(member, stable=True)
+        counts = torch.bincount(member, minlength=self.n_members)
+        if rows % self.n_members or bool((counts != rows // self.n_members).any()):
+            raise ConfigError(f"{self.name}: rollout needs the same number of rows for every member")
+        if window is not None and window.dim() == 3:
+            window = window[order]
+        grouped = self._fused.run(x0, actions[order], window, blocks=self.n_members)
+        return torch.empty_like(grouped).index_copy_(0, order, grouped)

@@ -2,7 +2,10 @@
 
 All N candidates are scored at once: actions are (N, T, 4) tensors, rolled through the trajectory
 dynamics in one batch and costed by the objective over the whole horizon; there is no loop over
-candidates (only over the T horizon steps, inside the dynamics).
+candidates (only over the T horizon steps, inside the dynamics). A decision's noise is drawn in one
+call into a buffer kept between decisions, and correlated along the horizon by one product; the
+predicted states are costed as offsets from x0 (float32 from learned models) and made absolute
+(float64) only for the chosen candidate.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from dataclasses import dataclass
 
 import torch
 
-from mjlearn.dynamics.base import TrajectoryDynamics
+from mjlearn.dynamics.base import TrajectoryDynamics, absolute
 from mjlearn.errors import ConfigError, check_positive
 from mjlearn.objectives import Objective
 from mjlearn.robots import Robot
@@ -65,6 +68,22 @@ class Plan:
         return math.isfinite(self.cost)
 
 
+@dataclass(frozen=True)
+class CandidateStates:
+    """(N, T, d) predicted states of scored candidates, made absolute (float64) only where indexed."""
+
+    offsets: torch.Tensor  # (N, T, d) from `origin` (mean over particles)
+    origin: torch.Tensor | float  # what the offsets are from (0: they are the states)
+    angles: tuple[int, ...]  # angle columns, wrapped
+
+    @property
+    def shape(self) -> torch.Size:
+        return self.offsets.shape
+
+    def __getitem__(self, index) -> torch.Tensor:
+        return absolute(self.offsets[index], self.origin, self.angles)
+
+
 class Planner(ABC):
     """Chooses an action sequence from the state x0 by sampling candidates through the dynamics."""
 
@@ -74,6 +93,8 @@ class Planner(ABC):
         self.low = torch.tensor(robot.ctrl_low, dtype=torch.float64)
         self.high = torch.tensor(robot.ctrl_high, dtype=torch.float64)
         self.generator = torch.Generator()
+        self._white: dict[tuple[int, ...], torch.Tensor] = {}  # noise buffers by shape
+        self._filters: dict[int, torch.Tensor] = {}  # AR(1) matrices by horizon
         self.reset()
 
     def reset(self) -> None:
@@ -88,18 +109,39 @@ class Planner(ABC):
     # -- shared pieces ---------------------------------------------------------------------------
     def noise(self, *shape: int) -> torch.Tensor:
         """Unit Gaussian noise (*shape, 4); along a horizon axis, AR(1) with the configured correlation,
-        so a perturbation lasts long enough (a tilt held for a while) to move the robot somewhere."""
-        white = torch.randn(*shape, 4, generator=self.generator, dtype=torch.float64)
+        so a perturbation lasts long enough (a tilt held for a while) to move the robot somewhere.
+
+        Drawn in one call into a buffer that the next call of the same shape reuses: use it (or a
+        copy) before drawing again.
+        """
+        key = (*shape, 4)
+        if key not in self._white:
+            self._white[key] = torch.empty(key, dtype=torch.float64)
+        white = torch.randn(key, generator=self.generator, dtype=torch.float64, out=self._white[key])
         c = self.config.correlation
         if len(shape) < 2 or c == 0.0:
             return white
-        for t in range(1, shape[1]):
-            white[:, t] = c * white[:, t - 1] + (1.0 - c * c) ** 0.5 * white[:, t]
-        return white
+        return torch.matmul(self._filter(shape[1], c), white)
 
-    def clamp(self, actions: torch.Tensor) -> torch.Tensor:
-        """Thrusts inside the actuator range, as the task would apply them."""
-        return torch.maximum(torch.minimum(actions, self.high), self.low)
+    def _filter(self, horizon: int, c: float) -> torch.Tensor:
+        """(T, T) lower-triangular L with (L w)_t = c (L w)_{t-1} + sqrt(1 - c^2) w_t, (L w)_0 = w_0."""
+        if horizon not in self._filters:
+            t = torch.arange(horizon, dtype=torch.float64)
+            lag = t[:, None] - t[None, :]
+            gain = torch.full((horizon,), (1.0 - c * c) ** 0.5, dtype=torch.float64)
+            gain[0] = 1.0
+            self._filters[horizon] = torch.where(
+                lag >= 0, c ** lag.clamp(min=0) * gain, torch.zeros_like(lag)
+            )
+        return self._filters[horizon]
+
+    def sample(self, mean: torch.Tensor, sigma: torch.Tensor | float, *shape: int) -> torch.Tensor:
+        """Candidates (*shape, 4): mean + sigma x noise(*shape), clamped to the actuator range, in place."""
+        return self.clamp(self.noise(*shape).mul_(sigma).add_(mean), out=True)
+
+    def clamp(self, actions: torch.Tensor, out: bool = False) -> torch.Tensor:
+        """Thrusts inside the actuator range, as the task would apply them (`out`: in place)."""
+        return torch.clamp(actions, self.low, self.high, out=actions if out else None)
 
     def nominal(self) -> torch.Tensor:
         """(T, 4) the last plan shifted one step (its last action repeated), or hover throughout."""
@@ -110,24 +152,20 @@ class Planner(ABC):
 
     def score(
         self, dynamics: TrajectoryDynamics, objective: Objective, x0: torch.Tensor, actions: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """(N,) costs (inf where not finite) and (N, T, d) predicted states of the candidates."""
+    ) -> tuple[torch.Tensor, CandidateStates]:
+        """(N,) float64 costs (inf where not finite) and the (N, T, d) predicted states of the candidates."""
         n, horizon, _ = actions.shape
         prediction = dynamics.trajectories(x0, actions)
-        particles = prediction.particles
-        moves = actions.to(prediction.states.device)  # sampling stays on the CPU; a model may not
-        moves = moves.repeat_interleave(particles, dim=0) if particles > 1 else moves
-        cost = objective(prediction.states, moves)
+        particles, offsets = prediction.particles, prediction.offsets
+        moves = actions.to(offsets.device)  # sampling stays on the CPU; a model may not
+        cost = objective.relative_cost(prediction.origin, offsets, moves, particles)
         if particles > 1:
-            cost = cost.view(n, particles).mean(dim=1)
+            offsets = offsets.view(n, particles, horizon, -1).mean(dim=1)
         if self.config.variance_weight > 0 and prediction.variance is not None:
             cost = cost + self.config.variance_weight * prediction.variance.sum(dim=(1, 2))
         cost = cost.cpu()
-        cost = torch.where(torch.isfinite(cost), cost, torch.full_like(cost, math.inf))
-        states = prediction.states
-        if particles > 1:
-            states = states.view(n, particles, horizon, -1).mean(dim=1)
-        return cost, states
+        cost = torch.where(torch.isfinite(cost), cost, math.inf)
+        return cost, CandidateStates(offsets, prediction.origin, prediction.angles)
 
     def choose(self, actions: torch.Tensor, cost: torch.Tensor, states: torch.Tensor) -> Plan:
         """The lowest-cost candidate, remembered for the next warm start."""

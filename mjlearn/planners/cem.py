@@ -20,7 +20,7 @@ class CEMPlanner(Planner):
         std = torch.full_like(mean, config.sigma)
         best_actions, best_cost, best_states = None, None, None
         for _ in range(config.iterations):
-            actions = self.clamp(mean + std * self.noise(n, horizon))
+            actions = self.sample(mean, std, n, horizon)
             actions[0] = mean
             cost, states = self.score(dynamics, objective, x0, actions)
             order = torch.argsort(cost)

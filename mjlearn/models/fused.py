@@ -1,0 +1,257 @@
+"""Whole-horizon prediction of a fitted network model, as planners need it: few, large torch calls.
+
+`predict` computes one step the readable way: eq. (15)'s features, normalisation, the network,
+denormalisation, x + change in float64. Iterated over a planning horizon that is ~25 small torch
+calls per step, and on a CPU the per-call overhead, not the arithmetic, is the cost (`mjlearn bench`).
+`FusedRollout` computes the same function with the algebra done once per fitted model:
+
+- the input normalisation is folded into the first layer (W' = W / scale, b' = b - mean W') and the
+  output scaling and mean into the last; every layer carries its bias as one more input row, fed by
+  a constant unit (a buffer column of ones, then one more hidden unit with bias 1), so a layer is one
+  matrix product into a buffer kept between calls, then an in-place ReLU;
+- states are planned as float32 offsets e_t = x_t - x0 from the current state: the first layer's
+  response to x0 is computed once per decision in float64 and becomes that layer's bias, so float32
+  loses nothing of the Ionocraft's 1e-5 m steps at 0.5 m (absolute float32 positions would round them
+  to 6e-8 m);
+- the angle features are planned as offsets too: with e the angle's offset, cos(theta0 + e) =
+  cos theta0 - 2 cos theta0 sin^2(e/2) - sin theta0 sin e (and alike for sin), so each row carries
+  [sin^2(e/2), sin e] (one product, one sine, one square per step) and each decision rotates the
+  first layer's cos/sin weights by theta0 and moves the constant part into the bias, in float64:
+  computing cos of a small angle in float32 (spacing 6e-8 near 1) would be noise the input
+  normalisation multiplies by 1 / std(cos roll) ~ 1e4;
+- each step's row of features [offsets, cos/sin, actions, 1] is written into one buffer laid out in
+  time, so a history window and the current row are one strided view of it, with no copy per step;
+- an ensemble propagated TS-inf runs as E blocks of rows, one per member, in batched products, so each
+  row goes through its own member only (computing every member for every row is E times the work).
+
+A step is 3 + 2 x layers torch calls. Results equal `predict`'s to float32 rounding
+(tests/test_fused.py compares states, costs and plans).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from mjlearn.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class FoldedNetwork:
+    """A fitted network with its normalisations and biases folded in, for E members (E = 1: an MLP).
+
+    For E > 1 every matrix carries a leading member axis; for E = 1 it does not, so that `torch.mm`
+    and `torch.bmm` serve the two with the same call (`product`).
+    """
+
+    first: torch.Tensor  # (.., S * G, H + 1) float32: each slot's row [e, q, s, u, 1] -> hidden
+    first_bias: torch.Tensor  # (E (H + 1),) float64: the first layer's bias, unit included
+    first_state: torch.Tensor  # (E (H + 1), d) float64: its response to x0 (the offsets' origin)
+    first_trig: torch.Tensor  # (.., S, 2, a, H + 1) float64: each slot's cos and sin weights
+    hidden: tuple[torch.Tensor, ...]  # (.., H + 1, H' + 1) float32, bias in the last row
+    last: torch.Tensor  # (.., H + 1, d) float32: output layer, bias in the last row
+    select: torch.Tensor  # (d, 2a) float32: [e / 2, e] of each fed angle from the offsets
+    angles: torch.Tensor  # (a,) long: observation column of each fed angle
+    members: int  # E
+    history: int  # K: slots S = K + 1 per step
+    width: int  # G = d + 2a + 5: columns of one row of the buffer (the last one constant 1)
+
+    @property
+    def product(self):
+        return torch.mm if self.members == 1 else torch.bmm
+
+    @property
+    def accumulate(self):
+        return torch.addmm if self.members == 1 else torch.baddbmm
+
+
+def fold(
+    weights: list[torch.Tensor],
+    biases: list[torch.Tensor],
+    inputs_mean: torch.Tensor,
+    inputs_scale: torch.Tensor,
+    targets_mean: torch.Tensor,
+    targets_scale: torch.Tensor,
+    keep: torch.Tensor,
+    angle_mask: torch.Tensor,
+    history: int,
+) -> FoldedNetwork:
+    """Fold a BatchedMLP's (E, in, out) layers and the Normalizers around it (see the module docstring).
+
+    `weights`/`biases`: the network's layers, the last one's first d outputs being the normalised
+    change of every observation column (an ensemble's log-variances after them are dropped);
+    `keep`: fed observation columns; `angle_mask`: which columns are angles. Features per slot are
+    encode_window's: [kept non-angle x, cos(kept angles), sin(kept angles), u].
+    """
+    members, device = weights[0].shape[0], weights[0].device
+    d = keep.numel()
+    fed_plain = torch.nonzero(keep & ~angle_mask).flatten()
+    fed_angles = torch.nonzero(keep & angle_mask).flatten()
+    n_plain, n_angles = fed_plain.numel(), fed_angles.numel()
+    per_slot, slots = n_plain + 2 * n_angles + 4, history + 1
+    if weights[0].shape[1] != slots * per_slot:
+        raise ConfigError(f"network input width {weights[0].shape[1]} is not {slots} x {per_slot} features")
+    inverse = torch.where(inputs_scale > 0, 1.0 / inputs_scale, torch.zeros_like(inputs_scale))
+    w1 = weights[0].double() * inverse[None, :, None]  # (E, S * per_slot, H): on raw features
+    b1 = biases[0].double()[:, 0] - torch.einsum("f,efh->eh", inputs_mean, w1)
+    units = w1.shape[-1]
+    width = d + 2 * n_angles + 5
+    first = torch.zeros(members, slots * width, units + 1, dtype=torch.float64, device=device)
+    first_state = torch.zeros(members, d, units + 1, dtype=torch.float64, device=device)
+    first_trig = torch.zeros(members, slots, 2, n_angles, units + 1, dtype=torch.float64, device=device)
+    for s in range(slots):
+        raw, row = s * per_slot, s * width
+        plain = w1[:, raw : raw + n_plain]
+        first[:, row + fed_plain, :units] = plain  # offsets of the plain columns
+        first_state[:, fed_plain, :units] += plain  # ... and the x0 they are offsets from
+        trig = w1[:, raw + n_plain : raw + n_plain + 2 * n_angles]
+        first_trig[:, s, :, :, :units] = trig.reshape(members, 2, n_angles, units)  # set per decision
+        first[:, row + d + 2 * n_angles : row + width - 1, :units] = w1[
+            :, raw + per_slot - 4 : raw + per_slot
+        ]
+    first_bias = torch.cat([b1, torch.ones_like(b1[:, :1])], dim=1)  # the unit: relu(1) = 1
+    layers = [
+        _with_unit(torch.cat([w.double(), b.double()], dim=1)) for w, b in zip(weights[1:-1], biases[1:-1])
+    ]
+    last = torch.cat([weights[-1].double()[..., :d], biases[-1].double()[..., :d]], dim=1) * targets_scale
+    last[:, -1] += targets_mean  # the bias row: bias x scale + mean
+    select = torch.zeros(d, 2 * n_angles, dtype=torch.float32, device=device)
+    select[fed_angles, torch.arange(n_angles, device=device)] = 0.5
+    select[fed_angles, torch.arange(n_angles, 2 * n_angles, device=device)] = 1.0
+    squeeze = (lambda t: t[0]) if members == 1 else (lambda t: t)  # noqa: E731
+    return FoldedNetwork(
+        first=squeeze(first).float(),
+        first_bias=first_bias.flatten(),
+        first_state=first_state.transpose(1, 2).reshape(-1, d),
+        first_trig=squeeze(first_trig),
+        hidden=tuple(squeeze(w).float() for w in layers),
+        last=squeeze(last).float(),
+        select=select,
+        angles=fed_angles,
+        members=members,
+        history=history,
+        width=width,
+    )
+
+
+def _with_unit(layer: torch.Tensor) -> torch.Tensor:
+    """(E, in + 1, out) with the bias in the last row -> one more output unit, constant 1."""
+    unit = torch.zeros_like(layer[..., :1])
+    unit[:, -1] = 1.0
+    return torch.cat([layer, unit], dim=-1)
+
+
+class FusedRollout:
+    """Offsets from x0 of a folded network's predictions over a horizon, all rows at once.
+
+    Buffers, activations and their per-step views are kept between calls of the same shape (an MPC
+    asks for the same N x T at every decision), so a step costs its arithmetic calls only.
+    """
+
+    def __init__(self, network: FoldedNetwork):
+        self.net = network
+        self._buffers: dict[tuple, _Buffers] = {}
+
+    def run(
+        self, x0: torch.Tensor, actions: torch.Tensor, window: torch.Tensor | None, blocks: int
+    ) -> torch.Tensor:
+        """(R, T, 4) actions from x0 (d,) -> (R, T, d) float32 offsets x_t - x0 after each step.
+
+        `window`: the (K, d + 4) float64 rows before x0 (mjlearn.history), shared by every row, or
+        (R, K, d + 4) one per row, or None to pad each row with [x0, its first action]. `blocks`:
+        the rows are E consecutive blocks of R / E rows, block e predicted by member e (TS-inf); 1
+        for an MLP. The result is a view of a buffer that the next call of the same shape overwrites.
+        """
+        net = self.net
+        rows, horizon, _ = actions.shape
+        key = (rows, horizon, actions.device)
+        if key not in self._buffers:
+            lead = (rows,) if blocks == 1 else (blocks, rows // blocks)
+            self._buffers[key] = _Buffers(net, lead, horizon, x0.shape[-1], actions.device)
+        b = self._buffers[key]
+        x0 = x0.double()
+        b.actions.copy_(actions.reshape(b.actions.shape))
+        if net.history:
+            self._fill_window(b, x0, window)
+        bias = torch.addmv(net.first_bias, net.first_state, x0).view(b.bias_row.shape)  # x0's share
+        if b.trig_rows is not None:
+            bias = bias + self._rotate(b, x0[net.angles])
+        b.bias_row.copy_(bias)
+        product, accumulate, first, hidden, last = net.product, net.accumulate, b.first, net.hidden, net.last
+        for offsets, flat, trig, half, features, after in b.steps:
+            if trig is not None:
+                torch.mm(flat, net.select, out=trig).sin_()
+                half.square_()
+            h = product(features, first, out=b.hidden[0]).relu_()
+            for weight, out in zip(hidden, b.hidden[1:]):
+                h = product(h, weight, out=out).relu_()
+            accumulate(offsets, h, last, out=after)
+        return b.result
+
+    def _rotate(self, b: _Buffers, theta0: torch.Tensor) -> torch.Tensor:
+        """Set every slot's [sin^2(e/2), sin e] weights for angles theta0; return the constant part
+        (the slots' response to cos theta0, sin theta0), for the bias."""
+        cos, sin = torch.cos(theta0), torch.sin(theta0)
+        weights = self.net.first_trig  # (.., S, 2, a, H + 1): cos rows, sin rows
+        along = cos[:, None] * weights[..., 0, :, :] + sin[:, None] * weights[..., 1, :, :]
+        across = cos[:, None] * weights[..., 1, :, :] - sin[:, None] * weights[..., 0, :, :]
+        b.trig_rows.copy_(torch.stack([-2.0 * along, across], dim=-3).flatten(-3, -2))
+        return along.sum(dim=(-3, -2))
+
+    def _fill_window(self, b: _Buffers, x0: torch.Tensor, window: torch.Tensor | None) -> None:
+        net, d = self.net, x0.shape[-1]
+        if window is None:  # no past: every slot is the row [x0, u0] of its own candidate
+            b.past_offsets.zero_()
+            b.past_actions.copy_(b.actions[..., :1, :].expand(b.past_actions.shape))
+            if b.past_trig is not None:
+                b.past_trig.zero_()
+            return
+        past = window if window.dim() == 2 else window.view(*b.past_actions.shape[:-1], d + 4)
+        b.past_offsets.copy_(past[..., :d] - x0)  # one (K, d + 4) window for every row, or one per row
+        b.past_actions.copy_(past[..., d:])
+        if b.past_trig is not None:
+            e = past[..., net.angles] - x0[net.angles]
+            b.past_trig.copy_(
+                torch.cat([torch.sin(e / 2).square(), torch.sin(e)], dim=-1).expand(b.past_trig.shape)
+            )
+
+
+class _Buffers:
+    """One rollout shape's buffer, laid out (.., K + T + 1, G) in time, its activations and views."""
+
+    def __init__(self, net: FoldedNetwork, lead: tuple[int, ...], horizon: int, d: int, device):
+        k, width = net.history, net.width
+        self.data = torch.zeros(*lead, k + horizon + 1, width, dtype=torch.float32, device=device)
+        self.data[..., -1] = 1.0  # the constant unit that carries the first layer's bias
+        plain, trig, moves = slice(0, d), slice(d, width - 5), slice(width - 5, width - 1)
+        angled = width - 5 > d
+        self.actions = self.data[..., k : k + horizon, moves]
+        self.past_offsets = self.data[..., :k, plain]
+        self.past_actions = self.data[..., :k, moves]
+        self.past_trig = self.data[..., :k, trig] if angled else None
+        # the first layer, with a private bias row that each call sets from x0 (only the current
+        # slot's constant feeds it: the other slots' constant rows stay zero)
+        self.first = net.first.clone()
+        self.bias_row = self.first[..., -1, :]
+        n_angles = (width - 5 - d) // 2
+        slots = self.first.view(*self.first.shape[:-2], k + 1, width, self.first.shape[-1])
+        self.trig_rows = slots[..., d : d + 2 * n_angles, :] if angled else None
+        units = [net.first.shape[-1], *(w.shape[-1] for w in net.hidden)]
+        self.hidden = [torch.empty(*lead, u, dtype=torch.float32, device=device) for u in units]
+        self.steps = []
+        for t in range(horizon):
+            now = self.data[..., k + t, :]
+            offsets = now[..., plain]
+            self.steps.append(
+                (
+                    offsets,
+                    offsets.reshape(-1, d),  # a view: the rows of every block, for the angle product
+                    now[..., trig].reshape(-1, width - 5 - d) if angled else None,
+                    now[..., d : d + n_angles].reshape(-1, n_angles) if angled else None,
+                    self.data[..., t : t + k + 1, :].flatten(-2),  # the window and the current row
+                    self.data[..., k + t + 1, plain],
+                )
+            )
+        result = self.data[..., k + 1 :, plain]
+        self.result = result if len(lead) == 1 else result.reshape(-1, horizon, d)

@@ -1,0 +1,184 @@
+"""The fast prediction path (models.fused, offsets from x0, one-call noise) against the readable one.
+
+Planners must be unchanged by it: same seed, same candidates, same costs and the same plan, to float
+rounding; and float32 offsets must still resolve the Ionocraft's tiny steps.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from model_data import flight, one_torch_thread  # noqa: F401  (fixture)
+
+from mjlearn.dynamics import ModelDynamics
+from mjlearn.errors import ConfigError
+from mjlearn.history import pad, shift
+from mjlearn.models import make_model
+from mjlearn.objectives import make_objective
+from mjlearn.planners import make_planner
+from mjlearn.robots import load_robot
+
+IONOCRAFT, CRAZYFLIE = load_robot("ionocraft"), load_robot("crazyflie")
+
+
+class StepByStep:
+    """The model seen only through `predict`: ModelDynamics then iterates it in float64, the
+    readable reference the fused path must match."""
+
+    def __init__(self, model):
+        self.model = model
+        for name in ("variables", "device", "n_members", "has_variance", "history"):
+            setattr(self, name, getattr(model, name))
+
+    def predict(self, x, u, member=None, context=None):
+        return self.model.predict(x, u, member, context)
+
+    def predict_with_variance(self, x, u, context=None):
+        return self.model.predict_with_variance(x, u, context)
+
+
+@pytest.fixture(scope="module")
+def models():
+    data = {"ionocraft": flight(), "crazyflie": flight("crazyflie", episodes=6, steps=100)}
+    fitted = {}
+    for robot, name, options in (
+        ("ionocraft", "mlp", {"invariant_inputs": True}),
+        ("ionocraft", "mlp", {"history": 2, "layers": 3}),
+        ("crazyflie", "mlp", {}),
+        ("crazyflie", "ensemble", {"history": 1, "layers": 1}),
+    ):
+        model = make_model(name, robot, data[robot].variables, epochs=15, **options)
+        model.fit(data[robot])
+        fitted[(robot, name, tuple(options))] = model
+    return data, fitted
+
+
+def candidates(robot, n, horizon, seed=0, spread=0.3):
+    rng = np.random.default_rng(seed)
+    actions = robot.hover_thrust * (1 + spread * rng.standard_normal((n, horizon, 4)))
+    return torch.from_numpy(np.clip(actions, robot.ctrl_low, robot.ctrl_high))
+
+
+def test_fused_rollout_equals_predict_iterated_step_by_step(models):
+    data, fitted = models
+    for (robot_name, _, _), model in fitted.items():
+        robot = load_robot(robot_name)
+        x0 = torch.from_numpy(data[robot_name].observations[40])
+        actions = candidates(robot, 20, 8)
+        k, d = model.history, len(model.variables)
+        window = torch.from_numpy(data[robot_name].observations[40 - k : 40]) if k else None
+        if k:
+            window = torch.cat([window, torch.from_numpy(data[robot_name].actions[40 - k : 40])], dim=1)
+        member = torch.arange(20) % model.n_members if model.n_members > 1 else None
+        fast = model.rollout(x0, actions, member, window)
+        assert fast.dtype == torch.float32 and fast.shape == (20, 8, d)
+        x = x0.expand(20, -1)
+        context = window.expand(20, k, d + 4) if k else None
+        reference = []
+        for t in range(8):
+            x_next = model.predict(x, actions[:, t], member, context)
+            if k:
+                context = shift(context, x, actions[:, t])
+            x = x_next
+            reference.append(x)
+        change = torch.stack(reference, 1) - x0
+        scale = change.abs().amax(dim=(0, 1)).clamp(min=1e-12)
+        error = ((fast.double() - change).abs().amax(dim=(0, 1)) / scale).max()
+        assert error < 1e-4, (robot_name, model.name, float(error))
+        if k:  # no window: each row padded with [x0, its first action], as predict pads
+            padded = model.rollout(x0, actions, member, None)[:, 0]
+            first = model.predict(
+                x0.expand(20, -1), actions[:, 0], member, pad(x0.expand(20, -1), actions[:, 0], k)
+            )
+            torch.testing.assert_close(padded.double(), first - x0, rtol=1e-4, atol=1e-9)
+
+
+@pytest.mark.parametrize("planner", ["shooting", "random", "cem", "mppi"])
+def test_planners_choose_the_same_plan_on_the_fused_path_as_on_predict(models, planner):
+    _, fitted = models
+    for (robot_name, _, _), model in fitted.items():
+        robot = load_robot(robot_name)
+        objective = make_objective("hover", robot, model.variables)
+        x0 = torch.zeros(len(model.variables), dtype=torch.float64)
+        x0[2] = robot.param("hover_height") - 0.3 * robot.param("hover_bound")
+        plans = []
+        for dynamics in (ModelDynamics(model), ModelDynamics(StepByStep(model))):
+            chooser = make_planner(planner, robot, samples=64, horizon=6, seed=3)
+            plans.append([chooser.plan(dynamics.with_history(None), objective, x0) for _ in range(3)])
+        for fast, reference in zip(*plans):  # three decisions: warm starts carry the plan along
+            if planner == "mppi":  # a cost-weighted mean: float32 costs move its weights by ~1e-5
+                torch.testing.assert_close(fast.actions, reference.actions, rtol=1e-4, atol=0)
+            else:  # the same candidates, and the same one chosen
+                assert torch.equal(fast.actions, reference.actions)
+            assert fast.cost == pytest.approx(reference.cost, rel=1e-4)
+            scale = (reference.states - x0).abs().amax(dim=0).clamp(min=1e-12)
+            error = float(((fast.states - reference.states).abs().amax(dim=0) / scale).max())
+            assert error < (1e-2 if planner == "mppi" else 1e-4), error
+
+
+def test_float32_offsets_resolve_the_ionocraft_steps_that_float32_states_lose(models):
+    data, fitted = models
+    model = fitted[("ionocraft", "mlp", ("invariant_inputs",))]
+    x0 = torch.from_numpy(data["ionocraft"].observations[10])
+    assert x0[2] > 0.4  # near the hover height, where float32 spacing is 3e-8 m
+    nudge = torch.linspace(-1, 1, 9, dtype=torch.float64)[:, None, None] * 1e-8  # 10 nN apart
+    actions = torch.tensor(IONOCRAFT.hover_thrust) + nudge.expand(9, 5, 4)
+    fast = ModelDynamics(model).trajectories(x0, actions)
+    exact = ModelDynamics(StepByStep(model)).trajectories(x0, actions).states
+    z = 2
+    spread = exact[:, -1, z] - exact[4, -1, z]  # how far the candidates' altitudes are apart
+    assert 0 < float(spread.abs().max()) < 3e-8  # below float32 spacing at 0.5 m
+    error = (fast.states[:, -1, z] - fast.states[4, -1, z] - spread).abs().max()
+    assert float(error) < 5e-3 * float(spread.abs().max())
+    lost = exact[:, -1, z].float() - exact[4, -1, z].float()  # absolute float32 states round them away
+    assert float((lost.double() - spread).abs().max()) > 0.2 * float(spread.abs().max())
+    objective = make_objective("hover", IONOCRAFT, model.variables)
+    cost = objective.relative_cost(fast.origin, fast.offsets, actions)
+    reference = objective(exact, actions)
+    change = reference - reference[4]  # resolved like the states, to ~0.5 % of the spread
+    assert float((cost - cost[4] - change).abs().max()) < 1e-2 * float(change.abs().max())
+
+
+def test_relative_cost_equals_the_objective_on_absolute_states():
+    rng = np.random.default_rng(1)
+    for robot, objective_name in ((CRAZYFLIE, "hover"), (IONOCRAFT, "hover"), (CRAZYFLIE, "fly-out")):
+        objective = make_objective(objective_name, robot, None)
+        x0 = torch.from_numpy(rng.standard_normal(12)) * 0.1
+        x0[8] = 3.1  # yaw near pi: offsets across the wrap
+        offsets = torch.from_numpy(0.1 * rng.standard_normal((30, 7, 12)))
+        actions = candidates(robot, 30, 7)
+        states = (x0 + offsets).clone()
+        states[..., 6:9] = (states[..., 6:9] + np.pi) % (2 * np.pi) - np.pi
+        expected = objective(states, actions)
+        torch.testing.assert_close(
+            objective.relative_cost(x0, offsets, actions), expected, rtol=1e-10, atol=0
+        )
+        single = objective.relative_cost(x0, offsets.float(), actions)
+        torch.testing.assert_close(single, expected, rtol=1e-5, atol=1e-12)
+        averaged = objective.relative_cost(x0, offsets, actions[::3], particles=3)
+        by_hand = torch.stack(
+            [objective(states[3 * i : 3 * i + 3], actions[3 * i].expand(3, 7, 4)).mean() for i in range(10)]
+        )
+        torch.testing.assert_close(averaged, by_hand, rtol=1e-10, atol=0)
+
+
+def test_correlated_noise_is_the_ar1_recursion_drawn_in_one_call():
+    planner = make_planner("random", CRAZYFLIE, samples=7, horizon=9, correlation=0.8, seed=4)
+    noise = planner.noise(7, 9).clone()
+    white = torch.randn(7, 9, 4, generator=torch.Generator().manual_seed(4), dtype=torch.float64)
+    for t in range(1, 9):
+        white[:, t] = 0.8 * white[:, t - 1] + 0.6 * white[:, t]
+    torch.testing.assert_close(noise, white, rtol=1e-12, atol=1e-14)
+
+
+def test_ensemble_rollout_needs_a_member_per_row_and_even_members(models):
+    _, fitted = models
+    model = fitted[("crazyflie", "ensemble", ("history", "layers"))]
+    x0, actions = torch.zeros(12, dtype=torch.float64), candidates(CRAZYFLIE, 10, 3)
+    with pytest.raises(ConfigError, match="member per row"):
+        model.rollout(x0, actions)
+    with pytest.raises(ConfigError, match="same number of rows"):
+        model.rollout(x0, actions, torch.zeros(10, dtype=torch.long))
+    with pytest.raises(ConfigError, match="x0"):
+        model.rollout(torch.zeros(5), actions, torch.arange(10) % 5)
