@@ -159,8 +159,8 @@ class Objective:
         if particles > 1:
             state = state.view(-1, particles).mean(dim=1)
         moves = torch.sub(actions, reference[d:].to(actions.dtype)).square_()
-        effort = moves.view(actions.shape[0], -1) @ self._weights(d, d + 4, horizon, moves)
-        return (state.to(torch.float64) + still) + effort.to(torch.float64)
+        effort = (moves.view(actions.shape[0], -1) @ self._weights(d, d + 4, horizon, moves)).double()
+        return effort.add_(state).add_(still)
 
     def _weights(self, start: int, stop: int, horizon: int, like: torch.Tensor) -> torch.Tensor:
         """Quadratic weights of columns start:stop, repeated over the horizon, in `like`'s dtype."""

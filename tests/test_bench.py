@@ -15,6 +15,8 @@ REQUIRED = (
     "fastpath_vs_rollout",
     "mpc_ms",
     "mpc_floor_ms",
+    "mpc_floor_ratio",
+    "realtime_factor",
     "oracle_ms",
     "train_s_per_epoch",
     "render_fps",

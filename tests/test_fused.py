@@ -17,6 +17,7 @@ from mjlearn.history import pad, shift
 from mjlearn.models import make_model
 from mjlearn.objectives import make_objective
 from mjlearn.planners import make_planner
+from mjlearn.planners.noise import Gaussian
 from mjlearn.robots import load_robot
 
 IONOCRAFT, CRAZYFLIE = load_robot("ionocraft"), load_robot("crazyflie")
@@ -182,3 +183,14 @@ def test_ensemble_rollout_needs_a_member_per_row_and_even_members(models):
         model.rollout(x0, actions, torch.zeros(10, dtype=torch.long))
     with pytest.raises(ConfigError, match="x0"):
         model.rollout(torch.zeros(5), actions, torch.arange(10) % 5)
+
+
+@pytest.mark.parametrize("n", [4, 16, 40, 4000, 4004, 40_004])
+def test_planner_noise_is_torch_randn_to_rounding_and_leaves_the_generator_where_it_would(n):
+    drawn, expected = torch.Generator().manual_seed(9), torch.Generator().manual_seed(9)
+    gaussian = Gaussian(n)
+    for _ in range(2):  # twice: the kept buffers are refilled
+        torch.testing.assert_close(
+            gaussian.draw(drawn), torch.randn(n, generator=expected, dtype=torch.float64), rtol=0, atol=1e-13
+        )
+    assert torch.equal(torch.rand(5, generator=drawn), torch.rand(5, generator=expected))

@@ -1,10 +1,14 @@
-"""MPC speed: decision latency per planner x model x (N, T), its arithmetic floor, and the oracle.
+"""MPC speed: decision latency per planner x model x (N, T) against its arithmetic floor, the real-time
+factor at each robot's stack defaults, and the oracle against raw mujoco.rollout.
 
-Each figure is one `MPCController.act` (the whole decision: sampling, the T batched model calls, the
-objective, the choice) timed on a fixed hover state, median over repeats.
+Each figure is one `MPCController.act` (the whole decision: sampling, the batched prediction of the
+horizon, the objective, the choice) timed on a fixed hover state, median over repeats, with torch on
+one thread (the stack's `torch_threads`: MPC is many small products, and threads only contend).
 """
 
 from __future__ import annotations
+
+import contextlib
 
 import numpy as np
 import torch
@@ -12,25 +16,37 @@ import torch
 from mjlearn.bench.common import hover_state, near_hover
 from mjlearn.bench.timing import measure
 from mjlearn.controllers.mpc import MPCController
-from mjlearn.dynamics import ModelDynamics, OracleDynamics
+from mjlearn.dynamics import ModelDynamics, OracleDynamics, is_oracle
 from mjlearn.objectives import make_objective
 from mjlearn.planners import make_planner
-from mjlearn.robots import Robot, load_robot
+from mjlearn.robots import Robot, available_robots, load_robot
 from mjlearn.state import STATE_NAMES
 
 SIZES = ((1000, 10), (5000, 20))  # (N candidates, T horizon steps)
 PLANNERS = ("shooting", "cem", "random", "mppi")
 MODELS = ("lstsq", "mlp")
+ENSEMBLE_SIZE = (1000, 10)  # the ensemble's figures: N, T (5 members, TS-inf, 5 particles)
+FLOOR_TARGET = 2.0  # a decision within twice the arithmetic of its network's products
 ROBOT = "crazyflie"
+STACK_ROBOTS = ("crazyflie", "ionocraft")  # and their realistic variants, where they exist
+
+
+@contextlib.contextmanager
+def one_torch_thread():
+    """torch on one thread for the measurement, as the stack flies (RunConfig.torch_threads)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
 
 
 def _fitted(name: str, robot: Robot):
-    """A fitted model of the models package, or None when the package (or this model) is absent."""
-    try:
-        from mjlearn.models import make_model
-    except ImportError:
-        return None
-    options = {"epochs": 1} if name == "mlp" else {}
+    """A model fitted on random states near hover: enough to time it, not to fly it."""
+    from mjlearn.models import make_model
+
+    options = {} if name == "lstsq" else {"epochs": 1}
     model = make_model(name, robot.name, STATE_NAMES, **options)
     model.fit(near_hover(robot, episodes=4, steps=50))
     return model
@@ -41,29 +57,41 @@ def _latency_ms(controller: MPCController, state: np.ndarray, repeats: int) -> f
     return 1e3 * measure(lambda: controller.act(observation), repeats=repeats, warmup=2)["median_s"]
 
 
+def _decision_ms(model, planner_name: str, n: int, horizon: int, repeats: int) -> float:
+    robot = load_robot(ROBOT)
+    planner = make_planner(planner_name, robot, samples=n, horizon=horizon, elites=min(50, n))
+    objective = make_objective("hover", robot, STATE_NAMES)
+    controller = MPCController(robot, ModelDynamics(model), planner, objective)
+    return _latency_ms(controller, hover_state(robot), repeats)
+
+
 def mpc_ms(quick: bool = False) -> dict:
     """Median decision latency (ms) per planner x model x (N, T); CEM runs its default iterations."""
     robot = load_robot(ROBOT)
     sizes = SIZES[:1] if quick else SIZES
-    objective = make_objective("hover", robot, STATE_NAMES)
-    results: dict = {"torch_threads": torch.get_num_threads()}
-    for model_name in MODELS:
-        model = _fitted(model_name, robot)
-        if model is None:
-            results[model_name] = "skipped: models package absent"
-            continue
-        for planner_name in PLANNERS:
-            for n, horizon in sizes:
-                planner = make_planner(planner_name, robot, samples=n, horizon=horizon, elites=min(50, n))
-                controller = MPCController(robot, ModelDynamics(model), planner, objective)
-                key = f"{model_name}.{planner_name}.N{n}_T{horizon}"
-                results[key] = _latency_ms(controller, hover_state(robot), repeats=5 if quick else 15)
+    results: dict = {"torch_threads": 1}
+    with one_torch_thread():
+        for model_name in MODELS:
+            model = _fitted(model_name, robot)
+            for planner_name in PLANNERS:
+                for n, horizon in sizes:
+                    key = f"{model_name}.{planner_name}.N{n}_T{horizon}"
+                    results[key] = _decision_ms(model, planner_name, n, horizon, 5 if quick else 15)
+        ensemble = _fitted("ensemble", robot)
+        n, horizon = ENSEMBLE_SIZE
+        for planner_name in ("shooting", "random"):
+            key = f"ensemble.{planner_name}.N{n}_T{horizon}"
+            results[key] = _decision_ms(ensemble, planner_name, n, horizon, 3 if quick else 9)
     return results
 
 
 def _mlp_flops_per_row(n_in: int, hidden: int, layers: int, n_out: int) -> int:
     widths = [n_in] + [hidden] * layers + [n_out]
     return sum(2 * a * b for a, b in zip(widths[:-1], widths[1:]))
+
+
+# Table I's MLP on [x with cos/sin angles (15), u (4)] -> 12 changes: what a row of a decision costs
+PER_ROW = _mlp_flops_per_row(15 + 4, 100, 2, 12)
 
 
 def matmul_gflops(size: int = 512, repeats: int = 10) -> float:
@@ -73,19 +101,120 @@ def matmul_gflops(size: int = 512, repeats: int = 10) -> float:
     return 2 * size**3 / seconds / 1e9
 
 
-def mpc_floor_ms(quick: bool = False) -> dict:
-    """Each decision's arithmetic: the FLOPs of its batched MLP forward passes over the matmul rate.
+def _floor_ms(rows: int, horizon: int, rate: float) -> float:
+    """The matrix products of `rows` x `horizon` MLP rows at `rate` GFLOP/s, in ms."""
+    return 1e3 * PER_ROW * rows * horizon / (rate * 1e9)
 
-    MLP of the paper's Table I (2 x 100 ReLU) on [x with cos/sin angles (15), u (4)] -> 12 changes;
-    a decision makes N x T row evaluations (x iterations for CEM). The floor ignores the objective and
-    sampling, so it is a bound that eager code cannot reach, not a target.
+
+def mpc_floor_ms(quick: bool = False) -> dict:
+    """Each decision's arithmetic: the FLOPs of its network's products over the matmul rate.
+
+    A decision makes N x T MLP row evaluations (x iterations for CEM); an ensemble propagated TS-inf
+    makes N x P of them, each row through its own member (P = 5 particles). The floor ignores the
+    objective, the sampling and the activations, so it is a bound, not something code reaches.
     """
-    rate = matmul_gflops(repeats=5 if quick else 10)
-    per_row = _mlp_flops_per_row(15 + 4, 100, 2, 12)
-    results: dict = {"matmul_gflops_f32": rate, "mlp_flops_per_row": per_row}
+    with one_torch_thread():
+        rate = matmul_gflops(repeats=5 if quick else 10)
+    results: dict = {"matmul_gflops_f32": rate, "mlp_flops_per_row": PER_ROW, "torch_threads": 1}
     for n, horizon in SIZES[:1] if quick else SIZES:
-        flops = per_row * n * horizon
-        results[f"mlp.N{n}_T{horizon}"] = {"gflop": flops / 1e9, "floor_ms": 1e3 * flops / (rate * 1e9)}
+        flops = PER_ROW * n * horizon
+        results[f"mlp.N{n}_T{horizon}"] = {"gflop": flops / 1e9, "floor_ms": _floor_ms(n, horizon, rate)}
+    n, horizon = ENSEMBLE_SIZE
+    results[f"ensemble.N{n}_T{horizon}"] = {"floor_ms": _floor_ms(5 * n, horizon, rate), "particles": 5}
+    return results
+
+
+def mpc_floor_ratio(quick: bool = False) -> dict:
+    """Decision time over its FLOP floor, measured in alternation with this machine's matmul rate.
+
+    For the MLP with `shooting` (Algorithm 1) and `random` (per-step sequences) at each size, and
+    the 5-member ensemble (TS-inf) at N = 1000; the target is FLOOR_TARGET.
+    """
+    robot = load_robot(ROBOT)
+    cases = [("mlp", planner, n, horizon) for n, horizon in SIZES for planner in ("shooting", "random")]
+    cases += [("ensemble", planner, *ENSEMBLE_SIZE) for planner in ("shooting", "random")]
+    if quick:
+        cases = [case for case in cases if case[2] * case[3] <= 10_000]
+    results: dict = {"target": FLOOR_TARGET, "torch_threads": 1}
+    with one_torch_thread():
+        models = {name: _fitted(name, robot) for name in ("mlp", "ensemble")}
+        for name, planner, n, horizon in cases:
+            rows = n * (5 if name == "ensemble" else 1)
+            repeats = 3 if quick else (5 if rows * horizon > 20_000 else 9)
+            decisions, floors = [], []
+            for _ in range(3):  # decision and floor in alternation: load on the machine hits both alike
+                decisions.append(_decision_ms(models[name], planner, n, horizon, repeats))
+                floors.append(_floor_ms(rows, horizon, matmul_gflops(repeats=5)))
+            decision, floor = float(np.median(decisions)), float(np.median(floors))
+            results[f"{name}.{planner}.N{n}_T{horizon}"] = {
+                "decision_ms": decision,
+                "floor_ms": floor,
+                "ratio": decision / floor,
+            }
+    return results
+
+
+def _stack_robots() -> list[str]:
+    """The shipped robots and their realistic variants (`NAME_real`), where the variants exist."""
+    known = set(available_robots())
+    return [name for base in STACK_ROBOTS for name in (base, f"{base}_real") if name in known]
+
+
+def _stack_controller(robot_name: str, model_name: str, quick: bool):
+    """The flight's MPC controller at the stack's defaults for this robot, on a model fitted to a
+    little of the stack's own exploration data (the oracle needs none); and the observations to feed it."""
+    from mjlearn.collect import CollectConfig, collect
+    from mjlearn.experiments.config import RunConfig
+    from mjlearn.experiments.flight import make_flight_controller
+    from mjlearn.models import make_model
+
+    config = RunConfig(robot=robot_name, model=model_name, video=False).resolve()
+    robot = config.robot_spec()
+    data, _ = collect(
+        CollectConfig(
+            robot=robot_name,
+            controller=config.explore_controller,
+            episodes=2 if quick else 4,
+            steps=config.explore_steps,
+            obs=config.obs,
+            seed=0,
+        )
+    )
+    model = None
+    if not is_oracle(model_name):
+        options = {**dict(config.model_options), "epochs": 20}  # the architecture of the stack's model
+        model = make_model(model_name, robot.name, data.variables, **options)
+        model.fit(data)
+    controller = make_flight_controller(config, robot, model, torch.device("cpu"))
+    return robot, controller, data.episode(0)[1]
+
+
+def realtime_factor(quick: bool = False) -> dict:
+    """Control period / median decision time of the flight's MPC at each robot's stack defaults.
+
+    The controller is the one `mjlearn run` flies (experiments.flight.make_flight_controller: the
+    robot's default planner, N, T, objective, model architecture and history), fed one exploration
+    episode's sensor observations in order, so its history window and warm start evolve as in flight;
+    for the learned MLP and for the oracle, on each robot and each realistic variant that exists.
+    """
+    results: dict = {"torch_threads": 1, "target": 1.0}
+    decisions = 30 if quick else 150
+    with one_torch_thread():
+        for robot_name in _stack_robots():
+            results[robot_name] = {}
+            for model_name in ("mlp", "oracle"):
+                robot, controller, observations = _stack_controller(robot_name, model_name, quick)
+                count = decisions // 5 if is_oracle(model_name) else decisions
+                controller.reset()
+                for x in observations[: count + 2]:
+                    controller.act({"measured": x, "state": x})
+                median = float(np.median(controller.latencies_ms[2:]))  # after two warm-up decisions
+                results[robot_name][model_name] = {
+                    "decision_ms": median,
+                    "control_ms": 1e3 * robot.control_dt,
+                    "realtime_factor": 1e3 * robot.control_dt / median,
+                    "decisions": len(controller.latencies_ms) - 2,
+                }
     return results
 
 
@@ -99,7 +228,8 @@ def oracle_ms(quick: bool = False) -> dict:
     planner = make_planner("shooting", robot, samples=n, horizon=horizon)
     controller = MPCController(robot, dynamics, planner, make_objective("hover", robot, STATE_NAMES))
     repeats = 3 if quick else 7
-    decision = _latency_ms(controller, hover_state(robot), repeats)
+    with one_torch_thread():
+        decision = _latency_ms(controller, hover_state(robot), repeats)
     initial = dynamics.initial_state(hover_state(robot))
     controls = np.tile(robot.hover_thrust, (n, horizon * robot.n_substeps, 1))
     states = np.empty((n, horizon * robot.n_substeps, initial.size))

@@ -25,6 +25,8 @@ SECTIONS = {
     "predict_throughput": ("models", "predict_throughput"),
     "mpc_ms": ("mpc", "mpc_ms"),
     "mpc_floor_ms": ("mpc", "mpc_floor_ms"),
+    "mpc_floor_ratio": ("mpc", "mpc_floor_ratio"),
+    "realtime_factor": ("mpc", "realtime_factor"),
     "oracle_ms": ("mpc", "oracle_ms"),
     "run_s": ("stack", "run_s"),
     "grid_cells_per_min": ("grid", "grid_cells_per_min"),

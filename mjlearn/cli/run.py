@@ -119,5 +119,19 @@ def main(args: argparse.Namespace) -> int:
         f"{metrics['pos_rms_m'] * 100:.2f} cm, tilt RMS {metrics['tilt_rms_rad']:.3f} rad, yaw drift "
         f"{metrics['yaw_drift_rad']:.3f} rad, MPC {metrics['mpc_ms_median']:.1f} ms/decision, "
         f"data {metrics['data_seconds']:.2f} s, wall {metrics['wall_s']:.0f} s -> {out}"
+        + slower_than_real_time(metrics, config.robot_spec().control_dt)
     )
     return 0 if metrics["success"] else 1
+
+
+def slower_than_real_time(metrics: dict, control_dt: float) -> str:
+    """The summary line's warning when the flight's MPC decided slower than the robot's control period
+    (realtime_factor = control period / median decision time below 1); empty otherwise."""
+    decision_ms = metrics.get("mpc_ms_median") or 0.0
+    factor = metrics.get("realtime_factor", 1e3 * control_dt / decision_ms if decision_ms > 0 else None)
+    if factor is None or factor >= 1.0:
+        return ""
+    return (
+        f" (WARNING: MPC slower than real time: {decision_ms:.2f} ms per decision against a "
+        f"{1e3 * control_dt:g} ms control period, realtime_factor {factor:.2f}; a robot would not wait)"
+    )

@@ -11,6 +11,7 @@ before x0 (mjlearn.history); the MPC controller keeps that window and hands plan
 
 from __future__ import annotations
 
+import functools
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -89,9 +90,14 @@ def absolute(offsets: torch.Tensor, origin: torch.Tensor | float, angles: tuple[
     """float64 origin + offsets, with the `angles` columns wrapped into [-pi, pi)."""
     states = offsets.to(torch.float64) + origin
     if angles:
-        index = torch.tensor(angles, device=states.device)
+        index = _index(angles, states.device)
         states.index_copy_(-1, index, wrap_angle(states.index_select(-1, index)))
     return states
+
+
+@functools.lru_cache(maxsize=64)
+def _index(columns: tuple[int, ...], device: torch.device) -> torch.Tensor:
+    return torch.tensor(columns, device=device)
 
 
 class TrajectoryDynamics(ABC):

@@ -19,6 +19,7 @@ import torch
 from mjlearn.dynamics.base import TrajectoryDynamics, absolute
 from mjlearn.errors import ConfigError, check_positive
 from mjlearn.objectives import Objective
+from mjlearn.planners.noise import Gaussian
 from mjlearn.robots import Robot
 
 
@@ -93,7 +94,7 @@ class Planner(ABC):
         self.low = torch.tensor(robot.ctrl_low, dtype=torch.float64)
         self.high = torch.tensor(robot.ctrl_high, dtype=torch.float64)
         self.generator = torch.Generator()
-        self._white: dict[tuple[int, ...], torch.Tensor] = {}  # noise buffers by shape
+        self._white: dict[tuple[int, ...], Gaussian] = {}  # noise buffers by shape
         self._filters: dict[int, torch.Tensor] = {}  # AR(1) matrices by horizon
         self.reset()
 
@@ -116,8 +117,8 @@ class Planner(ABC):
         """
         key = (*shape, 4)
         if key not in self._white:
-            self._white[key] = torch.empty(key, dtype=torch.float64)
-        white = torch.randn(key, generator=self.generator, dtype=torch.float64, out=self._white[key])
+            self._white[key] = Gaussian(math.prod(key))
+        white = self._white[key].draw(self.generator).view(key)  # torch.randn's numbers (planners.noise)
         c = self.config.correlation
         if len(shape) < 2 or c == 0.0:
             return white
