@@ -13,7 +13,7 @@ import mjlearn
 
 
 def machine(quick: bool = False) -> dict:
-    """Cores, CPU model, library versions and the GL backend."""
+    """Cores, CPU model, library versions, the GL backend and how busy the machine was."""
     cpu = platform.processor()
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -32,4 +32,5 @@ def machine(quick: bool = False) -> dict:
         "mjlearn": mjlearn.__version__,
         "gl_backend": os.environ.get("MUJOCO_GL"),
         "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
+        "load_1min": os.getloadavg()[0],  # other work on the machine: wall times grow with it
     }

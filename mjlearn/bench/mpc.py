@@ -9,6 +9,7 @@ one thread (the stack's `torch_threads`: MPC is many small products, and threads
 from __future__ import annotations
 
 import contextlib
+import time
 
 import numpy as np
 import torch
@@ -52,17 +53,26 @@ def _fitted(name: str, robot: Robot):
     return model
 
 
-def _latency_ms(controller: MPCController, state: np.ndarray, repeats: int) -> float:
+def _latency(controller: MPCController, state: np.ndarray, repeats: int) -> dict:
     observation = {"state": state}
-    return 1e3 * measure(lambda: controller.act(observation), repeats=repeats, warmup=2)["median_s"]
+    return measure(lambda: controller.act(observation), repeats=repeats, warmup=2)
 
 
-def _decision_ms(model, planner_name: str, n: int, horizon: int, repeats: int) -> float:
+def _latency_ms(controller: MPCController, state: np.ndarray, repeats: int) -> float:
+    return 1e3 * _latency(controller, state, repeats)["median_s"]
+
+
+def _decision(model, planner_name: str, n: int, horizon: int, repeats: int) -> dict:
+    """Timing of one decision of `planner_name` at N x T on `model` (see `measure`)."""
     robot = load_robot(ROBOT)
     planner = make_planner(planner_name, robot, samples=n, horizon=horizon, elites=min(50, n))
     objective = make_objective("hover", robot, STATE_NAMES)
     controller = MPCController(robot, ModelDynamics(model), planner, objective)
-    return _latency_ms(controller, hover_state(robot), repeats)
+    return _latency(controller, hover_state(robot), repeats)
+
+
+def _decision_ms(model, planner_name: str, n: int, horizon: int, repeats: int) -> float:
+    return 1e3 * _decision(model, planner_name, n, horizon, repeats)["median_s"]
 
 
 def mpc_ms(quick: bool = False) -> dict:
@@ -94,11 +104,12 @@ def _mlp_flops_per_row(n_in: int, hidden: int, layers: int, n_out: int) -> int:
 PER_ROW = _mlp_flops_per_row(15 + 4, 100, 2, 12)
 
 
-def matmul_gflops(size: int = 512, repeats: int = 10) -> float:
-    """This machine's float32 matmul rate (GFLOP/s) at a square size, with torch's threads."""
+def matmul_gflops(size: int = 512, repeats: int = 10, cpu: bool = False) -> float:
+    """This machine's float32 matmul rate (GFLOP/s) at a square size, with torch's threads
+    (`cpu`: per second of the thread's CPU time rather than of wall time)."""
     a, b = torch.randn(size, size), torch.randn(size, size)
-    seconds = measure(lambda: a @ b, repeats=repeats, warmup=2)["median_s"]
-    return 2 * size**3 / seconds / 1e9
+    timing = measure(lambda: a @ b, repeats=repeats, warmup=2)
+    return 2 * size**3 / timing["median_cpu_s" if cpu else "median_s"] / 1e9
 
 
 def _floor_ms(rows: int, horizon: int, rate: float) -> float:
@@ -141,15 +152,22 @@ def mpc_floor_ratio(quick: bool = False) -> dict:
         for name, planner, n, horizon in cases:
             rows = n * (5 if name == "ensemble" else 1)
             repeats = 3 if quick else (5 if rows * horizon > 20_000 else 9)
-            decisions, floors = [], []
+            wall, cpu, floors, cpu_floors = [], [], [], []
             for _ in range(3):  # decision and floor in alternation: load on the machine hits both alike
-                decisions.append(_decision_ms(models[name], planner, n, horizon, repeats))
+                timing = _decision(models[name], planner, n, horizon, repeats)
+                wall.append(1e3 * timing["median_s"])
+                cpu.append(1e3 * timing["median_cpu_s"])
                 floors.append(_floor_ms(rows, horizon, matmul_gflops(repeats=5)))
-            decision, floor = float(np.median(decisions)), float(np.median(floors))
+                cpu_floors.append(_floor_ms(rows, horizon, matmul_gflops(repeats=5, cpu=True)))
+            decision, floor = float(np.median(wall)), float(np.median(floors))
+            decision_cpu, floor_cpu = float(np.median(cpu)), float(np.median(cpu_floors))
             results[f"{name}.{planner}.N{n}_T{horizon}"] = {
                 "decision_ms": decision,
                 "floor_ms": floor,
                 "ratio": decision / floor,
+                "decision_cpu_ms": decision_cpu,
+                "floor_cpu_ms": floor_cpu,
+                "ratio_cpu": decision_cpu / floor_cpu,  # both in CPU time: what the code needs of a core
             }
     return results
 
@@ -206,15 +224,18 @@ def realtime_factor(quick: bool = False) -> dict:
                 robot, controller, observations = _stack_controller(robot_name, model_name, quick)
                 count = decisions // 5 if is_oracle(model_name) else decisions
                 controller.reset()
+                cpu = []
                 for x in observations[: count + 2]:
+                    start = time.thread_time()
                     controller.act({"measured": x, "state": x})
+                    cpu.append(time.thread_time() - start)
                 median = float(np.median(controller.latencies_ms[2:]))  # after two warm-up decisions
-                results[robot_name][model_name] = {
-                    "decision_ms": median,
-                    "control_ms": 1e3 * robot.control_dt,
-                    "realtime_factor": 1e3 * robot.control_dt / median,
-                    "decisions": len(controller.latencies_ms) - 2,
-                }
+                period = 1e3 * robot.control_dt
+                entry = {"decision_ms": median, "control_ms": period, "realtime_factor": period / median}
+                if not is_oracle(model_name):  # the oracle's work is in MuJoCo's threads, not this one
+                    median_cpu = 1e3 * float(np.median(cpu[2:]))
+                    entry |= {"decision_cpu_ms": median_cpu, "realtime_factor_cpu": period / median_cpu}
+                results[robot_name][model_name] = {**entry, "decisions": len(controller.latencies_ms) - 2}
     return results
 
 

@@ -110,7 +110,7 @@ class ModelDynamics(TrajectoryDynamics):
             states[:, t] = x
         if self.variance and self.particles > 1:
             variance = states.view(n, self.particles, horizon, -1).var(dim=1)
-        return Prediction(states, self.particles, variance)
+        return Prediction(states.sub_(x0), self.particles, variance, origin=x0, angles=self.angles)
 
     def _first_window(
         self, window: torch.Tensor | None, x: torch.Tensor, u: torch.Tensor
