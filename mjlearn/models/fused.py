@@ -1,7 +1,7 @@
 """Whole-horizon prediction of a fitted network model, as planners need it: few, large torch calls.
 
 `predict` computes one step the readable way: eq. (15)'s features, normalisation, the network,
-denormalisation, x + change in float64. Iterated over a planning horizon that is ~25 small torch
+denormalisation, x + change in float64. Iterated over a planning horizon that is ~45 small torch
 calls per step, and on a CPU the per-call overhead, not the arithmetic, is the cost (`mjlearn bench`).
 `FusedRollout` computes the same function with the algebra done once per fitted model:
 
@@ -9,17 +9,16 @@ calls per step, and on a CPU the per-call overhead, not the arithmetic, is the c
   output scaling and mean into the last; every layer carries its bias as one more input row, fed by
   a constant unit (a buffer column of ones, then one more hidden unit with bias 1), so a layer is one
   matrix product into a buffer kept between calls, then an in-place ReLU;
-- states are planned as float32 offsets e_t = x_t - x0 from the current state: the first layer's
-  response to x0 is computed once per decision in float64 and becomes that layer's bias, so float32
-  loses nothing of the Ionocraft's 1e-5 m steps at 0.5 m (absolute float32 positions would round them
-  to 6e-8 m);
-- the angle features are planned as offsets too: with e the angle's offset, cos(theta0 + e) =
-  cos theta0 - 2 cos theta0 sin^2(e/2) - sin theta0 sin e (and alike for sin), so each row carries
-  [sin^2(e/2), sin e] (one product, one sine, one square per step) and each decision rotates the
-  first layer's cos/sin weights by theta0 and moves the constant part into the bias, in float64:
-  computing cos of a small angle in float32 (spacing 6e-8 near 1) would be noise the input
-  normalisation multiplies by 1 / std(cos roll) ~ 1e4;
-- each step's row of features [offsets, cos/sin, actions, 1] is written into one buffer laid out in
+- states are planned as float32 offsets e_t = x_t - x0 from the current state, so float32 loses
+  nothing of the Ionocraft's 1e-5 m steps at 0.5 m (absolute float32 positions would round them to
+  6e-8 m); the angle features too: with e an angle's offset, cos(theta0 + e) = cos theta0 -
+  2 cos theta0 sin^2(e/2) - sin theta0 sin e (and alike for sin), so a row carries [sin^2(e/2), sin e]
+  (one product, one sine, one square per step). Computing the cos of a small angle in float32
+  (spacing 6e-8 near 1) would be noise that the input normalisation multiplies by 1 / std ~ 1e4;
+- what depends on x0 (the first layer's bias, its response to x0, and the cos/sin weights turned by
+  theta0) is one float64 product per decision, [1, x0, cos theta0, sin theta0] through a matrix
+  folded once, written into the first layer's rows for [sin^2(e/2), sin e, 1];
+- each step's row [offsets, actions, sin^2(e/2), sin e, 1] is written into one buffer laid out in
   time, so a history window and the current row are one strided view of it, with no copy per step;
 - an ensemble propagated TS-inf runs as E blocks of rows, one per member, in batched products, so each
   row goes through its own member only (computing every member for every row is E times the work).
@@ -41,21 +40,20 @@ from mjlearn.errors import ConfigError
 class FoldedNetwork:
     """A fitted network with its normalisations and biases folded in, for E members (E = 1: an MLP).
 
-    For E > 1 every matrix carries a leading member axis; for E = 1 it does not, so that `torch.mm`
-    and `torch.bmm` serve the two with the same call (`product`).
+    A buffer row (width G = d + 4 + 2a + 1) is [e (d), u (4), sin^2(e/2) (a), sin e (a), 1] for the
+    d offsets, 4 actions and a fed angles. For E > 1 every matrix carries a leading member axis; for
+    E = 1 it does not, so that `torch.mm` and `torch.bmm` serve the two with the same call.
     """
 
-    first: torch.Tensor  # (.., S * G, H + 1) float32: each slot's row [e, q, s, u, 1] -> hidden
-    first_bias: torch.Tensor  # (E (H + 1),) float64: the first layer's bias, unit included
-    first_state: torch.Tensor  # (E (H + 1), d) float64: its response to x0 (the offsets' origin)
-    first_trig: torch.Tensor  # (.., S, 2, a, H + 1) float64: each slot's cos and sin weights
+    first: torch.Tensor  # (.., S * G, H + 1) float32: every slot's row -> hidden (x0 rows set per call)
+    moving: torch.Tensor  # (E S (2a + 1) (H + 1), 1 + d + 2a) float64: those rows from [1, x0, cos, sin]
     hidden: tuple[torch.Tensor, ...]  # (.., H + 1, H' + 1) float32, bias in the last row
     last: torch.Tensor  # (.., H + 1, d) float32: output layer, bias in the last row
     select: torch.Tensor  # (d, 2a) float32: [e / 2, e] of each fed angle from the offsets
     angles: torch.Tensor  # (a,) long: observation column of each fed angle
     members: int  # E
     history: int  # K: slots S = K + 1 per step
-    width: int  # G = d + 2a + 5: columns of one row of the buffer (the last one constant 1)
+    width: int  # G
 
     @property
     def product(self):
@@ -88,43 +86,52 @@ def fold(
     d = keep.numel()
     fed_plain = torch.nonzero(keep & ~angle_mask).flatten()
     fed_angles = torch.nonzero(keep & angle_mask).flatten()
-    n_plain, n_angles = fed_plain.numel(), fed_angles.numel()
-    per_slot, slots = n_plain + 2 * n_angles + 4, history + 1
+    n_plain, a = fed_plain.numel(), fed_angles.numel()
+    per_slot, slots = n_plain + 2 * a + 4, history + 1
     if weights[0].shape[1] != slots * per_slot:
         raise ConfigError(f"network input width {weights[0].shape[1]} is not {slots} x {per_slot} features")
     inverse = torch.where(inputs_scale > 0, 1.0 / inputs_scale, torch.zeros_like(inputs_scale))
     w1 = weights[0].double() * inverse[None, :, None]  # (E, S * per_slot, H): on raw features
     b1 = biases[0].double()[:, 0] - torch.einsum("f,efh->eh", inputs_mean, w1)
-    units = w1.shape[-1]
-    width = d + 2 * n_angles + 5
-    first = torch.zeros(members, slots * width, units + 1, dtype=torch.float64, device=device)
-    first_state = torch.zeros(members, d, units + 1, dtype=torch.float64, device=device)
-    first_trig = torch.zeros(members, slots, 2, n_angles, units + 1, dtype=torch.float64, device=device)
+    units = w1.shape[-1] + 1  # the constant unit
+    width = d + 4 + 2 * a + 1
+    f64 = {"dtype": torch.float64, "device": device}
+    first = torch.zeros(members, slots, width, units, **f64)
+    # the x0-dependent rows [sin^2(e/2) (a), sin e (a), 1] of each slot, linear in [1, x0, cos, sin]
+    moving = torch.zeros(members, slots, 2 * a + 1, units, 1 + d + 2 * a, **f64)
+    constant = 2 * a  # the row of the constant 1 among the x0-dependent rows
     for s in range(slots):
-        raw, row = s * per_slot, s * width
-        plain = w1[:, raw : raw + n_plain]
-        first[:, row + fed_plain, :units] = plain  # offsets of the plain columns
-        first_state[:, fed_plain, :units] += plain  # ... and the x0 they are offsets from
-        trig = w1[:, raw + n_plain : raw + n_plain + 2 * n_angles]
-        first_trig[:, s, :, :, :units] = trig.reshape(members, 2, n_angles, units)  # set per decision
-        first[:, row + d + 2 * n_angles : row + width - 1, :units] = w1[
-            :, raw + per_slot - 4 : raw + per_slot
-        ]
-    first_bias = torch.cat([b1, torch.ones_like(b1[:, :1])], dim=1)  # the unit: relu(1) = 1
+        raw = w1[:, s * per_slot : (s + 1) * per_slot, :]  # [plain, cos, sin, u] rows
+        plain, cos_w, sin_w = raw[:, :n_plain], raw[:, n_plain : n_plain + a], raw[:, n_plain + a : -4]
+        first[:, s, fed_plain, :-1] = plain  # offsets of the plain columns
+        first[:, s, d : d + 4, :-1] = raw[:, -4:]  # actions
+        # every slot's response to x0 (its offsets' origin) rides on the current slot's constant,
+        # summed here in float64: in float32 the slots' large responses would cancel to noise
+        moving[:, -1, constant, :-1, 1 + fed_plain] += plain.transpose(1, 2)
+        # cos(theta0 + e) W_c + sin(theta0 + e) W_s = (cos W_c + sin W_s)(1 - 2 sin^2(e/2))
+        #                                           + (cos W_s - sin W_c) sin e
+        for i in range(a):
+            cos_at, sin_at = 1 + d + i, 1 + d + a + i  # where cos theta0_i, sin theta0_i sit in the input
+            moving[:, s, i, :-1, cos_at] = -2.0 * cos_w[:, i]
+            moving[:, s, i, :-1, sin_at] = -2.0 * sin_w[:, i]
+            moving[:, s, a + i, :-1, cos_at] = sin_w[:, i]
+            moving[:, s, a + i, :-1, sin_at] = -cos_w[:, i]
+            moving[:, -1, constant, :-1, cos_at] += cos_w[:, i]
+            moving[:, -1, constant, :-1, sin_at] += sin_w[:, i]
+    moving[:, -1, constant, :-1, 0] = b1  # the bias rides on the current slot's constant
+    moving[:, -1, constant, -1, 0] = 1.0  # ... and so does the unit: relu(1) = 1
     layers = [
         _with_unit(torch.cat([w.double(), b.double()], dim=1)) for w, b in zip(weights[1:-1], biases[1:-1])
     ]
     last = torch.cat([weights[-1].double()[..., :d], biases[-1].double()[..., :d]], dim=1) * targets_scale
     last[:, -1] += targets_mean  # the bias row: bias x scale + mean
-    select = torch.zeros(d, 2 * n_angles, dtype=torch.float32, device=device)
-    select[fed_angles, torch.arange(n_angles, device=device)] = 0.5
-    select[fed_angles, torch.arange(n_angles, 2 * n_angles, device=device)] = 1.0
+    select = torch.zeros(d, 2 * a, dtype=torch.float32, device=device)
+    select[fed_angles, torch.arange(a, device=device)] = 0.5
+    select[fed_angles, torch.arange(a, 2 * a, device=device)] = 1.0
     squeeze = (lambda t: t[0]) if members == 1 else (lambda t: t)  # noqa: E731
     return FoldedNetwork(
-        first=squeeze(first).float(),
-        first_bias=first_bias.flatten(),
-        first_state=first_state.transpose(1, 2).reshape(-1, d),
-        first_trig=squeeze(first_trig),
+        first=squeeze(first.reshape(members, slots * width, units)).float(),
+        moving=moving.reshape(-1, 1 + d + 2 * a),
         hidden=tuple(squeeze(w).float() for w in layers),
         last=squeeze(last).float(),
         select=select,
@@ -174,10 +181,9 @@ class FusedRollout:
         b.actions.copy_(actions.reshape(b.actions.shape))
         if net.history:
             self._fill_window(b, x0, window)
-        bias = torch.addmv(net.first_bias, net.first_state, x0).view(b.bias_row.shape)  # x0's share
-        if b.trig_rows is not None:
-            bias = bias + self._rotate(b, x0[net.angles])
-        b.bias_row.copy_(bias)
+        theta0 = x0[net.angles]
+        at = torch.cat([x0.new_ones(1), x0, torch.cos(theta0), torch.sin(theta0)])
+        b.moving.copy_((net.moving @ at).view(b.moving.shape))  # the first layer's rows for this x0
         product, accumulate, first, hidden, last = net.product, net.accumulate, b.first, net.hidden, net.last
         for offsets, flat, trig, half, features, after in b.steps:
             if trig is not None:
@@ -188,16 +194,6 @@ class FusedRollout:
                 h = product(h, weight, out=out).relu_()
             accumulate(offsets, h, last, out=after)
         return b.result
-
-    def _rotate(self, b: _Buffers, theta0: torch.Tensor) -> torch.Tensor:
-        """Set every slot's [sin^2(e/2), sin e] weights for angles theta0; return the constant part
-        (the slots' response to cos theta0, sin theta0), for the bias."""
-        cos, sin = torch.cos(theta0), torch.sin(theta0)
-        weights = self.net.first_trig  # (.., S, 2, a, H + 1): cos rows, sin rows
-        along = cos[:, None] * weights[..., 0, :, :] + sin[:, None] * weights[..., 1, :, :]
-        across = cos[:, None] * weights[..., 1, :, :] - sin[:, None] * weights[..., 0, :, :]
-        b.trig_rows.copy_(torch.stack([-2.0 * along, across], dim=-3).flatten(-3, -2))
-        return along.sum(dim=(-3, -2))
 
     def _fill_window(self, b: _Buffers, x0: torch.Tensor, window: torch.Tensor | None) -> None:
         net, d = self.net, x0.shape[-1]
@@ -212,9 +208,8 @@ class FusedRollout:
         b.past_actions.copy_(past[..., d:])
         if b.past_trig is not None:
             e = past[..., net.angles] - x0[net.angles]
-            b.past_trig.copy_(
-                torch.cat([torch.sin(e / 2).square(), torch.sin(e)], dim=-1).expand(b.past_trig.shape)
-            )
+            trig = torch.cat([torch.sin(e / 2).square(), torch.sin(e)], dim=-1)
+            b.past_trig.copy_(trig.expand(b.past_trig.shape))
 
 
 class _Buffers:
@@ -222,21 +217,17 @@ class _Buffers:
 
     def __init__(self, net: FoldedNetwork, lead: tuple[int, ...], horizon: int, d: int, device):
         k, width = net.history, net.width
+        a = (width - d - 5) // 2
         self.data = torch.zeros(*lead, k + horizon + 1, width, dtype=torch.float32, device=device)
         self.data[..., -1] = 1.0  # the constant unit that carries the first layer's bias
-        plain, trig, moves = slice(0, d), slice(d, width - 5), slice(width - 5, width - 1)
-        angled = width - 5 > d
+        plain, moves, trig = slice(0, d), slice(d, d + 4), slice(d + 4, d + 4 + 2 * a)
         self.actions = self.data[..., k : k + horizon, moves]
         self.past_offsets = self.data[..., :k, plain]
         self.past_actions = self.data[..., :k, moves]
-        self.past_trig = self.data[..., :k, trig] if angled else None
-        # the first layer, with a private bias row that each call sets from x0 (only the current
-        # slot's constant feeds it: the other slots' constant rows stay zero)
-        self.first = net.first.clone()
-        self.bias_row = self.first[..., -1, :]
-        n_angles = (width - 5 - d) // 2
+        self.past_trig = self.data[..., :k, trig] if a else None
+        self.first = net.first.clone()  # with private x0-dependent rows, set at each call
         slots = self.first.view(*self.first.shape[:-2], k + 1, width, self.first.shape[-1])
-        self.trig_rows = slots[..., d : d + 2 * n_angles, :] if angled else None
+        self.moving = slots[..., d + 4 :, :]  # [sin^2(e/2), sin e, 1] rows of every slot
         units = [net.first.shape[-1], *(w.shape[-1] for w in net.hidden)]
         self.hidden = [torch.empty(*lead, u, dtype=torch.float32, device=device) for u in units]
         self.steps = []
@@ -247,8 +238,8 @@ class _Buffers:
                 (
                     offsets,
                     offsets.reshape(-1, d),  # a view: the rows of every block, for the angle product
-                    now[..., trig].reshape(-1, width - 5 - d) if angled else None,
-                    now[..., d : d + n_angles].reshape(-1, n_angles) if angled else None,
+                    now[..., trig].reshape(-1, 2 * a) if a else None,
+                    now[..., d + 4 : d + 4 + a].reshape(-1, a) if a else None,
                     self.data[..., t : t + k + 1, :].flatten(-2),  # the window and the current row
                     self.data[..., k + t + 1, plain],
                 )

@@ -168,8 +168,11 @@ class Planner(ABC):
         cost = torch.where(torch.isfinite(cost), cost, math.inf)
         return cost, CandidateStates(offsets, prediction.origin, prediction.angles)
 
-    def choose(self, actions: torch.Tensor, cost: torch.Tensor, states: torch.Tensor) -> Plan:
-        """The lowest-cost candidate, remembered for the next warm start."""
+    def choose(
+        self, actions: torch.Tensor, cost: torch.Tensor, states: torch.Tensor | CandidateStates
+    ) -> Plan:
+        """The lowest-cost candidate, remembered for the next warm start; `states` (N, T, d) as a
+        tensor or as `score` returns them."""
         best = int(torch.argmin(cost))
         plan = Plan(actions[best].clone(), states[best].clone(), float(cost[best]))
         self.last = plan.actions if plan.finite else None
