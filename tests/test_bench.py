@@ -17,6 +17,8 @@ REQUIRED = (
     "fastpath_vs_rollout",
     "mpc_ms",
     "mpc_floor_ms",
+    "mpc_floor_ratio",
+    "realtime_factor",
     "oracle_ms",
     "train_s_per_epoch",
     "render_fps",
