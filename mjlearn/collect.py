@@ -39,8 +39,10 @@ class CollectConfig:
     steps: int = 100  # control steps per sequence (Table I: sequence length 100)
     sigma: float | None = None  # N, std of the thrust noise; None: the robot's exploration_sigma
     obs: str = "full"  # observation set: full, imu, or comma-separated variables
-    noise: float | tuple[float, ...] = 0.0  # sensor noise std: one for all variables, or one per variable
-    rate_hz: float | None = None  # sensor measurement rate (zero-order hold); None: every control step
+    noise: float | tuple[float, ...] | None = None  # sensor noise std, one or one per variable; None: the
+    # robot's (zero for an ideal robot; a realistic one's IMU and motion-capture noise)
+    rate_hz: float | None = None  # sensor rate (zero-order hold); None: the robot's imu_rate for sets that
+    # read the IMU, else every control step
     seed: int = 0  # base seed; episode i uses SeedSequence(seed, spawn_key=(i,))
     task: str = "hover"  # task whose initial states and termination the episodes use
     fast: bool = False  # step open-loop controllers (random, uniform) in batches through mujoco.rollout
@@ -53,7 +55,9 @@ class CollectConfig:
                 raise ConfigError(f"{name} must be a whole number >= 1, got {value!r}")
         if self.sigma is not None and not (np.isfinite(self.sigma) and self.sigma >= 0):
             raise ConfigError(f"sigma must be a finite number of newtons >= 0, got {self.sigma!r}")
-        if not np.all(np.isfinite(self.noise)) or np.any(np.asarray(self.noise) < 0):
+        if self.noise is not None and (
+            not np.all(np.isfinite(self.noise)) or np.any(np.asarray(self.noise) < 0)
+        ):
             raise ConfigError(f"sensor noise std must be finite and >= 0, got {self.noise!r}")
         if self.rate_hz is not None and not (np.isfinite(self.rate_hz) and self.rate_hz > 0):
             raise ConfigError(f"measurement rate must be a number of Hz > 0, got {self.rate_hz!r}")
@@ -106,7 +110,7 @@ def collect(config: CollectConfig, progress: bool = False) -> tuple[Dataset, Col
     """
     robot = load_robot(config.robot)
     env = suite.load(config.robot, config.task)
-    observer = ObservationModel(config.obs, config.noise, config.rate_hz)
+    observer = ObservationModel.for_robot(robot, config.obs, config.noise, config.rate_hz)
     sigma = getattr(make_controller(config.controller, robot, sigma=config.sigma), "sigma", 0.0)
     recorder = Recorder(
         DatasetMeta(
@@ -163,10 +167,11 @@ def _fly_fast(config: CollectConfig, env, observer: ObservationModel, recorder: 
     chunk = max(128, 16 * runner.nthread)  # episodes per rollout call: progress and Ctrl-C act between
     for first in range(0, config.episodes, chunk):
         seeds = [episode_seeds(config.seed, i) for i in range(first, min(first + chunk, config.episodes))]
-        initial, actions = [], []
+        initial, actions, physics = [], [], []
         for task_seed, controller_seed, _ in seeds:
             env.task.seed(task_seed)
             initial.append(env.task.initial_state())
+            physics.append(env.task.draw_physics())  # after x_0, as the task's episode start draws it
             controller = make_controller(
                 config.controller, env.task.robot, sigma=config.sigma, seed=controller_seed
             )
@@ -177,5 +182,6 @@ def _fly_fast(config: CollectConfig, env, observer: ObservationModel, recorder: 
             recorder,
             observer=observer,
             observer_seeds=[s[2] for s in seeds],
+            physics=physics,
         )
         bar.update(len(seeds))

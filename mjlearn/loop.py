@@ -4,10 +4,19 @@ It runs episodes of a dm_control task and calls registered callbacks at episode 
 control step (the controller chooses the action), after each control step (recorders see the
 transition), after each physics step (only when some callback asks for it) and at episode end.
 Controllers, recorders, learners and the MPC never step the simulator themselves.
+
+The loop owns time, so it owns latency too: an action decided at control step t acts first in step
+t + latency (the robot's `control_latency`; until then the previous action, at first the hover thrust
+the task placed, stays applied). With `compute_delay`, a decision that took longer than k control
+periods of wall time lands k steps later still, as on a robot whose planner is slower than its control
+rate. Each observation carries the actions already decided but not yet applied (`pending_actions`,
+(latency, 4), in the order they will act), so a controller that knows the robot can predict through them.
 """
 
 from __future__ import annotations
 
+import math
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
@@ -30,6 +39,7 @@ class EpisodeRecord:
     clipped_actions: int  # control steps whose action was outside the actuator range (and was clipped)
     total_reward: float  # sum of the task's rewards
     message: str = ""  # detail for physics divergence or invalid actions
+    late_actions: int = 0  # decisions that landed later than the latency because they took too long
 
 
 @dataclass(frozen=True)
@@ -37,10 +47,11 @@ class Transition:
     """One control step, as recorders see it."""
 
     observation: Mapping[str, np.ndarray]  # before the step
-    action: np.ndarray  # the action applied (as chosen; the task clips it to range)
+    action: np.ndarray  # the action decided at this step (as chosen; the task clips it to range)
     next_observation: Mapping[str, np.ndarray]  # after the step
     reward: float  # the task's reward after the step
     step: int  # index of this control step in the episode
+    applied: np.ndarray | None = None  # the action that acted in this step (decided `latency` steps ago)
 
 
 class Controller(Protocol):
@@ -93,6 +104,42 @@ class Observer(Protocol):
     def __call__(self, observation: Mapping[str, np.ndarray], time: float) -> np.ndarray: ...
 
 
+class ActionPipeline:
+    """Decided actions on their way to the actuators: each lands `latency` (+ its compute delay) steps
+    after its decision; the latest decision that has landed acts, the one before it is held until then."""
+
+    def __init__(self, latency: int, initial: np.ndarray):
+        if not isinstance(latency, int) or isinstance(latency, bool) or latency < 0:
+            raise ConfigError(f"latency must be a whole number of control steps >= 0, got {latency!r}")
+        self.latency = latency
+        self.current = np.asarray(initial, dtype=float).copy()  # what acts until a decision lands
+        self._queue: list[tuple[int, int, np.ndarray]] = []  # (step it lands, step decided, action)
+
+    def pending(self, step: int) -> np.ndarray:
+        """(latency, 4): the actions that will act in steps step .. step + latency - 1, as known now."""
+        rows = []
+        for t in range(step, step + self.latency):
+            landed = [entry for entry in self._queue if entry[0] <= t]
+            rows.append(max(landed, key=lambda entry: entry[1])[2] if landed else self.current)
+        return np.array(rows, dtype=float).reshape(self.latency, self.current.size)
+
+    def push(self, step: int, action, delay: int = 0) -> np.ndarray:
+        """Add the decision of `step` (landing `delay` steps late) and return the action acting in it."""
+        self._queue.append((step + self.latency + delay, step, action))
+        landed = [entry for entry in self._queue if entry[0] <= step]
+        if landed:
+            self.current = max(landed, key=lambda entry: entry[1])[2]  # the latest decision wins
+            newest = max(entry[1] for entry in landed)
+            self._queue = [entry for entry in self._queue if entry[0] > step and entry[1] > newest]
+        return self.current
+
+
+def robot_latency(env: control.Environment) -> int:
+    """The task's robot's `control_latency` (0 for tasks without a robot)."""
+    robot = getattr(env.task, "robot", None)
+    return int(getattr(robot, "control_latency", 0))
+
+
 def run_episode(
     env: control.Environment,
     controller: Controller,
@@ -101,17 +148,22 @@ def run_episode(
     seconds: float | None = None,
     observer: Observer | None = None,
     observer_seed: int | None = None,
+    latency: int | None = None,
+    compute_delay: bool = False,
 ) -> EpisodeRecord:
     """Fly one episode of `env` under `controller`, calling `callbacks`; return what happened.
 
     `seconds` defaults to the environment's `time_limit` (mjlearn.suite environments have one; any
     other dm_control environment needs `seconds`). With an `observer`, each observation gains a
     "measured" entry (what the sensors saw), which controllers may use instead of the true "state".
-    Raises ConfigError when the episode length is unknown.
+    `latency` (control steps from a decision to the step it first acts in) defaults to the robot's
+    `control_latency`; `compute_delay` delays each action by the whole control periods its decision
+    took (wall time of `controller.act`). Raises ConfigError when the episode length is unknown.
     """
     physics, task = env.physics, env.task
     control_dt = env.control_timestep()
     n_sub = int(round(control_dt / physics.timestep()))
+    latency = robot_latency(env) if latency is None else latency
     if seconds is None:
         seconds = getattr(env, "time_limit", None)
         if seconds is None:
@@ -119,28 +171,35 @@ def run_episode(
     limit = seconds / control_dt
     max_steps = int(round(limit)) if np.isfinite(limit) else np.iinfo(np.int64).max
 
-    def observe(obs) -> Mapping[str, np.ndarray]:
+    def observe(obs, step: int) -> Mapping[str, np.ndarray]:
+        """The observation before control step `step`, with the sensors' reading and pending actions."""
+        obs = dict(obs)
         if observer is not None:
-            obs = dict(obs)
             obs["measured"] = observer(obs, physics.data.time)
+        obs["pending_actions"] = pipeline.pending(step)
         return obs
 
     timestep = env.reset()
+    pipeline = ActionPipeline(latency, physics.data.ctrl)  # until the first decision lands: hover
+    steps, total_reward, reason, message, late = 0, 0.0, "time_limit", "", 0
     if observer is not None:
         observer.reset(observer_seed)
     controller.reset()
-    observation = observe(timestep.observation)
+    observation = observe(timestep.observation, 0)
     for cb in callbacks:
         cb.on_episode_start(env, observation)
     per_physics = [cb for cb in callbacks if getattr(cb, "wants_physics_steps", False)]  # read after start
 
-    steps, total_reward, reason, message = 0, 0.0, "time_limit", ""
     while steps < max_steps:
+        started = time.perf_counter()
         action = controller.act(observation)
+        delay = math.floor((time.perf_counter() - started) / control_dt) if compute_delay else 0
+        late += delay > 0
+        applied = pipeline.push(steps, action, delay) if latency or compute_delay else action
         try:
-            task.before_step(action, physics)
+            task.before_step(applied, physics)
         except ActionError as error:
-            if np.shape(action) != (4,):
+            if np.shape(applied) != (4,):
                 raise
             reason, message = "invalid_action", str(error)
             break
@@ -157,9 +216,16 @@ def run_episode(
             break
         task.after_step(physics)
         reward = task.get_reward(physics)
-        next_observation = observe(task.get_observation(physics))
+        next_observation = observe(task.get_observation(physics), steps + 1)
         total_reward += reward
-        transition = Transition(observation, np.asarray(action, float), next_observation, reward, steps)
+        transition = Transition(
+            observation,
+            np.asarray(action, float),
+            next_observation,
+            reward,
+            steps,
+            np.asarray(applied, float),
+        )
         for cb in callbacks:
             cb.after_control_step(transition)
         steps += 1
@@ -175,6 +241,7 @@ def run_episode(
         clipped_actions=getattr(task, "clipped_actions", 0),
         total_reward=total_reward,
         message=message,
+        late_actions=int(late),
     )
     for cb in callbacks:
         cb.on_episode_end(record)

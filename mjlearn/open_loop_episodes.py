@@ -9,10 +9,14 @@ end of each episode (`termination_codes`, the task's own tilt / flight-box / div
 taken from the rollout. MuJoCo resets diverged data inside a rollout; the fast path detects that
 (the clock jumps back, or the state is not finite) and drops the control step where it happened,
 as the loop does on a PhysicsError. Rewards are not computed here (records carry NaN).
+Realistic robots behave as in the loop: lagging motors start at steady state, each episode flies its
+own physics draw (one MjModel per episode), and with control latency L the action decided at step t acts
+in step t + L (the hover thrust before the first decision lands).
 """
 
 from __future__ import annotations
 
+import copy
 import os
 
 import mujoco
@@ -23,8 +27,9 @@ from mujoco import rollout as mj_rollout
 from mjlearn.errors import ConfigError
 from mjlearn.loop import EpisodeRecord, Observer
 from mjlearn.recorder import Recorder
+from mjlearn.robots.variation import NOMINAL, PhysicsDraw
 from mjlearn.state import qpos_qvel_from_state, state_from_qpos_qvel
-from mjlearn.suite.flyer import TERMINATIONS, termination_codes
+from mjlearn.suite.flyer import TERMINATIONS, set_hover_activation, termination_codes
 
 _SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS  # time, qpos, qvel, act, ... (what rollout records)
 _MAX_VALUE = 1e10  # MuJoCo's mjMAXVAL: larger qpos / qvel entries make mj_step reset the data
@@ -45,25 +50,30 @@ class OpenLoopRunner:
         self._qpos, self._qvel = slice(1, 1 + 7), slice(1 + nq, 1 + nq + 6)  # the free joint's, after time
         self._sensor = {name: self.model.sensor(name) for name in ("gyro", "accelerometer", "orientation")}
 
-    def start(self, initial_states: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    def start(
+        self, initial_states: np.ndarray, models: list[mujoco.MjModel] | None = None
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Place the robot at each (E, 12) initial state as an episode start does (dm_control's
-        `reset_context`: reset, `FlyerTask.place`, forward with actuation off); return the (E, nstate)
-        full physics states and the first observations (arrays with a leading E axis)."""
-        model, data = self.model, self.datas[0]
+        `reset_context`: reset, `FlyerTask.place`, forward with actuation off), in each episode's own
+        model when given; return the (E, nstate) full physics states and the first observations
+        (arrays with a leading E axis)."""
+        data = self.datas[0]
         qpos, qvel = qpos_qvel_from_state(initial_states)
         starts = np.empty((len(initial_states), self.nstate))
-        sensors = np.empty((len(initial_states), model.nsensordata))
-        flags = model.opt.disableflags
-        model.opt.disableflags = flags | mujoco.mjtDisableBit.mjDSBL_ACTUATION
-        try:
-            for e in range(len(initial_states)):
+        sensors = np.empty((len(initial_states), self.model.nsensordata))
+        for e in range(len(initial_states)):
+            model = self.model if models is None else models[e]
+            flags = model.opt.disableflags
+            model.opt.disableflags = flags | mujoco.mjtDisableBit.mjDSBL_ACTUATION
+            try:
                 mujoco.mj_resetData(model, data)
                 data.qpos[0:7], data.qvel[0:6], data.ctrl[:] = qpos[e], qvel[e], self.task.robot.hover_thrust
+                set_hover_activation(model, data, self.task.robot)
                 mujoco.mj_forward(model, data)
                 mujoco.mj_getState(model, data, starts[e], _SPEC)
                 sensors[e] = data.sensordata
-        finally:
-            model.opt.disableflags = flags
+            finally:
+                model.opt.disableflags = flags
         first = {"state": state_from_qpos_qvel(starts[:, self._qpos], starts[:, self._qvel])}
         first |= {name: self._read(sensors, name) for name in self._sensor}
         return starts, first
@@ -76,8 +86,10 @@ class OpenLoopRunner:
         *,
         observer: Observer | None = None,
         observer_seeds=None,
+        physics: list[PhysicsDraw] | None = None,
     ) -> list[EpisodeRecord]:
-        """Fly E episodes from (E, 12) `initial_states` under (E, T, 4) `actions`, adding them to `recorder`."""
+        """Fly E episodes from (E, 12) `initial_states` under (E, T, 4) decided `actions`, adding them to
+        `recorder`; `physics`: each episode's draw (`FlyerTask.draw_physics`) for a randomising robot."""
         initial_states, actions = np.asarray(initial_states, float), np.asarray(actions, float)
         n_ep, steps = actions.shape[:2]
         if initial_states.shape != (n_ep, 12) or actions.shape != (n_ep, steps, 4) or steps < 1:
@@ -86,12 +98,20 @@ class OpenLoopRunner:
                 f"{initial_states.shape} and {actions.shape}"
             )
         robot = self.task.robot
-        applied = np.clip(actions, robot.ctrl_low, robot.ctrl_high)
-        start_states, first = self.start(initial_states)
+        latency = robot.control_latency
+        decided = np.clip(actions, robot.ctrl_low, robot.ctrl_high)  # recorded, as the loop records them
+        hover = np.broadcast_to(robot.hover_thrust, (n_ep, latency, 4))
+        acting = np.concatenate([hover, actions[:, : steps - latency]], axis=1)[:, :steps]  # as requested
+        applied = np.clip(acting, robot.ctrl_low, robot.ctrl_high)
+        draws = list(physics) if physics is not None else [NOMINAL] * n_ep
+        models = self._models(draws) if self.task.variation is not None else None
+        start_states, first = self.start(initial_states, models)
         control_seq = np.repeat(applied, self.n_sub, axis=1)
         control_seq = np.concatenate([control_seq, control_seq[:, -1:]], axis=1)  # +1: sensors at the end
         with mj_rollout.Rollout(nthread=self.nthread) as runner:
-            physics_states, sensordata = runner.rollout(self.model, self.datas, start_states, control_seq)
+            physics_states, sensordata = runner.rollout(
+                models or self.model, self.datas, start_states, control_seq
+            )
         after = np.arange(1, steps + 1) * self.n_sub - 1  # rollout rows at the control-step boundaries
         boundary = physics_states[:, after]
         states = state_from_qpos_qvel(boundary[..., self._qpos], boundary[..., self._qvel])
@@ -113,7 +133,7 @@ class OpenLoopRunner:
                 observer.reset(None if observer_seeds is None else observer_seeds[e])
                 seen = observer.measure(episode, times)
             tried = n + int(diverged[e])  # the loop clips (and counts) the action of a diverging step too
-            clipped = int(np.any(applied[e, :tried] != actions[e, :tried], axis=-1).sum())
+            clipped = int(np.any(applied[e, :tried] != acting[e, :tried], axis=-1).sum())
             record = EpisodeRecord(
                 steps=n,
                 seconds=n * self.env.control_timestep(),
@@ -122,9 +142,19 @@ class OpenLoopRunner:
                 total_reward=float("nan"),
                 message="MuJoCo reset diverged physics inside the rollout" if diverged[e] else "",
             )
-            recorder.add_episode(episode["state"], seen, applied[e, :n], record)
+            draw = draws[e] if models is not None else None
+            recorder.add_episode(episode["state"], seen, decided[e, :n], record, draw)
             records.append(record)
         return records
+
+    def _models(self, physics: list[PhysicsDraw]) -> list[mujoco.MjModel]:
+        """One MjModel per episode, carrying that episode's physics draw."""
+        models = []
+        for draw in physics:
+            model = copy.copy(self.model)
+            self.task.variation.apply(model, draw)
+            models.append(model)
+        return models
 
     def _read(self, sensordata: np.ndarray, name: str) -> np.ndarray:
         sensor = self._sensor[name]

@@ -1,9 +1,11 @@
 """Observation sets and sensor models: what the robot's sensors report, beside the ground truth.
 
 An `ObservationModel` is the rollout loop's `Observer`. It picks variables from the task's
-observation (the true 12-state and the raw IMU sensors), adds Gaussian noise and samples at its own
-measurement rate, holding the last measurement in between (zero-order hold), like the Ionocraft's
-9-axis IMU at 100 Hz. Sets:
+observation (the true 12-state and the raw IMU sensors), adds a constant offset drawn once per episode
+(bias) and Gaussian noise, and samples at its own measurement rate, holding the last measurement in
+between (zero-order hold), like the Ionocraft's 9-axis IMU at 100 Hz. `ObservationModel.for_robot`
+takes all of these from the robot file (`robot_sensors`): its IMU rate, noise and bias, and the
+motion-capture noise of the full state. Sets:
 - `full`: the ground-truth 12-state of eq. (10) (`mjlearn.state.STATE_NAMES`);
 - `imu`: accelerometer (ax, ay, az), gyro (gx, gy, gz) and the Euler angles roll, pitch, yaw
   computed from the IMU's framequat sensor;
@@ -19,6 +21,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from mjlearn.errors import ConfigError, UnknownNameError
+from mjlearn.robots import Robot
 from mjlearn.state import STATE_NAMES, STATE_UNITS, quat_to_euler
 
 IMU_NAMES = ("ax", "ay", "az", "gx", "gy", "gz", "roll", "pitch", "yaw")
@@ -52,33 +55,74 @@ def _resolve(spec: str | Sequence[str]) -> tuple[tuple[str, str, int], ...]:
     return tuple((n, VARIABLES[n][0], VARIABLES[n][1]) for n in names)
 
 
+def _per_variable(name: str, value, variables: tuple[str, ...]) -> np.ndarray:
+    std = np.asarray(value, dtype=float)
+    std = np.full(len(variables), float(std)) if std.ndim == 0 else std
+    if std.shape != (len(variables),):
+        raise ConfigError(
+            f"{name} must be one std or one per variable ({len(variables)}: {', '.join(variables)}), "
+            f"got {std.size}"
+        )
+    if not np.all(np.isfinite(std) & (std >= 0)):
+        raise ConfigError(f"{name} std must be finite and >= 0, got {std.tolist()}")
+    return std.copy()
+
+
+def _robot_source_noise(robot: Robot, source: str, column: int) -> tuple[float, float]:
+    """(noise std, per-episode bias std) of one observed variable on this robot.
+
+    The full state is what a lab with motion capture sees: mocap position, velocity and attitude noise,
+    and body rates from the gyro with its bias calibrated out (noise only). IMU variables carry the
+    IMU's noise and bias; roll/pitch/yaw from the IMU's orientation its attitude noise.
+    """
+    p = robot.params
+    if source == "state":
+        key = ("mocap_position_noise", "mocap_velocity_noise", "mocap_attitude_noise", "gyro_noise")[
+            column // 3
+        ]
+        values = p[key]
+        return float(values[column % 3 if len(values) == 3 else 0]), 0.0
+    if source == "euler":
+        return float(p["imu_attitude_noise"][0]), 0.0
+    prefix = "gyro" if source == "gyro" else "accel"
+    return float(p[f"{prefix}_noise"][column]), float(p[f"{prefix}_bias"][column])
+
+
+def robot_sensors(robot: Robot, spec: str | Sequence[str] = "full") -> dict:
+    """The sensor model a robot file gives for observation set `spec`: noise and bias std per variable,
+    and the measurement rate (the IMU's `imu_rate` for sets that read the IMU; the full state, from
+    motion capture, is measured every control step). All zero / None for an ideal robot."""
+    columns = _resolve(spec)
+    noise, bias = zip(*(_robot_source_noise(robot, source, column) for _, source, column in columns))
+    reads_imu = any(source != "state" for _, source, _ in columns)
+    rate = robot.param("imu_rate")
+    return {"noise": noise, "bias": bias, "rate_hz": rate if reads_imu and rate > 0 else None}
+
+
 class ObservationModel:
-    """Sensors: chosen variables, Gaussian noise per variable, sampled at `rate_hz` with a hold."""
+    """Sensors: chosen variables, per-episode bias and Gaussian noise per variable, sampled at `rate_hz`
+    with a hold."""
 
     def __init__(
         self,
         spec: str | Sequence[str] = "full",
         noise: float | Sequence[float] = 0.0,
         rate_hz: float | None = None,
+        bias: float | Sequence[float] = 0.0,
     ):
+        """`noise`: std of each reading; `bias`: std of a constant offset drawn at each `reset` (one
+        per episode); one value for all variables or one per variable, in the variables' units."""
         columns = _resolve(spec)
         self.spec = spec if isinstance(spec, str) else ",".join(spec)
         self.variables = tuple(c[0] for c in columns)
         self.units = tuple(VARIABLES[c[0]][2] for c in columns)
-        std = np.asarray(noise, dtype=float)
-        std = np.full(len(columns), float(std)) if std.ndim == 0 else std
-        if std.shape != (len(columns),):
-            raise ConfigError(
-                f"noise must be one std or one per variable ({len(columns)}: {', '.join(self.variables)}), "
-                f"got {std.size}"
-            )
-        if not np.all(np.isfinite(std) & (std >= 0)):
-            raise ConfigError(f"noise std must be finite and >= 0, got {std.tolist()}")
+        std = _per_variable("noise", noise, self.variables)
         if rate_hz is not None and not (np.isfinite(rate_hz) and rate_hz > 0):
             raise ConfigError(
                 f"measurement rate must be a finite number of Hz > 0 (or None), got {rate_hz!r}"
             )
-        self.noise = std.copy()  # std per variable, in the variable's units
+        self.noise = std  # std per variable, in the variable's units
+        self.bias_std = _per_variable("bias", bias, self.variables)  # std of the per-episode offset
         self._has_noise = bool(np.any(std > 0))
         self.rate_hz = None if rate_hz is None else float(rate_hz)  # None: measure every control step
         self._sources = {
@@ -88,6 +132,23 @@ class ObservationModel:
         self._order = np.argsort(order)  # source-grouped columns -> variable order
         self.reset(None)
 
+    @classmethod
+    def for_robot(
+        cls,
+        robot: Robot,
+        spec: str | Sequence[str] = "full",
+        noise: float | Sequence[float] | None = None,
+        rate_hz: float | None = None,
+    ) -> ObservationModel:
+        """The robot file's sensors for set `spec` (`robot_sensors`); `noise` / `rate_hz` override them."""
+        sensors = robot_sensors(robot, spec)
+        return cls(
+            spec,
+            sensors["noise"] if noise is None else noise,
+            sensors["rate_hz"] if rate_hz is None else rate_hz,
+            sensors["bias"],
+        )
+
     def config(self) -> dict:
         """The observation config, as written into dataset metadata."""
         return {
@@ -95,11 +156,16 @@ class ObservationModel:
             "variables": list(self.variables),
             "units": list(self.units),
             "noise": self.noise.tolist(),
+            "bias": self.bias_std.tolist(),
             "rate_hz": self.rate_hz,
         }
 
     def reset(self, seed: int | None) -> None:
+        """Start an episode's stream: reseed, draw the episode's bias, forget the held measurement."""
         self.rng = np.random.default_rng(seed)
+        self.bias = (
+            self.rng.normal(0.0, 1.0, len(self.variables)) * self.bias_std if np.any(self.bias_std) else 0.0
+        )
         self._held: np.ndarray | None = None
         self._sample: int | None = None  # index k of the last measurement, due at k / rate
 
@@ -132,6 +198,7 @@ class ObservationModel:
         return out
 
     def _noisy(self, values: np.ndarray) -> np.ndarray:
+        values = values + self.bias
         if not self._has_noise:
             return values
         return values + self.rng.normal(0.0, 1.0, values.shape) * self.noise

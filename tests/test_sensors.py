@@ -140,6 +140,7 @@ def test_dataset_records_variables_units_and_observation_config():
         "variables": list(IMU_NAMES),
         "units": list(meta.units),
         "noise": [0.01] * 9,
+        "bias": [0.0] * 9,
         "rate_hz": 25.0,
     }
     assert data.observations.shape == (12, 9) and data.states.shape == (12, 12)

@@ -73,6 +73,8 @@ def test_observations_finite_and_match_spec(robot_task) -> None:
             assert np.all(np.isfinite(value)), key
         timestep = env.step(robot.hover_thrust + rng.normal(0, 0.02, 4) * robot.hover_thrust)
         assert 0.0 <= timestep.reward <= 1.0
+        if timestep.last():  # 20 noisy 10 ms steps can tip a realistic Ionocraft over
+            break
 
 
 def test_same_seed_same_trajectory_different_seed_different_start(robot_task) -> None:

@@ -28,13 +28,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--obs", help="observation set: full, imu or comma-separated variables (default: full)"
     )
-    parser.add_argument("--noise", help="sensor noise std: one number, or one per variable comma-separated")
+    parser.add_argument(
+        "--noise",
+        help="sensor noise std: one number, or one per variable comma-separated (default: the robot's)",
+    )
     parser.add_argument(
         "--rate",
         type=float,
         dest="rate_hz",
         metavar="HZ",
-        help="sensor rate in Hz (default: every control step)",
+        help="sensor rate in Hz (default: the robot's imu_rate for IMU variables, else every control step)",
     )
     parser.add_argument("--seed", type=int, help="base seed (default: 0)")
     parser.add_argument("--task", help="hover or fly-out: initial states and termination (default: hover)")

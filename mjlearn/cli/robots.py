@@ -28,7 +28,26 @@ def describe(robot: Robot) -> list[str]:
     for name, row in zip(WRENCH_NAMES, robot.mixer, strict=True):
         cells = "".join(f"{v:>10.4g}" for v in np.where(row == 0.0, 0.0, row))  # no "-0"
         lines.append(f"    {name:<5}  {cells}")
+    if not robot.is_ideal:
+        lines.append("  realism: " + realism_summary(robot))
     return lines
+
+
+def realism_summary(robot: Robot) -> str:
+    """One line: motor lag, latency, IMU rate and the per-episode randomisation ranges."""
+    p = robot.params
+    tau = ", ".join(sorted({f"{t * 1e3:.3g}" for t in robot.motor_tau}))
+    rate = robot.param("imu_rate")
+    ranges = ", ".join(
+        f"{key.removesuffix('_range')} {low * 100:+.3g}..{high * 100:+.3g} %"
+        for key in ("mass_range", "inertia_range", "thrust_gain_range", "motor_tau_range")
+        for low, high in [p[key]]
+        if low or high
+    )
+    return (
+        f"motor lag tau {tau} ms, latency {robot.control_latency} control step(s), "
+        f"IMU {f'{rate:g} Hz' if rate else 'every control step'}, randomised per episode: {ranges or 'nothing'}"
+    )
 
 
 def main(args: argparse.Namespace) -> int:

@@ -29,7 +29,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="lstsq, mlp, ensemble, structured, gp or oracle (default: %(default)s)",
     )
     parser.add_argument(
-        "--planner", default=d.planner, help="shooting, random, cem or mppi (default: %(default)s)"
+        "--planner",
+        default=None,
+        help="shooting, random, cem or mppi (default: the robot's stack default; random for the ideal robots)",
     )
     parser.add_argument("--objective", default=None, help="MPC cost (default: the task's)")
     parser.add_argument("--seed", type=int, default=d.seed)
@@ -58,6 +60,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         torch_default=d.torch_threads,
         sim_help="MuJoCo threads of the oracle's rollouts (default: all cores)",
         deprecated_threads="torch",
+    )
+    parser.add_argument(
+        "--oracle-physics-steps",
+        type=int,
+        default=None,
+        metavar="N",
+        help="oracle integration steps per control step (default: the robot's stack default, else exact)",
+    )
+    parser.add_argument(
+        "--compute-delay",
+        action="store_true",
+        help="delay each MPC action by the whole control periods its decision took (off by default)",
     )
     parser.add_argument("--no-video", action="store_true", help="skip flight.mp4")
     parser.add_argument("--camera", default=d.camera)
@@ -98,6 +112,8 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         height=args.height,
         model_options=parse_options(args.model_option, "--model-option"),
         planner_options=parse_options(args.planner_option, "--planner-option"),
+        compute_delay=args.compute_delay,
+        oracle_physics_steps=args.oracle_physics_steps,
     )
 
 
@@ -117,7 +133,12 @@ def main(args: argparse.Namespace) -> int:
         f"{verdict}: {metrics['robot']} {metrics['task']} with {metrics['planner']} MPC on {metrics['model']}: "
         f"{metrics['seconds_aloft']:.2f} s aloft ({metrics['end_reason']}), position RMS "
         f"{metrics['pos_rms_m'] * 100:.2f} cm, tilt RMS {metrics['tilt_rms_rad']:.3f} rad, yaw drift "
-        f"{metrics['yaw_drift_rad']:.3f} rad, MPC {metrics['mpc_ms_median']:.1f} ms/decision, "
+        f"{metrics['yaw_drift_rad']:.3f} rad, MPC {metrics['mpc_ms_median']:.1f} ms/decision "
+        f"({_realtime(metrics['realtime_factor'])}), "
         f"data {metrics['data_seconds']:.2f} s, wall {metrics['wall_s']:.0f} s -> {out}"
     )
     return 0 if metrics["success"] else 1
+
+
+def _realtime(factor: float | None) -> str:
+    return "real-time factor -" if factor is None else f"real-time factor {factor:.2f}"

@@ -92,6 +92,7 @@ class MPCController:
                 f"observation {self.key!r} has shape {x.shape}, expected ({len(self.dynamics.variables)},) "
                 f"for variables {list(self.dynamics.variables)}"
             )
+        self.dynamics.observe(observation)
         dynamics = self.dynamics.with_history(self.window())
         with torch.inference_mode():
             plan = self.planner.plan(dynamics, self.objective, torch.from_numpy(x).to(self.device))

@@ -30,6 +30,7 @@ from mjlearn.fileio import atomic_write, dumps
 FORMAT = "mjlearn.dataset"
 VERSION = 1
 _ARRAYS = ("states", "observations", "actions", "lengths")
+PER_EPISODE_META = ("end_reasons", "physics_draws")  # DatasetMeta fields with one entry per episode
 
 
 @dataclass(frozen=True, eq=False)
@@ -133,11 +134,14 @@ class Dataset:
     def select(self, episodes) -> Dataset:
         """A dataset holding only the given episodes, in the given order."""
         parts = [self.episode(int(i)) for i in episodes]
-        reasons = self.meta.end_reasons
-        meta = (
-            self.meta.replace(end_reasons=tuple(reasons[int(i)] for i in episodes)) if reasons else self.meta
+        per_episode = {
+            key: tuple(values[int(i)] for i in episodes)
+            for key in PER_EPISODE_META
+            if (values := getattr(self.meta, key))
+        }
+        return Dataset.from_episodes(
+            parts, self.meta.replace(**per_episode), width=self.observations.shape[1]
         )
-        return Dataset.from_episodes(parts, meta, width=self.observations.shape[1])
 
     def split(self, fractions=(0.8, 0.1, 0.1), seed: int = 0) -> tuple[Dataset, ...]:
         """Split by whole episodes (shuffled by `seed`) into parts of the given fractions."""
@@ -166,10 +170,13 @@ class Dataset:
                         f"{getattr(self.meta, key)!r} and {getattr(other.meta, key)!r}"
                     )
         sets = (self, *others)
-        meta = self.meta.replace(
-            end_reasons=tuple(r for d in sets for r in (d.meta.end_reasons or (None,) * d.n_episodes)),
-            sources=tuple(d.meta.controller for d in sets),
-        )
+        per_episode = {
+            key: tuple(v for d in sets for v in (getattr(d.meta, key) or (None,) * d.n_episodes))
+            for key in PER_EPISODE_META
+        }
+        if not any(d.meta.physics_draws for d in sets):
+            per_episode["physics_draws"] = ()
+        meta = self.meta.replace(**per_episode, sources=tuple(d.meta.controller for d in sets))
         return replace(
             self,
             states=np.concatenate([d.states for d in sets]),

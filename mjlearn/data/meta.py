@@ -31,6 +31,9 @@ class DatasetMeta:
     seed: int | None = None  # base seed of the collection
     collect_config: dict = field(default_factory=dict)  # the collection's full config
     end_reasons: tuple[str | None, ...] = ()  # how each episode ended (None where unknown)
+    physics_draws: tuple[dict | None, ...] = ()  # each episode's physics factors relative to the robot
+    # file (mass, inertia, thrust_gain and motor_tau per motor; mjlearn.robots.variation); () when the
+    # robot randomises nothing, None for an episode where unknown
     sources: tuple[str | None, ...] = ()  # controllers of concatenated datasets, in order
     mjlearn_version: str = ""  # the mjlearn that wrote the data
     extra: dict = field(default_factory=dict)  # anything else a producer records
@@ -61,7 +64,7 @@ class DatasetMeta:
         names = {f.name for f in dataclasses.fields(cls)}
         known = {k: v for k, v in values.items() if k in names}
         extra = {**known.pop("extra", {}), **{k: v for k, v in values.items() if k not in names}}
-        for key in ("variables", "units", "state_variables", "end_reasons", "sources"):
+        for key in ("variables", "units", "state_variables", "end_reasons", "physics_draws", "sources"):
             if key in known:
                 if not isinstance(known[key], (list, tuple)):
                     raise DatasetError(f"{source}: metadata {key!r} must be a list, got {known[key]!r}")

@@ -12,10 +12,11 @@ before x0 (mjlearn.history); the MPC controller keeps that window and hands plan
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
+import numpy as np
 import torch
 
 
@@ -68,6 +69,14 @@ class TrajectoryDynamics(ABC):
     @abstractmethod
     def trajectories(self, x0: torch.Tensor, actions: torch.Tensor) -> Prediction:
         """States after each of the T steps of every candidate's actions, from the state x0."""
+
+    def observe(self, observation: Mapping[str, np.ndarray]) -> None:
+        """See the rollout loop's whole observation before a decision (the controller calls this).
+
+        Learned dynamics need nothing beyond x0; the oracle takes the true MuJoCo state, the episode's
+        physics and the actions still on their way to the actuators from it.
+        """
+        return None
 
     def with_history(self, window: torch.Tensor | None) -> TrajectoryDynamics:
         """These dynamics conditioned on the (K, d + 4) window of rows before x0 (None: x0 has no

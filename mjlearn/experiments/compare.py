@@ -9,7 +9,7 @@ import numpy as np
 
 from mjlearn.dynamics import ORACLE
 from mjlearn.evaluation.experiment_plots import plot_comparison
-from mjlearn.experiments.config import CompareConfig, RunConfig
+from mjlearn.experiments.config import CompareConfig, RunConfig, options_for_model
 from mjlearn.experiments.grid import Cell, GridOptions, run_grid
 from mjlearn.experiments.run import run_experiment
 from mjlearn.fileio import atomic_write, write_json
@@ -38,12 +38,7 @@ def cells(config: CompareConfig) -> list[Cell]:
 
 def _options_for(model: str, options: tuple[tuple[str, object], ...]) -> tuple[tuple[str, object], ...]:
     """The model options that `model` has (a grid's --model-option epochs=50 skips lstsq and the oracle)."""
-    from mjlearn.models import MODELS
-
-    if model not in MODELS:
-        return ()
-    fields = {f.name for f in dataclasses.fields(MODELS[model].Config)}
-    return tuple((k, v) for k, v in options if k in fields)
+    return tuple(options_for_model(model, dict(options)).items())
 
 
 def run_cell(config: RunConfig, folder: Path) -> dict:

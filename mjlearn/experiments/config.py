@@ -9,8 +9,9 @@ from mjlearn.errors import ConfigError, UnknownNameError, check_positive, check_
 from mjlearn.robots import Robot, load_robot
 
 # Exploration flight budget per robot when not given: Table I for the Ionocraft (25 x 100 steps of
-# 1 ms = 2.5 s); 30 s for the Crazyflie (15 x 100 steps of 20 ms).
-EXPLORE_SECONDS = {"ionocraft": 2.5, "crazyflie": 30.0}
+# 1 ms = 2.5 s); 30 s for the Crazyflie (15 x 100 steps of 20 ms); the realistic variants get the same
+# budgets as their ideal robots.
+EXPLORE_SECONDS = {"ionocraft": 2.5, "crazyflie": 30.0, "ionocraft_real": 2.5, "crazyflie_real": 30.0}
 DEFAULT_EXPLORE_SECONDS = 30.0
 
 # What the full stack trains with unless --model-option says otherwise: what flies, not the paper's
@@ -25,6 +26,33 @@ STACK_MODEL_OPTIONS: dict[str, dict[str, object]] = {
 }
 
 
+# What the full stack flies a robot with unless flags say otherwise, per robot (ideal robots: nothing
+# beyond the defaults above). "planner" replaces DEFAULT_PLANNER, "planner_options" the planners' own
+# per-robot defaults, "model_options" apply to every model that has the field (after
+# STACK_MODEL_OPTIONS), "oracle_physics_steps" is the oracle's integration steps per control step.
+# Tuned on the oracle (docs/results.md, realistic robots):
+# - MPPI, not `random`: random samples around the nominal hover thrust, and a robot whose motors differ
+#   by a few percent needs a steady offset from it, which random samples reach too rarely (oracle,
+#   crazyflie_real seed 0, 2 s: position RMS 39.9 cm with random, 4.6 cm with MPPI).
+# - ionocraft_real: 15 steps (150 ms) and sigma 2.5 uN (a tenth of the exploration sigma: one control
+#   step of 10 ms turns a 2.5 uN thrust difference into 0.2 rad/s of body rate), N = 50 as Table I;
+#   its oracle integrates 1 ms steps (10 per control step, not 100: position error 0.13 mm over 150 ms
+#   against the exact oracle, and 10x cheaper).
+STACK_ROBOT_DEFAULTS: dict[str, dict[str, object]] = {
+    "crazyflie_real": {"planner": "mppi"},
+    "ionocraft_real": {
+        "planner": "mppi",
+        "planner_options": {"samples": 50, "horizon": 15, "sigma": 2.5e-6},
+        "oracle_physics_steps": 10,
+    },
+}
+
+
+def stack_defaults(robot: Robot) -> dict[str, object]:
+    """The full stack's defaults for this robot (empty for robots without any)."""
+    return STACK_ROBOT_DEFAULTS.get(robot.name, {})
+
+
 @dataclass(frozen=True)
 class RunConfig:
     """Everything `mjlearn run` does; None fields are resolved from the robot (see `resolve`)."""
@@ -32,7 +60,8 @@ class RunConfig:
     robot: str = "ionocraft"  # robot name or MJCF path
     task: str = "hover"  # task flown by the MPC: hover or fly-out
     model: str = "mlp"  # dynamics model (lstsq, mlp, ensemble, structured, gp) or "oracle" (true physics)
-    planner: str = "random"  # MPC planner: shooting (Algorithm 1), random, cem, mppi (DEFAULT_PLANNER)
+    planner: str | None = None  # MPC planner: shooting (Algorithm 1), random, cem, mppi; default: the
+    # robot's stack default (STACK_ROBOT_DEFAULTS), else DEFAULT_PLANNER
     objective: str | None = None  # MPC cost; default: the task's own (hover or fly-out)
     seed: int = 0  # seeds exploration, training, the flight's initial state and the planner
     seconds: float | None = None  # flight length; default: the robot's episode_seconds
@@ -52,6 +81,9 @@ class RunConfig:
     sim_threads: int | None = None  # MuJoCo threads of the oracle's mujoco.rollout (None: all cores)
     model_options: tuple[tuple[str, object], ...] = ()  # model config overrides: (("epochs", 50),)
     planner_options: tuple[tuple[str, object], ...] = ()  # planner config overrides: (("samples", 500),)
+    compute_delay: bool = False  # the MPC's measured decision time delays its action by whole control steps
+    oracle_physics_steps: int | None = None  # oracle integration steps per control step; default: the
+    # robot's stack default, else its own physics steps (exact)
 
     def __post_init__(self) -> None:
         """Every name and value is checked here, before any work: an invalid RunConfig cannot exist.
@@ -65,7 +97,7 @@ class RunConfig:
             lowest = 0 if name == "iterations" else 1
             if not isinstance(value, int) or isinstance(value, bool) or value < lowest:
                 raise ConfigError(f"{name} must be a whole number >= {lowest}, got {value!r}")
-        for name in ("explore_episodes", "sim_threads"):
+        for name in ("explore_episodes", "sim_threads", "oracle_physics_steps"):
             value = getattr(self, name)
             if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 1):
                 raise ConfigError(f"{name} must be a whole number >= 1, got {value!r}")
@@ -84,15 +116,29 @@ class RunConfig:
             budget = EXPLORE_SECONDS.get(robot.name, DEFAULT_EXPLORE_SECONDS)
             episodes = max(1, round(budget / (self.explore_steps * robot.control_dt)))
         sigma = robot.param("exploration_sigma") if self.sigma is None else self.sigma
-        options = {**STACK_MODEL_OPTIONS.get(self.model, {}), **dict(self.model_options)}
+        defaults = stack_defaults(robot)
+        options = {
+            **STACK_MODEL_OPTIONS.get(self.model, {}),
+            **options_for_model(self.model, dict(defaults.get("model_options", {}))),
+            **dict(self.model_options),
+        }
+        planner_options = {**dict(defaults.get("planner_options", {})), **dict(self.planner_options)}
         return dataclasses.replace(
             self,
+            planner=self._planner(robot),
+            oracle_physics_steps=self.oracle_physics_steps or defaults.get("oracle_physics_steps"),
             model_options=tuple(options.items()),
+            planner_options=tuple(planner_options.items()),
             seconds=float(seconds),
             explore_episodes=int(episodes),
             sigma=float(sigma),
             objective=self.objective or self.task,
         )
+
+    def _planner(self, robot: Robot) -> str:
+        from mjlearn.planners import DEFAULT_PLANNER
+
+        return self.planner or str(stack_defaults(robot).get("planner", DEFAULT_PLANNER))
 
     def _check_names(self, robot: Robot) -> None:
         from mjlearn.controllers.registry import EXPLORATION
@@ -113,10 +159,10 @@ class RunConfig:
             config_from_dict(MODELS[self.model], dict(self.model_options))
         elif self.model_options:
             raise ConfigError(f"the oracle takes no model options, got {dict(self.model_options)}")
-        planner_config(self.planner, robot, **dict(self.planner_options))
+        planner_config(self._planner(robot), robot, **dict(self.planner_options))
         if self.explore_controller not in EXPLORATION:
             raise UnknownNameError("exploration controller", self.explore_controller, EXPLORATION)
-        observer = ObservationModel(self.obs)
+        observer = ObservationModel.for_robot(robot, self.obs)
         make_objective(self.objective or self.task, robot, variables=observer.variables)
         resolve_device(self.device)
         if self.video:
@@ -149,3 +195,13 @@ class CompareConfig:
         for name in ("robots", "models", "planners"):
             if not getattr(self, name):
                 raise ConfigError(f"a comparison needs at least one of {name}")
+
+
+def options_for_model(model: str, options: dict[str, object]) -> dict[str, object]:
+    """The options that `model`'s config has (a grid's epochs=50 skips lstsq and the oracle)."""
+    from mjlearn.models import MODELS
+
+    if model not in MODELS:
+        return {}
+    fields = {f.name for f in dataclasses.fields(MODELS[model].Config)}
+    return {k: v for k, v in options.items() if k in fields}

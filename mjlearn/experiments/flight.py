@@ -27,6 +27,12 @@ from mjlearn.sensors import ObservationModel
 FLIGHT_SEED_OFFSET = 10_000  # the evaluation flight's initial state never repeats an exploration episode's
 
 
+def realtime_factor(control_dt: float, decision_ms: float) -> float | None:
+    """Control period / median decision time: >= 1 when decisions keep up with the robot (None when no
+    decision time was measured)."""
+    return float(control_dt * 1e3 / decision_ms) if decision_ms > 0 else None
+
+
 def hover_target(robot: Robot) -> np.ndarray:
     """The position the hover task holds: above the origin at the robot's hover height."""
     return np.array([0.0, 0.0, robot.param("hover_height")])
@@ -48,7 +54,10 @@ def make_flight_controller(config: RunConfig, robot: Robot, model, device: torch
     objective = make_objective(config.objective, robot, variables=variables, target=hover_target(robot))
     planner = make_planner(config.planner, robot, **{"seed": config.seed, **dict(config.planner_options)})
     dynamics = make_dynamics(
-        config.model if model is None else model, robot, oracle_threads=config.sim_threads
+        config.model if model is None else model,
+        robot,
+        oracle_threads=config.sim_threads,
+        oracle_physics_steps=config.oracle_physics_steps,
     )
     return MPCController(robot, dynamics, planner, objective, observation_key="measured", device=device)
 
@@ -61,7 +70,7 @@ def fly(config: RunConfig, robot: Robot, model, device: torch.device, video: boo
         task_kwargs={"random": config.seed + FLIGHT_SEED_OFFSET},
         environment_kwargs={"time_limit": config.seconds},
     )
-    observer = ObservationModel(config.obs)  # the controller sees what the model was trained on
+    observer = ObservationModel.for_robot(robot, config.obs)  # what the model was trained on
     controller = make_flight_controller(config, robot, model, device)
     recorder = Recorder(
         DatasetMeta(
@@ -83,10 +92,22 @@ def fly(config: RunConfig, robot: Robot, model, device: torch.device, video: boo
 
         camera = VideoRecorder(VideoConfig(config.camera, config.fps, config.width, config.height))
         callbacks.append(camera)
-    record = run_episode(env, controller, callbacks, observer=observer, observer_seed=config.seed)
+    record = run_episode(
+        env,
+        controller,
+        callbacks,
+        observer=observer,
+        observer_seed=config.seed,
+        compute_delay=config.compute_delay,
+    )
     dataset = recorder.dataset()
     states, _, _ = dataset.episode(0)
     metrics = flight_metrics(robot, config.task, states, record, env.task.target, config.seconds)
-    metrics["mpc_ms_median"] = controller.mpc_ms_median if controller.latencies_ms else 0.0
+    median_ms = controller.mpc_ms_median if controller.latencies_ms else 0.0
+    metrics["mpc_ms_median"] = median_ms
+    metrics["realtime_factor"] = realtime_factor(robot.control_dt, median_ms)
     metrics["mpc_fallbacks"] = int(controller.fallbacks)
+    metrics["control_latency_steps"] = robot.control_latency
+    metrics["compute_delay"] = config.compute_delay
+    metrics["late_actions"] = int(record.late_actions)
     return Flight(dataset=dataset, metrics=metrics, frames=list(camera.frames) if video else [])

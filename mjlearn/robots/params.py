@@ -3,12 +3,23 @@
 A new robot is a new file: everything mjlearn needs beyond MuJoCo's own model (control step, hover
 point, flight box, initial-state noise, exploration noise, size, episode length, hover bound) is a
 named numeric here, read from the compiled model.
+
+Realism keys (`REALISM_KEYS`) describe how far a robot is from the ideal one: the control latency, the
+IMU's rate, noise and per-episode bias, the noise of a motion-capture system's full state, and the
+per-episode randomisation ranges of mass, inertia and each motor's thrust gain and time constant. They
+default to zero (an ideal robot); `check_params` refuses bad values with one line naming key and file.
+The motors' time constant itself is not a key: it is the actuators' own `dynprm`, read from the model.
 """
 
 from __future__ import annotations
 
+import math
+from pathlib import Path
+
 import mujoco
 import numpy as np
+
+from mjlearn.errors import RobotSpecError
 
 # Robot parameters an MJCF may set in <custom><numeric>; these defaults apply when it does not.
 DEFAULT_PARAMS: dict[str, tuple[float, ...]] = {
@@ -24,13 +35,76 @@ DEFAULT_PARAMS: dict[str, tuple[float, ...]] = {
     "length_scale": (0.05,),  # metres: the robot's size, scales rewards and tolerances
     "episode_seconds": (10.0,),  # seconds: default episode length of a task
     "hover_bound": (0.15,),  # metres: a hover succeeds if the robot never strays further from the target
+    # -- realism (all zero: the ideal robot) ----------------------------------------------------------
+    "control_latency": (0.0,),  # whole control steps between a decision and the step it first acts in
+    "imu_rate": (0.0,),  # Hz of the IMU's readings, held in between (0: a fresh reading every control step)
+    "gyro_noise": (0.0, 0.0, 0.0),  # rad/s: std of each gyro reading, per axis
+    "gyro_bias": (0.0, 0.0, 0.0),  # rad/s: std of the gyro's constant offset drawn per episode, per axis
+    "accel_noise": (0.0, 0.0, 0.0),  # m/s^2: std of each accelerometer reading, per axis
+    "accel_bias": (0.0, 0.0, 0.0),  # m/s^2: std of the accelerometer's per-episode offset, per axis
+    "imu_attitude_noise": (0.0,),  # rad: std of roll, pitch, yaw from the IMU's orientation output
+    "mocap_position_noise": (0.0,),  # m: std of x, y, z in the full-state observation
+    "mocap_velocity_noise": (0.0,),  # m/s: std of vx, vy, vz in the full-state observation
+    "mocap_attitude_noise": (0.0,),  # rad: std of roll, pitch, yaw in the full-state observation
+    "mass_range": (0.0, 0.0),  # relative (min, max): mass x (1 + U(min, max)), drawn per episode
+    "inertia_range": (0.0, 0.0),  # relative (min, max): all principal moments x (1 + U(min, max))
+    "thrust_gain_range": (0.0, 0.0),  # relative (min, max): each motor's force per command, per episode
+    "motor_tau_range": (0.0, 0.0),  # relative (min, max): each motor's time constant, per episode
 }
+REALISM_KEYS = tuple(DEFAULT_PARAMS)[tuple(DEFAULT_PARAMS).index("control_latency") :]
+RANGE_KEYS = ("mass_range", "inertia_range", "thrust_gain_range", "motor_tau_range")
+_PER_AXIS = ("gyro_noise", "gyro_bias", "accel_noise", "accel_bias")
 
 
 def read_params(model: mujoco.MjModel) -> dict[str, tuple[float, ...]]:
-    """Every `<custom><numeric>` of the model, over DEFAULT_PARAMS."""
+    """Every `<custom><numeric>` of the model, over DEFAULT_PARAMS (per-axis keys given one value
+    are broadcast to x, y, z)."""
     params = dict(DEFAULT_PARAMS)
     for i in range(model.nnumeric):
         adr, size = model.numeric_adr[i], model.numeric_size[i]
         params[model.numeric(i).name] = tuple(float(v) for v in model.numeric_data[adr : adr + size])
+    for key in _PER_AXIS:
+        if len(params[key]) == 1:
+            params[key] = params[key] * 3
     return params
+
+
+def check_params(params: dict[str, tuple[float, ...]], physics_dt: float, path: Path) -> None:
+    """Refuse realism values that cannot describe a robot, in one line naming the key and the file.
+
+    Raises RobotSpecError for a negative or fractional latency, a negative noise or bias, a wrong number
+    of values, an IMU period that is not a whole number of physics steps, or a range with min > max
+    (or one that would make a factor <= 0).
+    """
+
+    def refuse(key: str, why: str) -> None:
+        raise RobotSpecError(f"{path.name}: <numeric name={key!r}> {why}, got {list(params[key])}")
+
+    for key in REALISM_KEYS:
+        values = params[key]
+        expected = len(DEFAULT_PARAMS[key])
+        if len(values) != expected:
+            refuse(key, f"needs {expected} value{'s' if expected > 1 else ''}")
+        if not all(math.isfinite(v) for v in values):
+            refuse(key, "must be finite")
+    latency = params["control_latency"][0]
+    if latency < 0 or latency != round(latency):
+        refuse("control_latency", "must be a whole number of control steps >= 0")
+    rate = params["imu_rate"][0]
+    if rate < 0:
+        refuse("imu_rate", "must be >= 0 Hz (0: a reading every control step)")
+    if rate > 0:
+        steps = 1.0 / (rate * physics_dt)
+        if steps < 1 - 1e-9 or abs(steps - round(steps)) > 1e-6:
+            refuse("imu_rate", f"must have a period that is a whole number of physics steps ({physics_dt} s)")
+    for key in (*_PER_AXIS, "imu_attitude_noise", "mocap_position_noise", "mocap_velocity_noise"):
+        if min(params[key]) < 0:
+            refuse(key, "must be >= 0")
+    if params["mocap_attitude_noise"][0] < 0:
+        refuse("mocap_attitude_noise", "must be >= 0")
+    for key in RANGE_KEYS:
+        low, high = params[key]
+        if low > high:
+            refuse(key, "must be (min, max) with min <= max")
+        if low <= -1:
+            refuse(key, "must keep the factor 1 + min > 0 (min > -1)")

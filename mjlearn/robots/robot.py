@@ -18,7 +18,7 @@ import numpy as np
 from mjlearn.errors import RobotSpecError, UnknownNameError
 from mjlearn.robots.checks import check_imu, compile_model, free_body, thrust_actuators
 from mjlearn.robots.mixer import thrust_mixer
-from mjlearn.robots.params import read_params
+from mjlearn.robots.params import REALISM_KEYS, check_params, read_params
 
 MODELS_XML = Path(os.environ.get("MJLEARN_MODELS_XML", Path(__file__).resolve().parents[2] / "models_xml"))
 
@@ -40,6 +40,7 @@ class Robot:
     ctrl_high: np.ndarray  # N, upper actuator limits
     hover_thrust: np.ndarray  # N per actuator: the thrusts that balance gravity with zero torque
     mixer: np.ndarray  # 4x4: actuator forces -> [T_z, tau_z, tau_y, tau_x] in the body frame
+    motor_tau: np.ndarray  # s per actuator: first-order lag (MuJoCo filter dynamics' dynprm), 0: none
     params: dict[str, tuple[float, ...]] = field(repr=False)  # the custom numerics, with defaults (params.py)
 
     @property
@@ -51,6 +52,16 @@ class Robot:
     def has_yaw_authority(self) -> bool:
         """Whether some thrust pattern produces a yaw torque (False for the Ionocraft, eq. 6)."""
         return bool(np.abs(self.mixer[1]).max() > 0.0)
+
+    @property
+    def control_latency(self) -> int:
+        """Whole control steps between a decision and the first step it acts in (0: at once)."""
+        return int(round(self.param("control_latency")))
+
+    @property
+    def is_ideal(self) -> bool:
+        """No lag, no latency, no sensor noise or bias, no randomisation: every realism key at zero."""
+        return not np.any(self.motor_tau) and all(not any(self.params[k]) for k in REALISM_KEYS)
 
     def param(self, name: str) -> float:
         """A scalar robot parameter (see mjlearn.robots.params.DEFAULT_PARAMS)."""
@@ -95,6 +106,13 @@ def _robot_from_path(path: Path) -> Robot:
             f"{path.name}: control_timestep {control_dt} s is not a whole number of physics steps "
             f"({physics_dt} s)"
         )
+    check_params(params, physics_dt, path)
+    motor_tau = motor_time_constants(model, actuators, physics_dt, path)
+    if any(params["motor_tau_range"]) and not np.all(motor_tau > 0):
+        raise RobotSpecError(
+            f"{path.name}: <numeric name='motor_tau_range'> varies the motors' time constant, but the "
+            f'actuators have no filter dynamics (dyntype="filter" dynprm="tau")'
+        )
     mixer = thrust_mixer(model, body_id, actuators)
     mass = float(model.body_subtreemass[body_id])
     gravity = float(np.linalg.norm(model.opt.gravity))
@@ -106,7 +124,7 @@ def _robot_from_path(path: Path) -> Robot:
             f"{path.name}: hover thrust {hover} N lies outside the actuator range "
             f"[{ctrl_low}, {ctrl_high}]: the robot cannot hover"
         )
-    for array in (ctrl_low, ctrl_high, hover, mixer):
+    for array in (ctrl_low, ctrl_high, hover, mixer, motor_tau):
         array.setflags(write=False)
     inertia = model.body_inertia[body_id].copy()
     inertia.setflags(write=False)
@@ -124,5 +142,38 @@ def _robot_from_path(path: Path) -> Robot:
         ctrl_high=ctrl_high,
         hover_thrust=hover,
         mixer=mixer,
+        motor_tau=motor_tau,
         params=params,
     )
+
+
+_FILTERS = (int(mujoco.mjtDyn.mjDYN_FILTER), int(mujoco.mjtDyn.mjDYN_FILTEREXACT))
+
+
+def motor_time_constants(
+    model: mujoco.MjModel, actuators: list[int], physics_dt: float, path: Path
+) -> np.ndarray:
+    """Each thrust actuator's first-order time constant: its filter `dynprm[0]`, or 0 without dynamics.
+
+    Raises RobotSpecError for other activation dynamics, or a time constant that is not > 0 or is
+    shorter than one physics step (the filter's Euler update would overshoot).
+    """
+    taus = np.zeros(len(actuators))
+    for column, actuator in enumerate(actuators):
+        name = model.actuator(actuator).name
+        dyntype = int(model.actuator_dyntype[actuator])
+        if dyntype == int(mujoco.mjtDyn.mjDYN_NONE):
+            continue
+        if dyntype not in _FILTERS:
+            raise RobotSpecError(
+                f"{path.name}: actuator {name!r} has dyntype {mujoco.mjtDyn(dyntype).name}; a thrust "
+                f'actuator has none or a first-order lag (dyntype="filter" dynprm="tau")'
+            )
+        tau = float(model.actuator_dynprm[actuator, 0])
+        if not tau >= physics_dt:
+            raise RobotSpecError(
+                f"{path.name}: actuator {name!r} dynprm (the motor time constant tau) must be at least "
+                f"one physics step ({physics_dt} s), got {tau}"
+            )
+        taus[column] = tau
+    return taus

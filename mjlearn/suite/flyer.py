@@ -9,6 +9,7 @@ from __future__ import annotations
 import collections
 from collections.abc import Callable
 
+import mujoco as mj
 import numpy as np
 from dm_control import mujoco
 from dm_control.rl import control
@@ -19,9 +20,11 @@ from dm_env import specs
 from mjlearn import state as state_lib
 from mjlearn.errors import ActionError
 from mjlearn.robots import Robot
+from mjlearn.robots.variation import NOMINAL, PhysicsDraw, Variation, draw_physics, randomises
 
 TASKS: dict[str, Callable[..., base.Task]] = {}
 TERMINATIONS = ("physics_divergence", "tilt", "left_box")  # end reasons, in order of precedence
+FULL_STATE = mj.mjtState.mjSTATE_FULLPHYSICS  # what the "physics" observation holds (mj_getState)
 
 
 def register_task(name: str):
@@ -54,6 +57,13 @@ class Physics(mujoco.Physics):
         qpos, qvel = state_lib.qpos_qvel_from_state(state)
         self.data.qpos[0:7], self.data.qvel[0:6] = qpos, qvel
 
+    def full_state(self) -> np.ndarray:
+        """MuJoCo's full physics state (time, qpos, qvel, actuator activations, ...; mj_getState)."""
+        model, data = self.model.ptr, self.data.ptr
+        state = np.empty(mj.mj_stateSize(model, FULL_STATE))
+        mj.mj_getState(model, data, state, FULL_STATE)
+        return state
+
     def position(self) -> np.ndarray:
         return self.data.qpos[0:3].copy()
 
@@ -79,6 +89,8 @@ class FlyerTask(base.Task):
         self.perturb = perturb
         self.end_reason: str | None = None
         self.clipped_actions = 0
+        self.variation = Variation(robot) if randomises(robot) else None
+        self.physics_draw: PhysicsDraw = NOMINAL  # this episode's physics, relative to the robot file
 
     def action_spec(self, physics: Physics) -> specs.BoundedArray:
         return specs.BoundedArray(
@@ -106,14 +118,25 @@ class FlyerTask(base.Task):
             x0[9:12] = rng.normal(0.0, robot.param("init_rate_noise"), 3)
         return x0
 
+    def draw_physics(self) -> PhysicsDraw:
+        """The episode's mass, inertia and motor factors, drawn from the task's seed after x_0 (nothing is
+        drawn for a robot without randomisation ranges)."""
+        return draw_physics(self.robot, self.random)
+
     def place(self, physics: Physics, x0: np.ndarray) -> None:
-        """Put the robot at 12-state `x0`, thrusts at hover (inside `physics.reset_context()`)."""
+        """Put the robot at 12-state `x0`, thrusts at hover (inside `physics.reset_context()`); lagging
+        motors start at steady state (activation = hover thrust)."""
         physics.set_state12(x0)
         physics.data.ctrl[:] = self.robot.hover_thrust
+        set_hover_activation(physics.model.ptr, physics.data.ptr, self.robot)
 
     def initialize_episode(self, physics: Physics) -> None:
-        """Start at `initial_state()`."""
-        self.place(physics, self.initial_state())
+        """Start at `initial_state()`, with this episode's physics (`draw_physics`) in the model."""
+        x0 = self.initial_state()
+        self.physics_draw = self.draw_physics()
+        if self.variation is not None:
+            self.variation.apply(physics.model.ptr, self.physics_draw)
+        self.place(physics, x0)
         self.end_reason = None
         self.clipped_actions = 0
         super().initialize_episode(physics)
@@ -131,12 +154,16 @@ class FlyerTask(base.Task):
         physics.set_control(clipped)
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
-        """The 12-state (ground truth) and the raw IMU sensors."""
+        """The 12-state (ground truth), the raw IMU sensors, and for the oracle alone the true MuJoCo
+        state (`physics`, activations included) and the episode's physics factors (`physics_params`,
+        `PhysicsDraw.vector`)."""
         obs = collections.OrderedDict()
         obs["state"] = physics.state()
         obs["gyro"] = physics.gyro()
         obs["accelerometer"] = physics.accelerometer()
         obs["orientation"] = physics.orientation()
+        obs["physics"] = physics.full_state()
+        obs["physics_params"] = self.physics_draw.vector()
         return obs
 
     def get_termination(self, physics: Physics) -> float | None:
@@ -187,6 +214,14 @@ def termination_codes(states: np.ndarray, robot: Robot, target: np.ndarray) -> n
     tilted = state_lib.tilt(states[..., 6:9]) > robot.param("tilt_limit")
     outside = np.any(np.abs(states[..., 0:3] - target) > box, axis=-1) | (states[..., 2] <= 0.0)
     return np.where(~finite, 1, np.where(tilted, 2, np.where(outside, 3, 0)))
+
+
+def set_hover_activation(model, data, robot: Robot) -> None:
+    """Activations of lagging thrust actuators at the hover thrust: the motors at steady state."""
+    for i, name in enumerate(robot.actuators):
+        address = model.actuator(name).actadr[0]
+        if address >= 0:
+            data.act[address] = robot.hover_thrust[i]
 
 
 class Environment(control.Environment):
