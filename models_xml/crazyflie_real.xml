@@ -31,6 +31,8 @@
   - Per-episode randomisation (relative, uniform): mass +-3 % (batteries and decks differ by ~1 g of
     27 g), inertia +-5 %, each motor's thrust gain +-3 % and time constant +-10 % (motor and propeller
     wear): our assumptions; no source gives a distribution.
+  - exploration_sigma 5 mN, half the ideal's: with the motors' lag and the link's latency the PID cannot
+    hold 10 mN of per-step noise (all 15 exploration episodes of the stack tipped over within 1.7 s).
   Everything mjlearn derives (mass, hover thrust, mixer) comes from the compiled model as for the ideal
   robot; the hover keyframe sets the activations to the hover thrust, so it stays an equilibrium. -->
 <mujoco model="crazyflie_real">
@@ -48,7 +50,7 @@
     <numeric name="init_angle_noise" data="0.05"/>
     <numeric name="init_velocity_noise" data="0.05"/>
     <numeric name="init_rate_noise" data="0.1"/>
-    <numeric name="exploration_sigma" data="0.01"/>
+    <numeric name="exploration_sigma" data="0.005"/>
     <numeric name="length_scale" data="0.05"/>
     <numeric name="episode_seconds" data="10.0"/>
     <numeric name="hover_bound" data="0.15"/>

@@ -24,6 +24,8 @@
     citation); body rates are the gyro's with its bias calibrated out (noise only).
   - Per-episode randomisation (relative, uniform): mass +-3 %, inertia +-5 %, each thruster's gain
     +-3 % and time constant +-10 %: our assumptions; no source gives a distribution.
+  - exploration_sigma 10 uN, 0.4 x Table I's 25 uN: held for 10 ms instead of 1 ms, 25 uN of noise
+    tips the PID-held robot over within ~0.15 s.
   Mass, hover thrust and the mixer are derived from the compiled model; the hover keyframe sets the
   activations to the hover thrust, so it stays an equilibrium. -->
 <mujoco model="ionocraft_real">
@@ -40,7 +42,7 @@
     <numeric name="init_angle_noise" data="0.02"/>
     <numeric name="init_velocity_noise" data="0.005"/>
     <numeric name="init_rate_noise" data="0.05"/>
-    <numeric name="exploration_sigma" data="2.5e-5"/>
+    <numeric name="exploration_sigma" data="1e-5"/>
     <numeric name="length_scale" data="0.01"/>
     <numeric name="episode_seconds" data="5.0"/>
     <numeric name="hover_bound" data="0.05"/>

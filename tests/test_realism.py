@@ -3,6 +3,7 @@ bias, per-episode randomised physics, against analytic values in MuJoCo directly
 
 from __future__ import annotations
 
+import json
 import re
 
 import mujoco
@@ -391,3 +392,36 @@ def test_recorder_keeps_decided_actions_and_the_loop_reports_them(tmp_path):
     assert np.allclose(actions[2], robot.hover_thrust * 1.1) and np.allclose(
         log.applied[3], robot.hover_thrust * 1.1
     )
+
+
+@pytest.mark.parametrize(("name", "seconds"), [("crazyflie_real", 0.6), ("ionocraft_real", 0.3)])
+def test_mpc_flies_each_variant_on_its_stack_defaults(tmp_path, name, seconds):
+    """A short oracle flight: the stack's per-variant defaults are resolved, written and flown."""
+    from mjlearn.experiments.config import RunConfig
+    from mjlearn.experiments.run import run_experiment
+
+    metrics = run_experiment(
+        RunConfig(robot=name, model="oracle", seconds=seconds, video=False, sim_threads=1), tmp_path
+    )
+    assert metrics["success"] and metrics["seconds_aloft"] == pytest.approx(seconds)
+    assert metrics["realtime_factor"] > 0 and metrics["control_latency_steps"] == 1
+    config = json.loads((tmp_path / "config.json").read_text())
+    assert config["planner"] == "mppi" and config["compute_delay"] is False
+    if name == "ionocraft_real":
+        assert config["planner_options"] == {"samples": 50, "horizon": 15, "sigma": 2.5e-6}
+        assert config["oracle_physics_steps"] == 10 and config["explore_steps"] == 10
+    flown = Dataset.load(tmp_path / "flight.npz")
+    assert len(flown.meta.physics_draws) == 1  # the flight's own physics, recorded with it
+    assert flown.meta.observation["noise"][0] == load_robot(name).param("mocap_position_noise")
+
+
+def test_run_flags_reach_the_config():
+    from mjlearn.cli import build_parser
+    from mjlearn.cli.run import config_from_args
+
+    args = build_parser().parse_args(["run", "--robot", "crazyflie_real", "--compute-delay"])
+    config = config_from_args(args)
+    assert config.compute_delay and config.planner is None
+    resolved = config.resolve()
+    assert resolved.planner == "mppi" and resolved.explore_steps == 100
+    assert config_from_args(build_parser().parse_args(["run"])).resolve().planner == "random"

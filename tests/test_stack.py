@@ -68,7 +68,7 @@ def test_mjlearn_run_flies_the_crazyflie_on_a_learned_mlp(tmp_path, capsys):
 def test_run_defaults_match_the_packages_defaults():
     from mjlearn.planners import DEFAULT_PLANNER
 
-    assert RunConfig().planner == DEFAULT_PLANNER
+    assert RunConfig().resolve().planner == DEFAULT_PLANNER  # the ideal robots have no stack default
 
 
 def test_same_seed_same_bytes_same_model_same_metrics(tmp_path):

@@ -47,7 +47,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--explore-episodes", type=int, default=None, help="default: the robot's exploration budget"
     )
-    parser.add_argument("--explore-steps", type=int, default=d.explore_steps)
+    parser.add_argument(
+        "--explore-steps", type=int, default=None, help="default: the robot's stack default, else 100"
+    )
     parser.add_argument(
         "--sigma", type=float, default=None, help="exploration noise (N); default: the robot's"
     )

@@ -13,6 +13,7 @@ from mjlearn.robots import Robot, load_robot
 # budgets as their ideal robots.
 EXPLORE_SECONDS = {"ionocraft": 2.5, "crazyflie": 30.0, "ionocraft_real": 2.5, "crazyflie_real": 30.0}
 DEFAULT_EXPLORE_SECONDS = 30.0
+DEFAULT_EXPLORE_STEPS = 100  # control steps per exploration episode (Table I)
 
 # What the full stack trains with unless --model-option says otherwise: what flies, not the paper's
 # letter. Invariant inputs (no X, Y, Z, yaw; the paper notes X, Y, Z "were not all necessary"): a
@@ -30,17 +31,21 @@ STACK_MODEL_OPTIONS: dict[str, dict[str, object]] = {
 # beyond the defaults above). "planner" replaces DEFAULT_PLANNER, "planner_options" the planners' own
 # per-robot defaults, "model_options" apply to every model that has the field (after
 # STACK_MODEL_OPTIONS), "oracle_physics_steps" is the oracle's integration steps per control step.
-# Tuned on the oracle (docs/results.md, realistic robots):
+# "explore_steps" is control steps per exploration episode. Measured (docs/results.md, realistic robots):
+# - ionocraft_real explores in 25 episodes of 10 steps (0.1 s each, as the ideal's 25 x 100 steps of
+#   1 ms): the PID does not hold x-y, and 100-step episodes of 10 ms drift out of the flight box.
 # - MPPI, not `random`: random samples around the nominal hover thrust, and a robot whose motors differ
 #   by a few percent needs a steady offset from it, which random samples reach too rarely (oracle,
-#   crazyflie_real seed 0, 2 s: position RMS 39.9 cm with random, 4.6 cm with MPPI).
-# - ionocraft_real: 15 steps (150 ms) and sigma 2.5 uN (a tenth of the exploration sigma: one control
-#   step of 10 ms turns a 2.5 uN thrust difference into 0.2 rad/s of body rate), N = 50 as Table I;
+#   crazyflie_real seed 0, 2 s: position RMS 39.9 cm with random, 4.6 cm with MPPI); crazyflie_real
+#   keeps the ideal's 2 mN planner sigma (its exploration sigma is half the ideal's).
+# - ionocraft_real: 15 steps (150 ms) and sigma 2.5 uN (a tenth of Table I's: one control step of
+#   10 ms turns a 2.5 uN thrust difference into 0.2 rad/s of body rate), N = 50 as Table I;
 #   its oracle integrates 1 ms steps (10 per control step, not 100: position error 0.13 mm over 150 ms
 #   against the exact oracle, and 10x cheaper).
 STACK_ROBOT_DEFAULTS: dict[str, dict[str, object]] = {
-    "crazyflie_real": {"planner": "mppi"},
+    "crazyflie_real": {"planner": "mppi", "planner_options": {"sigma": 0.002}},
     "ionocraft_real": {
+        "explore_steps": 10,
         "planner": "mppi",
         "planner_options": {"samples": 50, "horizon": 15, "sigma": 2.5e-6},
         "oracle_physics_steps": 10,
@@ -67,7 +72,8 @@ class RunConfig:
     seconds: float | None = None  # flight length; default: the robot's episode_seconds
     explore_controller: str = "pid-noise"  # exploration controller: pid-noise, random, uniform
     explore_episodes: int | None = None  # exploration episodes; default: the robot's budget / steps
-    explore_steps: int = 100  # control steps per exploration episode (Table I: 100)
+    explore_steps: int | None = None  # control steps per exploration episode; default: the robot's stack
+    # default, else 100 (Table I)
     sigma: float | None = None  # exploration noise sigma_u in newtons; default: the robot's
     obs: str = "full"  # observation set the model learns on: full, imu, or comma-separated variables
     iterations: int = 0  # model-based RL rounds after the first flight: add flown data, refit, fly
@@ -92,12 +98,12 @@ class RunConfig:
         controller, observation variable or camera, and ConfigError for a value out of range.
         """
         check_seed(self.seed)
-        for name in ("explore_steps", "iterations", "fps", "width", "height", "torch_threads"):
+        for name in ("iterations", "fps", "width", "height", "torch_threads"):
             value = getattr(self, name)
             lowest = 0 if name == "iterations" else 1
             if not isinstance(value, int) or isinstance(value, bool) or value < lowest:
                 raise ConfigError(f"{name} must be a whole number >= {lowest}, got {value!r}")
-        for name in ("explore_episodes", "sim_threads", "oracle_physics_steps"):
+        for name in ("explore_steps", "explore_episodes", "sim_threads", "oracle_physics_steps"):
             value = getattr(self, name)
             if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 1):
                 raise ConfigError(f"{name} must be a whole number >= 1, got {value!r}")
@@ -111,12 +117,13 @@ class RunConfig:
         """Fill robot-dependent defaults; the result is what runs and what is written."""
         robot = load_robot(self.robot)
         seconds = robot.param("episode_seconds") if self.seconds is None else self.seconds
+        defaults = stack_defaults(robot)
+        steps = self.explore_steps or int(defaults.get("explore_steps", DEFAULT_EXPLORE_STEPS))
         episodes = self.explore_episodes
         if episodes is None:
             budget = EXPLORE_SECONDS.get(robot.name, DEFAULT_EXPLORE_SECONDS)
-            episodes = max(1, round(budget / (self.explore_steps * robot.control_dt)))
+            episodes = max(1, round(budget / (steps * robot.control_dt)))
         sigma = robot.param("exploration_sigma") if self.sigma is None else self.sigma
-        defaults = stack_defaults(robot)
         options = {
             **STACK_MODEL_OPTIONS.get(self.model, {}),
             **options_for_model(self.model, dict(defaults.get("model_options", {}))),
@@ -130,6 +137,7 @@ class RunConfig:
             model_options=tuple(options.items()),
             planner_options=tuple(planner_options.items()),
             seconds=float(seconds),
+            explore_steps=steps,
             explore_episodes=int(episodes),
             sigma=float(sigma),
             objective=self.objective or self.task,
