@@ -60,7 +60,8 @@ def tiny_dataset(tmp_path_factory) -> Path:
     [
         (
             ("run", "--robot", "crazyfly"),
-            "unknown robot 'crazyfly': expected one of crazyflie, ionocraft; did you mean 'crazyflie'?",
+            "unknown robot 'crazyfly': expected one of crazyflie, crazyflie_real, ionocraft, ionocraft_real; "
+            "did you mean 'crazyflie'?",
         ),
         (("run", "--task", "hovr"), "unknown task 'hovr'"),
         (("run", "--model", "mpl"), "did you mean 'mlp'?"),

@@ -32,6 +32,9 @@ STACK_MODEL_OPTIONS: dict[str, dict[str, object]] = {
 # per-robot defaults, "model_options" apply to every model that has the field (after
 # STACK_MODEL_OPTIONS), "oracle_physics_steps" is the oracle's integration steps per control step.
 # "explore_steps" is control steps per exploration episode. Measured (docs/results.md, realistic robots):
+# - history 3 (Lambert et al. 2019 needed 3 past states and actions for a real Crazyflie): with the
+#   variants' latency and motor lag a decided action acts steps later, which a model without history
+#   cannot see (crazyflie_real, MLP, 10-step attitude / rate error 0.57 / 0.46 without, 0.063 / 0.041 with).
 # - ionocraft_real explores in 25 episodes of 10 steps (0.1 s each, as the ideal's 25 x 100 steps of
 #   1 ms): the PID does not hold x-y, and 100-step episodes of 10 ms drift out of the flight box.
 # - MPPI, not `random`: random samples around the nominal hover thrust, and a robot whose motors differ
@@ -43,8 +46,13 @@ STACK_MODEL_OPTIONS: dict[str, dict[str, object]] = {
 #   its oracle integrates 1 ms steps (10 per control step, not 100: position error 0.13 mm over 150 ms
 #   against the exact oracle, and 10x cheaper).
 STACK_ROBOT_DEFAULTS: dict[str, dict[str, object]] = {
-    "crazyflie_real": {"planner": "mppi", "planner_options": {"sigma": 0.002}},
+    "crazyflie_real": {
+        "planner": "mppi",
+        "planner_options": {"sigma": 0.002},
+        "model_options": {"history": 3},
+    },
     "ionocraft_real": {
+        "model_options": {"history": 3},
         "explore_steps": 10,
         "planner": "mppi",
         "planner_options": {"samples": 50, "horizon": 15, "sigma": 2.5e-6},
