@@ -125,7 +125,7 @@ class ActionPipeline:
 
     def push(self, step: int, action, delay: int = 0) -> np.ndarray:
         """Add the decision of `step` (landing `delay` steps late) and return the action acting in it."""
-        self._queue.append((step + self.latency + delay, step, action))
+        self._queue.append((step + self.latency + delay, step, np.array(action, dtype=float)))
         landed = [entry for entry in self._queue if entry[0] <= step]
         if landed:
             self.current = max(landed, key=lambda entry: entry[1])[2]  # the latest decision wins
