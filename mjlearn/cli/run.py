@@ -30,7 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="lstsq, mlp, ensemble, structured, gp or oracle (default: %(default)s)",
     )
     parser.add_argument(
-        "--planner", default=d.planner, help="shooting, random, cem or mppi (default: %(default)s)"
+        "--planner",
+        default=None,
+        help="shooting, random, cem or mppi (default: the robot's stack default; random for the ideal robots)",
     )
     parser.add_argument("--objective", default=None, help="MPC cost (default: the task's)")
     parser.add_argument("--seed", type=int, default=d.seed)
@@ -46,7 +48,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--explore-episodes", type=int, default=None, help="default: the robot's exploration budget"
     )
-    parser.add_argument("--explore-steps", type=int, default=d.explore_steps)
+    parser.add_argument(
+        "--explore-steps", type=int, default=None, help="default: the robot's stack default, else 100"
+    )
     parser.add_argument(
         "--sigma", type=float, default=None, help="exploration noise (N); default: the robot's"
     )
@@ -59,6 +63,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         torch_default=d.torch_threads,
         sim_help="MuJoCo threads of the oracle's rollouts (default: all cores)",
         deprecated_threads="torch",
+    )
+    parser.add_argument(
+        "--oracle-physics-steps",
+        type=int,
+        default=None,
+        metavar="N",
+        help="oracle integration steps per control step (default: the robot's stack default, else exact)",
+    )
+    parser.add_argument(
+        "--compute-delay",
+        action="store_true",
+        help="delay each MPC action by the whole control periods its decision took (off by default)",
     )
     parser.add_argument("--no-video", action="store_true", help="skip flight.mp4")
     parser.add_argument("--camera", default=d.camera)
@@ -99,6 +115,8 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         height=args.height,
         model_options=parse_options(args.model_option, "--model-option"),
         planner_options=parse_options(args.planner_option, "--planner-option"),
+        compute_delay=args.compute_delay,
+        oracle_physics_steps=args.oracle_physics_steps,
     )
 
 
@@ -118,7 +136,8 @@ def main(args: argparse.Namespace) -> int:
         f"{verdict}: {metrics['robot']} {metrics['task']} with {metrics['planner']} MPC on {metrics['model']}: "
         f"{metrics['seconds_aloft']:.2f} s aloft ({metrics['end_reason']}), position RMS "
         f"{metrics['pos_rms_m'] * 100:.2f} cm, tilt RMS {metrics['tilt_rms_rad']:.3f} rad, yaw drift "
-        f"{metrics['yaw_drift_rad']:.3f} rad, MPC {metrics['mpc_ms_median']:.1f} ms/decision, "
+        f"{metrics['yaw_drift_rad']:.3f} rad, MPC {metrics['mpc_ms_median']:.1f} ms/decision "
+        f"({_realtime(metrics['realtime_factor'])}), "
         f"data {metrics['data_seconds']:.2f} s, wall {metrics['wall_s']:.0f} s -> {out}"
         + slower_than_real_time(metrics, config.robot_spec().control_dt)
     )
@@ -142,3 +161,7 @@ def slower_than_real_time(metrics: dict, control_dt: float) -> str:
         f" (WARNING: MPC slower than real time: {decision_ms:.2f} ms per decision against a "
         f"{1e3 * control_dt:g} ms control period, realtime_factor {factor:.2f}; a robot would not wait)"
     )
+
+
+def _realtime(factor: float | None) -> str:
+    return "real-time factor -" if factor is None else f"real-time factor {factor:.2f}"

@@ -53,6 +53,9 @@ class DatasetMeta:
     seed: int | None = None  # base seed of the collection
     collect_config: dict = field(default_factory=dict)  # the collection's full config
     end_reasons: tuple[str | None, ...] = ()  # how each episode ended (None where unknown)
+    physics_draws: tuple[dict | None, ...] = ()  # each episode's physics factors relative to the robot
+    # file (mass, inertia, thrust_gain and motor_tau per motor; mjlearn.robots.variation); () when the
+    # robot randomises nothing, None for an episode where unknown
     sources: tuple[str | None, ...] = ()  # controllers of concatenated datasets, in order
     mjlearn_version: str = ""  # the mjlearn that wrote the data
     extra: dict = field(default_factory=dict)  # anything else a producer records
@@ -93,7 +96,7 @@ class DatasetMeta:
             if key in known and (not isinstance(known[key], kinds) or isinstance(known[key], bool)):
                 raise DatasetError(f"{source}: metadata {key!r} has the wrong type: {known[key]!r}")
         extra = {**known.pop("extra", {}), **{k: v for k, v in values.items() if k not in names}}
-        for key in (*_STRING_LISTS, "end_reasons", "sources"):
+        for key in (*_STRING_LISTS, "end_reasons", "physics_draws", "sources"):
             if key in known:
                 if not isinstance(known[key], (list, tuple)):
                     raise DatasetError(f"{source}: metadata {key!r} must be a list, got {known[key]!r}")
