@@ -32,6 +32,10 @@ _KINDS: dict[str, tuple[type, ...]] = {
     "extra": (dict,),
 }
 _STRING_LISTS = ("variables", "units", "state_variables")
+_LIST_ITEMS = {  # what each list's items may be (default: names or null)
+    **{key: ((str,), "names") for key in _STRING_LISTS},
+    "physics_draws": ((dict, type(None)), "physics draws (objects or null)"),
+}
 
 
 @dataclass(frozen=True)
@@ -100,10 +104,10 @@ class DatasetMeta:
             if key in known:
                 if not isinstance(known[key], (list, tuple)):
                     raise DatasetError(f"{source}: metadata {key!r} must be a list, got {known[key]!r}")
-                allowed = (str,) if key in _STRING_LISTS else (str, type(None))
+                allowed, what = _LIST_ITEMS.get(key, ((str, type(None)), "names or null"))
                 if not all(isinstance(v, allowed) for v in known[key]):
                     raise DatasetError(
-                        f"{source}: metadata {key!r} must be a list of names, got {known[key]!r}"
+                        f"{source}: metadata {key!r} must be a list of {what}, got {known[key]!r}"
                     )
                 known[key] = tuple(known[key])
         control_dt = known.get("control_dt", 0.0)
