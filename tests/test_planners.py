@@ -14,6 +14,7 @@ from mjlearn.errors import ConfigError, UnknownNameError
 from mjlearn.loop import BaseCallback, run_episode
 from mjlearn.objectives import Objective, make_objective
 from mjlearn.planners import make_planner, planner_config
+from mjlearn.planners.icem import colored_noise
 from mjlearn.robots import load_robot
 from mjlearn.state import STATE_NAMES
 
@@ -82,10 +83,74 @@ def test_cem_and_mppi_lower_the_cost_of_a_quadratic_problem_against_shooting_at_
     assert costs[name] < 0.8 * costs["shooting"]
 
 
+class Batches(ModelDynamics):
+    """Model dynamics that keep every batch of candidates they were asked to roll out."""
+
+    def trajectories(self, x0, actions) -> Prediction:
+        self.batches.append(actions.clone())
+        return super().trajectories(x0, actions)
+
+
+def test_icem_colored_noise_has_unit_variance_and_grows_smoother_with_beta():
+    generator = torch.Generator().manual_seed(0)
+    lag_one = {}
+    for beta in (0.0, 1.0, 2.0, 3.0):
+        noise = colored_noise(20000, 15, beta, generator)
+        assert noise.shape == (20000, 15, 4)
+        np.testing.assert_allclose(noise.var(dim=0).numpy(), 1.0, atol=0.05)  # every step and actuator
+        lag_one[beta] = float((noise[:, 1:] * noise[:, :-1]).mean())
+    assert abs(lag_one[0.0]) < 0.02  # white
+    assert 0.3 < lag_one[1.0] < lag_one[2.0] < lag_one[3.0] < 1.0
+
+
+def test_icem_population_decays_keeps_elites_and_shifts_them_into_the_next_decision():
+    dynamics = Batches(double_integrator(CRAZYFLIE))
+    dynamics.batches = []
+    objective = make_objective("paper", CRAZYFLIE, STATE_NAMES)
+    planner = make_planner("icem", CRAZYFLIE, samples=100, iterations=3, elites=10, horizon=6, sigma=0.005)
+    assert [planner.population(i) for i in range(4)] == [100, 80, 64, 51]  # N / 1.25^i
+    assert make_planner("icem", CRAZYFLIE, samples=30, elites=10).population(2) == 20  # >= 2 x elites
+    planner.plan(dynamics, objective, start(0.9))
+    kept = 3  # ceil(0.3 x 10)
+    assert [b.shape[0] for b in dynamics.batches] == [100, 80 + kept, 64 + kept]
+    for before, after in zip(dynamics.batches, dynamics.batches[1:]):
+        costs = objective(dynamics.trajectories(start(0.9), before).states, before)
+        dynamics.batches.pop()
+        best = before[torch.argsort(costs)[:kept]]
+        torch.testing.assert_close(after[-kept:], best)  # the best elites join the next iteration
+    last = dynamics.batches[-1]
+    last_best = last[torch.argsort(objective(dynamics.trajectories(start(0.9), last).states, last))[:kept]]
+    dynamics.batches.clear()
+    planner.plan(dynamics, objective, start(0.9))
+    carried = dynamics.batches[0][-kept:]
+    torch.testing.assert_close(carried[:, :-1], last_best[:, 1:])  # shifted one step into the next decision
+    torch.testing.assert_close(carried[:, -1], last_best[:, -1])
+    assert planner.candidates_scored == 100 + 80 + 64 + 2 * kept + 100 + kept + 80 + 64 + 2 * kept
+    planner.reset()
+    dynamics.batches.clear()
+    planner.plan(dynamics, objective, start(0.9))
+    assert dynamics.batches[0].shape[0] == 100  # reset forgets the carried elites
+
+
+def test_icem_lowers_the_cost_of_a_quadratic_problem_against_shooting_with_fewer_rollouts():
+    dynamics = ModelDynamics(double_integrator(CRAZYFLIE))
+    objective = make_objective("paper", CRAZYFLIE, STATE_NAMES)
+    costs, scored = {}, {}
+    for name, overrides in (("shooting", {"samples": 300}), ("icem", {"samples": 100, "iterations": 3})):
+        planners = [
+            make_planner(name, CRAZYFLIE, horizon=10, sigma=0.005, elites=10, seed=seed, **overrides)
+            for seed in range(5)
+        ]
+        costs[name] = np.mean([p.plan(dynamics, objective, start(0.9)).cost for p in planners])
+        scored[name] = planners[0].candidates_scored
+    assert scored["icem"] <= scored["shooting"]
+    assert costs["icem"] < 0.8 * costs["shooting"]
+
+
 def test_planners_keep_candidates_inside_the_actuator_range():
     dynamics = Recording(integrator(CRAZYFLIE))
     objective = make_objective("hover", CRAZYFLIE, STATE_NAMES)
-    for name in ("shooting", "random", "cem", "mppi"):
+    for name in ("shooting", "random", "cem", "mppi", "icem"):
         make_planner(name, CRAZYFLIE, samples=50, horizon=3, sigma=1.0).plan(dynamics, objective, start())
         assert float(dynamics.actions.min()) >= 0.0
         assert float(dynamics.actions.max()) <= float(CRAZYFLIE.ctrl_high.max())
@@ -194,6 +259,9 @@ def test_make_planner_validates_names_and_values():
         {"smoothing": 1.0},
         {"samples": 2.5},
         {"colour": 1},
+        {"noise_beta": -1.0},
+        {"population_decay": 0.5},
+        {"keep_elites": 1.5},
     ):
         with pytest.raises(ConfigError):
             make_planner("cem", CRAZYFLIE, **bad)

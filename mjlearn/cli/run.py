@@ -29,7 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="lstsq, mlp, ensemble, structured, gp or oracle (default: %(default)s)",
     )
     parser.add_argument(
-        "--planner", default=d.planner, help="shooting, random, cem or mppi (default: %(default)s)"
+        "--planner", default=d.planner, help="shooting, random, cem, mppi or icem (default: %(default)s)"
     )
     parser.add_argument("--objective", default=None, help="MPC cost (default: the task's)")
     parser.add_argument("--seed", type=int, default=d.seed)

@@ -1,4 +1,4 @@
-"""Sampling planners for MPC: shooting (Algorithm 1), random, CEM and MPPI, on any trajectory dynamics.
+"""Sampling planners for MPC: shooting (Algorithm 1), random, CEM, MPPI and iCEM, on any trajectory dynamics.
 
 `make_planner(name, robot, **overrides)` builds one with the robot's defaults (`planner_config`); the
 dynamics they plan through (a learned model or the oracle) come from `mjlearn.dynamics`.
@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from mjlearn.errors import ConfigError, UnknownNameError
 from mjlearn.planners.base import Plan, Planner, PlannerConfig
 from mjlearn.planners.cem import CEMPlanner
+from mjlearn.planners.icem import ICEMPlanner
 from mjlearn.planners.mppi import MPPIPlanner
 from mjlearn.planners.shooting import RandomPlanner, ShootingPlanner
 from mjlearn.robots import Robot
@@ -21,6 +22,11 @@ PLANNERS: dict[str, type[Planner]] = {
     "random": RandomPlanner,
     "cem": CEMPlanner,
     "mppi": MPPIPlanner,
+    "icem": ICEMPlanner,
+}
+# Settings a planner starts from unless overridden (the robot's tuned N, T, sigma apply to all).
+PLANNER_DEFAULTS: dict[str, dict[str, object]] = {
+    "icem": {"iterations": 3, "smoothing": 0.1},  # Pinneri et al.: 3-4 iterations, momentum alpha 0.1
 }
 DEFAULT_PLANNER = "random"  # held both robots in hover on the oracle (README: MPC, planners and objectives)
 
@@ -69,6 +75,7 @@ def planner_config(name: str, robot: Robot, **overrides) -> PlannerConfig:
         "sigma": tuned.sigma_fraction * robot.param("exploration_sigma"),
         "iterations": 2 if name == "cem" else 1,
         "correlation": tuned.correlation,
+        **PLANNER_DEFAULTS.get(name, {}),
     }
     chosen = {**defaults, **overrides}
     samples = chosen["samples"]
@@ -90,8 +97,10 @@ def register_planner(name: str, cls: type[Planner]) -> None:
 __all__ = [
     "DEFAULT_PLANNER",
     "PLANNERS",
+    "PLANNER_DEFAULTS",
     "ROBOT_DEFAULTS",
     "CEMPlanner",
+    "ICEMPlanner",
     "MPPIPlanner",
     "Plan",
     "Planner",

@@ -34,6 +34,9 @@ class PlannerConfig:
     correlation: float = 0.0  # random/cem/mppi: step-to-step correlation of the noise (0: white)
     warm_start: bool = True  # random/cem/mppi: reuse the last plan, shifted one step
     variance_weight: float = 0.0  # cost per unit of predicted variance (summed over steps and variables)
+    noise_beta: float = 2.0  # icem: exponent beta of the colored noise's power spectrum 1/f^beta (0: white)
+    population_decay: float = 1.25  # icem: gamma; iteration i samples max(N / gamma^i, 2 x elites)
+    keep_elites: float = 0.3  # icem: fraction xi of the elites kept between iterations and decisions
     seed: int = 0  # seeds the planner's random numbers (reseeded on reset)
 
     def __post_init__(self) -> None:
@@ -44,6 +47,13 @@ class PlannerConfig:
         check_positive("planner sigma", self.sigma)
         check_positive("planner temperature", self.temperature)
         check_positive("planner variance_weight", self.variance_weight, allow_zero=True)
+        check_positive("planner noise_beta", self.noise_beta, allow_zero=True)
+        if not (isinstance(self.population_decay, (int, float)) and 1.0 <= self.population_decay < math.inf):
+            raise ConfigError(
+                f"planner population_decay must be a finite number >= 1, got {self.population_decay!r}"
+            )
+        if not (isinstance(self.keep_elites, (int, float)) and 0.0 <= self.keep_elites <= 1.0):
+            raise ConfigError(f"planner keep_elites must lie in [0, 1], got {self.keep_elites!r}")
         for name in ("smoothing", "min_sigma_fraction", "correlation"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0.0 <= value < 1.0):
@@ -80,6 +90,7 @@ class Planner(ABC):
         """Forget the last plan and reseed, at each episode start."""
         self.generator.manual_seed(self.config.seed)
         self.last: torch.Tensor | None = None
+        self.candidates_scored = 0  # candidate sequences rolled through the dynamics since the reset
 
     @abstractmethod
     def plan(self, dynamics: TrajectoryDynamics, objective: Objective, x0: torch.Tensor) -> Plan:
@@ -113,6 +124,7 @@ class Planner(ABC):
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """(N,) costs (inf where not finite) and (N, T, d) predicted states of the candidates."""
         n, horizon, _ = actions.shape
+        self.candidates_scored += n
         prediction = dynamics.trajectories(x0, actions)
         particles = prediction.particles
         moves = actions.to(prediction.states.device)  # sampling stays on the CPU; a model may not
