@@ -26,6 +26,7 @@ OUTPUTS = (
     "config.json",
     "data.npz",
     "model.pt",
+    "train_log.csv",
     "flight.npz",
     "flight.mp4",
     "flight.png",

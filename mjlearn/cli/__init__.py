@@ -7,9 +7,12 @@ import importlib
 import sys
 import traceback
 
+from mjlearn.cli.args import add_config_flags, apply_config_file
 from mjlearn.errors import MjlearnError
+from mjlearn.fileio import dumps
 
-# verb -> module under mjlearn.cli; each module defines HELP, add_arguments(parser) and main(args) -> int
+# verb -> module under mjlearn.cli; each module defines HELP, add_arguments(parser) and main(args) -> int,
+# and optionally resolved_config(args) -> dict (then the verb takes --config FILE.toml and --print-config)
 COMMANDS = {
     "robots": "robots",
     "rollout": "rollout",
@@ -44,6 +47,9 @@ def build_parser() -> argparse.ArgumentParser:
         )
         module.add_arguments(command)
         command.set_defaults(_main=module.main)
+        if hasattr(module, "resolved_config"):  # --config FILE.toml and --print-config (cli.args)
+            add_config_flags(command)
+            command.set_defaults(_parser=command, _resolved_config=module.resolved_config)
     return parser
 
 
@@ -54,6 +60,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     try:
+        if hasattr(args, "_resolved_config"):
+            apply_config_file(args, args._parser)
+            if args.print_config:
+                print(dumps(args._resolved_config(args), indent=2))
+                return 0
         return int(args._main(args) or 0)
     except MjlearnError as error:
         if args.debug:

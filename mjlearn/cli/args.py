@@ -12,6 +12,7 @@ import argparse
 import dataclasses
 import json
 import sys
+from pathlib import Path
 
 from mjlearn.errors import ConfigError
 from mjlearn.errors import check_seed as _check_seed
@@ -106,3 +107,145 @@ def resolve_threads(args: argparse.Namespace, verb: str) -> None:
         value = getattr(args, flag, None)
         if value is not None and value < 1:
             raise ConfigError(f"--{flag.replace('_', '-')} must be >= 1, got {value}")
+
+
+# -- config files -------------------------------------------------------------------------------------
+# `--config FILE.toml` reads the same fields as the verb's flags (a flag's long name, `-` or `_`, e.g.
+# `explore-episodes = 10`); a flag given on the command line overrides the file. `--print-config`
+# prints the resolved config the verb would run with (for `run`, what config.json stores) and exits.
+# A verb gets both by defining `resolved_config(args) -> dict` (mjlearn.cli adds the flags).
+_EXPLICIT = "_explicit_flags"  # namespace attribute: dests given on the command line
+_NOT_FROM_FILE = {"help", "debug", "config", "print_config", "threads"}  # dests a file cannot set
+
+
+def add_config_flags(parser: argparse.ArgumentParser) -> None:
+    """--config and --print-config; call after every other argument of the verb is added.
+
+    Required flags become required of the flags and the file together (checked in apply_config_file).
+    """
+    required = []
+    for action in parser._actions:
+        _track(action)
+        if action.required and action.option_strings:
+            action.required = False
+            required.append(action)
+    parser.set_defaults(_required_flags=tuple(required))
+    parser.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        metavar="FILE.toml",
+        help="read flags from a TOML file (same names as the flags; flags given override it)",
+    )
+    parser.add_argument(
+        "--print-config", action="store_true", help="print the resolved config and exit without running"
+    )
+
+
+def _track(action: argparse.Action) -> None:
+    """Make `action` record on the namespace that it was given on the command line."""
+    cls = type(action)
+    if getattr(cls, "_tracks_explicit", False):
+        return
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        namespace.__dict__.setdefault(_EXPLICIT, set()).add(self.dest)
+        return cls.__call__(self, parser, namespace, values, option_string)
+
+    action.__class__ = type(cls.__name__, (cls,), {"__call__": __call__, "_tracks_explicit": True})
+
+
+def config_keys(parser: argparse.ArgumentParser) -> dict[str, argparse.Action]:
+    """The keys a config file may set for this verb: each flag's long name (or a positional's dest)."""
+    keys = {}
+    for action in parser._actions:
+        if action.dest in _NOT_FROM_FILE or action.help == argparse.SUPPRESS or action.dest.startswith("_"):
+            continue
+        longs = [s for s in action.option_strings if s.startswith("--")]
+        keys[longs[0][2:] if longs else action.dest.replace("_", "-")] = action
+    return keys
+
+
+def apply_config_file(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None:
+    """Fill the flags not given on the command line from `args.config` (a TOML file), in place.
+
+    Raises ConfigError for a file that is missing or not TOML, an unknown key (naming the valid ones
+    and the file) or a value of the wrong kind.
+    """
+    path = getattr(args, "config", None)
+    if path is not None:
+        _read_config_file(args, parser, path)
+    for action in getattr(args, "_required_flags", ()):
+        if getattr(args, action.dest) is None:
+            raise ConfigError(
+                f"{action.option_strings[0]} is required: give it as a flag or in a --config file"
+            )
+
+
+def _read_config_file(args: argparse.Namespace, parser: argparse.ArgumentParser, path: Path) -> None:
+    import tomllib
+
+    try:
+        values = tomllib.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"config file {str(path)!r} does not exist: expected a TOML file") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
+        raise ConfigError(f"config file {str(path)!r} is not valid TOML: {error}") from None
+    keys = config_keys(parser)
+    explicit = getattr(args, _EXPLICIT, set())
+    for key, value in values.items():
+        action = keys.get(key.replace("_", "-"))
+        if action is None:
+            raise ConfigError(
+                f"unknown key {key!r} in config file {str(path)!r}: expected some of {', '.join(sorted(keys))}"
+            )
+        if action.dest not in explicit:
+            setattr(args, action.dest, _convert(action, key, value, path))
+
+
+def _convert(action: argparse.Action, key: str, value, path) -> object:
+    """A TOML value as the flag would have parsed it."""
+    where = f"config file {str(path)!r}: {key}"
+    if isinstance(action, argparse._StoreTrueAction | argparse._StoreFalseAction):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where} must be true or false, got {value!r}")
+        return value
+    if isinstance(action, argparse._AppendAction):  # KEY=VALUE options: a table or a list of strings
+        if isinstance(value, dict):
+            return [f"{k}={json.dumps(v)}" for k, v in value.items()]
+        if isinstance(value, list) and all(isinstance(v, str) for v in value):
+            return value
+        raise ConfigError(f"{where} must be a table (epochs = 50) or a list of 'KEY=VALUE' strings")
+    if action.nargs in ("*", "+"):
+        items = value if isinstance(value, list) else [value]
+        return [_scalar(action, item, where) for item in items]
+    return _scalar(action, value, where)
+
+
+def _scalar(action: argparse.Action, value, where: str) -> object:
+    kind = action.type
+    if isinstance(value, list) and kind is None and value:  # a comma-separated flag (--obs, --noise)
+        value = ",".join(str(v) for v in value)
+    if isinstance(value, bool) or isinstance(value, dict | list) and kind is not names:
+        raise ConfigError(f"{where} must be a single value like the flag's, got {value!r}")
+    try:
+        if kind is names and isinstance(value, list):
+            converted = names(",".join(str(v) for v in value))
+        elif kind is int:
+            if not isinstance(value, int):
+                raise ValueError
+            converted = value
+        elif kind is float:
+            if not isinstance(value, int | float):
+                raise ValueError
+            converted = float(value)
+        elif kind is not None:
+            converted = kind(value if isinstance(value, str) else str(value))
+        else:
+            converted = value if isinstance(value, str) else str(value)
+    except (ValueError, TypeError, argparse.ArgumentTypeError):
+        expected = {int: "a whole number", float: "a number"}.get(kind, "a string")
+        raise ConfigError(f"{where} must be {expected}, got {value!r}") from None
+    if action.choices is not None and converted not in action.choices:
+        raise ConfigError(f"{where} must be one of {', '.join(map(str, action.choices))}, got {value!r}")
+    return converted

@@ -8,6 +8,7 @@ episodes finished so far and exits 130.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -61,8 +62,9 @@ def parse_noise(text: str | None) -> float | tuple[float, ...] | None:
     return values[0] if len(values) == 1 else values
 
 
-def main(args: argparse.Namespace) -> int:
-    from mjlearn.collect import CollectConfig, collect
+def config_from_args(args: argparse.Namespace):
+    """The CollectConfig the flags describe (flags left out take its defaults)."""
+    from mjlearn.collect import CollectConfig
 
     resolve_threads(args, "collect")
     if args.seed is not None:
@@ -80,7 +82,18 @@ def main(args: argparse.Namespace) -> int:
         "task": args.task,
         "sim_threads": args.sim_threads,
     }
-    config = CollectConfig(fast=args.fast, **{k: v for k, v in given.items() if v is not None})
+    return CollectConfig(fast=args.fast, **{k: v for k, v in given.items() if v is not None})
+
+
+def resolved_config(args: argparse.Namespace) -> dict:
+    """What the dataset's metadata will record as its collect_config (--print-config), and the file."""
+    return {**dataclasses.asdict(config_from_args(args)), "out": str(args.out)}
+
+
+def main(args: argparse.Namespace) -> int:
+    from mjlearn.collect import collect
+
+    config = config_from_args(args)
     dataset, summary = collect(config, progress=not args.no_progress)
     for line in summary.lines():
         print(line)

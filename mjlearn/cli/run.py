@@ -66,6 +66,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--height", type=int, default=d.height)
     add_option_flags(parser)
     parser.add_argument(
+        "--tensorboard",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="also log each fit's epochs for TensorBoard under DIR/round-K (the tensorboard extra)",
+    )
+    parser.add_argument(
         "--out", type=Path, default=None, help="output folder (default: runs/ROBOT-MODEL-PLANNER-seedK)"
     )
 
@@ -101,6 +108,11 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
     )
 
 
+def resolved_config(args: argparse.Namespace) -> dict:
+    """What config.json will hold (--print-config)."""
+    return config_from_args(args).resolve().record()
+
+
 def main(args: argparse.Namespace) -> int:
     from mjlearn.experiments.run import run_experiment
 
@@ -110,7 +122,11 @@ def main(args: argparse.Namespace) -> int:
         or Path("runs") / f"{Path(config.robot).stem}-{config.model}-{config.planner}-seed{config.seed}"
     )
     metrics = run_experiment(
-        config, out, progress=sys.stderr.isatty(), log=lambda m: print(m, file=sys.stderr)
+        config,
+        out,
+        progress=sys.stderr.isatty(),
+        log=lambda m: print(m, file=sys.stderr),
+        tensorboard=args.tensorboard,
     )
     verdict = "SUCCESS" if metrics["success"] else "FAILED"
     print(

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 from pathlib import Path
 
 from mjlearn.cli.args import add_option_flags, add_thread_flags, check_seed, parse_options, resolve_threads
 from mjlearn.data import Dataset
 from mjlearn.errors import ConfigError
 from mjlearn.fileio import write_json
+from mjlearn.models.train_log import TRAIN_LOG, require_tensorboard, tensorboard_logging
 
 HELP = "fit a dynamics model (lstsq, mlp, ensemble, structured, gp) to a dataset; write DIR/model.pt"
 SHORTCUTS = ("epochs", "hidden", "layers", "lr")  # --epochs N is --model-option epochs=N
@@ -30,7 +32,42 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_thread_flags(parser)
     parser.add_argument("--seed", type=int, default=0, help="seed of the split and the model (default 0)")
     parser.add_argument("--device", default="cpu", help="cpu, cuda or auto (default cpu)")
-    parser.add_argument("--progress", action="store_true", help="show a progress bar while fitting")
+    parser.add_argument(
+        "--progress", action="store_true", help="show the progress bar even when stderr is not a terminal"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar (default: on a terminal)")
+    parser.add_argument(
+        "--tensorboard",
+        type=Path,
+        metavar="DIR",
+        help="also log the epochs for TensorBoard in DIR (the tensorboard extra)",
+    )
+
+
+def model_options(args: argparse.Namespace) -> dict:
+    """--model-option pairs with the shortcut flags applied over them."""
+    options = dict(parse_options(args.model_option, "--model-option"))
+    options.update({k: getattr(args, k) for k in SHORTCUTS if getattr(args, k) is not None})
+    return options
+
+
+def resolved_config(args: argparse.Namespace) -> dict:
+    """The fit this command would run (--print-config): the model's full config, data, split seed."""
+    from mjlearn.models import MODELS, config_from_dict
+
+    resolve_threads(args, "train")
+    check_seed(args.seed)
+    config = config_from_dict(MODELS[args.model], model_options(args))
+    return {
+        "model": args.model,
+        "config": dataclasses.asdict(config),
+        "data": str(args.data),
+        "val_data": None if args.val_data is None else str(args.val_data),
+        "seed": args.seed,
+        "device": args.device,
+        "torch_threads": args.torch_threads,
+        "out": str(args.out),
+    }
 
 
 def main(args: argparse.Namespace) -> int:
@@ -41,8 +78,9 @@ def main(args: argparse.Namespace) -> int:
 
     resolve_threads(args, "train")
     check_seed(args.seed)
-    options = dict(parse_options(args.model_option, "--model-option"))
-    options.update({k: getattr(args, k) for k in SHORTCUTS if getattr(args, k) is not None})
+    options = model_options(args)
+    if args.tensorboard:
+        require_tensorboard()
     if args.torch_threads:
         torch.set_num_threads(args.torch_threads)
     data = Dataset.load(args.data)
@@ -52,7 +90,9 @@ def main(args: argparse.Namespace) -> int:
     else:
         train, validation, test = _split(data, (0.8, 0.1, 0.1), args.seed)
     model = make_model(args.model, data.robot, data.variables, seed=args.seed, device=args.device, **options)
-    history = model.fit(train, validation, progress=args.progress)
+    progress = not args.no_progress and (args.progress or sys.stderr.isatty())
+    with tensorboard_logging(args.tensorboard):
+        history = model.fit(train, validation, progress=progress)
     test_metrics = one_step(model, test)
     args.out.mkdir(parents=True, exist_ok=True)
     model.save(args.out / "model.pt")
@@ -76,7 +116,9 @@ def main(args: argparse.Namespace) -> int:
         },
     )
     print(format_one_step(test_metrics, f"{model.name} on {test.n_episodes} held-out episodes"))
-    print(f"wrote {args.out / 'model.pt'} and {args.out / 'metrics.json'}")
+    written = [args.out / "model.pt", args.out / "metrics.json"]
+    written += [args.out / TRAIN_LOG] if (args.out / TRAIN_LOG).is_file() else []
+    print(f"wrote {', '.join(map(str, written))}")
     return 0
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+import mjlearn
 from mjlearn.errors import ConfigError, UnknownNameError, check_positive, check_seed
 from mjlearn.robots import Robot, load_robot
 
@@ -130,6 +131,10 @@ class RunConfig:
         data["model_options"] = dict(self.model_options)
         data["planner_options"] = dict(self.planner_options)
         return data
+
+    def record(self) -> dict:
+        """What a run's config.json holds: the mjlearn version and every field."""
+        return {"mjlearn_version": mjlearn.__version__, **self.to_json()}
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-import mjlearn
 from mjlearn.collect import CollectConfig, collect
 from mjlearn.data import Dataset
 from mjlearn.device import resolve_device
@@ -23,18 +22,27 @@ from mjlearn.experiments.config import RunConfig
 from mjlearn.experiments.flight import fly, hover_target
 from mjlearn.fileio import write_json
 from mjlearn.models import make_model
+from mjlearn.models.train_log import require_tensorboard, tensorboard_logging
 from mjlearn.robots import Robot
 
 
-def run_experiment(config: RunConfig, out_dir: Path, progress: bool = False, log=None) -> dict:
-    """Run the full stack for one config; return metrics (also written to out_dir/metrics.json)."""
+def run_experiment(
+    config: RunConfig, out_dir: Path, progress: bool = False, log=None, tensorboard: Path | None = None
+) -> dict:
+    """Run the full stack for one config; return metrics (also written to out_dir/metrics.json).
+
+    Network models write train_log.csv beside model.pt; with `tensorboard` each fit also logs its
+    epochs for TensorBoard under tensorboard/round-K (K = 0 for the first fit).
+    """
     say = log or (lambda message: None)
+    if tensorboard is not None:
+        require_tensorboard()
     config = config.resolve()
     robot = config.robot_spec()
     device = resolve_device(config.device)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    write_json(out_dir / "config.json", {"mjlearn_version": mjlearn.__version__, **config.to_json()})
+    write_json(out_dir / "config.json", config.record())
     torch.manual_seed(config.seed)
     torch.set_num_threads(config.torch_threads)
     started = time.perf_counter()
@@ -58,7 +66,7 @@ def run_experiment(config: RunConfig, out_dir: Path, progress: bool = False, log
         )
         data.save(out_dir / "data.npz")
         say(f"fitting {config.model} on {data.n_transitions} transitions ({data.seconds:.2f} s of flight)")
-        model, fit_info = _fit(config, data, device, progress)
+        model, fit_info = _fit(config, data, device, progress, tensorboard, 0)
         model.save(out_dir / "model.pt")
 
     rounds = []
@@ -69,7 +77,7 @@ def run_experiment(config: RunConfig, out_dir: Path, progress: bool = False, log
         rounds.append({"round": round_index, **flight.metrics})
         if not last:
             data = data.concatenate(flight.dataset)
-            model, fit_info = _fit(config, data, device, progress)
+            model, fit_info = _fit(config, data, device, progress, tensorboard, round_index + 1)
             model.save(out_dir / "model.pt")
 
     flight.dataset.save(out_dir / "flight.npz")
@@ -101,7 +109,14 @@ def run_experiment(config: RunConfig, out_dir: Path, progress: bool = False, log
     return metrics
 
 
-def _fit(config: RunConfig, data: Dataset, device: torch.device, progress: bool):
+def _fit(
+    config: RunConfig,
+    data: Dataset,
+    device: torch.device,
+    progress: bool,
+    tensorboard: Path | None = None,
+    round_index: int = 0,
+):
     train, validation = data.split((0.85, 0.15), seed=config.seed) if data.n_episodes >= 2 else (data, None)
     model = make_model(
         config.model,
@@ -111,7 +126,8 @@ def _fit(config: RunConfig, data: Dataset, device: torch.device, progress: bool)
         device=str(device),
         **dict(config.model_options),
     )
-    history = model.fit(train, validation, progress=progress)
+    with tensorboard_logging(Path(tensorboard) / f"round-{round_index}" if tensorboard else None):
+        history = model.fit(train, validation, progress=progress)
     return model, _summarise_fit(history)
 
 

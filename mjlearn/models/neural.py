@@ -7,12 +7,16 @@ change becomes the next state.
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
 import torch
 
 from mjlearn.models.base import DynamicsModel, Transitions
 from mjlearn.models.features import Normalizer, encode_window, n_features
 from mjlearn.models.networks import BatchedMLP
+from mjlearn.models.train_log import TRAIN_LOG, write_train_log
 from mjlearn.models.training import NetworkConfig, train
 
 # Variables the rigid-body dynamics of body-frame velocity, rates, roll and pitch do not depend on:
@@ -103,6 +107,7 @@ class NeuralModel(DynamicsModel):
             progress,
             description=self.name,
         )
+        self.train_log = history.pop("log")  # written beside the model file by save()
         history["n_train"] = int(inputs.shape[0])
         history["constant_targets"] = [
             self.variables[int(c)] for c, w in zip(self.columns, weights) if w == 0
@@ -123,6 +128,13 @@ class NeuralModel(DynamicsModel):
         return self.targets.denormalize(means)
 
     # -- files ---------------------------------------------------------------------------------------
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the model, and its last fit's epochs as train_log.csv beside it (none after a load)."""
+        path = super().save(path)
+        if getattr(self, "train_log", None):
+            write_train_log(path.parent / TRAIN_LOG, self.train_log)
+        return path
+
     def _state(self) -> tuple[dict, dict[str, torch.Tensor]]:
         stats = {"inputs": self.inputs.to_json(), "targets": self.targets.to_json()}
         return stats, dict(self.module.state_dict())

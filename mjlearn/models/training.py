@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import copy
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -16,6 +17,7 @@ from tqdm import tqdm
 
 from mjlearn.errors import ConfigError, check_positive
 from mjlearn.models.base import ModelConfig
+from mjlearn.models.train_log import EpochRecord, notify
 
 
 @dataclass(frozen=True)
@@ -53,16 +55,18 @@ def train(
     """Train `module` on `batch_loss(indices (E, B))` over `index_sets` (E, n); return the history.
 
     With `validate` (a loss on held-out data, lower is better) the parameters of the best epoch are
-    restored at the end.
+    restored at the end. Each epoch's EpochRecord goes to history["log"] and to the observers of
+    `mjlearn.models.train_log.observe_training`.
     """
     params = [p for p in module.parameters() if p.requires_grad]
     optimizer = torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay, fused=True)
     n = index_sets.shape[1]
     steps = math.ceil(n / config.batch_size)
-    history: dict = {"train_loss": [], "val_loss": []}
+    history: dict = {"train_loss": [], "val_loss": [], "log": []}
     best, best_state = math.inf, None
+    started = time.perf_counter()
     bar = tqdm(range(config.epochs), desc=description, disable=not progress, leave=False)
-    for _ in bar:
+    for epoch in bar:
         order = torch.argsort(torch.rand(index_sets.shape, generator=generator), dim=1).to(index_sets.device)
         shuffled = torch.gather(index_sets, 1, order)
         total = torch.zeros((), device=index_sets.device)
@@ -88,6 +92,15 @@ def train(
             bar.set_postfix(train=f"{history['train_loss'][-1]:.4g}", val=f"{value:.4g}")
         else:
             bar.set_postfix(train=f"{history['train_loss'][-1]:.4g}")
+        record = EpochRecord(
+            epoch=epoch + 1,
+            train_loss=history["train_loss"][-1],
+            val_loss=history["val_loss"][-1] if validate is not None else math.nan,
+            lr=float(optimizer.param_groups[0]["lr"]),
+            seconds=time.perf_counter() - started,
+        )
+        history["log"].append(record)
+        notify(record)
     module.eval()
     if best_state is not None:
         module.load_state_dict(best_state)
