@@ -34,6 +34,7 @@ LAYERS = (
         "mjlearn.controllers.registry",
         "mjlearn.render",
         "mjlearn.dynamics",
+        "mjlearn.gym",
     ),
     ("mjlearn.collect", "mjlearn.models", "mjlearn.planners"),
     ("mjlearn.controllers.mpc", "mjlearn.evaluation"),

@@ -23,6 +23,7 @@ COMMANDS = {
     "compare": "compare",
     "sweep": "sweep",
     "bench": "bench",
+    "export": "export",
 }
 
 
