@@ -104,7 +104,29 @@ def test_a_new_robot_is_a_new_xml_file(tmp_path) -> None:
     np.testing.assert_allclose(robot.hover_thrust, scaled_quad.MASS * g / 4, rtol=1e-12)
     assert robot.n_substeps == round(scaled_quad.CONTROL_DT / scaled_quad.PHYSICS_DT)
     assert robot.has_yaw_authority
-    assert robot.param("hover_height") == 1.0  # a parameter the file leaves out takes mjlearn's default
+    # A parameter the file leaves out is mjlearn's default scaled to the robot: its size is the rotors'
+    # reach from the centre (ARM sqrt 2), against the 5 cm robot the defaults are for.
+    assert robot.size == pytest.approx(scaled_quad.ARM * np.sqrt(2))
+    assert robot.param("hover_height") == pytest.approx(1.0 * robot.size / 0.05)
+    assert robot.param("init_angle_noise") == 0.05  # angles do not scale
+    assert robot.param("exploration_sigma") == pytest.approx(0.01 * scaled_quad.MASS / 0.027)
+    assert robot.notes == ()  # nothing needed completing
+
+
+@pytest.mark.parametrize(
+    ("breakage", "note"),
+    [
+        ({"imu_site": "sensor_site"}, "IMU site 'sensor_site' (it carries the gyro) renamed 'imu'"),
+        ({"gyro": False}, "added a gyro sensor 'gyro' on the IMU site"),
+    ],
+)
+def test_a_file_lacking_imu_parts_is_completed_and_says_so(tmp_path, breakage: dict, note: str) -> None:
+    robot = load_robot(scaled_quad.write_quad(tmp_path, **breakage))
+    assert note in robot.notes
+    model = robot.model()
+    for name in ("gyro", "accelerometer", "orientation"):
+        sensor = model.sensor(name)
+        assert model.site(int(sensor.objid[0])).name == "imu"
 
 
 @pytest.mark.parametrize(
@@ -113,8 +135,6 @@ def test_a_new_robot_is_a_new_xml_file(tmp_path) -> None:
         ({"joint": ""}, "free joint"),
         ({"joint": '<joint name="slide" type="slide"/>'}, "free joint"),
         ({"n_rotors": 3}, "four thrust actuators"),
-        ({"imu_site": "sensor_site"}, "site named 'imu'"),
-        ({"gyro": False}, "gyro sensor"),
         ({"control_dt": 0.005}, "whole number of physics steps"),
         ({"control_dt": 0.001}, "whole number of physics steps"),
     ],

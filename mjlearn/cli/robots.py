@@ -16,18 +16,34 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def describe(robot: Robot) -> list[str]:
-    """Lines describing one robot: a summary line, then the mixer's rows."""
-    hover = robot.hover_thrust[0]
+    """Lines describing one robot: a summary, the mixer's rows, its parameters and any completion."""
+    yaw = "yes" if robot.has_yaw_authority else f"no ({robot.yaw})"
+    thrusts = np.all(robot.mixer[0] == 1.0)  # four rotors: every command is a thrust in newtons
+    if thrusts:
+        hover = robot.hover_thrust[0]
+        commands = (
+            f"hover thrust {hover * 1e3:.6g} mN per actuator "
+            f"(range {robot.ctrl_low[0] * 1e3:.4g}..{robot.ctrl_high[0] * 1e3:.4g} mN)"
+        )
+    else:
+        commands = "hover command " + ", ".join(
+            f"{name} {h:.6g} ({lo:.4g}..{hi:.4g})"
+            for name, h, lo, hi in zip(robot.actuators, robot.hover_thrust, robot.ctrl_low, robot.ctrl_high)
+        )
     lines = [
-        f"{robot.name}: mass {robot.mass * 1e3:.4g} g, hover thrust {hover * 1e3:.6g} mN per actuator "
-        f"(range {robot.ctrl_low[0] * 1e3:.4g}..{robot.ctrl_high[0] * 1e3:.4g} mN), "
-        f"physics {robot.physics_dt * 1e3:.4g} ms, control {robot.control_dt * 1e3:.4g} ms, "
-        f"yaw authority {'yes' if robot.has_yaw_authority else 'no'}",
-        f"  mixer (per N of {', '.join(robot.actuators)}):",
+        f"{robot.name}: mass {robot.mass * 1e3:.4g} g, {commands}, physics {robot.physics_dt * 1e3:.4g} ms, "
+        f"control {robot.control_dt * 1e3:.4g} ms, yaw authority {yaw}",
+        f"  mixer (per {'N' if thrusts else 'unit'} of {', '.join(robot.actuators)}):",
     ]
     for name, row in zip(WRENCH_NAMES, robot.mixer, strict=True):
         cells = "".join(f"{v:>10.4g}" for v in np.where(row == 0.0, 0.0, row))  # no "-0"
         lines.append(f"    {name:<5}  {cells}")
+    if robot.defaulted:
+        lines.append(f"  not in the file, scaled to its size ({robot.size * 100:.3g} cm) and mass:")
+        lines += [
+            f"    {name:<20} {' '.join(f'{v:.4g}' for v in robot.params[name])}" for name in robot.defaulted
+        ]
+    lines += [f"  completed: {note}" for note in robot.notes]
     return lines
 
 

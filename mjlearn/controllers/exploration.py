@@ -1,7 +1,8 @@
 """Exploration controllers that gather training data, and the registry that names them.
 
 `random` is the paper's exploration ("bubbling", section II.C): hover thrust plus N(0, sigma_u) per
-actuator, clipped to range and held for one control step. `pid-noise` adds the same noise to a weak
+actuator, clipped to range and held for one control step (sigma_u in newtons, scaled per actuator by
+`Robot.command_scale` for actuators that are not rotor thrusts). `pid-noise` adds the same noise to a weak
 PID hover controller, which keeps the robot aloft for longer and so explores further (Fig. 4).
 `uniform` draws thrusts uniformly over the actuator range. Every controller owns a seeded numpy
 Generator; `reset()` keeps its stream going, so a fresh controller per seed gives fresh noise.
@@ -28,6 +29,7 @@ class _Exploration:
             raise ConfigError(f"exploration sigma_u must be a finite number of newtons >= 0, got {sigma!r}")
         self.robot = robot
         self.sigma = sigma  # newtons, std of the thrust noise per actuator
+        self.scale = robot.command_scale  # 1 per rotor; commands per thrust-equivalent newton otherwise
         self.rng = np.random.default_rng(seed)
 
     def reset(self) -> None:
@@ -52,7 +54,7 @@ class RandomController(_OpenLoop):
     """u = u_hover + N(0, sigma_u) per actuator, clipped to the actuator range."""
 
     def _draw(self, shape) -> np.ndarray:
-        return self.robot.hover_thrust + self.rng.normal(0.0, self.sigma, shape)
+        return self.robot.hover_thrust + self.rng.normal(0.0, self.sigma, shape) * self.scale
 
 
 class UniformController(_OpenLoop):
@@ -75,7 +77,7 @@ class PIDNoiseController(_Exploration):
         self.pid.reset()
 
     def act(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
-        noise = self.rng.normal(0.0, self.sigma, len(self.robot.actuators))
+        noise = self.rng.normal(0.0, self.sigma, len(self.robot.actuators)) * self.scale
         return _clip(self.pid.act(observation) + noise, self.robot)
 
 

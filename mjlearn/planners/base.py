@@ -83,6 +83,8 @@ class Planner(ABC):
         self.hover = torch.tensor(robot.hover_thrust, dtype=torch.float64)
         self.low = torch.tensor(robot.ctrl_low, dtype=torch.float64)
         self.high = torch.tensor(robot.ctrl_high, dtype=torch.float64)
+        # (4,) sigma_u per actuator: newtons for rotors, scaled for other actuators (Robot.command_scale)
+        self.sigma = config.sigma * torch.tensor(robot.command_scale, dtype=torch.float64)
         self.generator = torch.Generator()
         self.reset()
 

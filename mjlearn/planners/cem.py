@@ -17,7 +17,7 @@ class CEMPlanner(Planner):
         config = self.config
         n, horizon = config.samples, config.horizon
         mean = self.nominal()
-        std = torch.full_like(mean, config.sigma)
+        std = self.sigma.expand_as(mean).clone()
         best_actions, best_cost, best_states = None, None, None
         for _ in range(config.iterations):
             actions = self.clamp(mean + std * self.noise(n, horizon))
@@ -30,6 +30,6 @@ class CEMPlanner(Planner):
             mean = config.smoothing * mean + (1 - config.smoothing) * elites.mean(dim=0)
             refit = elites.std(dim=0) if config.elites > 1 else torch.zeros_like(std)
             std = (config.smoothing * std + (1 - config.smoothing) * refit).clamp_min(
-                config.min_sigma_fraction * config.sigma
+                config.min_sigma_fraction * self.sigma
             )
         return self.choose(best_actions, best_cost, best_states)

@@ -71,7 +71,7 @@ class ICEMPlanner(Planner):
         config = self.config
         horizon = config.horizon
         mean = self.nominal()
-        std = torch.full_like(mean, config.sigma)
+        std = self.sigma.expand_as(mean).clone()
         kept = self._carried if config.warm_start else None
         best_actions, best_cost, best_states = None, None, None
         elites = None
@@ -94,7 +94,7 @@ class ICEMPlanner(Planner):
             refit = elites.std(dim=0) if elites.shape[0] > 1 else torch.zeros_like(std)
             mean = config.smoothing * mean + (1 - config.smoothing) * elites.mean(dim=0)
             std = (config.smoothing * std + (1 - config.smoothing) * refit).clamp_min(
-                config.min_sigma_fraction * config.sigma
+                config.min_sigma_fraction * self.sigma
             )
         carried = elites[: self._kept()] if self._kept() > 0 else None
         self._carried = None if carried is None else torch.cat([carried[:, 1:], carried[:, -1:]], dim=1)

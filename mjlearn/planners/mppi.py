@@ -20,7 +20,7 @@ class MPPIPlanner(Planner):
         n, horizon = config.samples, config.horizon
         mean = self.nominal()
         for _ in range(config.iterations):
-            actions = self.clamp(mean + config.sigma * self.noise(n, horizon))
+            actions = self.clamp(mean + self.sigma * self.noise(n, horizon))
             actions[0] = mean
             cost, _ = self.score(dynamics, objective, x0, actions)
             finite = torch.isfinite(cost)

@@ -14,7 +14,7 @@ class ShootingPlanner(Planner):
 
     def plan(self, dynamics: TrajectoryDynamics, objective: Objective, x0: torch.Tensor) -> Plan:
         n, horizon = self.config.samples, self.config.horizon
-        held = self.clamp(self.hover + self.config.sigma * self.noise(n))  # lines 1-3
+        held = self.clamp(self.hover + self.sigma * self.noise(n))  # lines 1-3
         actions = held.unsqueeze(1).expand(n, horizon, 4)  # line 4: tile to depth T
         cost, states = self.score(dynamics, objective, x0, actions)  # lines 5-8
         return self.choose(actions, cost, states)  # lines 9-10
@@ -26,7 +26,7 @@ class RandomPlanner(Planner):
 
     def plan(self, dynamics: TrajectoryDynamics, objective: Objective, x0: torch.Tensor) -> Plan:
         n, horizon = self.config.samples, self.config.horizon
-        actions = self.clamp(self.hover + self.config.sigma * self.noise(n, horizon))
+        actions = self.clamp(self.hover + self.sigma * self.noise(n, horizon))
         if self.last is not None and self.config.warm_start:
             actions[0] = self.nominal()
         cost, states = self.score(dynamics, objective, x0, actions)

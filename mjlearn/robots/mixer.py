@@ -25,3 +25,45 @@ def thrust_mixer(model: mujoco.MjModel, body_id: int, actuators: list[int]) -> n
         force, torque = data.qfrc_actuator[0:3] / scale, data.qfrc_actuator[3:6] / scale
         mixer[:, column] = (force[2], torque[2], torque[1], torque[0])
     return mixer
+
+
+# Rows of the mixer by what they mean, as the errors and `mjlearn robots` name them.
+DIRECTIONS = {"T_z": "thrust", "tau_z": "yaw", "tau_y": "pitch", "tau_x": "roll"}
+_TOLERANCE = 1e-6  # a row whose part outside the others' span is below this fraction of it depends on them
+
+
+def dependence(mixer: np.ndarray, row: str, on: tuple[str, ...]) -> str | None:
+    """None when wrench component `row` can be commanded independently of the rows `on`; else why not,
+    in words ("no yaw", "yaw not independent of roll").
+
+    Compares the row with its least-squares fit by the others: rows have different units (newtons,
+    newton-metres), so the residual is taken relative to the row itself.
+    """
+    index = {name: i for i, name in enumerate(WRENCH_NAMES)}
+    target = mixer[index[row]]
+    norm = float(np.linalg.norm(target))
+    if norm == 0.0:
+        return f"no {DIRECTIONS[row]}"
+    others = mixer[[index[name] for name in on]]
+    coefficients = np.linalg.lstsq(others.T, target, rcond=None)[0]
+    if np.linalg.norm(target - coefficients @ others) > _TOLERANCE * norm:
+        return None
+    parts = [
+        DIRECTIONS[name]
+        for name, c, r in zip(on, coefficients, others)
+        if abs(c) * np.linalg.norm(r) > _TOLERANCE * norm
+    ]
+    return f"{DIRECTIONS[row]} not independent of {' and '.join(parts)}"
+
+
+def yaw_dependence(mixer: np.ndarray) -> str | None:
+    """None when yaw torque can be commanded on its own; else why not (Ionocraft: "no yaw"; Menagerie's
+    X2, whose yaw gears follow its roll arms: "yaw not independent of roll")."""
+    return dependence(mixer, "tau_z", ("T_z", "tau_y", "tau_x"))
+
+
+def missing_directions(mixer: np.ndarray) -> list[str]:
+    """What keeps thrust, roll and pitch from being commanded independently (empty when nothing)."""
+    rows = ("T_z", "tau_x", "tau_y")
+    found = [dependence(mixer, row, tuple(r for r in rows if r != row)) for row in rows]
+    return [reason for reason in found if reason is not None]

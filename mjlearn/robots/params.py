@@ -27,9 +27,54 @@ DEFAULT_PARAMS: dict[str, tuple[float, ...]] = {
 }
 
 
-def read_params(model: mujoco.MjModel) -> dict[str, tuple[float, ...]]:
-    """Every `<custom><numeric>` of the model, over DEFAULT_PARAMS."""
-    params = dict(DEFAULT_PARAMS)
+# The robot DEFAULT_PARAMS describe: 5 cm across, 27 g (the Crazyflie). A file that leaves a parameter
+# out gets it scaled from these by its own size and weight (see `scaled_defaults`).
+REFERENCE_SIZE = 0.05  # metres
+REFERENCE_WEIGHT = 0.027 * 9.81  # newtons
+_LENGTHS = ("hover_height", "flight_box", "init_position_noise", "length_scale", "hover_bound")
+_SPEEDS = ("init_velocity_noise",)  # m/s: scale with sqrt(size), as at equal Froude number
+_RATES = ("init_rate_noise",)  # 1/s: scale with 1 / sqrt(size)
+_FORCES = ("exploration_sigma",)  # newtons: scale with the weight
+
+
+def robot_size(model: mujoco.MjModel, body_id: int) -> float:
+    """Metres: the larger of the thrust sites' farthest horizontal reach from the centre of mass and the
+    radius of a uniform disc with the body's mass and largest principal moment (a robot driven
+    through one central site, like Menagerie's cf2, has no arm to measure)."""
+    centre = model.body_ipos[body_id]
+    reach = [
+        float(np.linalg.norm(model.site_pos[model.actuator_trnid[i, 0], 0:2] - centre[0:2]))
+        for i in range(model.nu)
+        if model.actuator_trntype[i] == mujoco.mjtTrn.mjTRN_SITE
+        and model.site_bodyid[model.actuator_trnid[i, 0]] == body_id
+    ]
+    mass = float(model.body_mass[body_id])
+    disc = float(np.sqrt(2.0 * model.body_inertia[body_id].max() / mass)) if mass > 0 else 0.0
+    return max([disc, *reach])
+
+
+def scaled_defaults(size: float, weight: float) -> dict[str, tuple[float, ...]]:
+    """DEFAULT_PARAMS for a robot `size` metres across weighing `weight` newtons: lengths scale with
+    the size, speeds with its square root, rates with the inverse square root, forces with the weight;
+    angles and times stay (a 1.3 kg X2 hovers at 4.6 m with a 0.7 m hover bound, not at the
+    Crazyflie's 1 m and 15 cm)."""
+    if not (size > 0 and weight > 0):
+        return dict(DEFAULT_PARAMS)
+    ratio, force = size / REFERENCE_SIZE, weight / REFERENCE_WEIGHT
+    factors = {
+        **{k: ratio for k in _LENGTHS},
+        **{k: ratio**0.5 for k in _SPEEDS},
+        **{k: ratio**-0.5 for k in _RATES},
+        **{k: force for k in _FORCES},
+    }
+    return {k: tuple(v * factors.get(k, 1.0) for v in values) for k, values in DEFAULT_PARAMS.items()}
+
+
+def read_params(
+    model: mujoco.MjModel, defaults: dict[str, tuple[float, ...]] | None = None
+) -> dict[str, tuple[float, ...]]:
+    """Every `<custom><numeric>` of the model, over `defaults` (DEFAULT_PARAMS unless given)."""
+    params = dict(DEFAULT_PARAMS if defaults is None else defaults)
     for i in range(model.nnumeric):
         adr, size = model.numeric_adr[i], model.numeric_size[i]
         params[model.numeric(i).name] = tuple(float(v) for v in model.numeric_data[adr : adr + size])

@@ -1,8 +1,11 @@
 """What a robot is: its MJCF file and everything derived from the compiled model.
 
 A robot is one MJCF file in `models_xml/` (or any path): a free-floating body with four site-attached
-thrust actuators and an `imu` site. Mass, hover thrust, the thrust-to-wrench mixer of eqs. (5)-(6),
-actuator limits and timesteps are computed from the compiled `MjModel`, never retyped.
+actuators (four rotor thrusts, or Menagerie cf2's body thrust and three moments) that command thrust,
+roll and pitch independently, and an IMU. Mass, hover thrust, the thrust-to-wrench mixer of eqs.
+(5)-(6), actuator limits and timesteps are computed from the compiled `MjModel`, never retyped. A file
+lacking what mjlearn reads (an IMU site, IMU sensors under mjlearn's names, a `track` camera) is
+completed through `mujoco.MjSpec` (`robots.complete`), its physics unchanged; `Robot.notes` says how.
 """
 
 from __future__ import annotations
@@ -16,9 +19,10 @@ import mujoco
 import numpy as np
 
 from mjlearn.errors import RobotSpecError, UnknownNameError
-from mjlearn.robots.checks import check_imu, compile_model, free_body, thrust_actuators
-from mjlearn.robots.mixer import thrust_mixer
-from mjlearn.robots.params import read_params
+from mjlearn.robots.checks import check_imu, free_body, thrust_actuators
+from mjlearn.robots.complete import Completion, complete
+from mjlearn.robots.mixer import missing_directions, thrust_mixer, yaw_dependence
+from mjlearn.robots.params import read_params, robot_size, scaled_defaults
 
 MODELS_XML = Path(os.environ.get("MJLEARN_MODELS_XML", Path(__file__).resolve().parents[2] / "models_xml"))
 
@@ -30,7 +34,7 @@ class Robot:
     name: str  # the file stem: the name load_robot finds it by in models_xml/
     xml_path: Path  # the MJCF file
     body: str  # the free-floating body
-    actuators: tuple[str, ...]  # the four thrust actuators, in mixer column order
+    actuators: tuple[str, ...]  # the four actuators, in mixer column order
     mass: float  # kg, the subtree mass of the free body
     gravity: float  # m/s^2, magnitude of the model's gravity
     inertia: np.ndarray  # kg m^2, principal moments of the free body
@@ -41,6 +45,11 @@ class Robot:
     hover_thrust: np.ndarray  # N per actuator: the thrusts that balance gravity with zero torque
     mixer: np.ndarray  # 4x4: actuator forces -> [T_z, tau_z, tau_y, tau_x] in the body frame
     params: dict[str, tuple[float, ...]] = field(repr=False)  # the custom numerics, with defaults (params.py)
+    size: float = 0.0  # metres: the reach of its thrust sites or of its inertia (params.robot_size)
+    defaulted: tuple[str, ...] = ()  # params the file leaves out (scaled defaults, params.scaled_defaults)
+    notes: tuple[str, ...] = ()  # what robots.complete added or renamed to make the file a robot
+    yaw: str | None = None  # why yaw cannot be commanded on its own ("no yaw", ...); None: it can
+    completion: Completion | None = field(default=None, repr=False)  # the completed MJCF it compiles
 
     @property
     def n_substeps(self) -> int:
@@ -49,16 +58,27 @@ class Robot:
 
     @property
     def has_yaw_authority(self) -> bool:
-        """Whether some thrust pattern produces a yaw torque (False for the Ionocraft, eq. 6)."""
-        return bool(np.abs(self.mixer[1]).max() > 0.0)
+        """Whether yaw torque can be commanded independently of thrust, roll and pitch (False for the
+        Ionocraft, eq. 6, and for Menagerie's X2, whose yaw column follows its roll column)."""
+        return self.yaw is None
+
+    @property
+    def command_scale(self) -> np.ndarray:
+        """(4,) actuator commands per thrust-equivalent newton: 1 for a rotor's thrust; for an actuator
+        that makes a torque (Menagerie cf2's moments), the command whose torque equals one newton at
+        the robot's size. Exploration and planner noise (sigma, in newtons) is scaled by it."""
+        thrust = np.abs(self.mixer[0])
+        torque = np.abs(self.mixer[1:]).max(axis=0) / self.size if self.size > 0 else np.zeros(4)
+        effect = np.maximum(thrust, torque)
+        return np.where(effect > 0, 1.0 / np.where(effect > 0, effect, 1.0), 0.0)
 
     def param(self, name: str) -> float:
         """A scalar robot parameter (see mjlearn.robots.params.DEFAULT_PARAMS)."""
         return float(self.params[name][0])
 
     def model(self) -> mujoco.MjModel:
-        """A fresh compiled model."""
-        return compile_model(self.xml_path)
+        """A fresh compiled model (of the completed MJCF)."""
+        return self.completion.compile() if self.completion is not None else complete(self.xml_path).compile()
 
 
 def available_robots() -> tuple[str, ...]:
@@ -82,11 +102,15 @@ def load_robot(name_or_path: str | os.PathLike[str]) -> Robot:
 
 @functools.cache
 def _robot_from_path(path: Path) -> Robot:
-    model = compile_model(path)
+    completion = complete(path)
+    model = completion.compile()
     body_id = free_body(model, path)
     actuators = thrust_actuators(model, path)
     check_imu(model, path)
-    params = read_params(model)
+    mass = float(model.body_subtreemass[body_id])
+    gravity = float(np.linalg.norm(model.opt.gravity))
+    size = robot_size(model, body_id)
+    params = read_params(model, scaled_defaults(size, mass * gravity))
     physics_dt = float(model.opt.timestep)
     control_dt = params["control_timestep"][0]
     substeps = control_dt / physics_dt
@@ -96,8 +120,13 @@ def _robot_from_path(path: Path) -> Robot:
             f"({physics_dt} s)"
         )
     mixer = thrust_mixer(model, body_id, actuators)
-    mass = float(model.body_subtreemass[body_id])
-    gravity = float(np.linalg.norm(model.opt.gravity))
+    missing = missing_directions(mixer)
+    if missing:
+        raise RobotSpecError(
+            f"{path.name}: its actuators cannot command thrust, roll and pitch independently "
+            f"({'; '.join(missing)}): a flying robot needs four actuated directions, thrust, roll and "
+            f"pitch among them (actuators {[model.actuator(i).name for i in actuators]})"
+        )
     ctrl_low = model.actuator_ctrlrange[actuators, 0].copy()
     ctrl_high = model.actuator_ctrlrange[actuators, 1].copy()
     hover = np.linalg.lstsq(mixer, np.array([mass * gravity, 0.0, 0.0, 0.0]), rcond=None)[0]
@@ -125,4 +154,9 @@ def _robot_from_path(path: Path) -> Robot:
         hover_thrust=hover,
         mixer=mixer,
         params=params,
+        size=size,
+        defaulted=tuple(k for k in params if k not in {model.numeric(i).name for i in range(model.nnumeric)}),
+        notes=completion.notes,
+        yaw=yaw_dependence(mixer),
+        completion=completion,
     )

@@ -11,6 +11,7 @@ from collections.abc import Callable
 
 import numpy as np
 from dm_control import mujoco
+from dm_control.mujoco import wrapper
 from dm_control.rl import control
 from dm_control.suite import base
 from dm_control.utils import rewards
@@ -201,7 +202,7 @@ def make_environment(
     robot: Robot, task: str, task_kwargs: dict | None = None, environment_kwargs: dict | None = None
 ) -> Environment:
     """An Environment flying `robot` on `task`, control step from the robot's MJCF."""
-    physics = Physics.from_xml_path(str(robot.xml_path))
+    physics = Physics.from_model(wrapper.MjModel(robot.model()))  # the completed MJCF (robots.complete)
     task_obj = TASKS[task](robot, **(task_kwargs or {}))
     kwargs = {"time_limit": robot.param("episode_seconds"), "control_timestep": robot.control_dt}
     kwargs.update(environment_kwargs or {})
