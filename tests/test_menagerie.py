@@ -156,10 +156,10 @@ def broken(tmp_path: Path, source: Path, old: str, new: str) -> Path:
             X2,
             'pos="-.14 -.18 .05"/>\n      <site name="thrust2" pos="-.14 .18 .05"/>\n      <site name="thrust3" pos=".14 .18 .08"/>\n      <site name="thrust4" pos=".14 -.18 .08"/>',
             'pos="0 0 .05"/>\n      <site name="thrust2" pos="0 0 .05"/>\n      <site name="thrust3" pos="0 0 .08"/>\n      <site name="thrust4" pos="0 0 .08"/>',
-            "no roll; no pitch",
+            "no roll torque; no pitch torque",
         ),
         # cf2 with its x moment turned into a second y moment: roll cannot be commanded
-        (CF2, 'gear="0 0 0 -0.00001 0 0"', 'gear="0 0 0 0 -0.00001 0"', "no roll"),
+        (CF2, 'gear="0 0 0 -0.00001 0 0"', 'gear="0 0 0 0 -0.00001 0"', "no roll torque"),
     ],
     ids=["no-free-joint", "three-rotors", "rotors-on-the-axis", "no-roll-moment"],
 )

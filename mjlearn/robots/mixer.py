@@ -34,7 +34,7 @@ _TOLERANCE = 1e-6  # a row whose part outside the others' span is below this fra
 
 def dependence(mixer: np.ndarray, row: str, on: tuple[str, ...]) -> str | None:
     """None when wrench component `row` can be commanded independently of the rows `on`; else why not,
-    in words ("no yaw", "yaw not independent of roll").
+    in words ("no yaw torque", "yaw not independent of roll").
 
     Compares the row with its least-squares fit by the others: rows have different units (newtons,
     newton-metres), so the residual is taken relative to the row itself.
@@ -43,7 +43,7 @@ def dependence(mixer: np.ndarray, row: str, on: tuple[str, ...]) -> str | None:
     target = mixer[index[row]]
     norm = float(np.linalg.norm(target))
     if norm == 0.0:
-        return f"no {DIRECTIONS[row]}"
+        return "no thrust" if row == "T_z" else f"no {DIRECTIONS[row]} torque"
     others = mixer[[index[name] for name in on]]
     coefficients = np.linalg.lstsq(others.T, target, rcond=None)[0]
     if np.linalg.norm(target - coefficients @ others) > _TOLERANCE * norm:
@@ -57,7 +57,7 @@ def dependence(mixer: np.ndarray, row: str, on: tuple[str, ...]) -> str | None:
 
 
 def yaw_dependence(mixer: np.ndarray) -> str | None:
-    """None when yaw torque can be commanded on its own; else why not (Ionocraft: "no yaw"; Menagerie's
+    """None when yaw torque can be commanded on its own; else why not (Ionocraft: "no yaw torque"; Menagerie's
     X2, whose yaw gears follow its roll arms: "yaw not independent of roll")."""
     return dependence(mixer, "tau_z", ("T_z", "tau_y", "tau_x"))
 

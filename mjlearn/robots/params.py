@@ -56,8 +56,8 @@ def robot_size(model: mujoco.MjModel, body_id: int) -> float:
 def scaled_defaults(size: float, weight: float) -> dict[str, tuple[float, ...]]:
     """DEFAULT_PARAMS for a robot `size` metres across weighing `weight` newtons: lengths scale with
     the size, speeds with its square root, rates with the inverse square root, forces with the weight;
-    angles and times stay (a 1.3 kg X2 hovers at 4.6 m with a 0.7 m hover bound, not at the
-    Crazyflie's 1 m and 15 cm)."""
+    angles and times stay (Menagerie's 1.3 kg X2, 30 cm by its inertia, hovers at 6.1 m with a
+    0.91 m hover bound, not at the Crazyflie's 1 m and 15 cm)."""
     if not (size > 0 and weight > 0):
         return dict(DEFAULT_PARAMS)
     ratio, force = size / REFERENCE_SIZE, weight / REFERENCE_WEIGHT

@@ -48,7 +48,7 @@ class Robot:
     size: float = 0.0  # metres: the reach of its thrust sites or of its inertia (params.robot_size)
     defaulted: tuple[str, ...] = ()  # params the file leaves out (scaled defaults, params.scaled_defaults)
     notes: tuple[str, ...] = ()  # what robots.complete added or renamed to make the file a robot
-    yaw: str | None = None  # why yaw cannot be commanded on its own ("no yaw", ...); None: it can
+    yaw: str | None = None  # why yaw cannot be commanded on its own ("no yaw torque", ...); None: it can
     completion: Completion | None = field(default=None, repr=False)  # the completed MJCF it compiles
 
     @property
