@@ -129,11 +129,9 @@ def _broken_robots(folder: Path) -> dict[str, tuple[Path, str]]:
             re.sub(r'\s*<motor name="thrust_4"[^>]*/>', "", re.sub(r' ctrl="[^"]*"', "", good)),
             "expected four thrust actuators attached to sites",
         ),
-        "no_imu": (
-            good.replace('<site name="imu"', '<site name="chip"')
-            .replace('site="imu"', 'site="chip"')
-            .replace('objname="imu"', 'objname="chip"'),
-            "expected a site named 'imu'",
+        "rotors_on_the_axis": (  # (a file without an IMU is completed, not refused: robots.complete)
+            re.sub(r'(<site name="rotor_\d") pos="[^"]*"', r'\1 pos="0 0 0"', good),
+            "cannot command thrust, roll and pitch independently (no roll torque; no pitch torque)",
         ),
         "bad_control_step": (
             good.replace('name="control_timestep" data="0.02"', 'name="control_timestep" data="0.003"'),
