@@ -104,7 +104,29 @@ def test_a_new_robot_is_a_new_xml_file(tmp_path) -> None:
     np.testing.assert_allclose(robot.hover_thrust, scaled_quad.MASS * g / 4, rtol=1e-12)
     assert robot.n_substeps == round(scaled_quad.CONTROL_DT / scaled_quad.PHYSICS_DT)
     assert robot.has_yaw_authority
-    assert robot.param("hover_height") == 1.0  # a parameter the file leaves out takes mjlearn's default
+    # A parameter the file leaves out is mjlearn's default scaled to the robot: its size is the rotors'
+    # reach from the centre (ARM sqrt 2), against the 5 cm robot the defaults are for.
+    assert robot.size == pytest.approx(scaled_quad.ARM * np.sqrt(2))
+    assert robot.param("hover_height") == pytest.approx(1.0 * robot.size / 0.05)
+    assert robot.param("init_angle_noise") == 0.05  # angles do not scale
+    assert robot.param("exploration_sigma") == pytest.approx(0.01 * scaled_quad.MASS / 0.027)
+    assert robot.notes == ()  # nothing needed completing
+
+
+@pytest.mark.parametrize(
+    ("breakage", "note"),
+    [
+        ({"imu_site": "sensor_site"}, "IMU site 'sensor_site' (it carries the gyro) renamed 'imu'"),
+        ({"gyro": False}, "added a gyro sensor 'gyro' on the IMU site"),
+    ],
+)
+def test_a_file_lacking_imu_parts_is_completed_and_says_so(tmp_path, breakage: dict, note: str) -> None:
+    robot = load_robot(scaled_quad.write_quad(tmp_path, **breakage))
+    assert note in robot.notes
+    model = robot.model()
+    for name in ("gyro", "accelerometer", "orientation"):
+        sensor = model.sensor(name)
+        assert model.site(int(sensor.objid[0])).name == "imu"
 
 
 @pytest.mark.parametrize(
@@ -113,8 +135,6 @@ def test_a_new_robot_is_a_new_xml_file(tmp_path) -> None:
         ({"joint": ""}, "free joint"),
         ({"joint": '<joint name="slide" type="slide"/>'}, "free joint"),
         ({"n_rotors": 3}, "four thrust actuators"),
-        ({"imu_site": "sensor_site"}, "site named 'imu'"),
-        ({"gyro": False}, "gyro sensor"),
         ({"control_dt": 0.005}, "whole number of physics steps"),
         ({"control_dt": 0.001}, "whole number of physics steps"),
     ],
@@ -146,10 +166,10 @@ A = scaled_quad.ARM
         ({"hover_height": "inf"}, r"<custom><numeric name='hover_height'> must be finite"),
         ({"max_thrust": 0.001}, r"not enough to lift the robot's weight"),
         ({"max_thrust": 0.5}, r"not enough to lift the robot's weight"),  # 2 N at full range, 4.9 N weight
-        ({"rotor_xy": ((0, 0),) * 4}, r"cannot set thrust, roll and pitch independently"),
+        ({"rotor_xy": ((0, 0),) * 4}, r"cannot command thrust, roll and pitch independently"),
         (
             {"rotor_xy": ((-A, 0), (-A, 0), (A, 0), (A, 0))},
-            r"cannot set thrust, roll and pitch independently",
+            r"cannot command thrust, roll and pitch independently",
         ),
     ],
 )
@@ -164,9 +184,9 @@ def test_mjcf_sanity_each_case_one_clear_error(tmp_path, monkeypatch, breakage: 
     [
         ((-0.016, 0.016, -0.016, 0.016), True, ""),
         ((0.0,) * 4, False, "no yaw torque"),
-        ((-A, A, A, -A), False, "yaw not independent of roll/pitch"),  # the yaw column is the roll column
-        ((A, A, -A, -A), False, "yaw not independent of roll/pitch"),  # ... or the pitch column
-        ((0.02,) * 4, False, "yaw not independent of thrust/roll/pitch"),  # yaw comes with thrust
+        ((-A, A, A, -A), False, "yaw not independent of roll"),  # the yaw column is the roll column
+        ((A, A, -A, -A), False, "yaw not independent of pitch"),  # ... or the pitch column
+        ((0.02,) * 4, False, "yaw not independent of thrust"),  # yaw comes with thrust
     ],
 )
 def test_yaw_counts_only_when_independent_of_thrust_roll_and_pitch(tmp_path, yaw_gears, authority, reason):

@@ -25,6 +25,7 @@ OUTPUTS = (
     "config.json",
     "data.npz",
     "model.pt",
+    "train_log.csv",
     "flight.npz",
     "flight.mp4",
     "flight.png",

@@ -15,7 +15,8 @@ import traceback
 from mjlearn.cli.interrupts import Interrupts, caused_by_interrupt  # before anything heavy is imported
 from mjlearn.errors import EXIT_ENVIRONMENT, EXIT_INTERNAL, EXIT_INTERRUPTED, MjlearnError
 
-# verb -> module under mjlearn.cli; each module defines HELP, add_arguments(parser) and main(args) -> int
+# verb -> module under mjlearn.cli; each module defines HELP, add_arguments(parser) and main(args) -> int,
+# and optionally resolved_config(args) -> dict (then the verb takes --config FILE.toml and --print-config)
 COMMANDS = {
     "robots": "robots",
     "rollout": "rollout",
@@ -26,6 +27,7 @@ COMMANDS = {
     "compare": "compare",
     "sweep": "sweep",
     "bench": "bench",
+    "export": "export",
 }
 
 
@@ -42,6 +44,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--debug", action="store_true", help="show tracebacks for errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    from mjlearn.cli.args import add_config_flags  # imported after the interrupt handler is in place
+
     for verb, module_name in COMMANDS.items():
         module = importlib.import_module(f"mjlearn.cli.{module_name}")
         command = sub.add_parser(verb, help=module.HELP, description=module.HELP)
@@ -50,6 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
         )
         module.add_arguments(command)
         command.set_defaults(_main=module.main)
+        if hasattr(module, "resolved_config"):  # --config FILE.toml and --print-config (cli.args)
+            add_config_flags(command)
+            command.set_defaults(_parser=command, _resolved_config=module.resolved_config)
     return parser
 
 
@@ -84,6 +91,15 @@ def _run(argv: list[str] | None, call: argparse.Namespace, interrupts: Interrupt
         if args.command is None:
             parser.print_help()
             return 0
+        if hasattr(args, "_resolved_config"):
+            from mjlearn.cli.args import apply_config_file
+
+            apply_config_file(args, args._parser)
+            if args.print_config:
+                from mjlearn.fileio import dumps
+
+                print(dumps(args._resolved_config(args), indent=2))
+                return 0
         return int(args._main(args) or 0)
     except Exception:
         if interrupts.received:  # whatever failed, it failed because of (or after) the Ctrl-C

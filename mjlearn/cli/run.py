@@ -32,7 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--planner",
         default=None,
-        help="shooting, random, cem or mppi (default: the robot's stack default; random for the ideal robots)",
+        help="shooting, random, cem, mppi or icem (default: the robot's stack default; random for the ideal robots)",
     )
     parser.add_argument("--objective", default=None, help="MPC cost (default: the task's)")
     parser.add_argument("--seed", type=int, default=d.seed)
@@ -83,6 +83,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--height", type=int, default=d.height)
     add_option_flags(parser)
     parser.add_argument(
+        "--tensorboard",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="also log each fit's epochs for TensorBoard under DIR/round-K (the tensorboard extra)",
+    )
+    parser.add_argument(
         "--out", type=Path, default=None, help="output folder (default: runs/ROBOT-MODEL-PLANNER-seedK)"
     )
 
@@ -120,6 +127,11 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
     )
 
 
+def resolved_config(args: argparse.Namespace) -> dict:
+    """What config.json will hold (--print-config)."""
+    return config_from_args(args).resolve().record()
+
+
 def main(args: argparse.Namespace) -> int:
     from mjlearn.experiments.run import run_experiment
 
@@ -129,7 +141,11 @@ def main(args: argparse.Namespace) -> int:
         or Path("runs") / f"{Path(config.robot).stem}-{config.model}-{config.planner}-seed{config.seed}"
     )
     metrics = run_experiment(
-        config, out, progress=sys.stderr.isatty(), log=lambda m: print(m, file=sys.stderr)
+        config,
+        out,
+        progress=sys.stderr.isatty(),
+        log=lambda m: print(m, file=sys.stderr),
+        tensorboard=args.tensorboard,
     )
     verdict = "SUCCESS" if metrics["success"] else "FAILED"
     print(

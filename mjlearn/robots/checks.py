@@ -12,18 +12,8 @@ import mujoco
 import numpy as np
 
 from mjlearn.errors import RobotSpecError
-from mjlearn.robots.mixer import independent_thrust_roll_pitch
 
 IMU_SENSORS = ("gyro", "accelerometer", "framequat")
-
-
-def compile_model(path: Path) -> mujoco.MjModel:
-    """The compiled model; RobotSpecError with MuJoCo's message when it does not compile."""
-    try:
-        return mujoco.MjModel.from_xml_path(str(path))
-    except ValueError as error:
-        message = " ".join(str(error).split())
-        raise RobotSpecError(f"MJCF file {path.name!r} does not compile: {message}") from None
 
 
 def free_body(model: mujoco.MjModel, path: Path) -> int:
@@ -97,16 +87,10 @@ def check_numerics(model: mujoco.MjModel, path: Path) -> None:
 
 
 def check_mixer(mixer: np.ndarray, ctrl_high: np.ndarray, weight: float, path: Path) -> None:
-    """The actuators at full range lift the robot, and set thrust, roll and pitch independently."""
+    """The actuators at full range lift the robot (independence: `mixer.missing_directions`)."""
     full = float(mixer[0] @ ctrl_high)
     if not full > weight:
         raise RobotSpecError(
             f"{path.name}: the thrust actuators at the top of their ctrlrange give {full:.4g} N of "
             f"thrust, not enough to lift the robot's weight {weight:.4g} N: raise the ctrlrange or gear"
-        )
-    if not independent_thrust_roll_pitch(mixer):
-        raise RobotSpecError(
-            f"{path.name}: the thrust actuators cannot set thrust, roll and pitch independently "
-            "(their sites and gears make the mixer's T_z, tau_y and tau_x rows dependent): the robot "
-            "cannot be flown"
         )

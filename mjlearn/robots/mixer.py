@@ -32,31 +32,43 @@ def thrust_mixer(model: mujoco.MjModel, body_id: int, actuators: list[int]) -> n
     return mixer
 
 
-def _rank(rows: np.ndarray) -> int:
-    """Rank of the mixer rows, each scaled to unit length first (thrust in N, torques in N m)."""
-    norms = np.linalg.norm(rows, axis=1, keepdims=True)
-    unit = np.divide(rows, norms, out=np.zeros_like(rows), where=norms > 0)
-    singular = np.linalg.svd(unit, compute_uv=False)
-    return int(np.sum(singular > _RANK_TOLERANCE * max(1.0, singular.max(initial=0.0))))
+# Rows of the mixer by what they mean, as the errors and `mjlearn robots` name them.
+DIRECTIONS = {"T_z": "thrust", "tau_z": "yaw", "tau_y": "pitch", "tau_x": "roll"}
+_TOLERANCE = 1e-6  # a row whose part outside the others' span is below this fraction of it depends on them
 
 
-_RANK_TOLERANCE = 1e-9
-_THRUST, _YAW, _PITCH, _ROLL = range(4)  # rows of the mixer (WRENCH_NAMES)
+def dependence(mixer: np.ndarray, row: str, on: tuple[str, ...]) -> str | None:
+    """None when wrench component `row` can be commanded independently of the rows `on`; else why not,
+    in words ("no yaw torque", "yaw not independent of roll").
+
+    Compares the row with its least-squares fit by the others: rows have different units (newtons,
+    newton-metres), so the residual is taken relative to the row itself.
+    """
+    index = {name: i for i, name in enumerate(WRENCH_NAMES)}
+    target = mixer[index[row]]
+    norm = float(np.linalg.norm(target))
+    if norm == 0.0:
+        return "no thrust" if row == "T_z" else f"no {DIRECTIONS[row]} torque"
+    others = mixer[[index[name] for name in on]]
+    coefficients = np.linalg.lstsq(others.T, target, rcond=None)[0]
+    if np.linalg.norm(target - coefficients @ others) > _TOLERANCE * norm:
+        return None
+    parts = [
+        DIRECTIONS[name]
+        for name, c, r in zip(on, coefficients, others)
+        if abs(c) * np.linalg.norm(r) > _TOLERANCE * norm
+    ]
+    return f"{DIRECTIONS[row]} not independent of {' and '.join(parts)}"
 
 
-def independent_thrust_roll_pitch(mixer: np.ndarray) -> bool:
-    """Whether the actuators can set total thrust, roll torque and pitch torque independently."""
-    return _rank(mixer[[_THRUST, _PITCH, _ROLL]]) == 3
+def yaw_dependence(mixer: np.ndarray) -> str | None:
+    """None when yaw torque can be commanded on its own; else why not (Ionocraft: "no yaw torque"; Menagerie's
+    X2, whose yaw gears follow its roll arms: "yaw not independent of roll")."""
+    return dependence(mixer, "tau_z", ("T_z", "tau_y", "tau_x"))
 
 
-def yaw_authority(mixer: np.ndarray) -> tuple[bool, str]:
-    """(whether the robot can yaw at will, why not). Yaw counts only when its row of the mixer is
-    independent of the thrust, roll and pitch rows: a yaw torque that always comes with a roll torque
-    (the yaw column equal to the roll column) cannot be commanded without tipping the robot."""
-    if not np.any(mixer[_YAW]):
-        return False, "no yaw torque"
-    if _rank(mixer[[_YAW, _PITCH, _ROLL]]) < _rank(mixer[[_PITCH, _ROLL]]) + 1:
-        return False, "yaw not independent of roll/pitch"
-    if _rank(mixer) < 4:
-        return False, "yaw not independent of thrust/roll/pitch"
-    return True, ""
+def missing_directions(mixer: np.ndarray) -> list[str]:
+    """What keeps thrust, roll and pitch from being commanded independently (empty when nothing)."""
+    rows = ("T_z", "tau_x", "tau_y")
+    found = [dependence(mixer, row, tuple(r for r in rows if r != row)) for row in rows]
+    return [reason for reason in found if reason is not None]
