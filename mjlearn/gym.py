@@ -8,7 +8,8 @@ them through its `gymnasium.envs` plugin entry point. The environment wraps the 
 - observation: one flat float64 vector, the task's observation entries in order: `state` (the
   12-state x y z vx vy vz roll pitch yaw wx wy wz of eq. 10), `gyro` (3), `accelerometer` (3),
   `orientation` (framequat w x y z), 22 values, names in `env.unwrapped.observation_names`;
-  `observation_keys=("state",)` keeps only those entries. A Box from the dm_env specs (unbounded);
+  `observation_keys=("state",)` keeps only those entries; the oracle's privileged entries (`physics`,
+  `physics_params`: MuJoCo's full state and the episode's physics draw) only when named. A Box from the dm_env specs (unbounded);
 - action: the four actuator commands, a Box from the dm_env action spec (the actuator ranges);
 - `terminated`: the task ended the episode (tilt, left the flight box, physics diverged; the reason in
   `info["end_reason"]`); `truncated`: the time limit (`info["end_reason"] == "time_limit"`);
@@ -82,7 +83,8 @@ class FlyerEnv(gymnasium.Env):
         environment_kwargs = {} if time_limit is None else {"time_limit": time_limit}
         self._env = suite.load(robot, task, environment_kwargs=environment_kwargs)
         spec = self._env.observation_spec()
-        keys = tuple(spec) if observation_keys is None else tuple(observation_keys)
+        default = tuple(k for k in spec if k not in suite.PRIVILEGED_OBSERVATIONS)
+        keys = default if observation_keys is None else tuple(observation_keys)
         for key in keys:
             if key not in spec:
                 raise UnknownNameError("observation entry", key, spec)

@@ -26,7 +26,7 @@ def quad_xml(
     control_dt: float = CONTROL_DT,
     timestep: float = PHYSICS_DT,
     gravity: str = "0 0 -9.81",
-    hover_height: str = "1.0",
+    hover_height: str | None = None,  # None: left out (mjlearn scales its default to the robot)
     max_thrust: float = MAX_THRUST,
     rotor_xy: tuple[tuple[float, float], ...] | None = None,
     yaw_gears: tuple[float, ...] | None = None,
@@ -43,11 +43,12 @@ def quad_xml(
         for i, c in enumerate(gears[:n_rotors])
     )
     gyro_xml = f'<gyro name="gyro" site="{imu_site}"/>' if gyro else ""
+    height_xml = "" if hover_height is None else f'<numeric name="hover_height" data="{hover_height}"/>'
     return f"""<mujoco model="bigquad">
   <option timestep="{timestep}" gravity="{gravity}"/>
   <custom>
     <numeric name="control_timestep" data="{control_dt}"/>
-    <numeric name="hover_height" data="{hover_height}"/>
+    {height_xml}
   </custom>
   <worldbody>
     <geom name="floor" type="plane" size="5 5 0.5"/>

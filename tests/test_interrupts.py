@@ -102,7 +102,10 @@ def test_sigint_at_every_stage_of_run(moment, extra, tmp_path):
     assert_interrupted(child, "run")
     names = os.listdir(out) if out.exists() else []
     assert not [n for n in names if is_partial(n)], names
-    assert "metrics.json" not in names  # the folder does not look complete
+    if moment.startswith(("_", "lib")):  # stopped before the run began: the earlier run is untouched
+        assert names == ["metrics.json"] and (out / "metrics.json").read_text() == "{}"
+    else:
+        assert "metrics.json" not in names  # the folder does not look complete
     if moment == "fitting ":
         assert Dataset.load(out / "data.npz").n_episodes == 2  # what was finished is intact
 

@@ -87,7 +87,7 @@ def test_errors_are_one_line_with_non_zero_exit(data_files, tmp_path, capsys):
     assert (
         main(["evaluate", "--model", str(tmp_path / "m"), "--data", str(other), "--out", str(tmp_path)]) == 3
     )
-    assert "trained for robot 'ionocraft', not 'crazyflie'" in capsys.readouterr().err
+    assert "made for robot 'ionocraft', not 'crazyflie'" in capsys.readouterr().err
     assert (
         main(["train", "--data", str(train), "--model", "lstsq", "--epochs", "3", "--out", str(tmp_path)])
         == 2

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from mjlearn.errors import UnknownNameError
 from mjlearn.robots import available_robots, load_robot
-from mjlearn.suite.flyer import TASKS, Environment, FlyerTask, Physics
+from mjlearn.suite.flyer import PRIVILEGED_OBSERVATIONS, TASKS, Environment, FlyerTask, Physics
 
 ALL_TASKS: tuple[tuple[str, str], ...] = tuple(
     (robot, task) for robot in available_robots() for task in sorted(TASKS)
@@ -22,4 +22,4 @@ def load(
     return make_environment(load_robot(robot), task, task_kwargs, environment_kwargs)
 
 
-__all__ = ["ALL_TASKS", "TASKS", "Environment", "FlyerTask", "Physics", "load"]
+__all__ = ["ALL_TASKS", "PRIVILEGED_OBSERVATIONS", "TASKS", "Environment", "FlyerTask", "Physics", "load"]

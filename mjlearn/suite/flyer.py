@@ -26,6 +26,7 @@ from mjlearn.robots.variation import NOMINAL, PhysicsDraw, Variation, draw_physi
 TASKS: dict[str, Callable[..., base.Task]] = {}
 TERMINATIONS = ("physics_divergence", "tilt", "left_box")  # end reasons, in order of precedence
 FULL_STATE = mj.mjtState.mjSTATE_FULLPHYSICS  # what the "physics" observation holds (mj_getState)
+PRIVILEGED_OBSERVATIONS = ("physics", "physics_params")  # the simulator's truth for the oracle: no sensor
 
 
 def register_task(name: str):
