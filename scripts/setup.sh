@@ -1,20 +1,27 @@
 #!/usr/bin/env bash
-# Set up a fresh machine for mjlearn: system libraries (ffmpeg, headless GL), PyTorch, the package.
+# Set up a fresh machine for mjlearn: system libraries (ffmpeg, headless GL, Chromium for the test that
+# opens a study's index.html in a headless browser), PyTorch, the package.
 # Torch: a CPU build unless an NVIDIA GPU is visible (then PyPI's default CUDA build). Override with
 # TORCH_SPEC, e.g. TORCH_SPEC="torch==2.13.0" to take PyPI's CUDA build anyway.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON=${PYTHON:-python3}
 
+if [ "$(id -u)" = 0 ]; then SUDO=""; else SUDO="sudo"; fi
 need=()
 for pkg in ffmpeg libosmesa6 libegl1 libegl-mesa0 libgl1; do
   dpkg -s "$pkg" >/dev/null 2>&1 || need+=("$pkg")
 done
 if [ ${#need[@]} -gt 0 ]; then
-  if [ "$(id -u)" = 0 ]; then SUDO=""; else SUDO="sudo"; fi
   echo "setup: installing ${need[*]}"
   $SUDO apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need[@]}" >/dev/null
+fi
+if ! command -v chromium >/dev/null 2>&1 && ! command -v chromium-browser >/dev/null 2>&1; then
+  echo "setup: installing chromium (the headless browser that tests a study's index.html)"
+  { [ ${#need[@]} -gt 0 ] || $SUDO apt-get update -qq; } \
+    && DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium >/dev/null \
+    || echo "setup: no chromium package here; the study page's browser test will be skipped"
 fi
 
 if ! "$PYTHON" -c "import torch" >/dev/null 2>&1; then

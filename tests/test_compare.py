@@ -1,4 +1,5 @@
-"""`mjlearn compare`: a real grid gives the same table on every backend and worker count."""
+"""`mjlearn compare`, a preset of `mjlearn study`: a real grid gives the same table on every backend and
+worker count."""
 
 from __future__ import annotations
 
@@ -32,8 +33,11 @@ def test_same_table_through_one_worker_two_workers_and_ray(tmp_path):
     two = compare(TINY, tmp_path / "two", GridOptions(workers=2, progress=False))
     assert _table(one) == _table(two)
     assert all(not row["errors"] for row in one)
-    assert {(r["robot"], r["model"]) for r in one} >= {("ionocraft", "oracle"), ("crazyflie", "mlp")}
-    for name in ("table.md", "results.json", "compare.png"):
+    assert {(r["axes"]["robot"], r["axes"]["model"]) for r in one} >= {
+        ("ionocraft", "oracle"),
+        ("crazyflie", "mlp"),
+    }
+    for name in ("table.md", "results.json", "compare.png", "curves.png", "index.html"):
         assert (tmp_path / "one" / name).stat().st_size > 0
     pytest.importorskip("ray", reason="Ray is not installed (pip install 'mjlearn[ray]')")
     ray = compare(TINY, tmp_path / "ray", GridOptions(backend="ray", workers=2, progress=False))
@@ -71,9 +75,10 @@ def test_resume_recomputes_only_the_missing_cells(tmp_path, capsys):
     assert all(p.stat().st_mtime_ns == t for p, t in kept.items())
     results = json.loads((tmp_path / "results.json").read_text())
     assert len(results["cells"]) == 4
+    assert {r["name"] for r in results["cells"]} == {p.parent.name for p in done}
     assert results["resume"] == {"reused": 3, "rerun": 0, "missing": 1}
     captured = capsys.readouterr()
-    assert "| crazyflie | oracle | random |" in captured.out
+    assert "| crazyflie | oracle | random | 2/2 |" in captured.out
     assert "resume: 3 cells reused, 0 rerun (their config changed), 1 not finished before" in captured.err
     other = [a if a != "0.1" else "0.12" for a in argv]  # --seconds changed: no cell may be reused
     assert main([*other, "--resume"]) == 0
@@ -82,4 +87,4 @@ def test_resume_recomputes_only_the_missing_cells(tmp_path, capsys):
         in capsys.readouterr().err
     )
     results = json.loads((tmp_path / "results.json").read_text())
-    assert all(r["seconds_aloft"]["mean"] == pytest.approx(0.12) for r in results["rows"])
+    assert all(c["metrics"]["seconds_aloft"] == pytest.approx(0.12) for c in results["cells"])

@@ -30,6 +30,7 @@ SECTIONS = {
     "oracle_ms": ("mpc", "oracle_ms"),
     "run_s": ("stack", "run_s"),
     "grid_cells_per_min": ("grid", "grid_cells_per_min"),
+    "study_overhead": ("grid", "study_overhead"),
 }
 
 

@@ -25,6 +25,7 @@ COMMANDS = {
     "evaluate": "evaluate",
     "run": "run",
     "compare": "compare",
+    "study": "study",
     "sweep": "sweep",
     "bench": "bench",
     "export": "export",
@@ -87,6 +88,7 @@ def _run(argv: list[str] | None, call: argparse.Namespace, interrupts: Interrupt
         parser = build_parser()
         interrupts.checkpoint()  # a Ctrl-C during the imports stops here at the latest
         args = parser.parse_args(argv)
+        args._argv = list(sys.argv[1:] if argv is None else argv)  # the command, as results record it
         call.command, call.debug = args.command, getattr(args, "debug", False)
         if args.command is None:
             parser.print_help()

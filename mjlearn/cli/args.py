@@ -259,3 +259,31 @@ def _scalar(action: argparse.Action, value, where: str) -> object:
     if action.choices is not None and converted not in action.choices:
         raise ConfigError(f"{where} must be one of {', '.join(map(str, action.choices))}, got {value!r}")
     return converted
+
+
+def add_grid_flags(parser: argparse.ArgumentParser) -> None:
+    """How a grid of cells runs: --backend, --workers, --address, --resume, --gpus-per-cell."""
+    from mjlearn.experiments.grid import BACKENDS
+
+    parser.add_argument("--backend", choices=BACKENDS, default="local", help="local processes or Ray")
+    parser.add_argument(
+        "--workers", type=int, default=None, help="local worker processes (default: all cores)"
+    )
+    parser.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray instance)")
+    parser.add_argument("--resume", action="store_true", help="skip cells already complete in --out")
+    parser.add_argument("--gpus-per-cell", type=float, default=0.0, help="Ray GPU resources per cell")
+
+
+def grid_options(args: argparse.Namespace):
+    """The GridOptions the grid flags describe (one torch thread per cell unless --torch-threads)."""
+    from mjlearn.experiments.grid import GridOptions
+
+    return GridOptions(
+        backend=args.backend,
+        workers=args.workers,
+        resume=args.resume,
+        address=args.address,
+        gpus_per_cell=args.gpus_per_cell,
+        threads_per_cell=args.torch_threads,
+        progress=sys.stderr.isatty(),
+    )

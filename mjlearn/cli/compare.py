@@ -3,22 +3,27 @@
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 from pathlib import Path
 
 from mjlearn.cli.args import (
+    add_grid_flags,
     add_option_flags,
     add_thread_flags,
     check_outputs,
     defaults,
+    grid_options,
     names,
     parse_options,
     resolve_threads,
 )
 from mjlearn.experiments.config import CompareConfig, RunConfig
-from mjlearn.experiments.grid import BACKENDS, GridOptions
 
-HELP = "compare models x planners on robots over seeds; writes table.md, results.json and compare.png"
+HELP = (
+    "compare models x planners on robots over seeds (a preset of study); writes table.md, results.json, "
+    "compare.png, curves.png and index.html"
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -43,23 +48,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--iterations", type=int, default=0)
     add_option_flags(parser)
     add_thread_flags(parser, torch_default=1, sim_help="MuJoCo threads per cell for the oracle (default: 1)")
-    parser.add_argument("--backend", choices=BACKENDS, default="local")
-    parser.add_argument(
-        "--workers", type=int, default=None, help="local worker processes (default: all cores)"
-    )
-    parser.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray instance)")
-    parser.add_argument(
-        "--resume",
-        action="store_true",
-        help="reuse cells complete in --out that ran the same config; rerun the others",
-    )
+    add_grid_flags(parser)
     parser.add_argument("--device", default="cpu", help="cpu, cuda or auto (models and MPC)")
-    parser.add_argument("--gpus-per-cell", type=float, default=0.0, help="Ray GPU resources per cell")
     parser.add_argument("--out", type=Path, default=Path("runs/compare"))
 
 
 def main(args: argparse.Namespace) -> int:
-    from mjlearn.experiments.compare import OUTPUTS, cells, compare
+    from mjlearn.experiments.compare import OUTPUTS, compare
 
     resolve_threads(args, "compare")
     base = RunConfig(
@@ -81,18 +76,12 @@ def main(args: argparse.Namespace) -> int:
         base=base,
         model_options=parse_options(args.model_option, "--model-option"),
     )
-    cells(config)  # fail fast on bad names or values, before any cell runs
-    check_outputs(args.out, *(Path(name) for name in OUTPUTS))
-    options = GridOptions(
-        backend=args.backend,
-        workers=args.workers,
-        resume=args.resume,
-        address=args.address,
-        gpus_per_cell=args.gpus_per_cell,
-        threads_per_cell=args.torch_threads,
-        progress=sys.stderr.isatty(),
-    )
-    compare(config, args.out, options, log=lambda line: print(line, file=sys.stderr))
+    options = grid_options(args)
+    check_outputs(args.out, *(Path(name) for name in OUTPUTS))  # every cell is checked in compare()
+    command = shlex.join(["mjlearn", *args._argv])
+    compare(config, args.out, options, log=lambda line: print(line, file=sys.stderr), command=command)
     print((args.out / "table.md").read_text(), end="")
-    print(f"wrote {args.out / 'table.md'}, {args.out / 'results.json'}, {args.out / 'compare.png'}")
+    print(
+        f"wrote {args.out / 'table.md'}, {args.out / 'results.json'}, {args.out / 'compare.png'}, {args.out / 'index.html'}"
+    )
     return 0

@@ -21,6 +21,15 @@ HELP = "explore -> fit a model -> fly the true robot with MPC on it -> metrics, 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_config_arguments(parser)
+    parser.add_argument("--no-video", action="store_true", help="skip flight.mp4")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="output folder (default: runs/ROBOT-MODEL-PLANNER-seedK)"
+    )
+
+
+def add_config_arguments(parser: argparse.ArgumentParser) -> None:
+    """The flags of every RunConfig field but the video switch (`mjlearn study` takes them as its base)."""
     d = defaults(RunConfig)
     parser.add_argument("--robot", default=d.robot, help="robot name or MJCF path (default: %(default)s)")
     parser.add_argument("--task", default=d.task, help="hover or fly-out (default: %(default)s)")
@@ -56,6 +65,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--obs", default=d.obs, help="observation set the model learns on: full, imu or variables"
+    )
+    parser.add_argument(
+        "--noise",
+        type=float,
+        default=d.noise,
+        help="sensor noise std in exploration and flight, each variable in its units (default: the robot's: 0 for the ideal robots)",
     )
     parser.add_argument("--device", default=d.device, help="cpu, cuda or auto")
     add_thread_flags(
@@ -112,6 +127,7 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         explore_steps=args.explore_steps,
         sigma=args.sigma,
         obs=args.obs,
+        noise=args.noise,
         device=args.device,
         torch_threads=args.torch_threads,
         sim_threads=args.sim_threads,

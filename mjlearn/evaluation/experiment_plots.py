@@ -12,29 +12,32 @@ from mjlearn.evaluation.figures import pyplot, save_figure
 
 
 def plot_comparison(path: Path, rows: list[dict]) -> None:
-    """Success rate and position RMS per model x planner, one column of panels per robot."""
+    """Success rate (95 % Wilson interval) and position RMS (median, IQR over successful seeds) per
+    model x planner, one column of panels per robot; rows are a study's summary rows."""
     plt = pyplot()
-    robots = sorted({r["robot"] for r in rows})
+    robots = list(dict.fromkeys(r["axes"]["robot"] for r in rows))
     fig, axes = plt.subplots(2, len(robots), figsize=(5.5 * len(robots), 6.5), squeeze=False)
     for column, robot in enumerate(robots):
-        mine = [r for r in rows if r["robot"] == robot]
-        labels = [f"{r['model']}\n{r['planner']}" for r in mine]
+        mine = [r for r in rows if r["axes"]["robot"] == robot]
+        labels = [f"{r['axes']['model']}\n{r['axes']['planner']}" for r in mine]
         x = np.arange(len(mine))
-        colours = ["tab:gray" if r["model"] == ORACLE else "tab:blue" for r in mine]
-        axes[0, column].bar(x, [r["success_rate"] for r in mine], color=colours)
+        colours = ["tab:gray" if r["axes"]["model"] == ORACLE else "tab:blue" for r in mine]
+        rate = np.array([r["success_rate"] for r in mine])
+        low, high = np.array([r["success_ci95"] for r in mine]).T
+        axes[0, column].bar(x, rate, yerr=[rate - low, high - rate], color=colours, capsize=3)
         axes[0, column].set_ylim(0, 1.05)
-        axes[0, column].set_ylabel("success rate")
+        axes[0, column].set_ylabel("success rate (95 % interval)")
         axes[0, column].set_title(robot)
-        means = [r["pos_rms_m"]["mean"] or np.nan for r in mine]
-        stds = [r["pos_rms_m"]["std"] or 0.0 for r in mine]
-        means, stds = np.asarray(means) * 100, np.asarray(stds) * 100
-        below = np.minimum(stds, np.nan_to_num(means))  # an RMS is never negative: clip the bar's lower arm
-        axes[1, column].bar(x, means, yerr=[below, stds], color=colours, capsize=3)
-        axes[1, column].set_ylabel("position RMS (cm)")
+        rms = [r["pos_rms_m"] for r in mine]
+        median = np.array([s["median"] if s["n"] else np.nan for s in rms]) * 100
+        q1 = np.array([s["q1"] if s["n"] else np.nan for s in rms]) * 100
+        q3 = np.array([s["q3"] if s["n"] else np.nan for s in rms]) * 100
+        axes[1, column].bar(x, median, yerr=[median - q1, q3 - median], color=colours, capsize=3)
+        axes[1, column].set_ylabel("position RMS (cm), successes")
         for ax in axes[:, column]:
             ax.set_xticks(x, labels, fontsize=8)
             ax.grid(axis="y", alpha=0.3)
-    fig.suptitle("MPC on learned models vs the oracle (grey): mean ± std over seeds")
+    fig.suptitle("MPC on learned models vs the oracle (grey): success k/n and median RMS with IQR")
     fig.tight_layout()
     save_figure(fig, path)
 

@@ -85,6 +85,9 @@ class RunConfig:
     # default, else 100 (Table I)
     sigma: float | None = None  # exploration noise sigma_u in newtons; default: the robot's
     obs: str = "full"  # observation set the model learns on: full, imu, or comma-separated variables
+    noise: float | None = (
+        None  # sensor noise std per variable (own units), exploring and flying; None: the robot's
+    )
     iterations: int = 0  # model-based RL rounds after the first flight: add flown data, refit, fly
     video: bool = True  # render flight.mp4
     camera: str = "track"  # video camera
@@ -120,6 +123,8 @@ class RunConfig:
             check_positive("seconds", self.seconds)
         if self.sigma is not None:
             check_positive("sigma", self.sigma, allow_zero=True)
+        if self.noise is not None:
+            check_positive("noise", self.noise, allow_zero=True)
         self._check_names(load_robot(self.robot))
 
     def resolve(self) -> RunConfig:

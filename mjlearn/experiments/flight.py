@@ -70,7 +70,9 @@ def fly(config: RunConfig, robot: Robot, model, device: torch.device, video: boo
         task_kwargs={"random": config.seed + FLIGHT_SEED_OFFSET},
         environment_kwargs={"time_limit": config.seconds},
     )
-    observer = ObservationModel.for_robot(robot, config.obs)  # what the model was trained on
+    observer = ObservationModel.for_robot(
+        robot, config.obs, config.noise
+    )  # the sensors the model was trained on
     controller = make_flight_controller(config, robot, model, device)
     recorder = Recorder(
         DatasetMeta(

@@ -118,6 +118,7 @@ def run_experiment(
                 steps=config.explore_steps,
                 sigma=config.sigma,
                 obs=config.obs,
+                noise=config.noise,
                 seed=config.seed,
             ),
             progress=progress,
