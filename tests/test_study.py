@@ -173,10 +173,9 @@ def test_the_estimate_counts_finished_cells_and_scales_to_them(finished):
     grid = cells(study(*AXES, *TINY, "--seeds", "1", "--video"))
     done = estimate(grid, finished, GridOptions(workers=1, resume=True))
     assert (done.cells, done.done) == (8, 6)  # the two diverged cells wrote no metrics.json: they rerun
-    measured = sum(r["metrics"].get("wall_s", 0.0) for r in _records(finished).values())
-    modelled = sum(
-        cell_seconds(c.config) for c in grid if c.config.model_options != (("epochs", 3), ("lr", 1000000))
-    )
+    walls = {n: r["metrics"]["wall_s"] for n, r in _records(finished).items() if "wall_s" in r["metrics"]}
+    modelled = sum(cell_seconds(c.config) for c in grid if c.name in walls)
+    measured = sum(walls.values())
     assert done.scale == pytest.approx(measured / modelled)
     assert "scaled" in done.line() and "2 to run" in done.line()
     again = estimate(grid, finished, GridOptions(workers=2, resume=False))
