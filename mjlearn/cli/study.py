@@ -102,7 +102,8 @@ def main(args: argparse.Namespace) -> int:
         return 0
     check_outputs(args.out, *(Path(name) for name in OUTPUTS))
     started = time.perf_counter()
-    rows = run_study(study, args.out, options, command=shlex.join(["mjlearn", *args._argv]), log=_say)
+    command = shlex.join(["mjlearn", *args._argv])
+    rows = run_study(study, args.out, options, command=command, log=_say, grid=grid)
     wall = time.perf_counter() - started
     results = json.loads((args.out / "results.json").read_text())
     print((args.out / "table.md").read_text(), end="")

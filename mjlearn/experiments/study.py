@@ -38,15 +38,17 @@ def run_study(
     command: str | None = None,
     log=None,
     extra_figures: dict | None = None,
+    grid: list[StudyCell] | None = None,
 ) -> list[dict]:
     """Run every cell and write the study's outputs into out_dir (see `study_outputs`; `extra_figures`:
     file name -> plot(path, rows)); return the summary rows, one per combination.
 
     Every cell is checked before anything is written. With `options.resume`, `log` (a callable taking a
     line) hears how many cells are reused and how many rerun; results.json records it under "resume".
+    `grid`: the study's cells, when the caller has them already (`cells(study)`).
     """
     out_dir = Path(out_dir)
-    grid = cells(study)
+    grid = cells(study) if grid is None else grid
     check_output_dir(out_dir / "cells")
     make_dir(out_dir)
     remove_output(out_dir / RESULTS_FILE)  # the folder is complete again when this study has finished

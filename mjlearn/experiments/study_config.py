@@ -245,7 +245,7 @@ def _cell(study: StudyConfig, combination: dict, seed: int) -> StudyCell:
         "seed": seed,
         "model_options": tuple(model_options.items()),
         "planner_options": tuple(planner_options.items()),
-        "sim_threads": base.sim_threads or 1,  # one core per cell, as torch
+        "sim_threads": plain.get("sim_threads", base.sim_threads or 1),  # one core per cell, as torch
     }
     if is_oracle(model):
         # the base's value of each field the oracle ignores (an axis is never fixed in the base)
