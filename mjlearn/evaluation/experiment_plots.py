@@ -11,7 +11,7 @@ from mjlearn.dynamics import ORACLE
 from mjlearn.evaluation.figures import pyplot, save_figure
 
 
-def plot_comparison(path: Path, rows: list[dict]) -> None:
+def plot_comparison(path: Path, rows: list[dict]) -> Path:
     """Success rate (95 % Wilson interval) and position RMS (median, IQR over successful seeds) per
     model x planner, one column of panels per robot; rows are a study's summary rows."""
     plt = pyplot()
@@ -39,7 +39,7 @@ def plot_comparison(path: Path, rows: list[dict]) -> None:
             ax.grid(axis="y", alpha=0.3)
     fig.suptitle("MPC on learned models vs the oracle (grey): success k/n and median RMS with IQR")
     fig.tight_layout()
-    save_figure(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_sweep(result: dict, path: str | os.PathLike[str]) -> Path:

@@ -49,8 +49,8 @@ def write_outputs(
     extra_figures: dict[str, Callable[[Path, list[dict]], object]] | None = None,
 ) -> tuple[list[dict], dict[str, str]]:
     """Write table.md, the figures (curves.png, heatmap.png, then `extra_figures`: file name ->
-    plot(path, rows)), index.html and results.json into out_dir; return the rows and the outputs that
-    failed (file name -> reason)."""
+    plot(path, rows), returning the path it wrote or None when it had nothing to draw), index.html and
+    results.json into out_dir; return the rows and the outputs that failed (file name -> reason)."""
     rows = summarise(cell_records)
     with atomic_write(out_dir / "table.md", "w") as handle:
         handle.write(markdown_table(study, rows))
