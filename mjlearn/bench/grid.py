@@ -101,7 +101,7 @@ def study_overhead(quick: bool = False) -> dict:
             )
         except ImportError:
             pass
-    results: dict = {"cells": n}
+    results: dict = {"cells": n, "load_average_before": os.getloadavg()[0]}  # others' work slows cells
     for name, (options, used) in backends.items():
         with tempfile.TemporaryDirectory() as folder:
             start = time.perf_counter()
@@ -115,4 +115,5 @@ def study_overhead(quick: bool = False) -> dict:
             "cells_s": inside,
             "overhead": 1.0 - inside / (used * seconds),
         }
+    results["load_average_after"] = os.getloadavg()[0]
     return results
