@@ -33,14 +33,20 @@ def _x(row: dict, field: str) -> float:
 
 
 def _scale_x(ax, values: list[float]) -> None:
-    """Log where the positive values span a decade or more (symmetric-log when zero is among them)."""
+    """Log where the positive values span a decade or more (symmetric-log when zero is among them),
+    ticked at the values themselves."""
+    from matplotlib.ticker import NullFormatter, NullLocator
+
     positive = [v for v in values if v > 0]
-    if len(positive) < 2 or max(positive) / min(positive) < 10:
-        return
-    if len(positive) < len(values):
-        ax.set_xscale("symlog", linthresh=min(positive))
-    else:
-        ax.set_xscale("log")
+    if len(positive) >= 2 and max(positive) / min(positive) >= 10:
+        if len(positive) < len(values):
+            ax.set_xscale("symlog", linthresh=min(positive))
+        else:
+            ax.set_xscale("log")
+    ticks = sorted(set(values))
+    ax.set_xticks(ticks, [f"{v:.3g}" for v in ticks])
+    ax.xaxis.set_minor_locator(NullLocator())
+    ax.xaxis.set_minor_formatter(NullFormatter())
 
 
 def _groups(rows: list[dict], field: str) -> tuple[dict, dict]:
@@ -77,13 +83,13 @@ def _draw_reference(top, bottom, row: dict, colour: str, label: str) -> None:
         bottom.axhline(row["pos_rms_m"]["median"] * 100, color=colour, linestyle="--", label=label)
 
 
-def plot_curves(path: str | os.PathLike[str], rows: list[dict], numeric: list[str]) -> Path:
+def plot_curves(path: str | os.PathLike[str], rows: list[dict], numeric: list[str], title: str = "") -> Path:
     """Success rate with its 95 % interval (top) and position RMS median with its IQR over successful
     seeds (bottom) against each numeric axis, one line per combination of the other axes; combinations
     that do not depend on the axis (the oracle) are dashed horizontal references. Without numeric axes,
     the same two panels as bars per combination."""
     if not numeric:
-        return _plot_bars(path, rows)
+        return _plot_bars(path, rows, title)
     plt = pyplot()
     fig, axes = plt.subplots(2, len(numeric), figsize=(6.4 * len(numeric), 7.5), squeeze=False, sharex="col")
     for column, field in enumerate(numeric):
@@ -108,14 +114,16 @@ def plot_curves(path: str | os.PathLike[str], rows: list[dict], numeric: list[st
         drawn = [y for line in bottom.get_lines() for y in np.atleast_1d(line.get_ydata()) if y > 0]
         if drawn and max(drawn) / min(drawn) >= 10:
             bottom.set_yscale("log")
-        top.set_title(f"success against {field}", fontsize=10)
+        top.set_title(
+            f"{title}: success against {field}" if title else f"success against {field}", fontsize=10
+        )
         others = list(dict.fromkeys(f for key in [*lines, *references] for f, _ in key))
         top.legend(fontsize=7, title=", ".join(others) or None, title_fontsize=7)
     fig.tight_layout()
     return save_figure(fig, path)
 
 
-def _plot_bars(path: str | os.PathLike[str], rows: list[dict]) -> Path:
+def _plot_bars(path: str | os.PathLike[str], rows: list[dict], title: str) -> Path:
     plt = pyplot()
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(max(6.0, 0.9 * len(rows) + 2), 7.0))
     x = np.arange(len(rows))
@@ -129,6 +137,7 @@ def _plot_bars(path: str | os.PathLike[str], rows: list[dict]) -> Path:
     q1 = np.array([s["q1"] * 100 if s["n"] else np.nan for s in rms])
     q3 = np.array([s["q3"] * 100 if s["n"] else np.nan for s in rms])
     bottom.bar(x, median, yerr=[median - q1, q3 - median], capsize=3, color="tab:green")
+    top.set_title(title, fontsize=10)
     bottom.set_ylabel("position RMS, cm (median, IQR; successes)")
     for ax in (top, bottom):
         ax.set_xticks(x, [_label(r["axes"]).replace(", ", "\n") for r in rows], fontsize=7)
@@ -137,7 +146,9 @@ def _plot_bars(path: str | os.PathLike[str], rows: list[dict]) -> Path:
     return save_figure(fig, path)
 
 
-def plot_heatmap(path: str | os.PathLike[str], rows: list[dict], pair: list[str]) -> Path | None:
+def plot_heatmap(
+    path: str | os.PathLike[str], rows: list[dict], pair: list[str], title: str = ""
+) -> Path | None:
     """Success rate over two numeric axes (k/n in each square), one panel per combination of the others;
     None (and no file) when no combination depends on both."""
     plt = pyplot()
@@ -165,4 +176,6 @@ def plot_heatmap(path: str | os.PathLike[str], rows: list[dict], pair: list[str]
         ax.set_ylabel(y_field)
         ax.set_title(_label(dict(key), names=True), fontsize=9)
     fig.colorbar(image, ax=axes[0].tolist(), label="success rate")
+    if title:
+        fig.suptitle(title, fontsize=10)
     return save_figure(fig, path)

@@ -39,6 +39,14 @@ def study_json(study: StudyConfig, command: str | None) -> dict:
     }
 
 
+def figure_title(study: StudyConfig) -> str:
+    """What the figures hold besides their axes: the fixed robot and task (unless varied), the seeds."""
+    fixed = [getattr(study.base, f) for f in ("robot", "task") if f not in [a.field for a in study.axes]]
+    seconds = "" if any(a.field == "seconds" for a in study.axes) else f", {study.base.seconds:g} s flights"
+    seconds = seconds if study.base.seconds is not None else ""
+    return f"{' '.join(Path(str(v)).stem for v in fixed)} ({study.seeds} seeds{seconds})".strip()
+
+
 def write_outputs(
     out_dir: Path,
     study: StudyConfig,
@@ -55,9 +63,12 @@ def write_outputs(
     with atomic_write(out_dir / "table.md", "w") as handle:
         handle.write(markdown_table(study, rows))
     numeric = [a.field for a in study.axes if a.numeric]
-    steps: dict[str, Callable[[Path], object]] = {"curves.png": lambda path: plot_curves(path, rows, numeric)}
+    title = figure_title(study)
+    steps: dict[str, Callable[[Path], object]] = {
+        "curves.png": lambda path: plot_curves(path, rows, numeric, title)
+    }
     if len(numeric) >= 2:
-        steps["heatmap.png"] = lambda path: plot_heatmap(path, rows, numeric[:2])
+        steps["heatmap.png"] = lambda path: plot_heatmap(path, rows, numeric[:2], title)
     for name, plot in (extra_figures or {}).items():
         steps[name] = lambda path, plot=plot: plot(path, rows)
     figures, failed = [], {}
