@@ -24,6 +24,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_config_arguments(parser)
     parser.add_argument("--no-video", action="store_true", help="skip flight.mp4")
     parser.add_argument(
+        "--tensorboard",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="also log each fit's epochs for TensorBoard under DIR/round-K (the tensorboard extra)",
+    )
+    parser.add_argument(
         "--out", type=Path, default=None, help="output folder (default: runs/ROBOT-MODEL-PLANNER-seedK)"
     )
 
@@ -91,22 +98,11 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="delay each MPC action by the whole control periods its decision took (off by default)",
     )
-    parser.add_argument("--no-video", action="store_true", help="skip flight.mp4")
     parser.add_argument("--camera", default=d.camera)
     parser.add_argument("--fps", type=int, default=d.fps)
     parser.add_argument("--width", type=int, default=d.width)
     parser.add_argument("--height", type=int, default=d.height)
     add_option_flags(parser)
-    parser.add_argument(
-        "--tensorboard",
-        type=Path,
-        default=None,
-        metavar="DIR",
-        help="also log each fit's epochs for TensorBoard under DIR/round-K (the tensorboard extra)",
-    )
-    parser.add_argument(
-        "--out", type=Path, default=None, help="output folder (default: runs/ROBOT-MODEL-PLANNER-seedK)"
-    )
 
 
 def config_from_args(args: argparse.Namespace) -> RunConfig:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import shlex
 import sys
@@ -10,7 +11,7 @@ import time
 from pathlib import Path
 
 from mjlearn.cli import run as run_cli
-from mjlearn.cli.args import add_grid_flags, check_outputs, grid_options, resolve_threads
+from mjlearn.cli.args import add_grid_flags, check_outputs, grid_options, parse_options, resolve_threads
 from mjlearn.errors import EXIT_ENVIRONMENT
 
 HELP = (
@@ -72,6 +73,7 @@ def _given_flags(args: argparse.Namespace) -> set[str]:
 
 def study_from_args(args: argparse.Namespace):
     """The StudyConfig the flags describe; raises ConfigError / UnknownNameError on bad input."""
+    from mjlearn.experiments.config import options_for_model
     from mjlearn.experiments.study import StudyConfig, parse_axis
 
     given = _given_flags(args)
@@ -79,8 +81,15 @@ def study_from_args(args: argparse.Namespace):
     args.threads = None
     args.no_video = not args.video
     axes = tuple(parse_axis(text) for text in args.vary)
+    options = parse_options(args.model_option, "--model-option")  # each goes to the models that have it
+    args.model_option = []
     base = run_cli.config_from_args(args)
-    return StudyConfig(axes=axes, seeds=args.seeds, base=base, fixed=tuple(sorted(given)))
+    base = dataclasses.replace(
+        base, model_options=tuple(options_for_model(base.model, dict(options)).items())
+    )
+    return StudyConfig(
+        axes=axes, seeds=args.seeds, base=base, fixed=tuple(sorted(given)), model_options=options
+    )
 
 
 def _say(line: str) -> None:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from mjlearn.dynamics import ORACLE
 from mjlearn.evaluation.experiment_plots import plot_comparison
-from mjlearn.experiments.config import CompareConfig
+from mjlearn.experiments.config import CompareConfig, options_for_model
 from mjlearn.experiments.grid import Cell, GridOptions
 from mjlearn.experiments.study import Axis, StudyConfig, run_study
 from mjlearn.experiments.study import cells as study_cells
@@ -23,11 +23,17 @@ OUTPUTS = (*STUDY_OUTPUTS, "compare.png")  # results.json first removed, then wr
 def study_of(config: CompareConfig) -> StudyConfig:
     """The study a comparison is: robot x model (the oracle added) x planner, over seeds."""
     models = config.models if ORACLE in config.models else (*config.models, ORACLE)
-    base = dataclasses.replace(config.base, task=config.task, model_options=config.all_model_options)
+    options = config.all_model_options
+    base = dataclasses.replace(
+        config.base,
+        task=config.task,
+        model_options=tuple(options_for_model(config.base.model, dict(options)).items()),
+    )
     return StudyConfig(
         axes=(Axis("robot", config.robots), Axis("model", models), Axis("planner", config.planners)),
         seeds=config.seeds,
         base=base,
+        model_options=options,
     )
 
 

@@ -128,6 +128,8 @@ class StudyConfig:
     seeds: int = 3  # seeds base.seed .. base.seed + seeds - 1 per combination
     base: RunConfig = dataclasses.field(default_factory=lambda: RunConfig(video=False))  # the fixed rest
     fixed: tuple[str, ...] = ()  # fields (and model./planner. options) given explicitly: never axes
+    # fixed model options, each given to the models of the study that have it (None: the base's own)
+    model_options: tuple[tuple[str, object], ...] | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.seeds, int) or isinstance(self.seeds, bool) or self.seeds < 1:
@@ -147,9 +149,14 @@ class StudyConfig:
                 )
         self._check_options()
 
+    @property
+    def fixed_model_options(self) -> tuple[tuple[str, object], ...]:
+        """The model options every cell starts from (each model takes those it has)."""
+        return self.base.model_options if self.model_options is None else self.model_options
+
     def _fixed_in_base(self, field: str, defaults: RunConfig) -> bool:
         if field.startswith(MODEL_PREFIX):
-            return field[len(MODEL_PREFIX) :] in dict(self.base.model_options)
+            return field[len(MODEL_PREFIX) :] in dict(self.fixed_model_options)
         if field.startswith(PLANNER_PREFIX):
             return field[len(PLANNER_PREFIX) :] in dict(self.base.planner_options)
         return field != "video" and getattr(self.base, field) != getattr(defaults, field)
@@ -158,6 +165,12 @@ class StudyConfig:
         from mjlearn.planners.base import PlannerConfig
 
         models = [m for m in self.values("model") if not is_oracle(m)]
+        for key, _ in self.fixed_model_options:
+            if not any(key in _model_fields(m) for m in models):
+                known = "; ".join(f"{m}: {', '.join(sorted(_model_fields(m)))}" for m in models)
+                raise ConfigError(
+                    f"--model-option {key}: no model in this study has it (options of {known or 'none'})"
+                )
         for axis in self.axes:
             key = axis.field.partition(".")[2]
             if axis.field.startswith(MODEL_PREFIX) and not any(key in _model_fields(m) for m in models):
@@ -229,7 +242,9 @@ def _cell(study: StudyConfig, combination: dict, seed: int) -> StudyCell:
     applies = dict(combination)
     # a fixed --model-option goes to the models that have it (one that none has stays, and is refused)
     anywhere = set().union(*(_model_fields(m) for m in study.values("model")))
-    model_options = {k: v for k, v in base.model_options if k in _model_fields(model) or k not in anywhere}
+    model_options = {
+        k: v for k, v in study.fixed_model_options if k in _model_fields(model) or k not in anywhere
+    }
     planner_options = dict(base.planner_options)
     for field, value in combination.items():
         key = field.partition(".")[2]
