@@ -48,6 +48,10 @@ class DatasetError(MjlearnError):
     exit_code = 3
 
 
+class LogFileError(DatasetError):
+    """A real flight log (mjlearn import) that is not of its format, lacks a column or holds bad rows."""
+
+
 class ModelFileError(MjlearnError):
     """A saved model that is missing, corrupt, of another version or for another robot/observation set."""
 

@@ -122,10 +122,8 @@ def test_metadata_is_typed_and_keeps_what_it_does_not_know(tmp_path):
     data = labelled([2, 3])
     path = data.save(tmp_path / "d.npz")
     assert Dataset.load(path).meta == data.meta
-    meta = DatasetMeta.from_json(
-        {"robot": "crazyflie", "variables": ["x"], "units": ["m"], "source_sha256": "ab"}
-    )
-    assert meta.variables == ("x",) and meta.extra == {"source_sha256": "ab"}
+    meta = DatasetMeta.from_json({"robot": "crazyflie", "variables": ["x"], "units": ["m"], "pilot": "ab"})
+    assert meta.variables == ("x",) and meta.extra == {"pilot": "ab"}
     assert DatasetMeta.from_json(meta.to_json()) == meta
     with pytest.raises(DatasetError, match="must be a list"):
         DatasetMeta.from_json({"variables": "x"})

@@ -14,10 +14,12 @@ COMMANDS = {
     "robots": "robots",
     "rollout": "rollout",
     "collect": "collect",
+    "import": "import_log",
     "train": "train",
     "evaluate": "evaluate",
     "run": "run",
     "compare": "compare",
+    "compare-models": "compare_models",
     "sweep": "sweep",
     "bench": "bench",
 }

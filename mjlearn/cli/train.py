@@ -6,23 +6,35 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from mjlearn.cli.args import add_option_flags, add_thread_flags, check_seed, parse_options, resolve_threads
+from mjlearn.cli.args import (
+    add_option_flags,
+    add_thread_flags,
+    check_seed,
+    names,
+    parse_options,
+    resolve_threads,
+)
 from mjlearn.data import Dataset
 from mjlearn.errors import ConfigError
 from mjlearn.fileio import write_json
 
-HELP = "fit a dynamics model (lstsq, mlp, ensemble, structured, gp) to a dataset; write DIR/model.pt"
+HELP = "fit a dynamics model (lstsq, mlp, ensemble, structured, gp, physics, residual) to a dataset; write DIR/model.pt"
 SHORTCUTS = ("epochs", "hidden", "layers", "lr")  # --epochs N is --model-option epochs=N
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from mjlearn.models import available_models
 
-    parser.add_argument("--data", required=True, help="dataset .npz (split by episode into train/val/test)")
+    parser.add_argument(
+        "--data", required=True, help="dataset .npz (split by episode, or by flight, into train/val/test)"
+    )
     parser.add_argument("--model", required=True, choices=available_models(), help="model to fit")
     parser.add_argument("--out", required=True, type=Path, help="output directory")
     parser.add_argument("--val-data", help="separate validation dataset (then --data splits into train/test)")
     add_option_flags(parser, planner=False)
+    parser.add_argument(
+        "--channels", type=names, default=(), help="data channels the model takes as inputs (e.g. dt,vbat)"
+    )
     parser.add_argument("--epochs", type=int, help="shortcut for --model-option epochs=N (network models)")
     parser.add_argument("--hidden", type=int, help="shortcut for --model-option hidden=N (network models)")
     parser.add_argument("--layers", type=int, help="shortcut for --model-option layers=N (network models)")
@@ -51,7 +63,15 @@ def main(args: argparse.Namespace) -> int:
         train, test = _split(data, (0.9, 0.1), args.seed)
     else:
         train, validation, test = _split(data, (0.8, 0.1, 0.1), args.seed)
-    model = make_model(args.model, data.robot, data.variables, seed=args.seed, device=args.device, **options)
+    model = make_model(
+        args.model,
+        data.robot,
+        data.variables,
+        seed=args.seed,
+        device=args.device,
+        channels=args.channels,
+        **options,
+    )
     history = model.fit(train, validation, progress=args.progress)
     test_metrics = one_step(model, test)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -63,6 +83,8 @@ def main(args: argparse.Namespace) -> int:
             "config": dataclasses.asdict(model.config),
             "robot": model.robot,
             "variables": list(model.variables),
+            "channels": list(model.channels),
+            "action_unit": model.action_unit,
             "seed": args.seed,
             "data": str(args.data),
             "episodes": {
@@ -70,6 +92,7 @@ def main(args: argparse.Namespace) -> int:
                 "validation": validation.n_episodes,
                 "test": test.n_episodes,
             },
+            "flights": {"train": train.n_flights, "validation": validation.n_flights, "test": test.n_flights},
             "fit": history,
             "validation": one_step(model, validation),
             "test": test_metrics,
@@ -81,9 +104,10 @@ def main(args: argparse.Namespace) -> int:
 
 
 def _split(data: Dataset, fractions: tuple[float, ...], seed: int) -> tuple[Dataset, ...]:
-    if data.n_episodes < len(fractions):
+    if data.n_flights < len(fractions):
+        unit = "flight" if data.meta.flights else "episode"
         raise ConfigError(
-            f"{data.n_episodes} episode(s) cannot be split by episode into {len(fractions)} parts; "
-            "record more episodes or pass --val-data"
+            f"{data.n_flights} {unit}(s) cannot be split by {unit} into {len(fractions)} parts; "
+            f"record more {unit}s or pass --val-data"
         )
     return data.split(fractions, seed=seed)

@@ -5,10 +5,15 @@ File format (`.npz`, format version 1), arrays with episodes stored back to back
 - `observations` (S, d)  float64: what the sensors saw, same rows as `states`
 - `actions`      (A, 4)  float64: thrusts applied (N), T_e rows per episode
 - `lengths`      (E,)    int64:   control steps T_e per episode (S = A + E)
+- `channels`     (S, k)  float64: extra inputs named in `meta.channels` (an imported log's step
+                                   duration `dt`, battery `vbat`), same rows as `states`; k may be 0
 - `metadata`     ()      str:     JSON record: format, version, and the fields of `DatasetMeta`
-                                   (robot, control_dt, variables and units of `observations`,
-                                   controller, observation config, seed, end_reasons, ...)
+                                   (robot, control_dt, variables and units of `observations`, action
+                                   unit and range, channels, flights, controller, seed, end_reasons,
+                                   an imported log's source file and SHA-256, ...)
 Transitions never cross an episode boundary: (x_t, u_t, x_{t+1}) are taken within each episode.
+Imported real logs have no ground truth: their `states` have 0 columns (`meta.state_variables` is
+empty). Files written before `channels` existed read back with k = 0.
 """
 
 from __future__ import annotations
@@ -41,10 +46,23 @@ class Dataset:
     actions: np.ndarray  # (A, 4) actions
     lengths: np.ndarray  # (E,) control steps per episode
     meta: DatasetMeta = DatasetMeta()  # what the data are (robot, variables, how they were gathered)
+    channels: np.ndarray | None = None  # (S, k) extra inputs named in meta.channels (None: k = 0)
 
     def __post_init__(self) -> None:
         if not isinstance(self.meta, DatasetMeta):
             raise DatasetError(f"meta must be a DatasetMeta, got {type(self.meta).__name__}")
+        if self.channels is None:
+            object.__setattr__(self, "channels", np.zeros((self.states.shape[0], 0)))
+        if self.channels.shape != (self.states.shape[0], len(self.meta.channels)):
+            raise DatasetError(
+                f"channels must be one row per state with one column per named channel "
+                f"({self.states.shape[0]}, {len(self.meta.channels)}), got {self.channels.shape}"
+            )
+        if self.meta.flights and len(self.meta.flights) != np.asarray(self.lengths).size:
+            raise DatasetError(
+                f"metadata names the flight of {len(self.meta.flights)} episodes; the data hold "
+                f"{np.asarray(self.lengths).size}"
+            )
         lengths = np.asarray(self.lengths)
         if lengths.ndim != 1 or np.any(lengths < 0):
             raise DatasetError(f"lengths must be a 1-d array of non-negative step counts, got {lengths!r}")
@@ -88,14 +106,25 @@ class Dataset:
         episodes: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]],
         meta: DatasetMeta,
         width: int | None = None,
+        channels: Sequence[np.ndarray] | None = None,
     ) -> Dataset:
         """Episodes of (T+1 states, T+1 observations, T actions) stored back to back.
 
+        `channels`: one (T+1, k) array per episode for the channels `meta` names (default: none).
         `width` (observation columns) is needed only when there are no episodes (default: the meta's).
         """
+        k = len(meta.channels)
         if not episodes:
             width = len(meta.variables) if width is None else width
-            return cls(np.zeros((0, 12)), np.zeros((0, width)), np.zeros((0, 4)), np.zeros(0, np.int64), meta)
+            n_state = len(meta.state_variables)
+            return cls(
+                np.zeros((0, n_state)),
+                np.zeros((0, width)),
+                np.zeros((0, 4)),
+                np.zeros(0, np.int64),
+                meta,
+                np.zeros((0, k)),
+            )
         states, observations, actions = zip(*episodes)
         return cls(
             states=np.concatenate(states),
@@ -103,6 +132,7 @@ class Dataset:
             actions=np.concatenate(actions),
             lengths=np.array([a.shape[0] for a in actions], dtype=np.int64),
             meta=meta,
+            channels=None if channels is None or k == 0 else np.concatenate(channels),
         )
 
     def _offsets(self) -> tuple[np.ndarray, np.ndarray]:
@@ -116,6 +146,17 @@ class Dataset:
         t = int(self.lengths[index])
         return self.states[s0 : s0 + t + 1], self.observations[s0 : s0 + t + 1], self.actions[a0 : a0 + t]
 
+    def episode_channels(self, index: int) -> np.ndarray:
+        """(T+1, k) channel rows of one episode, aligned with its states."""
+        s0 = self._offsets()[0][index]
+        return self.channels[s0 : s0 + int(self.lengths[index]) + 1]
+
+    def _transition_starts(self) -> np.ndarray:
+        keep = np.ones(self.states.shape[0], dtype=bool)
+        state_start, _ = self._offsets()
+        keep[state_start + self.lengths] = False  # the last state of an episode starts no transition
+        return np.flatnonzero(keep)
+
     def transitions(
         self, source: Literal["observations", "states"] = "observations"
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -123,52 +164,90 @@ class Dataset:
         if source not in ("observations", "states"):
             raise ConfigError(f"source must be 'observations' or 'states', got {source!r}")
         rows = getattr(self, source)
-        keep = np.ones(rows.shape[0], dtype=bool)
-        state_start, _ = self._offsets()
-        keep[state_start + self.lengths] = False  # the last state of an episode starts no transition
-        before = np.flatnonzero(keep)
+        before = self._transition_starts()
         return rows[before], self.actions, rows[before + 1]
+
+    def transition_channels(self) -> np.ndarray:
+        """(n, k) channels at the start x_t of each transition, in `transitions()` order."""
+        return self.channels[self._transition_starts()]
+
+    @property
+    def flight_ids(self) -> np.ndarray:
+        """(E,) the flight of each episode: `meta.flights`, or one flight per episode."""
+        if self.meta.flights:
+            return np.asarray(self.meta.flights, dtype=np.int64)
+        return np.arange(self.n_episodes, dtype=np.int64)
+
+    @property
+    def n_flights(self) -> int:
+        return int(np.unique(self.flight_ids).size)
 
     # -- combining -------------------------------------------------------------------------------
     def select(self, episodes) -> Dataset:
         """A dataset holding only the given episodes, in the given order."""
-        parts = [self.episode(int(i)) for i in episodes]
-        reasons = self.meta.end_reasons
-        meta = (
-            self.meta.replace(end_reasons=tuple(reasons[int(i)] for i in episodes)) if reasons else self.meta
+        episodes = [int(i) for i in episodes]
+        parts = [self.episode(i) for i in episodes]
+        changes = {}
+        if self.meta.end_reasons:
+            changes["end_reasons"] = tuple(self.meta.end_reasons[i] for i in episodes)
+        if self.meta.flights:
+            changes["flights"] = tuple(self.meta.flights[i] for i in episodes)
+        return Dataset.from_episodes(
+            parts,
+            self.meta.replace(**changes),
+            width=self.observations.shape[1],
+            channels=[self.episode_channels(i) for i in episodes],
         )
-        return Dataset.from_episodes(parts, meta, width=self.observations.shape[1])
 
     def split(self, fractions=(0.8, 0.1, 0.1), seed: int = 0) -> tuple[Dataset, ...]:
-        """Split by whole episodes (shuffled by `seed`) into parts of the given fractions."""
+        """Split by whole flights (shuffled by `seed`) into parts of the given fractions of flights.
+
+        Simulated episodes are each their own flight; an imported log's episodes (continuous runs)
+        keep their flight together, so no flight is both trained and tested on.
+        """
         fractions = np.asarray(fractions, dtype=float)
         if np.any(fractions < 0) or not np.isclose(fractions.sum(), 1.0):
             raise ConfigError(f"split fractions must be non-negative and sum to 1, got {fractions.tolist()}")
-        if self.n_episodes < len(fractions):
-            raise ConfigError(f"cannot split {self.n_episodes} episodes into {len(fractions)} parts")
-        order = np.random.default_rng(seed).permutation(self.n_episodes)
-        counts = np.floor(fractions * self.n_episodes).astype(int)
-        counts[np.argmax(fractions)] += self.n_episodes - counts.sum()
+        flights = self.flight_ids
+        unique = np.unique(flights)
+        n = unique.size
+        if n < len(fractions):
+            unit = "episodes" if not self.meta.flights else "flights"
+            raise ConfigError(f"cannot split {n} {unit} into {len(fractions)} parts")
+        order = unique[np.random.default_rng(seed).permutation(n)]
+        counts = np.floor(fractions * n).astype(int)
+        counts[np.argmax(fractions)] += n - counts.sum()
         for i in np.flatnonzero((counts == 0) & (fractions > 0)):  # every asked-for part gets one
             donor = int(np.argmax(counts))
             counts[donor] -= 1
             counts[i] += 1
         bounds = np.concatenate([[0], np.cumsum(counts)])
-        return tuple(self.select(order[a:b]) for a, b in zip(bounds[:-1], bounds[1:]))
+        episodes_of: dict[int, list[int]] = {}
+        for episode, flight in enumerate(flights.tolist()):
+            episodes_of.setdefault(flight, []).append(episode)
+        return tuple(
+            self.select([e for f in order[a:b].tolist() for e in episodes_of[f]])
+            for a, b in zip(bounds[:-1], bounds[1:])
+        )
 
     def concatenate(self, *others: Dataset) -> Dataset:
         """This dataset's episodes followed by the others' (same robot and variables required)."""
         for other in others:
-            for key in ("robot", "variables", "control_dt"):
+            for key in ("robot", "variables", "control_dt", "action_unit", "channels"):
                 if getattr(other.meta, key) != getattr(self.meta, key):
                     raise DatasetError(
                         f"cannot concatenate datasets with different {key}: "
                         f"{getattr(self.meta, key)!r} and {getattr(other.meta, key)!r}"
                     )
         sets = (self, *others)
+        flights, offset = [], 0
+        for d in sets:  # flights stay distinct across the datasets
+            flights.extend(int(f) + offset for f in d.flight_ids)
+            offset += int(d.flight_ids.max(initial=-1)) + 1
         meta = self.meta.replace(
             end_reasons=tuple(r for d in sets for r in (d.meta.end_reasons or (None,) * d.n_episodes)),
             sources=tuple(d.meta.controller for d in sets),
+            flights=tuple(flights) if any(d.meta.flights for d in sets) else (),
         )
         return replace(
             self,
@@ -177,6 +256,7 @@ class Dataset:
             actions=np.concatenate([d.actions for d in sets]),
             lengths=np.concatenate([d.lengths for d in sets]),
             meta=meta,
+            channels=np.concatenate([d.channels for d in sets]),
         )
 
     # -- files -----------------------------------------------------------------------------------
@@ -191,6 +271,7 @@ class Dataset:
                 observations=self.observations,
                 actions=self.actions,
                 lengths=self.lengths.astype(np.int64),
+                channels=self.channels,
                 metadata=np.array(dumps(meta)),
             )
         return path
@@ -211,6 +292,8 @@ class Dataset:
                         f"{path.name} is not an mjlearn dataset: it lacks {', '.join(missing)}"
                     )
                 arrays = {k: archive[k] for k in _ARRAYS}
+                if "channels" in archive.files:
+                    arrays["channels"] = archive["channels"]
                 meta = json.loads(str(archive["metadata"]))
         except DatasetError:
             raise
@@ -229,6 +312,7 @@ class Dataset:
         meta.pop("format")
         meta.pop("version")
         dataset = cls(meta=DatasetMeta.from_json(meta, path.name), **arrays)
-        if not all(np.all(np.isfinite(a)) for a in (dataset.states, dataset.observations, dataset.actions)):
+        arrays = (dataset.states, dataset.observations, dataset.actions, dataset.channels)
+        if not all(np.all(np.isfinite(a)) for a in arrays):
             raise DatasetError(f"{path.name} contains NaN or inf values")
         return dataset

@@ -13,6 +13,9 @@ from dataclasses import dataclass, field
 from mjlearn.errors import DatasetError
 from mjlearn.state import STATE_NAMES, STATE_UNITS
 
+THRUST_NAMES = ("thrust_1", "thrust_2", "thrust_3", "thrust_4")  # simulated actions: thrusts in newtons
+NEWTONS = "N"  # the action unit of simulated data, and the one MPC, the mixer and the MJCF expect
+
 
 @dataclass(frozen=True)
 class DatasetMeta:
@@ -33,12 +36,48 @@ class DatasetMeta:
     end_reasons: tuple[str | None, ...] = ()  # how each episode ended (None where unknown)
     sources: tuple[str | None, ...] = ()  # controllers of concatenated datasets, in order
     mjlearn_version: str = ""  # the mjlearn that wrote the data
+    action_names: tuple[str, ...] = THRUST_NAMES  # names of the action columns
+    action_unit: str = NEWTONS  # their unit: "N" (thrusts) or a log's own ("pwm"); see `actions_in_newtons`
+    action_range: tuple[float, float] | None = None  # declared range of the actions in their unit
+    channels: tuple[str, ...] = ()  # extra per-row inputs a model may take (an imported log's dt, vbat)
+    channel_units: tuple[str, ...] = ()  # their units
+    flights: tuple[int, ...] = ()  # flight of each episode (empty: every episode is its own flight)
+    source_file: str | None = None  # an imported log's file name
+    source_sha256: str | None = None  # its SHA-256
+    source_format: str | None = None  # its format (mjlearn import --format)
+    import_options: dict = field(default_factory=dict)  # the import's options (units, dt, ...)
+    import_report: dict = field(default_factory=dict)  # what the import found: rows dropped and why, ...
     extra: dict = field(default_factory=dict)  # anything else a producer records
 
     def __post_init__(self) -> None:
         if len(self.units) != len(self.variables):
             raise DatasetError(
                 f"dataset metadata has {len(self.variables)} variables but {len(self.units)} units"
+            )
+        if len(self.channel_units) != len(self.channels):
+            raise DatasetError(
+                f"dataset metadata has {len(self.channels)} channels but {len(self.channel_units)} units"
+            )
+        if len(self.action_names) != 4:
+            raise DatasetError(f"dataset metadata must name 4 action columns, got {list(self.action_names)}")
+        if self.action_range is not None and not (
+            len(self.action_range) == 2 and self.action_range[0] < self.action_range[1]
+        ):
+            raise DatasetError(f"action_range must be (low, high) with low < high, got {self.action_range!r}")
+
+    @property
+    def actions_in_newtons(self) -> bool:
+        """Whether the actions are thrusts in newtons (what MPC, the mixer and the MJCF work in)."""
+        return self.action_unit == NEWTONS
+
+    def require_newtons(self, consumer: str) -> None:
+        """Raise DatasetError unless the actions are thrusts in newtons; `consumer` says who needs them."""
+        if not self.actions_in_newtons:
+            low_high = "" if self.action_range is None else f" in {list(self.action_range)}"
+            raise DatasetError(
+                f"{consumer} needs actions that are thrusts in newtons; these data's actions are "
+                f"{self.action_unit}{low_high} ({', '.join(self.action_names)}); use data whose actions "
+                "are thrusts (simulated data), or a model that maps them to thrust (physics, residual)"
             )
 
     def replace(self, **changes) -> DatasetMeta:
@@ -61,11 +100,23 @@ class DatasetMeta:
         names = {f.name for f in dataclasses.fields(cls)}
         known = {k: v for k, v in values.items() if k in names}
         extra = {**known.pop("extra", {}), **{k: v for k, v in values.items() if k not in names}}
-        for key in ("variables", "units", "state_variables", "end_reasons", "sources"):
-            if key in known:
-                if not isinstance(known[key], (list, tuple)):
-                    raise DatasetError(f"{source}: metadata {key!r} must be a list, got {known[key]!r}")
-                known[key] = tuple(known[key])
+        for key in (
+            "variables",
+            "units",
+            "state_variables",
+            "end_reasons",
+            "sources",
+            "action_names",
+            "action_range",
+            "channels",
+            "channel_units",
+            "flights",
+        ):
+            if known.get(key) is None:  # absent, or an action_range of None
+                continue
+            if not isinstance(known[key], (list, tuple)):
+                raise DatasetError(f"{source}: metadata {key!r} must be a list, got {known[key]!r}")
+            known[key] = tuple(known[key])
         try:
             return cls(**known, extra=extra)
         except TypeError as error:

@@ -21,7 +21,11 @@ import torch
 
 @runtime_checkable
 class OneStepModel(Protocol):
-    """A fitted one-step model x_{t+1} = f(x_t, u_t), batched over rows (mjlearn.models implement it)."""
+    """A fitted one-step model x_{t+1} = f(x_t, u_t), batched over rows (mjlearn.models implement it).
+
+    A model may say the unit of the actions it was trained on as `action_unit`; ModelDynamics plans
+    only through models whose actions are thrusts in newtons ("N", assumed when it says nothing).
+    """
 
     variables: tuple[str, ...]  # names of the observation columns it predicts
     device: torch.device  # where its tensors live

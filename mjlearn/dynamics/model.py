@@ -12,8 +12,9 @@ from typing import Literal, get_args
 
 import torch
 
+from mjlearn.data.meta import NEWTONS
 from mjlearn.dynamics.base import OneStepModel, Prediction, TrajectoryDynamics
-from mjlearn.errors import ConfigError
+from mjlearn.errors import ConfigError, ModelFileError
 from mjlearn.history import pad, shift
 
 Propagation = Literal[
@@ -37,8 +38,15 @@ class ModelDynamics(TrajectoryDynamics):
 
         `variance`: also return predictive variance (across particles, or the model's own for "mean"),
         for planners that penalise flying where the model is unsure. Raises ConfigError for a
-        propagation the model cannot do.
+        propagation the model cannot do, ModelFileError for a model trained on actions that are not
+        thrusts in newtons (a real log's PWM commands): planners plan thrusts within the MJCF's limits.
         """
+        unit = getattr(model, "action_unit", NEWTONS)
+        if unit != NEWTONS:
+            raise ModelFileError(
+                f"MPC plans thrusts in newtons; this {getattr(model, 'name', 'model')} was trained on "
+                f"actions in {unit} (imported real data), so it cannot plan: train it on simulated data"
+            )
         self.model = model
         self.variables = tuple(model.variables)
         self.device = torch.device(model.device)

@@ -73,7 +73,7 @@ def one_step(model: DynamicsModel, data: Dataset, reference: Dataset | None = No
     training split, say) so that errors on several splits share one scale.
     """
     t = model.transitions(data)
-    predicted = model.predict(torch.as_tensor(t.x), torch.as_tensor(t.u), context=t.context).cpu().numpy()
+    predicted = _predict(model, t.x, t.u, t.context).cpu().numpy()
     error = difference(predicted, t.x + t.dx, model.angles)
     mse = (error**2).mean(0)
     scale = t.dx if reference is None else model.transitions(reference).dx
@@ -90,12 +90,22 @@ def one_step(model: DynamicsModel, data: Dataset, reference: Dataset | None = No
     }
 
 
+def _predict(model: DynamicsModel, x: np.ndarray, inputs: np.ndarray, context: np.ndarray) -> torch.Tensor:
+    """One step from transitions' x, inputs (the actions, then the model's channels) and windows."""
+    x, inputs = torch.as_tensor(x), torch.as_tensor(inputs)
+    channels = inputs[:, 4:] if model.channels else None
+    return model.predict(x, inputs[:, :4], context=context, channels=channels)
+
+
 @torch.no_grad()
-def open_loop_batch(model: DynamicsModel, x0, actions, member=None, context=None) -> np.ndarray:
+def open_loop_batch(
+    model: DynamicsModel, x0, actions, member=None, context=None, channels=None
+) -> np.ndarray:
     """Open-loop prediction: (N, d) starts and (N, T, 4) actions -> (N, T + 1, d) states, float64.
 
     `context`: the (N, K, d + 4) history windows of the starts, for a model with history (None: the
-    starts have no past); the window then shifts through the predictions.
+    starts have no past); the window then shifts through the predictions. `channels` (N, T, k): the
+    model's channels at each step (default: their training medians).
     """
     x = torch.as_tensor(np.asarray(x0, np.float64), device=model.device)
     actions = torch.as_tensor(np.asarray(actions, np.float64), device=model.device)
@@ -105,9 +115,13 @@ def open_loop_batch(model: DynamicsModel, x0, actions, member=None, context=None
         context = pad(x, actions[:, 0], model.history)
     else:
         context = torch.as_tensor(np.asarray(context, np.float64), device=model.device)
+    if channels is not None:
+        channels = torch.as_tensor(np.asarray(channels, np.float64), device=model.device)
     states = [x]
     for k in range(actions.shape[1]):
-        x_next = model.predict(x, actions[:, k], member, context)
+        x_next = model.predict(
+            x, actions[:, k], member, context, channels=None if channels is None else channels[:, k]
+        )
         if context is not None:
             context = shift(context, x, actions[:, k])
         x = x_next
@@ -115,38 +129,60 @@ def open_loop_batch(model: DynamicsModel, x0, actions, member=None, context=None
     return torch.stack(states, 1).cpu().numpy()
 
 
-def open_loop(model: DynamicsModel, x0: np.ndarray, actions: np.ndarray, context=None) -> np.ndarray:
+def open_loop(
+    model: DynamicsModel, x0: np.ndarray, actions: np.ndarray, context=None, channels=None
+) -> np.ndarray:
     """One trajectory: (d,) start and (T, 4) actions -> (T + 1, d) predicted states, start included;
-    `context` the start's (K, d + 4) history window, for a model with history."""
+    `context` the start's (K, d + 4) history window, for a model with history; `channels` (T, k)."""
     context = None if context is None else np.asarray(context)[None]
-    return open_loop_batch(model, np.asarray(x0)[None], np.asarray(actions)[None], context=context)[0]
+    channels = None if channels is None else np.asarray(channels)[None]
+    return open_loop_batch(
+        model, np.asarray(x0)[None], np.asarray(actions)[None], context=context, channels=channels
+    )[0]
 
 
-def episode_open_loop(model: DynamicsModel, observations, actions, start: int, horizon: int) -> np.ndarray:
+def episode_open_loop(
+    model: DynamicsModel, observations, actions, start: int, horizon: int, channels=None
+) -> np.ndarray:
     """Open-loop prediction from step `start` of one episode along its true actions, fed the true
-    history window before `start` (mjlearn.history): (horizon + 1, d) states, start included."""
+    history window before `start` (mjlearn.history) and the episode's (T + 1, k) `channels` for a
+    model that takes some: (horizon + 1, d) states, start included."""
     context = window_at(observations, actions, start, model.history) if model.history else None
-    return open_loop(model, observations[start], actions[start : start + horizon], context)
+    steps = None if channels is None else channels[start : start + horizon]
+    return open_loop(model, observations[start], actions[start : start + horizon], context, steps)
+
+
+def model_channels(model: DynamicsModel, data: Dataset, episode: int) -> np.ndarray | None:
+    """(T + 1, k) values of the model's channels along one episode (None for a model without any)."""
+    if not model.channels:
+        return None
+    model.transitions(data)  # checks that the data has them
+    columns = [data.meta.channels.index(c) for c in model.channels]
+    return data.episode_channels(episode)[:, columns]
 
 
 def _windows(
-    data: Dataset, horizon: int, n_starts: int, seed: int, history: int = 0
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """True (N, H + 1, d) observation windows, their (N, H, 4) actions and the (N, K, d + 4) history
-    windows of the start points, from random start points (H = horizon, K = history)."""
+    data: Dataset, horizon: int, n_starts: int, seed: int, model: DynamicsModel | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    """True (N, H + 1, d) observation windows, their (N, H, 4) actions, the (N, K, d + 4) history
+    windows of the start points and the (N, H, k) model channels, from random start points
+    (H = horizon, K = the model's history, k its channels)."""
     candidates = [(e, t) for e in range(data.n_episodes) for t in range(int(data.lengths[e]) - horizon + 1)]
     if not candidates:
         raise DatasetError(f"no test episode has {horizon} steps; use a shorter horizon")
     rng = np.random.default_rng(seed)
     picks = rng.choice(len(candidates), size=min(n_starts, len(candidates)), replace=False)
-    windows, actions, contexts = [], [], []
+    windows, actions, contexts, channels = [], [], [], []
+    history = 0 if model is None else model.history
     for i in sorted(picks):
         e, t = candidates[i]
         _, observations, acts = data.episode(e)
         windows.append(observations[t : t + horizon + 1])
         actions.append(acts[t : t + horizon])
         contexts.append(window_at(observations, acts, t, history))
-    return np.stack(windows), np.stack(actions), np.stack(contexts)
+        if model is not None and model.channels:
+            channels.append(model_channels(model, data, e)[t : t + horizon])
+    return np.stack(windows), np.stack(actions), np.stack(contexts), np.stack(channels) if channels else None
 
 
 def kstep(model: DynamicsModel, data: Dataset, horizon: int = 50, n_starts: int = 200, seed: int = 0) -> dict:
@@ -155,8 +191,8 @@ def kstep(model: DynamicsModel, data: Dataset, horizon: int = 50, n_starts: int 
         raise ConfigError(f"horizon must be >= 1, got {horizon}")
     model.transitions(data)  # checks robot and variables
     horizon = min(horizon, int(data.lengths.max()))
-    true, actions, context = _windows(data, horizon, n_starts, seed, model.history)
-    predicted = open_loop_batch(model, true[:, 0], actions, context=context)
+    true, actions, context, channels = _windows(data, horizon, n_starts, seed, model)
+    predicted = open_loop_batch(model, true[:, 0], actions, context=context, channels=channels)
     error = difference(predicted[:, 1:], true[:, 1:], model.angles)  # (N, K, d)
     change = difference(true[:, 1:], true[:, :1], model.angles)
     nmse = np.array(
@@ -186,7 +222,10 @@ def kstep(model: DynamicsModel, data: Dataset, horizon: int = 50, n_starts: int 
 def calibration(model: DynamicsModel, data: Dataset) -> dict:
     """How well predicted variances match one-step errors (meaningful for ensemble and GP)."""
     t = model.transitions(data)
-    mean, variance = model.predict_with_variance(torch.as_tensor(t.x), torch.as_tensor(t.u), t.context)
+    inputs = torch.as_tensor(t.u)
+    mean, variance = model.predict_with_variance(
+        torch.as_tensor(t.x), inputs[:, :4], t.context, channels=inputs[:, 4:] if model.channels else None
+    )
     error = difference(mean.cpu().numpy(), t.x + t.dx, model.angles)
     variance = variance.cpu().numpy()
     keep = informative(t.dx.std(0)) & np.all(variance > 0, axis=0)

@@ -12,7 +12,7 @@ import numpy as np
 from mjlearn.data import Dataset
 from mjlearn.errors import DatasetError
 from mjlearn.evaluation.figures import pyplot, save_figure
-from mjlearn.evaluation.model_metrics import episode_open_loop
+from mjlearn.evaluation.model_metrics import episode_open_loop, model_channels
 from mjlearn.models.base import DynamicsModel
 
 
@@ -45,7 +45,8 @@ def plot_trajectories(
     fig, axes = plt.subplots(rows, columns, figsize=(3.6 * columns, 2.3 * rows), sharex=True, squeeze=False)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for name, colour in zip(models, colours):
-        predicted = episode_open_loop(models[name], observations, actions, start, horizon)
+        channels = model_channels(models[name], data, episode)
+        predicted = episode_open_loop(models[name], observations, actions, start, horizon, channels)
         for i, ax in enumerate(axes.flat[: len(variables)]):
             ax.plot(time_ms, _display(predicted[:, i], variables[i]), color=colour, lw=1.3, label=name)
     for i, ax in enumerate(axes.flat):

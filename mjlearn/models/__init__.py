@@ -1,6 +1,8 @@
 """Learned dynamics models behind one interface (base.DynamicsModel), by registry name.
 
-lstsq: eqs. (13)-(14); mlp: eqs. (15)-(16); ensemble: PETS; structured: eq. (12); gp: exact GP.
+lstsq: eqs. (13)-(14); mlp: eqs. (15)-(16); ensemble: PETS; structured: eq. (12); gp: exact GP;
+physics: the MJCF in MuJoCo, step by step (the sim-to-real reference); residual: physics + a learned
+correction.
 Add a model by adding a module with a `@register_model` class and importing it here.
 """
 
@@ -9,7 +11,7 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 
-from mjlearn.models import ensemble, gp, lstsq, mlp, structured  # noqa: F401  (registers the models)
+from mjlearn.models import ensemble, gp, lstsq, mlp, physics, residual, structured  # noqa: F401  (registers)
 from mjlearn.models.base import MODELS, DynamicsModel, config_from_dict, model_class, register_model
 
 
@@ -19,11 +21,22 @@ def available_models() -> tuple[str, ...]:
 
 
 def make_model(
-    name: str, robot: str, variables: Sequence[str], seed: int = 0, device: str = "cpu", **overrides
+    name: str,
+    robot: str,
+    variables: Sequence[str],
+    seed: int = 0,
+    device: str = "cpu",
+    channels: Sequence[str] = (),
+    **overrides,
 ) -> DynamicsModel:
-    """An unfitted model `name` for `robot` and observation `variables`; `overrides` set config fields."""
+    """An unfitted model `name` for `robot` and observation `variables`; `overrides` set config fields.
+
+    `channels`: data channels (an imported log's `dt`, `vbat`) the model takes as inputs beside u.
+    """
     cls = model_class(name)
-    return cls(robot, variables, config_from_dict(cls, overrides), seed=seed, device=device)
+    return cls(
+        robot, variables, config_from_dict(cls, overrides), seed=seed, device=device, channels=channels
+    )
 
 
 def load_model(

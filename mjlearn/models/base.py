@@ -9,6 +9,12 @@ Every model takes `history=K` (`ModelConfig.history`, default 0): it then sees, 
 the window of the K previous observations and actions within the episode (mjlearn.history: the
 first K steps of an episode are padded by repeating its first row), passed as `context` (N, K, d + 4).
 
+A model may also take named channels of the data as inputs (an imported log's step duration `dt`
+or battery voltage `vbat`): they enter beside the current actions, so `_delta` sees u as (N, 4 + k)
+(the history window's rows hold actions only). In closed loop, where nobody measures them,
+`predict` holds them at their training medians. A model records the unit of the actions it was
+trained on: thrusts in newtons, or a log's PWM commands.
+
 A saved model is one `torch.save` file holding only tensors and a JSON string, read back with
 `weights_only=True`: nothing is unpickled but tensors and plain containers.
 """
@@ -28,6 +34,7 @@ import torch
 
 import mjlearn
 from mjlearn.data import Dataset
+from mjlearn.data.meta import NEWTONS
 from mjlearn.device import resolve_device
 from mjlearn.errors import ConfigError, DatasetError, ModelFileError, UnknownNameError
 from mjlearn.fileio import atomic_write
@@ -61,7 +68,7 @@ class Transitions:
     """(x_t, u_t, wrapped x_{t+1} - x_t) of a dataset and each step's history window, float64."""
 
     x: np.ndarray  # (n, d) observations before the step
-    u: np.ndarray  # (n, 4) actions
+    u: np.ndarray  # (n, 4 + k) actions, then the k channels the model takes
     dx: np.ndarray  # (n, d) change over the step, angles wrapped
     context: np.ndarray  # (n, K, d + 4) the K rows [x, u] before each step (mjlearn.history)
 
@@ -73,12 +80,28 @@ class DynamicsModel(ABC):
     Config: ClassVar[type]  # the model's frozen config dataclass
     n_members: int = 1  # ensemble members (1 except ensembles)
     has_variance: ClassVar[bool] = False  # whether predict_with_variance reports a real variance
+    seeded: ClassVar[bool] = True  # whether the seed changes the fit (False: closed forms, physics)
 
-    def __init__(self, robot: str, variables: Sequence[str], config=None, seed: int = 0, device: str = "cpu"):
+    def __init__(
+        self,
+        robot: str,
+        variables: Sequence[str],
+        config=None,
+        seed: int = 0,
+        device: str = "cpu",
+        channels: Sequence[str] = (),
+    ):
         self.robot = str(robot)
         self.variables = tuple(variables)
         if not self.variables:
             raise ConfigError(f"{self.name}: a model needs at least one observation variable")
+        self.channels = tuple(channels)  # data channels taken as inputs beside the actions
+        if len(set(self.channels)) != len(self.channels):
+            raise ConfigError(f"{self.name}: channels must not repeat, got {list(self.channels)}")
+        self.n_inputs = 4 + len(self.channels)  # width of the u that _delta sees
+        self.channel_defaults = torch.zeros(len(self.channels), dtype=torch.float64)  # training medians
+        self.action_unit = NEWTONS  # the unit of the actions it was trained on (set by fit)
+        self.action_range: tuple[float, float] | None = None
         self.config = self.Config() if config is None else config
         self.seed = int(seed)
         self.device = resolve_device(str(device))
@@ -126,11 +149,20 @@ class DynamicsModel(ABC):
 
     def fit(self, train: Dataset, validation: Dataset | None = None, progress: bool = False) -> dict:
         """Fit to a dataset's observation transitions (validation picks the best epoch where it applies)."""
+        self._adopt(train)
         history = self._fit(
             self.transitions(train), None if validation is None else self.transitions(validation), progress
         )
         self.fitted = True
         return history
+
+    def _adopt(self, train: Dataset) -> None:
+        """Take the training data's action unit and the channels' typical values."""
+        self.action_unit = train.meta.action_unit
+        self.action_range = train.meta.action_range
+        channels = self._channel_rows(train)
+        if channels.shape[0]:
+            self.channel_defaults = torch.as_tensor(np.median(channels, axis=0), dtype=torch.float64)
 
     @torch.no_grad()
     def predict(
@@ -139,13 +171,15 @@ class DynamicsModel(ABC):
         u: torch.Tensor,
         member: torch.Tensor | None = None,
         context: torch.Tensor | None = None,
+        channels: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """(N, d) states and (N, 4) actions -> (N, d) next states, in x's dtype.
 
         `context`: the (N, K, d + 4) history window of each row (mjlearn.history), for a model with
         history K > 0; None is a step with no past (an episode's first), padded by repeating (x, u).
+        `channels` (N, k): the values of the channels the model takes (default: their training medians).
         """
-        x, u, context = self._check(x, u, context)
+        x, u, context = self._check(x, u, context, channels)
         if member is not None:
             member = torch.as_tensor(member, device=self.device).long()
             if member.shape != x.shape[:1] or member.min() < 0 or member.max() >= self.n_members:
@@ -157,10 +191,15 @@ class DynamicsModel(ABC):
 
     @torch.no_grad()
     def predict_with_variance(
-        self, x: torch.Tensor, u: torch.Tensor, context: torch.Tensor | None = None
+        self,
+        x: torch.Tensor,
+        u: torch.Tensor,
+        context: torch.Tensor | None = None,
+        channels: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Mean next state and the variance of the next state, both (N, d); `context` as in `predict`."""
-        x, u, context = self._check(x, u, context)
+        """Mean next state and the variance of the next state, both (N, d); `context` and `channels`
+        as in `predict`."""
+        x, u, context = self._check(x, u, context, channels)
         delta, variance = self._delta_variance(x, u, context)
         return self._step(x, delta), variance.to(x.dtype)
 
@@ -177,6 +216,10 @@ class DynamicsModel(ABC):
             "robot": self.robot,
             "variables": list(self.variables),
             "seed": self.seed,
+            "channels": list(self.channels),
+            "channel_defaults": self.channel_defaults.tolist(),
+            "action_unit": self.action_unit,
+            "action_range": None if self.action_range is None else list(self.action_range),
             "stats": stats,
             "mjlearn_version": mjlearn.__version__,
         }
@@ -229,8 +272,17 @@ class DynamicsModel(ABC):
         if cls is not DynamicsModel and not issubclass(model_cls, cls):
             raise ModelFileError(f"{path.name} holds a {meta['model']!r} model, not a {cls.name!r} model")
         config = config_from_dict(model_cls, meta["config"])
-        model = model_cls(meta["robot"], meta["variables"], config, seed=meta["seed"], device=device)
+        channels = tuple(meta.get("channels", ()))
+        model = model_cls(
+            meta["robot"], meta["variables"], config, seed=meta["seed"], device=device, channels=channels
+        )
+        model.action_unit = meta.get("action_unit", NEWTONS)
+        model.action_range = None if meta.get("action_range") is None else tuple(meta["action_range"])
         try:
+            defaults = torch.tensor(meta.get("channel_defaults", []), dtype=torch.float64)
+            if defaults.shape != (len(channels),):
+                raise ValueError(f"{len(defaults)} channel defaults for {len(channels)} channels")
+            model.channel_defaults = defaults
             model._restore(meta["stats"], {k: v.to(model.device) for k, v in tensors.items()})
         except (KeyError, RuntimeError, ValueError, TypeError) as error:
             raise ModelFileError(
@@ -255,14 +307,27 @@ class DynamicsModel(ABC):
         x, u, x_next = data.transitions("observations")
         dx = x_next - x
         dx[:, self.angles] = wrap_angle(dx[:, self.angles])
+        inputs = np.concatenate([u, self._channel_rows(data)], axis=1)
         return Transitions(
             x=np.asarray(x, np.float64),
-            u=np.asarray(u, np.float64),
+            u=inputs.astype(np.float64),
             dx=dx.astype(np.float64),
             context=dataset_windows(data, self.history).astype(np.float64),
         )
 
-    def _check(self, x, u, context=None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def _channel_rows(self, data: Dataset) -> np.ndarray:
+        """(n, k) values of this model's channels at each transition's start."""
+        missing = [c for c in self.channels if c not in data.meta.channels]
+        if missing:
+            raise DatasetError(
+                f"{self.name} model takes channel(s) {missing} as input; the data has "
+                f"{list(data.meta.channels) or 'no channels'}"
+            )
+        columns = [data.meta.channels.index(c) for c in self.channels]
+        return data.transition_channels()[:, columns]
+
+    def _check(self, x, u, context=None, channels=None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """x as given, u with the channels appended (their defaults when not given), and the window."""
         if not self.fitted:
             raise ConfigError(f"{self.name}: the model has not been fitted (call fit or load_model)")
         x = torch.as_tensor(x, device=self.device)
@@ -276,14 +341,25 @@ class DynamicsModel(ABC):
                 f"got {tuple(x.shape)} and {tuple(u.shape)}"
             )
         if context is None:
-            return x, u, pad(x, u, self.history)
+            context = pad(x, u, self.history)
         context = torch.as_tensor(context, device=self.device, dtype=x.dtype)
         if context.shape != (x.shape[0], self.history, d + 4):
             raise ConfigError(
                 f"{self.name}: expected a history window of shape (N, {self.history}, {d + 4}) = "
                 f"(rows, history, observation + action columns), got {tuple(context.shape)}"
             )
-        return x, u, context
+        k = len(self.channels)
+        if k == 0:
+            return x, u, context
+        if channels is None:
+            channels = self.channel_defaults.to(self.device, x.dtype).expand(x.shape[0], k)
+        channels = torch.as_tensor(channels, device=self.device, dtype=x.dtype)
+        if channels.shape != (x.shape[0], k):
+            raise ConfigError(
+                f"{self.name}: expected channels {list(self.channels)} of shape (N, {k}), "
+                f"got {tuple(channels.shape)}"
+            )
+        return x, torch.cat([u, channels], dim=1), context
 
     def _step(self, x: torch.Tensor, delta: torch.Tensor) -> torch.Tensor:
         x_next = x + delta.to(x.dtype)

@@ -32,16 +32,17 @@ class LstsqConfig(ModelConfig):
 
 @register_model
 class LstsqModel(DynamicsModel):
-    """Closed-form linear dynamics; `A` (d, d), `B` (d, 4), `c` (d,), `H` (d, K (d + 4)) in state
-    coordinates."""
+    """Closed-form linear dynamics; `A` (d, d), `B` (d, 4 + channels), `c` (d,), `H` (d, K (d + 4))
+    in state coordinates."""
 
     name = "lstsq"
     Config = LstsqConfig
+    seeded = False
 
     def _build(self) -> None:
         d = len(self.variables)
         self.A = torch.zeros(d, d, dtype=torch.float64, device=self.device)
-        self.B = torch.zeros(d, 4, dtype=torch.float64, device=self.device)
+        self.B = torch.zeros(d, self.n_inputs, dtype=torch.float64, device=self.device)
         self.c = torch.zeros(d, dtype=torch.float64, device=self.device)
         self.H = torch.zeros(d, self.history * (d + 4), dtype=torch.float64, device=self.device)
 
@@ -57,14 +58,14 @@ class LstsqModel(DynamicsModel):
             weights = np.linalg.solve(gram, scaled.T @ target)
         else:
             weights = np.linalg.lstsq(scaled, target, rcond=None)[0]
-        coefficients = weights / std[:, None]  # (d + 4 + K (d + 4), d): unscaled
+        coefficients = weights / std[:, None]  # (d + 4 + k + K (d + 4), d): unscaled
         offset = (train.dx.mean(0) - mean @ coefficients) if self.config.bias else np.zeros(train.dx.shape[1])
         d = len(self.variables)
         as_tensor = lambda a: torch.as_tensor(np.ascontiguousarray(a), device=self.device)  # noqa: E731
         self.A, self.B, self.H, self.c = (
             as_tensor(coefficients[:d].T),
-            as_tensor(coefficients[d : d + 4].T),
-            as_tensor(coefficients[d + 4 :].T),
+            as_tensor(coefficients[d : d + self.n_inputs].T),
+            as_tensor(coefficients[d + self.n_inputs :].T),
             as_tensor(offset),
         )
         history = {
@@ -77,7 +78,7 @@ class LstsqModel(DynamicsModel):
 
     @staticmethod
     def _inputs(data: Transitions) -> np.ndarray:
-        """[x, u, the window's rows flattened oldest first]: the regressors."""
+        """[x, u (with any channels), the window's rows flattened oldest first]: the regressors."""
         n, k, width = data.context.shape
         return np.concatenate([data.x, data.u, data.context.reshape(n, k * width)], axis=1)
 

@@ -45,7 +45,7 @@ class NeuralModel(DynamicsModel):
         self.columns = torch.as_tensor(self._target_columns(), device=self.device)
         keep = np.array([not (self.config.invariant_inputs and v in INVARIANT) for v in self.variables])
         self._keep_t = torch.as_tensor(keep, device=self.device)
-        n_in = n_features(int(keep.sum()), int(self.angles[keep].sum()), self.history)
+        n_in = n_features(int(keep.sum()), int(self.angles[keep].sum()), self.history, self.n_inputs - 4)
         self.module = self._make_module(n_in, len(self.columns) * self.heads, self._generator).to(self.device)
         self.inputs: Normalizer | None = None
         self.targets: Normalizer | None = None

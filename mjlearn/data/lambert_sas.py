@@ -1,0 +1,336 @@
+"""The `lambert-sas` log format: one "state, action, state" row per control step (Lambert et al.).
+
+Read from the files themselves (the shared Crazyflie 2.0 log, RA-L 2019, and the Ionocraft's):
+- the first, unnamed column is a row index; a jump in it marks trimmed rows, so the row before a
+  jump does not chain into the row after it;
+- `<var>_0tx` is the state at step t, `m<i>pwm_0tu` the motor commands applied at t, `<var>_1fx`
+  the state at t + 1, `<var>_0dx` a logged change; `<var>_{1,2,3}tx` and `m<i>pwm_{1,2,3}tu` a
+  history the authors fed their networks (mjlearn takes history from the episodes themselves);
+- `omegax omegay omegaz` gyro (deg/s), `roll pitch yaw` (deg, the onboard estimator),
+  `linax linay linaz` accelerometer (m/s^2 on the Crazyflie, gravity included; the header spells the
+  current z column `linyz_`); `timesteps` the duration of the row's step (ms; it equals the next
+  row's `flight times` minus this row's), `flight times` ms since the flight began (it falls back at
+  each new flight), `vbat` battery voltage (mV); `objective vals` and `term` are bookkeeping.
+  Rows before a flight's clock reaches zero are the robot on the ground spinning its motors up (in
+  the shared log: thrust 14-69 % of its weight, az 9.8 m/s^2, gyro still): the `airborne` channel
+  is 0 there and 1 from the clock's zero on.
+
+`_1fx` defines the next state, not `_0tx + _0dx`: inside every continuous run of the shared log
+`_1fx` equals the next row's `_0tx` exactly (2588 of 2588 rows), so the episodes chain; `_0dx`
+disagrees with `_1fx - _0tx` in 554 of 2802 rows, mostly where the step is long (it is ~0.6 of the
+`_1fx` change there, as if taken to a sample the log dropped). The importer records how often they
+disagree. The Crazyflie firmware logs pitch with the opposite sign of a right-handed body frame
+(its pitch angle falls while the y gyro reads positive), so pitch is negated for the Crazyflie.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from mjlearn.data.csvlog import CsvTable, read_csv
+from mjlearn.data.dataset import Dataset
+from mjlearn.data.log_import import STANDARD_GRAVITY, ImportOptions, ImportReport
+from mjlearn.data.meta import DatasetMeta
+from mjlearn.errors import ConfigError, LogFileError
+from mjlearn.robots import load_robot
+from mjlearn.robots.pwm import PWM_MAPS
+from mjlearn.state import wrap_angle
+
+FORMAT = "lambert-sas"
+WHAT = "a lambert-sas log (columns <var>_0tx, m<i>pwm_0tu, <var>_1fx)"
+# log variable -> mjlearn variable, and its quantity (which sets its unit conversion)
+VARIABLES = (
+    ("omegax", "gx", "rate"),
+    ("omegay", "gy", "rate"),
+    ("omegaz", "gz", "rate"),
+    ("roll", "roll", "angle"),
+    ("pitch", "pitch", "angle"),
+    ("yaw", "yaw", "angle"),
+    ("linax", "ax", "accel"),
+    ("linay", "ay", "accel"),
+    ("linaz", "az", "accel"),
+)
+UNITS = {"rate": "rad/s", "angle": "rad", "accel": "m/s^2"}
+ALIASES = {"linaz_0tx": "linyz_0tx", "linaz_0dx": "linyz_0dx"}  # the header's spelling of the z column
+ACTIONS = tuple(f"m{i}pwm_0tu" for i in range(1, 5))
+ACTION_NAMES = ("u1", "u2", "u3", "u4")
+INDEX, STEP_MS, FLIGHT_MS, VBAT_MV = "", "timesteps", "flight times", "vbat"
+NEGATE = {"crazyflie": ("pitch",)}  # the Crazyflie firmware's pitch sign (module docstring)
+ACCEL_UNITS = "m/s2"
+LONG_STEP = 1.5  # a step longer than this many control periods is counted as long
+_CHAIN_TOLERANCE = 1e-6  # relative: _1fx of a row and _0tx of the next are the same logged numbers
+
+
+def import_lambert_sas(path, options: ImportOptions) -> tuple[Dataset, ImportReport]:
+    """Read a lambert-sas log into a Dataset (see the module docstring and docs/real-data.md).
+
+    Raises LogFileError for a file that is not this format, lacks a column, has bad cells (with
+    `bad_rows="error"`), time going backwards inside a run, or actions outside the declared range;
+    ConfigError for options the log cannot honour (no timestamps and no --dt, say).
+    """
+    robot = load_robot(options.robot).name
+
+    def check_header(names: tuple[str, ...]) -> None:
+        if not any(n.endswith("_0tx") for n in names):
+            raise LogFileError(f"{Path(path).name} is not {WHAT}: no column is named like <var>_0tx")
+
+    table = read_csv(path, WHAT, check_header)
+    name = table.path.name
+    columns = _columns(table)
+    low, high = _action_range(options, robot)
+    if not table.has(STEP_MS) and options.dt is None:
+        raise ConfigError(f"{name} has no {STEP_MS!r} column: give the control period with --dt SECONDS")
+
+    used = [INDEX, *columns["x0"], *columns["x1"], *ACTIONS]
+    used += [c for c in (STEP_MS, FLIGHT_MS, VBAT_MV) if table.has(c)]
+    bad, first_bad = table.bad_cells(used)
+    if bad.size and options.bad_rows == "error":
+        row = int(bad[0])
+        raise LogFileError(
+            f"{name} line {table.lines[row]}: empty or non-numeric cell in column {first_bad[row]!r} "
+            "(use --on-bad-row skip to drop such rows)"
+        )
+    keep = np.ones(table.values.shape[0], dtype=bool)
+    keep[bad] = False
+    rows = np.flatnonzero(keep)
+    if rows.size == 0:
+        raise LogFileError(f"{name} holds no usable rows (of {table.values.shape[0]})")
+    lines = table.lines[rows]
+    actions = np.stack([table.column(c)[rows] for c in ACTIONS], axis=1)
+    _check_actions(actions, lines, low, high, name)
+    x0 = np.stack([table.column(c)[rows] for c in columns["x0"]], axis=1)
+    x1 = np.stack([table.column(c)[rows] for c in columns["x1"]], axis=1)
+    index = table.column(INDEX)[rows]
+    step_s = table.column(STEP_MS)[rows] / 1e3 if table.has(STEP_MS) else None
+    flight_ms = table.column(FLIGHT_MS)[rows] if table.has(FLIGHT_MS) else None
+    if step_s is not None and np.any(step_s <= 0):
+        row = int(np.argmax(step_s <= 0))
+        raise LogFileError(
+            f"{name} line {lines[row]}: {STEP_MS} is {1e3 * step_s[row]:g} ms: time must move forward"
+        )
+
+    # Episodes: runs of rows that follow one another in the index, in one flight, and chain.
+    follows = np.diff(index) == 1
+    if flight_ms is not None:
+        backwards = np.diff(flight_ms) < 0
+        inside = np.flatnonzero(backwards & follows)
+        if inside.size:
+            row = int(inside[0]) + 1
+            raise LogFileError(
+                f"{name} line {lines[row]}: {FLIGHT_MS!r} goes back from {flight_ms[row - 1]:g} to "
+                f"{flight_ms[row]:g} ms inside a continuous run of rows (a new flight starts only "
+                "after a row-index jump)"
+            )
+        new_flight = backwards
+    else:
+        new_flight = ~follows  # no flight clock: every continuous run counts as its own flight
+    scale = np.maximum(np.abs(x1[:-1]), np.abs(x0[1:])) + 1.0
+    chains = np.all(np.abs(x1[:-1] - x0[1:]) <= _CHAIN_TOLERANCE * scale, axis=1)
+    skipped_between = np.diff(rows) != 1  # a dropped bad row lies between them
+    breaks = ~follows | new_flight | ~chains | skipped_between
+    reasons = np.where(
+        new_flight,
+        "new_flight",
+        np.where(skipped_between, "bad_row", np.where(~follows, "row_index_jump", "chain_break")),
+    )
+    starts = np.concatenate([[0], np.flatnonzero(breaks) + 1])
+    stops = np.concatenate([np.flatnonzero(breaks) + 1, [rows.size]])
+    ends = [str(reasons[s - 1]) for s in stops[:-1]] + ["end_of_log"]
+    flight_of_run = np.cumsum(np.concatenate([[0], new_flight[starts[1:] - 1]]))
+
+    # Units: degrees to radians, the accelerometer to m/s^2, the format's sign conventions.
+    accel_units = options.accel_units or ACCEL_UNITS
+    negate = NEGATE.get(robot, ()) if options.negate is None else options.negate
+    names = [v[1] for v in VARIABLES]
+    factor = np.array([_factor(kind, accel_units) for _, _, kind in VARIABLES])
+    factor *= np.where(np.isin(names, negate), -1.0, 1.0)
+    x0, x1 = x0 * factor, x1 * factor
+    angles = np.array([kind == "angle" for _, _, kind in VARIABLES])
+    x0[:, angles], x1[:, angles] = wrap_angle(x0[:, angles]), wrap_angle(x1[:, angles])
+
+    dropped: dict[str, str] = {}
+    constant = [
+        i
+        for i in range(len(names))
+        if np.ptp(np.concatenate([x0[:, i], x1[:, i]])) == 0.0  # every reading the same
+    ]
+    for i in constant:
+        dropped[names[i]] = f"constant {x0[0, i]:g} {UNITS[VARIABLES[i][2]]} in every row"
+    kept = [i for i in range(len(names)) if i not in constant]
+    if not kept:
+        raise LogFileError(f"{name}: every observation column is constant; nothing to learn from")
+
+    channel_values, channel_names, channel_units = [], [], []
+    for channel, unit, values in (
+        ("dt", "s", step_s),
+        ("vbat", "V", table.column(VBAT_MV)[rows] / 1e3 if table.has(VBAT_MV) else None),
+        ("airborne", "", None if flight_ms is None else (flight_ms >= 0).astype(np.float64)),
+    ):
+        if values is None:
+            continue
+        if np.ptp(values) == 0.0:
+            dropped[channel] = f"constant {values[0]:g}{' ' + unit if unit else ''} in every row"
+            continue
+        channel_values.append(values)
+        channel_names.append(channel)
+        channel_units.append(unit)
+    channels = np.stack(channel_values, axis=1) if channel_values else np.zeros((rows.size, 0))
+
+    if options.dt is not None:
+        control_dt, dt_source = float(options.dt), "--dt"
+    else:
+        control_dt, dt_source = float(np.median(step_s)), "timestamps"
+    episodes, episode_channels = [], []
+    for a, b in zip(starts, stops):
+        obs = np.concatenate([x0[a:b, kept], x1[b - 1 : b, kept]])
+        episodes.append((np.zeros((b - a + 1, 0)), obs, actions[a:b]))
+        episode_channels.append(np.concatenate([channels[a:b], channels[b - 1 : b]]))  # last row held
+
+    spread, long_steps, seconds = {}, 0, (rows.size * control_dt)
+    if step_s is not None:
+        quantiles = np.quantile(step_s, [0.0, 0.05, 0.25, 0.5, 0.75, 0.95, 1.0])
+        spread = dict(zip(("min", "p5", "q25", "median", "q75", "p95", "max"), quantiles.tolist()))
+        long_steps = int(np.sum(step_s > LONG_STEP * control_dt))
+        seconds = float(step_s.sum())
+    checks = _checks(table, rows, columns, x0, x1, factor, step_s, names, dropped)
+    notes = [f"dropped {n}: {why}" for n, why in dropped.items()]
+    notes += checks.pop("notes")
+    ignored = [n for n in table.names if n not in used and n not in columns["dx"]]
+    if ignored:
+        notes.append(
+            f"not imported: {len(ignored)} column(s) ({_abbreviate(ignored)}); the next state is _1fx, "
+            "history comes from the episodes themselves"
+        )
+    report = ImportReport(
+        file=name,
+        format=FORMAT,
+        robot=robot,
+        rows=int(table.values.shape[0]),
+        rows_dropped={"with empty or non-numeric cells": int(bad.size)},
+        flights=int(flight_of_run[-1]) + 1,
+        episodes=len(episodes),
+        transitions=int(rows.size),
+        seconds=float(seconds),
+        control_dt=control_dt,
+        dt_source=dt_source,
+        dt_spread=spread,
+        long_steps=long_steps,
+        episode_ends={r: ends.count(r) for r in dict.fromkeys(ends)},
+        columns_dropped=dropped,
+        checks={**checks, "ignored_columns": ignored},
+        notes=tuple(notes),
+    )
+    meta = DatasetMeta(
+        robot=robot,
+        control_dt=control_dt,
+        variables=tuple(names[i] for i in kept),
+        units=tuple(UNITS[VARIABLES[i][2]] for i in kept),
+        state_variables=(),
+        controller=None,
+        end_reasons=tuple(ends),
+        action_names=ACTION_NAMES,
+        action_unit="pwm",
+        action_range=(low, high),
+        channels=tuple(channel_names),
+        channel_units=tuple(channel_units),
+        flights=tuple(int(f) for f in flight_of_run),
+        source_file=name,
+        source_sha256=table.sha256,
+        source_format=FORMAT,
+        import_options={**options.to_json(), "accel_units": accel_units, "negate": list(negate)},
+        import_report=report.to_json(),
+    )
+    return Dataset.from_episodes(episodes, meta, channels=episode_channels), report
+
+
+def _columns(table: CsvTable) -> dict[str, list[str]]:
+    """The log's column names for each variable's _0tx, _1fx and (optional) _0dx; LogFileError if missing."""
+    found: dict[str, list[str]] = {"x0": [], "x1": [], "dx": []}
+    missing = []
+    if not table.names or table.names[0] != INDEX:
+        missing.append("the row index (a first, unnamed column)")
+    for var, _, _ in VARIABLES:
+        for key, suffix in (("x0", "0tx"), ("x1", "1fx"), ("dx", "0dx")):
+            column = f"{var}_{suffix}"
+            if not table.has(column) and column in ALIASES and table.has(ALIASES[column]):
+                column = ALIASES[column]
+            if table.has(column):
+                found[key].append(column)
+            elif key == "dx":
+                found[key].append("")
+            else:
+                missing.append(column)
+    missing += [c for c in ACTIONS if not table.has(c)]
+    if missing:
+        raise LogFileError(f"{table.path.name} lacks required column(s): {', '.join(missing)}")
+    return found
+
+
+def _action_range(options: ImportOptions, robot: str) -> tuple[float, float]:
+    if options.action_range is not None:
+        return float(options.action_range[0]), float(options.action_range[1])
+    if robot not in PWM_MAPS:
+        raise ConfigError(f"no known PWM range for robot {robot!r}: give one with --action-range LOW,HIGH")
+    return PWM_MAPS[robot].low, PWM_MAPS[robot].high
+
+
+def _check_actions(actions: np.ndarray, lines: np.ndarray, low: float, high: float, name: str) -> None:
+    outside = (actions < low) | (actions > high)
+    if outside.any():
+        row, motor = np.argwhere(outside)[0]
+        raise LogFileError(
+            f"{name} line {lines[row]}: {ACTIONS[motor]} is {actions[row, motor]:g}, outside the declared "
+            f"range [{low:g}, {high:g}] (pwm; see --action-range)"
+        )
+
+
+def _abbreviate(names: list[str], shown: int = 4) -> str:
+    return ", ".join(names[:shown]) + (f", ... {len(names) - shown} more" if len(names) > shown else "")
+
+
+def _factor(kind: str, accel_units: str) -> float:
+    if kind in ("rate", "angle"):
+        return float(np.pi / 180.0)
+    return STANDARD_GRAVITY if accel_units == "g" else 1.0
+
+
+def _checks(table, rows, columns, x0, x1, factor, step_s, names, dropped) -> dict:
+    """How often _0dx disagrees with _1fx - _0tx, and whether attitude rates agree with the gyro."""
+    checks: dict = {"next_state": "_1fx"}
+    notes: list[str] = []
+    logged = [c for c in columns["dx"] if c]
+    if len(logged) == len(names):
+        dx = np.stack([table.column(c)[rows] for c in columns["dx"]], axis=1) * factor
+        difference = np.abs(dx - (x1 - x0))
+        angles = [i for i, n in enumerate(names) if n in ("roll", "pitch", "yaw")]
+        difference[:, angles] = np.abs(wrap_angle(dx[:, angles] - (x1 - x0)[:, angles]))
+        disagree = np.any(difference > 1e-6 * (np.abs(dx) + 1.0), axis=1)
+        checks["dx_disagrees_rows"] = int(disagree.sum())
+    if step_s is not None:
+        slopes = {}
+        for angle, rate in (("roll", "gx"), ("pitch", "gy"), ("yaw", "gz")):
+            if rate in dropped or angle in dropped:
+                continue
+            i, j = names.index(angle), names.index(rate)
+            short = step_s <= LONG_STEP * np.median(step_s)
+            change = wrap_angle(x1[short, i] - x0[short, i]) / step_s[short]
+            gyro = 0.5 * (x0[short, j] + x1[short, j])
+            slopes[angle] = float(change @ gyro / max(gyro @ gyro, 1e-300))
+            if slopes[angle] < 0:
+                notes.append(
+                    f"{angle} changes against {rate} (slope {slopes[angle]:.2f}, expected ~1): its sign "
+                    "convention differs; see --negate"
+                )
+        checks["angle_rate_over_gyro"] = slopes
+    if "az" not in dropped:
+        median_az = float(np.median(x0[:, names.index("az")]))
+        checks["median_az"] = median_az
+        if median_az < 0:
+            notes.append(
+                f"median az is {median_az:.2f} m/s^2: mjlearn's accelerometer reads +g at rest (z up); "
+                "the log's z axis may point down (see --negate)"
+            )
+    checks["notes"] = notes
+    return checks

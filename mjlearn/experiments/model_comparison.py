@@ -1,0 +1,368 @@
+"""Dynamics models side by side on one dataset (real flights, say): `mjlearn compare-models`.
+
+Every model x history x seed is fitted on the same split by whole flights (train / validation /
+test, or a separate test file) and judged on the held-out flights: one-step normalised MSE per
+variable and per group, and open-loop k-step NMSE (fed the true actions and channels) at every k up
+to the horizon, from the same start points for every model. Models whose fit does not depend on the
+seed (lstsq, physics) run once. A model may appear twice under different options: `NAME@LABEL`, with
+`LABEL:KEY=VALUE` options. Results are written after every cell, so an interrupted comparison keeps
+what it finished.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mjlearn.data import Dataset
+from mjlearn.errors import ConfigError, MjlearnError, check_seed
+from mjlearn.evaluation import kstep, one_step, plot_kstep, variable_groups
+from mjlearn.fileio import atomic_write, write_json
+from mjlearn.models import MODELS, make_model, model_class
+
+BASELINE = "lstsq"  # the reference of the "vs lstsq" column: least squares at history 0
+PHYSICS_BASED = ("physics", "residual")  # models whose error against real data says how the MJCF fares
+GROUP_TITLES = {"attitude": "attitude", "gyro": "rates (gyro)", "accelerometer": "accelerations"}
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """One entry of the comparison: a registered model under a label, with its options."""
+
+    label: str  # how the tables name it (the model name unless given as NAME@LABEL)
+    model: str  # registry name
+    options: tuple[tuple[str, object], ...] = ()  # config fields
+
+
+@dataclass(frozen=True)
+class ModelComparisonConfig:
+    """What `mjlearn compare-models` compares, and how."""
+
+    models: tuple[ModelSpec, ...]  # the entries
+    histories: tuple[int, ...] = (0,)  # history lengths K (models' history=K option; 0: none)
+    seeds: int = 3  # seeds 0..seeds-1 for models whose fit is random
+    split: tuple[float, float, float] = (0.65, 0.10, 0.25)  # train / validation / test fractions of flights
+    split_seed: int = 0  # the seed of the split by flight
+    channels: tuple[
+        str, ...
+    ] = ()  # data channels every model takes beside the actions (physics: dt, airborne always)
+    horizon: int = 10  # k-step errors for k = 1..horizon
+    starts: int = 1000  # k-step start points (at most; all there are when fewer)
+    report_k: tuple[int, ...] = (5, 10)  # the k the table reports
+    device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        if not self.models:
+            raise ConfigError("compare-models needs at least one model")
+        labels = [m.label for m in self.models]
+        if len(set(labels)) != len(labels):
+            raise ConfigError(f"model labels must be unique, got {labels} (use NAME@LABEL)")
+        for k in self.histories:
+            if not isinstance(k, int) or isinstance(k, bool) or k < 0:
+                raise ConfigError(f"--history values must be whole numbers >= 0, got {k!r}")
+        if not isinstance(self.seeds, int) or self.seeds < 1:
+            raise ConfigError(f"--seeds must be a whole number >= 1, got {self.seeds!r}")
+        check_seed(self.split_seed, "--split-seed")
+        if len(self.split) != 3 or any(f < 0 for f in self.split) or not math.isclose(sum(self.split), 1.0):
+            raise ConfigError(
+                f"--split must be three fractions (train,validation,test) summing to 1, got {self.split}"
+            )
+        if self.split[0] <= 0 or self.split[1] <= 0:
+            raise ConfigError(f"--split needs training and validation flights, got {self.split}")
+        if not isinstance(self.horizon, int) or self.horizon < 1:
+            raise ConfigError(f"--horizon must be a whole number >= 1, got {self.horizon!r}")
+        if not isinstance(self.starts, int) or self.starts < 1:
+            raise ConfigError(f"--starts must be a whole number >= 1, got {self.starts!r}")
+        if any(k < 1 or k > self.horizon for k in self.report_k):
+            raise ConfigError(f"reported k {self.report_k} must lie in 1..{self.horizon}")
+
+
+def parse_specs(entries, options) -> tuple[ModelSpec, ...]:
+    """`NAME` or `NAME@LABEL` entries, and (target, key, value) options: target "" applies to every
+    model whose config has the field, a model name to that model's entries, a label to that entry."""
+    specs = []
+    for entry in entries:
+        name, _, label = entry.partition("@")
+        model_class(name)  # UnknownNameError for an unknown model
+        specs.append(ModelSpec(label or name, name))
+    targets = {s.label for s in specs} | {s.model for s in specs}
+    for target, key, _ in options:
+        if target and target not in targets:
+            raise ConfigError(f"--model-option {target}:{key}=...: no model or label {target!r} in --models")
+    resolved = []
+    for spec in specs:
+        fields = {f.name for f in dataclasses.fields(MODELS[spec.model].Config)}
+        chosen = {}
+        for target, key, value in options:
+            if (target in ("", spec.model, spec.label)) and (key in fields or target):
+                chosen[key] = value
+        resolved.append(dataclasses.replace(spec, options=tuple(chosen.items())))
+    return tuple(resolved)
+
+
+def cells(config: ModelComparisonConfig) -> list[tuple[ModelSpec, int, int]]:
+    """(entry, history, seed) for every fit the comparison makes."""
+    return [
+        (spec, k, seed)
+        for spec in config.models
+        for k in config.histories
+        for seed in range(config.seeds if MODELS[spec.model].seeded else 1)
+    ]
+
+
+def build(spec: ModelSpec, data: Dataset, history: int, seed: int, config: ModelComparisonConfig):
+    """The unfitted model of one cell (ConfigError for options it does not take)."""
+    options = dict(spec.options)
+    if history:
+        options["history"] = history
+    return make_model(
+        spec.model,
+        data.robot,
+        data.variables,
+        seed=seed,
+        device=config.device,
+        channels=config.channels,
+        **options,
+    )
+
+
+def compare_models(
+    data: Dataset,
+    config: ModelComparisonConfig,
+    out_dir: str | Path,
+    test: Dataset | None = None,
+    log: Callable[[str], None] | None = None,
+) -> dict:
+    """Fit and judge every cell; write results.json (after each cell), table.md and kstep.png."""
+    out_dir = Path(out_dir)
+    log = log or (lambda line: print(line, file=sys.stderr))
+    train, validation, test = split(data, config, test)
+    grid = cells(config)
+    for spec, k, seed in grid:  # fail fast on bad names, options and channels, before any fit
+        build(spec, data, k, seed, config).transitions(train)
+    record = {
+        "data": {
+            "robot": data.robot,
+            "variables": list(data.variables),
+            "source_file": data.meta.source_file,
+            "source_sha256": data.meta.source_sha256,
+            "train": _part(train),
+            "validation": _part(validation),
+            "test": _part(test),
+        },
+        "config": _config_json(config),
+        "cells": [],
+    }
+    for i, (spec, k, seed) in enumerate(grid, 1):
+        started = time.perf_counter()
+        cell = {"label": spec.label, "model": spec.model, "history": k, "seed": seed}
+        try:
+            model = build(spec, data, k, seed, config)
+            cell["fit"] = _finite(model.fit(train, validation))
+            cell["one_step"] = one_step(model, test, reference=None)
+            cell["kstep"] = kstep(model, test, config.horizon, config.starts, seed=0)
+        except MjlearnError as error:
+            cell["error"] = str(error)
+        cell["seconds"] = time.perf_counter() - started
+        record["cells"].append(cell)
+        write_json(out_dir / "results.json", record)
+        outcome = cell.get("error") or f"one-step mean NMSE {cell['one_step']['mean_nmse']:.4f}"
+        log(f"[{i}/{len(grid)}] {spec.label} history {k} seed {seed}: {outcome} ({cell['seconds']:.0f} s)")
+    record["rows"] = summarise(record["cells"], data.variables, config)
+    record["sim_to_real"] = sim_to_real(record["rows"], data.variables)
+    write_json(out_dir / "results.json", record)
+    with atomic_write(out_dir / "table.md", "w") as handle:
+        handle.write(markdown(record, config))
+    curves = {r["name"]: r["kstep_curve"] for r in record["rows"] if r["kstep_curve"]}
+    if curves:
+        plot_kstep(
+            curves, out_dir / "kstep.png", title=f"{data.robot}, held-out flights: open-loop k-step error"
+        )
+    return record
+
+
+def split(
+    data: Dataset, config: ModelComparisonConfig, test: Dataset | None
+) -> tuple[Dataset, Dataset, Dataset]:
+    """Train, validation and test parts by whole flights (the test part from `test` when given)."""
+    if test is not None:
+        if tuple(test.variables) != tuple(data.variables) or test.robot != data.robot:
+            raise ConfigError(
+                f"--test-data holds {test.robot} {list(test.variables)}, not {data.robot} {list(data.variables)}"
+            )
+        share = config.split[0] + config.split[1]
+        train, validation = data.split(
+            (config.split[0] / share, config.split[1] / share), seed=config.split_seed
+        )
+        return train, validation, test
+    fractions = config.split
+    if data.n_flights < 3:
+        raise ConfigError(f"{data.n_flights} flight(s) cannot be split into train, validation and test")
+    return data.split(fractions, seed=config.split_seed)
+
+
+def summarise(cells: list[dict], variables, config: ModelComparisonConfig) -> list[dict]:
+    """One row per label x history: means and spreads over seeds of every reported number."""
+    groups = variable_groups(variables)
+    rows = []
+    keys = list(dict.fromkeys((c["label"], c["model"], c["history"]) for c in cells))
+    baseline = _baseline(cells)
+    for label, model, k in keys:
+        runs = [c for c in cells if (c["label"], c["history"]) == (label, k)]
+        ok = [c for c in runs if "error" not in c]
+        row = {
+            "name": label if len(config.histories) == 1 else f"{label} h={k}",
+            "label": label,
+            "model": model,
+            "history": k,
+            "seeds": len(runs),
+            "errors": [c["error"] for c in runs if "error" in c],
+            "seconds": _spread(c["seconds"] for c in runs),
+            "one_step": {v: _spread(c["one_step"]["nmse"][v] for c in ok) for v in variables},
+            "one_step_groups": {
+                g: _spread(_mean(c["one_step"]["nmse"][v] for v in members) for c in ok)
+                for g, members in groups.items()
+            },
+            "one_step_mean": _spread(c["one_step"]["mean_nmse"] for c in ok),
+            "kstep": {
+                str(kk): {
+                    "groups": {
+                        g: _spread(c["kstep"]["groups"].get(g, [None] * kk)[kk - 1] for c in ok)
+                        for g in groups
+                    },
+                    "mean": _spread(_mean(c["kstep"]["nmse"][v][kk - 1] for v in variables) for c in ok),
+                }
+                for kk in config.report_k
+            },
+            "kstep_curve": _curve(ok),
+        }
+        mean = row["one_step_mean"]["mean"]
+        row["vs_lstsq"] = None if mean is None or not baseline else mean / baseline - 1.0
+        rows.append(row)
+    return rows
+
+
+def sim_to_real(rows: list[dict], variables) -> list[dict]:
+    """For physics-based rows: per variable, the share of the real one-step change's variance the
+    prediction explains (1 - NMSE; negative: worse than predicting the average change)."""
+    table = []
+    for row in rows:
+        if row["model"] not in PHYSICS_BASED:
+            continue
+        explained = {
+            v: None if row["one_step"][v]["mean"] is None else 1.0 - row["one_step"][v]["mean"]
+            for v in variables
+        }
+        table.append({"name": row["name"], "model": row["model"], "explained": explained})
+    return table
+
+
+def markdown(record: dict, config: ModelComparisonConfig) -> str:
+    """table.md: the comparison per group, then per variable, then the sim-to-real shares."""
+    rows, data = record["rows"], record["data"]
+    groups = list(rows[0]["one_step_groups"]) if rows else []
+    ks = [str(k) for k in config.report_k]
+    test = data["test"]
+    lines = [
+        f"Held-out: {test['flights']} flights, {test['episodes']} episodes, {test['transitions']} transitions "
+        f"(train {data['train']['flights']} flights, validation {data['validation']['flights']}); "
+        "NMSE = MSE / variance of the true change, mean ± std over seeds.",
+        "",
+        "| model | seeds | one-step "
+        + " | one-step ".join(GROUP_TITLES.get(g, g) for g in groups)
+        + " | one-step mean | vs lstsq | "
+        + " | ".join(f"{k}-step mean" for k in ks)
+        + " |",
+        "|---" * (4 + len(groups) + len(ks)) + "|",
+    ]
+    for r in rows:
+        cells = [r["name"], f"{r['seeds'] - len(r['errors'])}/{r['seeds']}"]
+        cells += [_fmt(r["one_step_groups"][g]) for g in groups]
+        cells += [_fmt(r["one_step_mean"]), "-" if r["vs_lstsq"] is None else f"{100 * r['vs_lstsq']:+.1f} %"]
+        cells += [_fmt(r["kstep"][k]["mean"]) for k in ks]
+        lines.append("| " + " | ".join(cells) + " |")
+    variables = data["variables"]
+    lines += ["", "One-step NMSE per variable:", "", "| model | " + " | ".join(variables) + " |"]
+    lines.append("|---" * (1 + len(variables)) + "|")
+    for r in rows:
+        lines.append(
+            "| " + " | ".join([r["name"], *(_fmt(r["one_step"][v], std=False) for v in variables)]) + " |"
+        )
+    if record["sim_to_real"]:
+        lines += [
+            "",
+            "Share of the real one-step change explained (1 - NMSE; negative: worse than the mean change):",
+            "",
+            "| model | " + " | ".join(variables) + " |",
+            "|---" * (1 + len(variables)) + "|",
+        ]
+        for s in record["sim_to_real"]:
+            values = ["-" if s["explained"][v] is None else f"{s['explained'][v]:.2f}" for v in variables]
+            lines.append("| " + " | ".join([s["name"], *values]) + " |")
+    errors = [f"- {r['name']}: {e}" for r in rows for e in r["errors"]]
+    if errors:
+        lines += ["", "Failed fits:", *errors]
+    return "\n".join(lines) + "\n"
+
+
+# -- helpers ---------------------------------------------------------------------------------------
+def _part(data: Dataset) -> dict:
+    return {"flights": data.n_flights, "episodes": data.n_episodes, "transitions": data.n_transitions}
+
+
+def _config_json(config: ModelComparisonConfig) -> dict:
+    out = dataclasses.asdict(config)
+    out["models"] = [{"label": s.label, "model": s.model, "options": dict(s.options)} for s in config.models]
+    return out
+
+
+def _baseline(cells: list[dict]) -> float | None:
+    values = [
+        c["one_step"]["mean_nmse"]
+        for c in cells
+        if c["model"] == BASELINE and c["history"] == 0 and "error" not in c
+    ]
+    return float(np.mean(values)) if values else None
+
+
+def _curve(ok: list[dict]) -> dict | None:
+    """The seeds' mean k-step curve per group, in evaluation.kstep's layout (for plot_kstep)."""
+    if not ok:
+        return None
+    groups = ok[0]["kstep"]["groups"]
+    return {
+        "k": ok[0]["kstep"]["k"],
+        "groups": {g: np.nanmean([c["kstep"]["groups"][g] for c in ok], axis=0).tolist() for g in groups},
+    }
+
+
+def _mean(values) -> float | None:
+    kept = [v for v in values if v is not None and np.isfinite(v)]
+    return float(np.mean(kept)) if kept else None
+
+
+def _spread(values) -> dict:
+    kept = np.asarray([v for v in values if v is not None and np.isfinite(v)], dtype=float)
+    if kept.size == 0:
+        return {"mean": None, "std": None}
+    return {"mean": float(kept.mean()), "std": float(kept.std())}
+
+
+def _fmt(spread: dict, std: bool = True) -> str:
+    if spread["mean"] is None:
+        return "-"
+    if not std or not spread["std"]:
+        return f"{spread['mean']:.3f}"
+    return f"{spread['mean']:.3f} ± {spread['std']:.3f}"
+
+
+def _finite(history: dict) -> dict:
+    """A fit history with its per-epoch curves dropped (results.json keeps the summary numbers)."""
+    return {k: v for k, v in history.items() if not isinstance(v, list) or len(v) <= 12}

@@ -1,0 +1,306 @@
+"""The `physics` model: each transition predicted by the robot's MJCF in MuJoCo, nothing learned.
+
+From an observed row it sets the MuJoCo state, applies the row's action for the row's duration and
+reads the next observation from the MJCF's own sensors, so its error on real data is the
+simulator's: the sim-to-real gap, per variable.
+
+- State: roll/pitch/yaw set the orientation, the gyro (gx gy gz, or the state's wx wy wz) the body
+  rates. What the observations do not hold is set, not guessed: position (x, y, z) defaults to the
+  robot's hover height above the origin, in free air; linear velocity defaults to zero. With the
+  MJCF's air density and viscosity at 0 (no aerodynamic drag) neither changes the predicted rates,
+  attitude or specific force. Where the data has an `airborne` channel (a log's flight clock), rows
+  with airborne = 0 start at rest on the MJCF's floor instead, level with the logged yaw and settled
+  under the row's thrust (0.1 s: five contact time constants), so MuJoCo's contact holds the robot up as the ground held the real
+  one while its motors spun up; their attitude changes by what the simulation turned it. The
+  accelerometer is an output only: MuJoCo computes it.
+- Actions: thrusts in newtons are applied as they are. A real log's PWM commands go through the
+  robot's published PWM-to-thrust map (mjlearn.robots.pwm: Förster 2015 for the Crazyflie 2.0),
+  each logged motor driving the MJCF rotor at its position in the body frame.
+- Duration: a row is integrated for its own logged duration (the data's `dt` channel, which the
+  model takes whenever the data has it) in physics steps of the MJCF; otherwise for control_dt.
+- Readings follow the simulator's IMU (mjlearn.open_loop_episodes): gyro and orientation at the
+  new state, the accelerometer from the last physics step.
+
+`identify` (a model option, comma-separated) fits chosen gains by least squares, each the ratio of
+the real change to the simulated change it scales, so each reads as "how wrong is the MJCF":
+`thrust` (every rotor's thrust, from az), `roll_torque` and `pitch_torque` (the rotors' lever arms
+about x and y, from gx and gy) and `yaw_torque` (the rotors' yaw reaction coefficient, from gz; a
+negative gain means the MJCF's rotors spin the wrong way). Only the torque-to-inertia ratio is
+observable, so a torque gain g equally means an inertia 1/g times the MJCF's. Gains are fitted in
+that order, each with the ones before it applied; nothing else is fitted. Actuator states, where
+an MJCF has them (filter dynamics), start at the commanded thrust: the log does not observe them.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import torch
+from mujoco import rollout as mj_rollout
+
+from mjlearn.data import Dataset
+from mjlearn.data.meta import NEWTONS
+from mjlearn.errors import ConfigError
+from mjlearn.models.base import DynamicsModel, ModelConfig, Transitions, register_model
+from mjlearn.robots import Robot, load_robot
+from mjlearn.robots.pwm import pwm_map
+from mjlearn.sensors import IMU_NAMES
+from mjlearn.state import (
+    STATE_NAMES,
+    qpos_qvel_from_state,
+    quat_to_euler,
+    quat_to_matrix,
+    state_from_qpos_qvel,
+    wrap_angle,
+)
+
+IDENTIFIABLE = ("thrust", "roll_torque", "pitch_torque", "yaw_torque")
+_TARGET = {"thrust": "az", "roll_torque": "gx", "pitch_torque": "gy", "yaw_torque": "gz"}
+_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+DT_CHANNEL = "dt"
+AIRBORNE_CHANNEL = "airborne"
+SETTLE_STEPS = 50  # physics steps a grounded row settles on the floor under its thrust (0.1 s at 2 ms)
+
+
+@dataclass(frozen=True)
+class PhysicsConfig(ModelConfig):
+    """The physics model: what it identifies from the data (nothing by default). A history window,
+    if asked for, is accepted and not used: MuJoCo's state is the current row."""
+
+    identify: str = ""  # comma-separated gains to fit: thrust, roll_torque, pitch_torque, yaw_torque
+    threads: int = 1  # MuJoCo rollout threads
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        unknown = [p for p in self.parameters if p not in IDENTIFIABLE]
+        if unknown:
+            raise ConfigError(
+                f"identify names unknown parameter(s) {unknown}: expected some of {list(IDENTIFIABLE)}"
+            )
+        if not isinstance(self.threads, int) or self.threads < 1:
+            raise ConfigError(f"threads must be a whole number >= 1, got {self.threads!r}")
+
+    @property
+    def parameters(self) -> tuple[str, ...]:
+        return tuple(p.strip() for p in str(self.identify).split(",") if p.strip())
+
+
+@register_model
+class PhysicsModel(DynamicsModel):
+    """One MuJoCo step of the MJCF per transition (see the module docstring)."""
+
+    name = "physics"
+    Config = PhysicsConfig
+    seeded = False
+
+    def _build(self) -> None:
+        unknown = [v for v in self.variables if v not in IMU_NAMES and v not in STATE_NAMES]
+        if unknown:
+            raise ConfigError(
+                f"the physics model predicts the 12-state and IMU variables; {unknown} are neither"
+            )
+        self.sim = load_robot(self.robot)
+        self.gains = {p: 1.0 for p in IDENTIFIABLE}  # identified scale factors (1: the MJCF as it is)
+        self.control_dt = self.sim.control_dt
+        model = self.sim.model()
+        self._sensors = {
+            name: slice(model.sensor(name).adr[0], model.sensor(name).adr[0] + model.sensor(name).dim[0])
+            for name in ("gyro", "accelerometer", "orientation")
+        }
+        self._rotor_xy = [
+            tuple(np.sign(model.site_pos[model.actuator_trnid[i, 0], :2]).astype(int))
+            for i in range(model.nu)
+        ]
+
+    def fit(self, train: Dataset, validation: Dataset | None = None, progress: bool = False) -> dict:
+        """Take the data's units, control period and (where it has them) the `dt` and `airborne`
+        channels; fit the gains named in `identify`."""
+        for channel in (DT_CHANNEL, AIRBORNE_CHANNEL):
+            if channel in train.meta.channels and channel not in self.channels:
+                self.channels = (*self.channels, channel)
+        self.n_inputs = 4 + len(self.channels)
+        self.control_dt = float(train.meta.control_dt or self.sim.control_dt)
+        if not train.meta.actions_in_newtons:
+            pwm_map(self.robot).thrust_newtons(0.0)  # refuses a robot without a published map
+        return super().fit(train, validation, progress)
+
+    def _fit(self, train: Transitions, validation: Transitions | None, progress: bool) -> dict:
+        self.gains = {p: 1.0 for p in IDENTIFIABLE}
+        history: dict = {"n_train": int(train.x.shape[0]), "identified": {}}
+        for parameter in (p for p in IDENTIFIABLE if p in self.config.parameters):
+            column = (
+                self.variables.index(_TARGET[parameter]) if _TARGET[parameter] in self.variables else None
+            )
+            if column is None:
+                raise ConfigError(
+                    f"identifying {parameter} needs {_TARGET[parameter]} among the observations"
+                )
+            nominal = self._simulate(train.x, train.u)[:, column] - train.x[:, column]
+            self.gains[parameter] = 0.0
+            without = self._simulate(train.x, train.u)[:, column] - train.x[:, column]
+            scaled = nominal - without  # the change the parameter causes, at gain 1
+            real = train.dx[:, column] - without
+            self.gains[parameter] = float(scaled @ real / max(scaled @ scaled, 1e-300))
+            history["identified"][parameter] = self.gains[parameter]
+        return history
+
+    def _delta(
+        self, x: torch.Tensor, u: torch.Tensor, member: torch.Tensor | None, context=None
+    ) -> torch.Tensor:
+        x_np = x.detach().cpu().numpy().astype(np.float64)
+        predicted = self._simulate(x_np, u.detach().cpu().numpy().astype(np.float64))
+        delta = predicted - x_np
+        delta[:, self.angles] = (delta[:, self.angles] + np.pi) % (2 * np.pi) - np.pi
+        return torch.as_tensor(delta, dtype=x.dtype, device=x.device)
+
+    # -- the simulation --------------------------------------------------------------------------
+    def _simulate(self, x: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+        """(n, d) observations and (n, 4 + k) inputs -> (n, d) observations one row later."""
+        model = self._mj_model()
+        n = x.shape[0]
+        if n == 0:
+            return x.copy()
+        thrust = self.thrusts(inputs[:, :4])
+        duration = self._channel(inputs, DT_CHANNEL, self.control_dt)
+        steps = np.maximum(1, np.round(duration / model.opt.timestep)).astype(int)
+        grounded = self._channel(inputs, AIRBORNE_CHANNEL, 1.0) < 0.5
+        start = self._initial_states(model, x, thrust, grounded)
+        if grounded.any():
+            start[grounded] = self._run(model, start[grounded], thrust[grounded], SETTLE_STEPS)[0][:, -1]
+            start[grounded, 0] = 0.0  # the clock restarts after settling
+        end = np.empty_like(start)
+        readings = np.empty((n, 2, model.nsensordata))  # in the last step, and at the new state (+1 step)
+        for count in np.unique(steps):  # rows of one duration together: none runs longer than it needs
+            batch = np.flatnonzero(steps == count)
+            states, sensordata = self._run(model, start[batch], thrust[batch], int(count) + 1)
+            end[batch] = states[:, count - 1]
+            readings[batch] = sensordata[:, count - 1 : count + 1]
+        nq = model.nq
+        before = state_from_qpos_qvel(start[:, 1 : 1 + 7], start[:, 1 + nq : 1 + nq + 6])
+        after = state_from_qpos_qvel(end[:, 1 : 1 + 7], end[:, 1 + nq : 1 + nq + 6])
+        gyro = self._read(readings[:, 1], "gyro")
+        accelerometer = self._read(readings[:, 0], "accelerometer")
+        turned = wrap_angle(quat_to_euler(self._read(readings[:, 1], "orientation")) - before[:, 6:9])
+        values = dict(zip(STATE_NAMES, after.T))
+        values.update({f"g{axis}": gyro[:, i] for i, axis in enumerate("xyz")})
+        values.update({f"a{axis}": accelerometer[:, i] for i, axis in enumerate("xyz")})
+        moved = dict(zip(STATE_NAMES[0:3], (after[:, 0:3] - before[:, 0:3]).T))
+        moved.update(zip(("roll", "pitch", "yaw"), turned.T))
+        # Position and attitude move by what the simulation moved them: a grounded row starts level
+        # on the floor, whatever tilt the log's estimator reported there.
+        return np.stack(
+            [x[:, i] + moved[v] if v in moved else values[v] for i, v in enumerate(self.variables)], axis=1
+        )
+
+    def _channel(self, inputs: np.ndarray, channel: str, default: float) -> np.ndarray:
+        if channel not in self.channels:
+            return np.full(inputs.shape[0], default)
+        return inputs[:, 4 + self.channels.index(channel)]
+
+    def _run(self, model, start: np.ndarray, thrust: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """States and sensor readings after each of `steps` physics steps under constant thrusts."""
+        control = np.repeat(thrust[:, None, :], steps, axis=1)
+        if self.config.threads == 1:
+            return mj_rollout.rollout(model, mujoco.MjData(model), start, control)
+        datas = [mujoco.MjData(model) for _ in range(self.config.threads)]
+        with mj_rollout.Rollout(nthread=self.config.threads) as runner:
+            return runner.rollout(model, datas, start, control)
+
+    def thrusts(self, actions: np.ndarray) -> np.ndarray:
+        """(n, 4) actions in the training data's unit -> (n, 4) thrusts (N) on the MJCF's actuators,
+        with the identified thrust gain."""
+        actions = np.asarray(actions, dtype=np.float64)
+        if self.action_unit == NEWTONS:
+            thrust = actions
+        else:
+            thrust = np.empty_like(actions)
+            thrust[:, self._motor_order()] = pwm_map(self.robot).thrust_newtons(actions)
+        return thrust * self.gains["thrust"]
+
+    def _motor_order(self) -> list[int]:
+        """The MJCF actuator each logged motor drives: the rotor whose site lies in that motor's quadrant."""
+        layout = pwm_map(self.robot).motor_xy
+        if layout is None:
+            raise ConfigError(f"the {self.robot}'s motor layout is unknown: its PWM columns cannot be mapped")
+        missing = [m + 1 for m, xy in enumerate(layout) if xy not in self._rotor_xy]
+        if missing:
+            raise ConfigError(f"no MJCF rotor of the {self.robot} sits where logged motor(s) {missing} do")
+        return [self._rotor_xy.index(xy) for xy in layout]
+
+    def _mj_model(self) -> mujoco.MjModel:
+        """The robot's MjModel with the identified torque gains applied."""
+        return _scaled_model(self.sim, tuple(self.gains[p] for p in IDENTIFIABLE[1:]))
+
+    def _initial_states(
+        self, model: mujoco.MjModel, x: np.ndarray, thrust: np.ndarray, grounded: np.ndarray
+    ) -> np.ndarray:
+        """(n, nstate) full physics states with what `x` observes set and the rest at its defaults;
+        `grounded` rows rest on the floor."""
+        n = x.shape[0]
+        state = np.zeros((n, 12))
+        state[:, 2] = self.sim.param("hover_height")
+        for i, name in enumerate(self.variables):
+            if name in STATE_NAMES:
+                state[:, STATE_NAMES.index(name)] = x[:, i]
+            elif name in ("gx", "gy", "gz"):
+                state[:, 9 + "xyz".index(name[1])] = x[:, i]
+        state[grounded, 0:2] = 0.0
+        state[grounded, 3:8] = 0.0  # at rest and level (the yaw is kept)
+        state[grounded, 9:12] = 0.0
+        qpos, qvel = qpos_qvel_from_state(state)
+        if grounded.any():
+            qpos[grounded, 2] = self._resting_height(model, qpos[grounded, 3:7])
+        data = mujoco.MjData(model)
+        mujoco.mj_resetData(model, data)
+        template = np.empty(mujoco.mj_stateSize(model, _SPEC))
+        mujoco.mj_getState(model, data, template, _SPEC)
+        states = np.tile(template, (n, 1))
+        nq, nv = model.nq, model.nv
+        states[:, 1 : 1 + 7] = qpos
+        states[:, 1 + nq : 1 + nq + 6] = qvel
+        if model.na:  # filter-type thrust actuators: their state is the thrust they deliver
+            states[:, 1 + nq + nv : 1 + nq + nv + model.na] = thrust[:, model.actuator_actadr >= 0]
+        return states
+
+    def _resting_height(self, model: mujoco.MjModel, quat: np.ndarray) -> np.ndarray:
+        """(n,) heights of the free body at which its lowest collision-geom corner touches z = 0."""
+        body = model.body(self.sim.body).id
+        corners = []
+        signs = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], dtype=float)
+        for g in np.flatnonzero(
+            (model.geom_bodyid == body) & ((model.geom_contype | model.geom_conaffinity) > 0)
+        ):
+            local = model.geom_aabb[g, :3] + signs * model.geom_aabb[g, 3:]  # (8, 3) in the geom frame
+            rotation = quat_to_matrix(model.geom_quat[g])
+            corners.append(local @ rotation.T + model.geom_pos[g])  # in the body frame
+        if not corners:
+            raise ConfigError(f"the {self.robot} has no collision geom to rest on the floor with")
+        points = np.concatenate(corners)  # (m, 3)
+        lowest = np.einsum("nij,mj->nmi", quat_to_matrix(quat), points)[..., 2].min(axis=1)
+        return -lowest
+
+    def _read(self, sensordata: np.ndarray, name: str) -> np.ndarray:
+        return sensordata[:, self._sensors[name]]
+
+    # -- files -----------------------------------------------------------------------------------
+    def _state(self) -> tuple[dict, dict[str, torch.Tensor]]:
+        return {"gains": dict(self.gains), "control_dt": self.control_dt}, {}
+
+    def _restore(self, stats: dict, tensors: dict[str, torch.Tensor]) -> None:
+        self.gains = {p: float(stats["gains"][p]) for p in IDENTIFIABLE}
+        self.control_dt = float(stats["control_dt"])
+
+
+@functools.cache
+def _scaled_model(robot: Robot, torque_gains: tuple[float, float, float]) -> mujoco.MjModel:
+    """The robot's MjModel with rotor lever arms scaled by the roll and pitch gains (site y and x)
+    and the yaw reaction coefficients (gear[5]) by the yaw gain."""
+    model = robot.model()
+    roll, pitch, yaw = torque_gains
+    for i in range(model.nu):
+        model.site_pos[model.actuator_trnid[i, 0], :2] *= (pitch, roll)  # x arm -> pitch, y arm -> roll
+        model.actuator_gear[i, 5] *= yaw
+    return model

@@ -1,0 +1,102 @@
+"""Models on imported (real-format) data: train, evaluate and compare-models, split by flight."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from lambert_logs import crazyflie_log
+from model_data import one_torch_thread  # noqa: F401  (one torch thread: the cores are shared)
+
+from mjlearn.cli import main
+
+
+@pytest.fixture(scope="module")
+def imported(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("real")
+    log = crazyflie_log(folder / "cf.csv", flights=10, steps=16, seed=3)
+    out = folder / "real.npz"
+    assert (
+        main(["import", "--format", "lambert-sas", str(log), "--robot", "crazyflie", "--out", str(out)]) == 0
+    )
+    return out
+
+
+@pytest.mark.parametrize("model, options", [("lstsq", []), ("physics", []), ("mlp", ["--epochs", "3"])])
+def test_train_and_evaluate_work_on_imported_data(imported, tmp_path, capsys, model, options):
+    run = tmp_path / model
+    assert main(["train", "--data", str(imported), "--model", model, "--out", str(run), *options]) == 0
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert metrics["robot"] == "crazyflie" and metrics["test"]["n"] > 0
+    out = tmp_path / f"{model}-eval"
+    assert (
+        main(["evaluate", "--model", str(run), "--data", str(imported), "--out", str(out), "--horizon", "5"])
+        == 0
+    )
+    kstep = json.loads((out / "kstep.json").read_text())
+    assert kstep["kstep"]["horizon"] == 5 and (out / "kstep.png").stat().st_size > 0
+    if model == "physics":  # the simulated log is the MJCF's own flying: physics explains it all
+        assert kstep["one_step"]["mean_nmse"] < 1e-9
+    capsys.readouterr()
+
+
+def test_compare_models_writes_the_table_the_results_and_the_plot(imported, tmp_path, capsys):
+    out = tmp_path / "cmp"
+    argv = [
+        "compare-models",
+        "--data",
+        str(imported),
+        "--models",
+        "lstsq,physics,physics@calibrated,mlp",
+        "--model-option",
+        "calibrated:identify=thrust,roll_torque",
+        "--model-option",
+        "epochs=3",
+        "--seeds",
+        "2",
+        "--horizon",
+        "5",
+        "--split",
+        "0.5,0.2,0.3",
+        "--out",
+        str(out),
+    ]
+    assert main(argv) == 0, capsys.readouterr().err
+    printed = capsys.readouterr().out
+    results = json.loads((out / "results.json").read_text())
+    assert [c["label"] for c in results["cells"]] == ["lstsq", "physics", "calibrated", "mlp", "mlp"]
+    assert not any("error" in c for c in results["cells"])
+    test_flights = results["data"]["test"]["flights"]
+    assert test_flights == 3 and results["data"]["train"]["flights"] == 5
+    rows = {r["name"]: r for r in results["rows"]}
+    assert rows["mlp"]["seeds"] == 2 and rows["lstsq"]["vs_lstsq"] == 0.0
+    assert rows["calibrated"]["model"] == "physics"
+    assert rows["physics"]["one_step_mean"]["mean"] < 1e-9  # the simulated log: the simulator is exact
+    assert set(rows["mlp"]["kstep"]) == {"5"} and rows["mlp"]["kstep"]["5"]["mean"]["mean"] > 0
+    explained = {s["name"]: s["explained"] for s in results["sim_to_real"]}
+    assert set(explained) == {"physics", "calibrated"} and explained["physics"]["gx"] > 0.999999
+    cell = next(c for c in results["cells"] if c["label"] == "calibrated")
+    assert cell["fit"]["identified"]["thrust"] == pytest.approx(1.0, abs=1e-6)  # the MJCF's own thrust
+    table = (out / "table.md").read_text()
+    assert "| model | seeds | one-step rates (gyro) | one-step attitude | one-step accelerations |" in table
+    assert "| mlp | 2/2 |" in table and "Share of the real one-step change explained" in table
+    assert table in printed and (out / "kstep.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize(
+    "flags, gist",
+    [
+        (["--models", "lstsq,nosuch"], "unknown model 'nosuch'"),
+        (["--models", "lstsq", "--model-option", "mlp:epochs=3"], "no model or label 'mlp' in --models"),
+        (["--models", "lstsq,lstsq"], "model labels must be unique"),
+        (["--models", "lstsq", "--split", "0.5,0.5"], "--split expects three fractions"),
+        (["--models", "lstsq", "--channels", "rpm"], "takes channel(s) ['rpm'] as input"),
+    ],
+)
+def test_compare_models_refuses_bad_options_before_fitting(imported, tmp_path, capsys, flags, gist):
+    out = tmp_path / "cmp"
+    code = main(["compare-models", "--data", str(imported), "--out", str(out), *flags])
+    err = capsys.readouterr().err.strip()
+    assert code in (2, 3) and len(err.splitlines()) == 1 and gist in err, err
+    assert not (out / "results.json").exists()
