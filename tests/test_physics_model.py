@@ -18,7 +18,7 @@ from model_data import (
 from mjlearn.data import Dataset, DatasetMeta
 from mjlearn.dynamics import ModelDynamics
 from mjlearn.errors import ConfigError, DatasetError, ModelFileError
-from mjlearn.evaluation import one_step
+from mjlearn.evaluation import one_step, open_loop
 from mjlearn.models import load_model, make_model
 from mjlearn.robots import load_robot
 from mjlearn.robots.pwm import CRAZYFLIE
@@ -92,6 +92,26 @@ def test_identify_recovers_known_gains():
         {"thrust": 0.8, "roll_torque": 0.5, "pitch_torque": 0.3, "yaw_torque": -0.1}, rel=0.05
     )
     assert one_step(model, altered)["mean_nmse"] < 1e-3
+
+
+def test_identify_recovers_a_known_motor_lag():
+    data = flight("crazyflie", episodes=4, steps=60, obs="imu")
+    truth = make_model("physics", "crazyflie", data.variables, history=1, motor_tau=0.03)
+    truth.fit(data)
+    episodes = []  # each episode flown again by the lagging simulator under its recorded actions
+    for e in range(data.n_episodes):
+        states, observations, actions = data.episode(e)
+        episodes.append((states, open_loop(truth, observations[0], actions), actions))
+    lagging = Dataset.from_episodes(episodes, data.meta.replace(end_reasons=()))
+    instant = make_model("physics", "crazyflie", data.variables)
+    instant.fit(lagging)
+    model = make_model("physics", "crazyflie", data.variables, history=1, identify="roll_torque,motor_tau")
+    fitted = model.fit(lagging)
+    assert fitted["identified"]["motor_tau"] == 0.03
+    assert fitted["identified"]["roll_torque"] == pytest.approx(1.0, abs=0.02)
+    assert one_step(model, lagging)["nmse"]["gx"] < 0.01 < one_step(instant, lagging)["nmse"]["gx"]
+    with pytest.raises(ConfigError, match="needs each row's previous command"):
+        make_model("physics", "crazyflie", data.variables, motor_tau=0.03)
 
 
 def test_pwm_goes_through_forster_map_onto_the_rotors_where_the_motors_sit():

@@ -26,9 +26,14 @@ the real change to the simulated change it scales, so each reads as "how wrong i
 `thrust` (every rotor's thrust, from az), `roll_torque` and `pitch_torque` (the rotors' lever arms
 about x and y, from gx and gy) and `yaw_torque` (the rotors' yaw reaction coefficient, from gz; a
 negative gain means the MJCF's rotors spin the wrong way). Only the torque-to-inertia ratio is
-observable, so a torque gain g equally means an inertia 1/g times the MJCF's. Gains are fitted in
-that order, each with the ones before it applied; nothing else is fitted. Actuator states, where
-an MJCF has them (filter dynamics), start at the commanded thrust: the log does not observe them.
+observable, so a torque gain g equally means an inertia 1/g times the MJCF's. The thrust gain is
+fitted first, then the three torque gains together. Actuator states, where an MJCF has them
+(filter dynamics), start at the commanded thrust: the log does not observe them.
+
+`motor_tau` (s) adds what the ideal MJCF lacks, a first-order lag of each rotor's thrust: with a
+history window (history >= 1) a row's thrust starts at the previous row's command and approaches
+its own with that time constant (applied step by step as MuJoCo controls). `identify=...,motor_tau`
+picks it from a grid (MOTOR_TAU_GRID) by the gyro and az error after fitting the gains at each value.
 """
 
 from __future__ import annotations
@@ -57,7 +62,10 @@ from mjlearn.state import (
     wrap_angle,
 )
 
-IDENTIFIABLE = ("thrust", "roll_torque", "pitch_torque", "yaw_torque")
+IDENTIFIABLE = ("thrust", "roll_torque", "pitch_torque", "yaw_torque")  # the gains
+LAG = "motor_tau"
+MOTOR_TAU_GRID = (0.0, 0.01, 0.02, 0.03, 0.045, 0.06, 0.08)  # seconds, the identified lag's choices
+_TORQUES = IDENTIFIABLE[1:]
 _TARGET = {"thrust": "az", "roll_torque": "gx", "pitch_torque": "gy", "yaw_torque": "gz"}
 _SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 DT_CHANNEL = "dt"
@@ -70,15 +78,22 @@ class PhysicsConfig(ModelConfig):
     """The physics model: what it identifies from the data (nothing by default). A history window,
     if asked for, is accepted and not used: MuJoCo's state is the current row."""
 
-    identify: str = ""  # comma-separated gains to fit: thrust, roll_torque, pitch_torque, yaw_torque
+    identify: str = ""  # comma-separated: thrust, roll_torque, pitch_torque, yaw_torque, motor_tau
+    motor_tau: float = 0.0  # s, rotor thrust lag (needs history >= 1 for the previous command); 0: none
     threads: int = 1  # MuJoCo rollout threads
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        unknown = [p for p in self.parameters if p not in IDENTIFIABLE]
+        if not (isinstance(self.motor_tau, (int, float)) and 0 <= self.motor_tau < float("inf")):
+            raise ConfigError(f"motor_tau must be a finite number of seconds >= 0, got {self.motor_tau!r}")
+        if (self.motor_tau > 0 or LAG in self.parameters) and self.history < 1:
+            raise ConfigError(
+                "a motor lag needs each row's previous command: give the physics model history >= 1"
+            )
+        unknown = [p for p in self.parameters if p not in (*IDENTIFIABLE, LAG)]
         if unknown:
             raise ConfigError(
-                f"identify names unknown parameter(s) {unknown}: expected some of {list(IDENTIFIABLE)}"
+                f"identify names unknown parameter(s) {unknown}: expected some of {[*IDENTIFIABLE, LAG]}"
             )
         if not isinstance(self.threads, int) or self.threads < 1:
             raise ConfigError(f"threads must be a whole number >= 1, got {self.threads!r}")
@@ -104,6 +119,7 @@ class PhysicsModel(DynamicsModel):
             )
         self.sim = load_robot(self.robot)
         self.gains = {p: 1.0 for p in IDENTIFIABLE}  # identified scale factors (1: the MJCF as it is)
+        self.motor_tau = float(self.config.motor_tau)
         self.control_dt = self.sim.control_dt
         model = self.sim.model()
         self._sensors = {
@@ -128,37 +144,70 @@ class PhysicsModel(DynamicsModel):
         return super().fit(train, validation, progress)
 
     def _fit(self, train: Transitions, validation: Transitions | None, progress: bool) -> dict:
-        self.gains = {p: 1.0 for p in IDENTIFIABLE}
-        history: dict = {"n_train": int(train.x.shape[0]), "identified": {}}
-        for parameter in (p for p in IDENTIFIABLE if p in self.config.parameters):
-            column = (
-                self.variables.index(_TARGET[parameter]) if _TARGET[parameter] in self.variables else None
-            )
-            if column is None:
-                raise ConfigError(
-                    f"identifying {parameter} needs {_TARGET[parameter]} among the observations"
-                )
-            nominal = self._simulate(train.x, train.u)[:, column] - train.x[:, column]
-            self.gains[parameter] = 0.0
-            without = self._simulate(train.x, train.u)[:, column] - train.x[:, column]
-            scaled = nominal - without  # the change the parameter causes, at gain 1
-            real = train.dx[:, column] - without
-            self.gains[parameter] = float(scaled @ real / max(scaled @ scaled, 1e-300))
-            history["identified"][parameter] = self.gains[parameter]
+        for parameter, target in _TARGET.items():
+            if parameter in self.config.parameters and target not in self.variables:
+                raise ConfigError(f"identifying {parameter} needs {target} among the observations")
+        previous = self._previous(train.context)
+        taus = MOTOR_TAU_GRID if LAG in self.config.parameters else (float(self.config.motor_tau),)
+        fits = {}
+        for tau in taus:
+            self.motor_tau = tau
+            fits[tau] = self._fit_gains(train, previous)
+        best = min(fits, key=lambda tau: fits[tau][1])
+        self.motor_tau, self.gains = best, fits[best][0]
+        identified = {p: self.gains[p] for p in IDENTIFIABLE if p in self.config.parameters}
+        if LAG in self.config.parameters:
+            identified[LAG] = best
+        history: dict = {"n_train": int(train.x.shape[0]), "identified": identified}
+        if len(taus) > 1:
+            history["motor_tau_error"] = {str(tau): fits[tau][1] for tau in taus}
         return history
+
+    def _fit_gains(self, train: Transitions, previous: np.ndarray | None) -> tuple[dict, float]:
+        """The gains named in `identify` at the current motor lag, and the normalised error of the
+        columns they were fitted on (gyro, az): ({gain: value}, error)."""
+        self.gains = {p: 1.0 for p in IDENTIFIABLE}
+        error = 0.0
+        for group in (("thrust",), _TORQUES):
+            chosen = [p for p in group if p in self.config.parameters]
+            if not chosen:
+                continue
+            nominal = self._simulate(train.x, train.u, previous)
+            for p in chosen:
+                self.gains[p] = 0.0
+            without = self._simulate(train.x, train.u, previous)
+            for p in chosen:
+                column = self.variables.index(_TARGET[p])
+                scaled = nominal[:, column] - without[:, column]  # the change the gain scales, at gain 1
+                real = train.x[:, column] + train.dx[:, column] - without[:, column]
+                self.gains[p] = float(scaled @ real / max(scaled @ scaled, 1e-300))
+                residual = real - self.gains[p] * scaled
+                error += float(residual @ residual) / max(
+                    float(train.dx[:, column].var()) * len(real), 1e-300
+                )
+        return dict(self.gains), error
+
+    def _previous(self, context) -> np.ndarray | None:
+        """(n, 4) the previous row's actions from a history window, when a motor lag needs them."""
+        if self.history < 1 or context is None or (self.motor_tau <= 0 and LAG not in self.config.parameters):
+            return None
+        context = context.detach().cpu().numpy() if isinstance(context, torch.Tensor) else np.asarray(context)
+        return context[:, -1, len(self.variables) : len(self.variables) + 4].astype(np.float64)
 
     def _delta(
         self, x: torch.Tensor, u: torch.Tensor, member: torch.Tensor | None, context=None
     ) -> torch.Tensor:
         x_np = x.detach().cpu().numpy().astype(np.float64)
-        predicted = self._simulate(x_np, u.detach().cpu().numpy().astype(np.float64))
+        inputs = u.detach().cpu().numpy().astype(np.float64)
+        predicted = self._simulate(x_np, inputs, self._previous(context))
         delta = predicted - x_np
         delta[:, self.angles] = (delta[:, self.angles] + np.pi) % (2 * np.pi) - np.pi
         return torch.as_tensor(delta, dtype=x.dtype, device=x.device)
 
     # -- the simulation --------------------------------------------------------------------------
-    def _simulate(self, x: np.ndarray, inputs: np.ndarray) -> np.ndarray:
-        """(n, d) observations and (n, 4 + k) inputs -> (n, d) observations one row later."""
+    def _simulate(self, x: np.ndarray, inputs: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
+        """(n, d) observations and (n, 4 + k) inputs -> (n, d) observations one row later; `previous`
+        (n, 4): the actions of the rows before, where the motor lag starts from them."""
         model = self._mj_model()
         n = x.shape[0]
         if n == 0:
@@ -169,13 +218,16 @@ class PhysicsModel(DynamicsModel):
         grounded = self._channel(inputs, AIRBORNE_CHANNEL, 1.0) < 0.5
         start = self._initial_states(model, x, thrust, grounded)
         if grounded.any():
-            start[grounded] = self._run(model, start[grounded], thrust[grounded], SETTLE_STEPS)[0][:, -1]
+            settle = np.repeat(thrust[grounded, None, :], SETTLE_STEPS, axis=1)
+            start[grounded] = self._run(model, start[grounded], settle)[0][:, -1]
             start[grounded, 0] = 0.0  # the clock restarts after settling
+        before_thrust = thrust if previous is None else self.thrusts(previous)
         end = np.empty_like(start)
         readings = np.empty((n, 2, model.nsensordata))  # in the last step, and at the new state (+1 step)
         for count in np.unique(steps):  # rows of one duration together: none runs longer than it needs
             batch = np.flatnonzero(steps == count)
-            states, sensordata = self._run(model, start[batch], thrust[batch], int(count) + 1)
+            control = self._lagged(before_thrust[batch], thrust[batch], int(count) + 1, model.opt.timestep)
+            states, sensordata = self._run(model, start[batch], control)
             end[batch] = states[:, count - 1]
             readings[batch] = sensordata[:, count - 1 : count + 1]
         nq = model.nq
@@ -200,9 +252,16 @@ class PhysicsModel(DynamicsModel):
             return np.full(inputs.shape[0], default)
         return inputs[:, 4 + self.channels.index(channel)]
 
-    def _run(self, model, start: np.ndarray, thrust: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray]:
-        """States and sensor readings after each of `steps` physics steps under constant thrusts."""
-        control = np.repeat(thrust[:, None, :], steps, axis=1)
+    def _lagged(self, before: np.ndarray, after: np.ndarray, steps: int, h: float) -> np.ndarray:
+        """(n, steps, 4) thrusts per physics step: from `before` towards `after` with the motor lag
+        (at each step's midpoint), or `after` throughout without one."""
+        if self.motor_tau <= 0:
+            return np.repeat(after[:, None, :], steps, axis=1)
+        remaining = np.exp(-(np.arange(steps) + 0.5) * h / self.motor_tau)[None, :, None]
+        return after[:, None, :] + (before - after)[:, None, :] * remaining
+
+    def _run(self, model, start: np.ndarray, control: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """States and sensor readings after each physics step under (n, steps, nu) controls."""
         if self.config.threads == 1:
             return mj_rollout.rollout(model, mujoco.MjData(model), start, control)
         datas = [mujoco.MjData(model) for _ in range(self.config.threads)]
@@ -287,10 +346,11 @@ class PhysicsModel(DynamicsModel):
 
     # -- files -----------------------------------------------------------------------------------
     def _state(self) -> tuple[dict, dict[str, torch.Tensor]]:
-        return {"gains": dict(self.gains), "control_dt": self.control_dt}, {}
+        return {"gains": dict(self.gains), "motor_tau": self.motor_tau, "control_dt": self.control_dt}, {}
 
     def _restore(self, stats: dict, tensors: dict[str, torch.Tensor]) -> None:
         self.gains = {p: float(stats["gains"][p]) for p in IDENTIFIABLE}
+        self.motor_tau = float(stats["motor_tau"])
         self.control_dt = float(stats["control_dt"])
 
 

@@ -4,9 +4,10 @@ The correction is an MLP or a PETS ensemble (`learner`) trained on what the phys
 wrong, x_{t+1} - x_t - f_physics(x_t, u_t). It sees what the other networks see (eq. 15's inputs,
 the channels, a history window with `history=K`) and, with `physics_input`, the physics model's
 predicted change as well, so it can
-rescale a simulated effect instead of re-learning it. The physics model's gains (`identify`, all
-four by default: the MJCF's torques are far off on the real Crazyflie, docs/real-data.md) are fitted
-first; see mjlearn.models.physics for what it sets, integrates and assumes.
+rescale a simulated effect instead of re-learning it. The physics model's gains are fitted first
+(`identify`: all four by default, the MJCF's torques being far off on the real Crazyflie,
+docs/real-data.md; add `motor_tau` with history >= 1 for the motor lag); see mjlearn.models.physics
+for what it sets, integrates and assumes.
 """
 
 from __future__ import annotations
@@ -34,13 +35,16 @@ class ResidualConfig(EnsembleConfig):
 
     learner: Literal["mlp", "ensemble"] = "ensemble"  # the correction: mlp or ensemble
     physics_input: bool = True  # feed the physics model's predicted change to the correction
-    identify: str = "thrust,roll_torque,pitch_torque,yaw_torque"  # physics gains fitted first ("" for none)
+    identify: str = "thrust,roll_torque,pitch_torque,yaw_torque"  # physics fitted first ("": nothing)
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.learner not in LEARNERS:
             raise ConfigError(f"learner must be one of {', '.join(LEARNERS)}, got {self.learner!r}")
-        PhysicsConfig(identify=self.identify)  # validates the names
+        self.physics_config()  # validates the names
+
+    def physics_config(self) -> PhysicsConfig:
+        return PhysicsConfig(identify=self.identify, history=self.history)
 
     def learner_config(self) -> NetworkConfig:
         cls = LEARNERS[self.learner].Config
@@ -64,7 +68,7 @@ class ResidualModel(DynamicsModel):
 
     def _build(self) -> None:
         self.physics = PhysicsModel(
-            self.robot, self.variables, PhysicsConfig(identify=self.config.identify), self.seed, "cpu"
+            self.robot, self.variables, self.config.physics_config(), self.seed, "cpu"
         )
         self.correction = self._make_correction()
 
@@ -98,7 +102,7 @@ class ResidualModel(DynamicsModel):
     def _residuals(self, data: Transitions) -> Transitions:
         """The correction's training transitions: its inputs, and the change physics does not predict."""
         x, u = torch.as_tensor(data.x), torch.as_tensor(data.u)
-        physics = self._physics_delta(x, u)
+        physics = self._physics_delta(x, u, torch.as_tensor(data.context))
         return Transitions(
             x=data.x,
             u=self._correction_inputs(u, physics).numpy(),
@@ -106,9 +110,9 @@ class ResidualModel(DynamicsModel):
             context=data.context,
         )
 
-    def _physics_delta(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+    def _physics_delta(self, x: torch.Tensor, u: torch.Tensor, context: torch.Tensor) -> torch.Tensor:
         columns = [0, 1, 2, 3, *(4 + self.channels.index(c) for c in self.physics.channels)]
-        return self.physics._delta(x.double(), u.double()[:, columns], None, None)
+        return self.physics._delta(x.double(), u.double()[:, columns], None, context)
 
     def _correction_inputs(self, u: torch.Tensor, physics: torch.Tensor) -> torch.Tensor:
         parts = [u.double()]
@@ -117,13 +121,13 @@ class ResidualModel(DynamicsModel):
         return torch.cat(parts, dim=1)
 
     def _delta(self, x: torch.Tensor, u: torch.Tensor, member: torch.Tensor | None, context) -> torch.Tensor:
-        physics = self._physics_delta(x, u).to(x.device)
+        physics = self._physics_delta(x, u, context).to(x.device)
         inputs = self._correction_inputs(u, physics).to(x.dtype)
         correction = self.correction._delta(x, inputs, member, context)
         return physics.to(x.dtype) + correction.to(x.dtype)
 
     def _delta_variance(self, x: torch.Tensor, u: torch.Tensor, context) -> tuple[torch.Tensor, torch.Tensor]:
-        physics = self._physics_delta(x, u).to(x.device)
+        physics = self._physics_delta(x, u, context).to(x.device)
         inputs = self._correction_inputs(u, physics).to(x.dtype)
         mean, variance = self.correction._delta_variance(x, inputs, context)
         return physics.to(x.dtype) + mean.to(x.dtype), variance
