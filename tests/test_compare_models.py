@@ -23,12 +23,23 @@ def imported(tmp_path_factory) -> Path:
     return out
 
 
-@pytest.mark.parametrize("model, options", [("lstsq", []), ("physics", []), ("mlp", ["--epochs", "3"])])
+@pytest.mark.parametrize(
+    "model, options",
+    [
+        ("lstsq", []),
+        ("physics", []),
+        ("ensemble", ["--epochs", "3", "--model-option", "history=3"]),
+        ("residual", ["--epochs", "3", "--model-option", "learner=mlp", "--channels", "vbat"]),
+    ],
+)
 def test_train_and_evaluate_work_on_imported_data(imported, tmp_path, capsys, model, options):
     run = tmp_path / model
     assert main(["train", "--data", str(imported), "--model", model, "--out", str(run), *options]) == 0
     metrics = json.loads((run / "metrics.json").read_text())
     assert metrics["robot"] == "crazyflie" and metrics["test"]["n"] > 0
+    assert metrics["action_unit"] == "pwm" and sum(metrics["flights"].values()) == 10  # split by flight
+    assert metrics["config"]["history"] == (3 if model == "ensemble" else 0)
+    assert metrics["channels"] == (["vbat"] if model == "residual" else [])
     out = tmp_path / f"{model}-eval"
     assert (
         main(["evaluate", "--model", str(run), "--data", str(imported), "--out", str(out), "--horizon", "5"])

@@ -82,8 +82,18 @@ def _display(values: np.ndarray, name: str) -> np.ndarray:
     return values
 
 
-def plot_kstep(results: Mapping[str, dict], path: str | os.PathLike[str], title: str = "") -> Path:
-    """k-step normalised MSE vs k per variable group, one line per model (results from `kstep`)."""
+def plot_kstep(
+    results: Mapping[str, dict],
+    path: str | os.PathLike[str],
+    title: str = "",
+    styles: Mapping[str, dict] | None = None,
+    top: float | None = None,
+) -> Path:
+    """k-step normalised MSE vs k per variable group, one line per model (results from `kstep`).
+
+    `styles`: matplotlib line keywords per model (colour, linestyle); `top`: the y axis's upper
+    limit, so that a model far off leaves the frame instead of flattening the others.
+    """
     plt = pyplot()
     groups = list(dict.fromkeys(g for r in results.values() for g in r["groups"]))
     columns = min(4, len(groups))
@@ -92,7 +102,8 @@ def plot_kstep(results: Mapping[str, dict], path: str | os.PathLike[str], title:
     for ax, group in zip(axes.flat, groups):
         for name, result in results.items():
             if group in result["groups"]:
-                ax.plot(result["k"], result["groups"][group], lw=1.6, label=name)
+                style = {"lw": 1.6, **(styles or {}).get(name, {})}
+                ax.plot(result["k"], result["groups"][group], label=name, **style)
         ax.axhline(1.0, color="grey", lw=1.0, ls=":")
         ax.set_yscale("log")
         ax.set_title(group, fontsize=10)
@@ -101,8 +112,12 @@ def plot_kstep(results: Mapping[str, dict], path: str | os.PathLike[str], title:
         ax.tick_params(labelsize=7)
     for ax in axes.flat[len(groups) :]:
         ax.set_visible(False)
+    if top is not None:  # the axes share y: one range for all, from the lowest value drawn
+        values = [v for r in results.values() for curve in r["groups"].values() for v in curve]
+        positive = [v for v in values if v is not None and np.isfinite(v) and v > 0]
+        axes[0, 0].set_ylim(min(positive, default=top / 10) / 1.5, top)
     axes[0, 0].set_ylabel("MSE / var(true k-step change)", fontsize=8)
-    axes[0, 0].legend(fontsize=8)
+    axes[0, 0].legend(fontsize=7 if len(results) > 8 else 8, ncol=2 if len(results) > 8 else 1)
     fig.suptitle(
         title or "open-loop k-step error (dotted: as good as predicting the mean change)",
         fontsize=10,

@@ -30,6 +30,7 @@ from mjlearn.models import MODELS, make_model, model_class
 BASELINE = "lstsq"  # the reference of the "vs lstsq" column: least squares at history 0
 PHYSICS_BASED = ("physics", "residual")  # models whose error against real data says how the MJCF fares
 GROUP_TITLES = {"attitude": "attitude", "gyro": "rates (gyro)", "accelerometer": "accelerations"}
+KSTEP_TOP = 10.0  # kstep.png's upper limit: a model 10x worse than the mean change leaves the frame
 
 
 @dataclass(frozen=True)
@@ -165,7 +166,7 @@ def compare_models(
         cell = {"label": spec.label, "model": spec.model, "history": k, "seed": seed}
         try:
             model = build(spec, data, k, seed, config)
-            cell["fit"] = _finite(model.fit(train, validation))
+            cell["fit"] = _fit_summary(model.fit(train, validation))
             cell["one_step"] = one_step(model, test, reference=None)
             cell["kstep"] = kstep(model, test, config.horizon, config.starts, seed=0)
         except MjlearnError as error:
@@ -183,7 +184,11 @@ def compare_models(
     curves = {r["name"]: r["kstep_curve"] for r in record["rows"] if r["kstep_curve"]}
     if curves:
         plot_kstep(
-            curves, out_dir / "kstep.png", title=f"{data.robot}, held-out flights: open-loop k-step error"
+            curves,
+            out_dir / "kstep.png",
+            title=f"{data.robot}, held-out flights: open-loop k-step error (dotted: the mean change's)",
+            styles=_styles(record["rows"], config),
+            top=KSTEP_TOP,
         )
     return record
 
@@ -323,6 +328,19 @@ def _config_json(config: ModelComparisonConfig) -> dict:
     return out
 
 
+def _styles(rows: list[dict], config: ModelComparisonConfig) -> dict[str, dict]:
+    """One colour per label, one line style per history length."""
+    labels = list(dict.fromkeys(r["label"] for r in rows))
+    dashes = ("-", "--", ":", "-.")
+    return {
+        r["name"]: {
+            "color": f"C{labels.index(r['label']) % 10}",
+            "ls": dashes[config.histories.index(r["history"]) % len(dashes)],
+        }
+        for r in rows
+    }
+
+
 def _baseline(cells: list[dict]) -> float | None:
     values = [
         c["one_step"]["mean_nmse"]
@@ -363,6 +381,6 @@ def _fmt(spread: dict, std: bool = True) -> str:
     return f"{spread['mean']:.3f} ± {spread['std']:.3f}"
 
 
-def _finite(history: dict) -> dict:
-    """A fit history with its per-epoch curves dropped (results.json keeps the summary numbers)."""
+def _fit_summary(history: dict) -> dict:
+    """A fit history without its long per-epoch curves (results.json keeps the summary numbers)."""
     return {k: v for k, v in history.items() if not isinstance(v, list) or len(v) <= 12}

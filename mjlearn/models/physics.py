@@ -9,10 +9,10 @@ simulator's: the sim-to-real gap, per variable.
   robot's hover height above the origin, in free air; linear velocity defaults to zero. With the
   MJCF's air density and viscosity at 0 (no aerodynamic drag) neither changes the predicted rates,
   attitude or specific force. Where the data has an `airborne` channel (a log's flight clock), rows
-  with airborne = 0 start at rest on the MJCF's floor instead, level with the logged yaw and settled
-  under the row's thrust (0.1 s: five contact time constants), so MuJoCo's contact holds the robot up as the ground held the real
-  one while its motors spun up; their attitude changes by what the simulation turned it. The
-  accelerometer is an output only: MuJoCo computes it.
+  with airborne = 0 start at rest on the MJCF's floor instead, level with the logged yaw and
+  settled under the row's thrust (0.1 s: five contact time constants), so MuJoCo's contact holds
+  the robot up as the ground held the real one while its motors spun up; their attitude changes by
+  what the simulation turned it. The accelerometer is an output only: MuJoCo computes it.
 - Actions: thrusts in newtons are applied as they are. A real log's PWM commands go through the
   robot's published PWM-to-thrust map (mjlearn.robots.pwm: Förster 2015 for the Crazyflie 2.0),
   each logged motor driving the MJCF rotor at its position in the body frame.
@@ -75,8 +75,8 @@ SETTLE_STEPS = 50  # physics steps a grounded row settles on the floor under its
 
 @dataclass(frozen=True)
 class PhysicsConfig(ModelConfig):
-    """The physics model: what it identifies from the data (nothing by default). A history window,
-    if asked for, is accepted and not used: MuJoCo's state is the current row."""
+    """The physics model: what it identifies from the data (nothing by default). Of a history
+    window it uses only the previous row's command, for a motor lag: MuJoCo's state is the row's."""
 
     identify: str = ""  # comma-separated: thrust, roll_torque, pitch_torque, yaw_torque, motor_tau
     motor_tau: float = 0.0  # s, rotor thrust lag (needs history >= 1 for the previous command); 0: none
@@ -201,7 +201,7 @@ class PhysicsModel(DynamicsModel):
         inputs = u.detach().cpu().numpy().astype(np.float64)
         predicted = self._simulate(x_np, inputs, self._previous(context))
         delta = predicted - x_np
-        delta[:, self.angles] = (delta[:, self.angles] + np.pi) % (2 * np.pi) - np.pi
+        delta[:, self.angles] = wrap_angle(delta[:, self.angles])
         return torch.as_tensor(delta, dtype=x.dtype, device=x.device)
 
     # -- the simulation --------------------------------------------------------------------------
