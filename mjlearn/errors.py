@@ -54,6 +54,13 @@ class ModelFileError(MjlearnError):
     exit_code = 3
 
 
+class PolicyFileError(MjlearnError):
+    """A saved policy that is missing, corrupt, of another version, or for another robot, MJCF or
+    observation set."""
+
+    exit_code = 3
+
+
 class DeviceError(MjlearnError):
     """A compute device that was asked for but is not available."""
 

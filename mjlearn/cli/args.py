@@ -50,8 +50,10 @@ def parse_options(pairs: list[str], flag: str) -> tuple[tuple[str, object], ...]
     return tuple(options)
 
 
-def add_option_flags(parser: argparse.ArgumentParser, model: bool = True, planner: bool = True) -> None:
-    """--model-option and --planner-option, repeatable."""
+def add_option_flags(
+    parser: argparse.ArgumentParser, model: bool = True, planner: bool = True, policy: bool = False
+) -> None:
+    """--model-option and --planner-option (and --policy-option), repeatable."""
     if model:
         parser.add_argument(
             "--model-option",
@@ -67,6 +69,14 @@ def add_option_flags(parser: argparse.ArgumentParser, model: bool = True, planne
             default=[],
             metavar="KEY=VALUE",
             help="planner config field (repeatable)",
+        )
+    if policy:
+        parser.add_argument(
+            "--policy-option",
+            action="append",
+            default=[],
+            metavar="KEY=VALUE",
+            help="policy network or training field, for --controller distill or bptt (repeatable)",
         )
 
 

@@ -32,6 +32,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--planners", type=names, default=d.planners, help="comma-separated (default: shooting,cem)"
     )
     parser.add_argument(
+        "--controllers",
+        type=names,
+        default=d.controllers,
+        help="comma-separated flight controllers: mpc, distill, bptt (default: mpc; the oracle flies mpc)",
+    )
+    parser.add_argument(
         "--seeds", type=int, default=d.seeds, help="seeds per combination (default: %(default)s)"
     )
     parser.add_argument("--task", default=d.task)
@@ -40,7 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--explore-episodes", type=int, default=None)
     parser.add_argument("--iterations", type=int, default=0)
-    add_option_flags(parser)
+    add_option_flags(parser, policy=True)
     add_thread_flags(parser, torch_default=1, sim_help="MuJoCo threads per cell for the oracle (default: 1)")
     parser.add_argument("--backend", choices=BACKENDS, default="local")
     parser.add_argument(
@@ -72,6 +78,8 @@ def main(args: argparse.Namespace) -> int:
         robots=args.robots,
         models=args.models,
         planners=args.planners,
+        controllers=args.controllers,
+        policy_options=parse_options(args.policy_option, "--policy-option"),
         seeds=args.seeds,
         task=args.task,
         base=base,

@@ -1,26 +1,46 @@
-"""`mjlearn rollout`: fly one episode of a task with a controller, summarise it, optionally film it."""
+"""`mjlearn rollout`: fly one episode of a task with a controller, summarise it, optionally film it.
+
+`--controller policy --policy DIR/policy.pt` flies a policy trained by `mjlearn run --controller
+distill|bptt`, through the sensors it was trained on; the robot defaults to the policy's.
+"""
 
 from __future__ import annotations
 
 import argparse
 
 from mjlearn import suite
-from mjlearn.controllers.registry import CONTROLLERS, make_controller
-from mjlearn.errors import check_positive
+from mjlearn.controllers.policy import PolicyController
+from mjlearn.controllers.policy_file import read_policy_file
+from mjlearn.controllers.registry import CONTROLLERS, FILE_CONTROLLERS, make_controller
+from mjlearn.controllers.timing import TimedController
+from mjlearn.errors import ConfigError, check_positive
 from mjlearn.evaluation import flight_metrics
 from mjlearn.loop import run_episode
 from mjlearn.recorder import Recorder
 from mjlearn.render import VideoConfig, VideoRecorder
 from mjlearn.robots import load_robot
+from mjlearn.sensors import ObservationModel
 
 HELP = "fly one episode (e.g. PID hover), print how it went and optionally write an mp4"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     video = VideoConfig()
-    parser.add_argument("--robot", default="crazyflie", help="robot name or path to an MJCF .xml")
+    parser.add_argument(
+        "--robot",
+        default=None,
+        help="robot name or path to an MJCF .xml (default: crazyflie, or the policy's)",
+    )
     parser.add_argument("--task", default="hover", help=f"task: {', '.join(sorted(suite.TASKS))}")
-    parser.add_argument("--controller", default="pid", help=f"controller: {', '.join(CONTROLLERS)}")
+    parser.add_argument(
+        "--controller", default="pid", help=f"controller: {', '.join([*CONTROLLERS, *FILE_CONTROLLERS])}"
+    )
+    parser.add_argument(
+        "--policy",
+        metavar="FILE",
+        default=None,
+        help="policy.pt flown by --controller policy (from mjlearn run)",
+    )
     parser.add_argument("--seconds", type=float, help="simulated seconds (default: the robot's episode)")
     parser.add_argument("--seed", type=int, default=0, help="seeds the initial state and the controller")
     parser.add_argument("--video", metavar="OUT.mp4", help="write an mp4 of the flight here")
@@ -31,17 +51,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    robot = load_robot(args.robot)
+    if args.policy is not None and args.controller not in FILE_CONTROLLERS:
+        raise ConfigError(
+            f"--policy FILE is flown by --controller policy, not --controller {args.controller}"
+        )
+    robot_name = args.robot
+    if robot_name is None:
+        robot_name = read_policy_file(args.policy)[0]["robot"] if args.policy else "crazyflie"
+    robot = load_robot(robot_name)
     seconds = robot.param("episode_seconds") if args.seconds is None else args.seconds
     check_positive("--seconds", seconds)
-    env = suite.load(args.robot, args.task, task_kwargs={"random": args.seed})
-    controller = make_controller(args.controller, robot, target=env.task.target, seed=args.seed)
+    env = suite.load(robot_name, args.task, task_kwargs={"random": args.seed})
+    controller = make_controller(
+        args.controller, robot, target=env.task.target, seed=args.seed, path=args.policy
+    )
+    observer = None
+    if isinstance(controller, PolicyController):  # the sensors it was trained on
+        observer = ObservationModel(controller.policy.observation)
+    timed = TimedController(controller)
     recorder = Recorder()
     callbacks = [recorder]
     if args.video:
         video = VideoRecorder(VideoConfig(args.camera, args.fps, args.width, args.height))
         callbacks.append(video)
-    record = run_episode(env, controller, callbacks, seconds=seconds)
+    record = run_episode(env, timed, callbacks, seconds=seconds, observer=observer, observer_seed=args.seed)
     metrics = flight_metrics(robot, args.task, recorder.dataset().states, record, env.task.target, seconds)
     print(
         f"{robot.name} {args.task} with {args.controller} (seed {args.seed}): flew {record.seconds:.3f} s "
@@ -51,7 +84,8 @@ def main(args: argparse.Namespace) -> int:
     print(
         f"altitude error RMS {metrics['alt_rms_m']:.4g} m (max {metrics['alt_max_m']:.4g} m), "
         f"tilt RMS {metrics['tilt_rms_rad']:.4g} rad (max {metrics['tilt_max_rad']:.4g} rad), "
-        f"clipped actions {record.clipped_actions}"
+        f"position RMS {metrics['pos_rms_m']:.4g} m (max {metrics['pos_max_m']:.4g} m), "
+        f"clipped actions {record.clipped_actions}, decision median {timed.decision_ms_median * 1e3:.0f} us"
     )
     if args.video:
         path = video.write(args.video)

@@ -14,9 +14,9 @@ from mjlearn.cli.args import (
     parse_options,
     resolve_threads,
 )
-from mjlearn.experiments.config import RunConfig
+from mjlearn.experiments.config import FLIGHT_CONTROLLERS, RunConfig
 
-HELP = "explore -> fit a model -> fly the true robot with MPC on it -> metrics, plots and video"
+HELP = "explore -> fit a model -> fly the true robot with MPC (or a policy) on it -> metrics, plots and video"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -30,6 +30,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--planner", default=d.planner, help="shooting, random, cem or mppi (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--controller",
+        default=d.controller,
+        choices=FLIGHT_CONTROLLERS,
+        help="what flies: mpc, or a policy trained on the model: distill (DAgger from the MPC) or bptt "
+        "(gradient through the model) (default: %(default)s)",
     )
     parser.add_argument("--objective", default=None, help="MPC cost (default: the task's)")
     parser.add_argument("--seed", type=int, default=d.seed)
@@ -64,9 +71,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fps", type=int, default=d.fps)
     parser.add_argument("--width", type=int, default=d.width)
     parser.add_argument("--height", type=int, default=d.height)
-    add_option_flags(parser)
+    add_option_flags(parser, policy=True)
     parser.add_argument(
-        "--out", type=Path, default=None, help="output folder (default: runs/ROBOT-MODEL-PLANNER-seedK)"
+        "--out",
+        type=Path,
+        default=None,
+        help="output folder (default: runs/ROBOT-MODEL-PLANNER-seedK; -distill or -bptt before -seedK)",
     )
 
 
@@ -98,26 +108,38 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         height=args.height,
         model_options=parse_options(args.model_option, "--model-option"),
         planner_options=parse_options(args.planner_option, "--planner-option"),
+        controller=args.controller,
+        policy_options=parse_options(args.policy_option, "--policy-option"),
     )
+
+
+def default_out(config: RunConfig) -> Path:
+    """runs/ROBOT-MODEL-PLANNER-seedK, with the controller before the seed when it is not MPC."""
+    parts = [Path(config.robot).stem, config.model]
+    parts += [] if config.controller == "bptt" else [config.planner]
+    parts += [] if config.controller == "mpc" else [config.controller]
+    return Path("runs") / "-".join([*parts, f"seed{config.seed}"])
 
 
 def main(args: argparse.Namespace) -> int:
-    from mjlearn.experiments.run import run_experiment
+    from mjlearn.experiments.run import describe_controller, run_experiment
 
     config = config_from_args(args).resolve()
-    out = (
-        args.out
-        or Path("runs") / f"{Path(config.robot).stem}-{config.model}-{config.planner}-seed{config.seed}"
-    )
+    out = args.out or default_out(config)
     metrics = run_experiment(
         config, out, progress=sys.stderr.isatty(), log=lambda m: print(m, file=sys.stderr)
     )
     verdict = "SUCCESS" if metrics["success"] else "FAILED"
+    trained = f", trained in {metrics['policy_train_s']:.0f} s" if config.controller != "mpc" else ""
     print(
-        f"{verdict}: {metrics['robot']} {metrics['task']} with {metrics['planner']} MPC on {metrics['model']}: "
+        f"{verdict}: {metrics['robot']} {metrics['task']} with {describe_controller(config)}: "
         f"{metrics['seconds_aloft']:.2f} s aloft ({metrics['end_reason']}), position RMS "
         f"{metrics['pos_rms_m'] * 100:.2f} cm, tilt RMS {metrics['tilt_rms_rad']:.3f} rad, yaw drift "
-        f"{metrics['yaw_drift_rad']:.3f} rad, MPC {metrics['mpc_ms_median']:.1f} ms/decision, "
+        f"{metrics['yaw_drift_rad']:.3f} rad, {_decision(metrics['decision_ms_median'])}/decision{trained}, "
         f"data {metrics['data_seconds']:.2f} s, wall {metrics['wall_s']:.0f} s -> {out}"
     )
     return 0 if metrics["success"] else 1
+
+
+def _decision(ms: float) -> str:
+    return f"{ms:.1f} ms" if ms >= 0.1 else f"{ms * 1e3:.0f} us"

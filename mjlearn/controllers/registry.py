@@ -3,18 +3,22 @@
 A factory takes (robot, target, sigma, seed): `target` the world position to hold (None: the robot's
 hover point), `sigma` the exploration noise in newtons (None: the robot's `exploration_sigma`),
 `seed` the controller's random stream. Controllers that ignore their observations (`OPEN_LOOP`)
-also draw whole episodes at once, which the batched collection path uses.
+also draw whole episodes at once, which the batched collection path uses. Controllers read from a
+file (`FILE_CONTROLLERS`: a trained policy) take its path as `path`.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 
 import numpy as np
 
 from mjlearn.controllers.exploration import PIDNoiseController, RandomController, UniformController
 from mjlearn.controllers.pid import PIDController
-from mjlearn.errors import UnknownNameError
+from mjlearn.controllers.policy import PolicyController
+from mjlearn.controllers.policy_file import load_policy
+from mjlearn.errors import ConfigError, UnknownNameError
 from mjlearn.loop import Controller
 from mjlearn.robots import Robot
 
@@ -28,6 +32,11 @@ CONTROLLERS: dict[str, ControllerFactory] = {
 }
 EXPLORATION = ("random", "pid-noise", "uniform", "pid")  # what gathers training data
 OPEN_LOOP = ("random", "uniform")  # controllers that ignore observations (the batched path can run them)
+FileControllerFactory = Callable[[str | os.PathLike[str], Robot], Controller]
+# A policy reads the sensors' "measured" observation: fly it with ObservationModel(policy.observation).
+FILE_CONTROLLERS: dict[str, FileControllerFactory] = {
+    "policy": lambda path, robot: PolicyController(load_policy(path, robot), observation_key="measured"),
+}
 
 
 def register_controller(name: str, factory: ControllerFactory) -> None:
@@ -36,10 +45,25 @@ def register_controller(name: str, factory: ControllerFactory) -> None:
 
 
 def make_controller(
-    name: str, robot: Robot, *, target: np.ndarray | None = None, sigma: float | None = None, seed: int = 0
+    name: str,
+    robot: Robot,
+    *,
+    target: np.ndarray | None = None,
+    sigma: float | None = None,
+    seed: int = 0,
+    path: str | os.PathLike[str] | None = None,
 ) -> Controller:
-    """The controller called `name` for `robot`. Raises UnknownNameError for an unregistered name and
-    ConfigError for a bad sigma."""
+    """The controller called `name` for `robot` (read from `path` for FILE_CONTROLLERS).
+
+    Raises UnknownNameError for an unregistered name, ConfigError for a bad sigma or a file
+    controller without a path, and PolicyFileError for a policy file that does not fit the robot.
+    """
+    if name in FILE_CONTROLLERS:
+        if path is None:
+            raise ConfigError(f"controller {name!r} is read from a file: give its path (--policy FILE)")
+        return FILE_CONTROLLERS[name](path, robot)
     if name not in CONTROLLERS:
-        raise UnknownNameError("controller", name, CONTROLLERS)
+        raise UnknownNameError("controller", name, [*CONTROLLERS, *FILE_CONTROLLERS])
+    if path is not None:
+        raise ConfigError(f"controller {name!r} reads no file, got {str(path)!r}")
     return CONTROLLERS[name](robot, target, sigma, seed)

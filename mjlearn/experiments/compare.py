@@ -1,4 +1,5 @@
-"""Comparisons: robots x models x planners x seeds (the oracle always included), as a table and a plot."""
+"""Comparisons: robots x models x planners x controllers x seeds (the oracle always included, flying MPC),
+as a table and a plot."""
 
 from __future__ import annotations
 
@@ -16,23 +17,36 @@ from mjlearn.fileio import atomic_write, write_json
 
 
 def cells(config: CompareConfig) -> list[Cell]:
-    """One cell per robot x (models + oracle) x planner x seed."""
+    """One cell per robot x (models + oracle) x planner x controller x seed.
+
+    The oracle flies MPC only (a policy is trained on a learned model), and a bptt policy uses no
+    planner, so it gets one cell per seed under the first planner. Cells of MPC keep their
+    historical names (ROBOT-MODEL-PLANNER-seedK); other controllers add theirs before the seed.
+    """
     grid = []
     for robot in config.robots:
         for model in (*config.models, ORACLE):
             for planner in config.planners:
-                for seed in range(config.seeds):
-                    run = dataclasses.replace(
-                        config.base,
-                        robot=robot,
-                        model=model,
-                        planner=planner,
-                        seed=seed,
-                        task=config.task,
-                        model_options=_options_for(model, config.base.model_options),
-                        sim_threads=config.base.sim_threads or 1,  # one core per cell, as torch
-                    )
-                    grid.append(Cell(f"{Path(robot).stem}-{model}-{planner}-seed{seed}", run))
+                for controller in config.controllers:
+                    if (model == ORACLE and controller != "mpc") or (
+                        controller == "bptt" and planner != config.planners[0]
+                    ):
+                        continue
+                    for seed in range(config.seeds):
+                        run = dataclasses.replace(
+                            config.base,
+                            robot=robot,
+                            model=model,
+                            planner=planner,
+                            controller=controller,
+                            seed=seed,
+                            task=config.task,
+                            model_options=_options_for(model, config.base.model_options),
+                            policy_options=_policy_options_for(controller, config.policy_options),
+                            sim_threads=config.base.sim_threads or 1,  # one core per cell, as torch
+                        )
+                        kind = "" if controller == "mpc" else f"-{controller}"
+                        grid.append(Cell(f"{Path(robot).stem}-{model}-{planner}{kind}-seed{seed}", run))
     return grid
 
 
@@ -43,6 +57,19 @@ def _options_for(model: str, options: tuple[tuple[str, object], ...]) -> tuple[t
     if model not in MODELS:
         return ()
     fields = {f.name for f in dataclasses.fields(MODELS[model].Config)}
+    return tuple((k, v) for k, v in options if k in fields)
+
+
+def _policy_options_for(
+    controller: str, options: tuple[tuple[str, object], ...]
+) -> tuple[tuple[str, object], ...]:
+    """The policy options that `controller`'s policy has (rounds= skips bptt cells, iterations= distill)."""
+    from mjlearn.controllers.policy import PolicyConfig
+    from mjlearn.policies import TRAINERS
+
+    if controller not in TRAINERS:
+        return ()
+    fields = {f.name for config in (PolicyConfig, TRAINERS[controller]) for f in dataclasses.fields(config)}
     return tuple((k, v) for k, v in options if k in fields)
 
 
@@ -76,15 +103,17 @@ def summarise(grid: list[Cell], results: dict[str, dict]) -> list[dict]:
     groups: dict[tuple, list[dict]] = {}
     for cell in grid:
         c = cell.config
-        groups.setdefault((Path(c.robot).stem, c.model, c.planner), []).append(results[cell.name])
+        key = (Path(c.robot).stem, c.model, "-" if c.controller == "bptt" else c.planner, c.controller)
+        groups.setdefault(key, []).append(results[cell.name])
     rows = []
-    for (robot, model, planner), runs in groups.items():
+    for (robot, model, planner, controller), runs in groups.items():
         ok = [r for r in runs if "error" not in r]
         rows.append(
             {
                 "robot": robot,
                 "model": model,
                 "planner": planner,
+                "controller": controller,
                 "seeds": len(runs),
                 "success": sum(bool(r.get("success")) for r in ok),
                 "success_rate": sum(bool(r.get("success")) for r in ok) / len(runs),
@@ -93,7 +122,9 @@ def summarise(grid: list[Cell], results: dict[str, dict]) -> list[dict]:
                 "pos_rms_m": _spread(r["pos_rms_m"] for r in ok),
                 "tilt_rms_rad": _spread(r["tilt_rms_rad"] for r in ok),
                 "data_seconds": _spread(r["data_seconds"] for r in ok),
-                "mpc_ms_median": _spread(r["mpc_ms_median"] for r in ok),
+                "mpc_ms_median": _spread(r.get("mpc_ms_median") for r in ok),
+                "decision_ms_median": _spread(r.get("decision_ms_median") for r in ok),
+                "policy_train_s": _spread(r.get("policy_train_s") for r in ok),
             }
         )
     return rows
@@ -107,13 +138,15 @@ def _fmt(spread: dict, scale: float = 1.0, digits: int = 2) -> str:
 
 def markdown_table(rows: list[dict]) -> str:
     lines = [
-        "| robot | model | planner | success | seconds aloft | pos RMS (cm) | tilt RMS (deg) | data (s) | MPC ms |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| robot | model | planner | controller | success | seconds aloft | pos RMS (cm) | tilt RMS (deg) "
+        "| data (s) | decision ms | training (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
-            f"| {r['robot']} | {r['model']} | {r['planner']} | {r['success']}/{r['seeds']} | "
+            f"| {r['robot']} | {r['model']} | {r['planner']} | {r['controller']} | {r['success']}/{r['seeds']} | "
             f"{_fmt(r['seconds_aloft'])} | {_fmt(r['pos_rms_m'], 100)} | {_fmt(r['tilt_rms_rad'], 180 / np.pi)} | "
-            f"{_fmt(r['data_seconds'], digits=1)} | {_fmt(r['mpc_ms_median'], digits=1)} |"
+            f"{_fmt(r['data_seconds'], digits=1)} | {_fmt(r['decision_ms_median'], digits=3)} | "
+            f"{_fmt(r['policy_train_s'], digits=0)} |"
         )
     return "\n".join(lines) + "\n"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import Literal, get_args
 
 from mjlearn.errors import ConfigError, UnknownNameError, check_positive, check_seed
 from mjlearn.robots import Robot, load_robot
@@ -23,6 +24,13 @@ STACK_MODEL_OPTIONS: dict[str, dict[str, object]] = {
     "ensemble": {"invariant_inputs": True},
     "structured": {"invariant_inputs": True},
 }
+
+# What flies the true robot: MPC on the model, or a policy trained on the model (mjlearn.policies):
+# distilled from that MPC by DAgger, or by gradient through the model (bptt). Built by
+# experiments.flight.make_flight_controller.
+FlightController = Literal["mpc", "distill", "bptt"]
+FLIGHT_CONTROLLERS: tuple[str, ...] = get_args(FlightController)
+POLICY_CONTROLLERS = ("distill", "bptt")  # the flight controllers that are trained policies
 
 
 @dataclass(frozen=True)
@@ -52,6 +60,8 @@ class RunConfig:
     sim_threads: int | None = None  # MuJoCo threads of the oracle's mujoco.rollout (None: all cores)
     model_options: tuple[tuple[str, object], ...] = ()  # model config overrides: (("epochs", 50),)
     planner_options: tuple[tuple[str, object], ...] = ()  # planner config overrides: (("samples", 500),)
+    controller: FlightController = "mpc"  # what flies the robot: mpc, distill or bptt (a policy on the model)
+    policy_options: tuple[tuple[str, object], ...] = ()  # policy network/training overrides: (("rounds", 6),)
 
     def __post_init__(self) -> None:
         """Every name and value is checked here, before any work: an invalid RunConfig cannot exist.
@@ -116,11 +126,32 @@ class RunConfig:
         planner_config(self.planner, robot, **dict(self.planner_options))
         if self.explore_controller not in EXPLORATION:
             raise UnknownNameError("exploration controller", self.explore_controller, EXPLORATION)
+        self._check_controller()
         observer = ObservationModel(self.obs)
         make_objective(self.objective or self.task, robot, variables=observer.variables)
         resolve_device(self.device)
         if self.video:
             camera_id(robot.model(), self.camera)
+
+    def _check_controller(self) -> None:
+        from mjlearn.dynamics import is_oracle
+
+        if self.controller not in FLIGHT_CONTROLLERS:
+            raise UnknownNameError("flight controller", self.controller, FLIGHT_CONTROLLERS)
+        if self.controller in POLICY_CONTROLLERS:
+            from mjlearn.policies import policy_configs
+
+            if is_oracle(self.model):
+                raise ConfigError(
+                    f"--controller {self.controller} trains a policy on a learned model; the oracle is "
+                    f"none (use --controller mpc with the oracle, or a learned --model)"
+                )
+            policy_configs(self.controller, dict(self.policy_options))
+        elif self.policy_options:
+            raise ConfigError(
+                f"policy options {dict(self.policy_options)} apply to --controller distill or bptt, "
+                f"not {self.controller}"
+            )
 
     def robot_spec(self) -> Robot:
         return load_robot(self.robot)
@@ -129,6 +160,7 @@ class RunConfig:
         data = dataclasses.asdict(self)
         data["model_options"] = dict(self.model_options)
         data["planner_options"] = dict(self.planner_options)
+        data["policy_options"] = dict(self.policy_options)
         return data
 
 
@@ -139,13 +171,36 @@ class CompareConfig:
     robots: tuple[str, ...] = ("crazyflie", "ionocraft")  # robots compared
     models: tuple[str, ...] = ("lstsq", "mlp", "ensemble")  # learned models compared (the oracle is added)
     planners: tuple[str, ...] = ("shooting", "cem")  # planners compared
+    controllers: tuple[str, ...] = (
+        "mpc",
+    )  # flight controllers compared (mpc, distill, bptt); the oracle flies mpc
     seeds: int = 5  # seeds 0 .. seeds-1 per combination
     task: str = "hover"  # task flown
+    policy_options: tuple[
+        tuple[str, object], ...
+    ] = ()  # for distill/bptt cells, each taking the fields it has
     base: RunConfig = dataclasses.field(default_factory=lambda: RunConfig(video=False))  # as for mjlearn run
 
     def __post_init__(self) -> None:
         if not isinstance(self.seeds, int) or isinstance(self.seeds, bool) or self.seeds < 1:
             raise ConfigError(f"--seeds must be >= 1, got {self.seeds!r}")
-        for name in ("robots", "models", "planners"):
+        for name in ("robots", "models", "planners", "controllers"):
             if not getattr(self, name):
                 raise ConfigError(f"a comparison needs at least one of {name}")
+        for controller in self.controllers:
+            if controller not in FLIGHT_CONTROLLERS:
+                raise UnknownNameError("flight controller", controller, FLIGHT_CONTROLLERS)
+        if self.policy_options:
+            from mjlearn.controllers.policy import PolicyConfig
+            from mjlearn.policies import TRAINERS
+
+            kinds = [TRAINERS[c] for c in self.controllers if c in TRAINERS]
+            fields = (
+                {f.name for k in (PolicyConfig, *kinds) for f in dataclasses.fields(k)} if kinds else set()
+            )
+            unknown = sorted({k for k, _ in self.policy_options} - fields)
+            if unknown:
+                raise ConfigError(
+                    f"policy options {unknown} belong to none of the compared policies "
+                    f"({', '.join(c for c in self.controllers if c in TRAINERS) or 'none'})"
+                )

@@ -1,8 +1,9 @@
 """The full stack: explore -> fit -> fly the true robot with MPC on the model -> evaluate.
 
 `run_experiment(config, out_dir)` writes, in order, each file atomically:
-config.json (resolved), data.npz, model.pt, flight.npz, flight.mp4, flight.png, prediction.png and
-metrics.json last (its presence marks a complete run).
+config.json (resolved), data.npz, model.pt, policy.pt (a trained policy's flights: --controller
+distill or bptt), flight.npz, flight.mp4, flight.png, prediction.png and metrics.json last (its
+presence marks a complete run).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import torch
 
 import mjlearn
 from mjlearn.collect import CollectConfig, collect
+from mjlearn.controllers.policy_file import save_policy
 from mjlearn.data import Dataset
 from mjlearn.device import resolve_device
 from mjlearn.dynamics import is_oracle
@@ -64,8 +66,10 @@ def run_experiment(config: RunConfig, out_dir: Path, progress: bool = False, log
     rounds = []
     for round_index in range(config.iterations + 1):
         last = round_index == config.iterations
-        say(f"flying {config.seconds:g} s with {config.planner} MPC on {config.model} (round {round_index})")
-        flight = fly(config, robot, model, device, video=last and config.video)
+        say(f"flying {config.seconds:g} s with {describe_controller(config)} (round {round_index})")
+        flight = fly(config, robot, model, device, video=last and config.video, data=data, log=say)
+        if flight.policy is not None:
+            save_policy(flight.policy, out_dir / "policy.pt")
         rounds.append({"round": round_index, **flight.metrics})
         if not last:
             data = data.concatenate(flight.dataset)
@@ -79,7 +83,7 @@ def run_experiment(config: RunConfig, out_dir: Path, progress: bool = False, log
         write_video(out_dir / "flight.mp4", flight.frames, fps=config.fps)
     target = hover_target(robot)
     states, _, actions = flight.dataset.episode(0)
-    title = f"{robot.name} {config.task}: {config.planner} MPC on {config.model} (seed {config.seed})"
+    title = f"{robot.name} {config.task}: {describe_controller(config)} (seed {config.seed})"
     flight_plots.plot_flight(out_dir / "flight.png", robot, states, actions, target, title)
     if model is not None:
         _plot_prediction(out_dir / "prediction.png", robot, model, flight.dataset, title)
@@ -99,6 +103,14 @@ def run_experiment(config: RunConfig, out_dir: Path, progress: bool = False, log
     }
     write_json(out_dir / "metrics.json", metrics)
     return metrics
+
+
+def describe_controller(config: RunConfig) -> str:
+    """What flies, in words: "random MPC on mlp", "policy distilled from random MPC on mlp", ..."""
+    mpc = f"{config.planner} MPC on {config.model}"
+    return {"distill": f"policy distilled from {mpc}", "bptt": f"bptt policy on {config.model}"}.get(
+        config.controller, mpc
+    )
 
 
 def _fit(config: RunConfig, data: Dataset, device: torch.device, progress: bool):

@@ -145,6 +145,18 @@ class DynamicsModel(ABC):
         `context`: the (N, K, d + 4) history window of each row (mjlearn.history), for a model with
         history K > 0; None is a step with no past (an episode's first), padded by repeating (x, u).
         """
+        return self.predict_differentiable(x, u, member, context)
+
+    def predict_differentiable(
+        self,
+        x: torch.Tensor,
+        u: torch.Tensor,
+        member: torch.Tensor | None = None,
+        context: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """`predict` with autograd kept: gradients flow from the next state back to x, u (and the
+        context), so a policy can be trained by gradient through the learned model (its parameters are
+        left as they are)."""
         x, u, context = self._check(x, u, context)
         if member is not None:
             member = torch.as_tensor(member, device=self.device).long()

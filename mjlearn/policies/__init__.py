@@ -1,0 +1,97 @@
+"""Training policies on a learned model (section IV.B): distilled from its MPC, or through its gradient.
+
+`train_policy(kind, ...)` makes a `mjlearn.controllers.policy.Policy` for the robot and the model's
+observation variables, normalises its features on the training starts and trains it:
+- "distill": DAgger imitation of the MPC inside the learned model (`dagger.py`);
+- "bptt": gradient descent on the MPC's objective through the differentiable model (`bptt.py`).
+`policy_configs(kind, options)` splits `--policy-option` pairs into the network's and the trainer's
+settings, so a bad option is refused before any work.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable, Mapping, Sequence
+
+import torch
+
+from mjlearn.controllers.policy import POLICY_KINDS, Policy, PolicyConfig
+from mjlearn.data import Dataset
+from mjlearn.errors import ConfigError, UnknownNameError
+from mjlearn.objectives import Objective
+from mjlearn.policies.bptt import BPTTConfig, train_bptt
+from mjlearn.policies.dagger import DistillConfig, ExpertFactory, distill
+from mjlearn.policies.starts import StartSampler
+from mjlearn.robots import Robot
+
+TRAINERS: dict[str, type] = {"distill": DistillConfig, "bptt": BPTTConfig}
+SEED_OFFSET = 20_000  # policy training's random streams never repeat the exploration's or the flight's
+NORMALISATION_STARTS = 4096  # starts drawn to set the features' scales
+
+
+def policy_configs(kind: str, options: Mapping[str, object] = {}) -> tuple[PolicyConfig, object]:
+    """(network config, trainer config) for `kind` with `options` applied to whichever has the field.
+
+    Raises UnknownNameError for an unknown kind and ConfigError for an unknown or invalid option.
+    """
+    if kind not in TRAINERS:
+        raise UnknownNameError("policy kind", kind, POLICY_KINDS)
+    trainer = TRAINERS[kind]
+    network_fields = {f.name for f in dataclasses.fields(PolicyConfig)}
+    trainer_fields = {f.name for f in dataclasses.fields(trainer)}
+    unknown = sorted(set(options) - network_fields - trainer_fields)
+    if unknown:
+        raise ConfigError(
+            f"unknown {kind} policy settings {unknown}: expected some of {sorted(network_fields | trainer_fields)}"
+        )
+    network = PolicyConfig(**{k: v for k, v in options.items() if k in network_fields})
+    return network, trainer(**{k: v for k, v in options.items() if k in trainer_fields})
+
+
+def train_policy(
+    kind: str,
+    *,
+    robot: Robot,
+    model,
+    data: Dataset | None,
+    task: str,
+    objective: Objective,
+    expert: ExpertFactory,
+    mpc_horizon: int,
+    observation: str,
+    target: Sequence[float],
+    options: Mapping[str, object] = {},
+    seed: int = 0,
+    log: Callable[[str], None] | None = None,
+) -> Policy:
+    """A policy of `kind` trained on `model` (a fitted mjlearn model) for `robot` and `task`.
+
+    `expert(slot)` makes the MPC a distilled policy imitates (on the same model, reading "state");
+    `objective` is the MPC's cost, which bptt minimises over `2 * mpc_horizon` steps unless its
+    `horizon` option says otherwise. The training summary, with its wall time in "seconds", is kept
+    in `policy.training`.
+    """
+    network, trainer = policy_configs(kind, options)
+    started = time.perf_counter()
+    seed = seed + SEED_OFFSET
+    generator = torch.Generator().manual_seed(seed)
+    policy = Policy(
+        robot, model.variables, network, target=target, observation=observation, kind=kind, seed=seed
+    )
+    starts = StartSampler(robot, task, model.variables, data, seed=seed)
+    policy.normalise_on(starts.sample(NORMALISATION_STARTS))
+    if kind == "distill":
+        summary = distill(policy, model, expert, starts, trainer, generator, log)
+    else:
+        horizon = trainer.horizon or 2 * mpc_horizon
+        summary = train_bptt(policy, model, objective, starts, trainer, horizon, generator, log)
+    policy.training = {
+        "seconds": time.perf_counter() - started,
+        "config": dataclasses.asdict(trainer),
+        **summary,
+    }
+    return policy
+
+
+__all__ = ["TRAINERS", "BPTTConfig", "DistillConfig", "StartSampler", "policy_configs", "train_policy"]

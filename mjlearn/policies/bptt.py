@@ -1,0 +1,110 @@
+"""A policy trained by gradient through the learned model (backpropagation through time).
+
+Each iteration draws a batch of starts (like the task's and the data's), flies the policy through the
+differentiable model over the horizon, and takes an Adam step on the mean of the task's cost over the
+predicted trajectory: the MPC's own objective (`mjlearn.objectives`), the same terms and weights, so
+the policy is asked exactly what the MPC is asked. For an ensemble each trajectory follows one
+randomly drawn member throughout (trajectory sampling, as PETS and PILCO-style particle methods do),
+so the policy must work on every member, not only on their mean. The loss is divided by the hover
+policy's cost on the first batch (a fixed constant), which keeps Adam's steps and the gradient clip
+meaningful for a robot whose costs are 1e-6 in SI units.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from mjlearn.controllers.policy import Policy
+from mjlearn.errors import ConfigError, check_positive
+from mjlearn.objectives import Objective
+from mjlearn.policies.starts import StartSampler
+
+
+@dataclass(frozen=True)
+class BPTTConfig:
+    """Gradient steps through the model."""
+
+    iterations: int = 300  # Adam steps, each on a fresh batch of starts
+    batch_size: int = 128  # trajectories per step
+    horizon: int | None = None  # control steps flown per trajectory (default: twice the MPC's horizon)
+    lr: float = 1e-3  # Adam learning rate
+    clip: float = 1.0  # gradient norm clip (of the normalised loss)
+
+    def __post_init__(self) -> None:
+        for name in ("iterations", "batch_size", "horizon"):
+            value = getattr(self, name)
+            if value is None and name == "horizon":
+                continue
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ConfigError(f"bptt {name} must be a whole number >= 1, got {value!r}")
+        check_positive("bptt lr", self.lr)
+        check_positive("bptt clip", self.clip)
+
+
+def predicted_cost(
+    policy: Policy, model, objective: Objective, x0: torch.Tensor, horizon: int, member: torch.Tensor | None
+) -> torch.Tensor:
+    """(N,) the objective over the trajectory the model predicts under the policy from x0 (N, d)."""
+    x, states, actions = x0, [], []
+    for _ in range(horizon):
+        u = policy.actions(x)
+        x = model.predict_differentiable(x, u, member)
+        states.append(x)
+        actions.append(u)
+    return objective(torch.stack(states, dim=1), torch.stack(actions, dim=1))
+
+
+def train_bptt(
+    policy: Policy,
+    model,
+    objective: Objective,
+    starts: StartSampler,
+    config: BPTTConfig,
+    horizon: int,
+    generator: torch.Generator,
+    log: Callable[[str], None] | None = None,
+) -> dict:
+    """Train `policy` through `model` (a fitted mjlearn model) for `horizon` steps; return the history.
+
+    Raises ConfigError when the model is not differentiable or the training diverges.
+    """
+    if not hasattr(model, "predict_differentiable"):
+        raise ConfigError(f"bptt needs a differentiable learned model, got {type(model).__name__}")
+    optimizer = torch.optim.Adam(policy.parameters(), lr=config.lr)
+    members = int(getattr(model, "n_members", 1))
+    scale, history = None, []
+    for iteration in range(config.iterations):
+        x0 = torch.from_numpy(starts.sample(config.batch_size)).to(model.device)
+        member = (
+            torch.randint(members, (config.batch_size,), generator=generator).to(model.device)
+            if members > 1
+            else None
+        )
+        cost = predicted_cost(policy, model, objective, x0, horizon, member)
+        finite = torch.isfinite(cost)
+        if not bool(finite.any()):
+            raise ConfigError("bptt: every predicted trajectory diverged; lower the lr or the horizon")
+        mean = cost[finite].mean()
+        if scale is None:
+            scale = float(mean.detach())
+            scale = scale if math.isfinite(scale) and scale > 0 else 1.0
+        loss = mean / scale
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward(inputs=policy.parameters())
+        torch.nn.utils.clip_grad_norm_(policy.parameters(), config.clip)
+        optimizer.step()
+        history.append(float(loss.detach()))
+        if log and (iteration % 50 == 0 or iteration == config.iterations - 1):
+            log(f"bptt step {iteration}: cost {history[-1]:.4g} x the hover policy's")
+    return {
+        "horizon": horizon,
+        "iterations": config.iterations,
+        "cost_first": history[0],
+        "cost_last": float(np.mean(history[-10:])),
+        "diverged_last": int((~finite).sum()),
+    }

@@ -1,0 +1,133 @@
+"""Distillation of the MPC into a policy by DAgger, entirely inside the learned model.
+
+Round 0 flies the MPC itself in the model from sampled starts; every later round flies the current
+policy. Each visited state is labelled with the MPC's action there (one MPC per rollout shadows it, so
+its warm start follows the trajectory as it would in flight), the labels are added to the aggregate
+and the policy is refitted on all of them (Ross et al., 2011). No flight of the true robot is used
+beyond the exploration data the model was fitted on. Each round labels exactly `rollouts x
+rollout_steps` states: a rollout whose features leave their training spread by `escape_std` standard
+deviations (or turn non-finite) restarts from a fresh start.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from mjlearn.controllers.policy import Policy
+from mjlearn.dynamics import OneStepModel
+from mjlearn.errors import ConfigError, check_positive
+from mjlearn.loop import Controller
+from mjlearn.policies.imitation import fit_policy
+from mjlearn.policies.starts import StartSampler
+
+
+@dataclass(frozen=True)
+class DistillConfig:
+    """DAgger rounds in the learned model and the refit after each."""
+
+    rounds: int = 4  # DAgger rounds; round 0 flies the MPC, later rounds the policy being trained
+    rollouts: int = 8  # rollouts in the model per round, side by side
+    rollout_steps: int = 250  # control steps per rollout: each round labels rollouts x rollout_steps states
+    epochs: int = 100  # passes over all labels so far at each refit
+    batch_size: int = 256  # labels per Adam step
+    lr: float = 1e-3  # Adam learning rate
+    escape_std: float = 10.0  # a rollout restarts when a feature strays this many training stds
+    validation: float = 0.1  # share of the labels held out to pick each refit's epoch (0: keep the last)
+
+    def __post_init__(self) -> None:
+        for name in ("rounds", "rollouts", "rollout_steps", "epochs", "batch_size"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ConfigError(f"distill {name} must be a whole number >= 1, got {value!r}")
+        check_positive("distill lr", self.lr)
+        check_positive("distill escape_std", self.escape_std)
+        if not (isinstance(self.validation, (int, float)) and 0.0 <= self.validation < 1.0):
+            raise ConfigError(f"distill validation must lie in [0, 1), got {self.validation!r}")
+
+    @property
+    def labels_per_round(self) -> int:
+        return self.rollouts * self.rollout_steps
+
+
+ExpertFactory = Callable[[int], Controller]  # slot -> an MPC reading the model's state under "state"
+
+
+def distill(
+    policy: Policy,
+    model: OneStepModel,
+    expert: ExpertFactory,
+    starts: StartSampler,
+    config: DistillConfig,
+    generator: torch.Generator,
+    log: Callable[[str], None] | None = None,
+) -> dict:
+    """Train `policy` by DAgger on `model`, labelled by `expert` MPCs; return the per-round history."""
+    experts = [expert(slot) for slot in range(config.rollouts)]
+    states = np.empty((0, len(policy.variables)))
+    labels = np.empty((0, 4))
+    rounds = []
+    for index in range(config.rounds):
+        flown, labelled, restarts = labelled_rollouts(policy, index > 0, model, experts, starts, config)
+        states, labels = np.concatenate([states, flown]), np.concatenate([labels, labelled])
+        fit = fit_policy(
+            policy,
+            states,
+            labels,
+            epochs=config.epochs,
+            batch_size=config.batch_size,
+            lr=config.lr,
+            generator=generator,
+            validation=config.validation,
+        )
+        rounds.append({"round": index, "labels": int(len(states)), "restarts": restarts, **fit})
+        if log:
+            held = (
+                f", held-out {fit['val_loss']:.3g} (epoch {fit['best_epoch']})" if "val_loss" in fit else ""
+            )
+            log(
+                f"distill round {index}: {len(states)} labels, {restarts} restarts, loss {fit['loss']:.3g}{held}"
+            )
+    return {"rounds": rounds, "labels": int(len(states)), "final_loss": rounds[-1]["loss"]}
+
+
+def labelled_rollouts(
+    policy: Policy,
+    fly_policy: bool,
+    model: OneStepModel,
+    experts: list[Controller],
+    starts: StartSampler,
+    config: DistillConfig,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Fly `policy` (with `fly_policy`; else the experts themselves) in the model; return every visited
+    state with the expert's action there, (rollouts x rollout_steps, d) and (..., 4), and the restarts."""
+    n, steps = len(experts), config.rollout_steps
+    x = starts.sample(n)
+    for controller in experts:
+        controller.reset()
+    visited = np.empty((steps, n, x.shape[1]))
+    labels = np.empty((steps, n, 4))
+    restarts = 0
+    for t in range(steps):
+        labels[t] = np.stack([controller.act({"state": row}) for controller, row in zip(experts, x)])
+        visited[t] = x
+        with torch.no_grad():
+            u = policy.actions(torch.from_numpy(x)).numpy() if fly_policy else labels[t]
+            x = model.predict(torch.from_numpy(x), torch.from_numpy(u)).cpu().numpy()
+        for slot in np.flatnonzero(escaped(policy, x, config.escape_std)):
+            x[slot] = starts.sample(1)[0]
+            experts[slot].reset()
+            restarts += 1
+    return visited.reshape(steps * n, -1), labels.reshape(steps * n, 4), restarts
+
+
+def escaped(policy: Policy, x: np.ndarray, escape_std: float) -> np.ndarray:
+    """(n,) whether each state is non-finite or has a feature `escape_std` training stds from its mean."""
+    finite = np.all(np.isfinite(x), axis=1)
+    features = policy.features.numpy(np.where(finite[:, None], x, 0.0))
+    net = policy.network
+    spread = np.abs(features - net.feature_mean.numpy()) / net.feature_scale.numpy()
+    return ~finite | np.any(spread > escape_std, axis=1)
