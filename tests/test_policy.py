@@ -63,7 +63,7 @@ def test_the_policy_imitates_lqr_on_the_lstsq_model_tightly():
     policy = Policy(CRAZYFLIE, STATE_NAMES, PolicyConfig(heading_frame=False))
     policy.normalise_on(train)
     generator = torch.Generator().manual_seed(0)
-    loss = fit_policy(policy, train, lqr(train), epochs=200, batch_size=256, lr=3e-3, generator=generator)[
+    loss = fit_policy(policy, train, lqr(train), steps=3000, batch_size=256, lr=3e-3, generator=generator)[
         "loss"
     ]
     with torch.no_grad():
@@ -159,7 +159,7 @@ def test_bad_policy_files_are_refused(tmp_path):
 
 
 def _trained(robot) -> Policy:
-    """A policy with non-trivial weights: fitted a few epochs to a state-dependent pull toward the target."""
+    """A policy with non-trivial weights: fitted a few steps to a state-dependent pull toward the target."""
     starts = StartSampler(robot, "hover", STATE_NAMES, None, seed=0).sample(512)
     policy = Policy(robot, STATE_NAMES, PolicyConfig(hidden=16))
     policy.normalise_on(starts)
@@ -168,6 +168,6 @@ def _trained(robot) -> Policy:
         heading[:, :4] / heading[:, :4].std(0)
     )
     fit_policy(
-        policy, starts, labels, epochs=5, batch_size=128, lr=1e-2, generator=torch.Generator().manual_seed(0)
+        policy, starts, labels, steps=20, batch_size=128, lr=1e-2, generator=torch.Generator().manual_seed(0)
     )
     return policy

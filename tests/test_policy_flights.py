@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 import pytest
+import torch
 from model_data import one_torch_thread  # noqa: F401  (fixture)
 
 from mjlearn.cli import main
@@ -16,7 +17,7 @@ from mjlearn.experiments.config import CompareConfig, RunConfig
 from mjlearn.state import STATE_NAMES
 
 QUICK = {
-    "distill": ["rounds=2", "rollouts=4", "rollout_steps=40", "epochs=60"],
+    "distill": ["rounds=2", "rollouts=4", "rollout_steps=100", "steps=1500"],
     "bptt": ["iterations=80", "batch_size=64"],
 }
 
@@ -107,3 +108,31 @@ def test_controller_is_an_axis_of_compare():
     assert options == {"mpc": {}, "distill": {"rounds": 2}, "bptt": {"iterations": 5}}
     with pytest.raises(ConfigError, match="belong to none"):
         CompareConfig(controllers=("mpc", "bptt"), policy_options=(("rounds", 2),))
+
+
+@pytest.mark.parametrize(
+    ("kind", "options"),
+    [
+        ("distill", (("rounds", 1), ("rollouts", 2), ("rollout_steps", 10), ("steps", 20))),
+        ("bptt", (("iterations", 3),)),
+    ],
+)
+def test_the_same_seed_trains_the_same_policy(kind, options, tmp_path):
+    from mjlearn.experiments.run import run_experiment
+
+    config = RunConfig(
+        robot="crazyflie",
+        model="lstsq",
+        controller=kind,
+        policy_options=options,
+        seconds=0.2,
+        explore_episodes=2,
+        video=False,
+    )
+    policies = []
+    for run in ("a", "b"):
+        run_experiment(config, tmp_path / run)
+        policies.append(load_policy(tmp_path / run / "policy.pt"))
+    one, two = (p.network.state_dict() for p in policies)
+    assert all(torch.equal(one[k], two[k]) for k in one)
+    assert (tmp_path / "a" / "flight.npz").read_bytes() == (tmp_path / "b" / "flight.npz").read_bytes()

@@ -50,10 +50,11 @@ def test_dagger_labels_the_planned_number_of_states_each_round(fitted):
         planner = make_planner("random", CRAZYFLIE, samples=40, horizon=6, seed=slot)
         return MPCController(CRAZYFLIE, ModelDynamics(model), planner, objective)
 
-    config = DistillConfig(rounds=3, rollouts=3, rollout_steps=7, epochs=20, escape_std=3.0)
+    config = DistillConfig(rounds=3, rollouts=3, rollout_steps=7, steps=40, escape_std=3.0, validation=0.34)
     history = distill(policy, model, expert, starts, config, torch.Generator().manual_seed(0))
     assert config.labels_per_round == 21
     assert [r["labels"] for r in history["rounds"]] == [21, 42, 63]
+    assert [r["held_out"] for r in history["rounds"]] == [7, 14, 21]  # one whole rollout of three
     assert history["labels"] == 63
     assert all(np.isfinite(r["loss"]) for r in history["rounds"])
 

@@ -83,7 +83,7 @@ def test_same_seed_same_bytes_same_model_same_metrics(tmp_path):
     with torch.inference_mode():
         predictions = [m.predict(torch.from_numpy(x), torch.from_numpy(u)).numpy() for m in models]
     np.testing.assert_array_equal(predictions[0], predictions[1])
-    timing = {"mpc_ms_median", "wall_s", "rounds"}
+    timing = {"mpc_ms_median", "decision_ms_median", "realtime_factor", "wall_s", "rounds"}
     assert {k: v for k, v in first.items() if k not in timing} == {
         k: v for k, v in second.items() if k not in timing
     }

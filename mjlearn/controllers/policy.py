@@ -38,8 +38,8 @@ _SCALE_FLOOR = 1e-12  # a feature whose spread is below this is not rescaled
 class PolicyConfig:
     """The policy network (the same for every way of training it)."""
 
-    hidden: int = 64  # units per hidden layer of the MLP part
-    layers: int = 2  # hidden tanh layers of the MLP part (0: the linear part alone)
+    hidden: int = 32  # units per hidden layer of the MLP part
+    layers: int = 1  # hidden tanh layers of the MLP part (0: the linear part alone)
     heading_frame: bool = True  # heading-invariant features (see the module docstring)
 
     def __post_init__(self) -> None:

@@ -12,13 +12,13 @@ from mjlearn.evaluation.figures import pyplot, save_figure
 
 
 def plot_comparison(path: Path, rows: list[dict]) -> None:
-    """Success rate and position RMS per model x planner, one column of panels per robot."""
+    """Success rate and position RMS per model x planner (x controller), one column of panels per robot."""
     plt = pyplot()
     robots = sorted({r["robot"] for r in rows})
     fig, axes = plt.subplots(2, len(robots), figsize=(5.5 * len(robots), 6.5), squeeze=False)
     for column, robot in enumerate(robots):
         mine = [r for r in rows if r["robot"] == robot]
-        labels = [f"{r['model']}\n{r['planner']}" for r in mine]
+        labels = [_label(r) for r in mine]
         x = np.arange(len(mine))
         colours = ["tab:gray" if r["model"] == ORACLE else "tab:blue" for r in mine]
         axes[0, column].bar(x, [r["success_rate"] for r in mine], color=colours)
@@ -34,9 +34,19 @@ def plot_comparison(path: Path, rows: list[dict]) -> None:
         for ax in axes[:, column]:
             ax.set_xticks(x, labels, fontsize=8)
             ax.grid(axis="y", alpha=0.3)
-    fig.suptitle("MPC on learned models vs the oracle (grey): mean ± std over seeds")
+    fig.suptitle("Learned models vs the oracle (grey): mean ± std over seeds")
     fig.tight_layout()
     save_figure(fig, path)
+
+
+def _label(row: dict) -> str:
+    """model / planner, and the controller when a policy flew (a bptt policy used no planner)."""
+    controller = row.get("controller", "mpc")
+    if controller == "mpc":
+        return f"{row['model']}\n{row['planner']}"
+    if controller == "bptt":
+        return f"{row['model']}\nbptt"
+    return f"{row['model']}\n{row['planner']}\n{controller}"
 
 
 def plot_sweep(result: dict, path: str | os.PathLike[str]) -> Path:

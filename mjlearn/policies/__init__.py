@@ -26,6 +26,14 @@ from mjlearn.policies.starts import StartSampler
 from mjlearn.robots import Robot
 
 TRAINERS: dict[str, type] = {"distill": DistillConfig, "bptt": BPTTConfig}
+# The network each kind trains unless --policy-option says otherwise. An MPC's labels are noisy (a
+# sampling planner's choice carries its samples' noise), and a 2 x 64 network fitted to them flew
+# erratically where 1 x 32 flew steadily; bptt's gradients carry no such noise, and 2 x 64 held the
+# Crazyflie closer (2.9 against 4.0 cm RMS on seed 0). See docs/policies.md.
+NETWORKS: dict[str, PolicyConfig] = {
+    "distill": PolicyConfig(hidden=32, layers=1),
+    "bptt": PolicyConfig(hidden=64, layers=2),
+}
 SEED_OFFSET = 20_000  # policy training's random streams never repeat the exploration's or the flight's
 NORMALISATION_STARTS = 4096  # starts drawn to set the features' scales
 
@@ -45,7 +53,7 @@ def policy_configs(kind: str, options: Mapping[str, object] = {}) -> tuple[Polic
         raise ConfigError(
             f"unknown {kind} policy settings {unknown}: expected some of {sorted(network_fields | trainer_fields)}"
         )
-    network = PolicyConfig(**{k: v for k, v in options.items() if k in network_fields})
+    network = dataclasses.replace(NETWORKS[kind], **{k: v for k, v in options.items() if k in network_fields})
     return network, trainer(**{k: v for k, v in options.items() if k in trainer_fields})
 
 
@@ -94,4 +102,12 @@ def train_policy(
     return policy
 
 
-__all__ = ["TRAINERS", "BPTTConfig", "DistillConfig", "StartSampler", "policy_configs", "train_policy"]
+__all__ = [
+    "NETWORKS",
+    "TRAINERS",
+    "BPTTConfig",
+    "DistillConfig",
+    "StartSampler",
+    "policy_configs",
+    "train_policy",
+]

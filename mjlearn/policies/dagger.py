@@ -3,10 +3,11 @@
 Round 0 flies the MPC itself in the model from sampled starts; every later round flies the current
 policy. Each visited state is labelled with the MPC's action there (one MPC per rollout shadows it, so
 its warm start follows the trajectory as it would in flight), the labels are added to the aggregate
-and the policy is refitted on all of them (Ross et al., 2011). No flight of the true robot is used
-beyond the exploration data the model was fitted on. Each round labels exactly `rollouts x
-rollout_steps` states: a rollout whose features leave their training spread by `escape_std` standard
-deviations (or turn non-finite) restarts from a fresh start.
+and the policy is refitted on all of them (Ross et al., 2011), keeping the epoch that best predicts
+the labels of held-out rollouts. No flight of the true robot is used beyond the exploration data the
+model was fitted on. Each round labels exactly `rollouts x rollout_steps` states: a rollout whose
+features leave their training spread by `escape_std` standard deviations (or turn non-finite)
+restarts from a fresh start.
 """
 
 from __future__ import annotations
@@ -32,14 +33,14 @@ class DistillConfig:
     rounds: int = 4  # DAgger rounds; round 0 flies the MPC, later rounds the policy being trained
     rollouts: int = 8  # rollouts in the model per round, side by side
     rollout_steps: int = 250  # control steps per rollout: each round labels rollouts x rollout_steps states
-    epochs: int = 100  # passes over all labels so far at each refit
+    steps: int = 2000  # Adam steps of each refit, over all labels so far
     batch_size: int = 256  # labels per Adam step
     lr: float = 1e-3  # Adam learning rate
     escape_std: float = 10.0  # a rollout restarts when a feature strays this many training stds
-    validation: float = 0.1  # share of the labels held out to pick each refit's epoch (0: keep the last)
+    validation: float = 0.1  # share of each round's rollouts held out to pick each refit's epoch (0: none)
 
     def __post_init__(self) -> None:
-        for name in ("rounds", "rollouts", "rollout_steps", "epochs", "batch_size"):
+        for name in ("rounds", "rollouts", "rollout_steps", "steps", "batch_size"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ConfigError(f"distill {name} must be a whole number >= 1, got {value!r}")
@@ -67,31 +68,37 @@ def distill(
 ) -> dict:
     """Train `policy` by DAgger on `model`, labelled by `expert` MPCs; return the per-round history."""
     experts = [expert(slot) for slot in range(config.rollouts)]
-    states = np.empty((0, len(policy.variables)))
-    labels = np.empty((0, 4))
+    held = round(config.validation * config.rollouts) if config.rollouts > 1 else 0
+    d = len(policy.variables)
+    train = (np.empty((0, d)), np.empty((0, 4)))
+    val = (np.empty((0, d)), np.empty((0, 4)))
     rounds = []
     for index in range(config.rounds):
         flown, labelled, restarts = labelled_rollouts(policy, index > 0, model, experts, starts, config)
-        states, labels = np.concatenate([states, flown]), np.concatenate([labels, labelled])
+        train = tuple(
+            np.concatenate([a, b[:, held:].reshape(-1, b.shape[-1])])
+            for a, b in zip(train, (flown, labelled))
+        )
+        val = tuple(
+            np.concatenate([a, b[:, :held].reshape(-1, b.shape[-1])]) for a, b in zip(val, (flown, labelled))
+        )
         fit = fit_policy(
             policy,
-            states,
-            labels,
-            epochs=config.epochs,
+            *train,
+            steps=config.steps,
             batch_size=config.batch_size,
             lr=config.lr,
             generator=generator,
-            validation=config.validation,
+            held_out=val if held else None,
         )
-        rounds.append({"round": index, "labels": int(len(states)), "restarts": restarts, **fit})
+        labels = len(train[0]) + len(val[0])
+        rounds.append(
+            {"round": index, "labels": labels, "held_out": len(val[0]), "restarts": restarts, **fit}
+        )
         if log:
-            held = (
-                f", held-out {fit['val_loss']:.3g} (epoch {fit['best_epoch']})" if "val_loss" in fit else ""
-            )
-            log(
-                f"distill round {index}: {len(states)} labels, {restarts} restarts, loss {fit['loss']:.3g}{held}"
-            )
-    return {"rounds": rounds, "labels": int(len(states)), "final_loss": rounds[-1]["loss"]}
+            score = f", held-out {fit['val_loss']:.3g} (step {fit['best_step']})" if "val_loss" in fit else ""
+            log(f"distill round {index}: {labels} labels, {restarts} restarts, loss {fit['loss']:.3g}{score}")
+    return {"rounds": rounds, "labels": rounds[-1]["labels"], "final_loss": rounds[-1]["loss"]}
 
 
 def labelled_rollouts(
@@ -103,7 +110,7 @@ def labelled_rollouts(
     config: DistillConfig,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """Fly `policy` (with `fly_policy`; else the experts themselves) in the model; return every visited
-    state with the expert's action there, (rollouts x rollout_steps, d) and (..., 4), and the restarts."""
+    state with the expert's action there, (rollout_steps, rollouts, d) and (..., 4), and the restarts."""
     n, steps = len(experts), config.rollout_steps
     x = starts.sample(n)
     for controller in experts:
@@ -121,7 +128,7 @@ def labelled_rollouts(
             x[slot] = starts.sample(1)[0]
             experts[slot].reset()
             restarts += 1
-    return visited.reshape(steps * n, -1), labels.reshape(steps * n, 4), restarts
+    return visited, labels, restarts
 
 
 def escaped(policy: Policy, x: np.ndarray, escape_std: float) -> np.ndarray:

@@ -2,9 +2,9 @@
 
 The loss is the mean squared difference between the policy's thrusts (before clipping, so a label at
 the actuator limit still pulls) and the labels, in units of the policy's action scale. An MPC's labels
-are noisy (a sampling planner's choice carries its samples' noise), so a share of the labels can be
-held out: the weights of the epoch with the lowest held-out loss are kept, which stops the network
-from fitting the noise.
+are noisy (a sampling planner's choice carries its samples' noise), so labels can be held out (whole
+rollouts: neighbouring states of one rollout are near copies): the weights of the epoch with the
+lowest held-out loss are kept, which stops the network from fitting the noise.
 """
 
 from __future__ import annotations
@@ -24,54 +24,62 @@ def fit_policy(
     states: np.ndarray,
     actions: np.ndarray,
     *,
-    epochs: int,
+    steps: int,
     batch_size: int,
     lr: float,
     generator: torch.Generator,
-    validation: float = 0.0,
+    held_out: tuple[np.ndarray, np.ndarray] | None = None,
+    checks: int = 50,
 ) -> dict:
-    """Fit `policy` to thrust labels `actions` (n, 4) at `states` (n, d), holding out the `validation`
-    share of them to choose the epoch kept; return the losses ("loss", and "val_loss", "best_epoch").
+    """Fit `policy` to thrust labels `actions` (n, 4) at `states` (n, d) in `steps` Adam steps (passes
+    over shuffled labels; a number of steps, not of epochs, trains as well on 300 labels as on 8000).
+    With `held_out` (states, actions), the loss on them is checked `checks` times and the best weights
+    kept. Return the losses ("loss": the last pass's mean training loss; "val_loss", "best_step").
 
     Raises ConfigError when the shapes disagree or training diverges.
     """
-    x = torch.as_tensor(np.asarray(states, dtype=np.float64))
-    u = torch.as_tensor(np.asarray(actions, dtype=np.float64))
-    if x.ndim != 2 or x.shape[1] != len(policy.variables) or u.shape != (x.shape[0], 4):
-        raise ConfigError(
-            f"policy labels: expected states (n, {len(policy.variables)}) and actions (n, 4), got "
-            f"{tuple(x.shape)} and {tuple(u.shape)}"
-        )
-    order = torch.randperm(x.shape[0], generator=generator)
-    held = int(round(validation * x.shape[0])) if x.shape[0] > 1 else 0
-    val, train = order[:held], order[held:]
+    x, u = _tensors(policy, states, actions)
+    val = _tensors(policy, *held_out) if held_out is not None and len(held_out[0]) else None
 
-    def loss_on(index: torch.Tensor) -> torch.Tensor:
-        error = (policy.raw_actions(x[index]) - u[index]) / policy.action_scale
+    def loss_on(xs: torch.Tensor, us: torch.Tensor) -> torch.Tensor:
+        error = (policy.raw_actions(xs) - us) / policy.action_scale
         return error.square().mean()
 
     optimizer = torch.optim.Adam(policy.parameters(), lr=lr)
-    steps = math.ceil(len(train) / batch_size)
+    per_pass = math.ceil(x.shape[0] / batch_size)
+    every = max(1, steps // checks)
     history: dict = {"loss": math.nan}
-    best, best_state = math.inf, None
-    for epoch in range(epochs):
-        shuffled = train[torch.randperm(len(train), generator=generator)]
-        total = 0.0
-        for step in range(steps):
-            loss = loss_on(shuffled[step * batch_size : (step + 1) * batch_size])
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            total += float(loss.detach())
-        history["loss"] = total / steps
-        if not math.isfinite(history["loss"]):
-            raise ConfigError(f"policy imitation diverged (loss {history['loss']}); lower its lr")
-        if held:
+    best, best_state, total, count = math.inf, None, 0.0, 0
+    for step in range(steps):
+        position = step % per_pass
+        if position == 0:  # a fresh pass over the labels
+            order, total, count = torch.randperm(x.shape[0], generator=generator), 0.0, 0
+        index = order[position * batch_size : (position + 1) * batch_size]
+        loss = loss_on(x[index], u[index])
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        total, count = total + float(loss.detach()), count + 1
+        if not math.isfinite(total):
+            raise ConfigError(f"policy imitation diverged (loss {float(loss)}); lower its lr")
+        if val is not None and ((step + 1) % every == 0 or step == steps - 1):
             with torch.no_grad():
-                value = float(loss_on(val))
+                value = float(loss_on(*val))
             if value < best:
                 best, best_state = value, copy.deepcopy(policy.network.state_dict())
-                history.update(val_loss=value, best_epoch=epoch + 1)
+                history.update(val_loss=value, best_step=step + 1)
+    history["loss"] = total / max(count, 1)  # mean over the last pass
     if best_state is not None:
         policy.network.load_state_dict(best_state)
     return history
+
+
+def _tensors(policy: Policy, states: np.ndarray, actions: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+    x = torch.as_tensor(np.asarray(states, dtype=np.float64))
+    u = torch.as_tensor(np.asarray(actions, dtype=np.float64))
+    if x.ndim != 2 or x.shape[1] != len(policy.variables) or u.shape != (x.shape[0], 4) or not len(x):
+        raise ConfigError(
+            f"policy labels: expected states (n >= 1, {len(policy.variables)}) and actions (n, 4), got "
+            f"{tuple(x.shape)} and {tuple(u.shape)}"
+        )
+    return x, u
