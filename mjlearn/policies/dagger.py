@@ -31,13 +31,13 @@ class DistillConfig:
     """DAgger rounds in the learned model and the refit after each."""
 
     rounds: int = 4  # DAgger rounds; round 0 flies the MPC, later rounds the policy being trained
-    rollouts: int = 8  # rollouts in the model per round, side by side
-    rollout_steps: int = 250  # control steps per rollout: each round labels rollouts x rollout_steps states
+    rollouts: int = 4  # rollouts in the model per round, side by side
+    rollout_steps: int = 500  # control steps per rollout: each round labels rollouts x rollout_steps states
     steps: int = 2000  # Adam steps of each refit, over all labels so far
     batch_size: int = 256  # labels per Adam step
     lr: float = 1e-3  # Adam learning rate
     escape_std: float = 10.0  # a rollout restarts when a feature strays this many training stds
-    validation: float = 0.1  # share of each round's rollouts held out to pick each refit's epoch (0: none)
+    validation: float = 0.25  # share of each round's rollouts held out to pick each refit's weights (0: none)
 
     def __post_init__(self) -> None:
         for name in ("rounds", "rollouts", "rollout_steps", "steps", "batch_size"):
