@@ -64,13 +64,11 @@ def _policy_options_for(
     controller: str, options: tuple[tuple[str, object], ...]
 ) -> tuple[tuple[str, object], ...]:
     """The policy options that `controller`'s policy has (rounds= skips bptt cells, iterations= distill)."""
-    from mjlearn.controllers.policy import PolicyConfig
-    from mjlearn.policies import TRAINERS
+    from mjlearn.policies import TRAINERS, policy_fields
 
     if controller not in TRAINERS:
         return ()
-    fields = {f.name for config in (PolicyConfig, TRAINERS[controller]) for f in dataclasses.fields(config)}
-    return tuple((k, v) for k, v in options if k in fields)
+    return tuple((k, v) for k, v in options if k in policy_fields(controller))
 
 
 def run_cell(config: RunConfig, folder: Path) -> dict:

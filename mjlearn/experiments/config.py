@@ -191,13 +191,9 @@ class CompareConfig:
             if controller not in FLIGHT_CONTROLLERS:
                 raise UnknownNameError("flight controller", controller, FLIGHT_CONTROLLERS)
         if self.policy_options:
-            from mjlearn.controllers.policy import PolicyConfig
-            from mjlearn.policies import TRAINERS
+            from mjlearn.policies import TRAINERS, policy_fields
 
-            kinds = [TRAINERS[c] for c in self.controllers if c in TRAINERS]
-            fields = (
-                {f.name for k in (PolicyConfig, *kinds) for f in dataclasses.fields(k)} if kinds else set()
-            )
+            fields = {name for c in self.controllers if c in TRAINERS for name in policy_fields(c)}
             unknown = sorted({k for k, _ in self.policy_options} - fields)
             if unknown:
                 raise ConfigError(

@@ -38,21 +38,26 @@ SEED_OFFSET = 20_000  # policy training's random streams never repeat the explor
 NORMALISATION_STARTS = 4096  # starts drawn to set the features' scales
 
 
+def policy_fields(kind: str) -> set[str]:
+    """The `--policy-option` names a policy of `kind` takes (its network's and its trainer's fields)."""
+    if kind not in TRAINERS:
+        raise UnknownNameError("policy kind", kind, POLICY_KINDS)
+    return {f.name for config in (PolicyConfig, TRAINERS[kind]) for f in dataclasses.fields(config)}
+
+
 def policy_configs(kind: str, options: Mapping[str, object] = {}) -> tuple[PolicyConfig, object]:
     """(network config, trainer config) for `kind` with `options` applied to whichever has the field.
 
     Raises UnknownNameError for an unknown kind and ConfigError for an unknown or invalid option.
     """
-    if kind not in TRAINERS:
-        raise UnknownNameError("policy kind", kind, POLICY_KINDS)
+    unknown = sorted(set(options) - policy_fields(kind))
+    if unknown:
+        raise ConfigError(
+            f"unknown {kind} policy settings {unknown}: expected some of {sorted(policy_fields(kind))}"
+        )
     trainer = TRAINERS[kind]
     network_fields = {f.name for f in dataclasses.fields(PolicyConfig)}
     trainer_fields = {f.name for f in dataclasses.fields(trainer)}
-    unknown = sorted(set(options) - network_fields - trainer_fields)
-    if unknown:
-        raise ConfigError(
-            f"unknown {kind} policy settings {unknown}: expected some of {sorted(network_fields | trainer_fields)}"
-        )
     network = dataclasses.replace(NETWORKS[kind], **{k: v for k, v in options.items() if k in network_fields})
     return network, trainer(**{k: v for k, v in options.items() if k in trainer_fields})
 
