@@ -58,12 +58,12 @@ def lqr_on_lstsq(robot, data):
 def test_the_policy_imitates_lqr_on_the_lstsq_model_tightly():
     data = flight("crazyflie", episodes=8, steps=100)
     lqr = lqr_on_lstsq(CRAZYFLIE, data)
-    starts = StartSampler(CRAZYFLIE, "hover", STATE_NAMES, data, seed=0)
+    starts = StartSampler(CRAZYFLIE, "hover", STATE_NAMES, None, seed=0)  # the task's starts, near hover
     train, test = starts.sample(4000), starts.sample(1000)
     policy = Policy(CRAZYFLIE, STATE_NAMES, PolicyConfig(heading_frame=False))
     policy.normalise_on(train)
     generator = torch.Generator().manual_seed(0)
-    loss = fit_policy(policy, train, lqr(train), steps=3000, batch_size=256, lr=3e-3, generator=generator)[
+    loss = fit_policy(policy, train, lqr(train), steps=4000, batch_size=256, lr=3e-3, generator=generator)[
         "loss"
     ]
     with torch.no_grad():

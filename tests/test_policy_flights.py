@@ -136,3 +136,9 @@ def test_the_same_seed_trains_the_same_policy(kind, options, tmp_path):
     one, two = (p.network.state_dict() for p in policies)
     assert all(torch.equal(one[k], two[k]) for k in one)
     assert (tmp_path / "a" / "flight.npz").read_bytes() == (tmp_path / "b" / "flight.npz").read_bytes()
+
+
+def test_distill_on_a_model_with_history_is_refused_up_front():
+    with pytest.raises(ConfigError, match="without history"):
+        RunConfig(robot="crazyflie", model="mlp", controller="distill", model_options=(("history", 2),))
+    RunConfig(robot="crazyflie", model="mlp", controller="bptt", model_options=(("history", 2),))

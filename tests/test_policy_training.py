@@ -116,3 +116,20 @@ def test_policy_options_are_checked_before_any_work():
         policy_configs("distill", {"rollouts": 0})
     with pytest.raises(UnknownNameError):
         policy_configs("ppo")
+
+
+def test_bptt_carries_a_history_window_and_distill_refuses_one():
+    data = flight("crazyflie", episodes=8, steps=100)
+    model = make_model("lstsq", robot="crazyflie", variables=data.variables, history=2)
+    model.fit(data)
+    policy, starts = _policy(data)
+    objective = make_objective("hover", CRAZYFLIE, STATE_NAMES, target=TARGET)
+    batch = torch.from_numpy(starts.sample(32))
+    with torch.no_grad():
+        before = float(predicted_cost(policy, model, objective, batch, 10, None).mean())
+    fixed = type("Fixed", (), {"sample": lambda self, n: batch.numpy()})()
+    train_bptt(policy, model, objective, fixed, BPTTConfig(iterations=3, batch_size=32), 10, None)
+    with torch.no_grad():
+        assert float(predicted_cost(policy, model, objective, batch, 10, None).mean()) < before
+    with pytest.raises(ConfigError, match="without history"):
+        distill(policy, model, lambda slot: None, starts, DistillConfig(), torch.Generator())

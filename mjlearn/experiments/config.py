@@ -147,6 +147,11 @@ class RunConfig:
                     f"none (use --controller mpc with the oracle, or a learned --model)"
                 )
             policy_configs(self.controller, dict(self.policy_options))
+            if self.controller == "distill" and dict(self.model_options).get("history", 0):
+                raise ConfigError(
+                    "--controller distill needs a model without history (the labelling MPC's window "
+                    "would hold its own actions, not the policy's); use --controller bptt"
+                )
         elif self.policy_options:
             raise ConfigError(
                 f"policy options {dict(self.policy_options)} apply to --controller distill or bptt, "

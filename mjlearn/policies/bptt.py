@@ -21,6 +21,7 @@ import torch
 
 from mjlearn.controllers.policy import Policy
 from mjlearn.errors import ConfigError, check_positive
+from mjlearn.history import pad, shift
 from mjlearn.objectives import Objective
 from mjlearn.policies.starts import StartSampler
 
@@ -49,11 +50,20 @@ class BPTTConfig:
 def predicted_cost(
     policy: Policy, model, objective: Objective, x0: torch.Tensor, horizon: int, member: torch.Tensor | None
 ) -> torch.Tensor:
-    """(N,) the objective over the trajectory the model predicts under the policy from x0 (N, d)."""
-    x, states, actions = x0, [], []
+    """(N,) the objective over the trajectory the model predicts under the policy from x0 (N, d).
+
+    A model with history sees each step's window shifted along the trajectory, starting from a
+    start with no past (mjlearn.history's padding), as a flight's first step has none.
+    """
+    x, states, actions, context = x0, [], [], None
     for _ in range(horizon):
         u = policy.actions(x)
-        x = model.predict_differentiable(x, u, member)
+        if model.history and context is None:
+            context = pad(x, u, model.history)
+        x_next = model.predict_differentiable(x, u, member, context)
+        if model.history:
+            context = shift(context, x, u)
+        x = x_next
         states.append(x)
         actions.append(u)
     return objective(torch.stack(states, dim=1), torch.stack(actions, dim=1))

@@ -3,8 +3,8 @@
 Round 0 flies the MPC itself in the model from sampled starts; every later round flies the current
 policy. Each visited state is labelled with the MPC's action there (one MPC per rollout shadows it, so
 its warm start follows the trajectory as it would in flight), the labels are added to the aggregate
-and the policy is refitted on all of them (Ross et al., 2011), keeping the epoch that best predicts
-the labels of held-out rollouts. No flight of the true robot is used beyond the exploration data the
+and the policy is refitted on all of them (Ross et al., 2011), optionally keeping the weights that best
+predict the labels of held-out rollouts. No flight of the true robot is used beyond the exploration data the
 model was fitted on. Each round labels exactly `rollouts x rollout_steps` states: a rollout whose
 features leave their training spread by `escape_std` standard deviations (or turn non-finite)
 restarts from a fresh start.
@@ -37,7 +37,7 @@ class DistillConfig:
     batch_size: int = 256  # labels per Adam step
     lr: float = 1e-3  # Adam learning rate
     escape_std: float = 10.0  # a rollout restarts when a feature strays this many training stds
-    validation: float = 0.25  # share of each round's rollouts held out to pick each refit's weights (0: none)
+    validation: float = 0.0  # share of each round's rollouts held out to pick each refit's weights (0: none)
 
     def __post_init__(self) -> None:
         for name in ("rounds", "rollouts", "rollout_steps", "steps", "batch_size"):
@@ -66,7 +66,16 @@ def distill(
     generator: torch.Generator,
     log: Callable[[str], None] | None = None,
 ) -> dict:
-    """Train `policy` by DAgger on `model`, labelled by `expert` MPCs; return the per-round history."""
+    """Train `policy` by DAgger on `model`, labelled by `expert` MPCs; return the per-round history.
+
+    Raises ConfigError for a model with history: its rollouts would need the windows of the actions
+    the policy applied, and the labelling MPC keeps its own (the actions it chose) instead.
+    """
+    if getattr(model, "history", 0):
+        raise ConfigError(
+            f"distill needs a model without history (this one has history={model.history}): the "
+            f"labelling MPC's window would hold its own actions, not the policy's; use bptt"
+        )
     experts = [expert(slot) for slot in range(config.rollouts)]
     held = round(config.validation * config.rollouts) if config.rollouts > 1 else 0
     d = len(policy.variables)
