@@ -85,6 +85,13 @@ def test_the_flight_path_evaluates_the_training_map():
         trained = policy.actions(torch.from_numpy(states)).numpy()
     np.testing.assert_allclose(flown, trained, rtol=0, atol=1e-12 * IONOCRAFT.ctrl_high.max())
     assert np.ptp(flown, axis=0).min() > 0  # the actions depend on the state
+    features = policy.features  # the batched numpy features (normalisation, escapes) agree too
+    np.testing.assert_allclose(
+        features.numpy(states), features.torch(torch.from_numpy(states)).numpy(), atol=1e-15
+    )
+    np.testing.assert_allclose(
+        np.stack([features.one(x) for x in states]), features.numpy(states), atol=1e-15
+    )
 
 
 def test_heading_frame_features_make_the_policy_heading_invariant():
