@@ -16,13 +16,14 @@ REQUIRED = (
     "mpc_ms",
     "mpc_floor_ms",
     "oracle_ms",
+    "policy_us",
     "train_s_per_epoch",
     "render_fps",
     "encode_fps",
     "run_s",
     "machine",
 )
-POSITIVE = ("ratio", "fps", "_ms", "s_per_epoch", "N1000", "N5000", "seconds", "rate", "gflops")
+POSITIVE = ("ratio", "fps", "_ms", "_us", "s_per_epoch", "N1000", "N5000", "seconds", "rate", "gflops")
 
 
 def leaves(prefix: str, value):

@@ -26,6 +26,7 @@ SECTIONS = {
     "mpc_ms": ("mpc", "mpc_ms"),
     "mpc_floor_ms": ("mpc", "mpc_floor_ms"),
     "oracle_ms": ("mpc", "oracle_ms"),
+    "policy_us": ("policy", "policy_us"),
     "run_s": ("stack", "run_s"),
     "grid_cells_per_min": ("grid", "grid_cells_per_min"),
 }
