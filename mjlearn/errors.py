@@ -79,6 +79,13 @@ class OutputPathError(ConfigError):
     a symlink), or a folder where a file is expected (and the reverse)."""
 
 
+class PolicyFileError(MjlearnError):
+    """A saved policy that is missing, corrupt, of another version, or for another robot, MJCF or
+    observation set."""
+
+    exit_code = EXIT_BAD_FILE
+
+
 class DeviceError(EnvironmentIOError):
     """A compute device that was asked for but is not available."""
 

@@ -46,6 +46,8 @@ def _bare_epoch_s(n: int) -> float:
 
 
 def _options(name: str, epochs: int, quick: bool) -> dict:
+    if name == "residual":  # the 12-state has no accelerometer to identify the physics gains from
+        return {"epochs": epochs, "identify": ""}
     if name in ("mlp", "ensemble", "structured"):
         return {"epochs": epochs}
     return {"max_points": 500} if name == "gp" and quick else {}
@@ -66,7 +68,7 @@ def train_s_per_epoch(quick: bool = False) -> dict:
     }
     for name in available_models():
         options = _options(name, epochs, quick)
-        closed_form = name in ("lstsq", "gp")  # one fit, not epochs; the GP is too slow to repeat
+        closed_form = name in ("lstsq", "gp", "physics")  # one fit, not epochs (the GP: too slow to repeat)
 
         def fit() -> None:
             make_model(name, ROBOT, STATE_NAMES, **options).fit(data)  # noqa: B023

@@ -15,9 +15,9 @@ from mjlearn.cli.args import (
     resolve_threads,
 )
 from mjlearn.errors import EXIT_ENVIRONMENT, EXIT_FAILED
-from mjlearn.experiments.config import RunConfig
+from mjlearn.experiments.config import FLIGHT_CONTROLLERS, RunConfig
 
-HELP = "explore -> fit a model -> fly the true robot with MPC on it -> metrics, plots and video"
+HELP = "explore -> fit a model -> fly the true robot with MPC (or a policy) on it -> metrics, plots and video"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -49,6 +49,13 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
         "--planner",
         default=None,
         help="shooting, random, cem, mppi or icem (default: the robot's stack default; random for the ideal robots)",
+    )
+    parser.add_argument(
+        "--controller",
+        default=d.controller,
+        choices=FLIGHT_CONTROLLERS,
+        help="what flies: mpc, or a policy trained on the model: distill (DAgger from the MPC) or bptt "
+        "(gradient through the model) (default: %(default)s)",
     )
     parser.add_argument("--objective", default=None, help="MPC cost (default: the task's)")
     parser.add_argument("--seed", type=int, default=d.seed)
@@ -102,7 +109,7 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fps", type=int, default=d.fps)
     parser.add_argument("--width", type=int, default=d.width)
     parser.add_argument("--height", type=int, default=d.height)
-    add_option_flags(parser)
+    add_option_flags(parser, policy=True)
 
 
 def config_from_args(args: argparse.Namespace) -> RunConfig:
@@ -136,7 +143,17 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         planner_options=parse_options(args.planner_option, "--planner-option"),
         compute_delay=args.compute_delay,
         oracle_physics_steps=args.oracle_physics_steps,
+        controller=args.controller,
+        policy_options=parse_options(args.policy_option, "--policy-option"),
     )
+
+
+def default_out(config: RunConfig) -> Path:
+    """runs/ROBOT-MODEL-PLANNER-seedK, with the controller before the seed when it is not MPC."""
+    parts = [Path(config.robot).stem, config.model]
+    parts += [] if config.controller == "bptt" else [config.planner]
+    parts += [] if config.controller == "mpc" else [config.controller]
+    return Path("runs") / "-".join([*parts, f"seed{config.seed}"])
 
 
 def resolved_config(args: argparse.Namespace) -> dict:
@@ -145,13 +162,10 @@ def resolved_config(args: argparse.Namespace) -> dict:
 
 
 def main(args: argparse.Namespace) -> int:
-    from mjlearn.experiments.run import run_experiment
+    from mjlearn.experiments.run import describe_controller, run_experiment
 
     config = config_from_args(args).resolve()
-    out = (
-        args.out
-        or Path("runs") / f"{Path(config.robot).stem}-{config.model}-{config.planner}-seed{config.seed}"
-    )
+    out = args.out or default_out(config)
     metrics = run_experiment(
         config,
         out,
@@ -160,12 +174,13 @@ def main(args: argparse.Namespace) -> int:
         tensorboard=args.tensorboard,
     )
     verdict = "SUCCESS" if metrics["success"] else "FAILED"
+    trained = f", trained in {metrics['policy_train_s']:.0f} s" if config.controller != "mpc" else ""
     print(
-        f"{verdict}: {metrics['robot']} {metrics['task']} with {metrics['planner']} MPC on {metrics['model']}: "
+        f"{verdict}: {metrics['robot']} {metrics['task']} with {describe_controller(config)}: "
         f"{metrics['seconds_aloft']:.2f} s aloft ({metrics['end_reason']}), position RMS "
         f"{metrics['pos_rms_m'] * 100:.2f} cm, tilt RMS {metrics['tilt_rms_rad']:.3f} rad, yaw drift "
-        f"{metrics['yaw_drift_rad']:.3f} rad, MPC {metrics['mpc_ms_median']:.1f} ms/decision "
-        f"({_realtime(metrics['realtime_factor'])}), "
+        f"{metrics['yaw_drift_rad']:.3f} rad, {_decision(metrics['decision_ms_median'])}/decision "
+        f"({_realtime(metrics['realtime_factor'])}){trained}, "
         f"data {metrics['data_seconds']:.2f} s, wall {metrics['wall_s']:.0f} s -> {out}"
         + slower_than_real_time(metrics, config.robot_spec().control_dt)
     )
@@ -193,3 +208,7 @@ def slower_than_real_time(metrics: dict, control_dt: float) -> str:
 
 def _realtime(factor: float | None) -> str:
     return "real-time factor -" if factor is None else f"real-time factor {factor:.2f}"
+
+
+def _decision(ms: float) -> str:
+    return f"{ms:.1f} ms" if ms >= 0.1 else f"{ms * 1e3:.0f} us"

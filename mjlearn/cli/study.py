@@ -81,14 +81,21 @@ def study_from_args(args: argparse.Namespace):
     args.threads = None
     args.no_video = not args.video
     axes = tuple(parse_axis(text) for text in args.vary)
-    options = parse_options(args.model_option, "--model-option")  # each goes to the models that have it
-    args.model_option = []
+    # fixed model and policy options go to each model and policy of the study that has them
+    options = parse_options(args.model_option, "--model-option")
+    policy_options = parse_options(args.policy_option, "--policy-option")
+    args.model_option, args.policy_option = [], []
     base = run_cli.config_from_args(args)
     base = dataclasses.replace(
         base, model_options=tuple(options_for_model(base.model, dict(options)).items())
     )
     return StudyConfig(
-        axes=axes, seeds=args.seeds, base=base, fixed=tuple(sorted(given)), model_options=options
+        axes=axes,
+        seeds=args.seeds,
+        base=base,
+        fixed=tuple(sorted(given)),
+        model_options=options,
+        policy_options=policy_options,
     )
 
 

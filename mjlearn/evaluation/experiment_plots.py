@@ -13,13 +13,13 @@ from mjlearn.evaluation.figures import pyplot, save_figure
 
 def plot_comparison(path: Path, rows: list[dict]) -> Path:
     """Success rate (95 % Wilson interval) and position RMS (median, IQR over successful seeds) per
-    model x planner, one column of panels per robot; rows are a study's summary rows."""
+    model x planner (x controller), one column of panels per robot; rows are a study's summary rows."""
     plt = pyplot()
     robots = list(dict.fromkeys(r["axes"]["robot"] for r in rows))
     fig, axes = plt.subplots(2, len(robots), figsize=(5.5 * len(robots), 6.5), squeeze=False)
     for column, robot in enumerate(robots):
         mine = [r for r in rows if r["axes"]["robot"] == robot]
-        labels = [f"{r['axes']['model']}\n{r['axes']['planner']}" for r in mine]
+        labels = [_label(r["axes"]) for r in mine]
         x = np.arange(len(mine))
         colours = ["tab:gray" if r["axes"]["model"] == ORACLE else "tab:blue" for r in mine]
         rate = np.array([r["success_rate"] for r in mine])
@@ -40,6 +40,16 @@ def plot_comparison(path: Path, rows: list[dict]) -> Path:
     fig.suptitle("MPC on learned models vs the oracle (grey): success k/n and median RMS with IQR")
     fig.tight_layout()
     return save_figure(fig, path)
+
+
+def _label(row: dict) -> str:
+    """model / planner, and the controller when a policy flew (a bptt policy used no planner)."""
+    controller = row.get("controller", "mpc")
+    if controller == "mpc":
+        return f"{row['model']}\n{row['planner']}"
+    if controller == "bptt":
+        return f"{row['model']}\nbptt"
+    return f"{row['model']}\n{row['planner']}\n{controller}"
 
 
 def plot_sweep(result: dict, path: str | os.PathLike[str]) -> Path:

@@ -1,7 +1,9 @@
-"""Comparisons: robots x models x planners x seeds, the oracle always included: a preset of `study`.
+"""Comparisons: robots x models x planners (x controllers) x seeds, the oracle always included: a preset
+of `study`.
 
-The same cells, engine and outputs as `mjlearn study` over the axes robot, model (with the oracle) and
-planner, plus `compare.png` (success and position RMS per model and planner, one column per robot).
+The same cells, engine and outputs as `mjlearn study` over the axes robot, model (with the oracle),
+planner and, when more than MPC is compared, controller, plus `compare.png` (success and position RMS
+per model and planner, one column per robot).
 """
 
 from __future__ import annotations
@@ -28,12 +30,17 @@ def study_of(config: CompareConfig) -> StudyConfig:
         config.base,
         task=config.task,
         model_options=tuple(options_for_model(config.base.model, dict(options)).items()),
+        policy_options=(),
     )
+    axes = [Axis("robot", config.robots), Axis("model", models), Axis("planner", config.planners)]
+    if config.controllers != ("mpc",):
+        axes.append(Axis("controller", config.controllers))
     return StudyConfig(
-        axes=(Axis("robot", config.robots), Axis("model", models), Axis("planner", config.planners)),
+        axes=tuple(axes),
         seeds=config.seeds,
         base=base,
         model_options=options,
+        policy_options=config.policy_options,
     )
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import Literal, get_args
 
 import mjlearn
 from mjlearn.errors import ConfigError, UnknownNameError, check_positive, check_seed
@@ -26,6 +27,13 @@ STACK_MODEL_OPTIONS: dict[str, dict[str, object]] = {
     "ensemble": {"invariant_inputs": True},
     "structured": {"invariant_inputs": True},
 }
+
+# What flies the true robot: MPC on the model, or a policy trained on the model (mjlearn.policies):
+# distilled from that MPC by DAgger, or by gradient through the model (bptt). Built by
+# experiments.flight.make_flight_controller.
+FlightController = Literal["mpc", "distill", "bptt"]
+FLIGHT_CONTROLLERS: tuple[str, ...] = get_args(FlightController)
+POLICY_CONTROLLERS = ("distill", "bptt")  # the flight controllers that are trained policies
 
 
 # What the full stack flies a robot with unless flags say otherwise, per robot (ideal robots: nothing
@@ -102,6 +110,8 @@ class RunConfig:
     compute_delay: bool = False  # the MPC's measured decision time delays its action by whole control steps
     oracle_physics_steps: int | None = None  # oracle integration steps per control step; default: the
     # robot's stack default, else its own physics steps (exact)
+    controller: FlightController = "mpc"  # what flies the robot: mpc, distill or bptt (a policy on the model)
+    policy_options: tuple[tuple[str, object], ...] = ()  # policy network/training overrides: (("rounds", 6),)
 
     def __post_init__(self) -> None:
         """Every name and value is checked here, before any work: an invalid RunConfig cannot exist.
@@ -184,11 +194,37 @@ class RunConfig:
         planner_config(self._planner(robot), robot, **dict(self.planner_options))
         if self.explore_controller not in EXPLORATION:
             raise UnknownNameError("exploration controller", self.explore_controller, EXPLORATION)
+        self._check_controller()
         observer = ObservationModel.for_robot(robot, self.obs)
         make_objective(self.objective or self.task, robot, variables=observer.variables)
         resolve_device(self.device)
         if self.video:
             camera_id(robot.model(), self.camera)
+
+    def _check_controller(self) -> None:
+        from mjlearn.dynamics import is_oracle
+
+        if self.controller not in FLIGHT_CONTROLLERS:
+            raise UnknownNameError("flight controller", self.controller, FLIGHT_CONTROLLERS)
+        if self.controller in POLICY_CONTROLLERS:
+            from mjlearn.policies import policy_configs
+
+            if is_oracle(self.model):
+                raise ConfigError(
+                    f"--controller {self.controller} trains a policy on a learned model; the oracle is "
+                    f"none (use --controller mpc with the oracle, or a learned --model)"
+                )
+            policy_configs(self.controller, dict(self.policy_options))
+            if self.controller == "distill" and dict(self.model_options).get("history", 0):
+                raise ConfigError(
+                    "--controller distill needs a model without history (the labelling MPC's window "
+                    "would hold its own actions, not the policy's); use --controller bptt"
+                )
+        elif self.policy_options:
+            raise ConfigError(
+                f"policy options {dict(self.policy_options)} apply to --controller distill or bptt, "
+                f"not {self.controller}"
+            )
 
     def robot_spec(self) -> Robot:
         return load_robot(self.robot)
@@ -201,6 +237,7 @@ class RunConfig:
         data = dataclasses.asdict(self)
         data["model_options"] = dict(self.model_options)
         data["planner_options"] = dict(self.planner_options)
+        data["policy_options"] = dict(self.policy_options)
         return data
 
     def record(self) -> dict:
@@ -215,8 +252,14 @@ class CompareConfig:
     robots: tuple[str, ...] = ("crazyflie", "ionocraft")  # robots compared
     models: tuple[str, ...] = ("lstsq", "mlp", "ensemble")  # learned models compared (the oracle is added)
     planners: tuple[str, ...] = ("shooting", "cem")  # planners compared
+    controllers: tuple[str, ...] = (
+        "mpc",
+    )  # flight controllers compared (mpc, distill, bptt); the oracle flies mpc
     seeds: int = 5  # seeds 0 .. seeds-1 per combination
     task: str = "hover"  # task flown
+    policy_options: tuple[
+        tuple[str, object], ...
+    ] = ()  # for distill/bptt cells, each taking the fields it has
     base: RunConfig = dataclasses.field(default_factory=lambda: RunConfig(video=False))  # as for mjlearn run
     model_options: tuple[tuple[str, object], ...] = ()  # each model gets the keys it has (with base's)
 
@@ -224,10 +267,11 @@ class CompareConfig:
         """Raises ConfigError for no seeds, an empty axis, or a model option no model in the grid has."""
         if not isinstance(self.seeds, int) or isinstance(self.seeds, bool) or self.seeds < 1:
             raise ConfigError(f"--seeds must be >= 1, got {self.seeds!r}")
-        for name in ("robots", "models", "planners"):
+        for name in ("robots", "models", "planners", "controllers"):
             if not getattr(self, name):
                 raise ConfigError(f"a comparison needs at least one of {name}")
         self._check_model_options()
+        self._check_controllers()
 
     @property
     def all_model_options(self) -> tuple[tuple[str, object], ...]:
@@ -249,6 +293,21 @@ class CompareConfig:
                 known = "; ".join(f"{m}: {', '.join(sorted(names))}" for m, names in fields.items())
                 raise ConfigError(
                     f"--model-option {key}: no model in this comparison has it (options of {known or 'none'})"
+                )
+
+    def _check_controllers(self) -> None:
+        for controller in self.controllers:
+            if controller not in FLIGHT_CONTROLLERS:
+                raise UnknownNameError("flight controller", controller, FLIGHT_CONTROLLERS)
+        if self.policy_options:
+            from mjlearn.policies import TRAINERS, policy_fields
+
+            fields = {name for c in self.controllers if c in TRAINERS for name in policy_fields(c)}
+            unknown = sorted({k for k, _ in self.policy_options} - fields)
+            if unknown:
+                raise ConfigError(
+                    f"policy options {unknown} belong to none of the compared policies "
+                    f"({', '.join(c for c in self.controllers if c in TRAINERS) or 'none'})"
                 )
 
 

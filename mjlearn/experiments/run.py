@@ -1,7 +1,8 @@
 """The full stack: explore -> fit -> fly the true robot with MPC on the model -> evaluate.
 
 `run_experiment(config, out_dir)` writes, in order, each file atomically:
-config.json (resolved), data.npz, model.pt, flight.npz, flight.mp4, flight.png, prediction.png and
+config.json (resolved), data.npz, model.pt, policy.pt (a trained policy's flights: --controller
+distill or bptt), flight.npz, flight.mp4, flight.png, prediction.png and
 metrics.json last (its presence marks a complete run).
 
 Everything the run will use is checked before the first episode (`check_run`): names and values (the
@@ -22,6 +23,7 @@ import numpy as np
 import torch
 
 from mjlearn.collect import CollectConfig, collect
+from mjlearn.controllers.policy_file import save_policy
 from mjlearn.data import Dataset
 from mjlearn.device import resolve_device
 from mjlearn.dynamics import is_oracle
@@ -133,8 +135,10 @@ def run_experiment(
     rounds = []
     for round_index in range(config.iterations + 1):
         last = round_index == config.iterations
-        say(f"flying {config.seconds:g} s with {config.planner} MPC on {config.model} (round {round_index})")
-        flight = fly(config, robot, model, device, video=last and config.video)
+        say(f"flying {config.seconds:g} s with {describe_controller(config)} (round {round_index})")
+        flight = fly(config, robot, model, device, video=last and config.video, data=data, log=say)
+        if flight.policy is not None:
+            save_policy(flight.policy, out_dir / "policy.pt")
         rounds.append({"round": round_index, **flight.metrics})
         if not last:
             data = data.concatenate(flight.dataset)
@@ -164,7 +168,7 @@ def run_experiment(
 def _late_outputs(config: RunConfig, robot: Robot, model, flight, out_dir: Path, say) -> dict[str, str]:
     """Write the video and the plots, each on its own: a failure is returned (file name -> reason), not
     raised, so that metrics.json is written whatever happens here."""
-    title = f"{robot.name} {config.task}: {config.planner} MPC on {config.model} (seed {config.seed})"
+    title = f"{robot.name} {config.task}: {describe_controller(config)} (seed {config.seed})"
     states, _, actions = flight.dataset.episode(0)
     steps = {}
     if flight.frames:
@@ -189,6 +193,14 @@ def _late_outputs(config: RunConfig, robot: Robot, model, flight, out_dir: Path,
 def _reason(error: Exception) -> str:
     text = " ".join(str(error).split())
     return text if isinstance(error, MjlearnError) else f"{type(error).__name__}: {text}"
+
+
+def describe_controller(config: RunConfig) -> str:
+    """What flies, in words: "random MPC on mlp", "policy distilled from random MPC on mlp", ..."""
+    mpc = f"{config.planner} MPC on {config.model}"
+    return {"distill": f"policy distilled from {mpc}", "bptt": f"bptt policy on {config.model}"}.get(
+        config.controller, mpc
+    )
 
 
 def _fit(

@@ -24,7 +24,7 @@ from pathlib import Path
 
 from mjlearn.dynamics import is_oracle
 from mjlearn.errors import MAX_SEED, ConfigError, UnknownNameError
-from mjlearn.experiments.config import RunConfig
+from mjlearn.experiments.config import POLICY_CONTROLLERS, RunConfig
 from mjlearn.experiments.grid import Cell
 
 MODEL_PREFIX, PLANNER_PREFIX = "model.", "planner."
@@ -32,6 +32,7 @@ NOT_AXES = {  # RunConfig fields a study sets another way
     "seed": "a study runs --seeds N seeds from --seed",
     "model_options": "vary one model option as an axis model.KEY",
     "planner_options": "vary one planner option as an axis planner.KEY",
+    "policy_options": "fixed with --policy-option; each policy takes those it has",
 }
 # What the oracle does not use: it needs no exploration data and plans from the full state.
 ORACLE_IGNORES = ("explore_controller", "explore_episodes", "explore_steps", "sigma", "iterations", "obs")
@@ -130,6 +131,8 @@ class StudyConfig:
     fixed: tuple[str, ...] = ()  # fields (and model./planner. options) given explicitly: never axes
     # fixed model options, each given to the models of the study that have it (None: the base's own)
     model_options: tuple[tuple[str, object], ...] | None = None
+    # fixed policy options, each given to the policies of the study that have it (None: the base's own)
+    policy_options: tuple[tuple[str, object], ...] | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.seeds, int) or isinstance(self.seeds, bool) or self.seeds < 1:
@@ -154,6 +157,11 @@ class StudyConfig:
         """The model options every cell starts from (each model takes those it has)."""
         return self.base.model_options if self.model_options is None else self.model_options
 
+    @property
+    def fixed_policy_options(self) -> tuple[tuple[str, object], ...]:
+        """The policy options every policy cell starts from (each policy takes those it has)."""
+        return self.base.policy_options if self.policy_options is None else self.policy_options
+
     def _fixed_in_base(self, field: str, defaults: RunConfig) -> bool:
         if field.startswith(MODEL_PREFIX):
             return field[len(MODEL_PREFIX) :] in dict(self.fixed_model_options)
@@ -163,7 +171,14 @@ class StudyConfig:
 
     def _check_options(self) -> None:
         from mjlearn.planners.base import PlannerConfig
+        from mjlearn.policies import TRAINERS, policy_fields
 
+        policies = [c for c in self.values("controller") if c in TRAINERS]
+        for key, _ in self.fixed_policy_options:
+            if not any(key in policy_fields(c) for c in policies):
+                raise ConfigError(
+                    f"--policy-option {key}: no policy in this study ({', '.join(policies) or 'none'}) has it"
+                )
         models = [m for m in self.values("model") if not is_oracle(m)]
         for key, _ in self.fixed_model_options:
             if not any(key in _model_fields(m) for m in models):
@@ -262,19 +277,41 @@ def _cell(study: StudyConfig, combination: dict, seed: int) -> StudyCell:
         "planner_options": tuple(planner_options.items()),
         "sim_threads": plain.get("sim_threads", base.sim_threads or 1),  # one core per cell, as torch
     }
+    controller = plain.get("controller", base.controller)
+    changes["policy_options"] = _policy_options(controller, study.fixed_policy_options)
+    if controller == "bptt" and "planner" in applies:  # a bptt policy plans nothing: one cell per seed
+        changes["planner"] = applies["planner"] = study.values("planner")[0]
     if is_oracle(model):
         # the base's value of each field the oracle ignores (an axis is never fixed in the base)
         changes.update({name: getattr(base, name) for name in ORACLE_IGNORES})
         changes.update(obs="full", iterations=0, model_options=())  # no model to refit
         applies = {k: v for k, v in applies.items() if k not in ORACLE_IGNORES}
+        if controller in POLICY_CONTROLLERS:  # a policy is trained on a learned model: the oracle flies MPC
+            changes.update(controller="mpc", policy_options=())
+            applies.pop("controller", None)
     # __post_init__ checks every value; resolved, so that the grid's resume hash covers what will run
     config = dataclasses.replace(base, **changes).resolve()
     return StudyCell(_name(config, applies, seed), tuple(applies.items()), seed, config)
 
 
+def _policy_options(controller: str, options: tuple[tuple[str, object], ...]) -> tuple:
+    """The fixed policy options that `controller`'s policy has (none for a controller without one)."""
+    from mjlearn.policies import TRAINERS, policy_fields
+
+    if controller not in TRAINERS:
+        return ()
+    return tuple((k, v) for k, v in options if k in policy_fields(controller))
+
+
 def _name(config: RunConfig, applies: dict, seed: int) -> str:
     parts = [Path(config.robot).stem, config.model, config.planner]
-    parts += [f"{field}={_text(value)}" for field, value in applies.items() if field not in NAMED_AXES]
+    if "controller" in applies and config.controller != "mpc":  # MPC cells keep compare's names
+        parts.append(config.controller)
+    parts += [
+        f"{field}={_text(value)}"
+        for field, value in applies.items()
+        if field not in (*NAMED_AXES, "controller")
+    ]
     return re.sub(r"[^A-Za-z0-9._=+-]", "_", "-".join([*parts, f"seed{seed}"]))
 
 

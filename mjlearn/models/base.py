@@ -192,6 +192,19 @@ class DynamicsModel(ABC):
         history K > 0; None is a step with no past (an episode's first), padded by repeating (x, u).
         `channels` (N, k): the values of the channels the model takes (default: their training medians).
         """
+        return self.predict_differentiable(x, u, member, context, channels)
+
+    def predict_differentiable(
+        self,
+        x: torch.Tensor,
+        u: torch.Tensor,
+        member: torch.Tensor | None = None,
+        context: torch.Tensor | None = None,
+        channels: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """`predict` with autograd kept: gradients flow from the next state back to x, u (and the
+        context), so a policy can be trained by gradient through the learned model (its parameters are
+        left as they are)."""
         x, u, context = self._check(x, u, context, channels)
         if member is not None:
             member = torch.as_tensor(member, device=self.device).long()
