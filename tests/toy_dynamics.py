@@ -27,6 +27,23 @@ class LinearModel:
         return self.predict(x, u), torch.zeros_like(x)
 
 
+class HoverLinearModel(LinearModel):
+    """MuJoCo's linearisation at hover as a one-step model, plus a constant `bias` on every prediction:
+    x_next = x* + A (x - x*) + B (u - u*) + bias (a model that is exact near hover but for the bias)."""
+
+    def __init__(self, robot, bias=None):
+        from mjlearn.linearize import hover_linearization
+
+        lin = hover_linearization(robot)
+        super().__init__(torch.tensor(lin.A), torch.tensor(lin.B), lin.action, robot=robot.name)
+        self.hover_state = torch.tensor(lin.state, dtype=torch.float64)
+        self.bias = torch.zeros(12, dtype=torch.float64) if bias is None else torch.as_tensor(bias).double()
+
+    def predict(self, x, u, member=None):
+        offset = x.double() - self.hover_state
+        return (self.hover_state + super().predict(offset, u).double() + self.bias).to(x.dtype)
+
+
 class DisagreeingEnsemble(LinearModel):
     """Two members that agree at hover and disagree in proportion to the thrust offset."""
 
@@ -63,4 +80,12 @@ def double_integrator(robot, dt: float = 0.1) -> LinearModel:
     return LinearModel(a, b, robot.hover_thrust)
 
 
-__all__ = ["STATE_NAMES", "DisagreeingEnsemble", "LinearModel", "NaNModel", "double_integrator", "integrator"]
+__all__ = [
+    "STATE_NAMES",
+    "DisagreeingEnsemble",
+    "HoverLinearModel",
+    "LinearModel",
+    "NaNModel",
+    "double_integrator",
+    "integrator",
+]

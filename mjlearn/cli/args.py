@@ -70,6 +70,28 @@ def add_option_flags(parser: argparse.ArgumentParser, model: bool = True, planne
         )
 
 
+def add_controller_flags(parser: argparse.ArgumentParser, defaults: argparse.Namespace) -> None:
+    """--controller, --no-offset-free and --offset-window, as `run` and `compare` read them into RunConfig."""
+    parser.add_argument(
+        "--controller",
+        default=defaults.controller,
+        help="what flies: mpc (the planner on the model) or lqr (on --model oracle: MuJoCo's "
+        "linearisation; --model lstsq: the fit) (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--no-offset-free",
+        action="store_true",
+        help="plan on the model as fitted, without the estimate of its one-step bias",
+    )
+    parser.add_argument(
+        "--offset-window",
+        type=int,
+        default=None,
+        metavar="STEPS",
+        help="control steps the bias estimate averages over (default: the robot's)",
+    )
+
+
 def add_thread_flags(
     parser: argparse.ArgumentParser,
     torch_default: int | None = None,

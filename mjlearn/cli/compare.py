@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from mjlearn.cli.args import (
+    add_controller_flags,
     add_option_flags,
     add_thread_flags,
     defaults,
@@ -31,6 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--planners", type=names, default=d.planners, help="comma-separated (default: shooting,cem)"
     )
+    add_controller_flags(parser, defaults(RunConfig))
     parser.add_argument(
         "--seeds", type=int, default=d.seeds, help="seeds per combination (default: %(default)s)"
     )
@@ -62,6 +64,9 @@ def main(args: argparse.Namespace) -> int:
         seconds=args.seconds,
         explore_episodes=args.explore_episodes,
         iterations=args.iterations,
+        controller=args.controller,
+        offset_free=not args.no_offset_free,
+        offset_window=args.offset_window,
         device=args.device,
         torch_threads=args.torch_threads,
         sim_threads=args.sim_threads,

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from mjlearn.cli.args import (
+    add_controller_flags,
     add_option_flags,
     add_thread_flags,
     check_seed,
@@ -31,6 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--planner", default=d.planner, help="shooting, random, cem or mppi (default: %(default)s)"
     )
+    add_controller_flags(parser, d)
     parser.add_argument("--objective", default=None, help="MPC cost (default: the task's)")
     parser.add_argument("--seed", type=int, default=d.seed)
     parser.add_argument(
@@ -79,6 +81,9 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         task=args.task,
         model=args.model,
         planner=args.planner,
+        controller=args.controller,
+        offset_free=not args.no_offset_free,
+        offset_window=args.offset_window,
         objective=args.objective,
         seed=args.seed,
         seconds=args.seconds,
@@ -105,19 +110,17 @@ def main(args: argparse.Namespace) -> int:
     from mjlearn.experiments.run import run_experiment
 
     config = config_from_args(args).resolve()
-    out = (
-        args.out
-        or Path("runs") / f"{Path(config.robot).stem}-{config.model}-{config.planner}-seed{config.seed}"
-    )
+    flown = config.planner if config.controller == "mpc" else config.controller
+    out = args.out or Path("runs") / f"{Path(config.robot).stem}-{config.model}-{flown}-seed{config.seed}"
     metrics = run_experiment(
         config, out, progress=sys.stderr.isatty(), log=lambda m: print(m, file=sys.stderr)
     )
     verdict = "SUCCESS" if metrics["success"] else "FAILED"
     print(
-        f"{verdict}: {metrics['robot']} {metrics['task']} with {metrics['planner']} MPC on {metrics['model']}: "
+        f"{verdict}: {metrics['robot']} {metrics['task']} with {config.flyer} on {metrics['model']}: "
         f"{metrics['seconds_aloft']:.2f} s aloft ({metrics['end_reason']}), position RMS "
         f"{metrics['pos_rms_m'] * 100:.2f} cm, tilt RMS {metrics['tilt_rms_rad']:.3f} rad, yaw drift "
-        f"{metrics['yaw_drift_rad']:.3f} rad, MPC {metrics['mpc_ms_median']:.1f} ms/decision, "
+        f"{metrics['yaw_drift_rad']:.3f} rad, {metrics['decision_ms_median']:.1f} ms/decision, "
         f"data {metrics['data_seconds']:.2f} s, wall {metrics['wall_s']:.0f} s -> {out}"
     )
     return 0 if metrics["success"] else 1

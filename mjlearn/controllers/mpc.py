@@ -61,6 +61,8 @@ class MPCController:
 
     def reset(self) -> None:
         self.planner.reset()
+        self.dynamics.reset()
+        self._last: tuple[np.ndarray, np.ndarray] | None = None  # the last decision's (x, action)
         self.latencies_ms: list[float] = []
         self.predicted: list[np.ndarray] = []
         self.fallbacks = 0
@@ -73,6 +75,8 @@ class MPCController:
                 f"observation {self.key!r} has shape {x.shape}, expected ({len(self.dynamics.variables)},) "
                 f"for variables {list(self.dynamics.variables)}"
             )
+        if self._last is not None:  # adaptive dynamics (an offset estimate) hear the transition
+            self.dynamics.observe(*self._last, x)
         with torch.inference_mode():
             plan = self.planner.plan(self.dynamics, self.objective, torch.from_numpy(x).to(self.device))
         if plan.finite:
@@ -82,6 +86,7 @@ class MPCController:
             action = self.hover.copy()
             self.fallbacks += 1
             self.predicted.append(np.full((self.planner.config.horizon, x.size), np.nan))
+        self._last = (x.copy(), action)
         self.latencies_ms.append(1e3 * (time.perf_counter() - start))
         return action
 

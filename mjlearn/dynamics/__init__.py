@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from mjlearn.dynamics.base import OneStepModel, Prediction, TrajectoryDynamics
 from mjlearn.dynamics.model import PROPAGATIONS, ModelDynamics, Propagation
+from mjlearn.dynamics.offset import OffsetEstimate, OffsetFreeDynamics, OffsetModel, default_window
 from mjlearn.dynamics.oracle import OracleDynamics
 from mjlearn.errors import ConfigError
 from mjlearn.robots import Robot
@@ -27,12 +28,18 @@ def make_dynamics(
     oracle_threads: int | None = None,
     oracle_physics_steps: int | None = None,
     propagation: Propagation | None = None,
+    offset_window: int | None = None,
     seed: int = 0,
 ) -> TrajectoryDynamics:
     """The trajectory dynamics for a fitted model, for `ORACLE`, or a TrajectoryDynamics as it is.
 
-    Raises ConfigError for any other name or object.
+    `offset_window`: a fitted model's predictions plus its mean one-step error over the last that many
+    control steps (`OffsetFreeDynamics`, offset-free MPC); None: the model as it is. Raises
+    ConfigError for any other name or object, and for an offset window on anything but a fitted model
+    (the oracle is exact; a TrajectoryDynamics is used as given).
     """
+    if offset_window is not None and not isinstance(model_or_name, OneStepModel):
+        raise ConfigError("an offset window corrects a fitted model; the oracle and given dynamics take none")
     if isinstance(model_or_name, TrajectoryDynamics):
         return model_or_name
     if isinstance(model_or_name, str):
@@ -42,6 +49,8 @@ def make_dynamics(
             )
         return OracleDynamics(robot, threads=oracle_threads, physics_steps=oracle_physics_steps)
     if isinstance(model_or_name, OneStepModel):
+        if offset_window is not None:
+            return OffsetFreeDynamics(model_or_name, offset_window, propagation=propagation, seed=seed)
         return ModelDynamics(model_or_name, propagation=propagation, seed=seed)
     raise ConfigError(
         f"dynamics must be a fitted model, {ORACLE!r} or a TrajectoryDynamics, got {type(model_or_name).__name__}"
@@ -52,11 +61,15 @@ __all__ = [
     "ORACLE",
     "PROPAGATIONS",
     "ModelDynamics",
+    "OffsetEstimate",
+    "OffsetFreeDynamics",
+    "OffsetModel",
     "OneStepModel",
     "OracleDynamics",
     "Prediction",
     "Propagation",
     "TrajectoryDynamics",
+    "default_window",
     "is_oracle",
     "make_dynamics",
 ]

@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
+import numpy as np
 import torch
 
 
@@ -53,3 +54,12 @@ class TrajectoryDynamics(ABC):
     @abstractmethod
     def trajectories(self, x0: torch.Tensor, actions: torch.Tensor) -> Prediction:
         """States after each of the T steps of every candidate's actions, from the state x0."""
+
+    def reset(self) -> None:
+        """At each episode start: forget what `observe` learnt (nothing, unless the dynamics adapt)."""
+        return
+
+    def observe(self, x: np.ndarray, u: np.ndarray, x_next: np.ndarray) -> None:
+        """One flown transition (d,), (4,), (d,), for dynamics that adapt during a flight (an offset
+        estimate); the MPC calls it before each decision after the first. Ignored by default."""
+        return

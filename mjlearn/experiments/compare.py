@@ -15,12 +15,18 @@ from mjlearn.experiments.run import run_experiment
 from mjlearn.fileio import atomic_write, write_json
 
 
+def _flown(run: RunConfig) -> str:
+    """What flew a cell: its planner for MPC, else the controller (an LQR has no planner)."""
+    return run.planner if run.controller == "mpc" else run.controller
+
+
 def cells(config: CompareConfig) -> list[Cell]:
-    """One cell per robot x (models + oracle) x planner x seed."""
+    """One cell per robot x (models + oracle) x planner x seed (one "planner" for a controller without)."""
+    planners = config.planners if config.base.controller == "mpc" else config.planners[:1]
     grid = []
     for robot in config.robots:
         for model in (*config.models, ORACLE):
-            for planner in config.planners:
+            for planner in planners:
                 for seed in range(config.seeds):
                     run = dataclasses.replace(
                         config.base,
@@ -32,7 +38,7 @@ def cells(config: CompareConfig) -> list[Cell]:
                         model_options=_options_for(model, config.base.model_options),
                         sim_threads=config.base.sim_threads or 1,  # one core per cell, as torch
                     )
-                    grid.append(Cell(f"{Path(robot).stem}-{model}-{planner}-seed{seed}", run))
+                    grid.append(Cell(f"{Path(robot).stem}-{model}-{_flown(run)}-seed{seed}", run))
     return grid
 
 
@@ -76,7 +82,7 @@ def summarise(grid: list[Cell], results: dict[str, dict]) -> list[dict]:
     groups: dict[tuple, list[dict]] = {}
     for cell in grid:
         c = cell.config
-        groups.setdefault((Path(c.robot).stem, c.model, c.planner), []).append(results[cell.name])
+        groups.setdefault((Path(c.robot).stem, c.model, _flown(c)), []).append(results[cell.name])
     rows = []
     for (robot, model, planner), runs in groups.items():
         ok = [r for r in runs if "error" not in r]
@@ -93,7 +99,7 @@ def summarise(grid: list[Cell], results: dict[str, dict]) -> list[dict]:
                 "pos_rms_m": _spread(r["pos_rms_m"] for r in ok),
                 "tilt_rms_rad": _spread(r["tilt_rms_rad"] for r in ok),
                 "data_seconds": _spread(r["data_seconds"] for r in ok),
-                "mpc_ms_median": _spread(r["mpc_ms_median"] for r in ok),
+                "mpc_ms_median": _spread(r.get("mpc_ms_median") for r in ok),
             }
         )
     return rows

@@ -33,6 +33,15 @@ class RunConfig:
     task: str = "hover"  # task flown by the MPC: hover or fly-out
     model: str = "mlp"  # dynamics model (lstsq, mlp, ensemble, structured, gp) or "oracle" (true physics)
     planner: str = "random"  # MPC planner: shooting (Algorithm 1), random, cem, mppi (DEFAULT_PLANNER)
+    controller: str = (
+        "mpc"  # what flies: mpc (planner on the model) or lqr (on oracle = MuJoCo's linearisation, or lstsq)
+    )
+    offset_free: bool = (
+        True  # correct the model by its mean one-step error over a window (MPC on a learned model; LQR)
+    )
+    offset_window: int | None = (
+        None  # that window in control steps; default: the robot's (mjlearn.dynamics.offset)
+    )
     objective: str | None = None  # MPC cost; default: the task's own (hover or fly-out)
     seed: int = 0  # seeds exploration, training, the flight's initial state and the planner
     seconds: float | None = None  # flight length; default: the robot's episode_seconds
@@ -65,7 +74,7 @@ class RunConfig:
             lowest = 0 if name == "iterations" else 1
             if not isinstance(value, int) or isinstance(value, bool) or value < lowest:
                 raise ConfigError(f"{name} must be a whole number >= {lowest}, got {value!r}")
-        for name in ("explore_episodes", "sim_threads"):
+        for name in ("explore_episodes", "sim_threads", "offset_window"):
             value = getattr(self, name)
             if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 1):
                 raise ConfigError(f"{name} must be a whole number >= 1, got {value!r}")
@@ -98,6 +107,7 @@ class RunConfig:
         from mjlearn.controllers.registry import EXPLORATION
         from mjlearn.device import resolve_device
         from mjlearn.dynamics import ORACLE, is_oracle
+        from mjlearn.experiments.flight import FLIGHT_CONTROLLERS, check_flight_controller
         from mjlearn.models import MODELS, config_from_dict
         from mjlearn.objectives import make_objective
         from mjlearn.planners import planner_config
@@ -114,6 +124,9 @@ class RunConfig:
         elif self.model_options:
             raise ConfigError(f"the oracle takes no model options, got {dict(self.model_options)}")
         planner_config(self.planner, robot, **dict(self.planner_options))
+        if self.controller not in FLIGHT_CONTROLLERS:
+            raise UnknownNameError("controller", self.controller, FLIGHT_CONTROLLERS)
+        check_flight_controller(self)
         if self.explore_controller not in EXPLORATION:
             raise UnknownNameError("exploration controller", self.explore_controller, EXPLORATION)
         observer = ObservationModel(self.obs)
@@ -121,6 +134,11 @@ class RunConfig:
         resolve_device(self.device)
         if self.video:
             camera_id(robot.model(), self.camera)
+
+    @property
+    def flyer(self) -> str:
+        """What flies, in words: the planner's MPC ("random MPC") or the controller ("LQR")."""
+        return f"{self.planner} MPC" if self.controller == "mpc" else self.controller.upper()
 
     def robot_spec(self) -> Robot:
         return load_robot(self.robot)

@@ -1,28 +1,37 @@
 """One flight of the true robot in the full stack: its controller, sensors, recorder and metrics.
 
 The controller the stack flies is built in one place (`make_flight_controller`), from the config and
-the fitted model (None for the oracle), so a new kind of controller is added here and nowhere else.
+the fitted model (None for the oracle), by the builder `FLIGHT_CONTROLLERS` names for
+`config.controller`: a new kind of controller is a builder registered here, and nowhere else.
+`mpc` plans on the model's dynamics; `lqr` is the infinite-horizon LQR on MuJoCo's linearisation
+(model `oracle`) or on the least-squares fit (model `lstsq`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 import torch
 
 from mjlearn import suite
+from mjlearn.controllers.lqr import HoverModel, LQRConfig, LQRController
 from mjlearn.controllers.mpc import MPCController
 from mjlearn.data import Dataset, DatasetMeta
 from mjlearn.dynamics import make_dynamics
+from mjlearn.dynamics.offset import default_window
+from mjlearn.errors import ConfigError
 from mjlearn.evaluation import flight_metrics
 from mjlearn.experiments.config import RunConfig
-from mjlearn.loop import run_episode
+from mjlearn.linearize import hover_linearization
+from mjlearn.loop import Controller, run_episode
 from mjlearn.objectives import make_objective
 from mjlearn.planners import make_planner
 from mjlearn.recorder import Recorder
 from mjlearn.robots import Robot
 from mjlearn.sensors import ObservationModel
+from mjlearn.state import STATE_NAMES
 
 FLIGHT_SEED_OFFSET = 10_000  # the evaluation flight's initial state never repeats an exploration episode's
 
@@ -41,16 +50,70 @@ class Flight:
     frames: list  # video frames (empty without video)
 
 
-def make_flight_controller(config: RunConfig, robot: Robot, model, device: torch.device) -> MPCController:
-    """The controller the stack flies: MPC with the config's planner and objective on `model`'s dynamics
-    (the oracle when `model` is None), reading the sensors' "measured" observation."""
+def offset_window(config: RunConfig, robot: Robot) -> int | None:
+    """The offset-free window the flight uses: None when the correction is off."""
+    if not config.offset_free:
+        return None
+    return config.offset_window or default_window(robot)
+
+
+def _mpc(config: RunConfig, robot: Robot, model, device: torch.device) -> MPCController:
+    """MPC with the config's planner and objective on `model`'s dynamics (the oracle when `model` is
+    None), offset-free on a learned model unless config.offset_free is off."""
     variables = model.variables if model is not None else None
     objective = make_objective(config.objective, robot, variables=variables, target=hover_target(robot))
     planner = make_planner(config.planner, robot, **{"seed": config.seed, **dict(config.planner_options)})
     dynamics = make_dynamics(
-        config.model if model is None else model, robot, oracle_threads=config.sim_threads
+        config.model if model is None else model,
+        robot,
+        oracle_threads=config.sim_threads,
+        offset_window=None if model is None else offset_window(config, robot),
+        seed=config.seed,
     )
     return MPCController(robot, dynamics, planner, objective, observation_key="measured", device=device)
+
+
+def _lqr(config: RunConfig, robot: Robot, model, device: torch.device) -> LQRController:
+    """The LQR on MuJoCo's linearisation at hover (`model` None: the oracle) or on the fitted lstsq model."""
+    target = hover_target(robot)
+    if model is None:
+        hover = HoverModel.from_linearization(hover_linearization(robot))
+    else:
+        hover = HoverModel.from_delta_model(
+            *(t.detach().cpu().numpy() for t in (model.A, model.B, model.c)), robot, target
+        )
+    lqr = LQRConfig(offset_window=offset_window(config, robot))
+    return LQRController(robot, hover, target, lqr, observation_key="measured")
+
+
+FlightControllerBuilder = Callable[[RunConfig, Robot, object, torch.device], Controller]
+FLIGHT_CONTROLLERS: dict[str, FlightControllerBuilder] = {"mpc": _mpc, "lqr": _lqr}
+LINEAR_MODELS = ("oracle", "lstsq")  # what an LQR can be designed on: MuJoCo's linearisation, the fit
+
+
+def register_flight_controller(name: str, builder: FlightControllerBuilder) -> None:
+    """Add a builder(config, robot, model or None, device) -> Controller under `name`."""
+    FLIGHT_CONTROLLERS[name] = builder
+
+
+def check_flight_controller(config: RunConfig) -> None:
+    """Raise ConfigError when the config's controller cannot fly on its model or observations."""
+    if config.controller != "lqr":
+        return
+    if config.model not in LINEAR_MODELS:
+        raise ConfigError(
+            f"--controller lqr needs a linear model: --model oracle (MuJoCo's linearisation at hover) or "
+            f"--model lstsq (the least-squares fit), got {config.model!r}"
+        )
+    observed = ObservationModel(config.obs).variables
+    if tuple(observed) != STATE_NAMES:
+        raise ConfigError(f"--controller lqr needs the full 12-state (--obs full), got --obs {config.obs!r}")
+
+
+def make_flight_controller(config: RunConfig, robot: Robot, model, device: torch.device) -> Controller:
+    """The controller the stack flies (`FLIGHT_CONTROLLERS[config.controller]`) on `model` (None for the
+    oracle), reading the sensors' "measured" observation."""
+    return FLIGHT_CONTROLLERS[config.controller](config, robot, model, device)
 
 
 def fly(config: RunConfig, robot: Robot, model, device: torch.device, video: bool) -> Flight:
@@ -71,8 +134,12 @@ def fly(config: RunConfig, robot: Robot, model, device: torch.device, video: boo
             physics_dt=robot.physics_dt,
             variables=observer.variables,
             units=observer.units,
-            controller="mpc",
-            controller_config={"planner": config.planner, "model": config.model},
+            controller=config.controller,
+            controller_config={
+                "planner": config.planner,
+                "model": config.model,
+                "offset_free": config.offset_free,
+            },
             observation=observer.config(),
             seed=config.seed,
         )
@@ -87,6 +154,9 @@ def fly(config: RunConfig, robot: Robot, model, device: torch.device, video: boo
     dataset = recorder.dataset()
     states, _, _ = dataset.episode(0)
     metrics = flight_metrics(robot, config.task, states, record, env.task.target, config.seconds)
-    metrics["mpc_ms_median"] = controller.mpc_ms_median if controller.latencies_ms else 0.0
-    metrics["mpc_fallbacks"] = int(controller.fallbacks)
+    latencies = getattr(controller, "latencies_ms", [])
+    metrics["decision_ms_median"] = float(np.median(latencies)) if latencies else 0.0
+    if isinstance(controller, MPCController):
+        metrics["mpc_ms_median"] = metrics["decision_ms_median"]
+        metrics["mpc_fallbacks"] = int(controller.fallbacks)
     return Flight(dataset=dataset, metrics=metrics, frames=list(camera.frames) if video else [])

@@ -64,7 +64,7 @@ def run_experiment(config: RunConfig, out_dir: Path, progress: bool = False, log
     rounds = []
     for round_index in range(config.iterations + 1):
         last = round_index == config.iterations
-        say(f"flying {config.seconds:g} s with {config.planner} MPC on {config.model} (round {round_index})")
+        say(f"flying {config.seconds:g} s with {config.flyer} on {config.model} (round {round_index})")
         flight = fly(config, robot, model, device, video=last and config.video)
         rounds.append({"round": round_index, **flight.metrics})
         if not last:
@@ -79,7 +79,7 @@ def run_experiment(config: RunConfig, out_dir: Path, progress: bool = False, log
         write_video(out_dir / "flight.mp4", flight.frames, fps=config.fps)
     target = hover_target(robot)
     states, _, actions = flight.dataset.episode(0)
-    title = f"{robot.name} {config.task}: {config.planner} MPC on {config.model} (seed {config.seed})"
+    title = f"{robot.name} {config.task}: {config.flyer} on {config.model} (seed {config.seed})"
     flight_plots.plot_flight(out_dir / "flight.png", robot, states, actions, target, title)
     if model is not None:
         _plot_prediction(out_dir / "prediction.png", robot, model, flight.dataset, title)
@@ -88,6 +88,8 @@ def run_experiment(config: RunConfig, out_dir: Path, progress: bool = False, log
         **flight.metrics,
         "model": config.model,
         "planner": config.planner,
+        "controller": config.controller,
+        "offset_free": config.offset_free,
         "robot": robot.name,
         "task": config.task,
         "seed": config.seed,

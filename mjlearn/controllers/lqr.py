@@ -1,0 +1,250 @@
+"""Infinite-horizon discrete LQR at hover, on MuJoCo's own linearisation or on a fitted linear model.
+
+The classical baseline beside the MPC: u = u* + du_ss - K (xi - xi_ss), with K from the discrete
+algebraic Riccati equation (`scipy.linalg.solve_discrete_are`) of a control step's (A, B). The model
+is either MuJoCo's linearisation at hover (`mjlearn.linearize.hover_linearization`, mjd_transitionFD
+composed over the control step) or a least-squares fit x_{t+1} - x_t = A x + B u + c (the seed's
+sec. III.D idea of controlling a fitted linear model).
+
+Coordinates. The controller acts on the hover error xi: the position error rotated into the heading
+frame (by -yaw), body velocity, roll, pitch, yaw (wrapped) and body rates. A linearisation at yaw 0
+then holds at any heading, which matters for a robot whose yaw drifts.
+
+Yaw. A robot without yaw authority (the Ionocraft: no thrust pattern makes a yaw torque) has an
+unactuated yaw / yaw-rate pair, a double integrator at eigenvalue 1 that no gain can move: (A, B) is
+not stabilisable and the Riccati equation has no solution. Those two states are left out of the
+design (their gains are zero); yaw still enters through the heading frame.
+
+Weights. Q is the hover objective's per-step state cost (`objectives.hover_weights`: position 1 per
+m^2, roll/pitch (and yaw) (2L)^2, velocity (4 sqrt(L/g))^2, rates, yaw rate), so the LQR and the MPC
+minimise the same state cost. R: a thrust offset of one hover thrust on one actuator costs like a
+position error of `effort_lengths` robot lengths L (the MPC's effort term, 0.1 L, is only a tiebreak
+among sampled candidates; as an LQR weight it makes gains that saturate the thrusters).
+
+Steady state. A model that drifts at hover (lstsq's constant c evaluated there, or the offset-free
+estimate d of its one-step error) hovers at its own equilibrium: the cheapest state and thrust offsets
+(xi_ss, du_ss) under Q and R with zero position error and (A - I) xi_ss + B du_ss + r + d = 0 on the
+design states. MuJoCo's linearisation has r = 0, so without an offset estimate xi_ss = 0, du_ss = 0.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from mjlearn.dynamics.offset import OffsetEstimate
+from mjlearn.errors import ConfigError, check_positive
+from mjlearn.linearize import Linearization
+from mjlearn.objectives import hover_weights
+from mjlearn.robots import Robot
+from mjlearn.state import ANGLE_NAMES, STATE_NAMES, wrap_angle
+
+_POSITION = np.arange(3)
+_YAW, _YAW_RATE = STATE_NAMES.index("yaw"), STATE_NAMES.index("wz")
+_ANGLES = np.array([STATE_NAMES.index(n) for n in ANGLE_NAMES])
+
+
+@dataclass(frozen=True)
+class LQRConfig:
+    """The LQR's effort weight and its optional offset-free correction."""
+
+    effort_lengths: float = (
+        1.0  # one hover thrust of offset on one actuator costs like this many robot lengths of position error
+    )
+    offset_window: int | None = (
+        None  # None: plain LQR; k: hover at the model's equilibrium under its mean one-step error over the last k steps
+    )
+
+    def __post_init__(self) -> None:
+        check_positive("LQR effort_lengths", self.effort_lengths)
+        window = self.offset_window
+        if window is not None and (not isinstance(window, int) or isinstance(window, bool) or window < 1):
+            raise ConfigError(f"LQR offset_window must be None or a whole number >= 1, got {window!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class HoverModel:
+    """xi_{t+1} = A xi_t + B (u_t - u*) + r over one control step, around hover (12-state error xi)."""
+
+    A: np.ndarray  # (12, 12)
+    B: np.ndarray  # (12, 4)
+    drift: np.ndarray  # (12,) r: the change the model predicts at the hover point with hover thrust
+    action: np.ndarray  # (4,) u*, the hover thrusts the model is linearised about
+    source: str  # what the model is: "mujoco" (the linearisation) or "lstsq"
+
+    @classmethod
+    def from_linearization(cls, linearization: Linearization) -> HoverModel:
+        """MuJoCo's linearisation at hover: no drift by construction."""
+        return cls(linearization.A, linearization.B, np.zeros(12), linearization.action.copy(), "mujoco")
+
+    @classmethod
+    def from_delta_model(
+        cls,
+        A: np.ndarray,
+        B: np.ndarray,
+        c: np.ndarray,
+        robot: Robot,
+        target: np.ndarray,
+        source: str = "lstsq",
+    ) -> HoverModel:
+        """A fitted x_{t+1} - x_t = A x + B u + c over the 12-state, re-centred at the hover point `target`.
+
+        Raises ConfigError for matrices of the wrong shape or with NaN/inf.
+        """
+        A, B, c = (np.asarray(m, dtype=np.float64) for m in (A, B, c))
+        if A.shape != (12, 12) or B.shape != (12, 4) or c.shape != (12,):
+            raise ConfigError(
+                f"an LQR needs a linear model over the 12-state (A 12x12, B 12x4, c 12), got A {A.shape}, "
+                f"B {B.shape}, c {c.shape}: fit lstsq on the full observation set"
+            )
+        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(c))):
+            raise ConfigError("the linear model's A, B or c holds NaN or inf")
+        hover_state = np.zeros(12)
+        hover_state[_POSITION] = target
+        action = np.asarray(robot.hover_thrust, dtype=np.float64)
+        return cls(np.eye(12) + A, B, A @ hover_state + B @ action + c, action.copy(), source)
+
+
+@dataclass(frozen=True, eq=False)
+class LQRGain:
+    """The Riccati solution on the design states and the closed loop it makes."""
+
+    K: np.ndarray  # (4, 12) feedback gain; zero columns for states left out of the design
+    P: np.ndarray  # (n, n) cost-to-go on the design states
+    design: np.ndarray  # indices of the design states in the 12-state
+    eigenvalues: np.ndarray  # (n,) of A - B K on the design states: inside the unit circle
+
+    @property
+    def spectral_radius(self) -> float:
+        return float(np.abs(self.eigenvalues).max())
+
+
+def design_states(robot: Robot) -> np.ndarray:
+    """The states the LQR controls: all twelve, less yaw and yaw rate for a robot without yaw authority."""
+    left_out = () if robot.has_yaw_authority else (_YAW, _YAW_RATE)
+    return np.array([i for i in range(12) if i not in left_out])
+
+
+def lqr_weights(robot: Robot, config: LQRConfig = LQRConfig()) -> tuple[np.ndarray, np.ndarray]:
+    """(q (12,), r (4,)): diagonal state and thrust weights (see the module docstring)."""
+    w = hover_weights(robot)
+    yaw = w.angle if robot.has_yaw_authority else 0.0
+    q = np.array([1.0, 1.0, 1.0, *[w.velocity] * 3, w.angle, w.angle, yaw, w.rate, w.rate, w.yaw_rate])
+    effort = (config.effort_lengths * robot.param("length_scale") / float(robot.hover_thrust.mean())) ** 2
+    return q, np.full(4, effort)
+
+
+def lqr_gain(robot: Robot, model: HoverModel, config: LQRConfig = LQRConfig()) -> LQRGain:
+    """The infinite-horizon discrete LQR gain of `model` with `lqr_weights`.
+
+    Raises ConfigError when the model is not stabilisable on the design states (the Riccati equation
+    has no stabilising solution).
+    """
+    design = design_states(robot)
+    a, b = model.A[np.ix_(design, design)], model.B[design]
+    q, r = lqr_weights(robot, config)
+    try:
+        p = scipy.linalg.solve_discrete_are(a, b, np.diag(q[design]), np.diag(r))
+    except (np.linalg.LinAlgError, ValueError) as error:
+        raise ConfigError(
+            f"no LQR for the {model.source} model of {robot.name}: (A, B) is not stabilisable on "
+            f"{[STATE_NAMES[i] for i in design]} ({error})"
+        ) from None
+    k = np.linalg.solve(np.diag(r) + b.T @ p @ b, b.T @ p @ a)
+    eigenvalues = np.linalg.eigvals(a - b @ k)
+    if not np.all(np.isfinite(k)) or np.abs(eigenvalues).max() >= 1.0:
+        raise ConfigError(
+            f"the LQR for the {model.source} model of {robot.name} does not stabilise it "
+            f"(closed-loop spectral radius {np.abs(eigenvalues).max():.4g})"
+        )
+    gain = np.zeros((4, 12))
+    gain[:, design] = k
+    return LQRGain(K=gain, P=p, design=design, eigenvalues=eigenvalues)
+
+
+class LQRController:
+    """Hover at `target` with u = u* + du_ss - K (xi - xi_ss) (see the module docstring).
+
+    `latencies_ms` holds each decision's wall time, as the MPC's does; `offset` is the current
+    disturbance estimate (zero without `config.offset_window`).
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        model: HoverModel,
+        target: np.ndarray | None = None,
+        config: LQRConfig = LQRConfig(),
+        observation_key: str = "state",
+    ):
+        """Raises ConfigError when the model admits no stabilising LQR."""
+        self.robot, self.model, self.config, self.key = robot, model, config, observation_key
+        self.target = (
+            np.array([0.0, 0.0, robot.param("hover_height")]) if target is None else np.asarray(target, float)
+        )
+        self.gain = lqr_gain(robot, model, config)
+        self._design = self.gain.design
+        self._free = np.array([i for i in self._design if i not in _POSITION])  # xi_ss's unknowns
+        self._steady = self._steady_state_map()
+        self._estimate = OffsetEstimate(STATE_NAMES, config.offset_window) if config.offset_window else None
+        self.reset()
+
+    def reset(self) -> None:
+        self.latencies_ms: list[float] = []
+        self._last: tuple[np.ndarray, float, np.ndarray] | None = None  # (xi, heading, du) of the last step
+        if self._estimate is not None:
+            self._estimate.reset()
+
+    @property
+    def offset(self) -> np.ndarray:
+        """(12,) the model's one-step bias as estimated so far (zeros for a plain LQR)."""
+        return np.zeros(12) if self._estimate is None else self._estimate.value.copy()
+
+    def error(self, state: np.ndarray, heading: float | None = None) -> np.ndarray:
+        """xi: `state` relative to hover at the target, its position error in the frame of `heading`
+        (default: the state's own yaw)."""
+        heading = state[_YAW] if heading is None else heading
+        xi = np.asarray(state, dtype=np.float64).copy()
+        c, s = np.cos(heading), np.sin(heading)
+        dx, dy, dz = xi[_POSITION] - self.target
+        xi[_POSITION] = (c * dx + s * dy, -s * dx + c * dy, dz)
+        xi[_ANGLES] = wrap_angle(xi[_ANGLES])
+        return xi
+
+    def steady_state(self, disturbance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(xi_ss (12,), du_ss (4,)): where the model hovers under drift r + `disturbance`."""
+        z = self._steady @ -(self.model.drift + disturbance)[self._design]
+        xi = np.zeros(12)
+        xi[self._free] = z[: self._free.size]
+        return xi, z[self._free.size :]
+
+    def act(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
+        start = time.perf_counter()
+        state = np.asarray(observation[self.key], dtype=np.float64)
+        if state.shape != (12,):
+            raise ConfigError(f"the LQR needs the 12-state in {self.key!r}, got shape {state.shape}")
+        if self._estimate is not None and self._last is not None:
+            xi_before, heading, du = self._last  # the step's error, both ends in the frame it started in
+            predicted = self.model.A @ xi_before + self.model.B @ du + self.model.drift
+            self._estimate.update(self.error(state, heading), predicted)
+        xi = self.error(state)
+        xi_ss, du_ss = self.steady_state(self.offset)
+        offset = xi - xi_ss
+        offset[_ANGLES] = wrap_angle(offset[_ANGLES])
+        action = self.model.action + du_ss - self.gain.K @ offset
+        action = np.minimum(np.maximum(action, self.robot.ctrl_low), self.robot.ctrl_high)
+        self._last = (xi, float(state[_YAW]), action - self.model.action)
+        self.latencies_ms.append(1e3 * (time.perf_counter() - start))
+        return action
+
+    def _steady_state_map(self) -> np.ndarray:
+        """The least-(Q, R)-cost solution map of (A - I) xi + B du = -drift over the design rows."""
+        design = self._design
+        q, r = lqr_weights(self.robot, self.config)
+        scale = np.sqrt(np.concatenate([np.maximum(q[self._free], 1e-12 * q.max()), r]))
+        m = np.concatenate([(self.model.A - np.eye(12))[np.ix_(design, self._free)], self.model.B[design]], 1)
+        return np.linalg.pinv(m / scale) / scale[:, None]

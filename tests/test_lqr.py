@@ -1,0 +1,135 @@
+"""The LQR baseline: gains from MuJoCo's linearisation stabilise the closed loop (eigenvalues computed),
+the Ionocraft's unactuated yaw is left out explicitly, both robots hover for their full flight, a
+model's drift is hovered away by the offset-free estimate, and `run`/`rollout` fly it by name."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from mjlearn import suite
+from mjlearn.cli import main
+from mjlearn.controllers.lqr import (
+    HoverModel,
+    LQRConfig,
+    LQRController,
+    design_states,
+    lqr_gain,
+    lqr_weights,
+)
+from mjlearn.controllers.registry import make_controller
+from mjlearn.errors import ConfigError, UnknownNameError
+from mjlearn.evaluation import flight_metrics
+from mjlearn.experiments.config import RunConfig
+from mjlearn.linearize import hover_linearization
+from mjlearn.loop import run_episode
+from mjlearn.objectives import hover_weights
+from mjlearn.recorder import Recorder
+from mjlearn.robots import load_robot
+from mjlearn.state import STATE_NAMES
+
+ROBOTS = ("crazyflie", "ionocraft")
+YAW = [STATE_NAMES.index("yaw"), STATE_NAMES.index("wz")]
+
+
+def _fly(robot, controller, seconds, seed=0):
+    env = suite.load(robot.name, "hover", task_kwargs={"random": seed})
+    recorder = Recorder()
+    record = run_episode(env, controller, [recorder], seconds=seconds)
+    states = recorder.dataset().states
+    metrics = flight_metrics(robot, "hover", states, record, env.task.target, seconds)
+    return metrics, states[:, :3] - env.task.target  # position offsets from the target
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_gains_from_mujocos_linearisation_put_every_designed_eigenvalue_inside_the_unit_circle(name):
+    robot = load_robot(name)
+    lin = hover_linearization(robot)
+    gain = lqr_gain(robot, HoverModel.from_linearization(lin))
+    design = design_states(robot)
+    closed = lin.A[np.ix_(design, design)] - lin.B[design] @ gain.K[:, design]
+    radius = np.abs(np.linalg.eigvals(closed)).max()  # computed here, from the linearisation itself
+    assert radius < 1.0 and radius == pytest.approx(gain.spectral_radius, abs=1e-9)
+    q, r = lqr_weights(robot)
+    weights = hover_weights(robot)
+    assert q[0] == 1.0 and q[3] == weights.velocity and q[6] == weights.angle  # the hover cost's scaling
+    assert r[0] == pytest.approx((robot.param("length_scale") / robot.hover_thrust.mean()) ** 2)
+
+
+def test_the_ionocrafts_unactuated_yaw_mode_is_left_out_of_the_design():
+    robot = load_robot("ionocraft")
+    lin = hover_linearization(robot)
+    # PBH test: at eigenvalue 1, [A - I, B] loses rank: yaw and yaw rate cannot be moved by any thrust
+    assert np.linalg.matrix_rank(np.hstack([lin.A - np.eye(12), lin.B]), tol=1e-12) < 12
+    assert not set(YAW) & set(design_states(robot)) and len(design_states(robot)) == 10
+    gain = lqr_gain(robot, HoverModel.from_linearization(lin))
+    np.testing.assert_array_equal(gain.K[:, YAW], 0.0)
+    full = np.abs(np.linalg.eigvals(lin.A - lin.B @ gain.K))
+    assert np.sum(np.isclose(full, 1.0, atol=1e-9)) == 2 and np.sort(full)[-3] < 1.0  # only yaw stays put
+    assert set(design_states(load_robot("crazyflie"))) == set(range(12))
+
+
+@pytest.mark.parametrize("name, rms_cm", [("crazyflie", 2.0), ("ionocraft", 0.2)])
+def test_lqr_hovers_both_robots_for_the_full_flight(name, rms_cm):
+    robot = load_robot(name)
+    seconds = robot.param("episode_seconds")
+    env = suite.load(name, "hover", task_kwargs={"random": 0})
+    controller = make_controller("lqr", robot, target=env.task.target)
+    metrics, offsets = _fly(robot, controller, seconds)
+    assert metrics["success"] and metrics["seconds_aloft"] == pytest.approx(seconds)
+    assert metrics["pos_rms_m"] * 100 < rms_cm and metrics["clipped_actions"] == 0
+    assert np.linalg.norm(offsets[-1]) < 0.05 * robot.param("length_scale")  # settled on the target
+
+
+def test_offset_free_lqr_removes_the_offset_a_wrong_drift_leaves():
+    robot = load_robot("crazyflie")
+    lin = hover_linearization(robot)
+    drift = np.zeros(12)
+    drift[[3, 5]] = 0.01, -0.01  # the model believes hover thrust accelerates it forward and down
+    wrong = HoverModel(lin.A, lin.B, drift, lin.action, "biased")
+    plain = LQRController(robot, wrong)
+    corrected = LQRController(robot, wrong, config=LQRConfig(offset_window=10))
+    _, plain_offsets = _fly(robot, plain, 3.0)
+    _, corrected_offsets = _fly(robot, corrected, 3.0)
+    assert np.linalg.norm(plain_offsets[-25:].mean(0)) > 0.012  # it hovers where the model does
+    assert np.linalg.norm(corrected_offsets[-25:].mean(0)) < 0.002
+    np.testing.assert_allclose(corrected.offset[[3, 5]], -drift[[3, 5]], atol=1e-3)
+
+
+def test_a_fitted_delta_model_is_recentred_on_the_hover_point():
+    robot = load_robot("crazyflie")
+    lin = hover_linearization(robot)
+    a, b = lin.delta_form()
+    c = -(a @ lin.state + b @ lin.action)  # the hover point is the fit's equilibrium
+    fitted = HoverModel.from_delta_model(a, b, c, robot, lin.state[:3])
+    np.testing.assert_allclose(fitted.drift, 0.0, atol=1e-12)
+    np.testing.assert_allclose(fitted.A, lin.A)
+    with pytest.raises(ConfigError, match="12-state"):
+        HoverModel.from_delta_model(a[:9, :9], b[:9], c[:9], robot, lin.state[:3])
+
+
+def test_run_refuses_an_lqr_on_a_nonlinear_model_or_a_partial_state():
+    with pytest.raises(ConfigError, match="linear model"):
+        RunConfig(controller="lqr", model="mlp")
+    with pytest.raises(ConfigError, match="12-state"):
+        RunConfig(controller="lqr", model="lstsq", obs="imu")
+    with pytest.raises(UnknownNameError, match="controller"):
+        RunConfig(controller="pid")
+
+
+def test_mjlearn_run_flies_the_lqr_on_the_least_squares_fit(tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["run", "--robot", "crazyflie", "--controller", "lqr", "--model", "lstsq", "--seconds", "3"]
+    code = main([*argv, "--no-video", "--out", str(out)])
+    summary = capsys.readouterr().out
+    assert code == 0 and summary.startswith("SUCCESS") and "LQR on lstsq" in summary, summary
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["controller"] == "lqr" and metrics["offset_free"] and metrics["decision_ms_median"] > 0
+    assert "mpc_ms_median" not in metrics and metrics["pos_rms_m"] < 0.05
+
+
+def test_mjlearn_rollout_flies_the_lqr(capsys):
+    assert main(["rollout", "--robot", "crazyflie", "--controller", "lqr", "--seconds", "1"]) == 0
+    assert "ended by time_limit" in capsys.readouterr().out

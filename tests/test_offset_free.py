@@ -1,0 +1,96 @@
+"""Offset-free MPC: the disturbance estimate converges to a constant bias injected into a model's
+predictions, the corrected dynamics predict the biased system, and MPC on a biased model keeps a
+steady position offset that the offset-free MPC removes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from toy_dynamics import HoverLinearModel
+
+from mjlearn import suite
+from mjlearn.controllers.mpc import MPCController
+from mjlearn.dynamics import ModelDynamics, OffsetEstimate, OffsetFreeDynamics, make_dynamics
+from mjlearn.errors import ConfigError
+from mjlearn.loop import run_episode
+from mjlearn.objectives import make_objective
+from mjlearn.planners import make_planner
+from mjlearn.recorder import Recorder
+from mjlearn.robots import load_robot
+from mjlearn.state import STATE_NAMES
+
+CRAZYFLIE = load_robot("crazyflie")
+BIAS = np.zeros(12)
+BIAS[[3, 5]] = 0.005, -0.005  # per control step: the model believes hover thrust pushes it forward, down
+
+
+def _random_transitions(model, bias, steps, rng, noise=0.0):
+    """(x, u, x_next) with x_next from the biased system model + bias (+ measurement noise)."""
+    for _ in range(steps):
+        x = model.hover_state.numpy() + rng.normal(0, 0.02, 12)
+        u = CRAZYFLIE.hover_thrust + rng.normal(0, 0.005, 4)
+        nominal = model.predict(torch.tensor(x)[None], torch.tensor(u)[None])[0].numpy()
+        yield x, u, nominal + bias + rng.normal(0, noise, 12)
+
+
+def test_the_estimate_converges_to_a_constant_injected_bias_and_follows_a_change():
+    rng = np.random.default_rng(0)
+    model = HoverLinearModel(CRAZYFLIE)
+    dynamics = OffsetFreeDynamics(model, window=20)
+    np.testing.assert_array_equal(dynamics.offset, 0.0)  # nothing seen, nothing corrected
+    bias = rng.normal(0, 1e-3, 12)
+    for x, u, x_next in _random_transitions(model, bias, 5, rng):
+        dynamics.observe(x, u, x_next)
+    np.testing.assert_allclose(dynamics.offset, bias, atol=1e-12)
+    for x, u, x_next in _random_transitions(model, 2 * bias, 20, rng):  # the bias doubles
+        dynamics.observe(x, u, x_next)
+    np.testing.assert_allclose(dynamics.offset, 2 * bias, atol=1e-12)  # a full window later: the new one
+    noise = 1e-3
+    for x, u, x_next in _random_transitions(model, bias, 20, rng, noise=noise):
+        dynamics.observe(x, u, x_next)
+    assert np.abs(dynamics.offset - bias).max() < 5 * noise / np.sqrt(20)  # the window averages noise
+    dynamics.reset()
+    np.testing.assert_array_equal(dynamics.offset, 0.0)
+
+
+def test_corrected_dynamics_predict_the_biased_system_step_by_step():
+    rng = np.random.default_rng(1)
+    nominal, biased = HoverLinearModel(CRAZYFLIE), HoverLinearModel(CRAZYFLIE, BIAS)
+    dynamics = OffsetFreeDynamics(nominal, window=5)
+    for x, u, x_next in _random_transitions(nominal, BIAS, 5, rng):
+        dynamics.observe(x, u, x_next)
+    x0 = nominal.hover_state + 0.01
+    actions = torch.tensor(CRAZYFLIE.hover_thrust).expand(3, 8, 4) + 0.002 * torch.randn(3, 8, 4)
+    expected = ModelDynamics(biased).trajectories(x0, actions).states
+    torch.testing.assert_close(dynamics.trajectories(x0, actions).states, expected, atol=1e-12, rtol=0)
+
+
+def test_the_window_must_be_a_positive_whole_number_and_the_oracle_takes_none():
+    for window in (0, -3, 2.5, True):
+        with pytest.raises(ConfigError, match="window"):
+            OffsetEstimate(STATE_NAMES, window)
+    with pytest.raises(ConfigError, match="offset window"):
+        make_dynamics("oracle", CRAZYFLIE, offset_window=10)
+
+
+def test_offset_free_mpc_removes_the_steady_offset_plain_mpc_keeps_on_a_biased_model():
+    offsets, estimates = {}, {}
+    for window in (None, 10):
+        dynamics = make_dynamics(HoverLinearModel(CRAZYFLIE, BIAS), CRAZYFLIE, offset_window=window)
+        controller = MPCController(
+            CRAZYFLIE,
+            dynamics,
+            make_planner("random", CRAZYFLIE),
+            make_objective("hover", CRAZYFLIE, None),
+        )
+        env = suite.load("crazyflie", "hover", task_kwargs={"random": 1})
+        recorder = Recorder()
+        record = run_episode(env, controller, [recorder], seconds=4.0)
+        assert record.end_reason == "time_limit"
+        offsets[window] = recorder.dataset().states[-50:, :3].mean(0) - env.task.target  # the last second
+        estimates[window] = getattr(dynamics, "offset", None)
+    assert np.linalg.norm(offsets[None]) > 0.03, offsets  # it settles where the biased model hovers
+    assert np.linalg.norm(offsets[10]) < 0.005, offsets
+    # the real robot is the linearisation without the bias, so the estimate converges to -bias
+    np.testing.assert_allclose(estimates[10][[3, 5]], -BIAS[[3, 5]], atol=1e-3)
