@@ -1,7 +1,8 @@
 """Objectives J for MPC (section IV.C): predicted trajectories -> one cost per candidate.
 
 An objective maps predicted states (N, T, d) over named variables and actions (N, T, 4) to costs (N,),
-summed over the whole horizon (eq. 17). It is built from terms; each term takes the offsets of some
+summed over the whole horizon (eq. 17), plus an optional terminal cost on the last predicted state
+(`with_terminal`: a quadratic form such as an LQR's cost-to-go, what the state is worth after the horizon). It is built from terms; each term takes the offsets of some
 variables from their references (position from the target, angles wrapped, thrusts from hover), a
 vector norm of them raised to a power, and adds (min) or subtracts (max) it, weighted. Offsets are taken
 in float64, so positions are measured from the target without float32 spacing problems (the Ionocraft
@@ -15,6 +16,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
+import numpy as np
 import torch
 
 from mjlearn.errors import ConfigError, UnknownNameError, check_positive
@@ -59,8 +61,15 @@ class Objective:
         variables: Sequence[str],
         references: Mapping[str, float] | None = None,
         name: str = "custom",
+        terminal: np.ndarray | None = None,
     ):
-        """`references`: value each variable's offset is taken from (default 0; see `references_for`)."""
+        """`references`: value each variable's offset is taken from (default 0; see `references_for`).
+
+        `terminal`: (d, d) symmetric matrix P adding e_T' P e_T for the last predicted step's state
+        offsets e_T, with the x-y offsets in the heading frame (rotated by -yaw) when x, y and yaw are
+        variables, as an LQR designed at yaw 0 measures them. Raises ConfigError for a matrix of
+        the wrong shape, not symmetric or not finite.
+        """
         self.terms = tuple(t for t in terms if t.weight > 0)
         self.variables = tuple(variables)
         self.name = name
@@ -81,6 +90,40 @@ class Objective:
                 self._quadratic[columns.index(n)] += term.weight
         self._others = [t for t in self.terms if t not in quadratic]
         self._index = [torch.tensor([columns.index(n) for n in t.names]) for t in self._others]
+        self._references = references
+        self.terminal = None if terminal is None else self._check_terminal(terminal)
+        heading = all(n in self.variables for n in ("x", "y", "yaw"))
+        self._heading = [self.variables.index(n) for n in ("x", "y", "yaw")] if heading else None
+
+    def _check_terminal(self, matrix) -> torch.Tensor:
+        matrix = np.asarray(matrix, dtype=np.float64)
+        d = len(self.variables)
+        if matrix.shape != (d, d) or not np.all(np.isfinite(matrix)):
+            raise ConfigError(
+                f"terminal cost must be a finite ({d}, {d}) matrix over {list(self.variables)}, "
+                f"got shape {matrix.shape}"
+            )
+        if not np.allclose(matrix, matrix.T, rtol=1e-9, atol=1e-12 * np.abs(matrix).max()):
+            raise ConfigError("terminal cost matrix must be symmetric")
+        return torch.as_tensor(matrix)
+
+    def with_terminal(self, matrix: np.ndarray) -> Objective:
+        """This objective plus the terminal cost e_T' `matrix` e_T (see __init__)."""
+        return Objective(self.terms, self.variables, self._references, self.name, terminal=matrix)
+
+    def terminal_cost(self, states: torch.Tensor) -> torch.Tensor:
+        """(N,) the terminal cost of each candidate's last predicted state (zeros without one)."""
+        last = states[:, -1:]
+        if self.terminal is None:
+            return torch.zeros(last.shape[0], dtype=torch.float64, device=last.device)
+        offsets = self.offsets(last, torch.zeros(*last.shape[:2], 4, dtype=last.dtype, device=last.device))
+        error = offsets[:, 0, : len(self.variables)]
+        if self._heading is not None:
+            x, y, yaw = self._heading
+            c, s = torch.cos(last[:, 0, yaw].double()), torch.sin(last[:, 0, yaw].double())
+            ex, ey = error[:, x].clone(), error[:, y].clone()
+            error[:, x], error[:, y] = c * ex + s * ey, -s * ex + c * ey
+        return ((error @ self.terminal.to(error.device)) * error).sum(-1)
 
     def __repr__(self) -> str:
         return f"Objective({self.name!r}, terms={list(self.terms)})"
@@ -110,8 +153,9 @@ class Objective:
         return cost
 
     def __call__(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """(N,) cost of each candidate: the per-step cost summed over the horizon."""
-        return self.per_step(states, actions).sum(-1)
+        """(N,) cost of each candidate: the per-step cost summed over the horizon, plus the terminal cost."""
+        cost = self.per_step(states, actions).sum(-1)
+        return cost if self.terminal is None else cost + self.terminal_cost(states)
 
     @classmethod
     def from_terms(

@@ -8,6 +8,8 @@ import json
 
 import numpy as np
 import pytest
+import torch
+from toy_dynamics import HoverLinearModel
 
 from mjlearn import suite
 from mjlearn.cli import main
@@ -18,14 +20,16 @@ from mjlearn.controllers.lqr import (
     design_states,
     lqr_gain,
     lqr_weights,
+    terminal_matrix,
 )
 from mjlearn.controllers.registry import make_controller
+from mjlearn.dynamics import make_dynamics
 from mjlearn.errors import ConfigError, UnknownNameError
 from mjlearn.evaluation import flight_metrics
 from mjlearn.experiments.config import RunConfig
 from mjlearn.linearize import hover_linearization
 from mjlearn.loop import run_episode
-from mjlearn.objectives import hover_weights
+from mjlearn.objectives import hover_weights, make_objective
 from mjlearn.recorder import Recorder
 from mjlearn.robots import load_robot
 from mjlearn.state import STATE_NAMES
@@ -133,3 +137,40 @@ def test_mjlearn_run_flies_the_lqr_on_the_least_squares_fit(tmp_path, capsys):
 def test_mjlearn_rollout_flies_the_lqr(capsys):
     assert main(["rollout", "--robot", "crazyflie", "--controller", "lqr", "--seconds", "1"]) == 0
     assert "ended by time_limit" in capsys.readouterr().out
+
+
+def test_finite_differences_of_the_oracle_reproduce_mujocos_linearisation():
+    robot = load_robot("crazyflie")
+    lin = hover_linearization(robot)
+    fd = HoverModel.from_dynamics(make_dynamics("oracle", robot, oracle_threads=1), robot, lin.state[:3])
+    np.testing.assert_allclose(fd.A, lin.A, atol=1e-5)
+    np.testing.assert_allclose(fd.B, lin.B, atol=1e-5 * np.abs(lin.B).max())
+    np.testing.assert_allclose(fd.drift, 0.0, atol=1e-9)  # MuJoCo hovers at the hover thrust
+    biased = HoverModel.from_dynamics(
+        make_dynamics(HoverLinearModel(robot, np.full(12, 1e-3)), robot), robot, lin.state[:3]
+    )
+    np.testing.assert_allclose(biased.A, lin.A, atol=1e-9)  # a linear model is recovered exactly,
+    np.testing.assert_allclose(biased.drift, 1e-3, atol=1e-12)  # its bias as the drift
+
+
+def test_the_terminal_cost_is_the_lqr_cost_to_go_in_the_heading_frame():
+    robot = load_robot("crazyflie")
+    model = HoverModel.from_linearization(hover_linearization(robot))
+    matrix = terminal_matrix(robot, model)
+    np.testing.assert_allclose(matrix, lqr_gain(robot, model).P, rtol=1e-9, atol=0)
+    assert np.all(np.linalg.eigvalsh(matrix) > 0)
+    objective = make_objective("hover", robot, None)
+    with_terminal = objective.with_terminal(matrix)
+    states = torch.zeros(2, 4, 12, dtype=torch.float64)
+    states[..., 2] = robot.param("hover_height")
+    states[:, -1, 0] = 0.02  # 2 cm forward at the end of the horizon, heading 0 or 90 degrees
+    states[1, :, 8] = np.pi / 2
+    actions = torch.tensor(robot.hover_thrust).expand(2, 4, 4)
+    extra = (with_terminal(states, actions) - objective(states, actions)).numpy()
+    ahead, sideways = np.zeros(12), np.zeros(12)
+    ahead[0], sideways[[1, 8]] = 0.02, (-0.02, np.pi / 2)  # in the heading frame the 90-degree one is at -y
+    np.testing.assert_allclose(extra, [ahead @ matrix @ ahead, sideways @ matrix @ sideways], rtol=1e-9)
+    with pytest.raises(ConfigError, match="terminal cost"):
+        objective.with_terminal(np.eye(9))
+    with pytest.raises(ConfigError, match="symmetric"):
+        objective.with_terminal(np.triu(np.ones((12, 12))))

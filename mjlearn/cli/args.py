@@ -71,7 +71,8 @@ def add_option_flags(parser: argparse.ArgumentParser, model: bool = True, planne
 
 
 def add_controller_flags(parser: argparse.ArgumentParser, defaults: argparse.Namespace) -> None:
-    """--controller, --no-offset-free and --offset-window, as `run` and `compare` read them into RunConfig."""
+    """--controller, --no-offset-free, --no-terminal-cost and --offset-window, as `run` and `compare` read
+    them into RunConfig."""
     parser.add_argument(
         "--controller",
         default=defaults.controller,
@@ -82,6 +83,11 @@ def add_controller_flags(parser: argparse.ArgumentParser, defaults: argparse.Nam
         "--no-offset-free",
         action="store_true",
         help="plan on the model as fitted, without the estimate of its one-step bias",
+    )
+    parser.add_argument(
+        "--no-terminal-cost",
+        action="store_true",
+        help="MPC on the hover objective without the LQR cost-to-go of its model's linearisation",
     )
     parser.add_argument(
         "--offset-window",

@@ -67,6 +67,7 @@ def main(args: argparse.Namespace) -> int:
         controller=args.controller,
         offset_free=not args.no_offset_free,
         offset_window=args.offset_window,
+        terminal_cost=not args.no_terminal_cost,
         device=args.device,
         torch_threads=args.torch_threads,
         sim_threads=args.sim_threads,

@@ -84,6 +84,7 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         controller=args.controller,
         offset_free=not args.no_offset_free,
         offset_window=args.offset_window,
+        terminal_cost=not args.no_terminal_cost,
         objective=args.objective,
         seed=args.seed,
         seconds=args.seconds,

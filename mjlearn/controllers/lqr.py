@@ -35,7 +35,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
+import torch
 
+from mjlearn.dynamics.base import TrajectoryDynamics
 from mjlearn.dynamics.offset import OffsetEstimate
 from mjlearn.errors import ConfigError, check_positive
 from mjlearn.linearize import Linearization
@@ -105,8 +107,54 @@ class HoverModel:
             raise ConfigError("the linear model's A, B or c holds NaN or inf")
         hover_state = np.zeros(12)
         hover_state[_POSITION] = target
-        action = np.asarray(robot.hover_thrust, dtype=np.float64)
+        action = np.array(robot.hover_thrust, dtype=np.float64)
         return cls(np.eye(12) + A, B, A @ hover_state + B @ action + c, action.copy(), source)
+
+    @classmethod
+    def from_dynamics(
+        cls, dynamics: TrajectoryDynamics, robot: Robot, target: np.ndarray, source: str = "dynamics"
+    ) -> HoverModel:
+        """Central finite differences of one control step of any trajectory dynamics at hover at `target`
+        (a learned model's own linearisation; on the oracle, MuJoCo's). Steps are a tenth of the task's
+        initial-state noise per state and of the exploration sigma per thrust, where the data lives.
+
+        Raises ConfigError unless the dynamics predict the 12-state.
+        """
+        if tuple(dynamics.variables) != STATE_NAMES:
+            raise ConfigError(
+                f"a hover linearisation needs dynamics over the 12-state, got {list(dynamics.variables)}"
+            )
+        hover_state = np.zeros(12)
+        hover_state[_POSITION] = target
+        action = np.array(robot.hover_thrust, dtype=np.float64)
+        noise = [robot.param(f"init_{kind}_noise") for kind in ("position", "velocity", "angle", "rate")]
+        state_steps = 0.1 * np.repeat(noise, 3)
+        action_step = 0.1 * robot.param("exploration_sigma")
+
+        def step(x: np.ndarray, u: np.ndarray) -> np.ndarray:  # (n, 12) states, (n, 4) thrusts, one each
+            rows = [
+                dynamics.trajectories(torch.as_tensor(xi), torch.as_tensor(ui)[None, None])
+                for xi, ui in zip(x, u)
+            ]
+            return np.concatenate([r.states[:, 0].double().cpu().numpy() for r in rows])
+
+        eye = np.eye(12)
+        with torch.inference_mode():
+            ahead = step(hover_state + eye * state_steps[:, None], np.tile(action, (12, 1)))
+            behind = step(hover_state - eye * state_steps[:, None], np.tile(action, (12, 1)))
+            pushed = step(
+                np.tile(hover_state, (8, 1)), action + np.concatenate([np.eye(4), -np.eye(4)]) * action_step
+            )
+            still = step(hover_state[None], action[None])[0]
+        change = ahead - behind
+        change[:, _ANGLES] = wrap_angle(change[:, _ANGLES])
+        A = (change / (2.0 * state_steps[:, None])).T
+        B = ((pushed[:4] - pushed[4:]) / (2.0 * action_step)).T
+        drift = still - hover_state
+        drift[_ANGLES] = wrap_angle(drift[_ANGLES])
+        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(drift))):
+            raise ConfigError(f"the {source} dynamics predict NaN or inf at hover: no linearisation")
+        return cls(A, B, drift, action, source)
 
 
 @dataclass(frozen=True, eq=False)
@@ -164,6 +212,15 @@ def lqr_gain(robot: Robot, model: HoverModel, config: LQRConfig = LQRConfig()) -
     gain = np.zeros((4, 12))
     gain[:, design] = k
     return LQRGain(K=gain, P=p, design=design, eigenvalues=eigenvalues)
+
+
+def terminal_matrix(robot: Robot, model: HoverModel, config: LQRConfig = LQRConfig()) -> np.ndarray:
+    """(12, 12) the LQR's cost-to-go P on the design states (zeros elsewhere): a terminal cost for MPC
+    that makes a short horizon value what the state is worth after it."""
+    gain = lqr_gain(robot, model, config)
+    matrix = np.zeros((12, 12))
+    matrix[np.ix_(gain.design, gain.design)] = 0.5 * (gain.P + gain.P.T)
+    return matrix
 
 
 class LQRController:

@@ -16,10 +16,10 @@ import numpy as np
 import torch
 
 from mjlearn import suite
-from mjlearn.controllers.lqr import HoverModel, LQRConfig, LQRController
+from mjlearn.controllers.lqr import HoverModel, LQRConfig, LQRController, terminal_matrix
 from mjlearn.controllers.mpc import MPCController
 from mjlearn.data import Dataset, DatasetMeta
-from mjlearn.dynamics import make_dynamics
+from mjlearn.dynamics import ModelDynamics, make_dynamics
 from mjlearn.dynamics.offset import default_window
 from mjlearn.errors import ConfigError
 from mjlearn.evaluation import flight_metrics
@@ -57,11 +57,31 @@ def offset_window(config: RunConfig, robot: Robot) -> int | None:
     return config.offset_window or default_window(robot)
 
 
+def hover_terminal_cost(config: RunConfig, robot: Robot, model) -> np.ndarray | None:
+    """The MPC's terminal cost: the LQR cost-to-go of the planning model's own linearisation at hover
+    (MuJoCo's for the oracle, finite differences of the fitted model's mean prediction otherwise).
+    None when config.terminal_cost is off or the flight is not the hover objective on the 12-state."""
+    variables = STATE_NAMES if model is None else tuple(model.variables)
+    if not config.terminal_cost or config.objective != "hover" or variables != STATE_NAMES:
+        return None
+    target = hover_target(robot)
+    if model is None:
+        hover = HoverModel.from_linearization(hover_linearization(robot))
+    else:
+        hover = HoverModel.from_dynamics(
+            ModelDynamics(model, propagation="mean"), robot, target, config.model
+        )
+    return terminal_matrix(robot, hover)
+
+
 def _mpc(config: RunConfig, robot: Robot, model, device: torch.device) -> MPCController:
     """MPC with the config's planner and objective on `model`'s dynamics (the oracle when `model` is
-    None), offset-free on a learned model unless config.offset_free is off."""
+    None), with the hover terminal cost and offset-free on a learned model unless the config turns
+    them off."""
     variables = model.variables if model is not None else None
     objective = make_objective(config.objective, robot, variables=variables, target=hover_target(robot))
+    terminal = hover_terminal_cost(config, robot, model)
+    objective = objective if terminal is None else objective.with_terminal(terminal)
     planner = make_planner(config.planner, robot, **{"seed": config.seed, **dict(config.planner_options)})
     dynamics = make_dynamics(
         config.model if model is None else model,
@@ -159,4 +179,5 @@ def fly(config: RunConfig, robot: Robot, model, device: torch.device, video: boo
     if isinstance(controller, MPCController):
         metrics["mpc_ms_median"] = metrics["decision_ms_median"]
         metrics["mpc_fallbacks"] = int(controller.fallbacks)
+        metrics["terminal_cost"] = controller.objective.terminal is not None
     return Flight(dataset=dataset, metrics=metrics, frames=list(camera.frames) if video else [])
