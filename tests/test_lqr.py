@@ -119,8 +119,10 @@ def test_run_refuses_an_lqr_on_a_nonlinear_model_or_a_partial_state():
         RunConfig(controller="lqr", model="mlp")
     with pytest.raises(ConfigError, match="12-state"):
         RunConfig(controller="lqr", model="lstsq", obs="imu")
+    with pytest.raises(ConfigError, match="--model oracle"):
+        RunConfig(controller="pid", model="mlp")  # the PID flies no model
     with pytest.raises(UnknownNameError, match="controller"):
-        RunConfig(controller="pid")
+        RunConfig(controller="lqg")
 
 
 def test_mjlearn_run_flies_the_lqr_on_the_least_squares_fit(tmp_path, capsys):

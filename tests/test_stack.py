@@ -59,16 +59,18 @@ def test_mjlearn_run_flies_the_crazyflie_on_a_learned_mlp(tmp_path, capsys):
     assert metrics["success"] and metrics["seconds_aloft"] == pytest.approx(3.0)
     assert metrics["pos_rms_m"] <= 0.05
     assert metrics["data_seconds"] <= 30.0  # the Crazyflie's exploration budget
-    assert metrics["planner"] == "random" and metrics["model"] == "mlp"
+    assert metrics["planner"] == "cem" and metrics["model"] == "mlp"  # the Crazyflie's default
     config = json.loads((out / "config.json").read_text())
     assert config["robot"] == "crazyflie" and config["explore_episodes"] == 15 and config["mjlearn_version"]
     assert config["model_options"] == {"epochs": 300, "invariant_inputs": True}  # resolved stack defaults
 
 
 def test_run_defaults_match_the_packages_defaults():
-    from mjlearn.planners import DEFAULT_PLANNER
+    from mjlearn.planners import default_planner
+    from mjlearn.robots import load_robot
 
-    assert RunConfig().planner == DEFAULT_PLANNER
+    for robot in ("crazyflie", "ionocraft"):
+        assert RunConfig(robot=robot).resolve().planner == default_planner(load_robot(robot))
 
 
 def test_same_seed_same_bytes_same_model_same_metrics(tmp_path):

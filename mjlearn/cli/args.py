@@ -76,8 +76,8 @@ def add_controller_flags(parser: argparse.ArgumentParser, defaults: argparse.Nam
     parser.add_argument(
         "--controller",
         default=defaults.controller,
-        help="what flies: mpc (the planner on the model) or lqr (on --model oracle: MuJoCo's "
-        "linearisation; --model lstsq: the fit) (default: %(default)s)",
+        help="what flies: mpc (the planner on the model), lqr (on --model oracle: MuJoCo's "
+        "linearisation; --model lstsq: the fit) or pid (--model oracle) (default: %(default)s)",
     )
     parser.add_argument(
         "--no-offset-free",

@@ -30,7 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="lstsq, mlp, ensemble, structured, gp or oracle (default: %(default)s)",
     )
     parser.add_argument(
-        "--planner", default=d.planner, help="shooting, random, cem or mppi (default: %(default)s)"
+        "--planner",
+        default=d.planner,
+        help="shooting, random, cem or mppi (default: the robot's: crazyflie cem, ionocraft random)",
     )
     add_controller_flags(parser, d)
     parser.add_argument("--objective", default=None, help="MPC cost (default: the task's)")

@@ -32,16 +32,11 @@ class RunConfig:
     robot: str = "ionocraft"  # robot name or MJCF path
     task: str = "hover"  # task flown by the MPC: hover or fly-out
     model: str = "mlp"  # dynamics model (lstsq, mlp, ensemble, structured, gp) or "oracle" (true physics)
-    planner: str = "random"  # MPC planner: shooting (Algorithm 1), random, cem, mppi (DEFAULT_PLANNER)
-    controller: str = (
-        "mpc"  # what flies: mpc (planner on the model) or lqr (on oracle = MuJoCo's linearisation, or lstsq)
-    )
-    offset_free: bool = (
-        True  # correct the model by its mean one-step error over a window (MPC on a learned model; LQR)
-    )
-    offset_window: int | None = (
-        None  # that window in control steps; default: the robot's (mjlearn.dynamics.offset)
-    )
+    planner: str | None = None  # MPC planner: shooting (Algorithm 1), random, cem, mppi; None: the robot's
+    controller: str = "mpc"  # what flies: mpc, lqr (model oracle or lstsq) or pid (model oracle)
+    offset_free: bool = True  # plan on the model plus its mean one-step error (learned-model MPC, LQR)
+    offset_window: int | None = None  # that mean's window in control steps; None: the robot's default
+    terminal_cost: bool = True  # hover MPC adds the LQR cost-to-go of its model's linearisation
     objective: str | None = None  # MPC cost; default: the task's own (hover or fly-out)
     seed: int = 0  # seeds exploration, training, the flight's initial state and the planner
     seconds: float | None = None  # flight length; default: the robot's episode_seconds
@@ -86,6 +81,8 @@ class RunConfig:
 
     def resolve(self) -> RunConfig:
         """Fill robot-dependent defaults; the result is what runs and what is written."""
+        from mjlearn.planners import default_planner
+
         robot = load_robot(self.robot)
         seconds = robot.param("episode_seconds") if self.seconds is None else self.seconds
         episodes = self.explore_episodes
@@ -101,6 +98,7 @@ class RunConfig:
             explore_episodes=int(episodes),
             sigma=float(sigma),
             objective=self.objective or self.task,
+            planner=self.planner or default_planner(robot),
         )
 
     def _check_names(self, robot: Robot) -> None:
@@ -110,7 +108,7 @@ class RunConfig:
         from mjlearn.experiments.flight import FLIGHT_CONTROLLERS, check_flight_controller
         from mjlearn.models import MODELS, config_from_dict
         from mjlearn.objectives import make_objective
-        from mjlearn.planners import planner_config
+        from mjlearn.planners import default_planner, planner_config
         from mjlearn.render import camera_id
         from mjlearn.sensors import ObservationModel
         from mjlearn.suite import TASKS
@@ -123,7 +121,7 @@ class RunConfig:
             config_from_dict(MODELS[self.model], dict(self.model_options))
         elif self.model_options:
             raise ConfigError(f"the oracle takes no model options, got {dict(self.model_options)}")
-        planner_config(self.planner, robot, **dict(self.planner_options))
+        planner_config(self.planner or default_planner(robot), robot, **dict(self.planner_options))
         if self.controller not in FLIGHT_CONTROLLERS:
             raise UnknownNameError("controller", self.controller, FLIGHT_CONTROLLERS)
         check_flight_controller(self)

@@ -4,7 +4,8 @@ The controller the stack flies is built in one place (`make_flight_controller`),
 the fitted model (None for the oracle), by the builder `FLIGHT_CONTROLLERS` names for
 `config.controller`: a new kind of controller is a builder registered here, and nowhere else.
 `mpc` plans on the model's dynamics; `lqr` is the infinite-horizon LQR on MuJoCo's linearisation
-(model `oracle`) or on the least-squares fit (model `lstsq`).
+(model `oracle`) or on the least-squares fit (model `lstsq`); `pid` the PID of eqs. (7)-(9) (model
+`oracle`: it needs none), so every baseline flies the same initial states through the same stack.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import torch
 from mjlearn import suite
 from mjlearn.controllers.lqr import HoverModel, LQRConfig, LQRController, terminal_matrix
 from mjlearn.controllers.mpc import MPCController
+from mjlearn.controllers.pid import PIDController
 from mjlearn.data import Dataset, DatasetMeta
 from mjlearn.dynamics import ModelDynamics, make_dynamics
 from mjlearn.dynamics.offset import default_window
@@ -106,8 +108,13 @@ def _lqr(config: RunConfig, robot: Robot, model, device: torch.device) -> LQRCon
     return LQRController(robot, hover, target, lqr, observation_key="measured")
 
 
+def _pid(config: RunConfig, robot: Robot, model, device: torch.device) -> PIDController:
+    """The PID hover controller of eqs. (7)-(9) (`--model oracle`: it needs no model)."""
+    return PIDController(robot, target=hover_target(robot), observation_key="measured")
+
+
 FlightControllerBuilder = Callable[[RunConfig, Robot, object, torch.device], Controller]
-FLIGHT_CONTROLLERS: dict[str, FlightControllerBuilder] = {"mpc": _mpc, "lqr": _lqr}
+FLIGHT_CONTROLLERS: dict[str, FlightControllerBuilder] = {"mpc": _mpc, "lqr": _lqr, "pid": _pid}
 LINEAR_MODELS = ("oracle", "lstsq")  # what an LQR can be designed on: MuJoCo's linearisation, the fit
 
 
@@ -118,6 +125,10 @@ def register_flight_controller(name: str, builder: FlightControllerBuilder) -> N
 
 def check_flight_controller(config: RunConfig) -> None:
     """Raise ConfigError when the config's controller cannot fly on its model or observations."""
+    if config.controller == "pid" and config.model != "oracle":
+        raise ConfigError(
+            f"--controller pid flies no model: use --model oracle (no exploration, no fit), got {config.model!r}"
+        )
     if config.controller != "lqr":
         return
     if config.model not in LINEAR_MODELS:

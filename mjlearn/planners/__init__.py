@@ -22,36 +22,45 @@ PLANNERS: dict[str, type[Planner]] = {
     "cem": CEMPlanner,
     "mppi": MPPIPlanner,
 }
-DEFAULT_PLANNER = "random"  # held both robots in hover on the oracle (README: MPC, planners and objectives)
+DEFAULT_PLANNER = "random"  # the Ionocraft's planner; each robot's own is `default_planner(robot)`
 
 
 @dataclass(frozen=True)
 class RobotDefaults:
-    """Planner settings tuned on the oracle for one robot (the hover task, 10 seeds)."""
+    """Planner settings tuned for one robot (the hover task, seeds 0-9; docs/results.md)."""
 
+    planner: str  # the planner `mjlearn run` flies unless --planner says otherwise
     samples: int  # N
     horizon: int  # T, control steps
     sigma_fraction: float  # sigma_u as a fraction of the robot's exploration_sigma
     correlation: float  # step-to-step correlation of the sampled noise
 
 
-# Crazyflie: 0.3 s horizon (at 0.2 s one seed in 10 swung into a growing roll/pitch oscillation and
-# tipped over), sigma 2 mN (20% of its 10 mN exploration sigma: per-step noise of the full 10 mN tumbles
-# it within the horizon), correlated noise (a tilt held long enough to move it back faster).
-# Ionocraft: Table I's N = 50 and sigma 25 uN, horizon 20 ms, white noise.
+# Crazyflie: CEM with N = 300 (2 rounds, 20 elites): with the hover terminal cost it holds the MLP at
+# about half the position RMS of random shooting with N = 100, whose best-of-N first action is a fresh
+# 2 mN of noise every step (docs/results.md, "Precise hover"); 0.3 s horizon (at 0.2 s one seed in 10
+# swung into a growing roll/pitch oscillation and tipped over), sigma 2 mN (20% of its 10 mN exploration
+# sigma: per-step noise of the full 10 mN tumbles it within the horizon), correlated noise (a tilt held
+# long enough to move it back faster). Ionocraft: Table I's N = 50 and sigma 25 uN, horizon 20 ms,
+# white noise, random shooting (with the terminal cost it holds the LQR's precision).
 ROBOT_DEFAULTS = {
-    "crazyflie": RobotDefaults(samples=100, horizon=15, sigma_fraction=0.2, correlation=0.8),
-    "ionocraft": RobotDefaults(samples=50, horizon=20, sigma_fraction=1.0, correlation=0.0),
+    "crazyflie": RobotDefaults(planner="cem", samples=300, horizon=15, sigma_fraction=0.2, correlation=0.8),
+    "ionocraft": RobotDefaults(planner="random", samples=50, horizon=20, sigma_fraction=1.0, correlation=0.0),
 }
-_HORIZON_SECONDS = 0.3  # other robots: this horizon, and the Crazyflie's N and sigma fraction
+_HORIZON_SECONDS = 0.3  # other robots: this horizon, and the Crazyflie's planner, N and sigma fraction
 
 
 def robot_defaults(robot: Robot) -> RobotDefaults:
     """The tuned defaults of a shipped robot; for any other MJCF, the Crazyflie's scaled to its control step."""
+    if robot.name in ROBOT_DEFAULTS:
+        return ROBOT_DEFAULTS[robot.name]
     steps = max(1, round(_HORIZON_SECONDS / robot.control_dt))
-    return ROBOT_DEFAULTS.get(
-        robot.name, RobotDefaults(samples=100, horizon=steps, sigma_fraction=0.2, correlation=0.8)
-    )
+    return dataclasses.replace(ROBOT_DEFAULTS["crazyflie"], horizon=steps)
+
+
+def default_planner(robot: Robot) -> str:
+    """The planner `mjlearn run` flies `robot` with unless told otherwise."""
+    return robot_defaults(robot).planner
 
 
 def planner_config(name: str, robot: Robot, **overrides) -> PlannerConfig:
@@ -99,6 +108,7 @@ __all__ = [
     "RandomPlanner",
     "RobotDefaults",
     "ShootingPlanner",
+    "default_planner",
     "make_planner",
     "planner_config",
     "register_planner",
