@@ -91,6 +91,30 @@ def add_option_flags(
         )
 
 
+def add_mpc_correction_flags(parser: argparse.ArgumentParser) -> None:
+    """--offset-free, --offset-window and --terminal-cost, as `run`, `compare` and `study` read them
+    into RunConfig (docs/mpc.md says what each default rests on)."""
+    parser.add_argument(
+        "--offset-free",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="plan on the model plus the mean of its recent one-step errors (default: on for the LQR, "
+        "off for MPC)",
+    )
+    parser.add_argument(
+        "--offset-window",
+        type=int,
+        default=None,
+        metavar="STEPS",
+        help="control steps that mean averages over (default: the robot's)",
+    )
+    parser.add_argument(
+        "--terminal-cost",
+        action="store_true",
+        help="hover MPC adds the LQR cost-to-go of its model's linearisation at the horizon's end",
+    )
+
+
 def add_thread_flags(
     parser: argparse.ArgumentParser,
     torch_default: int | None = None,
@@ -226,7 +250,9 @@ def _read_config_file(args: argparse.Namespace, parser: argparse.ArgumentParser,
 def _convert(action: argparse.Action, key: str, value, path) -> object:
     """A TOML value as the flag would have parsed it."""
     where = f"config file {str(path)!r}: {key}"
-    if isinstance(action, argparse._StoreTrueAction | argparse._StoreFalseAction):
+    if isinstance(
+        action, argparse._StoreTrueAction | argparse._StoreFalseAction | argparse.BooleanOptionalAction
+    ):
         if not isinstance(value, bool):
             raise ConfigError(f"{where} must be true or false, got {value!r}")
         return value

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from mjlearn.cli.args import (
     add_grid_flags,
+    add_mpc_correction_flags,
     add_option_flags,
     add_thread_flags,
     check_outputs,
@@ -37,11 +38,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--planners", type=names, default=d.planners, help="comma-separated (default: shooting,cem)"
     )
+    add_mpc_correction_flags(parser)
     parser.add_argument(
         "--controllers",
         type=names,
         default=d.controllers,
-        help="comma-separated flight controllers: mpc, distill, bptt (default: mpc; the oracle flies mpc)",
+        help="comma-separated flight controllers: mpc, distill, bptt, lqr, pid (default: mpc; the oracle "
+        "flies mpc for a policy; lqr needs lstsq or the oracle, pid the oracle)",
     )
     parser.add_argument(
         "--seeds", type=int, default=d.seeds, help="seeds per combination (default: %(default)s)"
@@ -68,6 +71,9 @@ def main(args: argparse.Namespace) -> int:
         seconds=args.seconds,
         explore_episodes=args.explore_episodes,
         iterations=args.iterations,
+        offset_free=args.offset_free,
+        offset_window=args.offset_window,
+        terminal_cost=args.terminal_cost,
         device=args.device,
         torch_threads=args.torch_threads,
         sim_threads=args.sim_threads,

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from mjlearn.cli.args import (
+    add_mpc_correction_flags,
     add_option_flags,
     add_thread_flags,
     check_seed,
@@ -15,7 +16,7 @@ from mjlearn.cli.args import (
     resolve_threads,
 )
 from mjlearn.errors import EXIT_ENVIRONMENT, EXIT_FAILED
-from mjlearn.experiments.config import FLIGHT_CONTROLLERS, RunConfig
+from mjlearn.experiments.config import FLIGHT_CONTROLLERS, PLANNER_FREE, RunConfig
 
 HELP = "explore -> fit a model -> fly the true robot with MPC (or a policy) on it -> metrics, plots and video"
 
@@ -54,9 +55,11 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
         "--controller",
         default=d.controller,
         choices=FLIGHT_CONTROLLERS,
-        help="what flies: mpc, or a policy trained on the model: distill (DAgger from the MPC) or bptt "
-        "(gradient through the model) (default: %(default)s)",
+        help="what flies: mpc; a policy trained on the model: distill (DAgger from the MPC) or bptt "
+        "(gradient through the model); lqr (--model oracle: MuJoCo's linearisation; --model lstsq: the "
+        "fit); pid (--model oracle) (default: %(default)s)",
     )
+    add_mpc_correction_flags(parser)
     parser.add_argument("--objective", default=None, help="MPC cost (default: the task's)")
     parser.add_argument("--seed", type=int, default=d.seed)
     parser.add_argument(
@@ -121,6 +124,9 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         task=args.task,
         model=args.model,
         planner=args.planner,
+        offset_free=args.offset_free,
+        offset_window=args.offset_window,
+        terminal_cost=args.terminal_cost,
         objective=args.objective,
         seed=args.seed,
         seconds=args.seconds,
@@ -151,7 +157,7 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
 def default_out(config: RunConfig) -> Path:
     """runs/ROBOT-MODEL-PLANNER-seedK, with the controller before the seed when it is not MPC."""
     parts = [Path(config.robot).stem, config.model]
-    parts += [] if config.controller == "bptt" else [config.planner]
+    parts += [] if config.controller in PLANNER_FREE else [config.planner]
     parts += [] if config.controller == "mpc" else [config.controller]
     return Path("runs") / "-".join([*parts, f"seed{config.seed}"])
 

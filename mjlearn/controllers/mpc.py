@@ -70,6 +70,8 @@ class MPCController:
 
     def reset(self) -> None:
         self.planner.reset()
+        self.dynamics.reset()
+        self._last: tuple | None = None  # the last decision's (x, action, history window)
         self.latencies_ms: list[float] = []
         self.predicted: list[np.ndarray] = []
         self.fallbacks = 0
@@ -93,7 +95,11 @@ class MPCController:
                 f"for variables {list(self.dynamics.variables)}"
             )
         self.dynamics.observe(observation)
-        dynamics = self.dynamics.with_history(self.window())
+        if self._last is not None:  # adaptive dynamics (an offset estimate) hear the transition
+            last_x, last_action, last_window = self._last
+            self.dynamics.observe_transition(last_x, last_action, x, last_window)
+        window = self.window()
+        dynamics = self.dynamics.with_history(window)
         with torch.inference_mode():
             plan = self.planner.plan(dynamics, self.objective, torch.from_numpy(x).to(self.device))
         if plan.finite:
@@ -107,6 +113,7 @@ class MPCController:
             row = np.concatenate([x, action])
             self._first_row = row if self._first_row is None else self._first_row
             self._rows.append(row)
+        self._last = (x.copy(), action, window)
         self.latencies_ms.append(1e3 * (time.perf_counter() - start))
         return action
 

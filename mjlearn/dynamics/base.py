@@ -128,3 +128,16 @@ class TrajectoryDynamics(ABC):
         """These dynamics conditioned on the (K, d + 4) window of rows before x0 (None: x0 has no
         past); dynamics without history are returned as they are."""
         return self
+
+    def reset(self) -> None:
+        """At each episode start: forget what `observe_transition` learnt (nothing, unless the dynamics
+        adapt)."""
+        return
+
+    def observe_transition(
+        self, x: np.ndarray, u: np.ndarray, x_next: np.ndarray, context: torch.Tensor | None = None
+    ) -> None:
+        """One flown transition (d,), (4,), (d,) (with the (K, d + 4) history window x had), for
+        dynamics that adapt during a flight (an offset estimate); the MPC calls it before each decision
+        after the first. Ignored by default."""
+        return

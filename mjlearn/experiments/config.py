@@ -31,9 +31,11 @@ STACK_MODEL_OPTIONS: dict[str, dict[str, object]] = {
 # What flies the true robot: MPC on the model, or a policy trained on the model (mjlearn.policies):
 # distilled from that MPC by DAgger, or by gradient through the model (bptt). Built by
 # experiments.flight.make_flight_controller.
-FlightController = Literal["mpc", "distill", "bptt"]
+FlightController = Literal["mpc", "distill", "bptt", "lqr", "pid"]
 FLIGHT_CONTROLLERS: tuple[str, ...] = get_args(FlightController)
 POLICY_CONTROLLERS = ("distill", "bptt")  # the flight controllers that are trained policies
+PLANNER_FREE = ("bptt", "lqr", "pid")  # the flight controllers that use no planner
+LINEAR_MODELS = ("oracle", "lstsq")  # what an LQR can be designed on: MuJoCo's linearisation, the fit
 
 
 # What the full stack flies a robot with unless flags say otherwise, per robot (ideal robots: nothing
@@ -84,6 +86,11 @@ class RunConfig:
     model: str = "mlp"  # dynamics model (lstsq, mlp, ensemble, structured, gp) or "oracle" (true physics)
     planner: str | None = None  # MPC planner: shooting (Algorithm 1), random, cem, mppi; default: the
     # robot's stack default (STACK_ROBOT_DEFAULTS), else DEFAULT_PLANNER
+    offset_free: bool | None = (
+        None  # plan on the model plus its mean one-step error; None: on for the LQR only
+    )
+    offset_window: int | None = None  # that mean's window in control steps; None: the robot's default
+    terminal_cost: bool = False  # hover MPC adds the LQR cost-to-go of its model's linearisation
     objective: str | None = None  # MPC cost; default: the task's own (hover or fly-out)
     seed: int = 0  # seeds exploration, training, the flight's initial state and the planner
     seconds: float | None = None  # flight length; default: the robot's episode_seconds
@@ -110,7 +117,8 @@ class RunConfig:
     compute_delay: bool = False  # the MPC's measured decision time delays its action by whole control steps
     oracle_physics_steps: int | None = None  # oracle integration steps per control step; default: the
     # robot's stack default, else its own physics steps (exact)
-    controller: FlightController = "mpc"  # what flies the robot: mpc, distill or bptt (a policy on the model)
+    # what flies: mpc, a policy trained on the model (distill, bptt), lqr (oracle or lstsq), pid (oracle)
+    controller: FlightController = "mpc"
     policy_options: tuple[tuple[str, object], ...] = ()  # policy network/training overrides: (("rounds", 6),)
 
     def __post_init__(self) -> None:
@@ -125,7 +133,13 @@ class RunConfig:
             lowest = 0 if name == "iterations" else 1
             if not isinstance(value, int) or isinstance(value, bool) or value < lowest:
                 raise ConfigError(f"{name} must be a whole number >= {lowest}, got {value!r}")
-        for name in ("explore_steps", "explore_episodes", "sim_threads", "oracle_physics_steps"):
+        for name in (
+            "explore_steps",
+            "explore_episodes",
+            "sim_threads",
+            "oracle_physics_steps",
+            "offset_window",
+        ):
             value = getattr(self, name)
             if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 1):
                 raise ConfigError(f"{name} must be a whole number >= 1, got {value!r}")
@@ -165,6 +179,7 @@ class RunConfig:
             explore_episodes=int(episodes),
             sigma=float(sigma),
             objective=self.objective or self.task,
+            offset_free=self.controller == "lqr" if self.offset_free is None else self.offset_free,
         )
 
     def _planner(self, robot: Robot) -> str:
@@ -206,6 +221,7 @@ class RunConfig:
 
         if self.controller not in FLIGHT_CONTROLLERS:
             raise UnknownNameError("flight controller", self.controller, FLIGHT_CONTROLLERS)
+        self._check_classical()
         if self.controller in POLICY_CONTROLLERS:
             from mjlearn.policies import policy_configs
 
@@ -224,6 +240,28 @@ class RunConfig:
             raise ConfigError(
                 f"policy options {dict(self.policy_options)} apply to --controller distill or bptt, "
                 f"not {self.controller}"
+            )
+
+    def _check_classical(self) -> None:
+        """The LQR needs a linear model of the full 12-state; the PID flies without a model."""
+        if self.controller == "pid" and self.model != "oracle":
+            raise ConfigError(
+                "--controller pid flies no model: use --model oracle (no exploration, no fit), "
+                f"got {self.model!r}"
+            )
+        if self.controller != "lqr":
+            return
+        if self.model not in LINEAR_MODELS:
+            raise ConfigError(
+                "--controller lqr needs a linear model: --model oracle (MuJoCo's linearisation at hover) "
+                f"or --model lstsq (the least-squares fit), got {self.model!r}"
+            )
+        from mjlearn.sensors import ObservationModel
+        from mjlearn.state import STATE_NAMES
+
+        if tuple(ObservationModel(self.obs).variables) != STATE_NAMES:
+            raise ConfigError(
+                f"--controller lqr needs the full 12-state (--obs full), got --obs {self.obs!r}"
             )
 
     def robot_spec(self) -> Robot:

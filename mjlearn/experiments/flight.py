@@ -4,6 +4,10 @@ The controller the stack flies is built in one place (`make_flight_controller`),
 fitted model (None for the oracle) and the exploration data, by a builder registered under the
 config's `controller` name, so a new kind of controller is added here and nowhere else. Every
 flight times each decision the same way (`TimedController`), whatever decides.
+`mpc` plans on the model's dynamics; `distill` and `bptt` are policies trained on the model; `lqr`
+is the infinite-horizon LQR on MuJoCo's linearisation (model `oracle`) or on the least-squares fit
+(model `lstsq`); `pid` the PID of eqs. (7)-(9) (model `oracle`: it needs none), so every baseline
+flies the same initial states through the same stack.
 """
 
 from __future__ import annotations
@@ -16,19 +20,24 @@ import numpy as np
 import torch
 
 from mjlearn import suite
+from mjlearn.controllers.lqr import HoverModel, LQRConfig, LQRController, terminal_matrix
 from mjlearn.controllers.mpc import MPCController
+from mjlearn.controllers.pid import PIDController
 from mjlearn.controllers.policy import Policy, PolicyController
 from mjlearn.controllers.timing import TimedController
 from mjlearn.data import Dataset, DatasetMeta
-from mjlearn.dynamics import make_dynamics
+from mjlearn.dynamics import ModelDynamics, make_dynamics
+from mjlearn.dynamics.offset import default_window
 from mjlearn.evaluation import flight_metrics
 from mjlearn.experiments.config import RunConfig
+from mjlearn.linearize import hover_linearization
 from mjlearn.loop import Controller, run_episode
 from mjlearn.objectives import make_objective
 from mjlearn.planners import make_planner
 from mjlearn.recorder import Recorder
 from mjlearn.robots import Robot
 from mjlearn.sensors import ObservationModel
+from mjlearn.state import STATE_NAMES
 
 FLIGHT_SEED_OFFSET = 10_000  # the evaluation flight's initial state never repeats an exploration episode's
 EXPERT_SEED_STRIDE = 1_000  # a distilled policy's labelling MPCs: planner seed = seed + stride * (slot + 1)
@@ -55,6 +64,30 @@ class Flight:
     policy: Policy | None = None  # the trained policy that flew (saved as policy.pt), None for MPC
 
 
+def offset_window(config: RunConfig, robot: Robot) -> int | None:
+    """The offset-free window the flight uses: None when the correction is off."""
+    if not config.offset_free:
+        return None
+    return config.offset_window or default_window(robot)
+
+
+def hover_terminal_cost(config: RunConfig, robot: Robot, model) -> np.ndarray | None:
+    """The MPC's terminal cost: the LQR cost-to-go of the planning model's own linearisation at hover
+    (MuJoCo's for the oracle, finite differences of the fitted model's mean prediction otherwise).
+    None when config.terminal_cost is off or the flight is not the hover objective on the 12-state."""
+    variables = STATE_NAMES if model is None else tuple(model.variables)
+    if not config.terminal_cost or config.objective != "hover" or variables != STATE_NAMES:
+        return None
+    target = hover_target(robot)
+    if model is None:
+        hover = HoverModel.from_linearization(hover_linearization(robot))
+    else:
+        hover = HoverModel.from_dynamics(
+            ModelDynamics(model, propagation="mean"), robot, target, config.model
+        )
+    return terminal_matrix(robot, hover)
+
+
 def make_mpc(
     config: RunConfig,
     robot: Robot,
@@ -64,9 +97,12 @@ def make_mpc(
     seed: int | None = None,
 ) -> MPCController:
     """MPC with the config's planner and objective on `model`'s dynamics (the oracle when `model` is
-    None), reading `observation_key`; `seed` replaces the planner's seed (default: the config's)."""
+    None), reading `observation_key`; `seed` replaces the planner's seed (default: the config's). The
+    hover terminal cost and the offset-free correction join when the config asks for them."""
     variables = model.variables if model is not None else None
     objective = make_objective(config.objective, robot, variables=variables, target=hover_target(robot))
+    terminal = hover_terminal_cost(config, robot, model)
+    objective = objective if terminal is None else objective.with_terminal(terminal)
     planner_seed = config.seed if seed is None else seed
     planner = make_planner(config.planner, robot, **{"seed": planner_seed, **dict(config.planner_options)})
     dynamics = make_dynamics(
@@ -74,6 +110,8 @@ def make_mpc(
         robot,
         oracle_threads=config.sim_threads,
         oracle_physics_steps=config.oracle_physics_steps,
+        offset_window=None if model is None else offset_window(config, robot),
+        seed=planner_seed,
     )
     return MPCController(robot, dynamics, planner, objective, observation_key=observation_key, device=device)
 
@@ -108,6 +146,24 @@ def train_flight_policy(
     )
 
 
+def _lqr_builder(config, robot, model, device, data, log) -> Controller:
+    """The LQR on MuJoCo's linearisation at hover (`model` None: the oracle) or on the fitted lstsq model."""
+    target = hover_target(robot)
+    if model is None:
+        hover = HoverModel.from_linearization(hover_linearization(robot))
+    else:
+        hover = HoverModel.from_delta_model(
+            *(t.detach().cpu().numpy() for t in (model.A, model.B, model.c)), robot, target
+        )
+    lqr = LQRConfig(offset_window=offset_window(config, robot))
+    return LQRController(robot, hover, target, lqr, observation_key="measured")
+
+
+def _pid_builder(config, robot, model, device, data, log) -> Controller:
+    """The PID hover controller of eqs. (7)-(9) (`--model oracle`: it needs no model)."""
+    return PIDController(robot, target=hover_target(robot), observation_key="measured")
+
+
 FlightBuilder = Callable[..., Controller]  # (config, robot, model, device, data, log) -> Controller
 
 
@@ -123,6 +179,8 @@ FLIGHT_BUILDERS: dict[str, FlightBuilder] = {
     "mpc": _mpc_builder,
     "distill": _policy_builder,
     "bptt": _policy_builder,
+    "lqr": _lqr_builder,
+    "pid": _pid_builder,
 }
 
 
@@ -166,7 +224,11 @@ def fly(
             variables=observer.variables,
             units=observer.units,
             controller=config.controller,
-            controller_config={"planner": config.planner, "model": config.model},
+            controller_config={
+                "planner": config.planner,
+                "model": config.model,
+                "offset_free": config.offset_free,
+            },
             observation=observer.config(),
             seed=config.seed,
         )
@@ -199,6 +261,7 @@ def fly(
     if isinstance(controller, MPCController):
         metrics["mpc_ms_median"] = controller.mpc_ms_median if controller.latencies_ms else 0.0
         metrics["mpc_fallbacks"] = int(controller.fallbacks)
+        metrics["terminal_cost"] = controller.objective.terminal is not None
     metrics["control_latency_steps"] = robot.control_latency
     metrics["compute_delay"] = config.compute_delay
     metrics["late_actions"] = int(record.late_actions)

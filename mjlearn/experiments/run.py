@@ -151,6 +151,8 @@ def run_experiment(
         **flight.metrics,
         "model": config.model,
         "planner": config.planner,
+        "controller": config.controller,
+        "offset_free": config.offset_free,
         "robot": robot.name,
         "task": config.task,
         "seed": config.seed,
@@ -198,9 +200,12 @@ def _reason(error: Exception) -> str:
 def describe_controller(config: RunConfig) -> str:
     """What flies, in words: "random MPC on mlp", "policy distilled from random MPC on mlp", ..."""
     mpc = f"{config.planner} MPC on {config.model}"
-    return {"distill": f"policy distilled from {mpc}", "bptt": f"bptt policy on {config.model}"}.get(
-        config.controller, mpc
-    )
+    return {
+        "distill": f"policy distilled from {mpc}",
+        "bptt": f"bptt policy on {config.model}",
+        "lqr": f"LQR on {config.model}",
+        "pid": "PID",
+    }.get(config.controller, mpc)
 
 
 def _fit(

@@ -24,7 +24,7 @@ from pathlib import Path
 
 from mjlearn.dynamics import is_oracle
 from mjlearn.errors import MAX_SEED, ConfigError, UnknownNameError
-from mjlearn.experiments.config import POLICY_CONTROLLERS, RunConfig
+from mjlearn.experiments.config import PLANNER_FREE, POLICY_CONTROLLERS, RunConfig
 from mjlearn.experiments.grid import Cell
 
 MODEL_PREFIX, PLANNER_PREFIX = "model.", "planner."
@@ -279,7 +279,7 @@ def _cell(study: StudyConfig, combination: dict, seed: int) -> StudyCell:
     }
     controller = plain.get("controller", base.controller)
     changes["policy_options"] = _policy_options(controller, study.fixed_policy_options)
-    if controller == "bptt" and "planner" in applies:  # a bptt policy plans nothing: one cell per seed
+    if controller in PLANNER_FREE and "planner" in applies:  # nothing to plan: one cell per seed
         changes["planner"] = applies["planner"] = study.values("planner")[0]
     if is_oracle(model):
         # the base's value of each field the oracle ignores (an axis is never fixed in the base)
