@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from mjlearn.device import resolve_device
-from mjlearn.errors import DeviceError
+from mjlearn.errors import DeviceError, UnknownNameError
 
 
 def test_auto_takes_cuda_only_when_torch_sees_it():
@@ -25,5 +25,5 @@ def test_cuda_without_a_gpu_says_so():
 
 
 def test_unknown_device_lists_the_choices():
-    with pytest.raises(DeviceError, match="expected one of auto, cpu, cuda"):
+    with pytest.raises(UnknownNameError, match="expected one of auto, cpu, cuda"):
         resolve_device("tpu")

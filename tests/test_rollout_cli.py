@@ -41,7 +41,7 @@ def test_exploration_controllers_are_accepted(capsys) -> None:
     [
         (["rollout", "--robot", "crazyfly"], "unknown robot 'crazyfly'"),
         (["rollout", "--task", "hovr"], "did you mean 'hover'"),
-        (["rollout", "--controller", "lqr"], "unknown controller 'lqr'"),
+        (["rollout", "--controller", "lqg"], "unknown controller 'lqg'"),
         (["rollout", "--seconds", "-1"], "--seconds must be a finite number > 0"),
         (["rollout", "--seconds", "0.1", "--video", "x.mp4", "--camera", "side"], "no camera 'side'"),
         (["robots", "missing/robot.xml"], "does not exist"),

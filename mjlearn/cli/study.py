@@ -85,6 +85,9 @@ def study_from_args(args: argparse.Namespace):
     options = parse_options(args.model_option, "--model-option")
     policy_options = parse_options(args.policy_option, "--policy-option")
     args.model_option, args.policy_option = [], []
+    for axis in axes:  # the base takes each axis's first value, so that it is a config that can run
+        if "." not in axis.field and axis.field != "video" and hasattr(args, axis.field):
+            setattr(args, axis.field, axis.values[0])
     base = run_cli.config_from_args(args)
     base = dataclasses.replace(
         base, model_options=tuple(options_for_model(base.model, dict(options)).items())

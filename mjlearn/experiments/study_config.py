@@ -167,7 +167,8 @@ class StudyConfig:
             return field[len(MODEL_PREFIX) :] in dict(self.fixed_model_options)
         if field.startswith(PLANNER_PREFIX):
             return field[len(PLANNER_PREFIX) :] in dict(self.base.planner_options)
-        return field != "video" and getattr(self.base, field) != getattr(defaults, field)
+        value = getattr(self.base, field)  # the base may hold the default or one of the axis's own values
+        return field != "video" and value != getattr(defaults, field) and value not in self.values(field)
 
     def _check_options(self) -> None:
         from mjlearn.planners.base import PlannerConfig
