@@ -280,3 +280,29 @@ def write_json(path: str | os.PathLike[str], obj) -> None:
     with atomic_write(path, "w") as handle:
         handle.write(dumps(obj, indent=2))
         handle.write("\n")
+
+
+def read_tagged_torch_file(
+    path: Path, error: type[Exception], what: str, file_format: str, version: int
+) -> tuple[dict, dict]:
+    """(metadata, tensors) of a torch file mjlearn wrote with a JSON `metadata` tagged `file_format` and
+    `version` (a model.pt, a policy.pt). Raises `error` for a file that does not load, is not of that
+    format, or is of another version."""
+    import torch  # here, not at the top: this module is imported before anything heavy
+
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+        meta = json.loads(payload["metadata"])
+        tensors = dict(payload["tensors"])
+    except Exception as problem:  # torch raises many kinds for truncated or foreign files
+        raise error(
+            f"{path.name} is not a readable mjlearn {what} (truncated, corrupt or foreign: "
+            f"{type(problem).__name__}: {' '.join(str(problem).split())[:200]})"
+        ) from None
+    if not isinstance(meta, dict) or meta.get("format") != file_format:
+        raise error(f"{path.name} is not an mjlearn {what} file")
+    if meta.get("version") != version:
+        raise error(
+            f"{path.name} has {what} format version {meta.get('version')!r}; this mjlearn reads {version}"
+        )
+    return meta, tensors

@@ -16,6 +16,18 @@ from mjlearn.experiments.study import Axis, StudyConfig, run_study
 from mjlearn.experiments.study import cells as study_cells
 
 
+def _short_runs(quick: bool) -> RunConfig:
+    """The base of the benchmark's grids: short flights on little data (shorter still when quick)."""
+    return RunConfig(
+        video=False,
+        seconds=0.1 if quick else 0.5,
+        explore_episodes=2 if quick else 5,
+        explore_steps=20 if quick else 100,
+        model_options=(("epochs", 3 if quick else 50),),
+        planner_options=(("samples", 20), ("horizon", 3)) if quick else (),
+    )
+
+
 def small_grid(quick: bool) -> CompareConfig:
     """2 robots x (2 models + the oracle) x 2 seeds of short flights (shorter still when quick)."""
     return CompareConfig(
@@ -23,14 +35,7 @@ def small_grid(quick: bool) -> CompareConfig:
         models=("lstsq", "mlp"),
         planners=("random",),
         seeds=2,
-        base=RunConfig(
-            video=False,
-            seconds=0.1 if quick else 0.5,
-            explore_episodes=2 if quick else 5,
-            explore_steps=20 if quick else 100,
-            model_options=(("epochs", 3 if quick else 50),),
-            planner_options=(("samples", 20), ("horizon", 3)) if quick else (),
-        ),
+        base=_short_runs(quick),
     )
 
 
@@ -71,14 +76,7 @@ def overhead_study(quick: bool) -> StudyConfig:
             Axis("noise", (0.0, 0.01) if not quick else (0.0,)),
         ),
         seeds=1 if quick else 5,
-        base=RunConfig(
-            video=False,
-            seconds=0.1 if quick else 0.5,
-            explore_episodes=2 if quick else 5,
-            explore_steps=20 if quick else 100,
-            model_options=(("epochs", 3 if quick else 50),),
-            planner_options=(("samples", 20), ("horizon", 3)) if quick else (),
-        ),
+        base=_short_runs(quick),
     )
 
 

@@ -19,7 +19,7 @@ import torch
 import mjlearn
 from mjlearn.controllers.policy import Policy, PolicyConfig
 from mjlearn.errors import MjlearnError, PolicyFileError
-from mjlearn.fileio import atomic_write
+from mjlearn.fileio import atomic_write, read_tagged_torch_file
 from mjlearn.robots import Robot, load_robot
 
 FORMAT = "mjlearn.policy"
@@ -59,22 +59,7 @@ def read_policy_file(path: str | os.PathLike[str]) -> tuple[dict, dict[str, torc
             f"policy file {str(path)!r} does not exist: expected a policy.pt made by mjlearn run "
             f"--controller distill or bptt"
         )
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-        meta = json.loads(payload["metadata"])
-        tensors = dict(payload["tensors"])
-    except Exception as error:  # torch raises many kinds for truncated or foreign files
-        raise PolicyFileError(
-            f"{path.name} is not a readable mjlearn policy (truncated, corrupt or foreign: "
-            f"{type(error).__name__}: {' '.join(str(error).split())[:200]})"
-        ) from None
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise PolicyFileError(f"{path.name} is not an mjlearn policy file")
-    if meta.get("version") != VERSION:
-        raise PolicyFileError(
-            f"{path.name} has policy format version {meta.get('version')!r}; this mjlearn reads {VERSION}"
-        )
-    return meta, tensors
+    return read_tagged_torch_file(path, PolicyFileError, "policy", FORMAT, VERSION)
 
 
 def load_policy(

@@ -26,7 +26,6 @@ the data it was fitted on; `mjlearn.robots.digest`).
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
@@ -41,7 +40,7 @@ from mjlearn.data import Dataset
 from mjlearn.data.meta import NEWTONS
 from mjlearn.device import resolve_device
 from mjlearn.errors import ConfigError, DatasetError, MjlearnError, ModelFileError, UnknownNameError
-from mjlearn.fileio import atomic_write, dumps
+from mjlearn.fileio import atomic_write, dumps, read_tagged_torch_file
 from mjlearn.history import check_history, dataset_windows, pad
 from mjlearn.models.features import angle_mask
 from mjlearn.robots.digest import RobotIdentity
@@ -278,21 +277,7 @@ class DynamicsModel(ABC):
             raise ModelFileError(
                 f"model file {str(path)!r} does not exist: expected a model.pt made by mjlearn train"
             )
-        try:
-            payload = torch.load(path, map_location="cpu", weights_only=True)
-            meta = json.loads(payload["metadata"])
-            tensors = dict(payload["tensors"])
-        except Exception as error:  # torch raises many kinds for truncated or foreign files
-            raise ModelFileError(
-                f"{path.name} is not a readable mjlearn model (truncated, corrupt or foreign: "
-                f"{type(error).__name__}: {' '.join(str(error).split())[:200]})"
-            ) from None
-        if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-            raise ModelFileError(f"{path.name} is not an mjlearn model file")
-        if meta.get("version") != VERSION:
-            raise ModelFileError(
-                f"{path.name} has model format version {meta.get('version')!r}; this mjlearn reads {VERSION}"
-            )
+        meta, tensors = read_tagged_torch_file(path, ModelFileError, "model", FORMAT, VERSION)
         _check_meta(path, meta, tensors)
         made_on = RobotIdentity(meta["robot"], meta.get("robot_digest", ""), meta.get("robot_file", ""))
         if robot is not None:
