@@ -296,3 +296,15 @@ def test_the_page_in_a_headless_browser_shows_table_figures_and_every_cell(finis
     assert blue.sum() > 200, "no drawn curve in the screenshot"
     rows, _ = np.nonzero(blue)
     assert rows.min() > np.nonzero(header)[0].min()  # the figures come below the table
+
+
+def test_a_controller_axis_tabulates_flights_without_a_planner(tmp_path, capsys):
+    # the LQR on the lstsq fit and on MuJoCo's linearisation (the oracle): no MPC, one decision time
+    argv = ["study", *TINY, "--vary", "model=lstsq,oracle", "--vary", "controller=mpc,lqr", "--seeds", "1"]
+    assert main([*argv, "--out", str(tmp_path)]) == 0
+    rows = json.loads((tmp_path / "results.json").read_text())["rows"]
+    kinds = {(r["axes"]["model"], r["axes"]["controller"]) for r in rows}
+    assert kinds == {("lstsq", "mpc"), ("lstsq", "lqr"), ("oracle", "mpc"), ("oracle", "lqr")}
+    lqr = next(r for r in rows if r["axes"] == {"model": "lstsq", "controller": "lqr"})
+    assert lqr["mpc_ms_median"]["median"] is None and lqr["decision_ms_median"]["median"] > 0
+    assert "| lstsq | lqr |" in (tmp_path / "table.md").read_text()

@@ -73,7 +73,8 @@ def summarise(cell_records: list[dict]) -> list[dict]:
                 "pos_rms_m": quartiles(m["pos_rms_m"] for m in won),
                 "tilt_rms_rad": quartiles(m["tilt_rms_rad"] for m in won),
                 "seconds_aloft": quartiles(m["seconds_aloft"] for m in flown),
-                "mpc_ms_median": quartiles(m["mpc_ms_median"] for m in flown),
+                "mpc_ms_median": quartiles(m.get("mpc_ms_median") for m in flown),  # MPC flights only
+                "decision_ms_median": quartiles(m.get("decision_ms_median") for m in flown),
                 "data_seconds": quartiles(m["data_seconds"] for m in flown),
                 "explore_seconds": group[0]["explore_seconds"],
                 "failures": dict(Counter(r for r in map(failure_reason, metrics) if r)),
@@ -107,6 +108,7 @@ TABLE_COLUMNS = (
     "pos RMS cm, median [IQR] of successes",
     "seconds aloft",
     "MPC ms",
+    "decision ms",
     "data (s)",
     "failures",
 )
@@ -123,6 +125,7 @@ def table_cells(row: dict, fields: list[str]) -> list[str]:
         _iqr(row["pos_rms_m"], 100),
         _median(row["seconds_aloft"]),
         _median(row["mpc_ms_median"], digits=1),
+        _median(row["decision_ms_median"], digits=3),
         _median(row["data_seconds"], digits=1),
         failures,
     ]
