@@ -308,3 +308,13 @@ def test_a_controller_axis_tabulates_flights_without_a_planner(tmp_path, capsys)
     lqr = next(r for r in rows if r["axes"] == {"model": "lstsq", "controller": "lqr"})
     assert lqr["mpc_ms_median"]["median"] is None and lqr["decision_ms_median"]["median"] > 0
     assert "| lstsq | lqr |" in (tmp_path / "table.md").read_text()
+
+
+def test_the_figure_title_names_the_fixed_robot_and_the_flight_length_when_given():
+    from mjlearn.experiments.study_outputs import figure_title
+
+    assert (
+        figure_title(study("--robot", "crazyflie", "--vary", "noise=0,0.01")) == "crazyflie hover (3 seeds)"
+    )
+    given = study("--robot", "crazyflie", "--seconds", "2", "--vary", "noise=0,0.01", "--seeds", "2")
+    assert figure_title(given) == "crazyflie hover (2 seeds, 2 s flights)"

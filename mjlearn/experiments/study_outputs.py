@@ -42,8 +42,8 @@ def study_json(study: StudyConfig, command: str | None) -> dict:
 def figure_title(study: StudyConfig) -> str:
     """What the figures hold besides their axes: the fixed robot and task (unless varied), the seeds."""
     fixed = [getattr(study.base, f) for f in ("robot", "task") if f not in [a.field for a in study.axes]]
-    seconds = "" if any(a.field == "seconds" for a in study.axes) else f", {study.base.seconds:g} s flights"
-    seconds = seconds if study.base.seconds is not None else ""
+    varied = any(a.field == "seconds" for a in study.axes)
+    seconds = "" if varied or study.base.seconds is None else f", {study.base.seconds:g} s flights"
     return f"{' '.join(Path(str(v)).stem for v in fixed)} ({study.seeds} seeds{seconds})".strip()
 
 
