@@ -57,6 +57,8 @@ LINEAR_MODELS = ("oracle", "lstsq")  # what an LQR can be designed on: MuJoCo's 
 #   its oracle integrates 1 ms steps (10 per control step, not 100: position error 0.13 mm over 150 ms
 #   against the exact oracle, and 10x cheaper).
 STACK_ROBOT_DEFAULTS: dict[str, dict[str, object]] = {
+    # offset-free MPC: position RMS median 5.2 -> 3.4 cm over seeds 0-9, 10/10 both (docs/results.md)
+    "crazyflie": {"offset_free": True},
     "crazyflie_real": {
         "planner": "mppi",
         "planner_options": {"sigma": 0.002},
@@ -86,9 +88,9 @@ class RunConfig:
     model: str = "mlp"  # dynamics model (lstsq, mlp, ensemble, structured, gp) or "oracle" (true physics)
     planner: str | None = None  # MPC planner: shooting (Algorithm 1), random, cem, mppi; default: the
     # robot's stack default (STACK_ROBOT_DEFAULTS), else DEFAULT_PLANNER
-    offset_free: bool | None = (
-        None  # plan on the model plus its mean one-step error; None: on for the LQR only
-    )
+    # plan on the model plus its mean one-step error; None: on for the LQR, and where the robot's stack
+    # default says so (the Crazyflie's MPC)
+    offset_free: bool | None = None
     offset_window: int | None = None  # that mean's window in control steps; None: the robot's default
     terminal_cost: bool = False  # hover MPC adds the LQR cost-to-go of its model's linearisation
     objective: str | None = None  # MPC cost; default: the task's own (hover or fly-out)
@@ -179,8 +181,13 @@ class RunConfig:
             explore_episodes=int(episodes),
             sigma=float(sigma),
             objective=self.objective or self.task,
-            offset_free=self.controller == "lqr" if self.offset_free is None else self.offset_free,
+            offset_free=self._offset_free(defaults),
         )
+
+    def _offset_free(self, defaults: dict[str, object]) -> bool:
+        if self.offset_free is not None:
+            return self.offset_free
+        return self.controller == "lqr" or bool(defaults.get("offset_free", False))
 
     def _planner(self, robot: Robot) -> str:
         from mjlearn.planners import DEFAULT_PLANNER
