@@ -108,3 +108,21 @@ def test_collect_reads_lists_for_comma_separated_flags(tmp_path, capsys):
     printed = json.loads(capsys.readouterr().out)
     assert (printed["robot"], printed["episodes"], printed["obs"]) == ("crazyflie", 3, "z,vz")
     assert printed["noise"] == [0.01, 0.02] and printed["rate_hz"] == 25.0
+
+
+def test_a_study_reads_its_axes_and_base_from_the_file(tmp_path, capsys):
+    config = write(
+        tmp_path / "study.toml",
+        'robot = "crazyflie"\nvary = ["noise=0,0.01", "model=lstsq,mlp"]\nseeds = 2\nseconds = 0.5\n',
+    )
+    assert main(["study", "--config", str(config), "--seeds", "4", "--print-config"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["axes"] == [
+        {"field": "noise", "values": [0.0, 0.01]},
+        {"field": "model", "values": ["lstsq", "mlp"]},
+    ]
+    assert printed["seeds"] == 4 and printed["base"]["robot"] == "crazyflie"  # the flag beats the file
+    assert printed["base"]["seconds"] == 0.5
+    both = write(tmp_path / "both.toml", 'vary = ["noise=0,0.01"]\nnoise = 0.01\n')  # an axis and fixed
+    assert main(["study", "--config", str(both), "--print-config"]) == 2
+    assert "--vary noise and --noise both set noise" in capsys.readouterr().err

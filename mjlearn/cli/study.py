@@ -137,3 +137,10 @@ def main(args: argparse.Namespace) -> int:
         print(f"mjlearn study: error: not written (recorded in results.json): {missing}", file=sys.stderr)
         return EXIT_ENVIRONMENT
     return 0
+
+
+def resolved_config(args: argparse.Namespace) -> dict:
+    """What the study will run (--print-config): its axes, seeds and base config."""
+    from mjlearn.experiments.study_outputs import study_json
+
+    return study_json(study_from_args(args), None)
