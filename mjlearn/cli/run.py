@@ -16,7 +16,7 @@ from mjlearn.cli.args import (
     resolve_threads,
 )
 from mjlearn.errors import EXIT_ENVIRONMENT, EXIT_FAILED
-from mjlearn.experiments.config import FLIGHT_CONTROLLERS, PLANNER_FREE, RunConfig
+from mjlearn.experiments.config import FLIGHT_CONTROLLERS, PLANNER_FREE, POLICY_CONTROLLERS, RunConfig
 
 HELP = "explore -> fit a model -> fly the true robot with MPC (or a policy) on it -> metrics, plots and video"
 
@@ -180,7 +180,9 @@ def main(args: argparse.Namespace) -> int:
         tensorboard=args.tensorboard,
     )
     verdict = "SUCCESS" if metrics["success"] else "FAILED"
-    trained = f", trained in {metrics['policy_train_s']:.0f} s" if config.controller != "mpc" else ""
+    trained = (
+        f", trained in {metrics['policy_train_s']:.0f} s" if config.controller in POLICY_CONTROLLERS else ""
+    )
     print(
         f"{verdict}: {metrics['robot']} {metrics['task']} with {describe_controller(config)}: "
         f"{metrics['seconds_aloft']:.2f} s aloft ({metrics['end_reason']}), position RMS "
