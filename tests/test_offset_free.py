@@ -94,3 +94,16 @@ def test_offset_free_mpc_removes_the_steady_offset_plain_mpc_keeps_on_a_biased_m
     assert np.linalg.norm(offsets[10]) < 0.005, offsets
     # the real robot is the linearisation without the bias, so the estimate converges to -bias
     np.testing.assert_allclose(estimates[10][[3, 5]], -BIAS[[3, 5]], atol=1e-3)
+
+
+def test_offset_free_defaults_follow_the_measurements():
+    from mjlearn.experiments.config import RunConfig
+
+    def resolved(**fields) -> bool:
+        return RunConfig(**fields).resolve().offset_free
+
+    assert resolved(robot="crazyflie")  # its MPC: median RMS 5.2 -> 3.4 cm over seeds 0-9
+    assert not resolved(robot="ionocraft")  # not measured there
+    assert resolved(robot="ionocraft", controller="lqr", model="lstsq")  # the LQR on a fit needs it
+    assert not resolved(robot="crazyflie", controller="distill")  # a policy's labelling MPC: as measured
+    assert not resolved(robot="crazyflie", offset_free=False)  # the flag wins

@@ -88,8 +88,8 @@ class RunConfig:
     model: str = "mlp"  # dynamics model (lstsq, mlp, ensemble, structured, gp) or "oracle" (true physics)
     planner: str | None = None  # MPC planner: shooting (Algorithm 1), random, cem, mppi; default: the
     # robot's stack default (STACK_ROBOT_DEFAULTS), else DEFAULT_PLANNER
-    # plan on the model plus its mean one-step error; None: on for the LQR, and where the robot's stack
-    # default says so (the Crazyflie's MPC)
+    # plan on the model plus its mean one-step error; None: on for the LQR, and for MPC flights where
+    # the robot's stack default says so (the Crazyflie's)
     offset_free: bool | None = None
     offset_window: int | None = None  # that mean's window in control steps; None: the robot's default
     terminal_cost: bool = False  # hover MPC adds the LQR cost-to-go of its model's linearisation
@@ -187,7 +187,8 @@ class RunConfig:
     def _offset_free(self, defaults: dict[str, object]) -> bool:
         if self.offset_free is not None:
             return self.offset_free
-        return self.controller == "lqr" or bool(defaults.get("offset_free", False))
+        # the robot's default was measured for its MPC flights, not for a policy's labelling MPC
+        return self.controller == "lqr" or (self.controller == "mpc" and bool(defaults.get("offset_free")))
 
     def _planner(self, robot: Robot) -> str:
         from mjlearn.planners import DEFAULT_PLANNER
