@@ -37,7 +37,8 @@ def plot_comparison(path: Path, rows: list[dict]) -> Path:
         for ax in axes[:, column]:
             ax.set_xticks(x, labels, fontsize=8)
             ax.grid(axis="y", alpha=0.3)
-    fig.suptitle("MPC on learned models vs the oracle (grey): success k/n and median RMS with IQR")
+    title = "Learned models vs the oracle (grey): success k/n, median RMS with IQR"
+    fig.suptitle(title if len(robots) > 1 else title.replace(": ", ":\n"))  # one column: two lines
     fig.tight_layout()
     return save_figure(fig, path)
 
