@@ -202,15 +202,16 @@ def main(args: argparse.Namespace) -> int:
 
 
 def slower_than_real_time(metrics: dict, control_dt: float) -> str:
-    """The summary line's warning when the flight's MPC decided slower than the robot's control period
-    (realtime_factor = control period / median decision time below 1); empty otherwise."""
-    decision_ms = metrics.get("mpc_ms_median") or 0.0
-    factor = metrics.get("realtime_factor", 1e3 * control_dt / decision_ms if decision_ms > 0 else None)
+    """The summary line's warning when the flight's controller decided slower than the robot's control
+    period (metrics' realtime_factor = control period / median decision time below 1); empty otherwise."""
+    factor = metrics["realtime_factor"]
     if factor is None or factor >= 1.0:
         return ""
+    who = "MPC" if "mpc_ms_median" in metrics else "controller"
     return (
-        f" (WARNING: MPC slower than real time: {decision_ms:.2f} ms per decision against a "
-        f"{1e3 * control_dt:g} ms control period, realtime_factor {factor:.2f}; a robot would not wait)"
+        f" (WARNING: {who} slower than real time: {metrics['decision_ms_median']:.2f} ms per decision "
+        f"against a {1e3 * control_dt:g} ms control period, realtime_factor {factor:.2f}; a robot would "
+        "not wait)"
     )
 
 

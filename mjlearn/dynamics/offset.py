@@ -75,6 +75,7 @@ class OffsetModel:
         self.device = torch.device(model.device)
         self.n_members = model.n_members
         self.has_variance = model.has_variance
+        self.history = model.history
         self._angles = torch.tensor([v in ANGLE_NAMES for v in self.variables], device=self.device)
         self.refresh()
 
@@ -85,10 +86,6 @@ class OffsetModel:
     def _shift(self, x: torch.Tensor) -> torch.Tensor:
         shifted = x + self._offset.to(x.dtype)
         return torch.where(self._angles, wrap_angle(shifted), shifted)
-
-    @property
-    def history(self) -> int:
-        return int(getattr(self.model, "history", 0))
 
     def predict(
         self, x: torch.Tensor, u: torch.Tensor, member: torch.Tensor | None = None, **context
