@@ -12,6 +12,8 @@ import torch
 from model_data import flight, one_torch_thread  # noqa: F401  (fixture)
 
 from mjlearn.dynamics import ModelDynamics
+from mjlearn.dynamics.base import HorizonModel
+from mjlearn.dynamics.offset import OffsetFreeDynamics, OffsetModel
 from mjlearn.errors import ConfigError
 from mjlearn.history import pad, shift
 from mjlearn.models import make_model
@@ -93,6 +95,33 @@ def test_fused_rollout_equals_predict_iterated_step_by_step(models):
                 x0.expand(20, -1), actions[:, 0], member, pad(x0.expand(20, -1), actions[:, 0], k)
             )
             torch.testing.assert_close(padded.double(), first - x0, rtol=1e-4, atol=1e-9)
+
+
+def test_offset_free_rollout_on_the_fused_path_equals_the_shifted_model_step_by_step(models):
+    data, fitted = models
+    for (robot_name, _, _), model in fitted.items():
+        robot = load_robot(robot_name)
+        fast = OffsetFreeDynamics(model, window=5)
+        assert isinstance(fast.shifted, HorizonModel)  # the offset rides inside the fused rollout
+        change = torch.from_numpy(np.diff(data[robot_name].observations[:6], axis=0)).abs().mean(0)
+        fast.estimate.value = 0.1 * change.numpy() * np.sign(np.arange(change.numel()) % 3 - 1.0)
+        fast.shifted.refresh()
+        reference = ModelDynamics(OffsetModel(model, fast.estimate))  # float64, through `predict`
+        x0 = torch.from_numpy(data[robot_name].observations[40])
+        actions = candidates(robot, 20, 8)
+        k = model.history
+        window = None
+        if k:
+            rows = [data[robot_name].observations[40 - k : 40], data[robot_name].actions[40 - k : 40]]
+            window = torch.from_numpy(np.concatenate(rows, axis=1))
+        shifted = fast.with_history(window).trajectories(x0, actions)
+        expected = reference.with_history(window).trajectories(x0, actions)
+        assert shifted.offsets.dtype == torch.float32  # the fast path, not predict iterated
+        unshifted = ModelDynamics(model).with_history(window).trajectories(x0, actions)
+        assert (shifted.offsets - unshifted.offsets).abs().max() > 0  # the offset moved the prediction
+        scale = (expected.states - x0).abs().amax(dim=(0, 1)).clamp(min=1e-12)
+        error = float(((shifted.states - expected.states).abs().amax(dim=(0, 1)) / scale).max())
+        assert error < 1e-4, (robot_name, model.name, error)
 
 
 @pytest.mark.parametrize("planner", ["shooting", "random", "cem", "mppi"])

@@ -98,8 +98,8 @@ def add_mpc_correction_flags(parser: argparse.ArgumentParser) -> None:
         "--offset-free",
         action=argparse.BooleanOptionalAction,
         default=None,
-        help="plan on the model plus the mean of its recent one-step errors (default: on for the LQR, "
-        "off for MPC)",
+        help="plan on the model plus the mean of its recent one-step errors (default: on for the LQR "
+        "and the Crazyflie's MPC, off for other MPC)",
     )
     parser.add_argument(
         "--offset-window",

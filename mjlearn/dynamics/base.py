@@ -66,8 +66,10 @@ class HorizonModel(OneStepModel, Protocol):
         actions: torch.Tensor,
         member: torch.Tensor | None = None,
         window: torch.Tensor | None = None,
+        offset: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """(R, T, d) offsets x_t - x0 for (R, T, 4) actions from x0 (d,); `member` (R,) kept per row."""
+        """(R, T, d) offsets x_t - x0 for (R, T, 4) actions from x0 (d,); `member` (R,) kept per row;
+        `offset` (d,) added to every step's predicted change."""
         ...
 
 

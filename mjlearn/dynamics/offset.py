@@ -18,7 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from mjlearn.dynamics.base import OneStepModel, Prediction, TrajectoryDynamics
+from mjlearn.dynamics.base import HorizonModel, OneStepModel, Prediction, TrajectoryDynamics
 from mjlearn.dynamics.model import ModelDynamics, Propagation
 from mjlearn.errors import ConfigError
 from mjlearn.robots import Robot
@@ -99,6 +99,20 @@ class OffsetModel:
         return self._shift(mean), variance
 
 
+class OffsetHorizonModel(OffsetModel):
+    """An `OffsetModel` of a model that predicts whole horizons (the HorizonModel protocol): the
+    offset rides inside its fused rollout, so offset-free MPC keeps the fast path."""
+
+    def rollout(
+        self,
+        x0: torch.Tensor,
+        actions: torch.Tensor,
+        member: torch.Tensor | None = None,
+        window: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        return self.model.rollout(x0, actions, member, window, offset=self._offset)
+
+
 class OffsetFreeDynamics(TrajectoryDynamics):
     """`ModelDynamics` of `model` + d, with d re-estimated from each observed transition.
 
@@ -112,7 +126,8 @@ class OffsetFreeDynamics(TrajectoryDynamics):
         """`propagation`, `seed`: as for `ModelDynamics`. Raises ConfigError for a bad window."""
         self.model = model
         self.estimate = OffsetEstimate(model.variables, window)
-        self.shifted = OffsetModel(model, self.estimate)
+        shifted = OffsetHorizonModel if isinstance(model, HorizonModel) else OffsetModel
+        self.shifted = shifted(model, self.estimate)
         self.dynamics = ModelDynamics(self.shifted, propagation=propagation, seed=seed)
         self.history = self.dynamics.history
         self.variables = tuple(model.variables)

@@ -23,12 +23,16 @@ calls per step, and on a CPU the per-call overhead, not the arithmetic, is the c
 - an ensemble propagated TS-inf runs as E blocks of rows, one per member, in batched products, so each
   row goes through its own member only (computing every member for every row is E times the work).
 
-A step is 3 + 2 x layers torch calls. Results equal `predict`'s to float32 rounding
+A step is 1 + 2 x hidden layers torch calls, and 4 more when angles are fed (the sines are taken in
+a contiguous scratch: on the buffer's strided rows torch's sin is a scalar loop, ~10x slower). An
+offset-free correction d (mjlearn.dynamics.offset) is added to the last layer's bias row, so every
+step's change carries it at no cost per step. Results equal `predict`'s to float32 rounding
 (tests/test_fused.py compares states, costs and plans).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -161,14 +165,21 @@ class FusedRollout:
         self._buffers: dict[tuple, _Buffers] = {}
 
     def run(
-        self, x0: torch.Tensor, actions: torch.Tensor, window: torch.Tensor | None, blocks: int
+        self,
+        x0: torch.Tensor,
+        actions: torch.Tensor,
+        window: torch.Tensor | None,
+        blocks: int,
+        offset: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """(R, T, 4) actions from x0 (d,) -> (R, T, d) float32 offsets x_t - x0 after each step.
 
         `window`: the (K, d + 4) float64 rows before x0 (mjlearn.history), shared by every row, or
         (R, K, d + 4) one per row, or None to pad each row with [x0, its first action]. `blocks`:
         the rows are E consecutive blocks of R / E rows, block e predicted by member e (TS-inf); 1
-        for an MLP. The result is a view of a buffer that the next call of the same shape overwrites.
+        for an MLP. `offset` (d,): a constant added to every step's change (offset-free MPC's
+        disturbance estimate), folded into the last layer's bias row. The result is a view of a
+        buffer that the next call of the same shape overwrites.
         """
         net = self.net
         rows, horizon, _ = actions.shape
@@ -184,11 +195,17 @@ class FusedRollout:
         theta0 = x0[net.angles]
         at = torch.cat([x0.new_ones(1), x0, torch.cos(theta0), torch.sin(theta0)])
         b.moving.copy_((net.moving @ at).view(b.moving.shape))  # the first layer's rows for this x0
-        product, accumulate, first, hidden, last = net.product, net.accumulate, b.first, net.hidden, net.last
-        for offsets, flat, trig, half, features, after in b.steps:
-            if trig is not None:
-                torch.mm(flat, net.select, out=trig).sin_()
-                half.square_()
+        last = net.last
+        if offset is not None:
+            torch.add(net.last[..., -1, :], offset.to(net.last.dtype), out=b.bias)
+            last = b.last
+        product, accumulate, first, hidden = net.product, net.accumulate, b.first, net.hidden
+        scratch, half = b.trig, b.half
+        for offsets, flat, trig, features, after in b.steps:
+            if trig is not None:  # in a contiguous scratch: on the row's strided view sin is a scalar loop
+                torch.mm(flat, net.select, out=scratch).sin_()
+                half.mul_(half)  # sin^2(e/2) (square_ on a slice costs 3x more)
+                trig.copy_(scratch)
             h = product(features, first, out=b.hidden[0]).relu_()
             for weight, out in zip(hidden, b.hidden[1:]):
                 h = product(h, weight, out=out).relu_()
@@ -226,10 +243,14 @@ class _Buffers:
         self.past_actions = self.data[..., :k, moves]
         self.past_trig = self.data[..., :k, trig] if a else None
         self.first = net.first.clone()  # with private x0-dependent rows, set at each call
+        self.last = net.last.clone()  # with a private bias row, shifted by a call's offset
+        self.bias = self.last[..., -1, :]
         slots = self.first.view(*self.first.shape[:-2], k + 1, width, self.first.shape[-1])
         self.moving = slots[..., d + 4 :, :]  # [sin^2(e/2), sin e, 1] rows of every slot
         units = [net.first.shape[-1], *(w.shape[-1] for w in net.hidden)]
         self.hidden = [torch.empty(*lead, u, dtype=torch.float32, device=device) for u in units]
+        self.trig = torch.empty(math.prod(lead), 2 * a, dtype=torch.float32, device=device) if a else None
+        self.half = self.trig[:, :a] if a else None  # its sin(e/2) columns
         self.steps = []
         for t in range(horizon):
             now = self.data[..., k + t, :]
@@ -239,7 +260,6 @@ class _Buffers:
                     offsets,
                     offsets.reshape(-1, d),  # a view: the rows of every block, for the angle product
                     now[..., trig].reshape(-1, 2 * a) if a else None,
-                    now[..., d + 4 : d + 4 + a].reshape(-1, a) if a else None,
                     self.data[..., t : t + k + 1, :].flatten(-2),  # the window and the current row
                     self.data[..., k + t + 1, plain],
                 )

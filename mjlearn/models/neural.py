@@ -172,14 +172,16 @@ class DirectNeuralModel(NeuralModel):
         actions: torch.Tensor,
         member: torch.Tensor | None = None,
         window: torch.Tensor | None = None,
+        offset: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """(R, T, d) float32 offsets x_t - x0 after each of the T steps of R rows of (R, T, 4) actions
         from the state x0 (d,): the states `predict` iterated from x0 would give, to float32 rounding.
 
         `member` (R,): the member each row keeps for the whole horizon (TS-inf; each member must get
         the same number of rows); None for a single network. `window`: the (K, d + 4) or (R, K, d + 4)
-        rows before x0 for a model with history (None: no past, as in `predict`). Raises ConfigError
-        for an ensemble without `member` or uneven members.
+        rows before x0 for a model with history (None: no past, as in `predict`). `offset` (d,): a
+        constant added to every predicted change (offset-free MPC). Raises ConfigError for an
+        ensemble without `member` or uneven members.
         """
         if not self.fitted:
             raise ConfigError(f"{self.name}: the model has not been fitted (call fit or load_model)")
@@ -207,8 +209,9 @@ class DirectNeuralModel(NeuralModel):
             )
         x0, actions = x0.to(self.device), actions.to(self.device)
         window = None if window is None else window.to(self.device, torch.float64)
+        offset = None if offset is None else offset.to(self.device)
         if self.n_members == 1:
-            return self._fused.run(x0, actions, window, blocks=1).clone()
+            return self._fused.run(x0, actions, window, blocks=1, offset=offset).clone()
         if member is None:
             raise ConfigError(f"{self.name}: an ensemble's rollout needs a member per row (TS-inf)")
         member = member.to(self.device)
@@ -218,5 +221,5 @@ class DirectNeuralModel(NeuralModel):
             raise ConfigError(f"{self.name}: rollout needs the same number of rows for every member")
         if window is not None and window.dim() == 3:
             window = window[order]
-        grouped = self._fused.run(x0, actions[order], window, blocks=self.n_members)
+        grouped = self._fused.run(x0, actions[order], window, blocks=self.n_members, offset=offset)
         return torch.empty_like(grouped).index_copy_(0, order, grouped)

@@ -27,6 +27,7 @@ class Gaussian:
         self._uniform = torch.empty(n, dtype=torch.float64)
         self._radius = torch.empty(blocks, 8, dtype=torch.float64)
         self._angle = torch.empty(blocks, 8, dtype=torch.float64)
+        self._trig = torch.empty(blocks, 8, dtype=torch.float64)
         self._pairs = (
             self._uniform[: 16 * blocks].view(blocks, 2, 8),
             self.out[: 16 * blocks].view(blocks, 2, 8),
@@ -38,19 +39,21 @@ class Gaussian:
             return torch.randn(self.n, generator=generator, dtype=torch.float64, out=self.out)
         torch.rand(self.n, generator=generator, dtype=torch.float64, out=self._uniform)
         uniform, normal = self._pairs
-        _box_muller(uniform, normal, self._radius, self._angle)
+        _box_muller(uniform, normal, self._radius, self._angle, self._trig)
         if self.n % 16:  # the last 16 values are drawn again
             tail = torch.rand(16, generator=generator, dtype=torch.float64).view(1, 2, 8)
-            scratch = torch.empty(2, 1, 8, dtype=torch.float64)
-            _box_muller(tail, self.out[-16:].view(1, 2, 8), scratch[0], scratch[1])
+            scratch = torch.empty(3, 1, 8, dtype=torch.float64)
+            _box_muller(tail, self.out[-16:].view(1, 2, 8), *scratch)
         return self.out
 
 
 def _box_muller(
-    uniform: torch.Tensor, normal: torch.Tensor, radius: torch.Tensor, angle: torch.Tensor
+    uniform: torch.Tensor, normal: torch.Tensor, radius: torch.Tensor, angle: torch.Tensor, trig: torch.Tensor
 ) -> None:
-    """(B, 2, 8) uniforms -> normals, block by block as torch's normal_fill_16."""
+    """(B, 2, 8) uniforms -> normals, block by block as torch's normal_fill_16 (`radius`, `angle`,
+    `trig`: (B, 8) contiguous scratch: cos and sin written straight into the strided halves of
+    `normal` run as a scalar loop, ~6x slower)."""
     torch.mul(uniform[:, 0], -1.0, out=radius).add_(1.0).log_().mul_(-2.0).sqrt_()  # 1 - u: (0, 1]
     torch.mul(uniform[:, 1], 2.0 * math.pi, out=angle)
-    torch.cos(angle, out=normal[:, 0]).mul_(radius)
-    torch.sin(angle, out=normal[:, 1]).mul_(radius)
+    torch.mul(torch.cos(angle, out=trig), radius, out=normal[:, 0])
+    torch.mul(torch.sin(angle, out=trig), radius, out=normal[:, 1])
