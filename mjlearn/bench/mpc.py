@@ -135,6 +135,25 @@ def mpc_floor_ms(quick: bool = False) -> dict:
     return results
 
 
+def _products_ms(model, rows: int, horizon: int, repeats: int) -> float:
+    """A decision's matrix products alone: its fused rollout's T x (first, hidden..., last layer) at
+    the decision's shapes, into kept buffers, nothing else. What torch's BLAS makes of the arithmetic
+    the floor counts: their ratio to the floor is the part of `ratio` no code around them can remove."""
+    net = model.folded()
+    lead = (rows,) if net.members == 1 else (net.members, rows // net.members)
+    layers = (net.first, *net.hidden, net.last)
+    inputs = torch.randn(*lead, net.first.shape[-2])
+    outputs = [torch.empty(*lead, layer.shape[-1]) for layer in layers]
+
+    def products() -> None:
+        for _ in range(horizon):
+            h = inputs
+            for layer, out in zip(layers, outputs):
+                h = net.product(h, layer, out=out)
+
+    return 1e3 * measure(products, repeats=repeats, warmup=1)["median_s"]
+
+
 def mpc_floor_ratio(quick: bool = False) -> dict:
     """Decision time over its FLOP floor, measured in alternation with this machine's matmul rate.
 
@@ -152,19 +171,22 @@ def mpc_floor_ratio(quick: bool = False) -> dict:
         for name, planner, n, horizon in cases:
             rows = n * (5 if name == "ensemble" else 1)
             repeats = 3 if quick else (5 if rows * horizon > 20_000 else 9)
-            wall, cpu, floors, cpu_floors = [], [], [], []
+            wall, cpu, floors, cpu_floors, products = [], [], [], [], []
             for _ in range(3):  # decision and floor in alternation: load on the machine hits both alike
                 timing = _decision(models[name], planner, n, horizon, repeats)
                 wall.append(1e3 * timing["median_s"])
                 cpu.append(1e3 * timing["median_cpu_s"])
                 floors.append(_floor_ms(rows, horizon, matmul_gflops(repeats=5)))
                 cpu_floors.append(_floor_ms(rows, horizon, matmul_gflops(repeats=5, cpu=True)))
+                products.append(_products_ms(models[name], rows, horizon, repeats))
             decision, floor = float(np.median(wall)), float(np.median(floors))
             decision_cpu, floor_cpu = float(np.median(cpu)), float(np.median(cpu_floors))
             results[f"{name}.{planner}.N{n}_T{horizon}"] = {
                 "decision_ms": decision,
                 "floor_ms": floor,
                 "ratio": decision / floor,
+                "products_ms": float(np.median(products)),  # the network's products alone
+                "products_ratio": float(np.median(products)) / floor,
                 "decision_cpu_ms": decision_cpu,
                 "floor_cpu_ms": floor_cpu,
                 "ratio_cpu": decision_cpu / floor_cpu,  # both in CPU time: what the code needs of a core

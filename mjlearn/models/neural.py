@@ -16,7 +16,7 @@ import torch
 from mjlearn.errors import ConfigError
 from mjlearn.models.base import DynamicsModel, Transitions
 from mjlearn.models.features import Normalizer, encode_window, n_features
-from mjlearn.models.fused import FusedRollout, fold
+from mjlearn.models.fused import FoldedNetwork, FusedRollout, fold
 from mjlearn.models.networks import BatchedMLP
 from mjlearn.models.train_log import TRAIN_LOG, write_train_log
 from mjlearn.models.training import NetworkConfig, train
@@ -166,6 +166,32 @@ class DirectNeuralModel(NeuralModel):
         self._fused = None
 
     @torch.no_grad()
+    def folded(self) -> FoldedNetwork:
+        """The fitted network with its normalisations folded in, as `rollout` computes it (folded on
+        first use; a refit or load folds again). Raises ConfigError before the model is fitted."""
+        return self._fused_rollout().net
+
+    def _fused_rollout(self) -> FusedRollout:
+        if not self.fitted:
+            raise ConfigError(f"{self.name}: the model has not been fitted (call fit or load_model)")
+        if self._fused is None:
+            net = self._network()
+            self._fused = FusedRollout(
+                fold(
+                    list(net.weights),
+                    list(net.biases),
+                    self.inputs.mean,
+                    self.inputs.scale,
+                    self.targets.mean,
+                    self.targets.scale,
+                    self._keep_t,
+                    self._angles_t,
+                    self.history,
+                )
+            )
+        return self._fused
+
+    @torch.no_grad()
     def rollout(
         self,
         x0: torch.Tensor,
@@ -183,8 +209,7 @@ class DirectNeuralModel(NeuralModel):
         constant added to every predicted change (offset-free MPC). Raises ConfigError for an
         ensemble without `member` or uneven members.
         """
-        if not self.fitted:
-            raise ConfigError(f"{self.name}: the model has not been fitted (call fit or load_model)")
+        fused = self._fused_rollout()
         d = len(self.variables)
         rows = actions.shape[0]
         if x0.shape != (d,) or actions.ndim != 3 or actions.shape[2] != 4:
@@ -192,26 +217,11 @@ class DirectNeuralModel(NeuralModel):
                 f"{self.name}: rollout expects x0 ({d},) and actions (R, T, 4), got "
                 f"{tuple(x0.shape)} and {tuple(actions.shape)}"
             )
-        if self._fused is None:
-            net = self._network()
-            self._fused = FusedRollout(
-                fold(
-                    list(net.weights),
-                    list(net.biases),
-                    self.inputs.mean,
-                    self.inputs.scale,
-                    self.targets.mean,
-                    self.targets.scale,
-                    self._keep_t,
-                    self._angles_t,
-                    self.history,
-                )
-            )
         x0, actions = x0.to(self.device), actions.to(self.device)
         window = None if window is None else window.to(self.device, torch.float64)
         offset = None if offset is None else offset.to(self.device)
         if self.n_members == 1:
-            return self._fused.run(x0, actions, window, blocks=1, offset=offset).clone()
+            return fused.run(x0, actions, window, blocks=1, offset=offset).clone()
         if member is None:
             raise ConfigError(f"{self.name}: an ensemble's rollout needs a member per row (TS-inf)")
         member = member.to(self.device)
@@ -221,5 +231,5 @@ class DirectNeuralModel(NeuralModel):
             raise ConfigError(f"{self.name}: rollout needs the same number of rows for every member")
         if window is not None and window.dim() == 3:
             window = window[order]
-        grouped = self._fused.run(x0, actions[order], window, blocks=self.n_members, offset=offset)
+        grouped = fused.run(x0, actions[order], window, blocks=self.n_members, offset=offset)
         return torch.empty_like(grouped).index_copy_(0, order, grouped)
