@@ -142,3 +142,21 @@ def test_distill_on_a_model_with_history_is_refused_up_front():
     with pytest.raises(ConfigError, match="without history"):
         RunConfig(robot="crazyflie", model="mlp", controller="distill", model_options=(("history", 2),))
     RunConfig(robot="crazyflie", model="mlp", controller="bptt", model_options=(("history", 2),))
+
+
+def test_the_distilled_policy_is_labelled_by_an_mpc_of_at_least_expert_samples():
+    from mjlearn.experiments.flight import labelling_config
+    from mjlearn.planners import planner_config
+
+    def labeller_samples(**changes) -> int:
+        config = RunConfig(robot="ionocraft", **changes).resolve()
+        robot = config.robot_spec()
+        labelling = labelling_config(config, robot)
+        return planner_config(labelling.planner, robot, **dict(labelling.planner_options)).samples
+
+    assert labeller_samples(controller="mpc") == 50  # the flight's MPC: Table I's N
+    assert labeller_samples(controller="distill") == 500  # DistillConfig.expert_samples
+    assert labeller_samples(controller="distill", policy_options=(("expert_samples", 120),)) == 120
+    assert labeller_samples(controller="distill", planner_options=(("samples", 800),)) == 800
+    with pytest.raises(ConfigError, match="expert_samples"):
+        labeller_samples(controller="distill", policy_options=(("expert_samples", 0),))

@@ -116,6 +116,20 @@ def make_mpc(
     return MPCController(robot, dynamics, planner, objective, observation_key=observation_key, device=device)
 
 
+def labelling_config(config: RunConfig, robot: Robot) -> RunConfig:
+    """The run config of the MPC a distilled policy imitates: the flight's, with at least the distill
+    trainer's `expert_samples` samples (DistillConfig says why); the flight's own for other controllers."""
+    from mjlearn.planners import planner_config
+    from mjlearn.policies import policy_configs
+
+    if config.controller != "distill":
+        return config
+    flown = planner_config(config.planner, robot, **dict(config.planner_options)).samples
+    wanted = policy_configs("distill", dict(config.policy_options))[1].expert_samples
+    options = {**dict(config.planner_options), "samples": max(flown, wanted)}
+    return dataclasses.replace(config, planner_options=tuple(options.items()))
+
+
 def train_flight_policy(
     config: RunConfig, robot: Robot, model, device: torch.device, data, log=None
 ) -> Policy:
@@ -123,9 +137,12 @@ def train_flight_policy(
     from mjlearn.planners import planner_config
     from mjlearn.policies import train_policy
 
+    flight_planner = planner_config(config.planner, robot, **dict(config.planner_options))
+    labelling = labelling_config(config, robot)
+
     def expert(slot: int) -> MPCController:
         seed = config.seed + EXPERT_SEED_STRIDE * (slot + 1)
-        return make_mpc(config, robot, model, device, observation_key="state", seed=seed)
+        return make_mpc(labelling, robot, model, device, observation_key="state", seed=seed)
 
     return train_policy(
         config.controller,
@@ -137,7 +154,7 @@ def train_flight_policy(
             config.objective, robot, variables=model.variables, target=hover_target(robot)
         ),
         expert=expert,
-        mpc_horizon=planner_config(config.planner, robot, **dict(config.planner_options)).horizon,
+        mpc_horizon=flight_planner.horizon,
         observation=config.obs,
         target=hover_target(robot),
         options=dict(config.policy_options),

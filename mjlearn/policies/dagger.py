@@ -38,9 +38,14 @@ class DistillConfig:
     lr: float = 1e-3  # Adam learning rate
     escape_std: float = 10.0  # a rollout restarts when a feature strays this many training stds
     validation: float = 0.0  # share of each round's rollouts held out to pick each refit's weights (0: none)
+    # N of the labelling MPC, or the flight MPC's N where that is larger: labels are made offline in
+    # the model, where no control period binds, and a sampling planner's choice carries less of its
+    # samples' noise the more samples it has (docs/policies.md: Ionocraft seeds 1 and 3, 0.63 / 1.05 cm
+    # RMS labelled at the flight's N = 50, 0.20 / 0.32 cm at 500)
+    expert_samples: int = 500
 
     def __post_init__(self) -> None:
-        for name in ("rounds", "rollouts", "rollout_steps", "steps", "batch_size"):
+        for name in ("rounds", "rollouts", "rollout_steps", "steps", "batch_size", "expert_samples"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ConfigError(f"distill {name} must be a whole number >= 1, got {value!r}")
