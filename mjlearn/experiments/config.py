@@ -57,8 +57,10 @@ LINEAR_MODELS = ("oracle", "lstsq")  # what an LQR can be designed on: MuJoCo's 
 #   its oracle integrates 1 ms steps (10 per control step, not 100: position error 0.13 mm over 150 ms
 #   against the exact oracle, and 10x cheaper).
 STACK_ROBOT_DEFAULTS: dict[str, dict[str, object]] = {
-    # offset-free MPC: position RMS median 5.2 -> 3.4 cm over seeds 0-9, 10/10 both (docs/results.md)
-    "crazyflie": {"offset_free": True},
+    # offset-free MPC: position RMS median 5.2 -> 3.4 cm over seeds 0-9, 10/10 both; then N = 1000 and
+    # sigma 1 mN (affordable once offset-free MPC took the fused path: ~6 ms of the 20 ms period):
+    # 3.4 -> 1.8 cm, 10/10, 7/10 within 2 cm (N = 2000: 1.6 cm at twice the time; docs/results.md)
+    "crazyflie": {"offset_free": True, "planner_options": {"samples": 1000, "sigma": 0.001}},
     "crazyflie_real": {
         "planner": "mppi",
         "planner_options": {"sigma": 0.002},
