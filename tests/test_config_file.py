@@ -40,7 +40,8 @@ planner-option = { samples = 20, horizon = 5 }
         False,
     )
     assert printed["seed"] == 2  # the flag beats the file's 5
-    assert printed["planner_options"] == {"samples": 20, "horizon": 5}
+    # the file's planner options over the robot's stack default (its MPC's sigma of 1 mN)
+    assert printed["planner_options"] == {"samples": 20, "sigma": 0.001, "horizon": 5}
     assert printed["objective"] == "hover" and printed["explore_episodes"] == 15  # resolved per robot
     assert main(argv) == 0, capsys.readouterr().err
     assert json.loads((out / "config.json").read_text()) == printed

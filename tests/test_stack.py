@@ -71,6 +71,16 @@ def test_run_defaults_match_the_packages_defaults():
     assert RunConfig().resolve().planner == DEFAULT_PLANNER  # the ideal robots have no stack default
 
 
+def test_the_crazyflies_stronger_planner_is_for_its_mpc_flights_only():
+    def options(**fields) -> dict:
+        return dict(RunConfig(robot="crazyflie", **fields).resolve().planner_options)
+
+    assert options() == {"samples": 1000, "sigma": 0.001}  # as measured on its MPC flights
+    assert options(model="oracle") == {"samples": 1000, "sigma": 0.001}  # the upper bound plans alike
+    assert options(controller="distill") == {}  # a policy's labelling MPC: the planner's own defaults
+    assert options(planner_options=(("samples", 64),)) == {"samples": 64, "sigma": 0.001}  # flags win
+
+
 def test_same_seed_same_bytes_same_model_same_metrics(tmp_path):
     config = RunConfig(**{**SMALL, "seconds": 0.6, "video": False})
     first = run_experiment(config, tmp_path / "a")

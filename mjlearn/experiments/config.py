@@ -40,7 +40,8 @@ LINEAR_MODELS = ("oracle", "lstsq")  # what an LQR can be designed on: MuJoCo's 
 
 # What the full stack flies a robot with unless flags say otherwise, per robot (ideal robots: nothing
 # beyond the defaults above). "planner" replaces DEFAULT_PLANNER, "planner_options" the planners' own
-# per-robot defaults, "model_options" apply to every model that has the field (after
+# per-robot defaults ("mpc_planner_options" only in MPC flights, not a policy's labelling MPC: like
+# "offset_free", measured on those flights), "model_options" apply to every model that has the field (after
 # STACK_MODEL_OPTIONS), "oracle_physics_steps" is the oracle's integration steps per control step.
 # "explore_steps" is control steps per exploration episode. Measured (docs/results.md, realistic robots):
 # - history 3 (Lambert et al. 2019 needed 3 past states and actions for a real Crazyflie): with the
@@ -60,7 +61,7 @@ STACK_ROBOT_DEFAULTS: dict[str, dict[str, object]] = {
     # offset-free MPC: position RMS median 5.2 -> 3.4 cm over seeds 0-9, 10/10 both; then N = 1000 and
     # sigma 1 mN (affordable once offset-free MPC took the fused path: ~6 ms of the 20 ms period):
     # 3.4 -> 1.8 cm, 10/10, 7/10 within 2 cm (N = 2000: 1.6 cm at twice the time; docs/results.md)
-    "crazyflie": {"offset_free": True, "planner_options": {"samples": 1000, "sigma": 0.001}},
+    "crazyflie": {"offset_free": True, "mpc_planner_options": {"samples": 1000, "sigma": 0.001}},
     "crazyflie_real": {
         "planner": "mppi",
         "planner_options": {"sigma": 0.002},
@@ -171,7 +172,11 @@ class RunConfig:
             **options_for_model(self.model, dict(defaults.get("model_options", {}))),
             **dict(self.model_options),
         }
-        planner_options = {**dict(defaults.get("planner_options", {})), **dict(self.planner_options)}
+        planner_options = {
+            **dict(defaults.get("planner_options", {})),
+            **(dict(defaults.get("mpc_planner_options", {})) if self.controller == "mpc" else {}),
+            **dict(self.planner_options),
+        }
         return dataclasses.replace(
             self,
             planner=self._planner(robot),
