@@ -247,9 +247,10 @@ def realtime_factor(quick: bool = False) -> dict:
                 count = decisions // 5 if is_oracle(model_name) else decisions
                 controller.reset()
                 cpu = []
+                pending = np.tile(robot.hover_thrust, (robot.control_latency, 1))  # actions on their way
                 for x in observations[: count + 2]:
                     start = time.thread_time()
-                    controller.act({"measured": x, "state": x})
+                    controller.act({"measured": x, "state": x, "pending_actions": pending})
                     cpu.append(time.thread_time() - start)
                 median = float(np.median(controller.latencies_ms[2:]))  # after two warm-up decisions
                 period = 1e3 * robot.control_dt

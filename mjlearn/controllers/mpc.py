@@ -8,7 +8,9 @@ On dynamics with history K (a model fitted with `history=K`), the controller kee
 (observation, action) rows of the episode, its own decisions included, and plans on
 `dynamics.with_history(window)`; before K decisions have been made the window is padded with the
 episode's first row, and at the first decision (no past at all) each candidate's own first row pads
-it, exactly as the training data's windows are built (mjlearn.history).
+it, exactly as the training data's windows are built (mjlearn.history). On dynamics that plan
+through the robot's control latency (a model fitted with `action_delay`), each row holds the action
+that acted in its step (`TrajectoryDynamics.acting`), as that model's training rows do.
 """
 
 from __future__ import annotations
@@ -109,11 +111,12 @@ class MPCController:
             action = self.hover.copy()
             self.fallbacks += 1
             self.predicted.append(np.full((self.planner.config.horizon, x.size), np.nan))
+        acting = self.dynamics.acting(action)  # what the model saw act in this step
         if self.history:
-            row = np.concatenate([x, action])
+            row = np.concatenate([x, acting])
             self._first_row = row if self._first_row is None else self._first_row
             self._rows.append(row)
-        self._last = (x.copy(), action, window)
+        self._last = (x.copy(), acting, window)
         self.latencies_ms.append(1e3 * (time.perf_counter() - start))
         return action
 

@@ -220,6 +220,29 @@ class Dataset:
             channels=[self.episode_channels(i) for i in episodes],
         )
 
+    def acting(self, delay: int) -> Dataset:
+        """The episodes with each step paired with the action that acted in it, not the one decided.
+
+        On a robot whose decisions act `delay` control steps later (its `control_latency`), step t is
+        driven by the action decided at t - delay: each episode keeps observations from step `delay` on
+        and actions up to `delay` steps before its end. Its first `delay` steps (driven by the action
+        in place before the first decision) and its last `delay` decisions (which never acted) are
+        dropped, and episodes of no more than `delay` steps with them. `delay` 0 returns the dataset.
+        Raises ConfigError unless `delay` is a whole number >= 0.
+        """
+        if not isinstance(delay, int) or isinstance(delay, bool) or delay < 0:
+            raise ConfigError(f"action delay must be a whole number of control steps >= 0, got {delay!r}")
+        if delay == 0:
+            return self
+        kept = [e for e in range(self.n_episodes) if self.lengths[e] > delay]
+        data = self.select(kept)
+        parts, channels = [], []
+        for e in range(data.n_episodes):
+            states, observations, actions = data.episode(e)
+            parts.append((states[delay:], observations[delay:], actions[: actions.shape[0] - delay]))
+            channels.append(data.episode_channels(e)[delay:])
+        return Dataset.from_episodes(parts, data.meta, width=self.observations.shape[1], channels=channels)
+
     def split(self, fractions=(0.8, 0.1, 0.1), seed: int = 0) -> tuple[Dataset, ...]:
         """Split by whole flights (shuffled by `seed`) into parts of the given fractions of flights.
 

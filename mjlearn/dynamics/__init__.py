@@ -1,12 +1,14 @@
 """Trajectory dynamics: what planners plan through, a learned model or MuJoCo itself (the oracle).
 
 `make_dynamics(model_or_name, robot)` owns every "oracle" decision: the name `oracle` (ORACLE) means
-true MuJoCo physics and needs no data or model; a fitted one-step model is iterated by ModelDynamics.
+true MuJoCo physics and needs no data or model; a fitted one-step model is iterated by ModelDynamics
+(through the actions still on their way first, `DelayedDynamics`, for a model fitted with action_delay).
 """
 
 from __future__ import annotations
 
 from mjlearn.dynamics.base import OneStepModel, Prediction, TrajectoryDynamics
+from mjlearn.dynamics.delay import DelayedDynamics
 from mjlearn.dynamics.model import PROPAGATIONS, ModelDynamics, Propagation
 from mjlearn.dynamics.offset import OffsetEstimate, OffsetFreeDynamics, OffsetModel, default_window
 from mjlearn.dynamics.oracle import OracleDynamics
@@ -50,8 +52,11 @@ def make_dynamics(
         return OracleDynamics(robot, threads=oracle_threads, physics_steps=oracle_physics_steps)
     if isinstance(model_or_name, OneStepModel):
         if offset_window is not None:
-            return OffsetFreeDynamics(model_or_name, offset_window, propagation=propagation, seed=seed)
-        return ModelDynamics(model_or_name, propagation=propagation, seed=seed)
+            dynamics = OffsetFreeDynamics(model_or_name, offset_window, propagation=propagation, seed=seed)
+        else:
+            dynamics = ModelDynamics(model_or_name, propagation=propagation, seed=seed)
+        delay = int(getattr(model_or_name, "action_delay", 0))
+        return DelayedDynamics(dynamics, delay) if delay else dynamics
     raise ConfigError(
         f"dynamics must be a fitted model, {ORACLE!r} or a TrajectoryDynamics, got {type(model_or_name).__name__}"
     )
@@ -59,6 +64,7 @@ def make_dynamics(
 
 __all__ = [
     "ORACLE",
+    "DelayedDynamics",
     "PROPAGATIONS",
     "ModelDynamics",
     "OffsetEstimate",

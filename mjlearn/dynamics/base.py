@@ -126,6 +126,12 @@ class TrajectoryDynamics(ABC):
         """
         return None
 
+    def acting(self, decided: np.ndarray) -> np.ndarray:
+        """The action that acts in this control step, as the model's history rows and one-step errors
+        hold it: the one just decided, except on dynamics that plan through a control latency
+        (mjlearn.dynamics.delay), where it was decided steps ago."""
+        return decided
+
     def with_history(self, window: torch.Tensor | None) -> TrajectoryDynamics:
         """These dynamics conditioned on the (K, d + 4) window of rows before x0 (None: x0 has no
         past); dynamics without history are returned as they are."""

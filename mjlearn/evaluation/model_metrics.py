@@ -146,7 +146,21 @@ def episode_open_loop(
 ) -> np.ndarray:
     """Open-loop prediction from step `start` of one episode along its true actions, fed the true
     history window before `start` (mjlearn.history) and the episode's (T + 1, k) `channels` for a
-    model that takes some: (horizon + 1, d) states, start included."""
+    model that takes some: (horizon + 1, d) states, start included.
+
+    `actions` are the decided ones (as recorded); a model fitted with an action delay L is fed the
+    ones that acted in each step (decided L steps before), so `start` must be >= L (ConfigError).
+    """
+    delay = model.action_delay
+    if start < delay:
+        raise ConfigError(
+            f"an open-loop prediction for a model with action delay {delay} starts at step >= {delay} "
+            f"(the actions acting before are not in the data), got {start}"
+        )
+    if delay:
+        observations, actions = observations[delay:], actions[: actions.shape[0] - delay]
+        channels = None if channels is None else channels[delay:]
+        start -= delay
     context = window_at(observations, actions, start, model.history) if model.history else None
     steps = None if channels is None else channels[start : start + horizon]
     return open_loop(model, observations[start], actions[start : start + horizon], context, steps)
@@ -190,6 +204,7 @@ def kstep(model: DynamicsModel, data: Dataset, horizon: int = 50, n_starts: int 
     if horizon < 1:
         raise ConfigError(f"horizon must be >= 1, got {horizon}")
     model.transitions(data)  # checks robot and variables
+    data = model.aligned(data)  # each step with the action that acted in it
     horizon = min(horizon, int(data.lengths.max()))
     true, actions, context, channels = _windows(data, horizon, n_starts, seed, model)
     predicted = open_loop_batch(model, true[:, 0], actions, context=context, channels=channels)

@@ -32,6 +32,7 @@ def plot_trajectories(
     """
     plt = pyplot()
     _, observations, actions = data.episode(episode)
+    start = max([start, *(m.action_delay for m in models.values())])  # see episode_open_loop
     horizon = min(horizon, actions.shape[0] - start)
     if horizon < 1:
         raise DatasetError(f"episode {episode} has no steps after {start}")

@@ -168,6 +168,7 @@ class RunConfig:
             episodes = max(1, round(budget / (steps * robot.control_dt)))
         sigma = robot.param("exploration_sigma") if self.sigma is None else self.sigma
         options = {
+            **self._action_delay(robot),
             **STACK_MODEL_OPTIONS.get(self.model, {}),
             **options_for_model(self.model, dict(defaults.get("model_options", {}))),
             **dict(self.model_options),
@@ -190,6 +191,13 @@ class RunConfig:
             objective=self.objective or self.task,
             offset_free=self._offset_free(defaults),
         )
+
+    def _action_delay(self, robot: Robot) -> dict[str, int]:
+        """MPC on a robot with control latency plans through the actions on their way: its model learns
+        from the actions as they acted (ModelConfig.action_delay = the robot's control_latency)."""
+        if self.controller != "mpc" or self.model == "oracle" or not robot.control_latency:
+            return {}
+        return {"action_delay": robot.control_latency}
 
     def _offset_free(self, defaults: dict[str, object]) -> bool:
         if self.offset_free is not None:
@@ -246,6 +254,11 @@ class RunConfig:
                     f"none (use --controller mpc with the oracle, or a learned --model)"
                 )
             policy_configs(self.controller, dict(self.policy_options))
+            if dict(self.model_options).get("action_delay", 0):
+                raise ConfigError(
+                    f"--controller {self.controller} trains a policy whose action acts at once in the "
+                    "model; a model with action_delay plans only in MPC (use --controller mpc)"
+                )
             if self.controller == "distill" and dict(self.model_options).get("history", 0):
                 raise ConfigError(
                     "--controller distill needs a model without history (the labelling MPC's window "

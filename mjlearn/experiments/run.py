@@ -239,7 +239,8 @@ def _summarise_fit(history) -> dict:
 def _plot_prediction(path: Path, robot: Robot, model, flight: Dataset, title: str) -> None:
     states, observations, actions = flight.episode(0)
     horizon = min(20, max(1, actions.shape[0] // 5))
-    starts = np.linspace(0, max(0, actions.shape[0] - horizon), 6).astype(int)
+    first = model.action_delay  # the first step whose acting action the flight recorded
+    starts = np.linspace(first, max(first, actions.shape[0] - horizon), 6).astype(int)
     predictions = [(int(s), episode_open_loop(model, observations, actions, s, horizon)) for s in starts]
     flight_plots.plot_prediction(
         path, robot, tuple(model.variables), observations, predictions, f"{title}: predicted vs flown"

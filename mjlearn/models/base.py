@@ -8,6 +8,9 @@ that moves 1e-5 m per step at 0.5 m altitude loses its motion to float32 roundin
 Every model takes `history=K` (`ModelConfig.history`, default 0): it then sees, beside x_t and u_t,
 the window of the K previous observations and actions within the episode (mjlearn.history: the
 first K steps of an episode are padded by repeating its first row), passed as `context` (N, K, d + 4).
+On a robot whose decisions act later (`control_latency`), `action_delay=L` makes a model learn each step
+from the action that acted in it, not the one decided then (`Dataset.acting`): a decision then changes
+the model's next prediction only through the motors, not through a pipeline the model cannot see.
 
 A model may also take named channels of the data as inputs (an imported log's step duration `dt`
 or battery voltage `vbat`): they enter beside the current actions, so `_delta` sees u as (N, 4 + k)
@@ -66,9 +69,22 @@ class ModelConfig:
     """What every model's config holds (each model's Config extends it)."""
 
     history: int = 0  # K: previous (observation, action) rows of the episode fed beside the current ones
+    # control steps from a decision to the step it acts in on the data's robot (its control_latency):
+    # the model learns each step from the action that acted in it (Dataset.acting), and MPC on it
+    # plans after the actions already on their way (mjlearn.dynamics.delay); 0: the decided actions
+    action_delay: int = 0
 
     def __post_init__(self) -> None:
         check_history(self.history)
+        if (
+            not isinstance(self.action_delay, int)
+            or isinstance(self.action_delay, bool)
+            or self.action_delay < 0
+        ):
+            raise ConfigError(
+                f"action_delay must be a whole number of control steps >= 0 (the robot's control_latency), "
+                f"got {self.action_delay!r}"
+            )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -157,6 +173,16 @@ class DynamicsModel(ABC):
     def history(self) -> int:
         """K: past (observation, action) rows the model sees beside the current ones."""
         return self.config.history
+
+    @property
+    def action_delay(self) -> int:
+        """Control steps between a decided action and the step it acts in, as the model was fitted."""
+        return self.config.action_delay
+
+    def aligned(self, data: Dataset) -> Dataset:
+        """The data as the model learns them: each step with the action that acted in it
+        (`Dataset.acting` by `action_delay`; the data as they are for a delay of 0)."""
+        return data.acting(self.action_delay)
 
     def fit(self, train: Dataset, validation: Dataset | None = None, progress: bool = False) -> dict:
         """Fit to a dataset's observation transitions (validation picks the best epoch where it applies)."""
@@ -335,6 +361,7 @@ class DynamicsModel(ABC):
             raise DatasetError(
                 f"{self.name} model is for observations {list(self.variables)}; the data has {list(data.variables)}"
             )
+        data = self.aligned(data)
         if data.n_transitions == 0:
             raise DatasetError(f"{self.name}: the dataset holds no transitions")
         x, u, x_next = data.transitions("observations")
