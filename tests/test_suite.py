@@ -143,3 +143,21 @@ def test_divergence_is_recorded_not_raised(robot_task, speed: float, reason: str
     record = run_episode(env, controller, [_Kick(speed)], seconds=1.0)
     assert record.end_reason == reason and record.steps <= 1
     assert run_episode(env, controller, seconds=0.1).end_reason == "time_limit"  # usable afterwards
+
+
+@pytest.mark.parametrize("name", ["crazyflie", "ionocraft"])  # a variant's motor spread would tip it
+def test_touching_down_on_the_floor_ends_the_episode(name) -> None:
+    """A robot that sinks slowly onto the floor rests there (z > 0 on its contacts): that is no flight."""
+    env = suite.load(name, "hover", task_kwargs={"random": 0})
+    robot = env.task.robot
+    env.reset()
+    bottom = max(robot.param("length_scale"), env.task.target[2] - robot.params["flight_box"][2])
+    with env.physics.reset_context():  # level and at rest, a little above where the flight must end
+        env.physics.data.qpos[0:7] = [0, 0, bottom + 0.02, 1, 0, 0, 0]
+        env.physics.data.qvel[:] = 0
+    for _ in range(10_000):
+        timestep = env.step(0.9 * robot.hover_thrust)  # sinks at ~1 m/s^2
+        if timestep.last():
+            break
+    assert timestep.discount == 0.0 and env.task.end_reason == "left_box"
+    assert 0 < env.physics.position()[2] <= bottom

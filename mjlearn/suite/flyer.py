@@ -214,7 +214,10 @@ def termination_codes(states: np.ndarray, robot: Robot, target: np.ndarray) -> n
     box = np.asarray(robot.params["flight_box"])
     finite = np.all(np.isfinite(states), axis=-1)
     tilted = state_lib.tilt(states[..., 6:9]) > robot.param("tilt_limit")
-    outside = np.any(np.abs(states[..., 0:3] - target) > box, axis=-1) | (states[..., 2] <= 0.0)
+    # the floor bounds the box too: within a robot length of it the robot has touched down (resting on
+    # its contacts, z never reaches 0, and an episode sitting on the floor is not a flight)
+    landed = states[..., 2] <= robot.param("length_scale")
+    outside = np.any(np.abs(states[..., 0:3] - target) > box, axis=-1) | landed
     return np.where(~finite, 1, np.where(tilted, 2, np.where(outside, 3, 0)))
 
 
