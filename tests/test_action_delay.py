@@ -3,6 +3,9 @@ MPC that plans through the actions already on their way (ModelConfig.action_dela
 
 from __future__ import annotations
 
+import dataclasses
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -158,3 +161,22 @@ def test_the_stack_gives_mpc_models_the_robots_latency_and_nothing_else():
     )
     with pytest.raises(ConfigError, match="action_delay"):
         RunConfig(robot="crazyflie_real", controller="bptt", model_options=(("action_delay", 1),))
+
+
+def test_planning_through_the_latency_flies_the_realistic_crazyflie_and_ignoring_it_does_not(tmp_path):
+    """crazyflie_real, least squares (seconds of exploration, a closed-form fit): the stack plans
+    through the link's one step of latency and holds hover; the same model of decided actions, planned
+    as if its first action acted at once, tips or strays."""
+    from mjlearn.experiments.run import run_experiment
+
+    base = RunConfig(robot="crazyflie_real", model="lstsq", seconds=3.0, video=False, sim_threads=1)
+    delayed = run_experiment(base, tmp_path / "delayed")
+    assert delayed["success"] and delayed["seconds_aloft"] == pytest.approx(3.0), delayed
+    assert dict(json.loads((tmp_path / "delayed" / "config.json").read_text())["model_options"]) == {
+        "action_delay": 1,
+        "history": 3,
+    }
+    ignored = run_experiment(
+        dataclasses.replace(base, model_options=(("action_delay", 0),)), tmp_path / "ignored"
+    )
+    assert not ignored["success"], ignored

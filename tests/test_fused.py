@@ -50,6 +50,8 @@ def models():
         ("ionocraft", "mlp", {"history": 2, "layers": 3}),
         ("crazyflie", "mlp", {}),
         ("crazyflie", "ensemble", {"history": 1, "layers": 1}),
+        ("crazyflie", "mlp", {"linear_skip": True, "history": 1}),
+        ("crazyflie", "ensemble", {"linear_skip": True, "layers": 3}),
     ):
         model = make_model(name, robot, data[robot].variables, epochs=15, **options)
         model.fit(data[robot])
@@ -94,7 +96,8 @@ def test_fused_rollout_equals_predict_iterated_step_by_step(models):
             first = model.predict(
                 x0.expand(20, -1), actions[:, 0], member, pad(x0.expand(20, -1), actions[:, 0], k)
             )
-            torch.testing.assert_close(padded.double(), first - x0, rtol=1e-4, atol=1e-9)
+            step = (first - x0).abs().amax(dim=0)  # float32 rounding, relative to each column's change
+            assert ((padded.double() - (first - x0)).abs() <= 1e-4 * step + 1e-12).all()
 
 
 def test_offset_free_rollout_on_the_fused_path_equals_the_shifted_model_step_by_step(models):
@@ -144,7 +147,10 @@ def test_planners_choose_the_same_plan_on_the_fused_path_as_on_predict(models, p
             assert fast.cost == pytest.approx(reference.cost, rel=1e-4)
             scale = (reference.states - x0).abs().amax(dim=0).clamp(min=1e-12)
             error = float(((fast.states - reference.states).abs().amax(dim=0) / scale).max())
-            assert error < (1e-2 if planner == "mppi" else 1e-4), error
+            # a linear skip over a history window weighs the slots' offsets with near-opposite
+            # weights (a difference of states): float32 cancellation costs it a decade
+            cancels = model.config.linear_skip and model.history
+            assert error < (1e-2 if planner == "mppi" else 3e-3 if cancels else 1e-4), error
 
 
 def test_float32_offsets_resolve_the_ionocraft_steps_that_float32_states_lose(models):

@@ -58,6 +58,22 @@ def test_mlp_beats_lstsq_on_a_nonlinear_system():
     assert errors["mlp"] < 0.3 * errors["lstsq"], errors
 
 
+def test_a_linear_skip_starts_at_least_squares_and_keeps_its_precision_on_a_linear_system():
+    """Near hover a flyer's change is nearly linear: a network with a linear skip keeps what least
+    squares resolves, one without rebuilds it from ReLUs and stays far from it."""
+    rng = np.random.default_rng(3)
+    a, b = 0.05 * rng.standard_normal((5, 5)), 0.1 * rng.standard_normal((5, 4))
+    train, test = (synthetic(lambda x, u: x + a @ x + b @ u, VARS, episodes=20, seed=s) for s in (0, 1))
+    errors = {}
+    for name, options in (("lstsq", {}), ("mlp", {}), ("mlp+skip", {"linear_skip": True})):
+        extra = {} if name == "lstsq" else {"epochs": 30}
+        model = make_model(name.partition("+")[0], "toy", VARS, **options, **extra)
+        model.fit(train)
+        errors[name] = one_step(model, test)["mean_nmse"]
+    assert errors["lstsq"] < 1e-12, errors
+    assert errors["mlp+skip"] < 0.1 * errors["mlp"], errors
+
+
 @pytest.mark.parametrize("name", MODELS)
 def test_each_model_beats_predicting_no_change_on_held_out_flights(name):
     train, validation, test = _split()
@@ -84,6 +100,9 @@ def test_structured_model_needs_the_full_state():
 def test_save_load_round_trip_predicts_identically(name, tmp_path):
     train, _, test = _split()
     model = _fit(name, train)
+    if name in ("mlp", "ensemble"):  # and the same network with a linear skip
+        model = make_model(name, "ionocraft", train.variables, **QUICK[name], linear_skip=True)
+        model.fit(train)
     loaded = load_model(model.save(tmp_path / "model.pt"), robot="ionocraft", variables=train.variables)
     assert type(loaded) is type(model) and loaded.config == model.config
     x, u, _ = test.transitions()
@@ -225,3 +244,23 @@ def test_wrong_shapes_are_refused():
         model.predict(torch.zeros(3, 11), torch.zeros(3, 4))
     with pytest.raises(ConfigError, match="not been fitted"):
         make_model("mlp", "ionocraft", train.variables).predict(torch.zeros(3, 12), torch.zeros(3, 4))
+
+
+@pytest.mark.parametrize(("members", "layers"), [(1, 1), (1, 2), (3, 3)])
+def test_a_linear_skip_unfolds_into_a_plain_relu_stack_computing_the_same(members, layers):
+    from mjlearn.models.networks import BatchedMLP
+
+    generator = torch.Generator().manual_seed(members + layers)
+    net = BatchedMLP(members, 7, 5, 16, layers, generator, skip=3)
+    net.set_skip(torch.randn(7, 3, generator=generator))
+    h = torch.randn(members, 9, 7, generator=generator)
+    weights, biases = net.plain_layers()
+    assert len(weights) == layers + 1 and weights[0].shape[-1] == 16 + 2 * 3
+    out = h
+    for i, (w, b) in enumerate(zip(weights, biases)):
+        out = torch.baddbmm(b, out, w)
+        out = torch.relu(out) if i < layers else out
+    with torch.no_grad():
+        torch.testing.assert_close(out, net(h))
+        plain = BatchedMLP(members, 7, 5, 16, layers, torch.Generator().manual_seed(members + layers))
+        assert not torch.allclose(plain(h)[..., :3], net(h)[..., :3])  # the skip does add a map

@@ -62,7 +62,7 @@ def test_mjlearn_run_flies_the_crazyflie_on_a_learned_mlp(tmp_path, capsys):
     assert metrics["planner"] == "random" and metrics["model"] == "mlp"
     config = json.loads((out / "config.json").read_text())
     assert config["robot"] == "crazyflie" and config["explore_episodes"] == 15 and config["mjlearn_version"]
-    assert config["model_options"] == {"epochs": 300, "invariant_inputs": True}  # resolved stack defaults
+    assert config["model_options"] == {"epochs": 300, "invariant_inputs": True, "linear_skip": True}
 
 
 def test_run_defaults_match_the_packages_defaults():

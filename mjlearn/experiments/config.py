@@ -21,10 +21,12 @@ DEFAULT_EXPLORE_STEPS = 100  # control steps per exploration episode (Table I)
 # letter. Invariant inputs (no X, Y, Z, yaw; the paper notes X, Y, Z "were not all necessary"): a
 # network fed them from data gathered near one point and heading extrapolates as soon as the robot
 # drifts, and the Ionocraft's yaw always drifts. 300 epochs: 25 episodes are ~10 Adam steps per epoch,
-# and 100 epochs left the MLP undertrained.
+# and 100 epochs left the MLP undertrained. A linear skip (started at the least-squares fit): over seeds
+# 0-9 the MLP MPC's position RMS median went 1.80 -> 1.41 cm on the Crazyflie and 9/10 at 0.43 -> 10/10
+# at 0.32 cm on the Ionocraft, the ensemble's 2.69 -> 2.02 and 0.36 -> 0.35 cm (docs/results.md).
 STACK_MODEL_OPTIONS: dict[str, dict[str, object]] = {
-    "mlp": {"epochs": 300, "invariant_inputs": True},
-    "ensemble": {"invariant_inputs": True},
+    "mlp": {"epochs": 300, "invariant_inputs": True, "linear_skip": True},
+    "ensemble": {"invariant_inputs": True, "linear_skip": True},
     "structured": {"invariant_inputs": True},
 }
 
@@ -62,10 +64,14 @@ STACK_ROBOT_DEFAULTS: dict[str, dict[str, object]] = {
     # sigma 1 mN (affordable once offset-free MPC took the fused path: ~6 ms of the 20 ms period):
     # 3.4 -> 1.8 cm, 10/10, 7/10 within 2 cm (N = 2000: 1.6 cm at twice the time; docs/results.md)
     "crazyflie": {"offset_free": True, "mpc_planner_options": {"samples": 1000, "sigma": 0.001}},
+    # crazyflie_real: offset-free (its motors' gain spread is a steady torque: lstsq 0/10 -> 5/10) and
+    # no invariant inputs (its yaw drifts 0.5-0.9 rad while exploring, and a network without yaw cannot
+    # turn body velocities into x-y changes: MLP 0/5 -> 1/5, ensemble 0/5 -> 2/5, seeds 0-4)
     "crazyflie_real": {
         "planner": "mppi",
         "planner_options": {"sigma": 0.002},
-        "model_options": {"history": 3},
+        "model_options": {"history": 3, "invariant_inputs": False},
+        "offset_free": True,
     },
     "ionocraft_real": {
         "model_options": {"history": 3},

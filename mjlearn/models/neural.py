@@ -33,6 +33,14 @@ def masked_mse(prediction: torch.Tensor, target: torch.Tensor, weights: torch.Te
     return ((prediction - target) ** 2 * weights).sum(-1).mean() / weights.sum().clamp(min=1.0)
 
 
+def least_squares(inputs: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
+    """(n_in, k) ridge least-squares map of normalised inputs to normalised targets (float64 solve;
+    the tiny ridge keeps constant or collinear features from making it singular)."""
+    x, y = inputs.double(), targets.double()
+    gram = x.T @ x + 1e-6 * x.shape[0] * torch.eye(x.shape[1], dtype=x.dtype, device=x.device)
+    return torch.linalg.solve(gram, x.T @ y).float()
+
+
 class NeuralModel(DynamicsModel):
     """Base of the network models; not registered itself."""
 
@@ -44,7 +52,17 @@ class NeuralModel(DynamicsModel):
         return np.arange(len(self.variables))
 
     def _make_module(self, n_in: int, n_out: int, generator: torch.Generator) -> torch.nn.Module:
-        return BatchedMLP(self.n_members, n_in, n_out, self.config.hidden, self.config.layers, generator)
+        return self._layers(n_in, n_out, generator)
+
+    def _network(self) -> BatchedMLP:
+        """The batched layers, whose first outputs are the normalised change of the learned columns."""
+        return self.module
+
+    def _layers(self, n_in: int, n_out: int, generator: torch.Generator) -> BatchedMLP:
+        """The batched layers, with a linear skip to the learned means with `linear_skip`."""
+        skip = len(self._target_columns()) if self.config.linear_skip else 0
+        c = self.config
+        return BatchedMLP(self.n_members, n_in, n_out, c.hidden, c.layers, generator, skip=skip)
 
     def _build(self) -> None:
         self._generator = torch.Generator().manual_seed(self.seed)
@@ -85,6 +103,8 @@ class NeuralModel(DynamicsModel):
         inputs = self.inputs.normalize(features).float()
         targets = self.targets.normalize(change).float()
         weights = self.targets.weights.float()
+        if self.config.linear_skip:
+            self._network().set_skip(least_squares(inputs, targets))
 
         def batch_loss(index: torch.Tensor) -> torch.Tensor:
             return self._loss(self.module(inputs[index]), targets[index], weights)
@@ -151,10 +171,6 @@ class DirectNeuralModel(NeuralModel):
     """A network whose output is the change of every observation column (mlp, ensemble): it also
     predicts whole horizons in few torch calls (`rollout`, through models.fused)."""
 
-    def _network(self) -> BatchedMLP:
-        """The batched layers whose first d outputs are the normalised change."""
-        return self.module
-
     def _build(self) -> None:
         super()._build()
         self._fused: FusedRollout | None = (
@@ -175,11 +191,11 @@ class DirectNeuralModel(NeuralModel):
         if not self.fitted:
             raise ConfigError(f"{self.name}: the model has not been fitted (call fit or load_model)")
         if self._fused is None:
-            net = self._network()
+            weights, biases = self._network().plain_layers()
             self._fused = FusedRollout(
                 fold(
-                    list(net.weights),
-                    list(net.biases),
+                    weights,
+                    biases,
                     self.inputs.mean,
                     self.inputs.scale,
                     self.targets.mean,

@@ -44,7 +44,7 @@ class ResidualConfig(EnsembleConfig):
         self.physics_config()  # validates the names
 
     def physics_config(self) -> PhysicsConfig:
-        return PhysicsConfig(identify=self.identify, history=self.history)
+        return PhysicsConfig(identify=self.identify, history=self.history, action_delay=self.action_delay)
 
     def learner_config(self) -> NetworkConfig:
         cls = LEARNERS[self.learner].Config

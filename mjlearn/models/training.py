@@ -31,6 +31,9 @@ class NetworkConfig(ModelConfig):
     batch_size: int = 256  # transitions per Adam step
     weight_decay: float = 0.0  # L2 penalty in Adam
     invariant_inputs: bool = False  # leave X, Y, Z and yaw out of eq. (15)'s inputs (see neural.INVARIANT)
+    # a linear map from the inputs to the learned change beside the layers, started at the least-squares
+    # fit, so the network learns what a linear model leaves (mjlearn.models.networks)
+    linear_skip: bool = False
 
     def __post_init__(self) -> None:
         super().__post_init__()
