@@ -244,23 +244,3 @@ def test_wrong_shapes_are_refused():
         model.predict(torch.zeros(3, 11), torch.zeros(3, 4))
     with pytest.raises(ConfigError, match="not been fitted"):
         make_model("mlp", "ionocraft", train.variables).predict(torch.zeros(3, 12), torch.zeros(3, 4))
-
-
-@pytest.mark.parametrize(("members", "layers"), [(1, 1), (1, 2), (3, 3)])
-def test_a_linear_skip_unfolds_into_a_plain_relu_stack_computing_the_same(members, layers):
-    from mjlearn.models.networks import BatchedMLP
-
-    generator = torch.Generator().manual_seed(members + layers)
-    net = BatchedMLP(members, 7, 5, 16, layers, generator, skip=3)
-    net.set_skip(torch.randn(7, 3, generator=generator))
-    h = torch.randn(members, 9, 7, generator=generator)
-    weights, biases = net.plain_layers()
-    assert len(weights) == layers + 1 and weights[0].shape[-1] == 16 + 2 * 3
-    out = h
-    for i, (w, b) in enumerate(zip(weights, biases)):
-        out = torch.baddbmm(b, out, w)
-        out = torch.relu(out) if i < layers else out
-    with torch.no_grad():
-        torch.testing.assert_close(out, net(h))
-        plain = BatchedMLP(members, 7, 5, 16, layers, torch.Generator().manual_seed(members + layers))
-        assert not torch.allclose(plain(h)[..., :3], net(h)[..., :3])  # the skip does add a map

@@ -23,7 +23,9 @@ calls per step, and on a CPU the per-call overhead, not the arithmetic, is the c
 - an ensemble propagated TS-inf runs as E blocks of rows, one per member, in batched products, so each
   row goes through its own member only (computing every member for every row is E times the work).
 
-A step is 1 + 2 x hidden layers torch calls, and 4 more when angles are fed (the sines are taken in
+A network's linear skip (mjlearn.models.networks) is d more columns of the first layer's product,
+kept out of its ReLU and added to the step's change (one more call). A step is 1 + 2 x hidden layers
+torch calls, and 4 more when angles are fed (the sines are taken in
 a contiguous scratch: on the buffer's strided rows torch's sin is a scalar loop, ~10x slower). An
 offset-free correction d (mjlearn.dynamics.offset) is added to the last layer's bias row, so every
 step's change carries it at no cost per step. Results equal `predict`'s to float32 rounding
@@ -49,7 +51,8 @@ class FoldedNetwork:
     E = 1 it does not, so that `torch.mm` and `torch.bmm` serve the two with the same call.
     """
 
-    first: torch.Tensor  # (.., S * G, H + 1) float32: every slot's row -> hidden (x0 rows set per call)
+    first: torch.Tensor  # (.., S * G, k + H + 1) float32: every slot's row -> [skip, hidden, unit]
+    # (x0 rows set per call); the first k = `skips` columns are a linear skip's change, in state units
     moving: torch.Tensor  # (E S (2a + 1) (H + 1), 1 + d + 2a) float64: those rows from [1, x0, cos, sin]
     hidden: tuple[torch.Tensor, ...]  # (.., H + 1, H' + 1) float32, bias in the last row
     last: torch.Tensor  # (.., H + 1, d) float32: output layer, bias in the last row
@@ -58,6 +61,7 @@ class FoldedNetwork:
     members: int  # E
     history: int  # K: slots S = K + 1 per step
     width: int  # G
+    skips: int = 0  # k: columns of `first` that are a linear skip's change (0 or d), not ReLU units
 
     @property
     def product(self):
@@ -78,11 +82,14 @@ def fold(
     keep: torch.Tensor,
     angle_mask: torch.Tensor,
     history: int,
+    skip: torch.Tensor | None = None,
 ) -> FoldedNetwork:
     """Fold a BatchedMLP's (E, in, out) layers and the Normalizers around it (see the module docstring).
 
     `weights`/`biases`: the network's layers, the last one's first d outputs being the normalised
-    change of every observation column (an ensemble's log-variances after them are dropped);
+    change of every observation column (an ensemble's log-variances after them are dropped); `skip`
+    (E, in, d): its linear skip to those outputs, folded as d more first-layer columns kept out of
+    the ReLUs and added to each step's change;
     `keep`: fed observation columns; `angle_mask`: which columns are angles. Features per slot are
     encode_window's: [kept non-angle x, cos(kept angles), sin(kept angles), u].
     """
@@ -95,8 +102,13 @@ def fold(
     if weights[0].shape[1] != slots * per_slot:
         raise ConfigError(f"network input width {weights[0].shape[1]} is not {slots} x {per_slot} features")
     inverse = torch.where(inputs_scale > 0, 1.0 / inputs_scale, torch.zeros_like(inputs_scale))
-    w1 = weights[0].double() * inverse[None, :, None]  # (E, S * per_slot, H): on raw features
-    b1 = biases[0].double()[:, 0] - torch.einsum("f,efh->eh", inputs_mean, w1)
+    w1, b1 = weights[0].double(), biases[0].double()[:, 0]
+    skips = 0 if skip is None else d
+    if skip is not None:  # [skip (in state units), hidden]: one product, the skip kept out of the ReLU
+        w1 = torch.cat([skip.double()[..., :d] * targets_scale.double(), w1], dim=-1)
+        b1 = torch.cat([torch.zeros_like(b1[:, :d]), b1], dim=-1)
+    w1 = w1 * inverse[None, :, None]  # (E, S * per_slot, k + H): on raw features
+    b1 = b1 - torch.einsum("f,efh->eh", inputs_mean, w1)
     units = w1.shape[-1] + 1  # the constant unit
     width = d + 4 + 2 * a + 1
     f64 = {"dtype": torch.float64, "device": device}
@@ -126,7 +138,7 @@ def fold(
     moving[:, -1, constant, -1, 0] = 1.0  # ... and so does the unit: relu(1) = 1
     layers = [
         _with_unit(torch.cat([w.double(), b.double()], dim=1)) for w, b in zip(weights[1:-1], biases[1:-1])
-    ]
+    ]  # each takes the previous layer's [hidden, unit]: the first layer's skip columns stay out
     last = torch.cat([weights[-1].double()[..., :d], biases[-1].double()[..., :d]], dim=1) * targets_scale
     last[:, -1] += targets_mean  # the bias row: bias x scale + mean
     select = torch.zeros(d, 2 * a, dtype=torch.float32, device=device)
@@ -143,6 +155,7 @@ def fold(
         members=members,
         history=history,
         width=width,
+        skips=skips,
     )
 
 
@@ -206,10 +219,13 @@ class FusedRollout:
                 torch.mm(flat, net.select, out=scratch).sin_()
                 half.mul_(half)  # sin^2(e/2) (square_ on a slice costs 3x more)
                 trig.copy_(scratch)
-            h = product(features, first, out=b.hidden[0]).relu_()
+            entry = product(features, first, out=b.hidden[0])
+            h = entry[..., net.skips :].relu_() if net.skips else entry.relu_()
             for weight, out in zip(hidden, b.hidden[1:]):
                 h = product(h, weight, out=out).relu_()
             accumulate(offsets, h, last, out=after)
+            if net.skips:  # the linear skip's share of the change
+                after.add_(entry[..., : net.skips])
         return b.result
 
     def _fill_window(self, b: _Buffers, x0: torch.Tensor, window: torch.Tensor | None) -> None:

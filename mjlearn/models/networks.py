@@ -6,9 +6,8 @@ product (as mbrl-lib does) instead of a Python loop; the plain MLP is the E = 1 
 With `skip` > 0 the first `skip` outputs also get a linear map of the inputs (a linear skip
 connection): near hover a flyer's one-step change is mostly linear in the state and the actions, and
 a network must otherwise build that map from ReLUs, to within what its data resolve (a robot with
-lagging motors and latency is even closer to linear: the lag is a linear filter). `plain_layers`
-gives the same function as a plain ReLU stack, the skip carried through every layer by 2 x skip
-pass-through units (relu(z) - relu(-z) = z), so the fused rollout folds it unchanged.
+lagging motors and latency is even closer to linear: the lag is a linear filter). The fused rollout
+folds the skip into its first layer's product (mjlearn.models.fused).
 """
 
 from __future__ import annotations
@@ -65,34 +64,3 @@ class BatchedMLP(nn.Module):
         k = self.skip.shape[-1]
         self.weights[-1][..., :k] = 0.0
         self.biases[-1][..., :k] = 0.0
-
-    def plain_layers(self) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
-        """(weights, biases) of a plain ReLU stack computing `forward` (see the module docstring)."""
-        weights, biases = [w.detach() for w in self.weights], [b.detach() for b in self.biases]
-        if self.skip is None:
-            return weights, biases
-        skip, k = self.skip.detach(), self.skip.shape[-1]
-        members = skip.shape[0]
-
-        def zeros(rows: int, columns: int) -> torch.Tensor:
-            return torch.zeros(members, rows, columns, dtype=skip.dtype, device=skip.device)
-
-        eye = torch.eye(2 * k, dtype=skip.dtype, device=skip.device).expand(members, -1, -1)
-        out_w = [torch.cat([weights[0], skip, -skip], dim=2)]  # units relu(z), relu(-z), z = x W_skip
-        out_b = [torch.cat([biases[0], zeros(1, 2 * k)], dim=2)]
-        for w, b in zip(weights[1:-1], biases[1:-1]):  # hidden layers pass both through unchanged
-            out_w.append(
-                torch.cat(
-                    [
-                        torch.cat([w, zeros(w.shape[1], 2 * k)], dim=2),
-                        torch.cat([zeros(2 * k, w.shape[2]), eye], dim=2),
-                    ],
-                    dim=1,
-                )
-            )
-            out_b.append(torch.cat([b, zeros(1, 2 * k)], dim=2))
-        recombine = zeros(2 * k, weights[-1].shape[2])
-        recombine[:, :, :k] = torch.cat([eye[:, :k, :k], -eye[:, :k, :k]], dim=1)  # relu(z) - relu(-z)
-        out_w.append(torch.cat([weights[-1], recombine], dim=1))
-        out_b.append(biases[-1])
-        return out_w, out_b

@@ -191,11 +191,11 @@ class DirectNeuralModel(NeuralModel):
         if not self.fitted:
             raise ConfigError(f"{self.name}: the model has not been fitted (call fit or load_model)")
         if self._fused is None:
-            weights, biases = self._network().plain_layers()
+            net = self._network()
             self._fused = FusedRollout(
                 fold(
-                    weights,
-                    biases,
+                    list(net.weights),
+                    list(net.biases),
                     self.inputs.mean,
                     self.inputs.scale,
                     self.targets.mean,
@@ -203,6 +203,7 @@ class DirectNeuralModel(NeuralModel):
                     self._keep_t,
                     self._angles_t,
                     self.history,
+                    net.skip,
                 )
             )
         return self._fused
