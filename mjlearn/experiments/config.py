@@ -22,8 +22,9 @@ DEFAULT_EXPLORE_STEPS = 100  # control steps per exploration episode (Table I)
 # network fed them from data gathered near one point and heading extrapolates as soon as the robot
 # drifts, and the Ionocraft's yaw always drifts. 300 epochs: 25 episodes are ~10 Adam steps per epoch,
 # and 100 epochs left the MLP undertrained. A linear skip (started at the least-squares fit): over seeds
-# 0-9 the MLP MPC's position RMS median went 1.80 -> 1.41 cm on the Crazyflie and 9/10 at 0.43 -> 10/10
-# at 0.32 cm on the Ionocraft, the ensemble's 2.69 -> 2.02 and 0.36 -> 0.35 cm (docs/results.md).
+# 0-9 the MLP MPC's position RMS median went 1.80 -> 1.44 cm on the Crazyflie and 9/10 at 0.43 -> 10/10
+# at 0.33 cm on the Ionocraft, the ensemble's 2.69 -> 1.71 cm and 0.36 cm with 7/10 -> 10/10 within
+# 0.5 cm (docs/results.md, "A linear skip in the networks").
 STACK_MODEL_OPTIONS: dict[str, dict[str, object]] = {
     "mlp": {"epochs": 300, "invariant_inputs": True, "linear_skip": True},
     "ensemble": {"invariant_inputs": True, "linear_skip": True},
