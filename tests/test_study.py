@@ -135,7 +135,12 @@ def test_every_cell_is_recorded_with_its_resolved_config_and_metrics(finished):
         assert "success" in record["metrics"] and "end_reason" in record["metrics"]
     assert records["crazyflie-mlp-random-model.lr=0.001-noise=0.01-seed0"]["config"]["noise"] == 0.01
     sane = records["crazyflie-mlp-random-model.lr=0.001-noise=0.0-seed0"]
-    assert sane["config"]["model_options"] == {"epochs": 3, "invariant_inputs": True, "lr": 0.001}
+    assert sane["config"]["model_options"] == {
+        "epochs": 3,
+        "invariant_inputs": True,
+        "linear_skip": True,
+        "lr": 0.001,
+    }
     assert sane["metrics"]["seconds_aloft"] == pytest.approx(0.1)
 
 
