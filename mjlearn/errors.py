@@ -98,6 +98,13 @@ def check_positive(name: str, value: float, *, allow_zero: bool = False) -> None
         raise ConfigError(f"{name} must be a finite number {bound}, got {value!r}")
 
 
+def check_steps(name: str, value: int, lowest: int = 0) -> int:
+    """Raise ConfigError unless `value` is a whole number of control steps >= `lowest`; return it."""
+    if not isinstance(value, int) or isinstance(value, bool) or value < lowest:
+        raise ConfigError(f"{name} must be a whole number of control steps >= {lowest}, got {value!r}")
+    return value
+
+
 MAX_SEED = 2**31 - 1  # seeds feed numpy's RandomState (< 2**32) after offsets of up to 10**4
 
 

@@ -58,7 +58,7 @@ def test_mlp_beats_lstsq_on_a_nonlinear_system():
     assert errors["mlp"] < 0.3 * errors["lstsq"], errors
 
 
-def test_a_linear_skip_starts_at_least_squares_and_keeps_its_precision_on_a_linear_system():
+def test_a_linear_skip_keeps_least_squares_precision_on_a_linear_system():
     """Near hover a flyer's change is nearly linear: a network with a linear skip keeps what least
     squares resolves, one without rebuilds it from ReLUs and stays far from it."""
     rng = np.random.default_rng(3)

@@ -35,7 +35,7 @@ from typing import Literal
 import numpy as np
 
 from mjlearn.data.meta import DatasetMeta
-from mjlearn.errors import ConfigError, DatasetError
+from mjlearn.errors import ConfigError, DatasetError, check_steps
 from mjlearn.fileio import atomic_write, dumps
 from mjlearn.robots.digest import RobotIdentity
 
@@ -230,9 +230,7 @@ class Dataset:
         dropped, and episodes of no more than `delay` steps with them. `delay` 0 returns the dataset.
         Raises ConfigError unless `delay` is a whole number >= 0.
         """
-        if not isinstance(delay, int) or isinstance(delay, bool) or delay < 0:
-            raise ConfigError(f"action delay must be a whole number of control steps >= 0, got {delay!r}")
-        if delay == 0:
+        if check_steps("action delay", delay) == 0:
             return self
         kept = [e for e in range(self.n_episodes) if self.lengths[e] > delay]
         data = self.select(kept)

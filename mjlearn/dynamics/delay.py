@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from mjlearn.dynamics.base import Prediction, TrajectoryDynamics
-from mjlearn.errors import ConfigError
+from mjlearn.errors import ConfigError, check_steps
 
 
 class DelayedDynamics(TrajectoryDynamics):
@@ -25,9 +25,7 @@ class DelayedDynamics(TrajectoryDynamics):
 
     def __init__(self, dynamics: TrajectoryDynamics, delay: int):
         """Raises ConfigError unless `delay` is a whole number of control steps >= 1."""
-        if not isinstance(delay, int) or isinstance(delay, bool) or delay < 1:
-            raise ConfigError(f"action delay must be a whole number of control steps >= 1, got {delay!r}")
-        self.dynamics, self.delay = dynamics, delay
+        self.dynamics, self.delay = dynamics, check_steps("action delay", delay, lowest=1)
         self.variables, self.device, self.history = dynamics.variables, dynamics.device, dynamics.history
         self._pending: np.ndarray | None = None  # (delay, 4): the actions acting in the next steps
 

@@ -188,14 +188,15 @@ def _windows(
     picks = rng.choice(len(candidates), size=min(n_starts, len(candidates)), replace=False)
     windows, actions, contexts, channels = [], [], [], []
     history = 0 if model is None else model.history
+    columns = [data.meta.channels.index(c) for c in model.channels] if model is not None else []
     for i in sorted(picks):
         e, t = candidates[i]
         _, observations, acts = data.episode(e)
         windows.append(observations[t : t + horizon + 1])
         actions.append(acts[t : t + horizon])
         contexts.append(window_at(observations, acts, t, history))
-        if model is not None and model.channels:
-            channels.append(model_channels(model, data, e)[t : t + horizon])
+        if columns:  # the caller checked that the data hold them (model.transitions)
+            channels.append(data.episode_channels(e)[t : t + horizon, columns])
     return np.stack(windows), np.stack(actions), np.stack(contexts), np.stack(channels) if channels else None
 
 

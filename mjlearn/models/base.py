@@ -42,7 +42,14 @@ import mjlearn
 from mjlearn.data import Dataset
 from mjlearn.data.meta import NEWTONS
 from mjlearn.device import resolve_device
-from mjlearn.errors import ConfigError, DatasetError, MjlearnError, ModelFileError, UnknownNameError
+from mjlearn.errors import (
+    ConfigError,
+    DatasetError,
+    MjlearnError,
+    ModelFileError,
+    UnknownNameError,
+    check_steps,
+)
 from mjlearn.fileio import atomic_write, dumps, read_tagged_torch_file
 from mjlearn.history import check_history, dataset_windows, pad
 from mjlearn.models.features import angle_mask
@@ -76,15 +83,7 @@ class ModelConfig:
 
     def __post_init__(self) -> None:
         check_history(self.history)
-        if (
-            not isinstance(self.action_delay, int)
-            or isinstance(self.action_delay, bool)
-            or self.action_delay < 0
-        ):
-            raise ConfigError(
-                f"action_delay must be a whole number of control steps >= 0 (the robot's control_latency), "
-                f"got {self.action_delay!r}"
-            )
+        check_steps("action_delay", self.action_delay)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -67,7 +67,7 @@ class EnsembleModel(DirectNeuralModel):
         return self.config.members
 
     def _make_module(self, n_in: int, n_out: int, generator: torch.Generator) -> nn.Module:
-        return GaussianEnsemble(self._layers(n_in, n_out, generator), n_out // 2)
+        return GaussianEnsemble(super()._make_module(n_in, n_out, generator), n_out // 2)
 
     def _network(self) -> BatchedMLP:
         return self.module.net

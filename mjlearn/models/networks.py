@@ -52,7 +52,7 @@ class BatchedMLP(nn.Module):
                 h = torch.relu(h)
         if self.skip is None:
             return h
-        linear = torch.bmm(inputs.expand(self.skip.shape[0], -1, -1), self.skip)
+        linear = torch.bmm(inputs, self.skip)
         return torch.cat([h[..., : linear.shape[-1]] + linear, h[..., linear.shape[-1] :]], dim=-1)
 
     @torch.no_grad()

@@ -52,17 +52,14 @@ class NeuralModel(DynamicsModel):
         return np.arange(len(self.variables))
 
     def _make_module(self, n_in: int, n_out: int, generator: torch.Generator) -> torch.nn.Module:
-        return self._layers(n_in, n_out, generator)
-
-    def _network(self) -> BatchedMLP:
-        """The batched layers, whose first outputs are the normalised change of the learned columns."""
-        return self.module
-
-    def _layers(self, n_in: int, n_out: int, generator: torch.Generator) -> BatchedMLP:
         """The batched layers, with a linear skip to the learned means with `linear_skip`."""
         skip = len(self._target_columns()) if self.config.linear_skip else 0
         c = self.config
         return BatchedMLP(self.n_members, n_in, n_out, c.hidden, c.layers, generator, skip=skip)
+
+    def _network(self) -> BatchedMLP:
+        """The batched layers, whose first outputs are the normalised change of the learned columns."""
+        return self.module
 
     def _build(self) -> None:
         self._generator = torch.Generator().manual_seed(self.seed)
