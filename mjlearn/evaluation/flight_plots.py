@@ -69,7 +69,8 @@ def plot_prediction(
     predictions: list[tuple[int, np.ndarray]],
     title: str,
 ) -> None:
-    """Flown trajectory with open-loop model predictions branching from several start steps (Fig. 5)."""
+    """Flown trajectory, as the model's sensors measured it, with open-loop model predictions branching
+    from several start steps (Fig. 5)."""
     plt = pyplot()
     shown = [v for v in ("x", "z", "roll", "pitch", "vx", "wx") if v in variables][:4] or list(variables[:4])
     t = np.arange(flown.shape[0]) * robot.control_dt
@@ -80,7 +81,7 @@ def plot_prediction(
         scale, unit = (length, length_unit) if name in ("x", "y", "z") else (1.0, "")
         if name in ("roll", "pitch", "yaw"):
             scale, unit = 180 / np.pi, "deg"
-        ax.plot(t, flown[:, column] * scale, color="k", lw=1.2, label="flown (MuJoCo)")
+        ax.plot(t, flown[:, column] * scale, color="k", lw=1.2, label="flown, as measured")
         for n, (start, predicted) in enumerate(predictions):
             steps = np.arange(start, start + predicted.shape[0]) * robot.control_dt
             ax.plot(
