@@ -3,9 +3,11 @@
 An `ObservationModel` is the rollout loop's `Observer`. It picks variables from the task's
 observation (the true 12-state and the raw IMU sensors), adds a constant offset drawn once per episode
 (bias) and Gaussian noise, and samples at its own measurement rate, holding the last measurement in
-between (zero-order hold), like the Ionocraft's 9-axis IMU at 100 Hz. `ObservationModel.for_robot`
-takes all of these from the robot file (`robot_sensors`): its IMU rate, noise and bias, and the
-motion-capture noise of the full state. Sets:
+between (zero-order hold), like the Ionocraft's 9-axis IMU at 100 Hz. With an onboard attitude filter
+(`mjlearn.attitude_filter`) roll, pitch and yaw carry the filter's low-passed error instead of each
+reading's white noise. `ObservationModel.for_robot` takes all of these from the robot file
+(`robot_sensors`): its IMU rate, noise and bias, the motion-capture noise of the full state and the
+attitude filter's time constant. Sets:
 - `full`: the ground-truth 12-state of eq. (10) (`mjlearn.state.STATE_NAMES`);
 - `imu`: accelerometer (ax, ay, az), gyro (gx, gy, gz) and the Euler angles roll, pitch, yaw
   computed from the IMU's framequat sensor;
@@ -20,9 +22,10 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from mjlearn.attitude_filter import AttitudeFilter
 from mjlearn.errors import ConfigError, UnknownNameError
 from mjlearn.robots import Robot
-from mjlearn.state import STATE_NAMES, STATE_UNITS, quat_to_euler
+from mjlearn.state import ANGLE_NAMES, STATE_NAMES, STATE_UNITS, quat_to_euler
 
 IMU_NAMES = ("ax", "ay", "az", "gx", "gy", "gz", "roll", "pitch", "yaw")
 IMU_UNITS = ("m/s^2", "m/s^2", "m/s^2", "rad/s", "rad/s", "rad/s", "rad", "rad", "rad")
@@ -90,13 +93,18 @@ def _robot_source_noise(robot: Robot, source: str, column: int) -> tuple[float, 
 
 def robot_sensors(robot: Robot, spec: str | Sequence[str] = "full") -> dict:
     """The sensor model a robot file gives for observation set `spec`: noise and bias std per variable,
-    and the measurement rate (the IMU's `imu_rate` for sets that read the IMU; the full state, from
-    motion capture, is measured every control step). All zero / None for an ideal robot."""
+    the measurement rate (the IMU's `imu_rate` for sets that read the IMU; the full state, from
+    motion capture, is measured every control step) and the attitude filter (its `attitude_filter_tau`,
+    updated at each measurement). All zero / None for an ideal robot."""
     columns = _resolve(spec)
     noise, bias = zip(*(_robot_source_noise(robot, source, column) for _, source, column in columns))
     reads_imu = any(source != "state" for _, source, _ in columns)
     rate = robot.param("imu_rate")
-    return {"noise": noise, "bias": bias, "rate_hz": rate if reads_imu and rate > 0 else None}
+    rate_hz = rate if reads_imu and rate > 0 else None
+    tau = robot.param("attitude_filter_tau")
+    period = robot.control_dt if rate_hz is None else 1.0 / rate_hz
+    attitude_filter = AttitudeFilter(tau, period) if tau > 0 else None
+    return {"noise": noise, "bias": bias, "rate_hz": rate_hz, "attitude_filter": attitude_filter}
 
 
 class ObservationModel:
@@ -109,9 +117,11 @@ class ObservationModel:
         noise: float | Sequence[float] = 0.0,
         rate_hz: float | None = None,
         bias: float | Sequence[float] = 0.0,
+        attitude_filter: AttitudeFilter | None = None,
     ):
         """`noise`: std of each reading; `bias`: std of a constant offset drawn at each `reset` (one
-        per episode); one value for all variables or one per variable, in the variables' units."""
+        per episode); one value for all variables or one per variable, in the variables' units.
+        `attitude_filter`: roll, pitch and yaw are that filter's estimate of readings with their noise."""
         columns = _resolve(spec)
         self.spec = spec if isinstance(spec, str) else ",".join(spec)
         self.variables = tuple(c[0] for c in columns)
@@ -125,6 +135,9 @@ class ObservationModel:
         self.bias_std = _per_variable("bias", bias, self.variables)  # std of the per-episode offset
         self._has_noise = bool(np.any(std > 0))
         self.rate_hz = None if rate_hz is None else float(rate_hz)  # None: measure every control step
+        filtered = np.array([v in ANGLE_NAMES for v in self.variables])
+        self.attitude_filter = attitude_filter if filtered.any() else None
+        self._filtered = filtered if self.attitude_filter is not None else None
         self._sources = {
             s: np.array([c[2] for c in columns if c[1] == s]) for s in dict.fromkeys(c[1] for c in columns)
         }
@@ -147,6 +160,7 @@ class ObservationModel:
             sensors["noise"] if noise is None else noise,
             sensors["rate_hz"] if rate_hz is None else rate_hz,
             sensors["bias"],
+            sensors["attitude_filter"],
         )
 
     def config(self) -> dict:
@@ -158,6 +172,9 @@ class ObservationModel:
             "noise": self.noise.tolist(),
             "bias": self.bias_std.tolist(),
             "rate_hz": self.rate_hz,
+            "attitude_filter": None
+            if self.attitude_filter is None
+            else {"tau": self.attitude_filter.tau, "period": self.attitude_filter.period},
         }
 
     def reset(self, seed: int | None) -> None:
@@ -168,6 +185,8 @@ class ObservationModel:
         )
         self._held: np.ndarray | None = None
         self._sample: int | None = None  # index k of the last measurement, due at k / rate
+        self._attitude_error: np.ndarray | None = None  # the attitude filter's error at its last update
+        self._attitude_time = 0.0
 
     def true_values(self, observations: Mapping[str, np.ndarray]) -> np.ndarray:
         """(T, d) noise-free variables from task observations with a leading (T,) axis."""
@@ -180,14 +199,15 @@ class ObservationModel:
     def measure(self, observations: Mapping[str, np.ndarray], times: np.ndarray) -> np.ndarray:
         """(T, d) what the sensors report at the (T,) `times`, continuing this episode's stream."""
         true = self.true_values(observations)
+        times = np.asarray(times, dtype=float)
         if self.rate_hz is None:  # a fresh measurement at every call
-            out = self._noisy(true)
+            out = self._noisy(true, times)
         else:
             sample = np.floor(np.asarray(times, dtype=float) * self.rate_hz + _TIME_SLACK * self.rate_hz)
             sample = sample.astype(np.int64)
             previous = np.concatenate([[-1 if self._sample is None else self._sample], sample[:-1]])
             fresh = sample != previous
-            measured = self._noisy(true[fresh])
+            measured = self._noisy(true[fresh], times[fresh])
             slot = np.cumsum(fresh) - 1  # index into `measured` of each row's latest measurement
             out = np.empty_like(true)
             out[slot >= 0] = measured[slot[slot >= 0]]
@@ -197,11 +217,26 @@ class ObservationModel:
             self._held = out[-1].copy()
         return out
 
-    def _noisy(self, values: np.ndarray) -> np.ndarray:
+    def _noisy(self, values: np.ndarray, times: np.ndarray) -> np.ndarray:
         values = values + self.bias
         if not self._has_noise:
             return values
-        return values + self.rng.normal(0.0, 1.0, values.shape) * self.noise
+        draws = self.rng.normal(0.0, 1.0, values.shape)  # one block: a batch and step by step agree
+        noise = draws * self.noise
+        if self._filtered is not None:
+            noise[:, self._filtered] = self._attitude_errors(times, draws[:, self._filtered])
+        return values + noise
+
+    def _attitude_errors(self, times: np.ndarray, draws: np.ndarray) -> np.ndarray:
+        """(T, k) the attitude filter's error at each of the fresh measurements' `times`, in turn."""
+        std = self.noise[self._filtered]
+        errors = np.empty((len(times), len(std)))
+        for row, time in enumerate(times):
+            elapsed = time - self._attitude_time
+            self._attitude_error = self.attitude_filter.error(self._attitude_error, elapsed, std, draws[row])
+            self._attitude_time = time
+            errors[row] = self._attitude_error
+        return errors
 
     def __call__(self, observation: Mapping[str, np.ndarray], time: float) -> np.ndarray:
         """One measurement at `time` (the rollout loop's Observer protocol)."""

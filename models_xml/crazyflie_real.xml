@@ -28,6 +28,13 @@
     0.014 rad; velocity 0.01 m/s, what a lab's estimator (mocap fused with the IMU, as the Crazyflie's
     onboard Kalman filter does) gives: our estimate, not a citation. Body rates are the gyro's, bias
     calibrated out at start-up as the firmware does (noise only).
+  - Attitude filter: the controller reads roll, pitch and yaw from an onboard complementary filter that
+    integrates the gyro and corrects towards the absolute attitude above (mocap or accelerometer) with
+    attitude_filter_tau = 0.5 s, not each raw reading (mjlearn.attitude_filter). The Crazyflie firmware's
+    Mahony filter (sensfusion6.c, Kp = 0.4 /s) corrects over 2.5 s; 0.5 s is our choice, five times
+    faster and so noisier. The raw reading's white noise becomes correlated noise of
+    std = noise x sqrt((1 - a) / (1 + a)), a = tau / (tau + period): 1.96 mrad at the 20 ms mocap
+    period.
   - Per-episode randomisation (relative, uniform): mass +-3 % (batteries and decks differ by ~1 g of
     27 g), inertia +-5 %, each motor's thrust gain +-3 % and time constant +-10 % (motor and propeller
     wear): our assumptions; no source gives a distribution.
@@ -65,6 +72,7 @@
     <numeric name="mocap_position_noise" data="0.0005"/>
     <numeric name="mocap_velocity_noise" data="0.01"/>
     <numeric name="mocap_attitude_noise" data="0.014"/>
+    <numeric name="attitude_filter_tau" data="0.5"/>
     <numeric name="mass_range" data="-0.03 0.03"/>
     <numeric name="inertia_range" data="-0.05 0.05"/>
     <numeric name="thrust_gain_range" data="-0.03 0.03"/>

@@ -22,6 +22,12 @@
     error of Merriaux et al., Sensors 2017); a 67 mg, 1 cm robot carries no marker constellation, so its
     attitude is the IMU's (0.008 rad) and its velocity a lab estimator's, 0.005 m/s (our estimate, not a
     citation); body rates are the gyro's with its bias calibrated out (noise only).
+  - Attitude filter: the controller reads roll, pitch and yaw from an onboard complementary filter that
+    integrates the gyro and corrects towards the absolute attitude above (mocap or accelerometer) with
+    attitude_filter_tau = 0.5 s, not each raw reading (mjlearn.attitude_filter). The Crazyflie firmware's
+    Mahony filter (sensfusion6.c, Kp = 0.4 /s) corrects over 2.5 s; 0.5 s is our choice, five times
+    faster and so noisier. The raw reading's white noise becomes correlated noise of
+    std = noise x sqrt((1 - a) / (1 + a)), a = tau / (tau + period): 0.80 mrad at 100 Hz.
   - Per-episode randomisation (relative, uniform): mass +-3 %, inertia +-5 %, each thruster's gain
     +-3 % and time constant +-10 %: our assumptions; no source gives a distribution.
   - exploration_sigma 10 uN, 0.4 x Table I's 25 uN: held for 10 ms instead of 1 ms, 25 uN of noise
@@ -57,6 +63,7 @@
     <numeric name="mocap_position_noise" data="0.0005"/>
     <numeric name="mocap_velocity_noise" data="0.005"/>
     <numeric name="mocap_attitude_noise" data="0.008"/>
+    <numeric name="attitude_filter_tau" data="0.5"/>
     <numeric name="mass_range" data="-0.03 0.03"/>
     <numeric name="inertia_range" data="-0.05 0.05"/>
     <numeric name="thrust_gain_range" data="-0.03 0.03"/>

@@ -221,6 +221,42 @@ def test_sensor_noise_has_the_configured_std_and_a_constant_bias_per_episode(nam
 
 
 @pytest.mark.parametrize("name", VARIANTS)
+@pytest.mark.parametrize("spec", ["imu", "full"])
+def test_attitude_readings_carry_the_onboard_filters_low_passed_error(name, spec):
+    robot = load_robot(name)
+    sensors = robot_sensors(robot, spec)
+    observer = ObservationModel.for_robot(robot, spec)
+    attitude_filter = observer.attitude_filter
+    assert attitude_filter is not None and attitude_filter.tau == robot.param("attitude_filter_tau") > 0
+    n = 40_000
+    truth = {
+        "state": np.zeros((n, 12)),
+        "accelerometer": np.zeros((n, 3)),
+        "gyro": np.zeros((n, 3)),
+        "orientation": np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
+    }
+    observer.reset(0)
+    error = observer.measure(truth, np.arange(n) * robot.control_dt)
+    angles = [observer.variables.index(v) for v in ("roll", "pitch", "yaw")]
+    others = [i for i in range(len(observer.variables)) if i not in angles]
+    raw = np.asarray(sensors["noise"])
+    expected = attitude_filter.stationary_std(raw[angles])
+    assert np.all(expected < raw[angles] / 3)  # the filter removes most of the readings' noise
+    np.testing.assert_allclose(error[:, angles].std(axis=0), expected, rtol=0.1)
+    # correlated over tau: one control step keeps alpha^(steps per reading) of the error
+    keep = attitude_filter.alpha ** (robot.control_dt / attitude_filter.period)
+    for column in angles:
+        lag1 = np.corrcoef(error[:-1, column], error[1:, column])[0, 1]
+        assert lag1 == pytest.approx(keep, abs=0.02)
+    np.testing.assert_allclose(error[:, others].std(axis=0), raw[others], rtol=0.1)  # the rest: white
+    assert observer.config()["attitude_filter"] == {
+        "tau": attitude_filter.tau,
+        "period": attitude_filter.period,
+    }
+    assert ObservationModel.for_robot(load_robot(IDEAL[name]), spec).attitude_filter is None
+
+
+@pytest.mark.parametrize("name", VARIANTS)
 def test_randomised_physics_is_seeded_within_range_and_differs_between_episodes(name):
     env = suite.load(name, "hover")
     robot = env.task.robot
@@ -355,6 +391,11 @@ def _broken(tmp_path, name: str, pattern: str, replacement: str):
             r'name="gyro_noise" data="[^"]*"',
             'name="gyro_noise" data="0.1 -0.1 0.1"',
             r"<numeric name='gyro_noise'> must be >= 0",
+        ),
+        (
+            r'name="attitude_filter_tau" data="[^"]*"',
+            'name="attitude_filter_tau" data="-0.5"',
+            r"broken_crazyflie_real.xml: <numeric name='attitude_filter_tau'> must be >= 0",
         ),
         (
             r'name="accel_bias" data="[^"]*"',

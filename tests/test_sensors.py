@@ -5,6 +5,7 @@ import pytest
 
 import mjlearn  # noqa: F401  (sets MUJOCO_GL first)
 from mjlearn import suite
+from mjlearn.attitude_filter import AttitudeFilter
 from mjlearn.collect import CollectConfig, collect
 from mjlearn.controllers.registry import make_controller
 from mjlearn.errors import ConfigError, UnknownNameError
@@ -142,6 +143,13 @@ def test_dataset_records_variables_units_and_observation_config():
         "noise": [0.01] * 9,
         "bias": [0.0] * 9,
         "rate_hz": 25.0,
+        "attitude_filter": None,  # the ideal Crazyflie reads its attitude raw
     }
     assert data.observations.shape == (12, 9) and data.states.shape == (12, 12)
     assert not np.array_equal(data.observations[:, 6:9], data.states[:, 6:9])  # noisy, beside the truth
+
+
+@pytest.mark.parametrize("tau, period", [(0.0, 0.01), (0.5, -0.01), (float("nan"), 0.01)])
+def test_attitude_filter_refuses_a_time_that_is_not_positive(tau, period):
+    with pytest.raises(ConfigError, match="attitude filter .* must be a finite number of seconds > 0"):
+        AttitudeFilter(tau, period)
