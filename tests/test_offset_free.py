@@ -107,3 +107,16 @@ def test_offset_free_defaults_follow_the_measurements():
     assert resolved(robot="ionocraft", controller="lqr", model="lstsq")  # the LQR on a fit needs it
     assert not resolved(robot="crazyflie", controller="distill")  # a policy's labelling MPC: as measured
     assert not resolved(robot="crazyflie", offset_free=False)  # the flag wins
+
+
+def test_terminal_cost_defaults_follow_the_measurements():
+    from mjlearn.experiments.config import RunConfig
+
+    def resolved(**fields) -> bool:
+        return RunConfig(**fields).resolve().terminal_cost
+
+    assert resolved(robot="crazyflie")  # its MPC: 7/10 -> 8/10 within 2 cm over seeds 0-9
+    assert not resolved(robot="ionocraft") and not resolved(robot="crazyflie_real")  # not measured there
+    assert not resolved(robot="crazyflie", controller="distill")  # a policy's labelling MPC: as measured
+    assert not resolved(robot="crazyflie", terminal_cost=False)  # the flag wins
+    assert resolved(robot="ionocraft", terminal_cost=True)

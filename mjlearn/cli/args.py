@@ -110,8 +110,10 @@ def add_mpc_correction_flags(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--terminal-cost",
-        action="store_true",
-        help="hover MPC adds the LQR cost-to-go of its model's linearisation at the horizon's end",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="hover MPC adds the LQR cost-to-go of its model's linearisation at the horizon's end "
+        "(default: on for the MPC of crazyflie, off otherwise)",
     )
 
 

@@ -64,7 +64,13 @@ STACK_ROBOT_DEFAULTS: dict[str, dict[str, object]] = {
     # offset-free MPC: position RMS median 5.2 -> 3.4 cm over seeds 0-9, 10/10 both; then N = 1000 and
     # sigma 1 mN (affordable once offset-free MPC took the fused path: ~6 ms of the 20 ms period):
     # 3.4 -> 1.8 cm, 10/10, 7/10 within 2 cm (N = 2000: 1.6 cm at twice the time; docs/results.md)
-    "crazyflie": {"offset_free": True, "mpc_planner_options": {"samples": 1000, "sigma": 0.001}},
+    # then the terminal cost (the LQR cost-to-go of the model's own linearisation), with the linear skip:
+    # 1.44 -> 1.22 cm, 10/10, 7/10 -> 8/10 within 2 cm (docs/results.md)
+    "crazyflie": {
+        "offset_free": True,
+        "terminal_cost": True,
+        "mpc_planner_options": {"samples": 1000, "sigma": 0.001},
+    },
     # crazyflie_real: offset-free (its motors' gain spread is a steady torque: lstsq 0/10 -> 5/10) and
     # no invariant inputs (its yaw drifts 0.5-0.9 rad while exploring, and a network without yaw cannot
     # turn body velocities into x-y changes: MLP 0/5 -> 1/5, ensemble 0/5 -> 2/5, seeds 0-4)
@@ -102,7 +108,9 @@ class RunConfig:
     # the robot's stack default says so (the Crazyflie's)
     offset_free: bool | None = None
     offset_window: int | None = None  # that mean's window in control steps; None: the robot's default
-    terminal_cost: bool = False  # hover MPC adds the LQR cost-to-go of its model's linearisation
+    # hover MPC adds the LQR cost-to-go of its model's linearisation at the horizon's end; None: where
+    # the robot's stack default says so (the Crazyflie's MPC)
+    terminal_cost: bool | None = None
     objective: str | None = None  # MPC cost; default: the task's own (hover or fly-out)
     seed: int = 0  # seeds exploration, training, the flight's initial state and the planner
     seconds: float | None = None  # flight length; default: the robot's episode_seconds
@@ -197,6 +205,7 @@ class RunConfig:
             sigma=float(sigma),
             objective=self.objective or self.task,
             offset_free=self._offset_free(defaults),
+            terminal_cost=self._stack_switch("terminal_cost", defaults),
         )
 
     def _action_delay(self, robot: Robot) -> dict[str, int]:
@@ -207,10 +216,17 @@ class RunConfig:
         return {"action_delay": robot.control_latency}
 
     def _offset_free(self, defaults: dict[str, object]) -> bool:
-        if self.offset_free is not None:
-            return self.offset_free
-        # the robot's default was measured for its MPC flights, not for a policy's labelling MPC
-        return self.controller == "lqr" or (self.controller == "mpc" and bool(defaults.get("offset_free")))
+        return self._stack_switch("offset_free", defaults) or (
+            self.offset_free is None and self.controller == "lqr"
+        )
+
+    def _stack_switch(self, name: str, defaults: dict[str, object]) -> bool:
+        """An on/off field as given, else the robot's stack default, which was measured on its MPC
+        flights (not on a policy's labelling MPC)."""
+        value = getattr(self, name)
+        if value is not None:
+            return value
+        return self.controller == "mpc" and bool(defaults.get(name))
 
     def _planner(self, robot: Robot) -> str:
         from mjlearn.planners import DEFAULT_PLANNER
