@@ -449,7 +449,7 @@ def test_mpc_flies_each_variant_on_its_stack_defaults(tmp_path, name, seconds):
     config = json.loads((tmp_path / "config.json").read_text())
     assert config["planner"] == "mppi" and config["compute_delay"] is False
     if name == "ionocraft_real":
-        assert config["planner_options"] == {"samples": 50, "horizon": 15, "sigma": 2.5e-6}
+        assert config["planner_options"] == {"samples": 50, "horizon": 10, "sigma": 2.5e-6}
         assert config["oracle_physics_steps"] == 10 and config["explore_steps"] == 10
     flown = Dataset.load(tmp_path / "flight.npz")
     assert len(flown.meta.physics_draws) == 1  # the flight's own physics, recorded with it

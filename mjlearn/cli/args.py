@@ -99,7 +99,7 @@ def add_mpc_correction_flags(parser: argparse.ArgumentParser) -> None:
         action=argparse.BooleanOptionalAction,
         default=None,
         help="plan on the model plus the mean of its recent one-step errors (default: on for the LQR "
-        "and the MPC of crazyflie and crazyflie_real, off for other MPC)",
+        "and the MPC of crazyflie, crazyflie_real and ionocraft_real, off for other MPC)",
     )
     parser.add_argument(
         "--offset-window",

@@ -49,7 +49,8 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--planner",
         default=None,
-        help="shooting, random, cem, mppi or icem (default: the robot's stack default; random for the ideal robots)",
+        help="shooting, random, cem, mppi or icem (default: the robot's stack default: mppi for the MPC of "
+        "crazyflie and the realistic variants, random otherwise)",
     )
     parser.add_argument(
         "--controller",

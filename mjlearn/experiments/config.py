@@ -13,7 +13,10 @@ from mjlearn.robots import Robot, load_robot
 # Exploration flight budget per robot when not given: Table I for the Ionocraft (25 x 100 steps of
 # 1 ms = 2.5 s); 30 s for the Crazyflie (15 x 100 steps of 20 ms); the realistic variants get the same
 # budgets as their ideal robots.
-EXPLORE_SECONDS = {"ionocraft": 2.5, "crazyflie": 30.0, "ionocraft_real": 2.5, "crazyflie_real": 30.0}
+# ionocraft_real: four times the ideal's 2.5 s. Its 10 ms control step gives a tenth of the transitions
+# per second of the ideal's 1 ms (2.5 s: 250); with 10 s the MLP MPC holds seeds 0-9 within 1.3 cm,
+# with 2.5 s no learned model holds any, and with 5 s least squares tips over in 2 of 10 (docs/results.md)
+EXPLORE_SECONDS = {"ionocraft": 2.5, "crazyflie": 30.0, "ionocraft_real": 10.0, "crazyflie_real": 30.0}
 DEFAULT_EXPLORE_SECONDS = 30.0
 DEFAULT_EXPLORE_STEPS = 100  # control steps per exploration episode (Table I)
 
@@ -43,8 +46,8 @@ LINEAR_MODELS = ("oracle", "lstsq")  # what an LQR can be designed on: MuJoCo's 
 
 # What the full stack flies a robot with unless flags say otherwise, per robot (ideal robots: nothing
 # beyond the defaults above). "planner" replaces DEFAULT_PLANNER, "planner_options" the planners' own
-# per-robot defaults ("mpc_planner_options" only in MPC flights, not a policy's labelling MPC: like
-# "offset_free", measured on those flights), "model_options" apply to every model that has the field (after
+# per-robot defaults ("mpc_planner" and "mpc_planner_options" only in MPC flights, not a policy's
+# labelling MPC: like "offset_free" and "terminal_cost", measured on those flights), "model_options" apply to every model that has the field (after
 # STACK_MODEL_OPTIONS), "oracle_physics_steps" is the oracle's integration steps per control step.
 # "explore_steps" is control steps per exploration episode. Measured (docs/results.md, realistic robots):
 # - history 3 (Lambert et al. 2019 needed 3 past states and actions for a real Crazyflie): with the
@@ -56,20 +59,26 @@ LINEAR_MODELS = ("oracle", "lstsq")  # what an LQR can be designed on: MuJoCo's 
 #   by a few percent needs a steady offset from it, which random samples reach too rarely (oracle,
 #   crazyflie_real seed 0, 2 s: position RMS 39.9 cm with random, 4.6 cm with MPPI); crazyflie_real
 #   keeps the ideal's 2 mN planner sigma (its exploration sigma is half the ideal's).
-# - ionocraft_real: 15 steps (150 ms) and sigma 2.5 uN (a tenth of Table I's: one control step of
-#   10 ms turns a 2.5 uN thrust difference into 0.2 rad/s of body rate), N = 50 as Table I;
-#   its oracle integrates 1 ms steps (10 per control step, not 100: position error 0.13 mm over 150 ms
+# - ionocraft_real: 10 steps (100 ms) and sigma 2.5 uN (a tenth of Table I's: one control step of
+#   10 ms turns a 2.5 uN thrust difference into 0.2 rad/s of body rate), N = 50 as Table I; 15 steps
+#   let least squares (25 s of data, offset-free) stray or tip in 3 of 10 seeds, 10 steps none (0.32-0.65
+#   cm), 25 steps all; the oracle too is tighter at 10 (1.14 -> 0.2-0.4 cm). Offset-free: the thrusters'
+#   gain spread is a steady torque (lstsq, 25 s, 10 steps, seeds 0-4: none held without it).
+#   Its oracle integrates 1 ms steps (10 per control step, not 100: position error 0.13 mm over 150 ms
 #   against the exact oracle, and 10x cheaper).
 STACK_ROBOT_DEFAULTS: dict[str, dict[str, object]] = {
     # offset-free MPC: position RMS median 5.2 -> 3.4 cm over seeds 0-9, 10/10 both; then N = 1000 and
     # sigma 1 mN (affordable once offset-free MPC took the fused path: ~6 ms of the 20 ms period):
     # 3.4 -> 1.8 cm, 10/10, 7/10 within 2 cm (N = 2000: 1.6 cm at twice the time; docs/results.md)
     # then the terminal cost (the LQR cost-to-go of the model's own linearisation), with the linear skip:
-    # 1.44 -> 1.22 cm, 10/10, 7/10 -> 8/10 within 2 cm (docs/results.md)
+    # 1.44 -> 1.22 cm, 10/10, 7/10 -> 8/10 within 2 cm; then MPPI over 7 steps (the terminal cost
+    # values what lies beyond; the MLP's errors compound over longer horizons): 1.22 -> 0.95 cm,
+    # 10/10 within 2 cm (docs/results.md)
     "crazyflie": {
         "offset_free": True,
         "terminal_cost": True,
-        "mpc_planner_options": {"samples": 1000, "sigma": 0.001},
+        "mpc_planner": "mppi",
+        "mpc_planner_options": {"samples": 1000, "sigma": 0.001, "horizon": 7},
     },
     # crazyflie_real: offset-free (its motors' gain spread is a steady torque: lstsq 0/10 -> 5/10) and
     # no invariant inputs (its yaw drifts 0.5-0.9 rad while exploring, and a network without yaw cannot
@@ -84,8 +93,9 @@ STACK_ROBOT_DEFAULTS: dict[str, dict[str, object]] = {
         "model_options": {"history": 3},
         "explore_steps": 10,
         "planner": "mppi",
-        "planner_options": {"samples": 50, "horizon": 15, "sigma": 2.5e-6},
+        "planner_options": {"samples": 50, "horizon": 10, "sigma": 2.5e-6},
         "oracle_physics_steps": 10,
+        "offset_free": True,
     },
 }
 
@@ -231,7 +241,12 @@ class RunConfig:
     def _planner(self, robot: Robot) -> str:
         from mjlearn.planners import DEFAULT_PLANNER
 
-        return self.planner or str(stack_defaults(robot).get("planner", DEFAULT_PLANNER))
+        defaults = stack_defaults(robot)
+        if self.planner:
+            return self.planner
+        if self.controller == "mpc" and "mpc_planner" in defaults:
+            return str(defaults["mpc_planner"])
+        return str(defaults.get("planner", DEFAULT_PLANNER))
 
     def _check_names(self, robot: Robot) -> None:
         from mjlearn.controllers.registry import EXPLORATION
