@@ -14,7 +14,14 @@ import mjlearn
 PACKAGE = Path(mjlearn.__file__).parent
 # Lowest first. A module may import from its own layer or any lower one.
 LAYERS = (
-    ("mjlearn.errors", "mjlearn.gl", "mjlearn.fileio", "mjlearn.device", "mjlearn.state"),
+    (
+        "mjlearn.errors",
+        "mjlearn.gl",
+        "mjlearn.fileio",
+        "mjlearn.device",
+        "mjlearn.state",
+        "mjlearn.attitude_filter",
+    ),
     ("mjlearn.robots",),
     (
         "mjlearn.suite",
