@@ -121,17 +121,3 @@ def test_terminal_cost_defaults_follow_the_measurements():
     assert not resolved(robot="crazyflie", controller="distill")  # a policy's labelling MPC: as measured
     assert not resolved(robot="crazyflie", terminal_cost=False)  # the flag wins
     assert resolved(robot="ionocraft", terminal_cost=True)
-
-
-def test_the_crazyflies_mpc_plans_with_mppi_and_a_policys_labelling_mpc_as_before():
-    from mjlearn.experiments.config import RunConfig
-
-    mpc = RunConfig(robot="crazyflie").resolve()
-    assert mpc.planner == "mppi" and dict(mpc.planner_options) == {
-        "samples": 1000,
-        "sigma": 0.001,
-        "horizon": 7,
-    }
-    labelling = RunConfig(robot="crazyflie", controller="distill").resolve()
-    assert labelling.planner == "random" and dict(labelling.planner_options) == {}
-    assert RunConfig(robot="crazyflie", planner="cem").resolve().planner == "cem"  # the flag wins

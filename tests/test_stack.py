@@ -59,7 +59,7 @@ def test_mjlearn_run_flies_the_crazyflie_on_a_learned_mlp(tmp_path, capsys):
     assert metrics["success"] and metrics["seconds_aloft"] == pytest.approx(3.0)
     assert metrics["pos_rms_m"] <= 0.05
     assert metrics["data_seconds"] <= 30.0  # the Crazyflie's exploration budget
-    assert metrics["planner"] == "random" and metrics["model"] == "mlp"
+    assert metrics["planner"] == "mppi" and metrics["model"] == "mlp"  # the Crazyflie's MPC default
     config = json.loads((out / "config.json").read_text())
     assert config["robot"] == "crazyflie" and config["explore_episodes"] == 15 and config["mjlearn_version"]
     assert config["model_options"] == {"epochs": 300, "invariant_inputs": True, "linear_skip": True}
@@ -68,17 +68,20 @@ def test_mjlearn_run_flies_the_crazyflie_on_a_learned_mlp(tmp_path, capsys):
 def test_run_defaults_match_the_packages_defaults():
     from mjlearn.planners import DEFAULT_PLANNER
 
-    assert RunConfig().resolve().planner == DEFAULT_PLANNER  # the ideal robots have no stack default
+    assert RunConfig().resolve().planner == DEFAULT_PLANNER  # the ideal Ionocraft has no stack planner
 
 
 def test_the_crazyflies_stronger_planner_is_for_its_mpc_flights_only():
-    def options(**fields) -> dict:
-        return dict(RunConfig(robot="crazyflie", **fields).resolve().planner_options)
+    def resolved(**fields) -> tuple[str, dict]:
+        config = RunConfig(robot="crazyflie", **fields).resolve()
+        return config.planner, dict(config.planner_options)
 
-    assert options() == {"samples": 1000, "sigma": 0.001}  # as measured on its MPC flights
-    assert options(model="oracle") == {"samples": 1000, "sigma": 0.001}  # the upper bound plans alike
-    assert options(controller="distill") == {}  # a policy's labelling MPC: the planner's own defaults
-    assert options(planner_options=(("samples", 64),)) == {"samples": 64, "sigma": 0.001}  # flags win
+    tuned = {"samples": 1000, "sigma": 0.001, "horizon": 7}
+    assert resolved() == ("mppi", tuned)  # as measured on its MPC flights
+    assert resolved(model="oracle") == ("mppi", tuned)  # the upper bound plans alike
+    assert resolved(controller="distill") == ("random", {})  # a policy's labelling MPC: as measured
+    assert resolved(planner_options=(("samples", 64),)) == ("mppi", {**tuned, "samples": 64})  # flags win
+    assert resolved(planner="cem")[0] == "cem"
 
 
 def test_same_seed_same_bytes_same_model_same_metrics(tmp_path):

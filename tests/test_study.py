@@ -89,8 +89,8 @@ def test_the_oracle_runs_once_per_combination_it_depends_on():
     assert len(mlp) == 2 * 2 * 2 * 2
     assert {dict(c.config.model_options)["lr"] for c in mlp} == {0.001, 1e6}
     assert all(dict(c.config.model_options)["epochs"] == 3 for c in mlp)
-    assert "crazyflie-mlp-random-model.lr=0.001-noise=0.01-explore_episodes=5-seed1" in names
-    assert "crazyflie-oracle-random-noise=0.0-seed0" in names
+    assert "crazyflie-mlp-mppi-model.lr=0.001-noise=0.01-explore_episodes=5-seed1" in names
+    assert "crazyflie-oracle-mppi-noise=0.0-seed0" in names
     assert all(c.config.sim_threads == 1 and not c.config.video for c in grid)  # one core, no video
 
 
@@ -133,8 +133,8 @@ def test_every_cell_is_recorded_with_its_resolved_config_and_metrics(finished):
         assert config["model"] in ("lstsq", "mlp", "oracle") and config["seconds"] == 0.1
         assert config["explore_episodes"] == 2 and config["objective"] == "hover"  # resolved
         assert "success" in record["metrics"] and "end_reason" in record["metrics"]
-    assert records["crazyflie-mlp-random-model.lr=0.001-noise=0.01-seed0"]["config"]["noise"] == 0.01
-    sane = records["crazyflie-mlp-random-model.lr=0.001-noise=0.0-seed0"]
+    assert records["crazyflie-mlp-mppi-model.lr=0.001-noise=0.01-seed0"]["config"]["noise"] == 0.01
+    sane = records["crazyflie-mlp-mppi-model.lr=0.001-noise=0.0-seed0"]
     assert sane["config"]["model_options"] == {
         "epochs": 3,
         "invariant_inputs": True,
@@ -146,7 +146,7 @@ def test_every_cell_is_recorded_with_its_resolved_config_and_metrics(finished):
 
 def test_a_diverged_model_is_a_failed_flight_with_its_reason(finished):
     results = json.loads((finished / "results.json").read_text())
-    diverged = _records(finished)["crazyflie-mlp-random-model.lr=1000000-noise=0.0-seed0"]["metrics"]
+    diverged = _records(finished)["crazyflie-mlp-mppi-model.lr=1000000-noise=0.0-seed0"]["metrics"]
     assert diverged["success"] is False and diverged["end_reason"] == "error"
     assert "training diverged" in diverged["error"]
     row = next(r for r in results["rows"] if r["axes"] == {"model": "mlp", "model.lr": 1e6, "noise": 0.0})
@@ -192,7 +192,7 @@ def test_dry_run_lists_cells_and_runs_none(tmp_path, capsys):
     assert main(["study", *AXES, *TINY, "--seeds", "2", "--dry-run", "--out", str(out)]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == 16 + 1 and lines[-1].startswith("estimate: 16 cells, 0 complete, 16 to run: about")
-    assert "crazyflie-oracle-random-noise=0.01-seed1" in lines
+    assert "crazyflie-oracle-mppi-noise=0.01-seed1" in lines
     assert not out.exists()
 
 

@@ -63,7 +63,8 @@ LINEAR_MODELS = ("oracle", "lstsq")  # what an LQR can be designed on: MuJoCo's 
 #   10 ms turns a 2.5 uN thrust difference into 0.2 rad/s of body rate), N = 50 as Table I; 15 steps
 #   let least squares (25 s of data, offset-free) stray or tip in 3 of 10 seeds, 10 steps none (0.32-0.65
 #   cm), 25 steps all; the oracle too is tighter at 10 (1.14 -> 0.2-0.4 cm). Offset-free: the thrusters'
-#   gain spread is a steady torque (lstsq, 25 s, 10 steps, seeds 0-4: none held without it).
+#   gain spread is a steady torque (10 s, 10 steps, seeds 0-9: lstsq 10/10 with it, 2/10 without; MLP
+#   10/10 and 4/10).
 #   Its oracle integrates 1 ms steps (10 per control step, not 100: position error 0.13 mm over 150 ms
 #   against the exact oracle, and 10x cheaper).
 STACK_ROBOT_DEFAULTS: dict[str, dict[str, object]] = {
