@@ -203,7 +203,7 @@ class ObservationModel:
         if self.rate_hz is None:  # a fresh measurement at every call
             out = self._noisy(true, times)
         else:
-            sample = np.floor(np.asarray(times, dtype=float) * self.rate_hz + _TIME_SLACK * self.rate_hz)
+            sample = np.floor(times * self.rate_hz + _TIME_SLACK * self.rate_hz)
             sample = sample.astype(np.int64)
             previous = np.concatenate([[-1 if self._sample is None else self._sample], sample[:-1]])
             fresh = sample != previous
