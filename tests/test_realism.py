@@ -181,6 +181,16 @@ def test_imu_holds_its_reading_between_samples_at_imu_rate():
     assert len(np.unique(measured[:, 0])) == len(np.unique(sample))  # and a fresh reading each period
 
 
+def _at_rest(n: int) -> dict[str, np.ndarray]:
+    """n task observations of a robot at rest at the origin, level: every sensor's true value is 0."""
+    return {
+        "state": np.zeros((n, 12)),
+        "accelerometer": np.zeros((n, 3)),
+        "gyro": np.zeros((n, 3)),
+        "orientation": np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
+    }
+
+
 @pytest.mark.parametrize("name", VARIANTS)
 @pytest.mark.parametrize("spec", ["imu", "full"])
 def test_sensor_noise_has_the_configured_std_and_a_constant_bias_per_episode(name, spec):
@@ -188,12 +198,7 @@ def test_sensor_noise_has_the_configured_std_and_a_constant_bias_per_episode(nam
     sensors = robot_sensors(robot, spec)
     observer = ObservationModel(spec, sensors["noise"], None, sensors["bias"])
     n = 20_000
-    truth = {
-        "state": np.zeros((n, 12)),
-        "accelerometer": np.zeros((n, 3)),
-        "gyro": np.zeros((n, 3)),
-        "orientation": np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
-    }
+    truth = _at_rest(n)
     biases = []
     for episode in range(3):
         observer.reset(episode)
@@ -229,12 +234,7 @@ def test_attitude_readings_carry_the_onboard_filters_low_passed_error(name, spec
     attitude_filter = observer.attitude_filter
     assert attitude_filter is not None and attitude_filter.tau == robot.param("attitude_filter_tau") > 0
     n = 40_000
-    truth = {
-        "state": np.zeros((n, 12)),
-        "accelerometer": np.zeros((n, 3)),
-        "gyro": np.zeros((n, 3)),
-        "orientation": np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
-    }
+    truth = _at_rest(n)
     observer.reset(0)
     error = observer.measure(truth, np.arange(n) * robot.control_dt)
     angles = [observer.variables.index(v) for v in ("roll", "pitch", "yaw")]

@@ -47,9 +47,10 @@ LINEAR_MODELS = ("oracle", "lstsq")  # what an LQR can be designed on: MuJoCo's 
 # What the full stack flies a robot with unless flags say otherwise, per robot (ideal robots: nothing
 # beyond the defaults above). "planner" replaces DEFAULT_PLANNER, "planner_options" the planners' own
 # per-robot defaults ("mpc_planner" and "mpc_planner_options" only in MPC flights, not a policy's
-# labelling MPC: like "offset_free" and "terminal_cost", measured on those flights), "model_options" apply to every model that has the field (after
-# STACK_MODEL_OPTIONS), "oracle_physics_steps" is the oracle's integration steps per control step.
-# "explore_steps" is control steps per exploration episode. Measured (docs/results.md, realistic robots):
+# labelling MPC: like "offset_free" and "terminal_cost", measured on those flights), "model_options"
+# apply to every model that has the field (after STACK_MODEL_OPTIONS), "oracle_physics_steps" is the
+# oracle's integration steps per control step, "explore_steps" control steps per exploration episode.
+# Measured (docs/results.md, realistic robots):
 # - history 3 (Lambert et al. 2019 needed 3 past states and actions for a real Crazyflie): with the
 #   variants' latency and motor lag a decided action acts steps later, which a model without history
 #   cannot see (crazyflie_real, MLP, 10-step attitude / rate error 0.57 / 0.46 without, 0.063 / 0.041 with).
@@ -227,9 +228,9 @@ class RunConfig:
         return {"action_delay": robot.control_latency}
 
     def _offset_free(self, defaults: dict[str, object]) -> bool:
-        return self._stack_switch("offset_free", defaults) or (
-            self.offset_free is None and self.controller == "lqr"
-        )
+        if self.offset_free is None and self.controller == "lqr":
+            return True  # the LQR on a fit holds the fit's bias as an offset without it
+        return self._stack_switch("offset_free", defaults)
 
     def _stack_switch(self, name: str, defaults: dict[str, object]) -> bool:
         """An on/off field as given, else the robot's stack default, which was measured on its MPC
@@ -242,9 +243,9 @@ class RunConfig:
     def _planner(self, robot: Robot) -> str:
         from mjlearn.planners import DEFAULT_PLANNER
 
-        defaults = stack_defaults(robot)
         if self.planner:
             return self.planner
+        defaults = stack_defaults(robot)
         if self.controller == "mpc" and "mpc_planner" in defaults:
             return str(defaults["mpc_planner"])
         return str(defaults.get("planner", DEFAULT_PLANNER))

@@ -6,9 +6,10 @@ named numeric here, read from the compiled model.
 
 Realism keys (`REALISM_KEYS`) describe how far a robot is from the ideal one: the control latency, the
 IMU's rate, noise and per-episode bias, the noise of a motion-capture system's full state, the onboard
-attitude filter that smooths the attitude readings, and the per-episode randomisation ranges of mass, inertia and each motor's thrust gain and time constant. They
-default to zero (an ideal robot); `check_params` refuses bad values with one line naming key and file.
-The motors' time constant itself is not a key: it is the actuators' own `dynprm`, read from the model.
+attitude filter that smooths the attitude readings, and the per-episode randomisation ranges of mass,
+inertia and each motor's thrust gain and time constant. They default to zero (an ideal robot);
+`check_params` refuses bad values with one line naming key and file. The motors' time constant itself
+is not a key: it is the actuators' own `dynprm`, read from the model.
 """
 
 from __future__ import annotations
@@ -46,9 +47,7 @@ DEFAULT_PARAMS: dict[str, tuple[float, ...]] = {
     "mocap_position_noise": (0.0,),  # m: std of x, y, z in the full-state observation
     "mocap_velocity_noise": (0.0,),  # m/s: std of vx, vy, vz in the full-state observation
     "mocap_attitude_noise": (0.0,),  # rad: std of roll, pitch, yaw in the full-state observation
-    "attitude_filter_tau": (
-        0.0,
-    ),  # s: onboard complementary attitude filter's time constant (0: raw attitude)
+    "attitude_filter_tau": (0.0,),  # s: the onboard attitude filter's time constant (0: raw readings)
     "mass_range": (0.0, 0.0),  # relative (min, max): mass x (1 + U(min, max)), drawn per episode
     "inertia_range": (0.0, 0.0),  # relative (min, max): all principal moments x (1 + U(min, max))
     "thrust_gain_range": (0.0, 0.0),  # relative (min, max): each motor's force per command, per episode
@@ -144,13 +143,8 @@ def check_params(params: dict[str, tuple[float, ...]], physics_dt: float, path: 
         steps = 1.0 / (rate * physics_dt)
         if steps < 1 - 1e-9 or abs(steps - round(steps)) > 1e-6:
             refuse("imu_rate", f"must have a period that is a whole number of physics steps ({physics_dt} s)")
-    nonnegative = (
-        "imu_attitude_noise",
-        "mocap_position_noise",
-        "mocap_velocity_noise",
-        "mocap_attitude_noise",
-    )
-    for key in (*_PER_AXIS, *nonnegative, "attitude_filter_tau"):
+    noises = ("imu_attitude_noise", "mocap_position_noise", "mocap_velocity_noise", "mocap_attitude_noise")
+    for key in (*_PER_AXIS, *noises, "attitude_filter_tau"):
         if min(params[key]) < 0:
             refuse(key, "must be >= 0")
     for key in RANGE_KEYS:
