@@ -82,6 +82,11 @@ def plot_prediction(
         if name in ("roll", "pitch", "yaw"):
             scale, unit = 180 / np.pi, "deg"
         ax.plot(t, flown[:, column] * scale, color="k", lw=1.2, label="flown, as measured")
+        # the frame is the flown range widened by its own span each side: a prediction that runs away
+        # (an open loop on an unstable flyer does) leaves it instead of flattening the flown line
+        low, high = np.nanmin(flown[:, column]) * scale, np.nanmax(flown[:, column]) * scale
+        pad = max(high - low, 1e-9)
+        ax.set_ylim(low - pad, high + pad)
         for n, (start, predicted) in enumerate(predictions):
             steps = np.arange(start, start + predicted.shape[0]) * robot.control_dt
             ax.plot(
