@@ -176,3 +176,33 @@ def test_the_terminal_cost_is_the_lqr_cost_to_go_in_the_heading_frame():
         objective.with_terminal(np.eye(9))
     with pytest.raises(ConfigError, match="symmetric"):
         objective.with_terminal(np.triu(np.ones((12, 12))))
+
+
+def test_the_lqr_plan_is_its_own_closed_loop_and_a_guided_mpc_flies_it_on_mujoco():
+    # The plan's first thrusts are what the LQR applies now, and following the whole plan through
+    # MuJoCo from an offset start takes the robot back towards hover as the LQR itself would.
+    robot = load_robot("crazyflie")
+    lqr = LQRController(robot, HoverModel.from_linearization(hover_linearization(robot)))
+    start = np.zeros(12)
+    start[[0, 2, 6]] = 0.05, robot.param("hover_height") - 0.03, 0.05
+    plan = lqr.plan(start, horizon=25)
+    np.testing.assert_allclose(plan[0], lqr.act({"state": start}), rtol=1e-12)
+    oracle = make_dynamics("oracle", robot, oracle_threads=1)
+    flown = oracle.trajectories(torch.as_tensor(start), torch.as_tensor(plan)[None]).states[0].numpy()
+    error = lambda x: np.linalg.norm(x[:3] - [0.0, 0.0, robot.param("hover_height")])  # noqa: E731
+    assert error(flown[-1]) < 0.5 * error(start)
+    hover = np.zeros(12)
+    hover[2] = robot.param("hover_height")
+    np.testing.assert_allclose(lqr.plan(hover, horizon=3), np.tile(robot.hover_thrust, (3, 1)), atol=1e-12)
+
+
+def test_run_flies_a_guided_mpc_and_refuses_a_guide_for_shooting(tmp_path, capsys):
+    out = tmp_path / "guided"
+    flags = ["--robot", "crazyflie", "--model", "oracle", "--seconds", "0.4", "--no-video"]
+    assert main(["run", *flags, "--lqr-guide", "--planner-option", "samples=64", "--out", str(out)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["lqr_guide"] is True and metrics["seconds_aloft"] == pytest.approx(0.4)
+    assert json.loads((out / "config.json").read_text())["lqr_guide"] is True
+    capsys.readouterr()
+    assert main(["run", *flags, "--planner", "shooting", "--lqr-guide", "--out", str(tmp_path / "no")]) != 0
+    assert "shooting planner holds one action" in capsys.readouterr().err

@@ -121,3 +121,17 @@ def test_terminal_cost_defaults_follow_the_measurements():
     assert not resolved(robot="crazyflie", controller="distill")  # a policy's labelling MPC: as measured
     assert not resolved(robot="crazyflie", terminal_cost=False)  # the flag wins
     assert resolved(robot="ionocraft", terminal_cost=True)
+
+
+def test_lqr_guide_defaults_follow_the_measurements():
+    from mjlearn.experiments.config import RunConfig
+
+    def resolved(**fields) -> bool:
+        return RunConfig(**fields).resolve().lqr_guide
+
+    assert resolved(robot="crazyflie")  # its MPC: MLP median 0.94 -> 0.85 cm over seeds 0-9
+    assert not resolved(robot="ionocraft") and not resolved(robot="crazyflie_real")
+    assert not resolved(robot="crazyflie", controller="distill")  # a policy's labelling MPC: as measured
+    assert not resolved(robot="crazyflie", lqr_guide=False)  # the flag wins
+    assert not resolved(robot="crazyflie", planner="shooting")  # Algorithm 1 holds one action: no guide
+    assert resolved(robot="ionocraft", lqr_guide=True)

@@ -156,6 +156,36 @@ def test_planners_keep_candidates_inside_the_actuator_range():
         assert float(dynamics.actions.max()) <= float(CRAZYFLIE.ctrl_high.max())
 
 
+@pytest.mark.parametrize("name", ["random", "cem", "mppi", "icem"])
+def test_a_guide_is_scored_among_the_candidates_and_wins_when_it_is_the_optimum(name):
+    # z' = z + sum(u - hover) from 3 cm low: the guide that closes the gap in its first step and then
+    # holds hover costs ~0, which no sample 10 uN wide comes near; each planner's plan is the guide
+    # (MPPI's average is weighted almost entirely on it, within 0.02 mN).
+    horizon = 4
+    dynamics = Recording(integrator(CRAZYFLIE))
+    objective = Objective.from_terms([("min", "z", 1.0)], STATE_NAMES, {"z": 1.0})
+    guide = HOVER.expand(horizon, 4).clone()
+    guide[0] += 0.03 / 4
+    planner = make_planner(name, CRAZYFLIE, samples=64, horizon=horizon, sigma=1e-5)
+    plan = planner.plan(dynamics, objective, start(0.97), guide)
+    torch.testing.assert_close(plan.actions, guide, atol=1e-4, rtol=0.0)  # the step is 7.5 mN
+    unguided = make_planner(name, CRAZYFLIE, samples=64, horizon=horizon, sigma=1e-5)
+    assert unguided.plan(dynamics, objective, start(0.97)).cost > 1e3 * max(plan.cost, 1e-12)
+
+
+def test_shooting_and_a_misshapen_guide_are_refused():
+    dynamics = ModelDynamics(integrator(CRAZYFLIE))
+    objective = make_objective("hover", CRAZYFLIE, STATE_NAMES)
+    with pytest.raises(ConfigError, match="no guide"):
+        make_planner("shooting", CRAZYFLIE, samples=8, horizon=3).plan(
+            dynamics, objective, start(), HOVER.expand(3, 4)
+        )
+    with pytest.raises(ConfigError, match=r"guide must be a \(3, 4\)"):
+        make_planner("random", CRAZYFLIE, samples=8, horizon=3).plan(
+            dynamics, objective, start(), HOVER.expand(5, 4)
+        )
+
+
 def test_warm_start_shifts_the_last_plan_and_reset_forgets_it():
     dynamics = ModelDynamics(double_integrator(CRAZYFLIE))
     objective = make_objective("paper", CRAZYFLIE, STATE_NAMES)

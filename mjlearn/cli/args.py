@@ -92,7 +92,7 @@ def add_option_flags(
 
 
 def add_mpc_correction_flags(parser: argparse.ArgumentParser) -> None:
-    """--offset-free, --offset-window and --terminal-cost, as `run`, `compare` and `study` read them
+    """--offset-free, --offset-window, --terminal-cost and --lqr-guide, as `run`, `compare` and `study` read them
     into RunConfig (docs/mpc.md says what each default rests on)."""
     parser.add_argument(
         "--offset-free",
@@ -113,6 +113,13 @@ def add_mpc_correction_flags(parser: argparse.ArgumentParser) -> None:
         action=argparse.BooleanOptionalAction,
         default=None,
         help="hover MPC adds the LQR cost-to-go of its model's linearisation at the horizon's end "
+        "(default: on for the MPC of crazyflie, off otherwise)",
+    )
+    parser.add_argument(
+        "--lqr-guide",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="hover MPC scores the plan of an LQR on its model's linearisation among its samples "
         "(default: on for the MPC of crazyflie, off otherwise)",
     )
 

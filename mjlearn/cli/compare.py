@@ -74,6 +74,7 @@ def main(args: argparse.Namespace) -> int:
         offset_free=args.offset_free,
         offset_window=args.offset_window,
         terminal_cost=args.terminal_cost,
+        lqr_guide=args.lqr_guide,
         device=args.device,
         torch_threads=args.torch_threads,
         sim_threads=args.sim_threads,

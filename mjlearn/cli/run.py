@@ -128,6 +128,7 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         offset_free=args.offset_free,
         offset_window=args.offset_window,
         terminal_cost=args.terminal_cost,
+        lqr_guide=args.lqr_guide,
         objective=args.objective,
         seed=args.seed,
         seconds=args.seconds,

@@ -298,6 +298,22 @@ class LQRController:
         self.latencies_ms.append(1e3 * (time.perf_counter() - start))
         return action
 
+    def plan(self, state: np.ndarray, horizon: int) -> np.ndarray:
+        """(horizon, 4) the thrusts this LQR would apply from `state` over the next steps, were its linear
+        model exact: its closed loop rolled out in the frame of the state's heading. A guide for a
+        sampling planner (`Planner.with_guide`): the hover linear feedback's plan as one candidate."""
+        xi = self.error(np.asarray(state, dtype=np.float64))
+        xi_ss, du_ss = self.steady_state(self.offset)
+        disturbance = self.model.drift + self.offset
+        actions = np.empty((horizon, 4))
+        for step in range(horizon):
+            offset = xi - xi_ss
+            offset[_ANGLES] = wrap_angle(offset[_ANGLES])
+            action = self.model.action + du_ss - self.gain.K @ offset
+            actions[step] = np.minimum(np.maximum(action, self.robot.ctrl_low), self.robot.ctrl_high)
+            xi = self.model.A @ xi + self.model.B @ (actions[step] - self.model.action) + disturbance
+        return actions
+
     def _steady_state_map(self) -> np.ndarray:
         """The least-(Q, R)-cost solution map of (A - I) xi + B du = -drift over the design rows."""
         design = self._design

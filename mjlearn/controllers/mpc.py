@@ -11,13 +11,16 @@ episode's first row, and at the first decision (no past at all) each candidate's
 it, exactly as the training data's windows are built (mjlearn.history). On dynamics that plan
 through the robot's control latency (a model fitted with `action_delay`), each row holds the action
 that acted in its step (`TrajectoryDynamics.acting`), as that model's training rows do.
+
+A `guide` (observation -> (T, 4) thrusts, such as `LQRController.plan`) proposes one candidate per
+decision; the planner scores it among its own samples.
 """
 
 from __future__ import annotations
 
 import time
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 
 import numpy as np
 import torch
@@ -46,11 +49,13 @@ class MPCController:
         objective: Objective,
         observation_key: str = "state",
         device: str | torch.device = "cpu",
+        guide: Callable[[np.ndarray], np.ndarray] | None = None,
     ):
-        """`dynamics`: what the planner predicts through (`mjlearn.dynamics.make_dynamics`).
+        """`dynamics`: what the planner predicts through (`mjlearn.dynamics.make_dynamics`); `guide`:
+        the observation -> a (T, 4) plan scored among the candidates at each decision.
 
-        Raises ConfigError when it is not a TrajectoryDynamics or predicts other variables than the
-        objective is over.
+        Raises ConfigError when it is not a TrajectoryDynamics, predicts other variables than the
+        objective is over, or a guide is given to a planner that takes none.
         """
         if not isinstance(dynamics, TrajectoryDynamics):
             raise ConfigError(
@@ -64,6 +69,11 @@ class MPCController:
                 f"objective is over {list(objective.variables)} but the dynamics predict "
                 f"{list(self.dynamics.variables)}: build the objective over the model's variables"
             )
+        if guide is not None and not planner.guides:
+            raise ConfigError(
+                f"the {type(planner).__name__} takes no guide: choose random, cem, icem or mppi"
+            )
+        self.guide = guide
         self.key = observation_key
         self.device = torch.device(device)
         self.hover = np.asarray(robot.hover_thrust, dtype=np.float64)
@@ -102,8 +112,9 @@ class MPCController:
             self.dynamics.observe_transition(last_x, last_action, x, last_window)
         window = self.window()
         dynamics = self.dynamics.with_history(window)
+        guide = None if self.guide is None else torch.from_numpy(self.guide(x))
         with torch.inference_mode():
-            plan = self.planner.plan(dynamics, self.objective, torch.from_numpy(x).to(self.device))
+            plan = self.planner.plan(dynamics, self.objective, torch.from_numpy(x).to(self.device), guide)
         if plan.finite:
             action = np.clip(plan.actions[0].cpu().numpy(), self.robot.ctrl_low, self.robot.ctrl_high)
             self.predicted.append(plan.states.cpu().numpy())

@@ -75,10 +75,13 @@ STACK_ROBOT_DEFAULTS: dict[str, dict[str, object]] = {
     # then the terminal cost (the LQR cost-to-go of the model's own linearisation), with the linear skip:
     # 1.44 -> 1.22 cm, 10/10, 7/10 -> 8/10 within 2 cm; then MPPI over 7 steps (the terminal cost
     # values what lies beyond; the MLP's errors compound over longer horizons): 1.22 -> 0.95 cm,
-    # 10/10 within 2 cm (docs/results.md)
+    # 10/10 within 2 cm; then the LQR guide (its plan on the model's own linearisation scored among the
+    # samples: a faster approach from the random start): MLP 0.94 -> 0.85 cm, worst seed 1.90 -> 1.54,
+    # lstsq and the ensemble alike (docs/results.md)
     "crazyflie": {
         "offset_free": True,
         "terminal_cost": True,
+        "lqr_guide": True,
         "mpc_planner": "mppi",
         "mpc_planner_options": {"samples": 1000, "sigma": 0.001, "horizon": 7},
     },
@@ -123,6 +126,9 @@ class RunConfig:
     # hover MPC adds the LQR cost-to-go of its model's linearisation at the horizon's end; None: where
     # the robot's stack default says so (the Crazyflie's MPC)
     terminal_cost: bool | None = None
+    # hover MPC scores the plan of an LQR on its model's linearisation among its samples; None: where
+    # the robot's stack default says so (the Crazyflie's MPC)
+    lqr_guide: bool | None = None
     objective: str | None = None  # MPC cost; default: the task's own (hover or fly-out)
     seed: int = 0  # seeds exploration, training, the flight's initial state and the planner
     seconds: float | None = None  # flight length; default: the robot's episode_seconds
@@ -218,6 +224,7 @@ class RunConfig:
             objective=self.objective or self.task,
             offset_free=self._offset_free(defaults),
             terminal_cost=self._stack_switch("terminal_cost", defaults),
+            lqr_guide=self._lqr_guide(defaults, robot),
         )
 
     def _action_delay(self, robot: Robot) -> dict[str, int]:
@@ -231,6 +238,12 @@ class RunConfig:
         if self.offset_free is None and self.controller == "lqr":
             return True  # the LQR on a fit holds the fit's bias as an offset without it
         return self._stack_switch("offset_free", defaults)
+
+    def _lqr_guide(self, defaults: dict[str, object], robot: Robot) -> bool:
+        """As given, else the stack default where the planner takes a guide (not shooting's held action)."""
+        if self.lqr_guide is not None:
+            return self.lqr_guide
+        return self._planner(robot) != "shooting" and self._stack_switch("lqr_guide", defaults)
 
     def _stack_switch(self, name: str, defaults: dict[str, object]) -> bool:
         """An on/off field as given, else the robot's stack default, which was measured on its MPC
@@ -270,6 +283,11 @@ class RunConfig:
         elif self.model_options:
             raise ConfigError(f"the oracle takes no model options, got {dict(self.model_options)}")
         planner_config(self._planner(robot), robot, **dict(self.planner_options))
+        if self.lqr_guide and self._planner(robot) == "shooting":
+            raise ConfigError(
+                "--lqr-guide proposes a sequence of thrusts, and the shooting planner holds one action: "
+                "choose --planner random, cem, icem or mppi"
+            )
         if self.explore_controller not in EXPLORATION:
             raise UnknownNameError("exploration controller", self.explore_controller, EXPLORATION)
         self._check_controller()

@@ -13,6 +13,7 @@ flies the same initial states through the same stack.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from collections.abc import Callable
 
@@ -71,21 +72,18 @@ def offset_window(config: RunConfig, robot: Robot) -> int | None:
     return config.offset_window or default_window(robot)
 
 
-def hover_terminal_cost(config: RunConfig, robot: Robot, model) -> np.ndarray | None:
-    """The MPC's terminal cost: the LQR cost-to-go of the planning model's own linearisation at hover
-    (MuJoCo's for the oracle, finite differences of the fitted model's mean prediction otherwise).
-    None when config.terminal_cost is off or the flight is not the hover objective on the 12-state."""
+def planning_hover_model(config: RunConfig, robot: Robot, model) -> HoverModel | None:
+    """The planning model's own linearisation at hover (MuJoCo's for the oracle, finite differences of
+    the fitted model's mean prediction otherwise), which the MPC's terminal cost and LQR guide are
+    designed on; None when the flight is not the hover objective on the 12-state."""
     variables = STATE_NAMES if model is None else tuple(model.variables)
-    if not config.terminal_cost or config.objective != "hover" or variables != STATE_NAMES:
+    if config.objective != "hover" or variables != STATE_NAMES:
         return None
-    target = hover_target(robot)
     if model is None:
-        hover = HoverModel.from_linearization(hover_linearization(robot))
-    else:
-        hover = HoverModel.from_dynamics(
-            ModelDynamics(model, propagation="mean"), robot, target, config.model
-        )
-    return terminal_matrix(robot, hover)
+        return HoverModel.from_linearization(hover_linearization(robot))
+    return HoverModel.from_dynamics(
+        ModelDynamics(model, propagation="mean"), robot, hover_target(robot), config.model
+    )
 
 
 def make_mpc(
@@ -101,8 +99,9 @@ def make_mpc(
     hover terminal cost and the offset-free correction join when the config asks for them."""
     variables = model.variables if model is not None else None
     objective = make_objective(config.objective, robot, variables=variables, target=hover_target(robot))
-    terminal = hover_terminal_cost(config, robot, model)
-    objective = objective if terminal is None else objective.with_terminal(terminal)
+    hover = planning_hover_model(config, robot, model) if config.terminal_cost or config.lqr_guide else None
+    if config.terminal_cost and hover is not None:
+        objective = objective.with_terminal(terminal_matrix(robot, hover))
     planner_seed = config.seed if seed is None else seed
     planner = make_planner(config.planner, robot, **{"seed": planner_seed, **dict(config.planner_options)})
     dynamics = make_dynamics(
@@ -113,7 +112,13 @@ def make_mpc(
         offset_window=None if model is None else offset_window(config, robot),
         seed=planner_seed,
     )
-    return MPCController(robot, dynamics, planner, objective, observation_key=observation_key, device=device)
+    guide = None
+    if config.lqr_guide and hover is not None:
+        lqr = LQRController(robot, hover, hover_target(robot))
+        guide = functools.partial(lqr.plan, horizon=planner.config.horizon)
+    return MPCController(
+        robot, dynamics, planner, objective, observation_key=observation_key, device=device, guide=guide
+    )
 
 
 def labelling_config(config: RunConfig, robot: Robot) -> RunConfig:
@@ -279,6 +284,7 @@ def fly(
         metrics["mpc_ms_median"] = controller.mpc_ms_median if controller.latencies_ms else 0.0
         metrics["mpc_fallbacks"] = int(controller.fallbacks)
         metrics["terminal_cost"] = controller.objective.terminal is not None
+        metrics["lqr_guide"] = controller.guide is not None
     metrics["control_latency_steps"] = robot.control_latency
     metrics["compute_delay"] = config.compute_delay
     metrics["late_actions"] = int(record.late_actions)

@@ -5,7 +5,9 @@ dynamics in one batch and costed by the objective over the whole horizon; there 
 candidates (only over the T horizon steps, inside the dynamics). A decision's noise is drawn in one
 call into a buffer kept between decisions, and correlated along the horizon by one product; the
 predicted states are costed as offsets from x0 (float32 from learned models) and made absolute
-(float64) only for the chosen candidate.
+(float64) only for the chosen candidate. A `guide` (T, 4), a plan some other controller proposes from x0
+(the LQR's, `mjlearn.controllers.lqr.LQRController.plan`), takes the place of the last freshly drawn
+candidate of the first round, so a sampled plan has to beat it.
 """
 
 from __future__ import annotations
@@ -98,6 +100,8 @@ class CandidateStates:
 class Planner(ABC):
     """Chooses an action sequence from the state x0 by sampling candidates through the dynamics."""
 
+    guides = True  # whether `plan` scores a guide (a proposed (T, 4) sequence) among its candidates
+
     def __init__(self, robot: Robot, config: PlannerConfig):
         self.robot, self.config = robot, config
         self.hover = torch.tensor(robot.hover_thrust, dtype=torch.float64)
@@ -117,8 +121,15 @@ class Planner(ABC):
         self.candidates_scored = 0  # candidate sequences rolled through the dynamics since the reset
 
     @abstractmethod
-    def plan(self, dynamics: TrajectoryDynamics, objective: Objective, x0: torch.Tensor) -> Plan:
-        """The best action sequence found from x0 (d,) for this objective."""
+    def plan(
+        self,
+        dynamics: TrajectoryDynamics,
+        objective: Objective,
+        x0: torch.Tensor,
+        guide: torch.Tensor | None = None,
+    ) -> Plan:
+        """The best action sequence found from x0 (d,) for this objective, `guide` (T, 4) among the
+        candidates when given (planners whose `guides` is False refuse one)."""
 
     # -- shared pieces ---------------------------------------------------------------------------
     def noise(self, *shape: int) -> torch.Tensor:
@@ -152,6 +163,20 @@ class Planner(ABC):
     def sample(self, mean: torch.Tensor, sigma: torch.Tensor | float, *shape: int) -> torch.Tensor:
         """Candidates (*shape, 4): mean + sigma x noise(*shape), clamped to the actuator range, in place."""
         return self.clamp(self.noise(*shape).mul_(sigma).add_(mean), out=True)
+
+    def with_guide(self, samples: torch.Tensor, guide: torch.Tensor | None) -> torch.Tensor:
+        """`samples` (n, T, 4) with the guide, clamped, in place of the last one (unchanged without).
+
+        Raises ConfigError for a guide that is not (T, 4).
+        """
+        if guide is None:
+            return samples
+        if tuple(guide.shape) != tuple(samples.shape[1:]):
+            raise ConfigError(
+                f"a planner's guide must be a ({samples.shape[1]}, 4) action sequence, got {tuple(guide.shape)}"
+            )
+        samples[-1] = self.clamp(guide.to(samples.dtype))
+        return samples
 
     def clamp(self, actions: torch.Tensor, out: bool = False) -> torch.Tensor:
         """Thrusts inside the actuator range, as the task would apply them (`out`: in place)."""

@@ -13,15 +13,23 @@ class CEMPlanner(Planner):
     """Sample around the mean (the shifted last plan), keep the elites, refit, repeat; the mean itself
     is always a candidate, and the best sequence seen in any round is the plan."""
 
-    def plan(self, dynamics: TrajectoryDynamics, objective: Objective, x0: torch.Tensor) -> Plan:
+    def plan(
+        self,
+        dynamics: TrajectoryDynamics,
+        objective: Objective,
+        x0: torch.Tensor,
+        guide: torch.Tensor | None = None,
+    ) -> Plan:
         config = self.config
         n, horizon = config.samples, config.horizon
         mean = self.nominal()
         std = self.sigma.expand_as(mean).clone()
         best_actions, best_cost, best_states = None, None, None
-        for _ in range(config.iterations):
+        for iteration in range(config.iterations):
             actions = self.sample(mean, std, n, horizon)
             actions[0] = mean
+            if iteration == 0:
+                self.with_guide(actions, guide)
             cost, states = self.score(dynamics, objective, x0, actions)
             order = torch.argsort(cost)
             if best_cost is None or cost[order[0]] < best_cost[0]:

@@ -67,7 +67,13 @@ class ICEMPlanner(Planner):
     def _kept(self) -> int:
         return math.ceil(self.config.keep_elites * self.config.elites)
 
-    def plan(self, dynamics: TrajectoryDynamics, objective: Objective, x0: torch.Tensor) -> Plan:
+    def plan(
+        self,
+        dynamics: TrajectoryDynamics,
+        objective: Objective,
+        x0: torch.Tensor,
+        guide: torch.Tensor | None = None,
+    ) -> Plan:
         config = self.config
         horizon = config.horizon
         mean = self.nominal()
@@ -80,6 +86,8 @@ class ICEMPlanner(Planner):
             samples = self.clamp(mean + std * noise)
             if iteration == config.iterations - 1:
                 samples[0] = mean
+            if iteration == 0:
+                self.with_guide(samples, guide)
             candidates = samples if kept is None else torch.cat([samples, kept])
             cost, states = self.score(dynamics, objective, x0, candidates)
             order = torch.argsort(cost)

@@ -15,13 +15,21 @@ class MPPIPlanner(Planner):
     """Weights exp(-(J - J_min) / lambda), lambda = temperature x (mean J - J_min): a temperature that
     means the same whatever the robot's cost scale (the Ionocraft's costs are ~1e-5 of the Crazyflie's)."""
 
-    def plan(self, dynamics: TrajectoryDynamics, objective: Objective, x0: torch.Tensor) -> Plan:
+    def plan(
+        self,
+        dynamics: TrajectoryDynamics,
+        objective: Objective,
+        x0: torch.Tensor,
+        guide: torch.Tensor | None = None,
+    ) -> Plan:
         config = self.config
         n, horizon = config.samples, config.horizon
         mean = self.nominal()
-        for _ in range(config.iterations):
+        for iteration in range(config.iterations):
             actions = self.sample(mean, config.sigma, n, horizon)
             actions[0] = mean
+            if iteration == 0:
+                self.with_guide(actions, guide)
             cost, _ = self.score(dynamics, objective, x0, actions)
             finite = torch.isfinite(cost)
             if not bool(finite.any()):

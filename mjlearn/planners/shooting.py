@@ -5,14 +5,26 @@ from __future__ import annotations
 import torch
 
 from mjlearn.dynamics.base import TrajectoryDynamics
+from mjlearn.errors import ConfigError
 from mjlearn.objectives import Objective
 from mjlearn.planners.base import Plan, Planner
 
 
 class ShootingPlanner(Planner):
-    """Algorithm 1: N random actions around hover (sigma_u), each tiled over T; the best one's action."""
+    """Algorithm 1: N random actions around hover (sigma_u), each tiled over T; the best one's action.
+    Its candidates hold one action over the horizon, so it takes no guide (a sequence)."""
 
-    def plan(self, dynamics: TrajectoryDynamics, objective: Objective, x0: torch.Tensor) -> Plan:
+    guides = False
+
+    def plan(
+        self,
+        dynamics: TrajectoryDynamics,
+        objective: Objective,
+        x0: torch.Tensor,
+        guide: torch.Tensor | None = None,
+    ) -> Plan:
+        if guide is not None:
+            raise ConfigError("the shooting planner holds one action over the horizon and takes no guide")
         n, horizon = self.config.samples, self.config.horizon
         held = self.sample(self.hover, self.config.sigma, n)  # lines 1-3
         actions = held.unsqueeze(1).expand(n, horizon, 4)  # line 4: tile to depth T
@@ -24,9 +36,15 @@ class RandomPlanner(Planner):
     """N independent random sequences around hover, a fresh action per step; with a warm start the
     last plan (shifted) is one more candidate, so a good plan is kept until a better one turns up."""
 
-    def plan(self, dynamics: TrajectoryDynamics, objective: Objective, x0: torch.Tensor) -> Plan:
+    def plan(
+        self,
+        dynamics: TrajectoryDynamics,
+        objective: Objective,
+        x0: torch.Tensor,
+        guide: torch.Tensor | None = None,
+    ) -> Plan:
         n, horizon = self.config.samples, self.config.horizon
-        actions = self.sample(self.hover, self.config.sigma, n, horizon)
+        actions = self.with_guide(self.sample(self.hover, self.config.sigma, n, horizon), guide)
         if self.last is not None and self.config.warm_start:
             actions[0] = self.nominal()
         cost, states = self.score(dynamics, objective, x0, actions)
