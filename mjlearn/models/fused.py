@@ -24,8 +24,9 @@ calls per step, and on a CPU the per-call overhead, not the arithmetic, is the c
   row goes through its own member only (computing every member for every row is E times the work).
 
 A network's linear skip (mjlearn.models.networks) is d more columns of the first layer's product,
-kept out of its ReLU and added to the step's change (one more call). A step is 1 + 2 x hidden layers
-torch calls, and 4 more when angles are fed (the sines are taken in
+kept out of its ReLU, with the identity on the current offsets folded in, so that they give
+e_t + the skip's change and the last layer accumulates onto them (no call of its own). A step is
+1 + 2 x hidden layers torch calls, and 4 more when angles are fed (the sines are taken in
 a contiguous scratch: on the buffer's strided rows torch's sin is a scalar loop, ~10x slower). An
 offset-free correction d (mjlearn.dynamics.offset) is added to the last layer's bias row, so every
 step's change carries it at no cost per step. Results equal `predict`'s to float32 rounding
@@ -52,7 +53,8 @@ class FoldedNetwork:
     """
 
     first: torch.Tensor  # (.., S * G, k + H + 1) float32: every slot's row -> [skip, hidden, unit]
-    # (x0 rows set per call); the first k = `skips` columns are a linear skip's change, in state units
+    # (x0 rows set per call); the first k = `skips` columns are the current offsets plus a linear
+    # skip's change, in state units
     moving: torch.Tensor  # (E S (2a + 1) (H + 1), 1 + d + 2a) float64: those rows from [1, x0, cos, sin]
     hidden: tuple[torch.Tensor, ...]  # (.., H + 1, H' + 1) float32, bias in the last row
     last: torch.Tensor  # (.., H + 1, d) float32: output layer, bias in the last row
@@ -134,6 +136,8 @@ def fold(
             moving[:, s, a + i, :-1, sin_at] = -cos_w[:, i]
             moving[:, -1, constant, :-1, cos_at] += cos_w[:, i]
             moving[:, -1, constant, :-1, sin_at] += sin_w[:, i]
+    if skip is not None:  # the skip columns carry e_t itself too: e_t + skip change, one product
+        first[:, -1, torch.arange(d), torch.arange(d)] += 1.0
     moving[:, -1, constant, :-1, 0] = b1  # the bias rides on the current slot's constant
     moving[:, -1, constant, -1, 0] = 1.0  # ... and so does the unit: relu(1) = 1
     layers = [
@@ -223,9 +227,8 @@ class FusedRollout:
             h = entry[..., net.skips :].relu_() if net.skips else entry.relu_()
             for weight, out in zip(hidden, b.hidden[1:]):
                 h = product(h, weight, out=out).relu_()
-            accumulate(offsets, h, last, out=after)
-            if net.skips:  # the linear skip's share of the change
-                after.add_(entry[..., : net.skips])
+            # e_{t+1} = e_t + change: the skip columns already hold e_t + the skip's share of it
+            accumulate(entry[..., : net.skips] if net.skips else offsets, h, last, out=after)
         return b.result
 
     def _fill_window(self, b: _Buffers, x0: torch.Tensor, window: torch.Tensor | None) -> None:
