@@ -135,3 +135,17 @@ def test_lqr_guide_defaults_follow_the_measurements():
     assert not resolved(robot="crazyflie", lqr_guide=False)  # the flag wins
     assert not resolved(robot="crazyflie", planner="shooting")  # Algorithm 1 holds one action: no guide
     assert resolved(robot="ionocraft", lqr_guide=True)
+
+
+def test_model_based_rl_rounds_default_to_the_robots_measured_stack():
+    from mjlearn.experiments.config import RunConfig
+
+    def resolved(**fields) -> int:
+        return RunConfig(**fields).resolve().iterations
+
+    assert resolved(robot="crazyflie_real") == 8  # MLP MPC: 3/10 -> 10/10 seeds within 5 cm
+    assert resolved(robot="crazyflie_real", model="lstsq") == 8  # every learned model
+    assert resolved(robot="crazyflie_real", model="oracle") == 0  # no model to refit
+    assert resolved(robot="crazyflie_real", model="lstsq", controller="lqr") == 0  # measured on MPC
+    assert resolved(robot="crazyflie") == 0 and resolved(robot="ionocraft_real") == 0
+    assert resolved(robot="crazyflie_real", iterations=2) == 2  # the flag wins

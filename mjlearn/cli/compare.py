@@ -54,7 +54,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--seconds", type=float, default=None, help="flight length (default: each robot's episode)"
     )
     parser.add_argument("--explore-episodes", type=int, default=None)
-    parser.add_argument("--iterations", type=int, default=0)
+    parser.add_argument(
+        "--iterations",
+        type=int,
+        default=None,
+        help="model-based RL rounds (default: each robot's, as for run)",
+    )
     add_option_flags(parser, policy=True)
     add_thread_flags(parser, torch_default=1, sim_help="MuJoCo threads per cell for the oracle (default: 1)")
     add_grid_flags(parser)

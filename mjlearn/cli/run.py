@@ -67,7 +67,11 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
         "--seconds", type=float, default=None, help="flight length (default: the robot's episode)"
     )
     parser.add_argument(
-        "--iterations", type=int, default=d.iterations, help="model-based RL rounds after the first flight"
+        "--iterations",
+        type=int,
+        default=None,
+        help="model-based RL rounds after the first flight (default: the robot's stack default: 8 for "
+        "the MPC of crazyflie_real on a learned model, 0 otherwise)",
     )
     parser.add_argument(
         "--explore-controller", default=d.explore_controller, help="pid-noise, random or uniform"
