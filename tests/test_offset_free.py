@@ -144,8 +144,8 @@ def test_model_based_rl_rounds_default_to_the_robots_measured_stack():
         return RunConfig(**fields).resolve().iterations
 
     assert resolved(robot="crazyflie_real") == 8  # MLP MPC: 3/10 -> 10/10 seeds within 5 cm
-    assert resolved(robot="crazyflie_real", model="lstsq") == 8  # every learned model
+    assert resolved(robot="crazyflie_real", model="lstsq") == 0  # 7/10 held -> 3/10 with 8 rounds
     assert resolved(robot="crazyflie_real", model="oracle") == 0  # no model to refit
-    assert resolved(robot="crazyflie_real", model="lstsq", controller="lqr") == 0  # measured on MPC
+    assert resolved(robot="crazyflie_real", controller="bptt") == 0  # measured on MPC
     assert resolved(robot="crazyflie") == 0 and resolved(robot="ionocraft_real") == 0
     assert resolved(robot="crazyflie_real", iterations=2) == 2  # the flag wins

@@ -45,7 +45,7 @@ LINEAR_MODELS = ("oracle", "lstsq")  # what an LQR can be designed on: MuJoCo's 
 
 
 # What the full stack flies a robot with unless flags say otherwise, per robot (ideal robots: nothing
-# beyond the defaults above). "iterations" are model-based RL rounds (MPC on a learned model only).
+# beyond the defaults above). "iterations" are model-based RL rounds per model (MPC flights only).
 # "planner" replaces DEFAULT_PLANNER, "planner_options" the planners' own
 # per-robot defaults ("mpc_planner" and "mpc_planner_options" only in MPC flights, not a policy's
 # labelling MPC: like "offset_free" and "terminal_cost", measured on those flights), "model_options"
@@ -89,13 +89,14 @@ STACK_ROBOT_DEFAULTS: dict[str, dict[str, object]] = {
     # crazyflie_real: offset-free (its motors' gain spread is a steady torque: lstsq 0/10 -> 5/10) and
     # no invariant inputs (its yaw drifts 0.5-0.9 rad while exploring, and a network without yaw cannot
     # turn body velocities into x-y changes: MLP 0/5 -> 1/5, ensemble 0/5 -> 2/5, seeds 0-4); 10 steps
-    # and 8 rounds of model-based RL: no planner setting, network size or input set lifts the MLP MPC
-    # above 3/10 seeds within 5 cm on the exploration data alone, its own flights do (rounds 0, 1, 3, 5,
-    # 8 at 10 steps: 3, 4, 7, 8, 10 of 10 within 5 cm; docs/results.md)
+    # and, for the MLP, 8 rounds of model-based RL: no planner setting, network size or input set lifts
+    # its MPC above 3/10 seeds within 5 cm on the exploration data alone, its own flights do (rounds 0,
+    # 1, 3, 5, 8 at 10 steps: 3, 4, 7, 8, 10 of 10 within 5 cm); least squares does better without them
+    # (10 steps: 7/10 flights held, 4 within 5 cm; with 8 rounds 3/10, 2 within 5 cm; docs/results.md)
     "crazyflie_real": {
         "planner": "mppi",
         "planner_options": {"sigma": 0.002, "horizon": 10},
-        "iterations": 8,
+        "iterations": {"mlp": 8},
         "model_options": {"history": 3, "invariant_inputs": False},
         "offset_free": True,
     },
@@ -147,7 +148,7 @@ class RunConfig:
         None  # sensor noise std per variable (own units), exploring and flying; None: the robot's
     )
     # model-based RL rounds after the first flight (add the flight to the data, refit, fly again);
-    # None: the robot's stack default for MPC on a learned model (crazyflie_real's), else 0
+    # None: the robot's stack default for this model's MPC (crazyflie_real's MLP), else 0
     iterations: int | None = None
     video: bool = True  # render flight.mp4
     camera: str = "track"  # video camera
@@ -250,15 +251,12 @@ class RunConfig:
         return self._stack_switch("offset_free", defaults)
 
     def _iterations(self, defaults: dict[str, object]) -> int:
-        """As given, else the stack default where it was measured: MPC on a learned model (the oracle
-        has no model to refit)."""
-        from mjlearn.dynamics import is_oracle
-
+        """As given, else the stack default for this model where it was measured: its MPC flights."""
         if self.iterations is not None:
             return self.iterations
-        if self.controller != "mpc" or is_oracle(self.model):
+        if self.controller != "mpc":
             return 0
-        return int(defaults.get("iterations", 0))
+        return int(dict(defaults.get("iterations", {})).get(self.model, 0))
 
     def _lqr_guide(self, defaults: dict[str, object], robot: Robot) -> bool:
         """As given, else the stack default where the planner takes a guide (not shooting's held action)."""
