@@ -144,6 +144,7 @@ def test_model_based_rl_rounds_default_to_the_robots_measured_stack():
         return RunConfig(**fields).resolve().iterations
 
     assert resolved(robot="crazyflie_real") == 8  # MLP MPC: 3/10 -> 10/10 seeds within 5 cm
+    assert resolved(robot="crazyflie_real", model="ensemble") == 8  # 9/10 within 5 cm
     assert resolved(robot="crazyflie_real", model="lstsq") == 0  # 7/10 held -> 3/10 with 8 rounds
     assert resolved(robot="crazyflie_real", model="oracle") == 0  # no model to refit
     assert resolved(robot="crazyflie_real", controller="bptt") == 0  # measured on MPC

@@ -71,7 +71,7 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=None,
         help="model-based RL rounds after the first flight (default: the robot's stack default: 8 for "
-        "the MLP MPC of crazyflie_real, 0 otherwise)",
+        "the MLP and ensemble MPC of crazyflie_real, 0 otherwise)",
     )
     parser.add_argument(
         "--explore-controller", default=d.explore_controller, help="pid-noise, random or uniform"

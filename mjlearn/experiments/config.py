@@ -89,14 +89,15 @@ STACK_ROBOT_DEFAULTS: dict[str, dict[str, object]] = {
     # crazyflie_real: offset-free (its motors' gain spread is a steady torque: lstsq 0/10 -> 5/10) and
     # no invariant inputs (its yaw drifts 0.5-0.9 rad while exploring, and a network without yaw cannot
     # turn body velocities into x-y changes: MLP 0/5 -> 1/5, ensemble 0/5 -> 2/5, seeds 0-4); 10 steps
-    # and, for the MLP, 8 rounds of model-based RL: no planner setting, network size or input set lifts
-    # its MPC above 3/10 seeds within 5 cm on the exploration data alone, its own flights do (rounds 0,
-    # 1, 3, 5, 8 at 10 steps: 3, 4, 7, 8, 10 of 10 within 5 cm); least squares does better without them
-    # (10 steps: 7/10 flights held, 4 within 5 cm; with 8 rounds 3/10, 2 within 5 cm; docs/results.md)
+    # and, for the networks, 8 rounds of model-based RL: no planner setting, network size or input set
+    # lifts the MLP MPC above 3/10 seeds within 5 cm on the exploration data alone, its own flights do
+    # (rounds 0, 1, 3, 5, 8 at 10 steps: 3, 4, 7, 8, 10 of 10 within 5 cm; the ensemble 9/10 with 8,
+    # 1/10 at the defaults before); least squares does better without them (10 steps: 7/10 flights
+    # held, 4 within 5 cm; with 8 rounds 3/10, 2 within 5 cm; docs/results.md)
     "crazyflie_real": {
         "planner": "mppi",
         "planner_options": {"sigma": 0.002, "horizon": 10},
-        "iterations": {"mlp": 8},
+        "iterations": {"mlp": 8, "ensemble": 8},
         "model_options": {"history": 3, "invariant_inputs": False},
         "offset_free": True,
     },
@@ -148,7 +149,7 @@ class RunConfig:
         None  # sensor noise std per variable (own units), exploring and flying; None: the robot's
     )
     # model-based RL rounds after the first flight (add the flight to the data, refit, fly again);
-    # None: the robot's stack default for this model's MPC (crazyflie_real's MLP), else 0
+    # None: the robot's stack default for this model's MPC (crazyflie_real's networks), else 0
     iterations: int | None = None
     video: bool = True  # render flight.mp4
     camera: str = "track"  # video camera
