@@ -289,11 +289,7 @@ class LQRController:
             predicted = self.model.A @ xi_before + self.model.B @ du + self.model.drift
             self._estimate.update(self.error(state, heading), predicted)
         xi = self.error(state)
-        xi_ss, du_ss = self.steady_state(self.offset)
-        offset = xi - xi_ss
-        offset[_ANGLES] = wrap_angle(offset[_ANGLES])
-        action = self.model.action + du_ss - self.gain.K @ offset
-        action = np.minimum(np.maximum(action, self.robot.ctrl_low), self.robot.ctrl_high)
+        action = self._feedback(xi, *self.steady_state(self.offset))
         self._last = (xi, float(state[_YAW]), action - self.model.action)
         self.latencies_ms.append(1e3 * (time.perf_counter() - start))
         return action
@@ -303,16 +299,20 @@ class LQRController:
         model exact: its closed loop rolled out in the frame of the state's heading. A guide for a
         sampling planner (`Planner.with_guide`): the hover linear feedback's plan as one candidate."""
         xi = self.error(np.asarray(state, dtype=np.float64))
-        xi_ss, du_ss = self.steady_state(self.offset)
+        steady = self.steady_state(self.offset)
         disturbance = self.model.drift + self.offset
         actions = np.empty((horizon, 4))
         for step in range(horizon):
-            offset = xi - xi_ss
-            offset[_ANGLES] = wrap_angle(offset[_ANGLES])
-            action = self.model.action + du_ss - self.gain.K @ offset
-            actions[step] = np.minimum(np.maximum(action, self.robot.ctrl_low), self.robot.ctrl_high)
+            actions[step] = self._feedback(xi, *steady)
             xi = self.model.A @ xi + self.model.B @ (actions[step] - self.model.action) + disturbance
         return actions
+
+    def _feedback(self, xi: np.ndarray, xi_ss: np.ndarray, du_ss: np.ndarray) -> np.ndarray:
+        """u* + du_ss - K (xi - xi_ss), angles wrapped, inside the actuator range."""
+        offset = xi - xi_ss
+        offset[_ANGLES] = wrap_angle(offset[_ANGLES])
+        action = self.model.action + du_ss - self.gain.K @ offset
+        return np.minimum(np.maximum(action, self.robot.ctrl_low), self.robot.ctrl_high)
 
     def _steady_state_map(self) -> np.ndarray:
         """The least-(Q, R)-cost solution map of (A - I) xi + B du = -drift over the design rows."""

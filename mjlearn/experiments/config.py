@@ -44,8 +44,8 @@ PLANNER_FREE = ("bptt", "lqr", "pid")  # the flight controllers that use no plan
 LINEAR_MODELS = ("oracle", "lstsq")  # what an LQR can be designed on: MuJoCo's linearisation, the fit
 
 
-# What the full stack flies a robot with unless flags say otherwise, per robot (ideal robots: nothing
-# beyond the defaults above). "iterations" are model-based RL rounds per model (MPC flights only).
+# What the full stack flies a robot with unless flags say otherwise, per robot (a robot without an
+# entry flies the defaults above). "iterations" are model-based RL rounds per model (MPC flights only),
 # "planner" replaces DEFAULT_PLANNER, "planner_options" the planners' own
 # per-robot defaults ("mpc_planner" and "mpc_planner_options" only in MPC flights, not a policy's
 # labelling MPC: like "offset_free" and "terminal_cost", measured on those flights), "model_options"
