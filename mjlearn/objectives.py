@@ -206,14 +206,18 @@ class Objective:
         # own precision however small the steps e are
         still = horizon * float(start.square() @ self._quadratic[:d].to(start.device))
         s = start.to(offsets.dtype)
-        change = torch.add(offsets, s, alpha=2.0).mul_(offsets)
-        if angles is not None:  # wrapped offsets from the reference: (s + e) wrapped, squared, minus s^2
+        # s repeated over the horizon: broadcast over the candidates only (a (d,) operand would make the
+        # elementwise loop d long)
+        change = torch.add(offsets, s.expand(horizon, d).contiguous(), alpha=2.0).mul_(offsets)
+        if angles is not None and _leaves_pi(offsets[..., angles], s[angles]):
+            # wrapped offsets from the reference: (s + e) wrapped, squared, minus s^2
             change[..., angles] = wrap_angle(offsets[..., angles] + s[angles]).square_() - s[angles].square()
-        state = change.view(rows, horizon * d) @ weights
+        state = _over_horizon(change, weights)
         if particles > 1:
             state = state.view(-1, particles).mean(dim=1)
-        moves = torch.sub(actions, reference[d:].to(actions.dtype)).square_()
-        effort = (moves.view(actions.shape[0], -1) @ self._weights(d, d + 4, horizon, moves)).double()
+        hover = reference[d:].to(actions.dtype).expand(horizon, 4).contiguous()
+        moves = torch.sub(actions, hover).square_()
+        effort = _over_horizon(moves, self._weights(d, d + 4, horizon, moves)).double()
         return effort.add_(state).add_(still)
 
     def _weights(self, start: int, stop: int, horizon: int, like: torch.Tensor) -> torch.Tensor:
@@ -291,6 +295,22 @@ class Objective:
         if not terms:
             raise ConfigError(f"objective spec {spec!r} holds no terms")
         return cls(terms, variables, references, name=spec)
+
+
+def _leaves_pi(offsets: torch.Tensor, start: torch.Tensor) -> bool:
+    """Whether some angle start + offset may lie outside [-pi, pi), so that wrapping changes a cost (near
+    hover it never does: the unwrapped e (e + 2 s) is then both exact and ~5 elementwise passes cheaper)."""
+    low, high = torch.aminmax(offsets)
+    return bool(float(start.max()) + float(high) >= math.pi or float(start.min()) + float(low) < -math.pi)
+
+
+def _over_horizon(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """(N,) sum over steps and columns of (N, T, c) `values` times (T c,) `weights`, as one product,
+    for values laid out candidate-major (contiguous) or step-major (a (T, c, N) buffer's view)."""
+    rows = values.shape[0]
+    if values.is_contiguous():
+        return values.view(rows, -1) @ weights
+    return weights @ values.permute(1, 2, 0).reshape(-1, rows)
 
 
 # -- robot-scaled weights ------------------------------------------------------------------------

@@ -176,14 +176,22 @@ def test_float32_offsets_resolve_the_ionocraft_steps_that_float32_states_lose(mo
     assert float((cost - cost[4] - change).abs().max()) < 1e-2 * float(change.abs().max())
 
 
-def test_relative_cost_equals_the_objective_on_absolute_states():
+@pytest.mark.parametrize("yaw", [3.1, 0.2])  # near pi: offsets across the wrap; far from it: none
+def test_relative_cost_equals_the_objective_on_absolute_states(yaw):
     rng = np.random.default_rng(1)
     for robot, objective_name in ((CRAZYFLIE, "hover"), (IONOCRAFT, "hover"), (CRAZYFLIE, "fly-out")):
         objective = make_objective(objective_name, robot, None)
         x0 = torch.from_numpy(rng.standard_normal(12)) * 0.1
-        x0[8] = 3.1  # yaw near pi: offsets across the wrap
+        x0[8] = yaw
         offsets = torch.from_numpy(0.1 * rng.standard_normal((30, 7, 12)))
         actions = candidates(robot, 30, 7)
+        step_major = offsets.permute(1, 2, 0).contiguous().permute(2, 0, 1)  # as the fused rollout lays them
+        torch.testing.assert_close(
+            objective.relative_cost(x0, step_major, actions),
+            objective.relative_cost(x0, offsets, actions),
+            rtol=1e-12,
+            atol=0,
+        )
         states = (x0 + offsets).clone()
         states[..., 6:9] = (states[..., 6:9] + np.pi) % (2 * np.pi) - np.pi
         expected = objective(states, actions)

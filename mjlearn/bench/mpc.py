@@ -140,16 +140,17 @@ def _products_ms(model, rows: int, horizon: int, repeats: int) -> float:
     the decision's shapes, into kept buffers, nothing else. What torch's BLAS makes of the arithmetic
     the floor counts: their ratio to the floor is the part of `ratio` no code around them can remove."""
     net = model.folded()
-    lead = (rows,) if net.members == 1 else (net.members, rows // net.members)
+    lead = () if net.members == 1 else (net.members,)
+    block = rows // net.members
     layers = (net.first, *net.hidden, net.last)
-    inputs = torch.randn(*lead, net.first.shape[-2])
-    outputs = [torch.empty(*lead, layer.shape[-1]) for layer in layers]
+    inputs = torch.randn(*lead, net.first.shape[-1], block)
+    outputs = [torch.empty(*lead, layer.shape[-2], block) for layer in layers]
 
     def products() -> None:
         for _ in range(horizon):
             h = inputs
             for layer, out in zip(layers, outputs):
-                h = net.product(h, layer, out=out)
+                h = net.product(layer, h[..., -layer.shape[-1] :, :], out=out)
 
     return 1e3 * measure(products, repeats=repeats, warmup=1)["median_s"]
 

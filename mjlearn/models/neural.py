@@ -235,7 +235,7 @@ class DirectNeuralModel(NeuralModel):
         window = None if window is None else window.to(self.device, torch.float64)
         offset = None if offset is None else offset.to(self.device)
         if self.n_members == 1:
-            return fused.run(x0, actions, window, blocks=1, offset=offset).clone()
+            return fused.run(x0, actions, window, blocks=1, offset=offset)
         if member is None:
             raise ConfigError(f"{self.name}: an ensemble's rollout needs a member per row (TS-inf)")
         member = member.to(self.device)
@@ -245,5 +245,4 @@ class DirectNeuralModel(NeuralModel):
             raise ConfigError(f"{self.name}: rollout needs the same number of rows for every member")
         if window is not None and window.dim() == 3:
             window = window[order]
-        grouped = fused.run(x0, actions[order], window, blocks=self.n_members, offset=offset)
-        return torch.empty_like(grouped).index_copy_(0, order, grouped)
+        return fused.run(x0, actions[order], window, blocks=self.n_members, offset=offset, destinations=order)

@@ -146,23 +146,27 @@ class Planner(ABC):
         c = self.config.correlation
         if len(shape) < 2 or c == 0.0:
             return white
-        return torch.matmul(self._filter(shape[1], c), white)
+        n, horizon = math.prod(shape[:-1]), shape[-1]
+        return torch.mm(white.view(n, horizon * 4), self._filter(horizon, c)).view(key)
 
     def _filter(self, horizon: int, c: float) -> torch.Tensor:
-        """(T, T) lower-triangular L with (L w)_t = c (L w)_{t-1} + sqrt(1 - c^2) w_t, (L w)_0 = w_0."""
+        """(4T, 4T) matrix F with (w F)_t = c (w F)_{t-1} + sqrt(1 - c^2) w_t, (w F)_0 = w_0, for a
+        row w of T steps x 4 actuators: the AR(1) lower-triangular L over the steps, as kron(L', I_4),
+        so that the filter is one product over (N, 4T) rows (a batched (T, T) product per candidate
+        costs ~3x more)."""
         if horizon not in self._filters:
             t = torch.arange(horizon, dtype=torch.float64)
             lag = t[:, None] - t[None, :]
             gain = torch.full((horizon,), (1.0 - c * c) ** 0.5, dtype=torch.float64)
             gain[0] = 1.0
-            self._filters[horizon] = torch.where(
-                lag >= 0, c ** lag.clamp(min=0) * gain, torch.zeros_like(lag)
-            )
+            steps = torch.where(lag >= 0, c ** lag.clamp(min=0) * gain, torch.zeros_like(lag))
+            self._filters[horizon] = torch.kron(steps.T.contiguous(), torch.eye(4, dtype=torch.float64))
         return self._filters[horizon]
 
     def sample(self, mean: torch.Tensor, sigma: torch.Tensor | float, *shape: int) -> torch.Tensor:
         """Candidates (*shape, 4): mean + sigma x noise(*shape), clamped to the actuator range, in place."""
-        return self.clamp(self.noise(*shape).mul_(sigma).add_(mean), out=True)
+        noise = self.noise(*shape)
+        return self.clamp(noise.mul_(_per_row(sigma, noise)).add_(_per_row(mean, noise)), out=True)
 
     def with_guide(self, samples: torch.Tensor, guide: torch.Tensor | None) -> torch.Tensor:
         """`samples` (n, T, 4) with the guide, clamped, in place of the last one (unchanged without).
@@ -180,7 +184,9 @@ class Planner(ABC):
 
     def clamp(self, actions: torch.Tensor, out: bool = False) -> torch.Tensor:
         """Thrusts inside the actuator range, as the task would apply them (`out`: in place)."""
-        return torch.clamp(actions, self.low, self.high, out=actions if out else None)
+        return torch.clamp(
+            actions, _per_row(self.low, actions), _per_row(self.high, actions), out=actions if out else None
+        )
 
     def nominal(self) -> torch.Tensor:
         """(T, 4) the last plan shifted one step (its last action repeated), or hover throughout."""
@@ -216,3 +222,11 @@ class Planner(ABC):
         plan = Plan(actions[best].clone(), states[best].clone(), float(cost[best]))
         self.last = plan.actions if plan.finite else None
         return plan
+
+
+def _per_row(value: torch.Tensor | float, rows: torch.Tensor) -> torch.Tensor | float:
+    """`value` broadcast to one row of `rows` (..., T, 4), contiguous: an elementwise op over (N, T, 4)
+    with a (4,) operand runs a loop of 4 per (candidate, step), ~3x slower than with a (T, 4) one."""
+    if not isinstance(value, torch.Tensor) or rows.dim() < 3:
+        return value
+    return value.expand(rows.shape[-2:]).contiguous()
