@@ -65,7 +65,8 @@ def candidates(robot, n, horizon, seed=0, spread=0.3):
     return torch.from_numpy(np.clip(actions, robot.ctrl_low, robot.ctrl_high))
 
 
-def test_fused_rollout_equals_predict_iterated_step_by_step(models):
+@pytest.mark.parametrize("shuffled", [False, True])  # an ensemble's members as TS-inf spreads them, or not
+def test_fused_rollout_equals_predict_iterated_step_by_step(models, shuffled):
     data, fitted = models
     for (robot_name, _, _), model in fitted.items():
         robot = load_robot(robot_name)
@@ -76,6 +77,8 @@ def test_fused_rollout_equals_predict_iterated_step_by_step(models):
         if k:
             window = torch.cat([window, torch.from_numpy(data[robot_name].actions[40 - k : 40])], dim=1)
         member = torch.arange(20) % model.n_members if model.n_members > 1 else None
+        if member is not None and shuffled:
+            member = member[torch.randperm(20, generator=torch.Generator().manual_seed(3))]
         fast = model.rollout(x0, actions, member, window)
         assert fast.dtype == torch.float32 and fast.shape == (20, 8, d)
         x = x0.expand(20, -1)

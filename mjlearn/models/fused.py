@@ -299,6 +299,8 @@ class _Buffers:
                 )
             )
         self._offsets = self.data[..., k + 1 :, plain, :]  # (.., T, d, R / E)
+        rows = torch.arange(block * blocks, device=device)
+        self._interleaved = (rows % block) * blocks + rows // block  # block e's row i -> row i E + e
 
     def columns(self, rows: torch.Tensor) -> torch.Tensor:
         """(R, T, c) rows -> their (.., T, c, R / E) view in the buffer's layout."""
@@ -312,9 +314,13 @@ class _Buffers:
         if self.blocks == 1:  # a contiguous (T, d, R) copy: the objective reads it step-major
             return self._offsets.clone().permute(2, 0, 1)
         grouped = self._offsets.permute(0, 3, 1, 2)  # (E, R / E, T, d)
-        rows = self.blocks * self.block
-        if destinations is None:
-            destinations = torch.arange(rows, device=grouped.device)
-        out = grouped.new_empty(rows, *grouped.shape[-2:])
-        out[destinations.view(self.blocks, self.block)] = grouped  # one scatter, no grouped copy in between
-        return out
+        out = grouped.new_empty(self.blocks * self.block, *grouped.shape[-2:])
+        if destinations is not None and torch.equal(destinations, self._interleaved):
+            # member = row % E, as TS-inf spreads them: block e's row i is row i E + e, one strided copy
+            return (
+                out.view(self.block, self.blocks, *out.shape[1:])
+                .copy_(grouped.transpose(0, 1))
+                .view(out.shape)
+            )
+        grouped = grouped.reshape(out.shape)
+        return grouped if destinations is None else out.index_copy_(0, destinations, grouped)
