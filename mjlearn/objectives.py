@@ -215,10 +215,14 @@ class Objective:
         state = _over_horizon(change, weights)
         if particles > 1:
             state = state.view(-1, particles).mean(dim=1)
-        hover = reference[d:].to(actions.dtype).expand(horizon, 4).contiguous()
-        moves = torch.sub(actions, hover).square_()
-        effort = _over_horizon(moves, self._weights(d, d + 4, horizon, moves)).double()
-        return effort.add_(state).add_(still)
+        if actions.stride(1) == 0:  # one action held over the horizon (Algorithm 1): cost it once
+            moves = torch.sub(actions[:, 0], reference[d:].to(actions.dtype)).square_()
+            effort = (moves @ self._quadratic[d:].to(moves)) * horizon  # a stride-0 operand is ~7x slower
+        else:
+            hover = reference[d:].to(actions.dtype).expand(horizon, 4).contiguous()
+            moves = torch.sub(actions, hover).square_()
+            effort = _over_horizon(moves, self._weights(d, d + 4, horizon, moves))
+        return effort.double().add_(state).add_(still)
 
     def _weights(self, start: int, stop: int, horizon: int, like: torch.Tensor) -> torch.Tensor:
         """Quadratic weights of columns start:stop, repeated over the horizon, in `like`'s dtype."""
@@ -300,7 +304,7 @@ class Objective:
 def _leaves_pi(offsets: torch.Tensor, start: torch.Tensor) -> bool:
     """Whether some angle start + offset may lie outside [-pi, pi), so that wrapping changes a cost (near
     hover it never does: the unwrapped e (e + 2 s) is then both exact and ~5 elementwise passes cheaper)."""
-    low, high = torch.aminmax(offsets)
+    low, high = offsets.amin(), offsets.amax()  # aminmax copies a strided view first: 5-10x slower
     return bool(float(start.max()) + float(high) >= math.pi or float(start.min()) + float(low) < -math.pi)
 
 

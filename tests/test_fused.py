@@ -195,6 +195,13 @@ def test_relative_cost_equals_the_objective_on_absolute_states(yaw):
             rtol=1e-12,
             atol=0,
         )
+        held = actions[:, :1].expand(30, 7, 4)  # Algorithm 1's candidates: one action over the horizon
+        torch.testing.assert_close(
+            objective.relative_cost(x0, offsets, held),
+            objective.relative_cost(x0, offsets, held.contiguous()),
+            rtol=1e-12,
+            atol=0,
+        )
         states = (x0 + offsets).clone()
         states[..., 6:9] = (states[..., 6:9] + np.pi) % (2 * np.pi) - np.pi
         expected = objective(states, actions)
