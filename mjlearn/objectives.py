@@ -174,9 +174,10 @@ class Objective:
         particles: int = 1,
     ) -> torch.Tensor:
         """(N,) float64 cost of each candidate whose states are `origin` (d,) + `offsets`, summed over
-        the horizon, plus the terminal cost of the last state: `offsets` (N * particles, T, d), candidate-major, in their own dtype (float32
-        suffices: see the module docstring); `actions` (N, T, 4), one row per candidate. A candidate's
-        cost is the mean over its particles.
+        the horizon, plus the terminal cost of the last state: `offsets` (N * particles, T, d), rows in
+        candidate order (a candidate's particles adjacent) and in any memory layout (the fused rollout's
+        is step-major), in their own dtype (float32 suffices: see the module docstring); `actions` (N, T,
+        4), one row per candidate. A candidate's cost is the mean over its particles.
         """
         self._check(offsets, actions)
         cost = self._relative_steps(origin, offsets, actions, particles)
@@ -217,7 +218,7 @@ class Objective:
             state = state.view(-1, particles).mean(dim=1)
         if actions.stride(1) == 0:  # one action held over the horizon (Algorithm 1): cost it once
             moves = torch.sub(actions[:, 0], reference[d:].to(actions.dtype)).square_()
-            effort = (moves @ self._quadratic[d:].to(moves)) * horizon  # a stride-0 operand is ~7x slower
+            effort = (moves @ self._weights(d, d + 4, 1, moves)) * horizon  # a stride-0 operand: ~7x slower
         else:
             hover = reference[d:].to(actions.dtype).expand(horizon, 4).contiguous()
             moves = torch.sub(actions, hover).square_()
@@ -304,13 +305,16 @@ class Objective:
 def _leaves_pi(offsets: torch.Tensor, start: torch.Tensor) -> bool:
     """Whether some angle start + offset may lie outside [-pi, pi), so that wrapping changes a cost (near
     hover it never does: the unwrapped e (e + 2 s) is then both exact and ~5 elementwise passes cheaper)."""
-    low, high = offsets.amin(), offsets.amax()  # aminmax copies a strided view first: 5-10x slower
-    return bool(float(start.max()) + float(high) >= math.pi or float(start.min()) + float(low) < -math.pi)
+    # amin/amax: aminmax copies a strided view first (5-10x slower); one read of the four bounds
+    low, high, start_low, start_high = torch.stack(
+        [offsets.amin(), offsets.amax(), start.min(), start.max()]
+    ).tolist()
+    return not (start_high + high < math.pi and start_low + low >= -math.pi)  # NaN offsets: wrap, as before
 
 
 def _over_horizon(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     """(N,) sum over steps and columns of (N, T, c) `values` times (T c,) `weights`, as one product,
-    for values laid out candidate-major (contiguous) or step-major (a (T, c, N) buffer's view)."""
+    for values stored candidate by candidate (contiguous) or step by step (a (T, c, N) buffer's view)."""
     rows = values.shape[0]
     if values.is_contiguous():
         return values.view(rows, -1) @ weights

@@ -6,6 +6,8 @@ rounding; and float32 offsets must still resolve the Ionocraft's tiny steps.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -215,6 +217,19 @@ def test_relative_cost_equals_the_objective_on_absolute_states(yaw):
             [objective(states[3 * i : 3 * i + 3], actions[3 * i].expand(3, 7, 4)).mean() for i in range(10)]
         )
         torch.testing.assert_close(averaged, by_hand, rtol=1e-10, atol=0)
+
+
+def test_a_diverged_candidate_leaves_the_others_costs_wrapped_as_before():
+    objective = make_objective("hover", CRAZYFLIE, None)
+    x0 = torch.zeros(12, dtype=torch.float64)
+    x0[8] = 3.1  # yaw near pi: the healthy candidates' offsets cross the wrap
+    offsets = torch.full((5, 4, 12), 0.2, dtype=torch.float64)
+    actions = candidates(CRAZYFLIE, 5, 4)
+    healthy = objective.relative_cost(x0, offsets, actions)
+    offsets[0, 2] = math.nan  # one candidate's prediction diverged
+    cost = objective.relative_cost(x0, offsets, actions)
+    assert math.isnan(float(cost[0]))
+    torch.testing.assert_close(cost[1:], healthy[1:], rtol=1e-12, atol=0)
 
 
 def test_correlated_noise_is_the_ar1_recursion_drawn_in_one_call():

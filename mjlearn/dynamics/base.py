@@ -81,7 +81,8 @@ class Prediction:
     `states` adds them back in float64. With the default origin 0 the offsets are the states.
     """
 
-    offsets: torch.Tensor  # (N * particles, T, d) states minus `origin`, candidate-major (particles adjacent)
+    offsets: torch.Tensor  # (N * particles, T, d) states minus `origin`, rows in candidate order
+    # (particles adjacent), in any memory layout (the fused rollout's is step-major: a (T, d, N) view)
     particles: int  # particles per candidate (1 unless an ensemble propagates particles)
     variance: torch.Tensor | None  # (N, T, d) predictive variance per candidate, when known
     origin: torch.Tensor | float = 0.0  # (d,) float64 the offsets are from (the state x0), or 0

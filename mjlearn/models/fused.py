@@ -322,5 +322,6 @@ class _Buffers:
                 .copy_(grouped.transpose(0, 1))
                 .view(out.shape)
             )
-        grouped = grouped.reshape(out.shape)
-        return grouped if destinations is None else out.index_copy_(0, destinations, grouped)
+        if destinations is None:  # into `out`: a reshape may be a view of the buffer (one row a block)
+            return out.view(grouped.shape).copy_(grouped).view(out.shape)
+        return out.index_copy_(0, destinations, grouped.reshape(out.shape))
