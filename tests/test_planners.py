@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
-from toy_dynamics import DisagreeingEnsemble, double_integrator, integrator
+from toy_dynamics import DisagreeingEnsemble, LinearModel, double_integrator, integrator
 
 import mjlearn  # noqa: F401
 from mjlearn import suite
@@ -301,3 +303,31 @@ def test_make_planner_validates_names_and_values():
     assert planner_config("shooting", ionocraft, samples=50, horizon=5).sigma == pytest.approx(
         25e-6
     )  # Table I
+
+
+class _FirstActions(LinearModel):
+    """A model that stays put (x_next = x) and keeps the actions of the first step it is asked about."""
+
+    def __init__(self, hover):
+        super().__init__(torch.eye(12), torch.zeros(12, 4), hover)
+        self.seen: torch.Tensor | None = None
+
+    def predict(self, x, u, member=None):
+        if self.seen is None:
+            self.seen = u.clone()
+        return super().predict(x, u)
+
+
+@pytest.mark.parametrize("name", ["shooting", "random", "mppi", "cem", "icem"])
+def test_every_planner_scales_its_noise_by_the_robots_command_scale(name):
+    # Menagerie's cf2 drives three moments whose commands are ~1e3 x a rotor's newtons: planner noise
+    # is sigma newtons-equivalent per actuator (Robot.command_scale), for every planner alike
+    robot = load_robot(Path(__file__).parent / "menagerie" / "cf2.xml")
+    scale = np.asarray(robot.command_scale)
+    room = (np.asarray(robot.ctrl_high) - np.asarray(robot.hover_thrust)) / scale
+    sigma = 0.05 * float(room.min())  # well inside the actuator range: clipping leaves the spread alone
+    planner = make_planner(name, robot, samples=4000, horizon=3, sigma=sigma, warm_start=False)
+    model = _FirstActions(robot.hover_thrust)
+    planner.plan(ModelDynamics(model), make_objective("hover", robot, STATE_NAMES), torch.zeros(12))
+    spread = model.seen.std(dim=0).numpy() / (sigma * scale)
+    np.testing.assert_allclose(spread, 1.0, rtol=0.1)

@@ -26,7 +26,7 @@ class MPPIPlanner(Planner):
         n, horizon = config.samples, config.horizon
         mean = self.nominal()
         for iteration in range(config.iterations):
-            actions = self.sample(mean, config.sigma, n, horizon)
+            actions = self.sample(mean, self.sigma, n, horizon)
             actions[0] = mean
             if iteration == 0:
                 self.with_guide(actions, guide)

@@ -26,7 +26,7 @@ class ShootingPlanner(Planner):
         if guide is not None:
             raise ConfigError("the shooting planner holds one action over the horizon and takes no guide")
         n, horizon = self.config.samples, self.config.horizon
-        held = self.sample(self.hover, self.config.sigma, n)  # lines 1-3
+        held = self.sample(self.hover, self.sigma, n)  # lines 1-3
         actions = held.unsqueeze(1).expand(n, horizon, 4)  # line 4: tile to depth T
         cost, states = self.score(dynamics, objective, x0, actions)  # lines 5-8
         return self.choose(actions, cost, states)  # lines 9-10
@@ -44,7 +44,7 @@ class RandomPlanner(Planner):
         guide: torch.Tensor | None = None,
     ) -> Plan:
         n, horizon = self.config.samples, self.config.horizon
-        actions = self.with_guide(self.sample(self.hover, self.config.sigma, n, horizon), guide)
+        actions = self.with_guide(self.sample(self.hover, self.sigma, n, horizon), guide)
         if self.last is not None and self.config.warm_start:
             actions[0] = self.nominal()
         cost, states = self.score(dynamics, objective, x0, actions)
