@@ -67,6 +67,21 @@ def candidates(robot, n, horizon, seed=0, spread=0.3):
     return torch.from_numpy(np.clip(actions, robot.ctrl_low, robot.ctrl_high))
 
 
+def _assert_stepwise(model, x0, actions, member, context, fast):
+    """`fast` (R, T, d) offsets are `predict` iterated from x0 through `context` (R, K, d + 4), to float32 rounding."""
+    x, reference = x0.expand(actions.shape[0], -1), []
+    for t in range(actions.shape[1]):
+        x_next = model.predict(x, actions[:, t], member, context)
+        if model.history:
+            context = shift(context, x, actions[:, t])
+        x = x_next
+        reference.append(x)
+    change = torch.stack(reference, 1) - x0
+    scale = change.abs().amax(dim=(0, 1)).clamp(min=1e-12)
+    error = ((fast.double() - change).abs().amax(dim=(0, 1)) / scale).max()
+    assert error < 1e-4, (model.robot, model.name, float(error))
+
+
 @pytest.mark.parametrize("shuffled", [False, True])  # an ensemble's members as TS-inf spreads them, or not
 def test_fused_rollout_equals_predict_iterated_step_by_step(models, shuffled):
     data, fitted = models
@@ -83,19 +98,16 @@ def test_fused_rollout_equals_predict_iterated_step_by_step(models, shuffled):
             member = member[torch.randperm(20, generator=torch.Generator().manual_seed(3))]
         fast = model.rollout(x0, actions, member, window)
         assert fast.dtype == torch.float32 and fast.shape == (20, 8, d)
-        x = x0.expand(20, -1)
-        context = window.expand(20, k, d + 4) if k else None
-        reference = []
-        for t in range(8):
-            x_next = model.predict(x, actions[:, t], member, context)
-            if k:
-                context = shift(context, x, actions[:, t])
-            x = x_next
-            reference.append(x)
-        change = torch.stack(reference, 1) - x0
-        scale = change.abs().amax(dim=(0, 1)).clamp(min=1e-12)
-        error = ((fast.double() - change).abs().amax(dim=(0, 1)) / scale).max()
-        assert error < 1e-4, (robot_name, model.name, float(error))
+        _assert_stepwise(model, x0, actions, member, window.expand(20, k, d + 4) if k else None, fast)
+        if k:  # one window per row, (R, K, d + 4), as a dataset's windows come
+            observed, acted = data[robot_name].observations, data[robot_name].actions
+            per_row = torch.stack(
+                [
+                    torch.from_numpy(np.concatenate([observed[i - k : i], acted[i - k : i]], 1))
+                    for i in range(40, 60)
+                ]
+            )
+            _assert_stepwise(model, x0, actions, member, per_row, model.rollout(x0, actions, member, per_row))
         if k:  # no window: each row padded with [x0, its first action], as predict pads
             padded = model.rollout(x0, actions, member, None)[:, 0]
             first = model.predict(
