@@ -100,7 +100,7 @@ class Objective:
         self._angle_index = (
             (slice(angles[0], angles[-1] + 1) if adjacent else self._angles) if angles else None
         )
-        self._tiled: dict[tuple, torch.Tensor] = {}  # quadratic weights repeated over a horizon
+        self._tiled: dict[tuple, torch.Tensor] = {}  # weights and references repeated over a horizon
         self._references = references
         self.terminal = None if terminal is None else self._check_terminal(terminal)
         heading = all(n in self.variables for n in ("x", "y", "yaw"))
@@ -201,7 +201,7 @@ class Objective:
         angles = self._angle_index
         if angles is not None:
             start[angles] = wrap_angle(start[angles])
-        weights = self._weights(0, d, horizon, offsets)
+        weights = self._repeated("quadratic", 0, d, horizon, offsets)
         # cost of a step = sum w (s + e)^2 with s = x0 - reference: staying at x0 costs sum w s^2
         # (float64, once), and the candidates differ by sum w e (e + 2 s), which float32 holds to its
         # own precision however small the steps e are
@@ -218,18 +218,29 @@ class Objective:
             state = state.view(-1, particles).mean(dim=1)
         if actions.stride(1) == 0:  # one action held over the horizon (Algorithm 1): cost it once
             moves = torch.sub(actions[:, 0], reference[d:].to(actions.dtype)).square_()
-            effort = (moves @ self._weights(d, d + 4, 1, moves)) * horizon  # a stride-0 operand: ~7x slower
+            effort = (
+                moves @ self._repeated("quadratic", d, d + 4, 1, moves)
+            ) * horizon  # stride 0: ~7x slower
         else:
-            hover = reference[d:].to(actions.dtype).expand(horizon, 4).contiguous()
+            hover = self._repeated("reference", d, d + 4, horizon, actions).view(horizon, 4)
             moves = torch.sub(actions, hover).square_()
-            effort = _over_horizon(moves, self._weights(d, d + 4, horizon, moves))
+            effort = _over_horizon(moves, self._repeated("quadratic", d, d + 4, horizon, moves))
         return effort.double().add_(state).add_(still)
 
-    def _weights(self, start: int, stop: int, horizon: int, like: torch.Tensor) -> torch.Tensor:
-        """Quadratic weights of columns start:stop, repeated over the horizon, in `like`'s dtype."""
-        key = (start, stop, horizon, like.dtype, like.device)
+    def _repeated(
+        self,
+        vector: Literal["quadratic", "reference"],
+        start: int,
+        stop: int,
+        horizon: int,
+        like: torch.Tensor,
+    ) -> torch.Tensor:
+        """(T (stop - start),) columns start:stop of the quadratic weights or the references, repeated
+        over the horizon in `like`'s dtype (kept: both are fixed per objective)."""
+        key = (vector, start, stop, horizon, like.dtype, like.device)
         if key not in self._tiled:
-            self._tiled[key] = self._quadratic[start:stop].repeat(horizon).to(like.device, like.dtype)
+            values = self._quadratic if vector == "quadratic" else self._reference
+            self._tiled[key] = values[start:stop].repeat(horizon).to(like.device, like.dtype)
         return self._tiled[key]
 
     def _check(self, states: torch.Tensor, actions: torch.Tensor) -> None:

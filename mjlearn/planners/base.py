@@ -112,6 +112,9 @@ class Planner(ABC):
         self.generator = torch.Generator()
         self._white: dict[tuple[int, ...], Gaussian] = {}  # noise buffers by shape
         self._filters: dict[int, torch.Tensor] = {}  # AR(1) matrices by horizon
+        self._limits: dict[
+            tuple[int, ...], tuple[torch.Tensor, torch.Tensor]
+        ] = {}  # clamp bounds by row shape
         self.reset()
 
     def reset(self) -> None:
@@ -184,9 +187,11 @@ class Planner(ABC):
 
     def clamp(self, actions: torch.Tensor, out: bool = False) -> torch.Tensor:
         """Thrusts inside the actuator range, as the task would apply them (`out`: in place)."""
-        return torch.clamp(
-            actions, _per_row(self.low, actions), _per_row(self.high, actions), out=actions if out else None
-        )
+        shape = tuple(actions.shape[-2:]) if actions.dim() > 2 else ()
+        if shape not in self._limits:  # fixed per shape: tiled once
+            self._limits[shape] = (_per_row(self.low, actions), _per_row(self.high, actions))
+        low, high = self._limits[shape]
+        return torch.clamp(actions, low, high, out=actions if out else None)
 
     def nominal(self) -> torch.Tensor:
         """(T, 4) the last plan shifted one step (its last action repeated), or hover throughout."""
