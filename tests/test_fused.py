@@ -7,6 +7,7 @@ rounding; and float32 offsets must still resolve the Ionocraft's tiny steps.
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
@@ -19,6 +20,7 @@ from mjlearn.dynamics.offset import OffsetFreeDynamics, OffsetModel
 from mjlearn.errors import ConfigError
 from mjlearn.history import pad, shift
 from mjlearn.models import make_model
+from mjlearn.models.fused import FusedRollout
 from mjlearn.objectives import make_objective
 from mjlearn.planners import make_planner
 from mjlearn.planners.noise import Gaussian
@@ -82,39 +84,65 @@ def _assert_stepwise(model, x0, actions, member, context, fast):
     assert error < 1e-4, (model.robot, model.name, float(error))
 
 
+@contextmanager
+def tiles_of(model, rows: int | None):
+    """The model's fused rollout run in tiles of `rows` rows (None: its own, from the cache budget)."""
+    own = model._fused
+    model._fused = FusedRollout(model.folded(), tile_rows=rows) if rows else own
+    try:
+        yield
+    finally:
+        model._fused = own
+
+
+@pytest.mark.parametrize("tile_rows", [None, 3])  # all 20 rows at once, or tiles of 3 (4 of an ensemble's 4)
 @pytest.mark.parametrize("shuffled", [False, True])  # an ensemble's members as TS-inf spreads them, or not
-def test_fused_rollout_equals_predict_iterated_step_by_step(models, shuffled):
+def test_fused_rollout_equals_predict_iterated_step_by_step(models, shuffled, tile_rows):
     data, fitted = models
     for (robot_name, _, _), model in fitted.items():
-        robot = load_robot(robot_name)
-        x0 = torch.from_numpy(data[robot_name].observations[40])
-        actions = candidates(robot, 20, 8)
-        k, d = model.history, len(model.variables)
-        window = torch.from_numpy(data[robot_name].observations[40 - k : 40]) if k else None
-        if k:
-            window = torch.cat([window, torch.from_numpy(data[robot_name].actions[40 - k : 40])], dim=1)
-        member = torch.arange(20) % model.n_members if model.n_members > 1 else None
-        if member is not None and shuffled:
-            member = member[torch.randperm(20, generator=torch.Generator().manual_seed(3))]
-        fast = model.rollout(x0, actions, member, window)
-        assert fast.dtype == torch.float32 and fast.shape == (20, 8, d)
-        _assert_stepwise(model, x0, actions, member, window.expand(20, k, d + 4) if k else None, fast)
-        if k:  # one window per row, (R, K, d + 4), as a dataset's windows come
-            observed, acted = data[robot_name].observations, data[robot_name].actions
-            per_row = torch.stack(
-                [
-                    torch.from_numpy(np.concatenate([observed[i - k : i], acted[i - k : i]], 1))
-                    for i in range(40, 60)
-                ]
-            )
-            _assert_stepwise(model, x0, actions, member, per_row, model.rollout(x0, actions, member, per_row))
-        if k:  # no window: each row padded with [x0, its first action], as predict pads
-            padded = model.rollout(x0, actions, member, None)[:, 0]
-            first = model.predict(
-                x0.expand(20, -1), actions[:, 0], member, pad(x0.expand(20, -1), actions[:, 0], k)
-            )
-            step = (first - x0).abs().amax(dim=0)  # float32 rounding, relative to each column's change
-            assert ((padded.double() - (first - x0)).abs() <= 1e-4 * step + 1e-12).all()
+        with tiles_of(model, tile_rows):
+            _check_fused_rollout(data, robot_name, model, shuffled)
+
+
+def test_tile_rows_must_be_a_positive_integer(models):
+    _, fitted = models
+    model = next(iter(fitted.values()))
+    for bad in (0, -2, 2.5, "10"):
+        with pytest.raises(ConfigError, match="tile_rows"):
+            FusedRollout(model.folded(), tile_rows=bad)
+
+
+def _check_fused_rollout(data, robot_name, model, shuffled):
+    """The fused rollout of `model` from a dataset state against `predict` step by step."""
+    robot = load_robot(robot_name)
+    x0 = torch.from_numpy(data[robot_name].observations[40])
+    actions = candidates(robot, 20, 8)
+    k, d = model.history, len(model.variables)
+    window = torch.from_numpy(data[robot_name].observations[40 - k : 40]) if k else None
+    if k:
+        window = torch.cat([window, torch.from_numpy(data[robot_name].actions[40 - k : 40])], dim=1)
+    member = torch.arange(20) % model.n_members if model.n_members > 1 else None
+    if member is not None and shuffled:
+        member = member[torch.randperm(20, generator=torch.Generator().manual_seed(3))]
+    fast = model.rollout(x0, actions, member, window)
+    assert fast.dtype == torch.float32 and fast.shape == (20, 8, d)
+    _assert_stepwise(model, x0, actions, member, window.expand(20, k, d + 4) if k else None, fast)
+    if k:  # one window per row, (R, K, d + 4), as a dataset's windows come
+        observed, acted = data[robot_name].observations, data[robot_name].actions
+        per_row = torch.stack(
+            [
+                torch.from_numpy(np.concatenate([observed[i - k : i], acted[i - k : i]], 1))
+                for i in range(40, 60)
+            ]
+        )
+        _assert_stepwise(model, x0, actions, member, per_row, model.rollout(x0, actions, member, per_row))
+    if k:  # no window: each row padded with [x0, its first action], as predict pads
+        padded = model.rollout(x0, actions, member, None)[:, 0]
+        first = model.predict(
+            x0.expand(20, -1), actions[:, 0], member, pad(x0.expand(20, -1), actions[:, 0], k)
+        )
+        step = (first - x0).abs().amax(dim=0)  # float32 rounding, relative to each column's change
+        assert ((padded.double() - (first - x0)).abs() <= 1e-4 * step + 1e-12).all()
 
 
 def test_offset_free_rollout_on_the_fused_path_equals_the_shifted_model_step_by_step(models):

@@ -28,6 +28,10 @@ calls per step, and on a CPU the per-call overhead, not the arithmetic, is the c
   angles are fed;
 - an ensemble propagated TS-inf runs as E blocks of rows, one per member, in batched products, so each
   row goes through its own member only (computing every member for every row is E times the work).
+- on a CPU the rows run in tiles of at most ~1000 (`TILE_BYTES` of buffer and activations a tile):
+  each tile goes through the whole horizon while its activations stay in the core's L2 cache; one
+  pass over 5000 rows spills them (2 MB a layer) and took ~15 % longer (`mjlearn bench`'s 5000 x 20).
+  A GPU takes all rows at once.
 
 An offset-free correction d (mjlearn.dynamics.offset) is added to the last layer's bias, so every
 step's change carries it at no cost per step. Results equal `predict`'s to float32 rounding
@@ -41,6 +45,8 @@ from dataclasses import dataclass
 import torch
 
 from mjlearn.errors import ConfigError
+
+TILE_BYTES = 1 << 20  # a tile's working set on a CPU: half a typical core's L2 cache
 
 
 @dataclass(frozen=True)
@@ -190,8 +196,11 @@ class FusedRollout:
     asks for the same N x T at every decision), so a step costs its arithmetic calls only.
     """
 
-    def __init__(self, network: FoldedNetwork):
-        self.net = network
+    def __init__(self, network: FoldedNetwork, tile_rows: int | None = None):
+        """`tile_rows`: rows a tile on a CPU (None: as many as fit `TILE_BYTES`; see the module docstring)."""
+        if tile_rows is not None and not (isinstance(tile_rows, int) and tile_rows >= 1):
+            raise ConfigError(f"tile_rows must be an integer >= 1 or None, got {tile_rows!r}")
+        self.net, self.tile_rows = network, tile_rows
         self._buffers: dict[tuple, _Buffers] = {}
 
     def run(
@@ -217,7 +226,10 @@ class FusedRollout:
         rows, horizon, _ = actions.shape
         key = (rows, horizon, actions.device)
         if key not in self._buffers:
-            self._buffers[key] = _Buffers(net, blocks, rows // blocks, horizon, x0.shape[-1], actions.device)
+            tile = self.tile_rows or _tile_rows(net, blocks, actions.device)
+            self._buffers[key] = _Buffers(
+                net, blocks, rows // blocks, horizon, x0.shape[-1], tile, actions.device
+            )
         b = self._buffers[key]
         x0 = x0.double()
         b.actions.copy_(b.columns(actions))
@@ -232,16 +244,17 @@ class FusedRollout:
             torch.add(last[..., :, -1], torch.cat([offset, offset @ net.select]), out=b.bias)
             last = b.last
         product, accumulate, first, hidden = net.product, net.accumulate, b.first, net.hidden
-        entry, units, carry, activations = b.entry, b.units, b.carry, b.activations
-        for features, after, trig, half in b.steps:
-            product(first, features, out=entry)
-            h = units.relu_()
-            for weight, out in zip(hidden, activations):
-                h = product(weight, h, out=out).relu_()
-            accumulate(carry, last, h, out=after)  # e_{t+1}, [e / 2, e] of its angles: carry + change
-            if trig is not None:  # [sin^2(e/2), sin e] in place, on contiguous rows
-                trig.sin_()
-                half.mul_(half)
+        for tile in b.tiles:  # each through the whole horizon, its activations kept in cache
+            entry, units, carry, activations = tile.entry, tile.units, tile.carry, tile.activations
+            for features, after, trig, half in tile.steps:
+                product(first, features, out=entry)
+                h = units.relu_()
+                for weight, out in zip(hidden, activations):
+                    h = product(weight, h, out=out).relu_()
+                accumulate(carry, last, h, out=after)  # e_{t+1}, [e / 2, e] of its angles: carry + change
+                if trig is not None:  # [sin^2(e/2), sin e] in place, on contiguous rows
+                    trig.sin_()
+                    half.mul_(half)
         return b.result(destinations)
 
     def _fill_window(self, b: _Buffers, x0: torch.Tensor, window: torch.Tensor | None) -> None:
@@ -264,8 +277,8 @@ class FusedRollout:
 class _Buffers:
     """One rollout shape's buffer, laid out (.., K + T + 1, G, R / E) step-major, its activations and views."""
 
-    def __init__(self, net: FoldedNetwork, blocks: int, block: int, horizon: int, d: int, device):
-        k, width, c = net.history, net.width, net.carry
+    def __init__(self, net: FoldedNetwork, blocks: int, block: int, horizon: int, d: int, tile: int, device):
+        k, width = net.history, net.width
         a = (width - d - 5) // 2
         lead = () if blocks == 1 else (blocks,)
         self.blocks, self.block = blocks, block
@@ -279,25 +292,17 @@ class _Buffers:
         self.first = net.first.clone()  # with private x0-dependent columns, set at each call
         self.last = net.last.clone()  # with a private bias column, shifted by a call's offset
         self.bias = self.last[..., :, -1]
-        units = self.first.shape[-2]
         slots = self.first.view(*self.first.shape[:-1], k + 1, width)
         self.moving = slots[..., 4 + d :]  # [sin^2(e/2), sin e, 1] columns of every slot
-        self.entry = torch.empty(*lead, units, block, dtype=torch.float32, device=device)
-        self.carry, self.units = self.entry[..., :c, :], self.entry[..., c:, :]
-        self.activations = [
-            torch.empty(*lead, w.shape[-2], block, dtype=torch.float32, device=device) for w in net.hidden
-        ]
-        self.steps = []
-        for t in range(horizon):
-            after = self.data[..., k + t + 1, 4 : 4 + c, :]  # the next step's [e, [e / 2, e] of angles]
-            self.steps.append(
-                (
-                    self.data[..., t : t + k + 1, :, :].flatten(-3, -2),  # the window and the current step
-                    after,
-                    after[..., d:, :] if a else None,
-                    after[..., d : d + a, :] if a else None,  # its sin(e/2) rows
-                )
-            )
+        # tiles of near-equal width: at most two widths, one set of activations each
+        count = -(-block // tile)
+        bounds = [i * block // count for i in range(count + 1)]
+        scratch: dict[int, _Activations] = {}
+        self.tiles = []
+        for low, high in zip(bounds, bounds[1:]):
+            if high - low not in scratch:
+                scratch[high - low] = _Activations(net, lead, high - low, device)
+            self.tiles.append(_Tile(scratch[high - low], self.data[..., low:high], k, horizon, d, a))
         self._offsets = self.data[..., k + 1 :, plain, :]  # (.., T, d, R / E)
         rows = torch.arange(block * blocks, device=device)
         self._interleaved = (rows % block) * blocks + rows // block  # block e's row i -> row i E + e
@@ -325,3 +330,43 @@ class _Buffers:
         if destinations is None:  # into `out`: a reshape may be a view of the buffer (one row a block)
             return out.view(grouped.shape).copy_(grouped).view(out.shape)
         return out.index_copy_(0, destinations, grouped.reshape(out.shape))
+
+
+class _Activations:
+    """A tile's first-layer outputs ([carry, hidden, unit]) and hidden activations, (.., units, n)."""
+
+    def __init__(self, net: FoldedNetwork, lead: tuple[int, ...], n: int, device):
+        f32 = {"dtype": torch.float32, "device": device}
+        self.entry = torch.empty(*lead, net.first.shape[-2], n, **f32)
+        self.carry, self.units = self.entry[..., : net.carry, :], self.entry[..., net.carry :, :]
+        self.activations = [torch.empty(*lead, w.shape[-2], n, **f32) for w in net.hidden]
+
+
+class _Tile:
+    """A tile's activations and, per step, its views of the buffer: the first product's input (the
+    window and the current step) and the next step's rows the last layer writes."""
+
+    def __init__(self, scratch: _Activations, data: torch.Tensor, k: int, horizon: int, d: int, a: int):
+        self.entry, self.carry, self.units = scratch.entry, scratch.carry, scratch.units
+        self.activations = scratch.activations
+        c = scratch.carry.shape[-2]
+        self.steps = []
+        for t in range(horizon):
+            after = data[..., k + t + 1, 4 : 4 + c, :]  # the next step's [e, [e / 2, e] of angles]
+            self.steps.append(
+                (
+                    data[..., t : t + k + 1, :, :].flatten(-3, -2),  # the window and the current step
+                    after,
+                    after[..., d:, :] if a else None,
+                    after[..., d : d + a, :] if a else None,  # its sin(e/2) rows
+                )
+            )
+
+
+def _tile_rows(net: FoldedNetwork, members: int, device: torch.device) -> int:
+    """Rows a tile: all of them on a GPU; on a CPU as many as keep a step's working set (its input,
+    first-layer outputs, hidden activations and output rows, every member's) within `TILE_BYTES`."""
+    if device.type != "cpu":
+        return 2**62
+    floats = net.first.shape[-1] + net.first.shape[-2] + sum(w.shape[-2] for w in net.hidden) + net.carry
+    return max(1, TILE_BYTES // (4 * floats * members))
