@@ -226,7 +226,7 @@ class FusedRollout:
         rows, horizon, _ = actions.shape
         key = (rows, horizon, actions.device)
         if key not in self._buffers:
-            tile = self.tile_rows or _tile_rows(net, blocks, actions.device)
+            tile = self.tile_rows or rows_per_tile(net, blocks, actions.device)
             self._buffers[key] = _Buffers(
                 net, blocks, rows // blocks, horizon, x0.shape[-1], tile, actions.device
             )
@@ -363,7 +363,7 @@ class _Tile:
             )
 
 
-def _tile_rows(net: FoldedNetwork, members: int, device: torch.device) -> int:
+def rows_per_tile(net: FoldedNetwork, members: int, device: torch.device) -> int:
     """Rows a tile: all of them on a GPU; on a CPU as many as keep a step's working set (its input,
     first-layer outputs, hidden activations and output rows, every member's) within `TILE_BYTES`."""
     if device.type != "cpu":
