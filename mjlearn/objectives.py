@@ -201,19 +201,19 @@ class Objective:
         angles = self._angle_index
         if angles is not None:
             start[angles] = wrap_angle(start[angles])
-        weights = self._repeated("quadratic", 0, d, horizon, offsets)
+        quadratic = self._quadratic[:d].to(start.device)
         # cost of a step = sum w (s + e)^2 with s = x0 - reference: staying at x0 costs sum w s^2
-        # (float64, once), and the candidates differ by sum w e (e + 2 s), which float32 holds to its
-        # own precision however small the steps e are
-        still = horizon * float(start.square() @ self._quadratic[:d].to(start.device))
+        # (float64, once), and the candidates differ by sum w e^2 + 2 w s e: one square of the offsets
+        # and two products over them, which float32 holds to its own precision however small e is
+        still = horizon * float(start.square() @ quadratic)
         s = start.to(offsets.dtype)
-        # s repeated over the horizon: broadcast over the candidates only (a (d,) operand would make the
-        # elementwise loop d long)
-        change = torch.add(offsets, s.expand(horizon, d).contiguous(), alpha=2.0).mul_(offsets)
+        weights = self._repeated("quadratic", 0, d, horizon, offsets)
+        state = _over_horizon(offsets.square(), weights)
+        state.add_(_over_horizon(offsets, torch.mul(weights.view(horizon, d), s).view(-1)), alpha=2.0)
         if angles is not None and _leaves_pi(offsets[..., angles], s[angles]):
-            # wrapped offsets from the reference: (s + e) wrapped, squared, minus s^2
-            change[..., angles] = wrap_angle(offsets[..., angles] + s[angles]).square_() - s[angles].square()
-        state = _over_horizon(change, weights)
+            # wrapped offsets from the reference: the cost of (s + e) wrapped instead of s + e
+            wrapped = _wrapping(_shifted(offsets, angles, s[angles]))
+            state += _over_horizon(wrapped, weights.view(horizon, d)[:, angles].reshape(-1))
         if particles > 1:
             state = state.view(-1, particles).mean(dim=1)
         if actions.stride(1) == 0:  # one action held over the horizon (Algorithm 1): cost it once
@@ -321,6 +321,22 @@ def _leaves_pi(offsets: torch.Tensor, start: torch.Tensor) -> bool:
         [offsets.amin(), offsets.amax(), start.min(), start.max()]
     ).tolist()
     return not (start_high + high < math.pi and start_low + low >= -math.pi)  # NaN offsets: wrap, as before
+
+
+def _shifted(values: torch.Tensor, columns: slice | torch.Tensor, shift: torch.Tensor) -> torch.Tensor:
+    """(N, T, c) `values[..., columns] + shift`, computed in the values' own layout: over a step-major
+    view, a (c,) operand would make the elementwise loop c long (~2x slower)."""
+    by_step = values.permute(1, 2, 0)  # (T, d, N)
+    if by_step.is_contiguous():
+        return (by_step[:, columns] + shift[:, None]).permute(2, 0, 1)
+    return values[..., columns] + shift
+
+
+def _wrapping(angles: torch.Tensor) -> torch.Tensor:
+    """wrap(x)^2 - x^2 for angles x: what wrapping into [-pi, pi) changes of their squares; exactly 0
+    for |x| < pi (x - 2 pi k with k = round(x / 2 pi) = 0), so unwrapped angles are costed as they were."""
+    shift = torch.round(angles * (0.5 / math.pi)).mul_(2.0 * math.pi)
+    return torch.sub(shift, angles, alpha=2.0).mul_(shift)  # (x - shift)^2 - x^2
 
 
 def _over_horizon(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
