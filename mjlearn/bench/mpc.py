@@ -144,7 +144,7 @@ def _products_ms(model, rows: int, horizon: int, repeats: int) -> float:
     net = model.folded()
     lead = () if net.members == 1 else (net.members,)
     block = rows // net.members
-    tile = min(block, rows_per_tile(net, net.members, torch.device("cpu")))
+    tile = min(block, rows_per_tile(net, torch.device("cpu")))
     layers = (net.first, *net.hidden, net.last)
     inputs = torch.randn(*lead, net.first.shape[-1], block)
     outputs = [torch.empty(*lead, layer.shape[-2], tile) for layer in layers]

@@ -28,10 +28,10 @@ calls per step, and on a CPU the per-call overhead, not the arithmetic, is the c
   angles are fed;
 - an ensemble propagated TS-inf runs as E blocks of rows, one per member, in batched products, so each
   row goes through its own member only (computing every member for every row is E times the work).
-- on a CPU the rows run in tiles of at most ~1000 (`TILE_BYTES` of buffer and activations a tile):
-  each tile goes through the whole horizon while its activations stay in the core's L2 cache; one
-  pass over 5000 rows spills them (2 MB a layer) and took ~15 % longer (`mjlearn bench`'s 5000 x 20).
-  A GPU takes all rows at once.
+- on a CPU the rows run in tiles of at most ~1000 (`TILE_BYTES` of buffer and activations a tile,
+  within each member's block): each tile goes through the whole horizon while its activations stay
+  in the core's L2 cache; one pass over 5000 rows spills them (2 MB a layer) and made the rollout at
+  5000 x 20 take 15-30 % longer (a decision 6-8 %). A GPU takes all rows at once.
 
 An offset-free correction d (mjlearn.dynamics.offset) is added to the last layer's bias, so every
 step's change carries it at no cost per step. Results equal `predict`'s to float32 rounding
@@ -226,7 +226,7 @@ class FusedRollout:
         rows, horizon, _ = actions.shape
         key = (rows, horizon, actions.device)
         if key not in self._buffers:
-            tile = self.tile_rows or rows_per_tile(net, blocks, actions.device)
+            tile = self.tile_rows or rows_per_tile(net, actions.device)
             self._buffers[key] = _Buffers(
                 net, blocks, rows // blocks, horizon, x0.shape[-1], tile, actions.device
             )
@@ -363,10 +363,11 @@ class _Tile:
             )
 
 
-def rows_per_tile(net: FoldedNetwork, members: int, device: torch.device) -> int:
-    """Rows a tile: all of them on a GPU; on a CPU as many as keep a step's working set (its input,
-    first-layer outputs, hidden activations and output rows, every member's) within `TILE_BYTES`."""
+def rows_per_tile(net: FoldedNetwork, device: torch.device) -> int:
+    """Rows a tile (of each member's block): all of them on a GPU; on a CPU as many as keep a step's
+    working set (its input, first-layer outputs, hidden activations and output rows) within
+    `TILE_BYTES`. An ensemble's batched products run member by member, so the budget is a member's."""
     if device.type != "cpu":
         return 2**62
     floats = net.first.shape[-1] + net.first.shape[-2] + sum(w.shape[-2] for w in net.hidden) + net.carry
-    return max(1, TILE_BYTES // (4 * floats * members))
+    return max(1, TILE_BYTES // (4 * floats))
