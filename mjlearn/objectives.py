@@ -315,7 +315,7 @@ class Objective:
 
 def _leaves_pi(offsets: torch.Tensor, start: torch.Tensor) -> bool:
     """Whether some angle start + offset may lie outside [-pi, pi), so that wrapping changes a cost (near
-    hover it never does: the unwrapped e (e + 2 s) is then both exact and ~5 elementwise passes cheaper)."""
+    hover it never does, and the wrap's correction, ~6 elementwise passes over the angles, is skipped)."""
     # amin/amax: aminmax copies a strided view first (5-10x slower); one read of the four bounds
     low, high, start_low, start_high = torch.stack(
         [offsets.amin(), offsets.amax(), start.min(), start.max()]
