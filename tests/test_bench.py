@@ -59,3 +59,34 @@ def test_quick_bench_writes_every_figure(tmp_path):
         if any(tag in name.rsplit(".", 1)[-1] for tag in POSITIVE):
             assert value > 0, name
     assert "loop_vs_dm_control.ratio" in done.stdout  # the table names every figure
+
+
+AB = SCRIPT.with_name("ab_decisions.py")
+
+
+def test_ab_decisions_times_an_exported_commit_against_this_checkout(tmp_path):
+    out = tmp_path / "ab.json"
+    done = subprocess.run(
+        [sys.executable, str(AB), "--before", "HEAD", "--pairs", "4", "--out", str(out), "mlp:shooting:20:3"],
+        capture_output=True,
+        text=True,
+        timeout=DEADLINE_S,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    results = json.loads(out.read_text())
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=AB.parents[1], capture_output=True, text=True)
+    assert results["before"] == results["after"] == head.stdout.strip()
+    row = results["cases"]["mlp:shooting:20:3"]
+    assert row["pairs"] == 4 and row["before_ms"] > 0 and row["after_ms"] > 0
+    assert row["ratio_q25"] <= row["ratio"] <= row["ratio_q75"]
+
+
+def test_ab_decisions_refuses_an_unknown_commit_in_one_line():
+    done = subprocess.run(
+        [sys.executable, str(AB), "--before", "no-such-commit", "mlp:shooting:20:3"],
+        capture_output=True,
+        text=True,
+        timeout=DEADLINE_S,
+    )
+    assert done.returncode == 1 and "Traceback" not in done.stderr
+    assert done.stderr.strip() == "ab_decisions: 'no-such-commit' is not a commit of this repository"
