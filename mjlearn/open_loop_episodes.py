@@ -106,8 +106,9 @@ class OpenLoopRunner:
         draws = list(physics) if physics is not None else [NOMINAL] * n_ep
         models = self._models(draws) if self.task.variation is not None else None
         start_states, first = self.start(initial_states, models)
-        control_seq = np.repeat(applied, self.n_sub, axis=1)
-        control_seq = np.concatenate([control_seq, control_seq[:, -1:]], axis=1)  # +1: sensors at the end
+        control_seq = np.empty((n_ep, steps * self.n_sub + 1, 4))  # +1 step: sensors at the end
+        control_seq[:, :-1].reshape(n_ep, steps, self.n_sub, 4)[:] = applied[:, :, None]
+        control_seq[:, -1] = applied[:, -1]
         with mj_rollout.Rollout(nthread=self.nthread) as runner:
             physics_states, sensordata = runner.rollout(
                 models or self.model, self.datas, start_states, control_seq
@@ -123,17 +124,21 @@ class OpenLoopRunner:
         lengths, reasons, diverged = self._ends(states, start_states, physics_states[:, : steps * self.n_sub])
         records = []
         readings["state"] = states
+        # every episode's rows from its first one (views of one array per reading, not a copy each)
+        whole = {k: np.concatenate([first[k][:, None], v], axis=1) for k, v in readings.items()}
+        clock = np.concatenate([start_states[:, :1], boundary[..., 0]], axis=1)
+        clipped_by = np.cumsum(np.any(applied != acting, axis=-1), axis=1)  # clipped actions up to a step
         for e in range(n_ep):
             n = int(lengths[e])
-            episode = {k: np.concatenate([first[k][e : e + 1], v[e, :n]]) for k, v in readings.items()}
-            times = np.concatenate([start_states[e, :1], boundary[e, :n, 0]])
+            episode = {k: v[e, : n + 1] for k, v in whole.items()}
+            times = clock[e, : n + 1]
             if observer is None:
                 seen = episode["state"]
             else:
                 observer.reset(None if observer_seeds is None else observer_seeds[e])
                 seen = observer.measure(episode, times)
             tried = n + int(diverged[e])  # the loop clips (and counts) the action of a diverging step too
-            clipped = int(np.any(applied[e, :tried] != acting[e, :tried], axis=-1).sum())
+            clipped = int(clipped_by[e, tried - 1]) if tried else 0
             record = EpisodeRecord(
                 steps=n,
                 seconds=n * self.env.control_timestep(),
