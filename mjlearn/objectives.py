@@ -217,10 +217,9 @@ class Objective:
         if particles > 1:
             state = state.view(-1, particles).mean(dim=1)
         if actions.stride(1) == 0:  # one action held over the horizon (Algorithm 1): cost it once
+            # (a pass over the stride-0 horizon is ~7x slower than over contiguous actions)
             moves = torch.sub(actions[:, 0], reference[d:].to(actions.dtype)).square_()
-            effort = (
-                moves @ self._repeated("quadratic", d, d + 4, 1, moves)
-            ) * horizon  # stride 0: ~7x slower
+            effort = horizon * (moves @ self._repeated("quadratic", d, d + 4, 1, moves))
         else:
             hover = self._repeated("reference", d, d + 4, horizon, actions).view(horizon, 4)
             moves = torch.sub(actions, hover).square_()

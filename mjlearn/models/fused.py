@@ -62,9 +62,8 @@ class FoldedNetwork:
     first: torch.Tensor  # (.., c + H + 1, S * G) float32: [carry, hidden, unit] from every slot's
     # features (the x0-dependent columns set per call); carry (c = d + 2a): e_t plus a linear skip's
     # change, then [e / 2, e] of each fed angle of it
-    moving: (
-        torch.Tensor
-    )  # (E (c + H + 1) S (2a + 1), 1 + d + 2a) float64: those columns from [1, x0, cos, sin]
+    # (E (c + H + 1) S (2a + 1), 1 + d + 2a) float64: those columns from [1, x0, cos, sin]
+    moving: torch.Tensor
     hidden: tuple[torch.Tensor, ...]  # (.., H' + 1, H + 1) float32, bias in the last column
     last: torch.Tensor  # (.., c, H + 1) float32: output layer onto the carry, bias in the last column
     select: torch.Tensor  # (d, 2a) float32: [e / 2, e] of each fed angle from the offsets
@@ -244,14 +243,14 @@ class FusedRollout:
             torch.add(last[..., :, -1], torch.cat([offset, offset @ net.select]), out=b.bias)
             last = b.last
         product, accumulate, first, hidden = net.product, net.accumulate, b.first, net.hidden
-        for tile in b.tiles:  # each through the whole horizon, its activations kept in cache
-            entry, units, carry, activations = tile.entry, tile.units, tile.carry, tile.activations
-            for features, after, trig, half in tile.steps:
-                product(first, features, out=entry)
-                h = units.relu_()
-                for weight, out in zip(hidden, activations):
+        for tile, steps in b.tiles:  # each through the whole horizon, its activations kept in cache
+            for features, after, trig, half in steps:
+                product(first, features, out=tile.entry)
+                h = tile.units.relu_()
+                for weight, out in zip(hidden, tile.activations):
                     h = product(weight, h, out=out).relu_()
-                accumulate(carry, last, h, out=after)  # e_{t+1}, [e / 2, e] of its angles: carry + change
+                # e_{t+1} and [e / 2, e] of its angles: the carry plus the change
+                accumulate(tile.carry, last, h, out=after)
                 if trig is not None:  # [sin^2(e/2), sin e] in place, on contiguous rows
                     trig.sin_()
                     half.mul_(half)
@@ -298,11 +297,13 @@ class _Buffers:
         count = -(-block // tile)
         bounds = [i * block // count for i in range(count + 1)]
         scratch: dict[int, _Activations] = {}
-        self.tiles = []
+        self.tiles: list[tuple[_Activations, list[tuple]]] = []  # (activations, per-step views) a tile
         for low, high in zip(bounds, bounds[1:]):
             if high - low not in scratch:
                 scratch[high - low] = _Activations(net, lead, high - low, device)
-            self.tiles.append(_Tile(scratch[high - low], self.data[..., low:high], k, horizon, d, a))
+            self.tiles.append(
+                (scratch[high - low], _step_views(self.data[..., low:high], k, horizon, d, a, net.carry))
+            )
         self._offsets = self.data[..., k + 1 :, plain, :]  # (.., T, d, R / E)
         rows = torch.arange(block * blocks, device=device)
         self._interleaved = (rows % block) * blocks + rows // block  # block e's row i -> row i E + e
@@ -342,25 +343,21 @@ class _Activations:
         self.activations = [torch.empty(*lead, w.shape[-2], n, **f32) for w in net.hidden]
 
 
-class _Tile:
-    """A tile's activations and, per step, its views of the buffer: the first product's input (the
-    window and the current step) and the next step's rows the last layer writes."""
-
-    def __init__(self, scratch: _Activations, data: torch.Tensor, k: int, horizon: int, d: int, a: int):
-        self.entry, self.carry, self.units = scratch.entry, scratch.carry, scratch.units
-        self.activations = scratch.activations
-        c = scratch.carry.shape[-2]
-        self.steps = []
-        for t in range(horizon):
-            after = data[..., k + t + 1, 4 : 4 + c, :]  # the next step's [e, [e / 2, e] of angles]
-            self.steps.append(
-                (
-                    data[..., t : t + k + 1, :, :].flatten(-3, -2),  # the window and the current step
-                    after,
-                    after[..., d:, :] if a else None,
-                    after[..., d : d + a, :] if a else None,  # its sin(e/2) rows
-                )
+def _step_views(data: torch.Tensor, k: int, horizon: int, d: int, a: int, c: int) -> list[tuple]:
+    """Per step, a tile's views of the buffer: the first product's input (the window and the current
+    step), the next step's carry rows the last layer writes, and their sine rows (all and sin(e/2))."""
+    steps = []
+    for t in range(horizon):
+        after = data[..., k + t + 1, 4 : 4 + c, :]  # the next step's [e, [e / 2, e] of angles]
+        steps.append(
+            (
+                data[..., t : t + k + 1, :, :].flatten(-3, -2),  # the window and the current step
+                after,
+                after[..., d:, :] if a else None,
+                after[..., d : d + a, :] if a else None,
             )
+        )
+    return steps
 
 
 def rows_per_tile(net: FoldedNetwork, device: torch.device) -> int:

@@ -112,9 +112,8 @@ class Planner(ABC):
         self.generator = torch.Generator()
         self._white: dict[tuple[int, ...], Gaussian] = {}  # noise buffers by shape
         self._filters: dict[int, torch.Tensor] = {}  # AR(1) matrices by horizon
-        self._limits: dict[
-            tuple[int, ...], tuple[torch.Tensor, torch.Tensor]
-        ] = {}  # clamp bounds by row shape
+        # clamp bounds by row shape
+        self._limits: dict[tuple[int, ...], tuple[torch.Tensor, torch.Tensor]] = {}
         self.reset()
 
     def reset(self) -> None:
