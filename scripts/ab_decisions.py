@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import io
+import itertools
 import json
 import re
 import subprocess
@@ -63,7 +64,7 @@ def decision(package: str, case: str):
         robot, controller, observations = mpc._stack_controller(case.split(":", 1)[1], "mlp", True)
         controller.reset()
         pending = np.tile(robot.hover_thrust, (robot.control_latency, 1))
-        steps = iter(range(10**9))
+        steps = itertools.count()
 
         def act() -> None:
             x = observations[next(steps) % len(observations)]
