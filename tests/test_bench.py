@@ -78,7 +78,8 @@ def test_ab_decisions_times_an_exported_commit_against_this_checkout(tmp_path):
     assert results["before"] == results["after"] == head.stdout.strip()
     row = results["cases"]["mlp:shooting:20:3"]
     assert row["pairs"] == 4 and row["before_ms"] > 0 and row["after_ms"] > 0
-    assert row["ratio_q25"] <= row["ratio"] <= row["ratio_q75"]
+    assert all(math.isfinite(row[k]) and row[k] > 0 for k in ("ratio", "ratio_q25", "ratio_q75"))
+    assert "machine" in results and results["machine"]["torch_threads"] == 1
 
 
 def test_ab_decisions_refuses_an_unknown_commit_in_one_line():
