@@ -314,12 +314,13 @@ class Objective:
 
 def _leaves_pi(offsets: torch.Tensor, start: torch.Tensor) -> bool:
     """Whether some angle start + offset may lie outside [-pi, pi), so that wrapping changes a cost (near
-    hover it never does, and the wrap's correction, ~6 elementwise passes over the angles, is skipped)."""
-    # amin/amax: aminmax copies a strided view first (5-10x slower); one read of the four bounds
-    low, high, start_low, start_high = torch.stack(
-        [offsets.amin(), offsets.amax(), start.min(), start.max()]
-    ).tolist()
-    return not (start_high + high < math.pi and start_low + low >= -math.pi)  # NaN offsets: wrap, as before
+    hover it never does, and the wrap's correction, ~6 elementwise passes over the angles, is skipped).
+
+    Bounded by max |s| + max |e| (the correction is exact, so a loose bound costs time, never a wrong
+    cost): one pass over the offsets, where their min and max over a strided view of candidate-major
+    offsets (an ensemble's) took 4x longer."""
+    reach = float(offsets.abs().amax()) + float(start.abs().amax())
+    return not reach < math.pi  # NaN offsets: wrap, as before
 
 
 def _shifted(values: torch.Tensor, columns: slice | torch.Tensor, shift: torch.Tensor) -> torch.Tensor:

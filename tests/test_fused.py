@@ -291,6 +291,37 @@ def test_ensemble_rollout_needs_a_member_per_row_and_even_members(models):
         model.rollout(x0, actions, torch.zeros(10, dtype=torch.long))
     with pytest.raises(ConfigError, match="x0"):
         model.rollout(torch.zeros(5), actions, torch.arange(10) % 5)
+    with pytest.raises(ConfigError, match="not both"):
+        model.rollout(x0, actions, torch.arange(10) % 5, every_member=True)
+
+
+@pytest.mark.parametrize("per_row_window", [False, True])
+def test_every_member_rollout_is_each_row_repeated_once_per_member(models, per_row_window):
+    """TS-inf with one particle per member: every row through each member equals E copies of each row
+    spread over the members (row r's member e at r E + e), to the bit."""
+    data, fitted = models
+    observed, acted = data["crazyflie"].observations, data["crazyflie"].actions
+    for key in (("history", "layers"), ("linear_skip", "layers")):
+        model = fitted[("crazyflie", "ensemble", key)]
+        members, k = model.n_members, model.history
+        x0, actions = torch.from_numpy(observed[40]), candidates(CRAZYFLIE, 12, 5)
+        window = None
+        if k:
+            rows = [np.concatenate([observed[i - k : i], acted[i - k : i]], 1) for i in range(40, 52)]
+            window = torch.from_numpy(np.stack(rows) if per_row_window else rows[0])
+        each = model.rollout(x0, actions, window=window, every_member=True)
+        repeated_window = window
+        if window is not None and window.dim() == 3:
+            repeated_window = window.repeat_interleave(members, dim=0)
+        spread = model.rollout(
+            x0,
+            actions.repeat_interleave(members, dim=0),
+            torch.arange(12 * members) % members,
+            repeated_window,
+        )
+        assert each.shape == (12 * members, 5, 12)
+        assert torch.equal(each, spread)
+        assert (each[0::members] - each[1::members]).abs().max() > 0  # the members do differ
 
 
 @pytest.mark.parametrize("n", [4, 16, 40, 4000, 4004, 40_004])

@@ -67,9 +67,11 @@ class HorizonModel(OneStepModel, Protocol):
         member: torch.Tensor | None = None,
         window: torch.Tensor | None = None,
         offset: torch.Tensor | None = None,
+        every_member: bool = False,
     ) -> torch.Tensor:
         """(R, T, d) offsets x_t - x0 for (R, T, 4) actions from x0 (d,); `member` (R,) kept per row;
-        `offset` (d,) added to every step's predicted change."""
+        `offset` (d,) added to every step's predicted change; `every_member`: each row through every
+        one of an ensemble's E members instead, (R E, T, d) out with member e's of row r at r E + e."""
         ...
 
 

@@ -85,15 +85,22 @@ class ModelDynamics(TrajectoryDynamics):
         rows = n * self.particles
         x0 = x0.to(self.device, torch.float64)
         actions = actions.to(self.device)
-        if self.particles > 1:
-            actions = actions.repeat_interleave(self.particles, dim=0)
         if self._horizons and rows % self.members == 0:
-            member = self._spread_members(rows) if self.propagation == "tsinf" else None
-            offsets = self.model.rollout(x0, actions, member, self._checked(window))
+            window = self._checked(window)
+            if self.propagation == "tsinf" and self.particles == self.members:
+                # the spread gives particle p of every candidate to member p: every row through every
+                # member, rather than P copies of each row sorted into the members' blocks
+                offsets = self.model.rollout(x0, actions, window=window, every_member=True)
+            else:
+                member = self._spread_members(rows) if self.propagation == "tsinf" else None
+                repeated = actions.repeat_interleave(self.particles, dim=0) if self.particles > 1 else actions
+                offsets = self.model.rollout(x0, repeated, member, window)
             variance = None
             if self.variance and self.particles > 1:
                 variance = offsets.view(n, self.particles, horizon, -1).var(dim=1)
             return Prediction(offsets, self.particles, variance, origin=x0, angles=self.angles)
+        if self.particles > 1:
+            actions = actions.repeat_interleave(self.particles, dim=0)
         x = x0.expand(rows, -1)
         per_step = actions.transpose(0, 1).contiguous()  # (T, rows, 4): each step's batch is contiguous
         context = self._first_window(window, x, per_step[0])

@@ -109,8 +109,9 @@ class OffsetHorizonModel(OffsetModel):
         actions: torch.Tensor,
         member: torch.Tensor | None = None,
         window: torch.Tensor | None = None,
+        every_member: bool = False,
     ) -> torch.Tensor:
-        return self.model.rollout(x0, actions, member, window, offset=self._offset)
+        return self.model.rollout(x0, actions, member, window, offset=self._offset, every_member=every_member)
 
 
 class OffsetFreeDynamics(TrajectoryDynamics):

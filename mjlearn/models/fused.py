@@ -210,19 +210,24 @@ class FusedRollout:
         blocks: int,
         offset: torch.Tensor | None = None,
         destinations: torch.Tensor | None = None,
+        shared: bool = False,
     ) -> torch.Tensor:
         """(R, T, 4) actions from x0 (d,) -> (R, T, d) float32 offsets x_t - x0 after each step.
 
         `window`: the (K, d + 4) float64 rows before x0 (mjlearn.history), shared by every row, or
         (R, K, d + 4) one per row, or None to pad each row with [x0, its first action]. `blocks`:
         the rows are E consecutive blocks of R / E rows, block e predicted by member e (TS-inf); 1
-        for an MLP. `offset` (d,): a constant added to every step's change (offset-free MPC's
-        disturbance estimate), folded into the last layer's bias. `destinations` (R,): for E blocks,
-        the result's row that each input row's prediction goes to (None: the same). The result is a new
-        tensor, laid out step-major for one block (a (T, d, R) tensor's view), candidate-major for E.
+        for an MLP. `shared`: instead, every block is all R rows (and a per-row window's), so R E rows
+        come out, block e's row i at i E + e. `offset` (d,): a constant added to every step's change
+        (offset-free MPC's disturbance estimate), folded into the last layer's bias. `destinations`
+        (R,): for E blocks, the result's row that each input row's prediction goes to (None: the same).
+        The result is a new tensor, laid out step-major for one block (a (T, d, R) tensor's view),
+        candidate-major for E.
         """
         net = self.net
         rows, horizon, _ = actions.shape
+        if shared:
+            rows, destinations = rows * blocks, None
         key = (rows, horizon, actions.device)
         if key not in self._buffers:
             tile = self.tile_rows or rows_per_tile(net, actions.device)
@@ -231,9 +236,9 @@ class FusedRollout:
             )
         b = self._buffers[key]
         x0 = x0.double()
-        b.actions.copy_(b.columns(actions))
+        b.actions.copy_(b.columns(actions, shared))
         if net.history:
-            self._fill_window(b, x0, window)
+            self._fill_window(b, x0, window, shared)
         theta0 = x0[net.angles]
         at = torch.cat([x0.new_ones(1), x0, torch.cos(theta0), torch.sin(theta0)])
         b.moving.copy_((net.moving @ at).view(b.moving.shape))  # the first layer's columns for this x0
@@ -254,9 +259,9 @@ class FusedRollout:
                 if trig is not None:  # [sin^2(e/2), sin e] in place, on contiguous rows
                     trig.sin_()
                     half.mul_(half)
-        return b.result(destinations)
+        return b.result(b.interleaved if shared else destinations)
 
-    def _fill_window(self, b: _Buffers, x0: torch.Tensor, window: torch.Tensor | None) -> None:
+    def _fill_window(self, b: _Buffers, x0: torch.Tensor, window: torch.Tensor | None, shared: bool) -> None:
         net, d = self.net, x0.shape[-1]
         if window is None:  # no past: every slot is the row [x0, u0] of its own candidate
             b.past_offsets.zero_()
@@ -265,7 +270,7 @@ class FusedRollout:
                 b.past_trig.zero_()
             return
         # one (K, d + 4) window for every row (broadcast over the rows), or one per row
-        past = window[..., None] if window.dim() == 2 else b.columns(window)
+        past = window[..., None] if window.dim() == 2 else b.columns(window, shared)
         b.past_offsets.copy_(past[..., :d, :] - x0[:, None])
         b.past_actions.copy_(past[..., d:, :])
         if b.past_trig is not None:
@@ -306,12 +311,13 @@ class _Buffers:
             )
         self._offsets = self.data[..., k + 1 :, plain, :]  # (.., T, d, R / E)
         rows = torch.arange(block * blocks, device=device)
-        self._interleaved = (rows % block) * blocks + rows // block  # block e's row i -> row i E + e
+        self.interleaved = (rows % block) * blocks + rows // block  # block e's row i -> row i E + e
 
-    def columns(self, rows: torch.Tensor) -> torch.Tensor:
-        """(R, T, c) rows -> their (.., T, c, R / E) view in the buffer's layout."""
+    def columns(self, rows: torch.Tensor, shared: bool = False) -> torch.Tensor:
+        """(R, T, c) rows -> their (.., T, c, R / E) view in the buffer's layout (`shared`: (R / E, T,
+        c) rows, the same in every block: (T, c, R / E), broadcast over the blocks)."""
         _, steps, c = rows.shape
-        if self.blocks == 1:
+        if self.blocks == 1 or shared:
             return rows.permute(1, 2, 0)
         return rows.view(self.blocks, self.block, steps, c).permute(0, 2, 3, 1)
 
@@ -321,7 +327,9 @@ class _Buffers:
             return self._offsets.clone().permute(2, 0, 1)
         grouped = self._offsets.permute(0, 3, 1, 2)  # (E, R / E, T, d)
         out = grouped.new_empty(self.blocks * self.block, *grouped.shape[-2:])
-        if destinations is not None and torch.equal(destinations, self._interleaved):
+        if destinations is self.interleaved or (
+            destinations is not None and torch.equal(destinations, self.interleaved)
+        ):
             # member = row % E, as TS-inf spreads them: block e's row i is row i E + e, one strided copy
             return (
                 out.view(self.block, self.blocks, *out.shape[1:])

@@ -213,15 +213,18 @@ class DirectNeuralModel(NeuralModel):
         member: torch.Tensor | None = None,
         window: torch.Tensor | None = None,
         offset: torch.Tensor | None = None,
+        every_member: bool = False,
     ) -> torch.Tensor:
         """(R, T, d) float32 offsets x_t - x0 after each of the T steps of R rows of (R, T, 4) actions
         from the state x0 (d,): the states `predict` iterated from x0 would give, to float32 rounding.
 
         `member` (R,): the member each row keeps for the whole horizon (TS-inf; each member must get
-        the same number of rows); None for a single network. `window`: the (K, d + 4) or (R, K, d + 4)
-        rows before x0 for a model with history (None: no past, as in `predict`). `offset` (d,): a
+        the same number of rows); None for a single network. `every_member`: instead, every row through
+        each of the E members, (R E, T, d) out with member e's prediction of row r at r E + e (TS-inf
+        with one particle per member, without E copies of each row). `window`: the (K, d + 4) or (R, K,
+        d + 4) rows before x0 for a model with history (None: no past, as in `predict`). `offset` (d,): a
         constant added to every predicted change (offset-free MPC). Raises ConfigError for an
-        ensemble without `member` or uneven members.
+        ensemble without `member` or `every_member`, uneven members, or both.
         """
         fused = self._fused_rollout()
         d = len(self.variables)
@@ -234,10 +237,16 @@ class DirectNeuralModel(NeuralModel):
         x0, actions = x0.to(self.device), actions.to(self.device)
         window = None if window is None else window.to(self.device, torch.float64)
         offset = None if offset is None else offset.to(self.device)
+        if every_member and member is not None:
+            raise ConfigError(f"{self.name}: rollout takes a member per row or every_member, not both")
         if self.n_members == 1:
             return fused.run(x0, actions, window, blocks=1, offset=offset)
+        if every_member:
+            return fused.run(x0, actions, window, blocks=self.n_members, offset=offset, shared=True)
         if member is None:
-            raise ConfigError(f"{self.name}: an ensemble's rollout needs a member per row (TS-inf)")
+            raise ConfigError(
+                f"{self.name}: an ensemble's rollout needs a member per row (TS-inf) or every_member=True"
+            )
         member = member.to(self.device)
         order = torch.argsort(member, stable=True)
         counts = torch.bincount(member, minlength=self.n_members)

@@ -83,18 +83,27 @@ class Plan:
 
 @dataclass(frozen=True)
 class CandidateStates:
-    """(N, T, d) predicted states of scored candidates, made absolute (float64) only where indexed."""
+    """(N, T, d) predicted states of scored candidates, made absolute (float64) only where indexed, and
+    averaged over a candidate's particles only there (the mean of all N x P rows is ~2 % of an
+    ensemble's decision, for the one candidate a planner keeps)."""
 
-    offsets: torch.Tensor  # (N, T, d) from `origin` (mean over particles)
+    offsets: torch.Tensor  # (N * particles, T, d) from `origin`, a candidate's particles adjacent
     origin: torch.Tensor | float  # what the offsets are from (0: they are the states)
     angles: tuple[int, ...]  # angle columns, wrapped
+    particles: int = 1
 
     @property
     def shape(self) -> torch.Size:
-        return self.offsets.shape
+        rows, *rest = self.offsets.shape
+        return torch.Size([rows // self.particles, *rest])
 
     def __getitem__(self, index) -> torch.Tensor:
-        return absolute(self.offsets[index], self.origin, self.angles)
+        offsets = self.offsets
+        if self.particles > 1:
+            offsets = offsets.unflatten(0, (-1, self.particles))[index].mean(dim=-3)
+        else:
+            offsets = offsets[index]
+        return absolute(offsets, self.origin, self.angles)
 
 
 class Planner(ABC):
@@ -203,19 +212,16 @@ class Planner(ABC):
         self, dynamics: TrajectoryDynamics, objective: Objective, x0: torch.Tensor, actions: torch.Tensor
     ) -> tuple[torch.Tensor, CandidateStates]:
         """(N,) float64 costs (inf where not finite) and the (N, T, d) predicted states of the candidates."""
-        n, horizon, _ = actions.shape
-        self.candidates_scored += n
+        self.candidates_scored += actions.shape[0]
         prediction = dynamics.trajectories(x0, actions)
         particles, offsets = prediction.particles, prediction.offsets
         moves = actions.to(offsets.device)  # sampling stays on the CPU; a model may not
         cost = objective.relative_cost(prediction.origin, offsets, moves, particles)
-        if particles > 1:
-            offsets = offsets.view(n, particles, horizon, -1).mean(dim=1)
         if self.config.variance_weight > 0 and prediction.variance is not None:
             cost = cost + self.config.variance_weight * prediction.variance.sum(dim=(1, 2))
         cost = cost.cpu()
         cost = torch.where(torch.isfinite(cost), cost, math.inf)
-        return cost, CandidateStates(offsets, prediction.origin, prediction.angles)
+        return cost, CandidateStates(offsets, prediction.origin, prediction.angles, particles)
 
     def choose(
         self, actions: torch.Tensor, cost: torch.Tensor, states: torch.Tensor | CandidateStates
