@@ -259,6 +259,27 @@ def test_relative_cost_equals_the_objective_on_absolute_states(yaw):
         torch.testing.assert_close(averaged, by_hand, rtol=1e-10, atol=0)
 
 
+@pytest.mark.parametrize("yaw", [3.1, 0.2])
+def test_relative_cost_does_not_depend_on_the_order_of_the_state_columns(yaw):
+    """Angles apart from each other (indexed by a list, not a slice) are wrapped and costed alike."""
+    from mjlearn.state import STATE_NAMES
+
+    order = [6, 0, 1, 7, 2, 3, 4, 5, 8, 9, 10, 11]  # roll, x, y, pitch, ...: no two angles adjacent
+    rng = np.random.default_rng(2)
+    x0 = torch.from_numpy(rng.standard_normal(12)) * 0.1
+    x0[8] = yaw
+    offsets = torch.from_numpy(0.1 * rng.standard_normal((30, 7, 12))).float()
+    actions = candidates(CRAZYFLIE, 30, 7)
+    in_order = make_objective("hover", CRAZYFLIE, STATE_NAMES)
+    reordered = make_objective("hover", CRAZYFLIE, [STATE_NAMES[i] for i in order])
+    torch.testing.assert_close(
+        reordered.relative_cost(x0[order], offsets[..., order], actions),
+        in_order.relative_cost(x0, offsets, actions),
+        rtol=1e-6,
+        atol=0,
+    )
+
+
 def test_a_diverged_candidate_leaves_the_others_costs_wrapped_as_before():
     objective = make_objective("hover", CRAZYFLIE, None)
     x0 = torch.zeros(12, dtype=torch.float64)
