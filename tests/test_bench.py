@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from processes import DEADLINE_S
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "bench.py"
@@ -20,6 +21,7 @@ REQUIRED = (
     "mpc_floor_ratio",
     "realtime_factor",
     "oracle_ms",
+    "mpc_gpu",
     "policy_us",
     "train_s_per_epoch",
     "render_fps",
@@ -91,3 +93,23 @@ def test_ab_decisions_refuses_an_unknown_commit_in_one_line():
     )
     assert done.returncode == 1 and "Traceback" not in done.stderr
     assert done.stderr.strip() == "ab_decisions: 'no-such-commit' is not a commit of this repository"
+
+
+def test_gpu_section_measures_on_the_device_it_is_given_and_skips_without_cuda():
+    """The GPU figures' code path, run on the CPU: every decision timed against its floor, the seed's
+    N x T as a rate; without CUDA the section measures nothing and says why."""
+    import torch
+
+    from mjlearn.bench.gpu import SEED_HZ, SEED_SIZE, mpc_gpu
+
+    if not torch.cuda.is_available():
+        assert "no CUDA device" in mpc_gpu(quick=True)["skipped"]
+    results = mpc_gpu(quick=True, device="cpu")
+    n, horizon = SEED_SIZE
+    for planner in ("shooting", "random"):
+        for size in ("N1000_T10", f"N{n}_T{horizon}"):
+            entry = results[f"mlp.{planner}.{size}"]
+            assert entry["mpc_ms"] > 0 and entry["floor_ms"] > 0
+            assert entry["ratio"] == pytest.approx(entry["mpc_ms"] / entry["floor_ms"])
+    seed = results["seed_reference"]
+    assert seed["reference_hz"] == SEED_HZ and seed["random_hz"] > 0 and seed["shooting_hz"] > 0

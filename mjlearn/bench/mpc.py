@@ -44,12 +44,12 @@ def one_torch_thread():
         torch.set_num_threads(threads)
 
 
-def _fitted(name: str, robot: Robot):
+def _fitted(name: str, robot: Robot, device: str = "cpu"):
     """A model fitted on random states near hover: enough to time it, not to fly it."""
     from mjlearn.models import make_model
 
     options = {} if name == "lstsq" else {"epochs": 1}
-    model = make_model(name, robot.name, STATE_NAMES, **options)
+    model = make_model(name, robot.name, STATE_NAMES, device=device, **options)
     model.fit(near_hover(robot, episodes=4, steps=50))
     return model
 
@@ -64,11 +64,12 @@ def _latency_ms(controller: MPCController, state: np.ndarray, repeats: int) -> f
 
 
 def _decision(model, planner_name: str, n: int, horizon: int, repeats: int) -> dict:
-    """Timing of one decision of `planner_name` at N x T on `model` (see `measure`)."""
+    """Timing of one decision of `planner_name` at N x T on `model`, on the model's device (see
+    `measure`; a decision ends in reading its costs and plan back, so a GPU's work is in its time)."""
     robot = load_robot(ROBOT)
     planner = make_planner(planner_name, robot, samples=n, horizon=horizon, elites=min(50, n))
     objective = make_objective("hover", robot, STATE_NAMES)
-    controller = MPCController(robot, ModelDynamics(model), planner, objective)
+    controller = MPCController(robot, ModelDynamics(model), planner, objective, device=model.device)
     return _latency(controller, hover_state(robot), repeats)
 
 
@@ -105,11 +106,13 @@ def _mlp_flops_per_row(n_in: int, hidden: int, layers: int, n_out: int) -> int:
 PER_ROW = _mlp_flops_per_row(15 + 4, 100, 2, 12)
 
 
-def matmul_gflops(size: int = 512, repeats: int = 10, cpu: bool = False) -> float:
+def matmul_gflops(size: int = 512, repeats: int = 10, cpu: bool = False, device: str = "cpu") -> float:
     """This machine's float32 matmul rate (GFLOP/s) at a square size, with torch's threads
-    (`cpu`: per second of the thread's CPU time rather than of wall time)."""
-    a, b = torch.randn(size, size), torch.randn(size, size)
-    timing = measure(lambda: a @ b, repeats=repeats, warmup=2)
+    (`cpu`: per second of the thread's CPU time rather than of wall time), or a GPU's (`device`,
+    each product waited for)."""
+    a, b = torch.randn(size, size, device=device), torch.randn(size, size, device=device)
+    wait = torch.cuda.synchronize if torch.device(device).type == "cuda" else lambda: None
+    timing = measure(lambda: (a @ b, wait()), repeats=repeats, warmup=2)
     return 2 * size**3 / timing["median_cpu_s" if cpu else "median_s"] / 1e9
 
 

@@ -28,6 +28,7 @@ SECTIONS = {
     "mpc_floor_ratio": ("mpc", "mpc_floor_ratio"),
     "realtime_factor": ("mpc", "realtime_factor"),
     "oracle_ms": ("mpc", "oracle_ms"),
+    "mpc_gpu": ("gpu", "mpc_gpu"),
     "policy_us": ("policy", "policy_us"),
     "run_s": ("stack", "run_s"),
     "grid_cells_per_min": ("grid", "grid_cells_per_min"),
