@@ -97,7 +97,6 @@ class Objective:
         self._index = [torch.tensor([columns.index(n) for n in t.names]) for t in self._others]
         angles = self._angles.tolist()  # indexed by a slice (a view, no gather) when they are adjacent
         adjacent = bool(angles) and angles == list(range(angles[0], angles[-1] + 1))
-        # the same index for torch offsets and numpy starts
         self._angle_index = (slice(angles[0], angles[-1] + 1) if adjacent else angles) if angles else None
         self._tiled: dict[tuple, torch.Tensor] = {}  # weights and references repeated over a horizon
         self._references = references
@@ -195,48 +194,35 @@ class Objective:
             cost = self._cost(self.relative_offsets(origin, offsets, moves)).sum(-1)
             return (cost.view(-1, particles).mean(dim=1) if particles > 1 else cost).to(torch.float64)
         rows, horizon, d = offsets.shape
-        start, still, linear = self._from_start(origin, horizon, offsets)
+        reference = self._reference.to(offsets.device)
+        start = torch.as_tensor(origin, dtype=torch.float64, device=offsets.device) - reference[:d]
+        angles = self._angle_index
+        if angles is not None:
+            start[angles] = wrap_angle(start[angles])
+        quadratic = self._quadratic[:d].to(start.device)
         # cost of a step = sum w (s + e)^2 with s = x0 - reference: staying at x0 costs sum w s^2
         # (float64, once), and the candidates differ by sum w e^2 + 2 w s e: one square of the offsets
         # and two products over them, which float32 holds to its own precision however small e is
+        still = horizon * float(start.square() @ quadratic)
+        s = start.to(offsets.dtype)
         weights = self._repeated("quadratic", 0, d, horizon, offsets)
-        state = torch.mv(_rows(offsets.square()), weights).addmv_(_rows(offsets), linear)
-        angles = self._angle_index
-        if angles is not None and _leaves_pi(offsets[..., angles], float(np.abs(start[angles]).max())):
+        state = _over_horizon(offsets.square(), weights)
+        state.add_(_over_horizon(offsets, torch.mul(weights.view(horizon, d), s).view(-1)), alpha=2.0)
+        if angles is not None and _leaves_pi(offsets[..., angles], s[angles]):
             # wrapped offsets from the reference: the cost of (s + e) wrapped instead of s + e
-            shift = torch.from_numpy(start[angles]).to(offsets.device, offsets.dtype)
-            wrapped = _wrapping(_shifted(offsets, angles, shift))
-            state.addmv_(_rows(wrapped), weights.view(horizon, d)[:, angles].reshape(-1))
+            wrapped = _wrapping(_shifted(offsets, angles, s[angles]))
+            state += _over_horizon(wrapped, weights.view(horizon, d)[:, angles].reshape(-1))
         if particles > 1:
             state = state.view(-1, particles).mean(dim=1)
-        reference = self._reference.to(actions.device, actions.dtype)
         if actions.stride(1) == 0:  # one action held over the horizon (Algorithm 1): cost it once
             # (a pass over the stride-0 horizon is ~7x slower than over contiguous actions)
-            moves = torch.sub(actions[:, 0], reference[d:]).square_()
+            moves = torch.sub(actions[:, 0], reference[d:].to(actions.dtype)).square_()
             effort = horizon * (moves @ self._repeated("quadratic", d, d + 4, 1, moves))
         else:
             hover = self._repeated("reference", d, d + 4, horizon, actions).view(horizon, 4)
             moves = torch.sub(actions, hover).square_()
-            effort = torch.mv(_rows(moves), self._repeated("quadratic", d, d + 4, horizon, moves))
+            effort = _over_horizon(moves, self._repeated("quadratic", d, d + 4, horizon, moves))
         return effort.double().add_(state).add_(still)
-
-    def _from_start(
-        self, origin: torch.Tensor | float, horizon: int, like: torch.Tensor
-    ) -> tuple[np.ndarray, float, torch.Tensor]:
-        """What the relative cost takes from x0, once per call, in float64: s = x0 - reference (d,)
-        with its angles wrapped, the cost horizon x sum w s^2 of staying at x0, and the weights 2 w s of
-        the offsets' linear term over the horizon (T d,) in `like`'s dtype and device. A dozen numbers:
-        in numpy, whose calls cost a third of torch's."""
-        d = like.shape[-1]
-        if isinstance(origin, torch.Tensor):
-            origin = origin.detach().cpu().numpy()
-        start = np.asarray(origin, dtype=np.float64) - self._reference.numpy()[:d]
-        if self._angle_index is not None:
-            start[self._angle_index] = wrap_angle(start[self._angle_index])
-        weights = self._quadratic.numpy()[:d]
-        still = horizon * float((start * start) @ weights)
-        linear = torch.from_numpy(np.tile(2.0 * weights * start, horizon))
-        return start, still, linear.to(like.device, like.dtype)
 
     def _repeated(
         self,
@@ -324,14 +310,15 @@ class Objective:
         return cls(terms, variables, references, name=spec)
 
 
-def _leaves_pi(offsets: torch.Tensor, start_reach: float) -> bool:
+def _leaves_pi(offsets: torch.Tensor, start: torch.Tensor) -> bool:
     """Whether some angle start + offset may lie outside [-pi, pi), so that wrapping changes a cost (near
     hover it never does, and the wrap's correction, ~6 elementwise passes over the angles, is skipped).
 
-    Bounded by max |s| (`start_reach`) + max |e| (the correction is exact, so a loose bound costs time,
-    never a wrong cost): one pass over the offsets, where their min and max over a strided view of
-    candidate-major offsets (an ensemble's) took 4x longer."""
-    return not float(offsets.abs().amax()) + start_reach < math.pi  # NaN offsets: wrap, as before
+    Bounded by max |s| + max |e| (the correction is exact, so a loose bound costs time, never a wrong
+    cost): one pass over the offsets, where their min and max over a strided view of candidate-major
+    offsets (an ensemble's) took 4x longer."""
+    reach = float(offsets.abs().amax()) + float(start.abs().amax())
+    return not reach < math.pi  # NaN offsets: wrap, as before
 
 
 def _shifted(values: torch.Tensor, columns: slice | torch.Tensor, shift: torch.Tensor) -> torch.Tensor:
@@ -350,13 +337,13 @@ def _wrapping(angles: torch.Tensor) -> torch.Tensor:
     return torch.sub(shift, angles, alpha=2.0).mul_(shift)  # (x - shift)^2 - x^2
 
 
-def _rows(values: torch.Tensor) -> torch.Tensor:
-    """(N, T, c) values as (N, T c) rows for one matrix-vector product over the horizon: a view for
-    values stored candidate by candidate (contiguous) or step by step (a (T, c, N) buffer's view)."""
+def _over_horizon(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """(N,) sum over steps and columns of (N, T, c) `values` times (T c,) `weights`, as one product,
+    for values stored candidate by candidate (contiguous) or step by step (a (T, c, N) buffer's view)."""
     rows = values.shape[0]
     if values.is_contiguous():
-        return values.view(rows, -1)
-    return values.permute(1, 2, 0).reshape(-1, rows).T
+        return values.view(rows, -1) @ weights
+    return weights @ values.permute(1, 2, 0).reshape(-1, rows)
 
 
 # -- robot-scaled weights ------------------------------------------------------------------------
