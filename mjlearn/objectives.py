@@ -321,7 +321,7 @@ def _leaves_pi(offsets: torch.Tensor, start: torch.Tensor) -> bool:
     return not reach < math.pi  # NaN offsets: wrap, as before
 
 
-def _shifted(values: torch.Tensor, columns: slice | torch.Tensor, shift: torch.Tensor) -> torch.Tensor:
+def _shifted(values: torch.Tensor, columns: slice | list[int], shift: torch.Tensor) -> torch.Tensor:
     """(N, T, c) `values[..., columns] + shift`, computed in the values' own layout: over a step-major
     view, a (c,) operand would make the elementwise loop c long (~2x slower)."""
     by_step = values.permute(1, 2, 0)  # (T, d, N)

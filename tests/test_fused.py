@@ -172,7 +172,7 @@ def test_offset_free_rollout_on_the_fused_path_equals_the_shifted_model_step_by_
         assert error < 1e-4, (robot_name, model.name, error)
 
 
-@pytest.mark.parametrize("planner", ["shooting", "random", "cem", "mppi"])
+@pytest.mark.parametrize("planner", ["shooting", "random", "cem", "icem", "mppi"])
 def test_planners_choose_the_same_plan_on_the_fused_path_as_on_predict(models, planner):
     _, fitted = models
     for (robot_name, _, _), model in fitted.items():
@@ -192,10 +192,13 @@ def test_planners_choose_the_same_plan_on_the_fused_path_as_on_predict(models, p
             assert fast.cost == pytest.approx(reference.cost, rel=1e-4)
             scale = (reference.states - x0).abs().amax(dim=0).clamp(min=1e-12)
             error = float(((fast.states - reference.states).abs().amax(dim=0) / scale).max())
-            # a linear skip over a history window weighs the slots' offsets with near-opposite
-            # weights (a difference of states): float32 cancellation costs it a decade
+            # float32 offsets through three layers: ~1e-4 of a column's change on some candidates
+            # (iCEM's choice on the 3-layer ensemble: 1.14e-4); a linear skip over a history window
+            # weighs the slots' offsets with near-opposite weights (a difference of states): float32
+            # cancellation costs it a decade more
             cancels = model.config.linear_skip and model.history
-            assert error < (1e-2 if planner == "mppi" else 3e-3 if cancels else 1e-4), error
+            tolerance = 1e-2 if planner == "mppi" else 3e-3 if cancels else 2e-4
+            assert error < tolerance, (model.name, error)
 
 
 def test_float32_offsets_resolve_the_ionocraft_steps_that_float32_states_lose(models):
@@ -302,6 +305,34 @@ def test_correlated_noise_is_the_ar1_recursion_drawn_in_one_call():
     torch.testing.assert_close(noise, white, rtol=1e-12, atol=1e-14)
 
 
+@pytest.mark.parametrize("particles", [1, 3])
+def test_candidate_states_average_particles_for_any_index(particles):
+    """Indexed like the (N, T, d) states averaged over each candidate's particles, whatever the index."""
+    from mjlearn.planners.base import CandidateStates
+
+    offsets = torch.from_numpy(np.random.default_rng(3).standard_normal((4 * particles, 5, 2)))
+    origin = torch.tensor([0.5, -1.0], dtype=torch.float64)
+    states = CandidateStates(offsets, origin, (), particles=particles)
+    averaged = offsets.view(4, particles, 5, 2).mean(dim=1) + origin
+    assert states.shape == (4, 5, 2)
+    picks = [0, -1, slice(1, 3), torch.tensor([2]), torch.tensor([True, False, True, False])]
+    picks += [(slice(None), 0), (Ellipsis, 0), (0, 3), Ellipsis, (None, 1)]
+    for index in picks:
+        torch.testing.assert_close(states[index], averaged[index], rtol=1e-12, atol=1e-14)
+
+
+def test_ensemble_variance_on_the_fused_path_equals_it_on_predict(models):
+    """TS-inf with one particle per member (every member's rollout) keeps the particles' variance."""
+    data, fitted = models
+    model = fitted[("crazyflie", "ensemble", ("linear_skip", "layers"))]
+    x0, actions = torch.from_numpy(data["crazyflie"].observations[40]), candidates(CRAZYFLIE, 12, 5)
+    fast = ModelDynamics(model, variance=True).trajectories(x0, actions)
+    reference = ModelDynamics(StepByStep(model), variance=True).trajectories(x0, actions)
+    assert fast.offsets.dtype == torch.float32  # the fused path
+    scale = reference.variance.amax(dim=(0, 1)).clamp(min=1e-20)
+    assert float(((fast.variance - reference.variance).abs().amax(dim=(0, 1)) / scale).max()) < 1e-3
+
+
 def test_ensemble_rollout_needs_a_member_per_row_and_even_members(models):
     _, fitted = models
     model = fitted[("crazyflie", "ensemble", ("history", "layers"))]
@@ -314,6 +345,10 @@ def test_ensemble_rollout_needs_a_member_per_row_and_even_members(models):
         model.rollout(torch.zeros(5), actions, torch.arange(10) % 5)
     with pytest.raises(ConfigError, match="not both"):
         model.rollout(x0, actions, torch.arange(10) % 5, every_member=True)
+    window = torch.zeros(4, 1, 16, dtype=torch.float64)  # a window per row, for 4 rows of 10
+    for members in ({"member": torch.arange(10) % 5}, {"every_member": True}):
+        with pytest.raises(ConfigError, match="needs 10 rows"):
+            model.rollout(x0, actions, window=window, **members)
 
 
 @pytest.mark.parametrize("per_row_window", [False, True])

@@ -111,8 +111,8 @@ def matmul_gflops(size: int = 512, repeats: int = 10, cpu: bool = False, device:
     (`cpu`: per second of the thread's CPU time rather than of wall time), or a GPU's (`device`,
     each product waited for)."""
     a, b = torch.randn(size, size, device=device), torch.randn(size, size, device=device)
-    wait = torch.cuda.synchronize if torch.device(device).type == "cuda" else lambda: None
-    timing = measure(lambda: (a @ b, wait()), repeats=repeats, warmup=2)
+    on_gpu = torch.device(device).type == "cuda"
+    timing = measure(lambda: (a @ b, on_gpu and torch.cuda.synchronize(device)), repeats=repeats, warmup=2)
     return 2 * size**3 / timing["median_cpu_s" if cpu else "median_s"] / 1e9
 
 

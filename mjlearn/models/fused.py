@@ -227,7 +227,7 @@ class FusedRollout:
         net = self.net
         rows, horizon, _ = actions.shape
         if shared:
-            rows, destinations = rows * blocks, None
+            rows *= blocks
         key = (rows, horizon, actions.device)
         if key not in self._buffers:
             tile = self.tile_rows or rows_per_tile(net, actions.device)

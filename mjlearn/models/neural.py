@@ -224,7 +224,8 @@ class DirectNeuralModel(NeuralModel):
         with one particle per member, without E copies of each row). `window`: the (K, d + 4) or (R, K,
         d + 4) rows before x0 for a model with history (None: no past, as in `predict`). `offset` (d,): a
         constant added to every predicted change (offset-free MPC). Raises ConfigError for an
-        ensemble without `member` or `every_member`, uneven members, or both.
+        ensemble without `member` or `every_member`, uneven members, both, or a per-row window of
+        another number of rows than the actions.
         """
         fused = self._fused_rollout()
         d = len(self.variables)
@@ -233,6 +234,10 @@ class DirectNeuralModel(NeuralModel):
             raise ConfigError(
                 f"{self.name}: rollout expects x0 ({d},) and actions (R, T, 4), got "
                 f"{tuple(x0.shape)} and {tuple(actions.shape)}"
+            )
+        if window is not None and window.dim() == 3 and window.shape[0] != rows:
+            raise ConfigError(
+                f"{self.name}: a window per row needs {rows} rows (one per action row), got {window.shape[0]}"
             )
         x0, actions = x0.to(self.device), actions.to(self.device)
         window = None if window is None else window.to(self.device, torch.float64)

@@ -98,6 +98,10 @@ class CandidateStates:
         return torch.Size([rows // self.particles, *rest])
 
     def __getitem__(self, index) -> torch.Tensor:
+        """The states `index` picks, as of an (N, T, d) tensor: only the candidates an index of the
+        first axis picks are averaged and made absolute (any other index takes them all first)."""
+        if isinstance(index, tuple) or index is Ellipsis:
+            return self[:][index]
         offsets = self.offsets
         if self.particles > 1:
             offsets = offsets.unflatten(0, (-1, self.particles))[index].mean(dim=-3)
