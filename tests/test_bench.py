@@ -109,7 +109,7 @@ def test_gpu_section_measures_on_the_device_it_is_given_and_skips_without_cuda()
     for planner in ("shooting", "random"):
         for size in ("N1000_T10", f"N{n}_T{horizon}"):
             entry = results[f"mlp.{planner}.{size}"]
-            assert entry["mpc_ms"] > 0 and entry["floor_ms"] > 0
+            assert entry["mpc_ms"] > 0 and entry["floor_ms"] > 0 and entry["noise_ms"] > 0
             assert entry["ratio"] == pytest.approx(entry["mpc_ms"] / entry["floor_ms"])
     seed = results["seed_reference"]
     assert seed["reference_hz"] == SEED_HZ and seed["random_hz"] > 0 and seed["shooting_hz"] > 0

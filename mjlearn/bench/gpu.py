@@ -14,6 +14,8 @@ from __future__ import annotations
 import torch
 
 from mjlearn.bench.mpc import ROBOT, _decision_ms, _fitted, _floor_ms, matmul_gflops, one_torch_thread
+from mjlearn.bench.timing import measure
+from mjlearn.planners import make_planner
 from mjlearn.robots import load_robot
 
 GPU_SIZES = ((1000, 10), (10_000, 10), (100_000, 10))  # (N, T)
@@ -23,9 +25,10 @@ PLANNERS = ("shooting", "random")
 
 
 def mpc_gpu(quick: bool = False, device: str | None = None) -> dict:
-    """`mpc_ms` per planner x (N, T) on the GPU beside `floor_ms` and their `ratio`; `seed_reference`:
-    each planner's decision rate at the seed's N x T (`shooting_hz`, `random_hz`) beside its 150 Hz. `device`: default CUDA when torch
-    sees one (otherwise {"skipped": why}); quick: N = 1000 and the seed's size only."""
+    """`mpc_ms` per planner x (N, T) on the GPU beside `floor_ms`, their `ratio` and `noise_ms` (the
+    candidates drawn alone, on the CPU); `seed_reference`: each planner's decision rate at the seed's
+    N x T (`shooting_hz`, `random_hz`) beside its 150 Hz. `device`: default CUDA when torch sees one
+    (otherwise {"skipped": why}); quick: N = 1000 and the seed's size only."""
     if device is None:
         if not torch.cuda.is_available():
             return {"skipped": "no CUDA device (torch.cuda.is_available() is False): nothing measured"}
@@ -49,8 +52,18 @@ def mpc_gpu(quick: bool = False, device: str | None = None) -> dict:
                     "mpc_ms": mpc_ms,
                     "floor_ms": floor_ms,
                     "ratio": mpc_ms / floor_ms,
+                    "noise_ms": _noise_ms(robot, planner, n, horizon, repeats),
                 }
     n, horizon = SEED_SIZE
     rates = {f"{p}_hz": 1e3 / results[f"mlp.{p}.N{n}_T{horizon}"]["mpc_ms"] for p in PLANNERS}
     results["seed_reference"] = {"N": n, "T": horizon, **rates, "reference_hz": SEED_HZ}
     return results
+
+
+def _noise_ms(robot, planner_name: str, n: int, horizon: int, repeats: int) -> float:
+    """The decision's candidates drawn alone, on the CPU where planners draw them: the part of
+    `mpc_ms` a GPU cannot take."""
+    planner = make_planner(planner_name, robot, samples=n, horizon=horizon)
+    shape = (n,) if planner_name == "shooting" else (n, horizon)
+    draw = lambda: planner.sample(planner.hover, planner.sigma, *shape)  # noqa: E731
+    return 1e3 * measure(draw, repeats=repeats, warmup=1)["median_s"]
