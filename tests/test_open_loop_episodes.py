@@ -116,6 +116,24 @@ def test_a_reset_inside_the_rollout_drops_the_control_step_it_happened_in():
     assert diverged.tolist() == [False, True]
 
 
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_a_state_that_is_not_finite_drops_the_control_step_it_happened_in(bad):
+    env = suite.load("crazyflie", "hover")
+    runner = OpenLoopRunner(env, 1)
+    starts, _ = runner.start(initial_states("crazyflie", 3, seed=0))
+    steps, n_sub, dt = 4, runner.n_sub, env.physics.timestep()
+    physics_states = np.repeat(starts[:, None], steps * n_sub, axis=1)
+    physics_states[..., 0] = dt * np.arange(1, steps * n_sub + 1)
+    physics_states[1, 2 * n_sub + 1, 9] = bad  # episode 1: a velocity in control step 3's second physics step
+    physics_states[2, n_sub - 1, 3:5] = (np.inf, -np.inf)  # episode 2: two that would cancel, step 1
+    states = np.zeros((3, steps, 12))
+    states[..., 2] = env.task.target[2]
+    lengths, reasons, diverged = runner._ends(states, starts, physics_states)
+    assert lengths.tolist() == [4, 2, 0]
+    assert reasons.tolist() == ["time_limit", "physics_divergence", "physics_divergence"]
+    assert diverged.tolist() == [False, True, True]
+
+
 @pytest.mark.parametrize("controller", ["random", "uniform"])
 def test_fast_collection_is_the_loop_collection(controller):
     config = CollectConfig(robot="crazyflie", controller=controller, episodes=5, steps=25, obs="imu", seed=8)
