@@ -101,16 +101,23 @@ def test_diverged_or_escaped_robots_end_the_episode_as_in_the_loop():
     assert fast.lengths.tolist() == [5, 0, 1]
 
 
-def test_a_reset_inside_the_rollout_drops_the_control_step_it_happened_in():
+def _hovering_rollout(episodes: int, steps: int = 4):
+    """A runner and the rollout it would record of `episodes` hovering at the target for `steps`
+    control steps (the clock advancing each physics step), for `_ends` to judge once edited."""
     env = suite.load("crazyflie", "hover")
     runner = OpenLoopRunner(env, 1)
-    starts, _ = runner.start(initial_states("crazyflie", 2, seed=0))
-    steps, n_sub, dt = 4, runner.n_sub, env.physics.timestep()
-    physics_states = np.repeat(starts[:, None], steps * n_sub, axis=1)
-    physics_states[..., 0] = dt * np.arange(1, steps * n_sub + 1)
+    starts, _ = runner.start(initial_states("crazyflie", episodes, seed=0))
+    physics_states = np.repeat(starts[:, None], steps * runner.n_sub, axis=1)
+    physics_states[..., 0] = env.physics.timestep() * np.arange(1, steps * runner.n_sub + 1)
+    states = np.zeros((episodes, steps, 12))
+    states[..., 2] = env.task.target[2]
+    return runner, starts, physics_states, states
+
+
+def test_a_reset_inside_the_rollout_drops_the_control_step_it_happened_in():
+    runner, starts, physics_states, states = _hovering_rollout(2)
+    dt = runner.physics.timestep()
     physics_states[1, 25:, 0] -= 25 * dt  # MuJoCo reset episode 1's data in physics step 26
-    states = np.zeros((2, steps, 12))
-    states[..., 2] = env.task.target[2]  # hovering at the target throughout
     lengths, reasons, diverged = runner._ends(states, starts, physics_states)
     assert lengths.tolist() == [4, 2] and reasons.tolist() == ["time_limit", "physics_divergence"]
     assert diverged.tolist() == [False, True]
@@ -118,16 +125,10 @@ def test_a_reset_inside_the_rollout_drops_the_control_step_it_happened_in():
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
 def test_a_state_that_is_not_finite_drops_the_control_step_it_happened_in(bad):
-    env = suite.load("crazyflie", "hover")
-    runner = OpenLoopRunner(env, 1)
-    starts, _ = runner.start(initial_states("crazyflie", 3, seed=0))
-    steps, n_sub, dt = 4, runner.n_sub, env.physics.timestep()
-    physics_states = np.repeat(starts[:, None], steps * n_sub, axis=1)
-    physics_states[..., 0] = dt * np.arange(1, steps * n_sub + 1)
+    runner, starts, physics_states, states = _hovering_rollout(3)
+    n_sub = runner.n_sub
     physics_states[1, 2 * n_sub + 1, 9] = bad  # episode 1: a velocity in control step 3's second physics step
     physics_states[2, n_sub - 1, 3:5] = (np.inf, -np.inf)  # episode 2: two that would cancel, step 1
-    states = np.zeros((3, steps, 12))
-    states[..., 2] = env.task.target[2]
     lengths, reasons, diverged = runner._ends(states, starts, physics_states)
     assert lengths.tolist() == [4, 2, 0]
     assert reasons.tolist() == ["time_limit", "physics_divergence", "physics_divergence"]
