@@ -105,11 +105,14 @@ def test_gpu_section_measures_on_the_device_it_is_given_and_skips_without_cuda()
     if not torch.cuda.is_available():
         assert "no CUDA device" in mpc_gpu(quick=True)["skipped"]
     results = mpc_gpu(quick=True, device="cpu")
+    assert results["device"] == "cpu"
     n, horizon = SEED_SIZE
     for planner in ("shooting", "random"):
-        for size in ("N1000_T10", f"N{n}_T{horizon}"):
-            entry = results[f"mlp.{planner}.{size}"]
-            assert entry["mpc_ms"] > 0 and entry["floor_ms"] > 0 and entry["noise_ms"] > 0
-            assert entry["ratio"] == pytest.approx(entry["mpc_ms"] / entry["floor_ms"])
+        small, seed_size = results[f"mlp.{planner}.N1000_T10"], results[f"mlp.{planner}.N{n}_T{horizon}"]
+        for entry in (small, seed_size):
+            assert entry["mpc_ms"] > 0 and entry["noise_ms"] > 0
+        # one matmul rate for every floor: the floors scale with the rows the network evaluates
+        assert seed_size["floor_ms"] / small["floor_ms"] == pytest.approx(n * horizon / (1000 * 10))
     seed = results["seed_reference"]
-    assert seed["reference_hz"] == SEED_HZ and seed["random_hz"] > 0 and seed["shooting_hz"] > 0
+    assert seed["reference_hz"] == SEED_HZ
+    assert seed["shooting_hz"] == pytest.approx(1e3 / results[f"mlp.shooting.N{n}_T{horizon}"]["mpc_ms"])

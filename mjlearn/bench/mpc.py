@@ -112,7 +112,13 @@ def matmul_gflops(size: int = 512, repeats: int = 10, cpu: bool = False, device:
     each product waited for)."""
     a, b = torch.randn(size, size, device=device), torch.randn(size, size, device=device)
     on_gpu = torch.device(device).type == "cuda"
-    timing = measure(lambda: (a @ b, on_gpu and torch.cuda.synchronize(device)), repeats=repeats, warmup=2)
+
+    def product() -> None:
+        a @ b
+        if on_gpu:  # a GPU returns before the product is done
+            torch.cuda.synchronize(device)
+
+    timing = measure(product, repeats=repeats, warmup=2)
     return 2 * size**3 / timing["median_cpu_s" if cpu else "median_s"] / 1e9
 
 

@@ -327,9 +327,7 @@ class _Buffers:
             return self._offsets.clone().permute(2, 0, 1)
         grouped = self._offsets.permute(0, 3, 1, 2)  # (E, R / E, T, d)
         out = grouped.new_empty(self.blocks * self.block, *grouped.shape[-2:])
-        if destinations is self.interleaved or (
-            destinations is not None and torch.equal(destinations, self.interleaved)
-        ):
+        if destinations is not None and torch.equal(destinations, self.interleaved):
             # member = row % E, as TS-inf spreads them: block e's row i is row i E + e, one strided copy
             return (
                 out.view(self.block, self.blocks, *out.shape[1:])
