@@ -44,12 +44,17 @@ def _fly_loop(env, episodes: int):
 
 
 def _paired(fast, slow, work_fast: float, work_slow: float, repeats: int) -> dict:
-    """Rates of two measurements taken in alternation (so load on a shared machine hits both alike).
+    """Rates of two measurements taken in alternation, in ABBA order: load on a shared machine, and
+    whatever the second of a pair inherits from the first (caches, the allocator), hit both alike.
 
     The ratio is the median of the per-pair ratios; each side also gets its timing summary.
     """
     fast(), slow()  # warm-up
-    pairs = [(measure(fast, repeats=1, warmup=0), measure(slow, repeats=1, warmup=0)) for _ in range(repeats)]
+    pairs = []  # (fast, slow) timings, every other pair measured slow first
+    for i in range(repeats):
+        order = (slow, fast) if i % 2 else (fast, slow)
+        timings = [measure(f, repeats=1, warmup=0) for f in order]
+        pairs.append(tuple(reversed(timings)) if i % 2 else tuple(timings))
     ratios = np.array([(work_fast / f["median_s"]) / (work_slow / s["median_s"]) for f, s in pairs])
     times_fast = np.array([f["median_s"] for f, _ in pairs])
     times_slow = np.array([s["median_s"] for _, s in pairs])
@@ -129,5 +134,5 @@ def fastpath_vs_rollout(quick: bool = False) -> dict:
 
     fast = lambda: collect(config)  # noqa: E731
     work = dataset.n_transitions * robot.n_substeps
-    result = _paired(fast, raw, work, episodes * n_physics, repeats=3 if quick else 7)
+    result = _paired(fast, raw, work, episodes * n_physics, repeats=5 if quick else 7)
     return {**result, "unit": "physics steps/s", "target": 0.8, "threads": nthread}
