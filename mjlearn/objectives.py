@@ -98,6 +98,12 @@ class Objective:
         angles = self._angles.tolist()  # indexed by a slice (a view, no gather) when they are adjacent
         adjacent = bool(angles) and angles == list(range(angles[0], angles[-1] + 1))
         self._angle_index = (slice(angles[0], angles[-1] + 1) if adjacent else angles) if angles else None
+        self._angle_list = angles
+        d = len(self.variables)  # the state columns' references and weights, as floats for `_start`
+        self._state_reference, self._state_weights = (
+            self._reference[:d].tolist(),
+            self._quadratic[:d].tolist(),
+        )
         self._tiled: dict[tuple, torch.Tensor] = {}  # weights and references repeated over a horizon
         self._references = references
         self.terminal = None if terminal is None else self._check_terminal(terminal)
@@ -194,35 +200,44 @@ class Objective:
             cost = self._cost(self.relative_offsets(origin, offsets, moves)).sum(-1)
             return (cost.view(-1, particles).mean(dim=1) if particles > 1 else cost).to(torch.float64)
         rows, horizon, d = offsets.shape
-        reference = self._reference.to(offsets.device)
-        start = torch.as_tensor(origin, dtype=torch.float64, device=offsets.device) - reference[:d]
+        start, still = self._start(origin, horizon)
         angles = self._angle_index
-        if angles is not None:
-            start[angles] = wrap_angle(start[angles])
-        quadratic = self._quadratic[:d].to(start.device)
         # cost of a step = sum w (s + e)^2 with s = x0 - reference: staying at x0 costs sum w s^2
         # (float64, once), and the candidates differ by sum w e^2 + 2 w s e: one square of the offsets
         # and two products over them, which float32 holds to its own precision however small e is
-        still = horizon * float(start.square() @ quadratic)
-        s = start.to(offsets.dtype)
         weights = self._repeated("quadratic", 0, d, horizon, offsets)
-        state = _over_horizon(offsets.square(), weights)
-        state.add_(_over_horizon(offsets, torch.mul(weights.view(horizon, d), s).view(-1)), alpha=2.0)
-        if angles is not None and _leaves_pi(offsets[..., angles], s[angles]):
+        steps = _steps_by_rows(offsets)  # (T d, R): one view for both products
+        twice = torch.tensor([2.0 * v for v in start], dtype=offsets.dtype, device=offsets.device)
+        linear = torch.mul(weights.view(horizon, d), twice)
+        state = linear.view(-1) @ steps
+        state += weights @ steps.square()
+        at_angles = [start[i] for i in self._angle_list]
+        if angles is not None and _leaves_pi(offsets[..., angles], max(abs(v) for v in at_angles)):
             # wrapped offsets from the reference: the cost of (s + e) wrapped instead of s + e
-            wrapped = _wrapping(_shifted(offsets, angles, s[angles]))
+            shift = torch.tensor(at_angles, dtype=offsets.dtype, device=offsets.device)
+            wrapped = _wrapping(_shifted(offsets, angles, shift))
             state += _over_horizon(wrapped, weights.view(horizon, d)[:, angles].reshape(-1))
         if particles > 1:
             state = state.view(-1, particles).mean(dim=1)
         if actions.stride(1) == 0:  # one action held over the horizon (Algorithm 1): cost it once
             # (a pass over the stride-0 horizon is ~7x slower than over contiguous actions)
-            moves = torch.sub(actions[:, 0], reference[d:].to(actions.dtype)).square_()
+            moves = torch.sub(actions[:, 0], self._repeated("reference", d, d + 4, 1, actions)).square_()
             effort = horizon * (moves @ self._repeated("quadratic", d, d + 4, 1, moves))
         else:
             hover = self._repeated("reference", d, d + 4, horizon, actions).view(horizon, 4)
             moves = torch.sub(actions, hover).square_()
             effort = _over_horizon(moves, self._repeated("quadratic", d, d + 4, horizon, moves))
         return effort.double().add_(state).add_(still)
+
+    def _start(self, origin: torch.Tensor | float, horizon: int) -> tuple[list[float], float]:
+        """s = x0 - reference over the state columns (angles wrapped) and T sum w s^2, the cost of staying
+        at x0: float64, as Python floats (a dozen numbers: cheaper than the dozen torch calls they took)."""
+        d = len(self.variables)
+        x0 = origin.tolist() if isinstance(origin, torch.Tensor) else [float(origin)] * d
+        start = [x - r for x, r in zip(x0, self._state_reference)]
+        for i in self._angle_list:
+            start[i] = wrap_angle(start[i])
+        return start, horizon * sum(w * v * v for w, v in zip(self._state_weights, start))
 
     def _repeated(
         self,
@@ -310,14 +325,14 @@ class Objective:
         return cls(terms, variables, references, name=spec)
 
 
-def _leaves_pi(offsets: torch.Tensor, start: torch.Tensor) -> bool:
+def _leaves_pi(offsets: torch.Tensor, start_reach: float) -> bool:
     """Whether some angle start + offset may lie outside [-pi, pi), so that wrapping changes a cost (near
     hover it never does, and the wrap's correction, ~6 elementwise passes over the angles, is skipped).
 
-    Bounded by max |s| + max |e| (the correction is exact, so a loose bound costs time, never a wrong
+    Bounded by max |s| (`start_reach`) + max |e| (the correction is exact, so a loose bound costs time, never a wrong
     cost): one pass over the offsets, where their min and max over a strided view of candidate-major
     offsets (an ensemble's) took 4x longer."""
-    reach = float(offsets.abs().amax()) + float(start.abs().amax())
+    reach = float(offsets.abs().amax()) + start_reach
     return not reach < math.pi  # NaN offsets: wrap, as before
 
 
@@ -338,12 +353,18 @@ def _wrapping(angles: torch.Tensor) -> torch.Tensor:
 
 
 def _over_horizon(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
-    """(N,) sum over steps and columns of (N, T, c) `values` times (T c,) `weights`, as one product,
-    for values stored candidate by candidate (contiguous) or step by step (a (T, c, N) buffer's view)."""
+    """(N,) sum over steps and columns of (N, T, c) `values` times (T c,) `weights`, as one product."""
+    return weights @ _steps_by_rows(values)
+
+
+def _steps_by_rows(values: torch.Tensor) -> torch.Tensor:
+    """(T c, N) view of (N, T, c) values stored step by step (a (T, c, N) buffer's view) or candidate by
+    candidate (contiguous): a (T c,) vector times it sums each candidate's steps and columns."""
     rows = values.shape[0]
-    if values.is_contiguous():
-        return values.view(rows, -1) @ weights
-    return weights @ values.permute(1, 2, 0).reshape(-1, rows)
+    by_step = values.permute(1, 2, 0)
+    if by_step.is_contiguous():
+        return by_step.view(-1, rows)
+    return values.reshape(rows, -1).t()
 
 
 # -- robot-scaled weights ------------------------------------------------------------------------
