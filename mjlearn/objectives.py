@@ -231,7 +231,7 @@ class Objective:
 
     def _start(self, origin: torch.Tensor | float, horizon: int) -> tuple[list[float], float]:
         """s = x0 - reference over the state columns (angles wrapped) and T sum w s^2, the cost of staying
-        at x0: float64, as Python floats (a dozen numbers: cheaper than the dozen torch calls they took)."""
+        at x0: float64, as Python floats (a dozen numbers, cheaper in Python than in a dozen torch calls)."""
         d = len(self.variables)
         x0 = origin.tolist() if isinstance(origin, torch.Tensor) else [float(origin)] * d
         start = [x - r for x, r in zip(x0, self._state_reference)]
@@ -329,9 +329,9 @@ def _leaves_pi(offsets: torch.Tensor, start_reach: float) -> bool:
     """Whether some angle start + offset may lie outside [-pi, pi), so that wrapping changes a cost (near
     hover it never does, and the wrap's correction, ~6 elementwise passes over the angles, is skipped).
 
-    Bounded by max |s| (`start_reach`) + max |e| (the correction is exact, so a loose bound costs time, never a wrong
-    cost): one pass over the offsets, where their min and max over a strided view of candidate-major
-    offsets (an ensemble's) took 4x longer."""
+    Bounded by max |s| (`start_reach`) + max |e| (the correction is exact, so a loose bound costs time,
+    never a wrong cost): one pass over the offsets, where their min and max over a strided view of
+    candidate-major offsets (an ensemble's) took 4x longer."""
     reach = float(offsets.abs().amax()) + start_reach
     return not reach < math.pi  # NaN offsets: wrap, as before
 
