@@ -215,3 +215,24 @@ def test_digest_follows_the_compiled_model_not_the_text(tmp_path) -> None:
     assert load_robot(reformatted).digest == base.digest
     assert load_robot(heavier).digest != base.digest
     assert base.digest != load_robot("crazyflie").digest
+
+
+def test_each_model_is_a_private_copy_that_flies_as_a_fresh_compilation() -> None:
+    robot = load_robot("crazyflie")
+    edited, untouched = robot.model(), robot.model()
+    edited.opt.timestep *= 2.0
+    edited.body_mass[:] = 0.0
+    assert untouched.opt.timestep == robot.physics_dt and robot.model().body_mass.sum() > 0.0
+    fresh = robot.completion.spec.compile()  # what every call compiled before: the same flight, bit for bit
+    flights = []
+    for model in (fresh, robot.model()):
+        data = mujoco.MjData(model)
+        mujoco.mj_resetDataKeyframe(model, data, 0)
+        data.ctrl[:] = robot.hover_thrust * np.array([1.02, 0.99, 1.01, 0.98])
+        for _ in range(500):
+            mujoco.mj_step(model, data)
+        flights.append(np.concatenate([data.qpos, data.qvel, data.sensordata]))
+    np.testing.assert_array_equal(flights[0], flights[1])
+    assert np.linalg.norm(flights[0][:3] - fresh.key_qpos[0][:3]) > 1e-4  # it flew somewhere
+    with pytest.raises(ValueError):
+        robot.command_scale[0] = 2.0  # computed once, shared: read-only

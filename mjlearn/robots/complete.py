@@ -14,6 +14,8 @@ of the file's own model bit for bit (tests check it).
 
 from __future__ import annotations
 
+import copy
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,13 +37,20 @@ _SITE = mujoco.mjtObj.mjOBJ_SITE
 
 @dataclass(frozen=True, eq=False)
 class Completion:
-    """A robot's MJCF as mjlearn uses it: the file's spec plus what was added or renamed."""
+    """A robot's MJCF as mjlearn uses it: the file's spec plus what was added or renamed. The spec is
+    final once completed: it is compiled once, and every model after is a copy of that one."""
 
-    spec: mujoco.MjSpec  # the completed spec (compile it for a fresh model)
+    spec: mujoco.MjSpec  # the completed spec
     notes: tuple[str, ...]  # what was added or renamed, in words
 
     def compile(self) -> mujoco.MjModel:
-        """A fresh compiled model (RobotSpecError with MuJoCo's message when it does not compile)."""
+        """A fresh model of the spec: a copy of its one compilation (~10x cheaper than compiling again,
+        and every environment builds one). Raises RobotSpecError with MuJoCo's message when the spec
+        does not compile."""
+        return copy.copy(self._compiled)
+
+    @functools.cached_property
+    def _compiled(self) -> mujoco.MjModel:
         try:
             return self.spec.compile()
         except ValueError as error:

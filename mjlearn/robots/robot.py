@@ -73,15 +73,18 @@ class Robot:
         Ionocraft, eq. 6, and for Menagerie's X2, whose yaw column follows its roll column)."""
         return not self.yaw_authority_reason
 
-    @property
+    @functools.cached_property
     def command_scale(self) -> np.ndarray:
         """(4,) actuator commands per thrust-equivalent newton: 1 for a rotor's thrust; for an actuator
         that makes a torque (Menagerie cf2's moments), the command whose torque equals one newton at
-        the robot's size. Exploration and planner noise (sigma, in newtons) is scaled by it."""
+        the robot's size. Exploration and planner noise (sigma, in newtons) is scaled by it. Read-only
+        (computed once: every exploration episode asks)."""
         thrust = np.abs(self.mixer[0])
         torque = np.abs(self.mixer[1:]).max(axis=0) / self.size if self.size > 0 else np.zeros(4)
         effect = np.maximum(thrust, torque)
-        return np.where(effect > 0, 1.0 / np.where(effect > 0, effect, 1.0), 0.0)
+        scale = np.where(effect > 0, 1.0 / np.where(effect > 0, effect, 1.0), 0.0)
+        scale.flags.writeable = False
+        return scale
 
     @functools.cached_property
     def digest(self) -> str:
@@ -108,7 +111,7 @@ class Robot:
         return float(self.params[name][0])
 
     def model(self) -> mujoco.MjModel:
-        """A fresh compiled model (of the completed MJCF)."""
+        """A fresh model of the completed MJCF (a copy of its one compilation: edit it freely)."""
         return self.completion.compile() if self.completion is not None else complete(self.xml_path).compile()
 
 
