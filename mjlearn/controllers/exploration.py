@@ -43,11 +43,11 @@ class _OpenLoop(_Exploration):
         raise NotImplementedError
 
     def act(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
-        return _clip(self._draw(len(self.robot.actuators)), self.robot)
+        return self.robot.clip(self._draw(len(self.robot.actuators)))
 
     def open_loop(self, steps: int) -> np.ndarray:
         """The next `steps` actions at once (steps x 4): the same draws `act` would make in turn."""
-        return _clip(self._draw((steps, len(self.robot.actuators))), self.robot)
+        return self.robot.clip(self._draw((steps, len(self.robot.actuators))))
 
 
 class RandomController(_OpenLoop):
@@ -78,9 +78,4 @@ class PIDNoiseController(_Exploration):
 
     def act(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
         noise = self.rng.normal(0.0, self.sigma, len(self.robot.actuators)) * self.scale
-        return _clip(self.pid.act(observation) + noise, self.robot)
-
-
-def _clip(thrust: np.ndarray, robot: Robot) -> np.ndarray:
-    """Clip to the actuator range (np.clip's equal, at a fraction of its cost on four numbers)."""
-    return np.minimum(np.maximum(thrust, robot.ctrl_low), robot.ctrl_high)
+        return self.robot.clip(self.pid.act(observation) + noise)

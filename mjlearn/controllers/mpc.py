@@ -116,7 +116,7 @@ class MPCController:
         with torch.inference_mode():
             plan = self.planner.plan(dynamics, self.objective, torch.from_numpy(x).to(self.device), guide)
         if plan.finite:
-            action = np.clip(plan.actions[0].cpu().numpy(), self.robot.ctrl_low, self.robot.ctrl_high)
+            action = self.robot.clip(plan.actions[0].cpu().numpy())
             self.predicted.append(plan.states.cpu().numpy())
         else:
             action = self.hover.copy()

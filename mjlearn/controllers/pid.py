@@ -146,7 +146,7 @@ class PIDController:
         self._last_error = error
         output = self._kp * error + self._ki * self._integral + self._kd * self._derivative
         action = self.robot.hover_thrust + self._k @ output  # eqs. (8)-(9): sum of K_i u_i
-        saturated = np.clip(action, self.robot.ctrl_low, self.robot.ctrl_high)
+        saturated = self.robot.clip(action)
         if np.array_equal(saturated, action):  # anti-windup: integrate only while unsaturated
             self._integral = self._integral + dt * error
         return saturated

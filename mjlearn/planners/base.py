@@ -125,8 +125,9 @@ class Planner(ABC):
         self.generator = torch.Generator()
         self._white: dict[tuple[int, ...], Gaussian] = {}  # noise buffers by shape
         self._filters: dict[int, torch.Tensor] = {}  # AR(1) matrices by horizon
-        # clamp bounds by row shape
-        self._limits: dict[tuple[int, ...], tuple[torch.Tensor, torch.Tensor]] = {}
+        # the planner's own hover, sigma and bounds as rows of each shape asked for (`_operand`)
+        self._own = {id(t) for t in (self.hover, self.sigma, self.low, self.high)}
+        self._rows: dict[tuple, torch.Tensor] = {}
         self.reset()
 
     def reset(self) -> None:
@@ -181,7 +182,7 @@ class Planner(ABC):
     def sample(self, mean: torch.Tensor, sigma: torch.Tensor | float, *shape: int) -> torch.Tensor:
         """Candidates (*shape, 4): mean + sigma x noise(*shape), clamped to the actuator range, in place."""
         noise = self.noise(*shape)
-        return self.clamp(noise.mul_(_per_row(sigma, noise)).add_(_per_row(mean, noise)), out=True)
+        return self.clamp(noise.mul_(self._operand(sigma, noise)).add_(self._operand(mean, noise)), out=True)
 
     def with_guide(self, samples: torch.Tensor, guide: torch.Tensor | None) -> torch.Tensor:
         """`samples` (n, T, 4) with the guide, clamped, in place of the last one (unchanged without).
@@ -199,11 +200,18 @@ class Planner(ABC):
 
     def clamp(self, actions: torch.Tensor, out: bool = False) -> torch.Tensor:
         """Thrusts inside the actuator range, as the task would apply them (`out`: in place)."""
-        shape = tuple(actions.shape[-2:]) if actions.dim() > 2 else ()
-        if shape not in self._limits:  # fixed per shape: tiled once
-            self._limits[shape] = (_per_row(self.low, actions), _per_row(self.high, actions))
-        low, high = self._limits[shape]
+        low, high = self._operand(self.low, actions), self._operand(self.high, actions)
         return torch.clamp(actions, low, high, out=actions if out else None)
+
+    def _operand(self, value: torch.Tensor | float, rows: torch.Tensor) -> torch.Tensor | float:
+        """`value` as one row of `rows` (`_per_row`); the planner's own hover, sigma and bounds are
+        tiled once per shape, being the same at every decision (tiling costs ~7 us a call)."""
+        if id(value) not in self._own:
+            return _per_row(value, rows)
+        key = (id(value), tuple(rows.shape[-2:]) if rows.dim() > 2 else ())
+        if key not in self._rows:
+            self._rows[key] = _per_row(value, rows)
+        return self._rows[key]
 
     def nominal(self) -> torch.Tensor:
         """(T, 4) the last plan shifted one step (its last action repeated), or hover throughout."""

@@ -73,6 +73,11 @@ class Robot:
         Ionocraft, eq. 6, and for Menagerie's X2, whose yaw column follows its roll column)."""
         return not self.yaw_authority_reason
 
+    def clip(self, thrust: np.ndarray) -> np.ndarray:
+        """Thrusts (..., 4) clipped to the actuator range: np.clip's result at a third of its cost on
+        four numbers (controllers and the task clip every control step)."""
+        return np.minimum(np.maximum(thrust, self.ctrl_low), self.ctrl_high)
+
     @functools.cached_property
     def command_scale(self) -> np.ndarray:
         """(4,) actuator commands per thrust-equivalent newton: 1 for a rotor's thrust; for an actuator

@@ -150,7 +150,7 @@ class FlyerTask(base.Task):
             raise ActionError(f"action must have shape (4,) (one thrust per actuator), got {action.shape}")
         if not np.all(np.isfinite(action)):
             raise ActionError(f"action must be finite, got {action.tolist()}")
-        clipped = np.clip(action, self.robot.ctrl_low, self.robot.ctrl_high)
+        clipped = self.robot.clip(action)
         if np.any(clipped != action):
             self.clipped_actions += 1
         physics.set_control(clipped)
