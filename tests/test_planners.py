@@ -158,6 +158,18 @@ def test_planners_keep_candidates_inside_the_actuator_range():
         assert float(dynamics.actions.max()) <= float(CRAZYFLIE.ctrl_high.max())
 
 
+def test_candidates_are_drawn_around_the_mean_and_sigma_of_each_call():
+    planner = make_planner("random", CRAZYFLIE, samples=4000, horizon=3)
+    around_hover = planner.sample(planner.hover, planner.sigma, 4000, 3).clone()
+    mean, sigma = planner.hover * torch.tensor([0.9, 1.0, 1.1, 1.05]), planner.sigma * 2.0
+    moved = planner.sample(mean, sigma, 4000, 3)  # the same shape: nothing of the first call is reused
+    for samples, centre, spread in ((around_hover, planner.hover, planner.sigma), (moved, mean, sigma)):
+        torch.testing.assert_close(
+            samples.mean(dim=(0, 1)), centre, rtol=0, atol=float(4 * spread.max() / 100)
+        )
+        torch.testing.assert_close(samples.std(dim=(0, 1)), spread, rtol=0.05, atol=0)
+
+
 @pytest.mark.parametrize("name", ["random", "cem", "mppi", "icem"])
 def test_a_guide_is_scored_among_the_candidates_and_wins_when_it_is_the_optimum(name):
     # z' = z + sum(u - hover) from 3 cm low: the guide that closes the gap in its first step and then

@@ -204,8 +204,8 @@ class Planner(ABC):
         return torch.clamp(actions, low, high, out=actions if out else None)
 
     def _operand(self, value: torch.Tensor | float, rows: torch.Tensor) -> torch.Tensor | float:
-        """`value` as one row of `rows` (`_per_row`); the planner's own hover, sigma and bounds are
-        tiled once per shape, being the same at every decision (tiling costs ~7 us a call)."""
+        """`value` as one row of `rows` (`_per_row`); the planner's own hover, sigma and bounds, fixed
+        at construction, are tiled once per shape (tiling costs ~7 us a call, twice a decision)."""
         if id(value) not in self._own:
             return _per_row(value, rows)
         key = (id(value), tuple(rows.shape[-2:]) if rows.dim() > 2 else ())
