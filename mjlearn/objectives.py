@@ -212,7 +212,7 @@ class Objective:
         state = linear.view(-1) @ steps
         state += weights @ steps.square()
         at_angles = [start[i] for i in self._angle_list]
-        if angles is not None and _leaves_pi(offsets[..., angles], max(abs(v) for v in at_angles)):
+        if angles is not None and _leaves_pi(offsets[..., angles], sum(abs(v) for v in at_angles)):
             # wrapped offsets from the reference: the cost of (s + e) wrapped instead of s + e
             shift = torch.tensor(at_angles, dtype=offsets.dtype, device=offsets.device)
             wrapped = _wrapping(_shifted(offsets, angles, shift))
@@ -233,7 +233,12 @@ class Objective:
         """s = x0 - reference over the state columns (angles wrapped) and T sum w s^2, the cost of staying
         at x0: float64, as Python floats (a dozen numbers, cheaper in Python than in a dozen torch calls)."""
         d = len(self.variables)
-        x0 = origin.tolist() if isinstance(origin, torch.Tensor) else [float(origin)] * d
+        x0 = origin.tolist() if isinstance(origin, torch.Tensor) else np.asarray(origin, dtype=float).tolist()
+        x0 = x0 if isinstance(x0, list) else [x0] * d  # a scalar origin: every column's
+        if len(x0) != d:
+            raise ConfigError(
+                f"objective {self.name!r}: the states' origin must be ({d},) or a scalar, got {len(x0)}"
+            )
         start = [x - r for x, r in zip(x0, self._state_reference)]
         for i in self._angle_list:
             start[i] = wrap_angle(start[i])
@@ -329,8 +334,8 @@ def _leaves_pi(offsets: torch.Tensor, start_reach: float) -> bool:
     """Whether some angle start + offset may lie outside [-pi, pi), so that wrapping changes a cost (near
     hover it never does, and the wrap's correction, ~6 elementwise passes over the angles, is skipped).
 
-    Bounded by max |s| (`start_reach`) + max |e| (the correction is exact, so a loose bound costs time,
-    never a wrong cost): one pass over the offsets, where their min and max over a strided view of
+    Bounded by sum |s| (`start_reach`, NaN for a NaN start) + max |e| (the correction is exact, so a
+    loose bound costs time, never a wrong cost): one pass over the offsets, where their min and max over a strided view of
     candidate-major offsets (an ensemble's) took 4x longer."""
     reach = float(offsets.abs().amax()) + start_reach
     return not reach < math.pi  # NaN offsets: wrap, as before

@@ -171,8 +171,9 @@ class OpenLoopRunner:
         dt = self.physics.timestep()
         expected = start_states[:, :1] + dt * np.arange(1, physics_states.shape[1] + 1)  # after each step
         clock_back = physics_states[..., 0] < expected - dt / 2  # MuJoCo reset the data in this step
-        # a row holds a NaN or an infinity iff its sum is not finite: MuJoCo resets data whose entries
-        # pass _MAX_VALUE, so finite entries cannot overflow the sum (one product: 5x cheaper a pass)
+        # a row holds a NaN or an infinity iff its sum is not finite: MuJoCo resets data whose positions
+        # or velocities pass _MAX_VALUE and the rest (time, activations) stays small, so finite entries
+        # cannot overflow the sum (one product: 5x cheaper than a pass of isfinite and all)
         bad = clock_back | ~np.isfinite(physics_states @ np.ones(physics_states.shape[-1]))
         # a reset in the very first step leaves the clock right: catch it as MuJoCo's checks would
         start = np.concatenate([start_states[:, self._qpos], start_states[:, self._qvel]], axis=1)

@@ -296,6 +296,23 @@ def test_a_diverged_candidate_leaves_the_others_costs_wrapped_as_before():
     torch.testing.assert_close(cost[1:], healthy[1:], rtol=1e-12, atol=0)
 
 
+def test_an_origin_may_be_a_scalar_and_a_nan_origin_makes_every_cost_nan():
+    objective = make_objective("hover", CRAZYFLIE, None)
+    states = torch.zeros(6, 5, 12, dtype=torch.float64)
+    states[..., 8] = torch.linspace(3.0, 3.3, 5)  # absolute yaw crossing pi, as the oracle passes them
+    actions = candidates(CRAZYFLIE, 6, 5)
+    expected = objective.relative_cost(torch.zeros(12, dtype=torch.float64), states, actions)
+    for origin in (0.0, torch.tensor(0.0, dtype=torch.float64), np.zeros(12)):
+        torch.testing.assert_close(
+            objective.relative_cost(origin, states, actions), expected, rtol=1e-12, atol=0
+        )
+    nan_origin = torch.zeros(12, dtype=torch.float64)
+    nan_origin[7] = math.nan
+    assert torch.isnan(objective.relative_cost(nan_origin, states, actions)).all()
+    with pytest.raises(ConfigError, match=r"origin must be \(12,\)"):
+        objective.relative_cost(torch.zeros(11, dtype=torch.float64), states, actions)
+
+
 def test_correlated_noise_is_the_ar1_recursion_drawn_in_one_call():
     planner = make_planner("random", CRAZYFLIE, samples=7, horizon=9, correlation=0.8, seed=4)
     noise = planner.noise(7, 9).clone()

@@ -168,6 +168,13 @@ def test_candidates_are_drawn_around_the_mean_and_sigma_of_each_call():
             samples.mean(dim=(0, 1)), centre, rtol=0, atol=float(4 * spread.max() / 100)
         )
         torch.testing.assert_close(samples.std(dim=(0, 1)), spread, rtol=0.05, atol=0)
+    planner.sigma = planner.sigma * 3.0  # replaced: its tiled rows are made anew
+    torch.testing.assert_close(
+        planner.sample(planner.hover, planner.sigma, 4000, 3).std(dim=(0, 1)),
+        planner.sigma,
+        rtol=0.05,
+        atol=0,
+    )
 
 
 @pytest.mark.parametrize("name", ["random", "cem", "mppi", "icem"])

@@ -236,3 +236,12 @@ def test_each_model_is_a_private_copy_that_flies_as_a_fresh_compilation() -> Non
     assert np.linalg.norm(flights[0][:3] - fresh.key_qpos[0][:3]) > 1e-4  # it flew somewhere
     with pytest.raises(ValueError):
         robot.command_scale[0] = 2.0  # computed once, shared: read-only
+
+
+def test_clip_is_np_clip_to_the_actuator_range_nan_included() -> None:
+    robot = load_robot("crazyflie")
+    rng = np.random.default_rng(0)
+    thrust = rng.uniform(-0.1, 2.0 * robot.ctrl_high.max(), (50, 4))
+    thrust[3, 1], thrust[7] = np.nan, (np.inf, -np.inf, 0.0, -0.0)
+    np.testing.assert_array_equal(robot.clip(thrust), np.clip(thrust, robot.ctrl_low, robot.ctrl_high))
+    np.testing.assert_array_equal(robot.clip(thrust[5]), np.clip(thrust[5], robot.ctrl_low, robot.ctrl_high))

@@ -44,8 +44,9 @@ def _fly_loop(env, episodes: int):
 
 
 def _paired(fast, slow, work_fast: float, work_slow: float, repeats: int) -> dict:
-    """Rates of two measurements taken in alternation, in ABBA order: load on a shared machine, and
-    whatever the second of a pair inherits from the first (caches, the allocator), hit both alike.
+    """Rates of two measurements taken in alternation, in ABBA order (`repeats` even: as many pairs
+    each way): load on a shared machine, and whatever the second of a pair inherits from the first
+    (caches, the allocator), hit both alike.
 
     The ratio is the median of the per-pair ratios; each side also gets its timing summary.
     """
@@ -82,7 +83,7 @@ def loop_vs_dm_control(quick: bool = False) -> dict:
                 if env.step(hover).last():
                     break
 
-    result = _paired(fly, bare, fly(), episodes * EPISODE_STEPS, repeats=5 if quick else 9)
+    result = _paired(fly, bare, fly(), episodes * EPISODE_STEPS, repeats=6 if quick else 10)
     return {**result, "unit": "control steps/s", "target": 0.9}
 
 
@@ -101,7 +102,7 @@ def loop_vs_mj_step(quick: bool = False) -> dict:
         for _ in range(n):
             mujoco.mj_step(model, data)
 
-    result = _paired(fly, bare, fly() * robot.n_substeps, n, repeats=5 if quick else 9)
+    result = _paired(fly, bare, fly() * robot.n_substeps, n, repeats=6 if quick else 10)
     return {**result, "unit": "physics steps/s"}
 
 
@@ -134,5 +135,5 @@ def fastpath_vs_rollout(quick: bool = False) -> dict:
 
     fast = lambda: collect(config)  # noqa: E731
     work = dataset.n_transitions * robot.n_substeps
-    result = _paired(fast, raw, work, episodes * n_physics, repeats=5 if quick else 7)
+    result = _paired(fast, raw, work, episodes * n_physics, repeats=6 if quick else 8)
     return {**result, "unit": "physics steps/s", "target": 0.8, "threads": nthread}

@@ -126,7 +126,8 @@ class Planner(ABC):
         self._white: dict[tuple[int, ...], Gaussian] = {}  # noise buffers by shape
         self._filters: dict[int, torch.Tensor] = {}  # AR(1) matrices by horizon
         # the planner's own hover, sigma and bounds as rows of each shape asked for (`_operand`)
-        self._own = {id(t) for t in (self.hover, self.sigma, self.low, self.high)}
+        # (held here, so that no other tensor can take one of their ids while the planner lives)
+        self._own = {id(t): t for t in (self.hover, self.sigma, self.low, self.high)}
         self._rows: dict[tuple, torch.Tensor] = {}
         self.reset()
 
@@ -206,7 +207,7 @@ class Planner(ABC):
     def _operand(self, value: torch.Tensor | float, rows: torch.Tensor) -> torch.Tensor | float:
         """`value` as one row of `rows` (`_per_row`); the planner's own hover, sigma and bounds, fixed
         at construction, are tiled once per shape (tiling costs ~7 us a call, twice a decision)."""
-        if id(value) not in self._own:
+        if self._own.get(id(value)) is not value:  # another tensor, or one reassigned since
             return _per_row(value, rows)
         key = (id(value), tuple(rows.shape[-2:]) if rows.dim() > 2 else ())
         if key not in self._rows:

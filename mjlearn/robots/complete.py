@@ -40,7 +40,7 @@ class Completion:
     """A robot's MJCF as mjlearn uses it: the file's spec plus what was added or renamed. The spec is
     final once completed: it is compiled once, and every model after is a copy of that one."""
 
-    spec: mujoco.MjSpec  # the completed spec
+    spec: mujoco.MjSpec  # the completed spec: final (edits after the first compile are not seen)
     notes: tuple[str, ...]  # what was added or renamed, in words
 
     def compile(self) -> mujoco.MjModel:
