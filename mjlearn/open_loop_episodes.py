@@ -174,7 +174,9 @@ class OpenLoopRunner:
         # a row holds a NaN or an infinity iff its sum is not finite: MuJoCo resets data whose positions
         # or velocities pass _MAX_VALUE and the rest (time, activations) stays small, so finite entries
         # cannot overflow the sum (one product: 5x cheaper than a pass of isfinite and all)
-        bad = clock_back | ~np.isfinite(physics_states @ np.ones(physics_states.shape[-1]))
+        with np.errstate(invalid="ignore", over="ignore"):  # inf - inf is the NaN looked for, not news
+            sums = physics_states @ np.ones(physics_states.shape[-1])
+        bad = clock_back | ~np.isfinite(sums)
         # a reset in the very first step leaves the clock right: catch it as MuJoCo's checks would
         start = np.concatenate([start_states[:, self._qpos], start_states[:, self._qvel]], axis=1)
         bad[:, 0] |= ~np.all(np.isfinite(start) & (np.abs(start) <= _MAX_VALUE), axis=1)
