@@ -212,7 +212,7 @@ class Objective:
         state = linear.view(-1) @ steps
         state += weights @ steps.square()
         at_angles = [start[i] for i in self._angle_list]
-        if angles is not None and _leaves_pi(offsets[..., angles], sum(abs(v) for v in at_angles)):
+        if at_angles and _leaves_pi(offsets[..., angles], sum(abs(v) for v in at_angles)):
             # wrapped offsets from the reference: the cost of (s + e) wrapped instead of s + e
             shift = torch.tensor(at_angles, dtype=offsets.dtype, device=offsets.device)
             wrapped = _wrapping(_shifted(offsets, angles, shift))
@@ -335,8 +335,8 @@ def _leaves_pi(offsets: torch.Tensor, start_reach: float) -> bool:
     hover it never does, and the wrap's correction, ~6 elementwise passes over the angles, is skipped).
 
     Bounded by sum |s| (`start_reach`, NaN for a NaN start) + max |e| (the correction is exact, so a
-    loose bound costs time, never a wrong cost): one pass over the offsets, where their min and max over a strided view of
-    candidate-major offsets (an ensemble's) took 4x longer."""
+    loose bound costs time, never a wrong cost): one pass over the offsets, where their min and max
+    over a strided view of candidate-major offsets (an ensemble's) took 4x longer."""
     reach = float(offsets.abs().amax()) + start_reach
     return not reach < math.pi  # NaN offsets: wrap, as before
 

@@ -99,10 +99,10 @@ class OpenLoopRunner:
             )
         robot = self.task.robot
         latency = robot.control_latency
-        decided = np.clip(actions, robot.ctrl_low, robot.ctrl_high)  # recorded, as the loop records them
+        decided = robot.clip(actions)  # recorded, as the loop records them
         hover = np.broadcast_to(robot.hover_thrust, (n_ep, latency, 4))
         acting = np.concatenate([hover, actions[:, : steps - latency]], axis=1)[:, :steps]  # as requested
-        applied = np.clip(acting, robot.ctrl_low, robot.ctrl_high)
+        applied = robot.clip(acting)
         draws = list(physics) if physics is not None else [NOMINAL] * n_ep
         models = self._models(draws) if self.task.variation is not None else None
         start_states, first = self.start(initial_states, models)
