@@ -20,7 +20,7 @@ from mjlearn.dynamics.offset import OffsetFreeDynamics, OffsetModel
 from mjlearn.errors import ConfigError
 from mjlearn.history import pad, shift
 from mjlearn.models import make_model
-from mjlearn.models.fused import FusedRollout
+from mjlearn.models.fused import DIRECT_CARRY_ROWS, FusedRollout
 from mjlearn.objectives import make_objective
 from mjlearn.planners import make_planner
 from mjlearn.planners.noise import Gaussian
@@ -112,34 +112,46 @@ def test_tile_rows_must_be_a_positive_integer(models):
             FusedRollout(model.folded(), tile_rows=bad)
 
 
-def _check_fused_rollout(data, robot_name, model, shuffled):
+def test_tiles_that_write_the_carry_directly_equal_predict_step_by_step(models):
+    """Tiles of DIRECT_CARRY_ROWS rows (a member's) take the first layer's carry rows straight into the
+    buffer, narrower ones through the first layer's scratch: both are `predict` iterated."""
+    data, fitted = models
+    for (robot_name, _, _), model in fitted.items():
+        for tile_rows in (DIRECT_CARRY_ROWS, DIRECT_CARRY_ROWS - 1):
+            with tiles_of(model, tile_rows):
+                _check_fused_rollout(data, robot_name, model, True, DIRECT_CARRY_ROWS * model.n_members)
+                tiles = [tile for buffers in model._fused._buffers.values() for tile, _ in buffers.tiles]
+                assert {tile.direct_carry for tile in tiles} == {tile_rows >= DIRECT_CARRY_ROWS}
+
+
+def _check_fused_rollout(data, robot_name, model, shuffled, rows=20):
     """The fused rollout of `model` from a dataset state against `predict` step by step."""
     robot = load_robot(robot_name)
     x0 = torch.from_numpy(data[robot_name].observations[40])
-    actions = candidates(robot, 20, 8)
+    actions = candidates(robot, rows, 8)
     k, d = model.history, len(model.variables)
     window = torch.from_numpy(data[robot_name].observations[40 - k : 40]) if k else None
     if k:
         window = torch.cat([window, torch.from_numpy(data[robot_name].actions[40 - k : 40])], dim=1)
-    member = torch.arange(20) % model.n_members if model.n_members > 1 else None
+    member = torch.arange(rows) % model.n_members if model.n_members > 1 else None
     if member is not None and shuffled:
-        member = member[torch.randperm(20, generator=torch.Generator().manual_seed(3))]
+        member = member[torch.randperm(rows, generator=torch.Generator().manual_seed(3))]
     fast = model.rollout(x0, actions, member, window)
-    assert fast.dtype == torch.float32 and fast.shape == (20, 8, d)
-    _assert_stepwise(model, x0, actions, member, window.expand(20, k, d + 4) if k else None, fast)
+    assert fast.dtype == torch.float32 and fast.shape == (rows, 8, d)
+    _assert_stepwise(model, x0, actions, member, window.expand(rows, k, d + 4) if k else None, fast)
     if k:  # one window per row, (R, K, d + 4), as a dataset's windows come
         observed, acted = data[robot_name].observations, data[robot_name].actions
         per_row = torch.stack(
             [
                 torch.from_numpy(np.concatenate([observed[i - k : i], acted[i - k : i]], 1))
-                for i in range(40, 60)
+                for i in 40 + np.arange(rows) % 20
             ]
         )
         _assert_stepwise(model, x0, actions, member, per_row, model.rollout(x0, actions, member, per_row))
     if k:  # no window: each row padded with [x0, its first action], as predict pads
         padded = model.rollout(x0, actions, member, None)[:, 0]
         first = model.predict(
-            x0.expand(20, -1), actions[:, 0], member, pad(x0.expand(20, -1), actions[:, 0], k)
+            x0.expand(rows, -1), actions[:, 0], member, pad(x0.expand(rows, -1), actions[:, 0], k)
         )
         step = (first - x0).abs().amax(dim=0)  # float32 rounding, relative to each column's change
         assert ((padded.double() - (first - x0)).abs() <= 1e-4 * step + 1e-12).all()

@@ -31,7 +31,13 @@ calls per step, and on a CPU the per-call overhead, not the arithmetic, is the c
 - on a CPU the rows run in tiles of at most ~1000 (`TILE_BYTES` of buffer and activations a tile,
   within each member's block): each tile goes through the whole horizon while its activations stay
   in the core's L2 cache; one pass over 5000 rows spills them (2 MB a layer) and made the rollout at
-  5000 x 20 take 15-30 % longer (a decision 6-8 %). A GPU takes all rows at once.
+  5000 x 20 take 15-30 % longer (a decision 6-8 %). A GPU takes all rows at once;
+- in a tile of at least `DIRECT_CARRY_ROWS` rows, the first layer's carry rows are a product of
+  their own, written straight into the next step's rows, and the last layer adds the change there in
+  place: the accumulating product would otherwise first copy the carry there (into a strided view of
+  the buffer, or member by member for an ensemble), which costs more than the one more call from
+  ~500 rows up (the rollout alone: 0.96x at 5000 x 20, an ensemble's 0.93x at 1000 x 10; the same
+  offsets to the bit). Narrower tiles (the Ionocraft's 50 rows) keep one first product a step.
 
 An offset-free correction d (mjlearn.dynamics.offset) is added to the last layer's bias, so every
 step's change carries it at no cost per step. Results equal `predict`'s to float32 rounding
@@ -47,6 +53,7 @@ import torch
 from mjlearn.errors import ConfigError
 
 TILE_BYTES = 1 << 20  # a tile's working set on a CPU: half a typical core's L2 cache
+DIRECT_CARRY_ROWS = 500  # tiles this wide write the carry straight into the next step's rows
 
 
 @dataclass(frozen=True)
@@ -248,14 +255,20 @@ class FusedRollout:
             torch.add(last[..., :, -1], torch.cat([offset, offset @ net.select]), out=b.bias)
             last = b.last
         product, accumulate, first, hidden = net.product, net.accumulate, b.first, net.hidden
+        carried, unit_rows = b.first_carry, b.first_units
         for tile, steps in b.tiles:  # each through the whole horizon, its activations kept in cache
+            direct = tile.direct_carry
             for features, after, trig, half in steps:
-                product(first, features, out=tile.entry)
-                h = tile.units.relu_()
+                if direct:  # the carry straight into the next step's rows (see DIRECT_CARRY_ROWS)
+                    product(carried, features, out=after)
+                    h = product(unit_rows, features, out=tile.units).relu_()
+                else:
+                    product(first, features, out=tile.entry)
+                    h = tile.units.relu_()
                 for weight, out in zip(hidden, tile.activations):
                     h = product(weight, h, out=out).relu_()
                 # e_{t+1} and [e / 2, e] of its angles: the carry plus the change
-                accumulate(tile.carry, last, h, out=after)
+                accumulate(after if direct else tile.carry, last, h, out=after)
                 if trig is not None:  # [sin^2(e/2), sin e] in place, on contiguous rows
                     trig.sin_()
                     half.mul_(half)
@@ -294,6 +307,8 @@ class _Buffers:
         self.past_actions = self.data[..., :k, moves, :]
         self.past_trig = self.data[..., :k, trig, :] if a else None
         self.first = net.first.clone()  # with private x0-dependent columns, set at each call
+        self.first_carry = self.first[..., : net.carry, :]  # its carry rows and the rest, for
+        self.first_units = self.first[..., net.carry :, :]  # tiles that write the carry directly
         self.last = net.last.clone()  # with a private bias column, shifted by a call's offset
         self.bias = self.last[..., :, -1]
         slots = self.first.view(*self.first.shape[:-1], k + 1, width)
@@ -340,9 +355,11 @@ class _Buffers:
 
 
 class _Activations:
-    """A tile's first-layer outputs ([carry, hidden, unit]) and hidden activations, (.., units, n)."""
+    """A tile's first-layer outputs ([carry, hidden, unit]) and hidden activations, (.., units, n),
+    and whether the tile writes its carry straight into the buffer (`DIRECT_CARRY_ROWS`)."""
 
     def __init__(self, net: FoldedNetwork, lead: tuple[int, ...], n: int, device):
+        self.direct_carry = n >= DIRECT_CARRY_ROWS
         f32 = {"dtype": torch.float32, "device": device}
         self.entry = torch.empty(*lead, net.first.shape[-2], n, **f32)
         self.carry, self.units = self.entry[..., : net.carry, :], self.entry[..., net.carry :, :]
