@@ -228,8 +228,9 @@ class FusedRollout:
         come out, block e's row i at i E + e. `offset` (d,): a constant added to every step's change
         (offset-free MPC's disturbance estimate), folded into the last layer's bias. `destinations`
         (R,): for E blocks, the result's row that each input row's prediction goes to (None: the same).
-        The result is a new tensor, laid out step-major for one block (a (T, d, R) tensor's view),
-        candidate-major for E.
+        The result is a new tensor, laid out step-major (a (T, d, R) tensor's view) for one block and
+        for E blocks whose rows interleave (`shared`, or `destinations` i E + e), candidate-major for
+        other E blocks.
         """
         net = self.net
         rows, horizon, _ = actions.shape
@@ -340,15 +341,14 @@ class _Buffers:
         """(R, T, d) offsets after each step, copied out of the buffer (E blocks: to `destinations`)."""
         if self.blocks == 1:  # a contiguous (T, d, R) copy: the objective reads it step-major
             return self._offsets.clone().permute(2, 0, 1)
+        if destinations is not None and torch.equal(destinations, self.interleaved):
+            # member = row % E, as TS-inf spreads them: block e's row i is row i E + e, so a step-major
+            # (T, d, R / E, E) copy is (T, d, R) with the rows in order (twice as fast as candidate-major)
+            by_step = self._offsets.permute(1, 2, 3, 0)
+            out = by_step.new_empty(by_step.shape).copy_(by_step)
+            return out.view(*by_step.shape[:2], -1).permute(2, 0, 1)
         grouped = self._offsets.permute(0, 3, 1, 2)  # (E, R / E, T, d)
         out = grouped.new_empty(self.blocks * self.block, *grouped.shape[-2:])
-        if destinations is not None and torch.equal(destinations, self.interleaved):
-            # member = row % E, as TS-inf spreads them: block e's row i is row i E + e, one strided copy
-            return (
-                out.view(self.block, self.blocks, *out.shape[1:])
-                .copy_(grouped.transpose(0, 1))
-                .view(out.shape)
-            )
         if destinations is None:  # into `out`: a reshape may be a view of the buffer (one row a block)
             return out.view(grouped.shape).copy_(grouped).view(out.shape)
         return out.index_copy_(0, destinations, grouped.reshape(out.shape))
