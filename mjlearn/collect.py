@@ -26,6 +26,7 @@ from mjlearn.loop import run_episode
 from mjlearn.open_loop_episodes import OpenLoopRunner
 from mjlearn.recorder import Recorder
 from mjlearn.robots import load_robot
+from mjlearn.robots.variation import PhysicsDraw
 from mjlearn.sensors import ObservationModel
 
 
@@ -166,24 +167,34 @@ def _fly_loop(config: CollectConfig, env, observer: ObservationModel, recorder: 
 
 def _fly_fast(config: CollectConfig, env, observer: ObservationModel, recorder: Recorder, bar) -> None:
     runner = OpenLoopRunner(env, config.sim_threads)
-    chunk = max(128, 16 * runner.nthread)  # episodes per rollout call: progress and Ctrl-C act between
-    for first in range(0, config.episodes, chunk):
-        seeds = [episode_seeds(config.seed, i) for i in range(first, min(first + chunk, config.episodes))]
-        initial, actions, physics = [], [], []
-        for task_seed, controller_seed, _ in seeds:
-            env.task.seed(task_seed)
-            initial.append(env.task.initial_state())
-            physics.append(env.task.draw_physics())  # after x_0, as the task's episode start draws it
-            controller = make_controller(
-                config.controller, env.task.robot, sigma=config.sigma, seed=controller_seed
-            )
-            actions.append(controller.open_loop(config.steps))
+    for episodes in fast_chunks(config, runner.nthread):
+        initial, actions, physics, sensor_seeds = open_loop_batch(config, env, episodes)
         runner.run(
-            np.stack(initial),
-            np.stack(actions),
-            recorder,
-            observer=observer,
-            observer_seeds=[s[2] for s in seeds],
-            physics=physics,
+            initial, actions, recorder, observer=observer, observer_seeds=sensor_seeds, physics=physics
         )
-        bar.update(len(seeds))
+        bar.update(len(episodes))
+
+
+def fast_chunks(config: CollectConfig, nthread: int) -> list[range]:
+    """The fast path's episodes in the chunks it rolls out at once (progress and Ctrl-C act between)."""
+    chunk = max(128, 16 * nthread)
+    return [range(first, min(first + chunk, config.episodes)) for first in range(0, config.episodes, chunk)]
+
+
+def open_loop_batch(
+    config: CollectConfig, env, episodes: range
+) -> tuple[np.ndarray, np.ndarray, list[PhysicsDraw], list[int]]:
+    """(E, 12) initial states, (E, T, 4) decided actions, physics draws and sensor seeds of these
+    episodes of an open-loop `config`, as the fast path flies them (the loop's seeds, episode by episode)."""
+    initial, actions, physics, sensor_seeds = [], [], [], []
+    for i in episodes:
+        task_seed, controller_seed, sensor_seed = episode_seeds(config.seed, i)
+        env.task.seed(task_seed)
+        initial.append(env.task.initial_state())
+        physics.append(env.task.draw_physics())  # after x_0, as the task's episode start draws it
+        controller = make_controller(
+            config.controller, env.task.robot, sigma=config.sigma, seed=controller_seed
+        )
+        actions.append(controller.open_loop(config.steps))
+        sensor_seeds.append(sensor_seed)
+    return np.stack(initial), np.stack(actions), physics, sensor_seeds

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import copy
 import os
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -33,6 +34,20 @@ from mjlearn.suite.flyer import TERMINATIONS, set_hover_activation, termination_
 
 _SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS  # time, qpos, qvel, act, ... (what rollout records)
 _MAX_VALUE = 1e10  # MuJoCo's mjMAXVAL: larger qpos / qvel entries make mj_step reset the data
+
+
+@dataclass(frozen=True)
+class RolloutInputs:
+    """One batch of E open-loop episodes as `mujoco.rollout` takes them, and what recording them needs."""
+
+    models: mujoco.MjModel | list[mujoco.MjModel]  # the task's model, or one per episode (its draw)
+    start_states: np.ndarray  # (E, nstate) full physics states after the episode start
+    control_seq: np.ndarray  # (E, T n_sub + 1, 4) thrusts per physics step (+1: sensors at the end)
+    decided: np.ndarray  # (E, T, 4) the actions decided, clipped (recorded)
+    acting: np.ndarray  # (E, T, 4) the actions acting in each step (latency), before clipping
+    applied: np.ndarray  # (E, T, 4) the same, clipped (applied)
+    draws: list[PhysicsDraw]  # each episode's physics draw
+    first: dict[str, np.ndarray]  # the first observations, each with a leading E axis
 
 
 class OpenLoopRunner:
@@ -78,6 +93,40 @@ class OpenLoopRunner:
         first |= {name: self._read(sensors, name) for name in self._sensor}
         return starts, first
 
+    def inputs(
+        self, initial_states: np.ndarray, actions: np.ndarray, physics: list[PhysicsDraw] | None = None
+    ) -> RolloutInputs:
+        """What `run` hands `mujoco.rollout` for these episodes (see `run`), and what it keeps to
+        record them. Raises ConfigError for arrays of the wrong shapes."""
+        initial_states, actions = np.asarray(initial_states, float), np.asarray(actions, float)
+        n_ep, steps = actions.shape[:2]
+        if initial_states.shape != (n_ep, 12) or actions.shape != (n_ep, steps, 4) or steps < 1:
+            raise ConfigError(
+                f"fast path needs (E, 12) initial states and (E, T >= 1, 4) actions, got "
+                f"{initial_states.shape} and {actions.shape}"
+            )
+        robot = self.task.robot
+        latency = robot.control_latency
+        hover = np.broadcast_to(robot.hover_thrust, (n_ep, latency, 4))
+        acting = np.concatenate([hover, actions[:, : steps - latency]], axis=1)[:, :steps]  # as requested
+        applied = robot.clip(acting)
+        draws = list(physics) if physics is not None else [NOMINAL] * n_ep
+        models = self._models(draws) if self.task.variation is not None else None
+        start_states, first = self.start(initial_states, models)
+        control_seq = np.empty((n_ep, steps * self.n_sub + 1, 4))  # +1 step: sensors at the end
+        control_seq[:, :-1].reshape(n_ep, steps, self.n_sub, 4)[:] = applied[:, :, None]
+        control_seq[:, -1] = applied[:, -1]
+        return RolloutInputs(
+            models or self.model,
+            start_states,
+            control_seq,
+            robot.clip(actions),
+            acting,
+            applied,
+            draws,
+            first,
+        )
+
     def run(
         self,
         initial_states: np.ndarray,
@@ -90,28 +139,17 @@ class OpenLoopRunner:
     ) -> list[EpisodeRecord]:
         """Fly E episodes from (E, 12) `initial_states` under (E, T, 4) decided `actions`, adding them to
         `recorder`; `physics`: each episode's draw (`FlyerTask.draw_physics`) for a randomising robot."""
-        initial_states, actions = np.asarray(initial_states, float), np.asarray(actions, float)
-        n_ep, steps = actions.shape[:2]
-        if initial_states.shape != (n_ep, 12) or actions.shape != (n_ep, steps, 4) or steps < 1:
-            raise ConfigError(
-                f"fast path needs (E, 12) initial states and (E, T >= 1, 4) actions, got "
-                f"{initial_states.shape} and {actions.shape}"
-            )
-        robot = self.task.robot
-        latency = robot.control_latency
-        decided = robot.clip(actions)  # recorded, as the loop records them
-        hover = np.broadcast_to(robot.hover_thrust, (n_ep, latency, 4))
-        acting = np.concatenate([hover, actions[:, : steps - latency]], axis=1)[:, :steps]  # as requested
-        applied = robot.clip(acting)
-        draws = list(physics) if physics is not None else [NOMINAL] * n_ep
-        models = self._models(draws) if self.task.variation is not None else None
-        start_states, first = self.start(initial_states, models)
-        control_seq = np.empty((n_ep, steps * self.n_sub + 1, 4))  # +1 step: sensors at the end
-        control_seq[:, :-1].reshape(n_ep, steps, self.n_sub, 4)[:] = applied[:, :, None]
-        control_seq[:, -1] = applied[:, -1]
+        batch = self.inputs(initial_states, actions, physics)
+        start_states, decided, acting, applied = (
+            batch.start_states,
+            batch.decided,
+            batch.acting,
+            batch.applied,
+        )
+        n_ep, steps = decided.shape[:2]
         with mj_rollout.Rollout(nthread=self.nthread) as runner:
             physics_states, sensordata = runner.rollout(
-                models or self.model, self.datas, start_states, control_seq
+                batch.models, self.datas, start_states, batch.control_seq
             )
         after = np.arange(1, steps + 1) * self.n_sub - 1  # rollout rows at the control-step boundaries
         boundary = physics_states[:, after]
@@ -125,7 +163,7 @@ class OpenLoopRunner:
         records = []
         readings["state"] = states
         # every episode's rows from its first one (views of one array per reading, not a copy each)
-        whole = {k: np.concatenate([first[k][:, None], v], axis=1) for k, v in readings.items()}
+        whole = {k: np.concatenate([batch.first[k][:, None], v], axis=1) for k, v in readings.items()}
         clock = np.concatenate([start_states[:, :1], boundary[..., 0]], axis=1)
         clipped_by = np.cumsum(np.any(applied != acting, axis=-1), axis=1)  # clipped actions up to a step
         for e in range(n_ep):
@@ -147,7 +185,7 @@ class OpenLoopRunner:
                 total_reward=float("nan"),
                 message="MuJoCo reset diverged physics inside the rollout" if diverged[e] else "",
             )
-            draw = draws[e] if models is not None else None
+            draw = batch.draws[e] if isinstance(batch.models, list) else None
             recorder.add_episode(episode["state"], seen, decided[e, :n], record, draw)
             records.append(record)
         return records

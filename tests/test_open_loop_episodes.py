@@ -2,16 +2,18 @@
 
 import numpy as np
 import pytest
+from mujoco import rollout as mj_rollout
 
 import mjlearn  # noqa: F401  (sets MUJOCO_GL first)
 from mjlearn import suite
-from mjlearn.collect import CollectConfig, collect
+from mjlearn.collect import CollectConfig, collect, fast_chunks, open_loop_batch
 from mjlearn.controllers.registry import make_controller
 from mjlearn.errors import ConfigError
 from mjlearn.loop import run_episode
 from mjlearn.open_loop_episodes import OpenLoopRunner
 from mjlearn.recorder import Recorder
 from mjlearn.sensors import ObservationModel
+from mjlearn.state import state_from_qpos_qvel
 
 
 class Replay:
@@ -152,3 +154,24 @@ def test_fast_path_refuses_closed_loop_controllers_and_bad_shapes():
     env = suite.load("ionocraft", "hover")
     with pytest.raises(ConfigError, match="initial states"):
         OpenLoopRunner(env, 1).run(np.zeros((2, 12)), np.zeros((3, 5, 4)), Recorder())
+
+
+@pytest.mark.parametrize("robot", ["ionocraft", "crazyflie_real"])  # one model, one per episode
+def test_raw_rollout_of_the_batch_inputs_flies_the_collection(robot):
+    """What the benchmark's reference rolls out (`open_loop_batch`, then `OpenLoopRunner.inputs`) is
+    the fast collection's own physics: its recorded states, to the bit."""
+    config = CollectConfig(robot=robot, episodes=6, steps=20, fast=True, sim_threads=2, seed=3)
+    dataset, _ = collect(config)
+    env = suite.load(robot, config.task)
+    runner = OpenLoopRunner(env, 2)
+    (chunk,) = fast_chunks(config, runner.nthread)
+    initial, actions, physics, _ = open_loop_batch(config, env, chunk)
+    batch = runner.inputs(initial, actions, physics)
+    assert isinstance(batch.models, list) == (robot == "crazyflie_real")
+    with mj_rollout.Rollout(nthread=2) as rollout:
+        physics_states, _ = rollout.rollout(batch.models, runner.datas, batch.start_states, batch.control_seq)
+    boundary = physics_states[:, np.arange(1, config.steps + 1) * runner.n_sub - 1]
+    states = state_from_qpos_qvel(boundary[..., runner._qpos], boundary[..., runner._qvel])
+    for e in range(config.episodes):
+        recorded = dataset.episode(e)[0]  # (n + 1, 12) states from the start
+        assert np.array_equal(recorded[1:], states[e, : len(recorded) - 1])

@@ -4,7 +4,8 @@
   bare dm_control `env.step` loop (constant hover thrust) on the same task (target >= 0.9).
 - `loop_vs_mj_step`: physics steps/s of the loop over a bare Python loop of `mujoco.mj_step`.
 - `fastpath_vs_rollout`: physics steps/s of fast-path collection (seeds, actions, rollout, states,
-  sensors, termination, Dataset) over raw `mujoco.rollout` on the same work and threads (target >= 0.8).
+  sensors, termination, Dataset) over raw `mujoco.rollout` of the same start states and thrusts on the
+  same threads (target >= 0.8).
 """
 
 from __future__ import annotations
@@ -17,11 +18,11 @@ from mujoco import rollout as mj_rollout
 
 from mjlearn import suite
 from mjlearn.bench.timing import measure
-from mjlearn.collect import CollectConfig, collect
+from mjlearn.collect import CollectConfig, collect, fast_chunks, open_loop_batch
 from mjlearn.controllers.exploration import RandomController
 from mjlearn.loop import run_episode
+from mjlearn.open_loop_episodes import OpenLoopRunner
 from mjlearn.recorder import Recorder
-from mjlearn.robots import load_robot
 
 ROBOT = "ionocraft"  # Table I's robot: 10 physics steps per control step
 EPISODE_STEPS = 100  # control steps per episode (Table I)
@@ -107,33 +108,28 @@ def loop_vs_mj_step(quick: bool = False) -> dict:
 
 
 def fastpath_vs_rollout(quick: bool = False) -> dict:
-    """Physics steps/s of `collect(fast=True)` over raw `mujoco.rollout`, same threads and work."""
-    robot = load_robot(ROBOT)
+    """Physics steps/s of `collect(fast=True)` over raw `mujoco.rollout` of the very same work: the
+    fast path's own start states and per-physics-step thrusts, all episodes in one call, same threads."""
     episodes = 128 if quick else 256
     nthread = os.cpu_count() or 1
     config = CollectConfig(
         robot=ROBOT, episodes=episodes, steps=EPISODE_STEPS, fast=True, sim_threads=nthread
     )
-    n_physics = EPISODE_STEPS * robot.n_substeps
-    dataset, _ = collect(config)
-
-    model = robot.model()
-    datas = [mujoco.MjData(model) for _ in range(nthread)]
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    mujoco.mj_resetDataKeyframe(model, datas[0], 0)
-    x0 = np.empty(mujoco.mj_stateSize(model, spec))
-    mujoco.mj_getState(model, datas[0], x0, spec)
-    initial = np.tile(x0, (episodes, 1))
-    if dataset.n_transitions == episodes * EPISODE_STEPS:
-        controls = np.repeat(dataset.actions.reshape(episodes, -1, 4), robot.n_substeps, axis=1)
-    else:  # some episodes ended early: their actions do not tile; hover thrust is the same work
-        controls = np.broadcast_to(robot.hover_thrust, (episodes, n_physics, 4)).copy()
+    env = suite.load(ROBOT, config.task)
+    runner = OpenLoopRunner(env, nthread)
+    batches = [
+        runner.inputs(*open_loop_batch(config, env, chunk)[:3]) for chunk in fast_chunks(config, nthread)
+    ]
+    per_episode = isinstance(batches[0].models, list)  # a randomising robot: one model per episode
+    models = [m for b in batches for m in b.models] if per_episode else batches[0].models
+    starts = np.concatenate([b.start_states for b in batches])
+    controls = np.concatenate([b.control_seq for b in batches])
 
     def raw() -> None:
-        with mj_rollout.Rollout(nthread=nthread) as runner:
-            runner.rollout(model, datas, initial, controls)
+        with mj_rollout.Rollout(nthread=nthread) as rollout:
+            rollout.rollout(models, runner.datas, starts, controls)
 
     fast = lambda: collect(config)  # noqa: E731
-    work = dataset.n_transitions * robot.n_substeps
-    result = _paired(fast, raw, work, episodes * n_physics, repeats=6 if quick else 8)
+    physics_steps = controls.shape[0] * controls.shape[1]  # both sides step every episode to its end
+    result = _paired(fast, raw, physics_steps, physics_steps, repeats=6 if quick else 8)
     return {**result, "unit": "physics steps/s", "target": 0.8, "threads": nthread}
