@@ -134,6 +134,7 @@ class ObservationModel:
         self.noise = std  # std per variable, in the variable's units
         self.bias_std = _per_variable("bias", bias, self.variables)  # std of the per-episode offset
         self._has_noise = bool(np.any(std > 0))
+        self._has_bias = bool(np.any(self.bias_std))
         self.rate_hz = None if rate_hz is None else float(rate_hz)  # None: measure every control step
         filtered = np.array([v in ANGLE_NAMES for v in self.variables])
         self.attitude_filter = attitude_filter if filtered.any() else None
@@ -179,10 +180,9 @@ class ObservationModel:
 
     def reset(self, seed: int | None) -> None:
         """Start an episode's stream: reseed, draw the episode's bias, forget the held measurement."""
-        self.rng = np.random.default_rng(seed)
-        self.bias = (
-            self.rng.normal(0.0, 1.0, len(self.variables)) * self.bias_std if np.any(self.bias_std) else 0.0
-        )
+        # a generator only for sensors that draw (~5 us an episode, a fast collection's 128 of them)
+        self.rng = np.random.default_rng(seed) if self._has_noise or self._has_bias else None
+        self.bias = self.rng.normal(0.0, 1.0, len(self.variables)) * self.bias_std if self._has_bias else 0.0
         self._held: np.ndarray | None = None
         self._sample: int | None = None  # index k of the last measurement, due at k / rate
         self._attitude_error: np.ndarray | None = None  # the attitude filter's error at its last update
