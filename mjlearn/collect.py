@@ -184,8 +184,9 @@ def fast_chunks(config: CollectConfig, nthread: int) -> list[range]:
 def open_loop_batch(
     config: CollectConfig, env, episodes: range
 ) -> tuple[np.ndarray, np.ndarray, list[PhysicsDraw], list[int]]:
-    """(E, 12) initial states, (E, T, 4) decided actions, physics draws and sensor seeds of these
-    episodes of an open-loop `config`, as the fast path flies them (the loop's seeds, episode by episode)."""
+    """(E, 12) initial states, (E, T, 4) requested actions (the controllers', before clipping), physics
+    draws and sensor seeds of these episodes of an open-loop `config`, as the fast path flies them (the
+    loop's seeds, episode by episode)."""
     initial, actions, physics, sensor_seeds = [], [], [], []
     for i in episodes:
         task_seed, controller_seed, sensor_seed = episode_seeds(config.seed, i)

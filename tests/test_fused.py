@@ -406,6 +406,8 @@ def test_every_member_rollout_is_each_row_repeated_once_per_member(models, per_r
         )
         assert each.shape == (12 * members, 5, 12)
         assert torch.equal(each, spread)
+        for interleaved in (each, spread):  # step-major, as one block's: (T, d, R) in memory
+            assert interleaved.permute(1, 2, 0).is_contiguous()
         assert (each[0::members] - each[1::members]).abs().max() > 0  # the members do differ
 
 

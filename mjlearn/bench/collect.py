@@ -109,7 +109,11 @@ def loop_vs_mj_step(quick: bool = False) -> dict:
 
 def fastpath_vs_rollout(quick: bool = False) -> dict:
     """Physics steps/s of `collect(fast=True)` over raw `mujoco.rollout` of the very same work: the
-    fast path's own start states and per-physics-step thrusts, all episodes in one call, same threads."""
+    fast path's own start states and per-physics-step thrusts, all episodes in one call, same threads.
+
+    Both rates count every physics step simulated (`physics_steps`: each episode to its last step, where
+    the collection keeps only the steps before an early end, and the one step more it takes for the last
+    sensor readings); before 2026-12-14 the fast side counted its recorded steps only."""
     episodes = 128 if quick else 256
     nthread = os.cpu_count() or 1
     config = CollectConfig(
@@ -132,4 +136,10 @@ def fastpath_vs_rollout(quick: bool = False) -> dict:
     fast = lambda: collect(config)  # noqa: E731
     physics_steps = controls.shape[0] * controls.shape[1]  # both sides step every episode to its end
     result = _paired(fast, raw, physics_steps, physics_steps, repeats=6 if quick else 8)
-    return {**result, "unit": "physics steps/s", "target": 0.8, "threads": nthread}
+    return {
+        **result,
+        "unit": "physics steps/s",
+        "physics_steps": physics_steps,
+        "target": 0.8,
+        "threads": nthread,
+    }

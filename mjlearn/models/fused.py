@@ -36,7 +36,7 @@ calls per step, and on a CPU the per-call overhead, not the arithmetic, is the c
   their own, written straight into the next step's rows, and the last layer adds the change there in
   place: the accumulating product would otherwise first copy the carry there (into a strided view of
   the buffer, or member by member for an ensemble), which costs more than the one more call from
-  ~500 rows up (the rollout alone: 0.96x at 5000 x 20, an ensemble's 0.93x at 1000 x 10; the same
+  ~500 rows up (the rollout alone: 0.96-0.97x at 5000 x 20, an ensemble's 0.93x at 1000 x 10; the same
   offsets to the bit). Narrower tiles (the Ionocraft's 50 rows) keep one first product a step.
 
 An offset-free correction d (mjlearn.dynamics.offset) is added to the last layer's bias, so every
@@ -362,13 +362,16 @@ class _Activations:
         self.direct_carry = n >= DIRECT_CARRY_ROWS
         f32 = {"dtype": torch.float32, "device": device}
         self.entry = torch.empty(*lead, net.first.shape[-2], n, **f32)
+        # a tile that writes its carry directly leaves `carry` unused and fills `units` alone
         self.carry, self.units = self.entry[..., : net.carry, :], self.entry[..., net.carry :, :]
         self.activations = [torch.empty(*lead, w.shape[-2], n, **f32) for w in net.hidden]
 
 
 def _step_views(data: torch.Tensor, k: int, horizon: int, d: int, a: int, c: int) -> list[tuple]:
     """Per step, a tile's views of the buffer: the first product's input (the window and the current
-    step), the next step's carry rows the last layer writes, and their sine rows (all and sin(e/2))."""
+    step), the next step's carry rows (the last layer adds the change to them; in a tile that writes
+    its carry directly, the first layer's carry product fills them first), and their sine rows (all
+    and sin(e/2))."""
     steps = []
     for t in range(horizon):
         after = data[..., k + t + 1, 4 : 4 + c, :]  # the next step's [e, [e / 2, e] of angles]
