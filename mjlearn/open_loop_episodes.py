@@ -65,6 +65,11 @@ class OpenLoopRunner:
         self._qpos, self._qvel = slice(1, 1 + 7), slice(1 + nq, 1 + nq + 6)  # the free joint's, after time
         self._sensor = {name: self.model.sensor(name) for name in ("gyro", "accelerometer", "orientation")}
 
+    @property
+    def randomises(self) -> bool:
+        """Whether each episode flies its own physics draw (one MjModel per episode)."""
+        return self.task.variation is not None
+
     def start(
         self, initial_states: np.ndarray, models: list[mujoco.MjModel] | None = None
     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -111,7 +116,7 @@ class OpenLoopRunner:
         acting = np.concatenate([hover, actions[:, : steps - latency]], axis=1)[:, :steps]  # as requested
         applied = robot.clip(acting)
         draws = list(physics) if physics is not None else [NOMINAL] * n_ep
-        models = self._models(draws) if self.task.variation is not None else None
+        models = self._models(draws) if self.randomises else None
         start_states, first = self.start(initial_states, models)
         control_seq = np.empty((n_ep, steps * self.n_sub + 1, 4))  # +1 step: sensors at the end
         control_seq[:, :-1].reshape(n_ep, steps, self.n_sub, 4)[:] = applied[:, :, None]
@@ -185,7 +190,7 @@ class OpenLoopRunner:
                 total_reward=float("nan"),
                 message="MuJoCo reset diverged physics inside the rollout" if diverged[e] else "",
             )
-            draw = batch.draws[e] if isinstance(batch.models, list) else None
+            draw = batch.draws[e] if self.randomises else None
             recorder.add_episode(episode["state"], seen, decided[e, :n], record, draw)
             records.append(record)
         return records

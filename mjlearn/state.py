@@ -93,7 +93,7 @@ def qpos_qvel_from_state(state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     state = np.asarray(state, dtype=float)
     quat = euler_to_quat(state[..., EULER])
     v_body = np.moveaxis(state[..., VELOCITY], -1, 0)
-    v_world = np.moveaxis((_rotation_entries(quat) * v_body).sum(axis=1), 0, -1)  # R v_body
+    v_world = np.moveaxis((_rotation_entries(quat) * v_body[None]).sum(axis=1), 0, -1)  # R v_body
     qpos = np.concatenate([state[..., POSITION], quat], axis=-1)
     qvel = np.concatenate([v_world, state[..., RATES]], axis=-1)
     return qpos, qvel

@@ -167,7 +167,7 @@ def test_raw_rollout_of_the_batch_inputs_flies_the_collection(robot):
     (chunk,) = fast_chunks(config, runner.nthread)
     initial, actions, physics, _ = open_loop_batch(config, env, chunk)
     batch = runner.inputs(initial, actions, physics)
-    assert isinstance(batch.models, list) == (robot == "crazyflie_real")
+    assert runner.randomises == (robot == "crazyflie_real") == isinstance(batch.models, list)
     with mj_rollout.Rollout(nthread=2) as rollout:
         physics_states, _ = rollout.rollout(batch.models, runner.datas, batch.start_states, batch.control_seq)
     boundary = physics_states[:, np.arange(1, config.steps + 1) * runner.n_sub - 1]

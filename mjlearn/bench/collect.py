@@ -124,8 +124,7 @@ def fastpath_vs_rollout(quick: bool = False) -> dict:
     batches = [
         runner.inputs(*open_loop_batch(config, env, chunk)[:3]) for chunk in fast_chunks(config, nthread)
     ]
-    per_episode = isinstance(batches[0].models, list)  # a randomising robot: one model per episode
-    models = [m for b in batches for m in b.models] if per_episode else batches[0].models
+    models = [m for b in batches for m in b.models] if runner.randomises else runner.model
     starts = np.concatenate([b.start_states for b in batches])
     controls = np.concatenate([b.control_seq for b in batches])
 
