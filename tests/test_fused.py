@@ -331,7 +331,8 @@ def test_correlated_noise_is_the_ar1_recursion_drawn_in_one_call():
     white = torch.randn(7, 9, 4, generator=torch.Generator().manual_seed(4), dtype=torch.float64)
     for t in range(1, 9):
         white[:, t] = 0.8 * white[:, t - 1] + 0.6 * white[:, t]
-    torch.testing.assert_close(noise, white, rtol=1e-12, atol=1e-14)
+    assert noise.dtype == torch.float32
+    torch.testing.assert_close(noise.double(), white, rtol=0, atol=1e-5)  # float32 rounding
 
 
 @pytest.mark.parametrize("particles", [1, 3])
@@ -411,12 +412,46 @@ def test_every_member_rollout_is_each_row_repeated_once_per_member(models, per_r
         assert (each[0::members] - each[1::members]).abs().max() > 0  # the members do differ
 
 
+@pytest.mark.parametrize("correlation", [0.0, 0.8])
+@pytest.mark.parametrize("robot_name", ["ionocraft", "crazyflie"])
+def test_float32_candidates_are_the_float64_draws_to_rounding_and_choose_the_same_plan(
+    models, robot_name, correlation
+):
+    """Candidates drawn, filtered, scaled and clamped in float32 against the float64 pipeline they
+    replace (torch.randn, the AR(1) recursion, hover + sigma z, clamped): equal to a thrust's float32
+    rounding, inside the actuator range, and scored on a fitted model the same candidate is chosen."""
+    robot = load_robot(robot_name)
+    n, horizon = 1000, 10
+    planner = make_planner("random", robot, samples=n, horizon=horizon, correlation=correlation, seed=5)
+    drawn = planner.sample(planner.hover, planner.sigma, n, horizon).double()
+    white = torch.randn(n, horizon, 4, generator=torch.Generator().manual_seed(5), dtype=torch.float64)
+    for t in range(1, horizon):
+        white[:, t] = correlation * white[:, t - 1] + math.sqrt(1 - correlation**2) * white[:, t]
+    reference = torch.clamp(planner.hover + planner.sigma * white, planner.low, planner.high)
+    ulp = float(torch.finfo(torch.float32).eps * planner.high.max())
+    torch.testing.assert_close(drawn, reference, rtol=0, atol=2 * ulp + 1e-5 * float(planner.sigma.max()))
+    assert bool(((drawn >= planner.low) & (drawn <= planner.high)).all())
+    if robot_name == "ionocraft":  # its hover + 2 sigma is the top of its range: the clamp is exercised
+        assert bool((drawn == planner.high32.double()).any())
+    _, fitted = models
+    model = next(m for (r, name, _), m in fitted.items() if r == robot_name and name == "mlp")
+    objective = make_objective("hover", robot, model.variables)
+    x0 = torch.zeros(len(model.variables), dtype=torch.float64)
+    x0[2] = robot.param("hover_height") - 0.3 * robot.param("hover_bound")
+    dynamics = ModelDynamics(model)
+    costs = [planner.score(dynamics, objective, x0, actions)[0] for actions in (drawn.float(), reference)]
+    assert int(torch.argmin(costs[0])) == int(torch.argmin(costs[1]))
+    torch.testing.assert_close(costs[0], costs[1], rtol=1e-4, atol=0)
+
+
 @pytest.mark.parametrize("n", [4, 16, 40, 4000, 4004, 40_004])
-def test_planner_noise_is_torch_randn_to_rounding_and_leaves_the_generator_where_it_would(n):
+def test_planner_noise_is_torch_randn_to_float32_rounding_and_leaves_the_generator_where_it_would(n):
     drawn, expected = torch.Generator().manual_seed(9), torch.Generator().manual_seed(9)
     gaussian = Gaussian(n)
     for _ in range(2):  # twice: the kept buffers are refilled
-        torch.testing.assert_close(
-            gaussian.draw(drawn), torch.randn(n, generator=expected, dtype=torch.float64), rtol=0, atol=1e-13
-        )
+        normals = gaussian.draw(drawn)
+        assert normals.dtype == torch.float32
+        reference = torch.randn(n, generator=expected, dtype=torch.float64)
+        # float32's rounding of |z| <= 6 (a few ulps at most), where another stream's would be O(1)
+        torch.testing.assert_close(normals.double(), reference, rtol=0, atol=1e-5)
     assert torch.equal(torch.rand(5, generator=drawn), torch.rand(5, generator=expected))

@@ -52,7 +52,7 @@ def test_shooting_is_algorithm_1_it_returns_the_argmin_of_tiled_random_actions()
     offsets = (candidates[:, 0] - HOVER).sum(1)
     z = 0.9 + offsets[:, None] * torch.arange(1, horizon + 1)
     best = int(torch.argmin(((z - 1.0) ** 2).sum(1)))
-    torch.testing.assert_close(plan.actions, candidates[best])
+    assert torch.equal(plan.actions, candidates[best].double())  # float32 candidates, a float64 plan
     assert plan.cost == pytest.approx(float(((z[best] - 1.0) ** 2).sum()))
     torch.testing.assert_close(plan.states[:, 2], z[best])
 
@@ -160,9 +160,11 @@ def test_planners_keep_candidates_inside_the_actuator_range():
 
 def test_candidates_are_drawn_around_the_mean_and_sigma_of_each_call():
     planner = make_planner("random", CRAZYFLIE, samples=4000, horizon=3)
-    around_hover = planner.sample(planner.hover, planner.sigma, 4000, 3).clone()
+    around_hover = planner.sample(planner.hover, planner.sigma, 4000, 3).double()
     mean, sigma = planner.hover * torch.tensor([0.9, 1.0, 1.1, 1.05]), planner.sigma * 2.0
-    moved = planner.sample(mean, sigma, 4000, 3)  # the same shape: nothing of the first call is reused
+    moved = planner.sample(
+        mean, sigma, 4000, 3
+    ).double()  # the same shape: nothing of the first call is reused
     for samples, centre, spread in ((around_hover, planner.hover, planner.sigma), (moved, mean, sigma)):
         torch.testing.assert_close(
             samples.mean(dim=(0, 1)), centre, rtol=0, atol=float(4 * spread.max() / 100)
@@ -170,7 +172,7 @@ def test_candidates_are_drawn_around_the_mean_and_sigma_of_each_call():
         torch.testing.assert_close(samples.std(dim=(0, 1)), spread, rtol=0.05, atol=0)
     planner.sigma = planner.sigma * 3.0  # replaced: its tiled rows are made anew
     torch.testing.assert_close(
-        planner.sample(planner.hover, planner.sigma, 4000, 3).std(dim=(0, 1)),
+        planner.sample(planner.hover, planner.sigma, 4000, 3).double().std(dim=(0, 1)),
         planner.sigma,
         rtol=0.05,
         atol=0,

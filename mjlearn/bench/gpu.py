@@ -2,9 +2,9 @@
 seed-era reference (Lambert et al. 2019: N = 8000, T = 7 above 150 Hz on a Titan XP).
 
 The model, its fused rollout and the objective run on the GPU; the planner draws its noise on the CPU
-(the very numbers of torch.randn there, `mjlearn.planners.noise`) and sends the candidates over, and
-each decision ends by reading its costs and plan back, so the draw, both transfers and the wait for
-the GPU are in its time, as in flight. The floor is the network's matrix products (as
+(torch.randn's numbers there to float32 rounding, `mjlearn.planners.noise`) and sends the float32
+candidates over, and each decision ends by reading its costs and plan back, so the draw, both
+transfers and the wait for the GPU are in its time, as in flight. The floor is the network's matrix products (as
 `mpc_floor_ms` counts them) at the GPU's own float32 matmul rate. Without CUDA the section says so
 and measures nothing; `device="cpu"` runs the same figures on the CPU (the tests do).
 """

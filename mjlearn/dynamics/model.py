@@ -102,7 +102,8 @@ class ModelDynamics(TrajectoryDynamics):
         if self.particles > 1:
             actions = actions.repeat_interleave(self.particles, dim=0)
         x = x0.expand(rows, -1)
-        per_step = actions.transpose(0, 1).contiguous()  # (T, rows, 4): each step's batch is contiguous
+        # (T, rows, 4) float64: each step's batch contiguous
+        per_step = actions.transpose(0, 1).to(torch.float64, memory_format=torch.contiguous_format)
         context = self._first_window(window, x, per_step[0])
         states = torch.empty((rows, horizon, x.shape[-1]), dtype=torch.float64, device=self.device)
         own_variance = self.variance and self.propagation == "mean"

@@ -127,7 +127,9 @@ class Planner(ABC):
         self._filters: dict[int, torch.Tensor] = {}  # AR(1) matrices by horizon
         # the planner's own hover, sigma and bounds as rows of each shape asked for (`_operand`)
         # (held here, so that no other tensor can take one of their ids while the planner lives)
-        self._own = {id(t): t for t in (self.hover, self.sigma, self.low, self.high)}
+        self.low32 = _inward(self.low, up=True)
+        self.high32 = _inward(self.high, up=False)
+        self._own = {id(t): t for t in (self.hover, self.sigma, self.low, self.high, self.low32, self.high32)}
         self._rows: dict[tuple, torch.Tensor] = {}
         self.reset()
 
@@ -150,8 +152,9 @@ class Planner(ABC):
 
     # -- shared pieces ---------------------------------------------------------------------------
     def noise(self, *shape: int) -> torch.Tensor:
-        """Unit Gaussian noise (*shape, 4); along a horizon axis, AR(1) with the configured correlation,
-        so a perturbation lasts long enough (a tilt held for a while) to move the robot somewhere.
+        """Unit Gaussian noise (*shape, 4), float32; along a horizon axis, AR(1) with the configured
+        correlation, so a perturbation lasts long enough (a tilt held for a while) to move the robot
+        somewhere.
 
         Drawn in one call into a buffer that the next call of the same shape reuses: use it (or a
         copy) before drawing again.
@@ -167,21 +170,23 @@ class Planner(ABC):
         return torch.mm(white.view(n, horizon * 4), self._filter(horizon, c)).view(key)
 
     def _filter(self, horizon: int, c: float) -> torch.Tensor:
-        """(4T, 4T) matrix F with (w F)_t = c (w F)_{t-1} + sqrt(1 - c^2) w_t, (w F)_0 = w_0, for a
-        row w of T steps x 4 actuators: the AR(1) lower-triangular L over the steps, as kron(L', I_4),
-        so that the filter is one product over (N, 4T) rows (a batched (T, T) product per candidate
-        costs ~3x more)."""
+        """(4T, 4T) float32 matrix F with (w F)_t = c (w F)_{t-1} + sqrt(1 - c^2) w_t, (w F)_0 = w_0,
+        for a row w of T steps x 4 actuators: the AR(1) lower-triangular L over the steps, as
+        kron(L', I_4), so that the filter is one product over (N, 4T) rows (a batched (T, T) product
+        per candidate costs ~3x more)."""
         if horizon not in self._filters:
             t = torch.arange(horizon, dtype=torch.float64)
             lag = t[:, None] - t[None, :]
             gain = torch.full((horizon,), (1.0 - c * c) ** 0.5, dtype=torch.float64)
             gain[0] = 1.0
             steps = torch.where(lag >= 0, c ** lag.clamp(min=0) * gain, torch.zeros_like(lag))
-            self._filters[horizon] = torch.kron(steps.T.contiguous(), torch.eye(4, dtype=torch.float64))
+            kron = torch.kron(steps.T.contiguous(), torch.eye(4, dtype=torch.float64))
+            self._filters[horizon] = kron.to(torch.float32)
         return self._filters[horizon]
 
     def sample(self, mean: torch.Tensor, sigma: torch.Tensor | float, *shape: int) -> torch.Tensor:
-        """Candidates (*shape, 4): mean + sigma x noise(*shape), clamped to the actuator range, in place."""
+        """Candidates (*shape, 4) float32: mean + sigma x noise(*shape), clamped to the actuator range,
+        in place (a learned model reads its actions in float32 anyway; a plan is float64 again)."""
         noise = self.noise(*shape)
         return self.clamp(noise.mul_(self._operand(sigma, noise)).add_(self._operand(mean, noise)), out=True)
 
@@ -201,7 +206,8 @@ class Planner(ABC):
 
     def clamp(self, actions: torch.Tensor, out: bool = False) -> torch.Tensor:
         """Thrusts inside the actuator range, as the task would apply them (`out`: in place)."""
-        low, high = self._operand(self.low, actions), self._operand(self.high, actions)
+        low, high = (self.low, self.high) if actions.dtype == torch.float64 else (self.low32, self.high32)
+        low, high = self._operand(low, actions), self._operand(high, actions)
         return torch.clamp(actions, low, high, out=actions if out else None)
 
     def _operand(self, value: torch.Tensor | float, rows: torch.Tensor) -> torch.Tensor | float:
@@ -209,7 +215,7 @@ class Planner(ABC):
         at construction, are tiled once per shape (tiling costs ~7 us a call, twice a decision)."""
         if self._own.get(id(value)) is not value:  # another tensor, or one reassigned since
             return _per_row(value, rows)
-        key = (id(value), tuple(rows.shape[-2:]) if rows.dim() > 2 else ())
+        key = (id(value), tuple(rows.shape[-2:]) if rows.dim() > 2 else (), rows.dtype)
         if key not in self._rows:
             self._rows[key] = _per_row(value, rows)
         return self._rows[key]
@@ -242,14 +248,24 @@ class Planner(ABC):
         """The lowest-cost candidate, remembered for the next warm start; `states` (N, T, d) as a
         tensor or as `score` returns them."""
         best = int(torch.argmin(cost))
-        plan = Plan(actions[best].clone(), states[best].clone(), float(cost[best]))
+        plan = Plan(actions[best].to(torch.float64, copy=True), states[best].clone(), float(cost[best]))
         self.last = plan.actions if plan.finite else None
         return plan
 
 
-def _per_row(value: torch.Tensor | float, rows: torch.Tensor) -> torch.Tensor | float:
-    """`value` broadcast to one row of `rows` (..., T, 4), contiguous: an elementwise op over (N, T, 4)
-    with a (4,) operand runs a loop of 4 per (candidate, step), ~3x slower than with a (T, 4) one."""
-    if not isinstance(value, torch.Tensor) or rows.dim() < 3:
+def _inward(bound: torch.Tensor, up: bool) -> torch.Tensor:
+    """float64 bounds as float32 ones inside them (float32 candidates clamped to them stay in range)."""
+    rounded = bound.to(torch.float32)
+    outside = rounded.double() < bound if up else rounded.double() > bound
+    step = torch.full_like(rounded, math.inf if up else -math.inf)
+    return torch.where(outside, torch.nextafter(rounded, step), rounded)
+
+
+def _per_row(value: torch.Tensor | float, rows: torch.Tensor) -> torch.Tensor:
+    """`value` broadcast to one row of `rows` (..., T, 4), contiguous, in their dtype: an elementwise op
+    over (N, T, 4) with a (4,) operand runs a loop of 4 per (candidate, step), ~3x slower than with a
+    (T, 4) one."""
+    value = torch.as_tensor(value, dtype=rows.dtype)
+    if rows.dim() < 3:
         return value
     return value.expand(rows.shape[-2:]).contiguous()

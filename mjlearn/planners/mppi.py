@@ -41,6 +41,6 @@ class MPPIPlanner(Planner):
             weights = torch.softmax(
                 -(cost - low) / (config.temperature * spread if spread > 0 else 1.0), dim=0
             )
-            mean = torch.einsum("n,ntk->tk", weights, actions)
+            mean = torch.einsum("n,ntk->tk", weights.to(actions.dtype), actions).double()
         cost, states = self.score(dynamics, objective, x0, mean.unsqueeze(0))
         return self.choose(mean.unsqueeze(0), cost, states)
