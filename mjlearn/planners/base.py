@@ -205,7 +205,8 @@ class Planner(ABC):
         return samples
 
     def clamp(self, actions: torch.Tensor, out: bool = False) -> torch.Tensor:
-        """Thrusts inside the actuator range, as the task would apply them (`out`: in place)."""
+        """Thrusts inside the actuator range, as the task would apply them (`out`: in place); float32
+        ones to float32 bounds rounded inside the range, so that they stay inside it as float64."""
         low, high = (self.low, self.high) if actions.dtype == torch.float64 else (self.low32, self.high32)
         low, high = self._operand(low, actions), self._operand(high, actions)
         return torch.clamp(actions, low, high, out=actions if out else None)
