@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -352,3 +353,21 @@ def test_every_planner_scales_its_noise_by_the_robots_command_scale(name):
     planner.plan(ModelDynamics(model), make_objective("hover", robot, STATE_NAMES), torch.zeros(12))
     spread = model.seen.std(dim=0).numpy() / (sigma * scale)
     np.testing.assert_allclose(spread, 1.0, rtol=0.1)
+
+
+def test_float32_bounds_are_the_nearest_float32_numbers_inside_the_float64_range():
+    """The clamp of float32 candidates: bounds whose nearest float32 lies outside the range (0.1 rounds
+    up, 0.7 down) step one ulp inwards, those that round inside or exactly stay."""
+    from mjlearn.planners.base import _inward
+
+    bounds = torch.tensor([0.1, 0.7, -0.1, 0.25, 0.0], dtype=torch.float64)
+    for up in (True, False):  # a lower bound rounds up into the range, an upper one down
+        inside = _inward(bounds, up=up)
+        assert inside.dtype == torch.float32
+        assert bool((inside.double() >= bounds).all() if up else (inside.double() <= bounds).all())
+        # the nearest such: one ulp further out is outside (or it is the bound itself)
+        outward = torch.nextafter(inside, torch.full_like(inside, -math.inf if up else math.inf))
+        exact = inside.double() == bounds
+        assert bool((exact | ((outward.double() < bounds) if up else (outward.double() > bounds))).all())
+    assert _inward(bounds, up=False)[0] < torch.tensor(0.1, dtype=torch.float32)  # 0.1 rounds up: stepped in
+    assert _inward(bounds, up=True)[1] > torch.tensor(0.7, dtype=torch.float32)  # 0.7 rounds down: stepped in

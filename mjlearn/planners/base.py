@@ -211,8 +211,8 @@ class Planner(ABC):
         low, high = self._operand(low, actions), self._operand(high, actions)
         return torch.clamp(actions, low, high, out=actions if out else None)
 
-    def _operand(self, value: torch.Tensor | float, rows: torch.Tensor) -> torch.Tensor | float:
-        """`value` as one row of `rows` (`_per_row`); the planner's own hover, sigma and bounds, fixed
+    def _operand(self, value: torch.Tensor | float, rows: torch.Tensor) -> torch.Tensor:
+        """`value` as one row of `rows` in their dtype (`_per_row`); the planner's own hover, sigma and bounds, fixed
         at construction, are tiled once per shape (tiling costs ~7 us a call, twice a decision)."""
         if self._own.get(id(value)) is not value:  # another tensor, or one reassigned since
             return _per_row(value, rows)
