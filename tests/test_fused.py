@@ -85,10 +85,12 @@ def _assert_stepwise(model, x0, actions, member, context, fast):
 
 
 @contextmanager
-def tiles_of(model, rows: int | None):
-    """The model's fused rollout run in tiles of `rows` rows (None: its own, from the cache budget)."""
+def tiles_of(model, rows: int | None, by_member: bool | None = None):
+    """The model's fused rollout run in tiles of `rows` rows (None: its own, from the cache budget),
+    an ensemble's members one after another or batched (None: the device's default)."""
     own = model._fused
-    model._fused = FusedRollout(model.folded(), tile_rows=rows) if rows else own
+    custom = rows is not None or by_member is not None
+    model._fused = FusedRollout(model.folded(), tile_rows=rows, by_member=by_member) if custom else own
     try:
         yield
     finally:
@@ -97,11 +99,31 @@ def tiles_of(model, rows: int | None):
 
 @pytest.mark.parametrize("tile_rows", [None, 3])  # all 20 rows at once, or tiles of 3 (4 of an ensemble's 4)
 @pytest.mark.parametrize("shuffled", [False, True])  # an ensemble's members as TS-inf spreads them, or not
-def test_fused_rollout_equals_predict_iterated_step_by_step(models, shuffled, tile_rows):
+@pytest.mark.parametrize("by_member", [None, False])  # a CPU's member by member, or a GPU's batched members
+def test_fused_rollout_equals_predict_iterated_step_by_step(models, shuffled, tile_rows, by_member):
     data, fitted = models
     for (robot_name, _, _), model in fitted.items():
-        with tiles_of(model, tile_rows):
+        with tiles_of(model, tile_rows, by_member):
             _check_fused_rollout(data, robot_name, model, shuffled)
+
+
+def test_an_ensemble_runs_member_by_member_on_a_cpu_and_batched_when_asked(models):
+    """On a CPU each member's tiles go through that member's own (2-D) layers; batched, one tile set
+    goes through every member's layers at once: the same offsets to the bit."""
+    data, fitted = models
+    model = next(m for m in fitted.values() if m.n_members > 1)
+    x0 = torch.from_numpy(data["crazyflie"].observations[40])
+    actions = candidates(load_robot("crazyflie"), 8, 6)
+    out = {}
+    for by_member in (None, False):
+        fused = FusedRollout(model.folded(), by_member=by_member)
+        out[by_member] = fused.run(x0, actions, None, blocks=model.n_members, shared=True)
+        tiles = fused.tiles(8 * model.n_members, 6, torch.device("cpu"))
+        assert len(tiles) == (model.n_members if by_member is None else 1)
+        assert {tile.layers.first.dim() for tile in tiles} == {2 if by_member is None else 3}
+    assert torch.equal(out[None], out[False])
+    with pytest.raises(ConfigError, match="no rollout of 9 rows"):
+        fused.tiles(9, 6, torch.device("cpu"))
 
 
 def test_tile_rows_must_be_a_positive_integer(models):
@@ -120,8 +142,8 @@ def test_tiles_that_write_the_carry_directly_equal_predict_step_by_step(models):
         for tile_rows in (DIRECT_CARRY_ROWS, DIRECT_CARRY_ROWS - 1):
             with tiles_of(model, tile_rows):
                 _check_fused_rollout(data, robot_name, model, True, DIRECT_CARRY_ROWS * model.n_members)
-                tiles = [tile for buffers in model._fused._buffers.values() for tile, _ in buffers.tiles]
-                assert {tile.direct_carry for tile in tiles} == {tile_rows >= DIRECT_CARRY_ROWS}
+                tiles = [tile for buffers in model._fused._buffers.values() for tile in buffers.tiles]
+                assert {tile.scratch.direct_carry for tile in tiles} == {tile_rows >= DIRECT_CARRY_ROWS}
 
 
 def _check_fused_rollout(data, robot_name, model, shuffled, rows=20):

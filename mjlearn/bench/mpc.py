@@ -18,7 +18,7 @@ from mjlearn.bench.common import hover_state, near_hover
 from mjlearn.bench.timing import measure
 from mjlearn.controllers.mpc import MPCController
 from mjlearn.dynamics import ModelDynamics, OracleDynamics, is_oracle
-from mjlearn.models.fused import rows_per_tile
+from mjlearn.models.fused import FusedRollout
 from mjlearn.objectives import make_objective
 from mjlearn.planners import make_planner
 from mjlearn.robots import Robot, available_robots, load_robot
@@ -146,25 +146,23 @@ def mpc_floor_ms(quick: bool = False) -> dict:
 
 
 def _products_ms(model, rows: int, horizon: int, repeats: int) -> float:
-    """A decision's matrix products alone: its fused rollout's T x (first, hidden..., last layer) at
-    the decision's shapes and tiles, into kept buffers, nothing else. What torch's BLAS makes of the
+    """A decision's matrix products alone: its fused rollout's T x (first, hidden..., last layer),
+    through the rollout's own tiles, layers and buffers, nothing else. What torch's BLAS makes of the
     arithmetic the floor counts: their ratio to the floor is the part of `ratio` no code around them
     can remove."""
     net = model.folded()
-    lead = () if net.members == 1 else (net.members,)
-    block = rows // net.members
-    tile = min(block, rows_per_tile(net, torch.device("cpu")))
-    layers = (net.first, *net.hidden, net.last)
-    inputs = torch.randn(*lead, net.first.shape[-1], block)
-    outputs = [torch.empty(*lead, layer.shape[-2], tile) for layer in layers]
-    tiles = [inputs[..., low : low + tile] for low in range(0, block, tile)]
+    fused, cpu = FusedRollout(net), torch.device("cpu")
+    x0, actions = torch.zeros(len(model.variables)), torch.zeros(rows // net.members, horizon, 4)
+    fused.run(x0, actions, None, blocks=net.members, shared=net.members > 1)  # builds the decision's tiles
 
     def products() -> None:
-        for features in tiles:
-            for _ in range(horizon):
-                h = features
-                for layer, out in zip(layers, outputs):
-                    h = net.product(layer, h[..., -layer.shape[-1] :, :], out=out[..., : h.shape[-1]])
+        for tile in fused.tiles(rows, horizon, cpu):
+            layers, scratch = tile.layers, tile.scratch
+            for features, *_ in tile.steps:
+                h = layers.product(layers.first, features, out=scratch.entry)[..., net.carry :, :]
+                for weight, out in zip(layers.hidden, scratch.activations):
+                    h = layers.product(weight, h, out=out)
+                layers.product(layers.last, h, out=scratch.carry)
 
     return 1e3 * measure(products, repeats=repeats, warmup=1)["median_s"]
 

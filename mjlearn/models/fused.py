@@ -26,10 +26,15 @@ calls per step, and on a CPU the per-call overhead, not the arithmetic, is the c
   them; the last layer adds the change to both, straight into the next step's rows, where the sines
   are taken in place on contiguous rows. A step is 1 + 2 x hidden layers torch calls, 2 more when
   angles are fed;
-- an ensemble propagated TS-inf runs as E blocks of rows, one per member, in batched products, so each
-  row goes through its own member only (computing every member for every row is E times the work).
+- an ensemble propagated TS-inf runs as E blocks of rows, one per member, so each row goes through its
+  own member only (computing every member for every row is E times the work). On a CPU each member's
+  block runs on its own (`torch.mm`), tile by tile through the whole horizon: batched products over
+  the members (`torch.bmm`, one call a layer for all five) left each member's activations to be
+  evicted from the L2 cache by the other four's before its next layer read them (the rollout alone:
+  0.82x the time at 1000 x 10 x 5, the same offsets to the bit). A GPU takes every member's rows in
+  one batched product;
 - on a CPU the rows run in tiles of at most ~1000 (`TILE_BYTES` of buffer and activations a tile,
-  within each member's block): each tile goes through the whole horizon while its activations stay
+  within a member's block): each tile goes through the whole horizon while its activations stay
   in the core's L2 cache; one pass over 5000 rows spills them (2 MB a layer) and made the rollout at
   5000 x 20 take 15-30 % longer (a decision 6-8 %). A GPU takes all rows at once;
 - in a tile of at least `DIRECT_CARRY_ROWS` rows, the first layer's carry rows are a product of
@@ -46,6 +51,7 @@ step's change carries it at no cost per step. Results equal `predict`'s to float
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -63,7 +69,7 @@ class FoldedNetwork:
     A step of the buffer (G = 4 + d + 2a + 1 features) is [u (4), e (d), sin^2(e/2) (a), sin e (a), 1]
     for the 4 actions, d offsets and a fed angles. Layers are (out, in): they multiply the buffer's
     (in, R) columns from the left. For E > 1 every matrix carries a leading member axis; for E = 1 it
-    does not, so that `torch.mm` and `torch.bmm` serve the two with the same call.
+    does not, so that a member's matrices and an MLP's go through `torch.mm` alike.
     """
 
     first: torch.Tensor  # (.., c + H + 1, S * G) float32: [carry, hidden, unit] from every slot's
@@ -83,14 +89,6 @@ class FoldedNetwork:
     def carry(self) -> int:
         """c: the first layer's outputs that skip the ReLUs and the next step's rows they land in."""
         return self.last.shape[-2]
-
-    @property
-    def product(self):
-        return torch.mm if self.members == 1 else torch.bmm
-
-    @property
-    def accumulate(self):
-        return torch.addmm if self.members == 1 else torch.baddbmm
 
 
 def fold(
@@ -202,11 +200,14 @@ class FusedRollout:
     asks for the same N x T at every decision), so a step costs its arithmetic calls only.
     """
 
-    def __init__(self, network: FoldedNetwork, tile_rows: int | None = None):
-        """`tile_rows`: rows a tile on a CPU (None: as many as fit `TILE_BYTES`; see the module docstring)."""
+    def __init__(self, network: FoldedNetwork, tile_rows: int | None = None, by_member: bool | None = None):
+        """`tile_rows`: rows a tile on a CPU (None: as many as fit `TILE_BYTES`); `by_member`: an
+        ensemble's members one after another (None: on a CPU; see the module docstring).
+
+        Raises ConfigError for a `tile_rows` that is not a positive integer or None."""
         if tile_rows is not None and not (isinstance(tile_rows, int) and tile_rows >= 1):
             raise ConfigError(f"tile_rows must be an integer >= 1 or None, got {tile_rows!r}")
-        self.net, self.tile_rows = network, tile_rows
+        self.net, self.tile_rows, self.by_member = network, tile_rows, by_member
         self._buffers: dict[tuple, _Buffers] = {}
 
     def run(
@@ -239,8 +240,9 @@ class FusedRollout:
         key = (rows, horizon, actions.device)
         if key not in self._buffers:
             tile = self.tile_rows or rows_per_tile(net, actions.device)
+            by_member = actions.device.type == "cpu" if self.by_member is None else self.by_member
             self._buffers[key] = _Buffers(
-                net, blocks, rows // blocks, horizon, x0.shape[-1], tile, actions.device
+                net, blocks, rows // blocks, horizon, x0.shape[-1], tile, actions.device, by_member
             )
         b = self._buffers[key]
         x0 = x0.double()
@@ -250,30 +252,44 @@ class FusedRollout:
         theta0 = x0[net.angles]
         at = torch.cat([x0.new_ones(1), x0, torch.cos(theta0), torch.sin(theta0)])
         b.moving.copy_((net.moving @ at).view(b.moving.shape))  # the first layer's columns for this x0
-        last = net.last
-        if offset is not None:
-            offset = offset.to(last.dtype)
-            torch.add(last[..., :, -1], torch.cat([offset, offset @ net.select]), out=b.bias)
-            last = b.last
-        product, accumulate, first, hidden = net.product, net.accumulate, b.first, net.hidden
-        carried, unit_rows = b.first_carry, b.first_units
-        for tile, steps in b.tiles:  # each through the whole horizon, its activations kept in cache
-            direct = tile.direct_carry
-            for features, after, trig, half in steps:
+        bias = net.last[..., :, -1]
+        if offset is None:
+            b.bias.copy_(bias)
+        else:
+            offset = offset.to(bias.dtype)
+            torch.add(bias, torch.cat([offset, offset @ net.select]), out=b.bias)
+        for tile in b.tiles:  # each through the whole horizon, its activations kept in cache
+            layers, scratch = tile.layers, tile.scratch
+            product, accumulate, hidden, last = layers.product, layers.accumulate, layers.hidden, layers.last
+            first, carried, unit_rows, direct = (
+                layers.first,
+                layers.carried,
+                layers.units,
+                scratch.direct_carry,
+            )
+            for features, after, trig, half in tile.steps:
                 if direct:  # the carry straight into the next step's rows (see DIRECT_CARRY_ROWS)
                     product(carried, features, out=after)
-                    h = product(unit_rows, features, out=tile.units).relu_()
+                    h = product(unit_rows, features, out=scratch.units).relu_()
                 else:
-                    product(first, features, out=tile.entry)
-                    h = tile.units.relu_()
-                for weight, out in zip(hidden, tile.activations):
+                    product(first, features, out=scratch.entry)
+                    h = scratch.units.relu_()
+                for weight, out in zip(hidden, scratch.activations):
                     h = product(weight, h, out=out).relu_()
                 # e_{t+1} and [e / 2, e] of its angles: the carry plus the change
-                accumulate(after if direct else tile.carry, last, h, out=after)
+                accumulate(after if direct else scratch.carry, last, h, out=after)
                 if trig is not None:  # [sin^2(e/2), sin e] in place, on contiguous rows
                     trig.sin_()
                     half.mul_(half)
         return b.result(b.interleaved if shared else destinations)
+
+    def tiles(self, rows: int, horizon: int, device: torch.device) -> list[_Tile]:
+        """The tiles that runs of R = `rows` rows over `horizon` steps go through, in order (what
+        `mjlearn bench` times the products of). Raises ConfigError before such a run."""
+        key = (rows, horizon, torch.device(device))
+        if key not in self._buffers:
+            raise ConfigError(f"no rollout of {rows} rows over {horizon} steps on {device} has run yet")
+        return self._buffers[key].tiles
 
     def _fill_window(self, b: _Buffers, x0: torch.Tensor, window: torch.Tensor | None, shared: bool) -> None:
         net, d = self.net, x0.shape[-1]
@@ -295,7 +311,17 @@ class FusedRollout:
 class _Buffers:
     """One rollout shape's buffer, laid out (.., K + T + 1, G, R / E) step-major, its activations and views."""
 
-    def __init__(self, net: FoldedNetwork, blocks: int, block: int, horizon: int, d: int, tile: int, device):
+    def __init__(
+        self,
+        net: FoldedNetwork,
+        blocks: int,
+        block: int,
+        horizon: int,
+        d: int,
+        tile: int,
+        device: torch.device,
+        by_member: bool,
+    ):
         k, width = net.history, net.width
         a = (width - d - 5) // 2
         lead = () if blocks == 1 else (blocks,)
@@ -308,23 +334,25 @@ class _Buffers:
         self.past_actions = self.data[..., :k, moves, :]
         self.past_trig = self.data[..., :k, trig, :] if a else None
         self.first = net.first.clone()  # with private x0-dependent columns, set at each call
-        self.first_carry = self.first[..., : net.carry, :]  # its carry rows and the rest, for
-        self.first_units = self.first[..., net.carry :, :]  # tiles that write the carry directly
         self.last = net.last.clone()  # with a private bias column, shifted by a call's offset
         self.bias = self.last[..., :, -1]
         slots = self.first.view(*self.first.shape[:-1], k + 1, width)
         self.moving = slots[..., 4 + d :]  # [sin^2(e/2), sin e, 1] columns of every slot
+        by_member = by_member and blocks > 1  # each member's block through its own layers
+        parts = [(e, self.data[e]) for e in range(blocks)] if by_member else [(None, self.data)]
+        batch = () if by_member else lead  # the activations' member axis
         # tiles of near-equal width: at most two widths, one set of activations each
         count = -(-block // tile)
         bounds = [i * block // count for i in range(count + 1)]
         scratch: dict[int, _Activations] = {}
-        self.tiles: list[tuple[_Activations, list[tuple]]] = []  # (activations, per-step views) a tile
-        for low, high in zip(bounds, bounds[1:]):
-            if high - low not in scratch:
-                scratch[high - low] = _Activations(net, lead, high - low, device)
-            self.tiles.append(
-                (scratch[high - low], _step_views(self.data[..., low:high], k, horizon, d, a, net.carry))
-            )
+        self.tiles: list[_Tile] = []
+        for member, data in parts:
+            layers = _Layers.of(self.first, net.hidden, self.last, net.carry, member)
+            for low, high in zip(bounds, bounds[1:]):
+                if high - low not in scratch:
+                    scratch[high - low] = _Activations(net, batch, high - low, device)
+                steps = _step_views(data[..., low:high], k, horizon, d, a, net.carry)
+                self.tiles.append(_Tile(layers, scratch[high - low], steps))
         self._offsets = self.data[..., k + 1 :, plain, :]  # (.., T, d, R / E)
         rows = torch.arange(block * blocks, device=device)
         self.interleaved = (rows % block) * blocks + rows // block  # block e's row i -> row i E + e
@@ -352,6 +380,53 @@ class _Buffers:
         if destinations is None:  # into `out`: a reshape may be a view of the buffer (one row a block)
             return out.view(grouped.shape).copy_(grouped).view(out.shape)
         return out.index_copy_(0, destinations, grouped.reshape(out.shape))
+
+
+@dataclass(frozen=True)
+class _Layers:
+    """The products a tile's rows go through: one member's (or an MLP's) matrices with `torch.mm`, or
+    every member's at once, a leading member axis, with `torch.bmm`."""
+
+    first: torch.Tensor  # [carry, hidden, unit] rows of the first layer
+    carried: torch.Tensor  # its carry rows
+    units: torch.Tensor  # and the rest
+    hidden: tuple[torch.Tensor, ...]
+    last: torch.Tensor
+    product: Callable[..., torch.Tensor]
+    accumulate: Callable[..., torch.Tensor]
+
+    @classmethod
+    def of(
+        cls,
+        first: torch.Tensor,
+        hidden: tuple[torch.Tensor, ...],
+        last: torch.Tensor,
+        carry: int,
+        member: int | None,
+    ) -> _Layers:
+        """Views of the layers (of `member`'s only, when given and the layers carry a member axis)."""
+        if member is not None:
+            first, hidden, last = first[member], tuple(w[member] for w in hidden), last[member]
+        batched = first.dim() == 3
+        return cls(
+            first=first,
+            carried=first[..., :carry, :],
+            units=first[..., carry:, :],
+            hidden=hidden,
+            last=last,
+            product=torch.bmm if batched else torch.mm,
+            accumulate=torch.baddbmm if batched else torch.addmm,
+        )
+
+
+@dataclass(frozen=True)
+class _Tile:
+    """Rows that go through the whole horizon together: the layers they go through, their scratch
+    activations and, per step, their views of the buffer (`_step_views`)."""
+
+    layers: _Layers
+    scratch: _Activations
+    steps: list[tuple]
 
 
 class _Activations:
@@ -389,7 +464,7 @@ def _step_views(data: torch.Tensor, k: int, horizon: int, d: int, a: int, c: int
 def rows_per_tile(net: FoldedNetwork, device: torch.device) -> int:
     """Rows a tile (of each member's block): all of them on a GPU; on a CPU as many as keep a step's
     working set (its input, first-layer outputs, hidden activations and output rows) within
-    `TILE_BYTES`. An ensemble's batched products run member by member, so the budget is a member's."""
+    `TILE_BYTES`. An ensemble's members run one after another on a CPU, so the budget is a member's."""
     if device.type != "cpu":
         return 2**62
     floats = net.first.shape[-1] + net.first.shape[-2] + sum(w.shape[-2] for w in net.hidden) + net.carry
