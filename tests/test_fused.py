@@ -109,7 +109,8 @@ def test_fused_rollout_equals_predict_iterated_step_by_step(models, shuffled, ti
 
 def test_an_ensemble_runs_member_by_member_on_a_cpu_and_batched_when_asked(models):
     """On a CPU each member's tiles go through that member's own (2-D) layers; batched, one tile set
-    goes through every member's layers at once: the same offsets to the bit."""
+    goes through every member's layers at once: the same offsets (to the bit with MKL; to float32
+    rounding with a BLAS whose batched kernels sum in another order)."""
     data, fitted = models
     model = next(m for m in fitted.values() if m.n_members > 1)
     x0 = torch.from_numpy(data["crazyflie"].observations[40])
@@ -121,7 +122,7 @@ def test_an_ensemble_runs_member_by_member_on_a_cpu_and_batched_when_asked(model
         tiles = fused.tiles(8 * model.n_members, 6, torch.device("cpu"))
         assert len(tiles) == (model.n_members if by_member is None else 1)
         assert {tile.layers.first.dim() for tile in tiles} == {2 if by_member is None else 3}
-    assert torch.equal(out[None], out[False])
+    torch.testing.assert_close(out[None], out[False], rtol=1e-5, atol=1e-7)
     with pytest.raises(ConfigError, match="no rollout of 9 rows"):
         fused.tiles(9, 6, torch.device("cpu"))
 
@@ -134,13 +135,14 @@ def test_tile_rows_must_be_a_positive_integer(models):
             FusedRollout(model.folded(), tile_rows=bad)
 
 
-def test_tiles_that_write_the_carry_directly_equal_predict_step_by_step(models):
+@pytest.mark.parametrize("by_member", [None, False])  # a CPU's member by member, or a GPU's batched members
+def test_tiles_that_write_the_carry_directly_equal_predict_step_by_step(models, by_member):
     """Tiles of DIRECT_CARRY_ROWS rows (a member's) take the first layer's carry rows straight into the
     buffer, narrower ones through the first layer's scratch: both are `predict` iterated."""
     data, fitted = models
     for (robot_name, _, _), model in fitted.items():
         for tile_rows in (DIRECT_CARRY_ROWS, DIRECT_CARRY_ROWS - 1):
-            with tiles_of(model, tile_rows):
+            with tiles_of(model, tile_rows, by_member):
                 _check_fused_rollout(data, robot_name, model, True, DIRECT_CARRY_ROWS * model.n_members)
                 tiles = [tile for buffers in model._fused._buffers.values() for tile in buffers.tiles]
                 assert {tile.scratch.direct_carry for tile in tiles} == {tile_rows >= DIRECT_CARRY_ROWS}
@@ -179,31 +181,38 @@ def _check_fused_rollout(data, robot_name, model, shuffled, rows=20):
         assert ((padded.double() - (first - x0)).abs() <= 1e-4 * step + 1e-12).all()
 
 
-def test_offset_free_rollout_on_the_fused_path_equals_the_shifted_model_step_by_step(models):
+@pytest.mark.parametrize("by_member", [None, False])  # a CPU's member by member, or a GPU's batched members
+def test_offset_free_rollout_on_the_fused_path_equals_the_shifted_model_step_by_step(models, by_member):
     data, fitted = models
     for (robot_name, _, _), model in fitted.items():
-        robot = load_robot(robot_name)
-        fast = OffsetFreeDynamics(model, window=5)
-        assert isinstance(fast.shifted, HorizonModel)  # the offset rides inside the fused rollout
-        change = torch.from_numpy(np.diff(data[robot_name].observations[:6], axis=0)).abs().mean(0)
-        fast.estimate.value = 0.1 * change.numpy() * np.sign(np.arange(change.numel()) % 3 - 1.0)
-        fast.shifted.refresh()
-        reference = ModelDynamics(OffsetModel(model, fast.estimate))  # float64, through `predict`
-        x0 = torch.from_numpy(data[robot_name].observations[40])
-        actions = candidates(robot, 20, 8)
-        k = model.history
-        window = None
-        if k:
-            rows = [data[robot_name].observations[40 - k : 40], data[robot_name].actions[40 - k : 40]]
-            window = torch.from_numpy(np.concatenate(rows, axis=1))
-        shifted = fast.with_history(window).trajectories(x0, actions)
-        expected = reference.with_history(window).trajectories(x0, actions)
-        assert shifted.offsets.dtype == torch.float32  # the fast path, not predict iterated
-        unshifted = ModelDynamics(model).with_history(window).trajectories(x0, actions)
-        assert (shifted.offsets - unshifted.offsets).abs().max() > 0  # the offset moved the prediction
-        scale = (expected.states - x0).abs().amax(dim=(0, 1)).clamp(min=1e-12)
-        error = float(((shifted.states - expected.states).abs().amax(dim=(0, 1)) / scale).max())
-        assert error < 1e-4, (robot_name, model.name, error)
+        with tiles_of(model, None, by_member):
+            _check_offset_free(data, robot_name, model)
+
+
+def _check_offset_free(data, robot_name, model):
+    """The fused rollout with an offset-free correction against `predict` of the shifted model."""
+    robot = load_robot(robot_name)
+    fast = OffsetFreeDynamics(model, window=5)
+    assert isinstance(fast.shifted, HorizonModel)  # the offset rides inside the fused rollout
+    change = torch.from_numpy(np.diff(data[robot_name].observations[:6], axis=0)).abs().mean(0)
+    fast.estimate.value = 0.1 * change.numpy() * np.sign(np.arange(change.numel()) % 3 - 1.0)
+    fast.shifted.refresh()
+    reference = ModelDynamics(OffsetModel(model, fast.estimate))  # float64, through `predict`
+    x0 = torch.from_numpy(data[robot_name].observations[40])
+    actions = candidates(robot, 20, 8)
+    k = model.history
+    window = None
+    if k:
+        rows = [data[robot_name].observations[40 - k : 40], data[robot_name].actions[40 - k : 40]]
+        window = torch.from_numpy(np.concatenate(rows, axis=1))
+    shifted = fast.with_history(window).trajectories(x0, actions)
+    expected = reference.with_history(window).trajectories(x0, actions)
+    assert shifted.offsets.dtype == torch.float32  # the fast path, not predict iterated
+    unshifted = ModelDynamics(model).with_history(window).trajectories(x0, actions)
+    assert (shifted.offsets - unshifted.offsets).abs().max() > 0  # the offset moved the prediction
+    scale = (expected.states - x0).abs().amax(dim=(0, 1)).clamp(min=1e-12)
+    error = float(((shifted.states - expected.states).abs().amax(dim=(0, 1)) / scale).max())
+    assert error < 1e-4, (robot_name, model.name, error)
 
 
 @pytest.mark.parametrize("planner", ["shooting", "random", "cem", "icem", "mppi"])

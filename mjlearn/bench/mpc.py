@@ -146,10 +146,11 @@ def mpc_floor_ms(quick: bool = False) -> dict:
 
 
 def _products_ms(model, rows: int, horizon: int, repeats: int) -> float:
-    """A decision's matrix products alone: its fused rollout's T x (first, hidden..., last layer),
-    through the rollout's own tiles, layers and buffers, nothing else. What torch's BLAS makes of the
-    arithmetic the floor counts: their ratio to the floor is the part of `ratio` no code around them
-    can remove."""
+    """A decision's matrix products alone: its fused rollout's T x (first, hidden..., last layer) as
+    the rollout makes them (two first-layer products in a tile that writes its carry directly), through
+    its own tiles, layers and input views, into each tile's scratch rather than the buffer, so that
+    repeats read the same inputs. What torch's BLAS makes of the arithmetic the floor counts: their
+    ratio to the floor is the part of `ratio` no code around them can remove."""
     net = model.folded()
     fused, cpu = FusedRollout(net), torch.device("cpu")
     x0, actions = torch.zeros(len(model.variables)), torch.zeros(rows // net.members, horizon, 4)
@@ -158,11 +159,16 @@ def _products_ms(model, rows: int, horizon: int, repeats: int) -> float:
     def products() -> None:
         for tile in fused.tiles(rows, horizon, cpu):
             layers, scratch = tile.layers, tile.scratch
+            product = layers.product
             for features, *_ in tile.steps:
-                h = layers.product(layers.first, features, out=scratch.entry)[..., net.carry :, :]
+                if scratch.direct_carry:
+                    product(layers.carried, features, out=scratch.carry)
+                    h = product(layers.units, features, out=scratch.units)
+                else:
+                    h = product(layers.first, features, out=scratch.entry)[..., net.carry :, :]
                 for weight, out in zip(layers.hidden, scratch.activations):
-                    h = layers.product(weight, h, out=out)
-                layers.product(layers.last, h, out=scratch.carry)
+                    h = product(weight, h, out=out)
+                product(layers.last, h, out=scratch.carry)
 
     return 1e3 * measure(products, repeats=repeats, warmup=1)["median_s"]
 

@@ -40,9 +40,10 @@ calls per step, and on a CPU the per-call overhead, not the arithmetic, is the c
 - in a tile of at least `DIRECT_CARRY_ROWS` rows, the first layer's carry rows are a product of
   their own, written straight into the next step's rows, and the last layer adds the change there in
   place: the accumulating product would otherwise first copy the carry there (into a strided view of
-  the buffer, or member by member for an ensemble), which costs more than the one more call from
-  ~500 rows up (the rollout alone: 0.96-0.97x at 5000 x 20, an ensemble's 0.93x at 1000 x 10; the same
-  offsets to the bit). Narrower tiles (the Ionocraft's 50 rows) keep one first product a step.
+  the buffer), which costs more than the one more call from ~500 rows up (the rollout alone:
+  0.96-0.97x at 5000 x 20, and 0.93x at 1000 x 10 for an ensemble's batched products, measured before
+  the members ran one by one; the same offsets to the bit). Narrower tiles (the Ionocraft's 50 rows)
+  keep one first product a step.
 
 An offset-free correction d (mjlearn.dynamics.offset) is added to the last layer's bias, so every
 step's change carries it at no cost per step. Results equal `predict`'s to float32 rounding
@@ -194,7 +195,8 @@ def _with_angles(layer: torch.Tensor, select: torch.Tensor, d: int) -> torch.Ten
 
 
 class FusedRollout:
-    """Offsets from x0 of a folded network's predictions over a horizon, all rows at once.
+    """Offsets from x0 of a folded network's predictions over a horizon, every row in one call (on a
+    CPU in cache-sized tiles, an ensemble member by member).
 
     Buffers, activations and their per-step views are kept between calls of the same shape (an MPC
     asks for the same N x T at every decision), so a step costs its arithmetic calls only.
@@ -284,8 +286,9 @@ class FusedRollout:
         return b.result(b.interleaved if shared else destinations)
 
     def tiles(self, rows: int, horizon: int, device: torch.device) -> list[_Tile]:
-        """The tiles that runs of R = `rows` rows over `horizon` steps go through, in order (what
-        `mjlearn bench` times the products of). Raises ConfigError before such a run."""
+        """The tiles that runs of R = `rows` rows over `horizon` steps on `device` (the actions'
+        `.device`, `cuda:0` rather than `cuda`) go through, in order (what `mjlearn bench` times the
+        products of). Raises ConfigError before such a run."""
         key = (rows, horizon, torch.device(device))
         if key not in self._buffers:
             raise ConfigError(f"no rollout of {rows} rows over {horizon} steps on {device} has run yet")
@@ -404,7 +407,8 @@ class _Layers:
         carry: int,
         member: int | None,
     ) -> _Layers:
-        """Views of the layers (of `member`'s only, when given and the layers carry a member axis)."""
+        """Views of the layers; `member`: the index on their leading member axis to take one member's
+        (None: all of them, or an MLP's layers, which have no member axis)."""
         if member is not None:
             first, hidden, last = first[member], tuple(w[member] for w in hidden), last[member]
         batched = first.dim() == 3
