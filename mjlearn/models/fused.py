@@ -263,23 +263,25 @@ class FusedRollout:
         for tile in b.tiles:  # each through the whole horizon, its activations kept in cache
             layers, scratch = tile.layers, tile.scratch
             product, accumulate, hidden, last = layers.product, layers.accumulate, layers.hidden, layers.last
-            first, carried, unit_rows, direct = (
-                layers.first,
-                layers.carried,
-                layers.units,
-                scratch.direct_carry,
+            first, carried, unit_rows = layers.first, layers.carried, layers.units
+            entry, units, carry, activations = (
+                scratch.entry,
+                scratch.units,
+                scratch.carry,
+                scratch.activations,
             )
+            direct = scratch.direct_carry
             for features, after, trig, half in tile.steps:
                 if direct:  # the carry straight into the next step's rows (see DIRECT_CARRY_ROWS)
                     product(carried, features, out=after)
-                    h = product(unit_rows, features, out=scratch.units).relu_()
+                    h = product(unit_rows, features, out=units).relu_()
                 else:
-                    product(first, features, out=scratch.entry)
-                    h = scratch.units.relu_()
-                for weight, out in zip(hidden, scratch.activations):
+                    product(first, features, out=entry)
+                    h = units.relu_()
+                for weight, out in zip(hidden, activations):
                     h = product(weight, h, out=out).relu_()
                 # e_{t+1} and [e / 2, e] of its angles: the carry plus the change
-                accumulate(after if direct else scratch.carry, last, h, out=after)
+                accumulate(after if direct else carry, last, h, out=after)
                 if trig is not None:  # [sin^2(e/2), sin e] in place, on contiguous rows
                     trig.sin_()
                     half.mul_(half)
