@@ -251,7 +251,7 @@ class FusedRollout:
         b.actions.copy_(b.columns(actions, shared))
         if net.history:
             self._fill_window(b, x0, window, shared)
-        theta0 = x0[net.angles]
+        theta0 = x0.index_select(0, net.angles)
         at = torch.cat([x0.new_ones(1), x0, torch.cos(theta0), torch.sin(theta0)])
         b.moving.copy_((net.moving @ at).view(b.moving.shape))  # the first layer's columns for this x0
         bias = net.last[..., :, -1]
