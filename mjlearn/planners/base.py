@@ -240,7 +240,7 @@ class Planner(ABC):
         if self.config.variance_weight > 0 and prediction.variance is not None:
             cost = cost + self.config.variance_weight * prediction.variance.sum(dim=(1, 2))
         cost = cost.cpu()
-        cost = torch.where(torch.isfinite(cost), cost, math.inf)
+        cost = torch.nan_to_num(cost, nan=math.inf, posinf=math.inf, neginf=math.inf)  # inf where not finite
         return cost, CandidateStates(offsets, prediction.origin, prediction.angles, particles)
 
     def choose(
