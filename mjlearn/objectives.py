@@ -212,11 +212,14 @@ class Objective:
         state = linear.view(-1) @ steps
         state += weights @ steps.square()
         at_angles = [start[i] for i in self._angle_list]
-        if at_angles and _leaves_pi(offsets[..., angles], sum(abs(v) for v in at_angles)):
-            # wrapped offsets from the reference: the cost of (s + e) wrapped instead of s + e
+        leaving = _leaving(offsets[..., angles], sum(abs(v) for v in at_angles)) if at_angles else None
+        if leaving is not None:
+            # for the rows whose angles may leave [-pi, pi): the cost of (s + e) wrapped instead of s + e
             shift = torch.tensor(at_angles, dtype=offsets.dtype, device=offsets.device)
-            wrapped = _wrapping(_shifted(offsets, angles, shift))
-            state += _over_horizon(wrapped, weights.view(horizon, d)[:, angles].reshape(-1))
+            by_step = offsets.permute(1, 2, 0)[:, angles].index_select(2, leaving)  # (T, c, L)
+            wrapped = _wrapping(by_step.add_(shift[:, None])).permute(2, 0, 1)
+            correction = _over_horizon(wrapped, weights.view(horizon, d)[:, angles].reshape(-1))
+            state.index_add_(0, leaving, correction)
         if particles > 1:
             state = state.view(-1, particles).mean(dim=1)
         if actions.stride(1) == 0:  # one action held over the horizon (Algorithm 1): cost it once
@@ -330,24 +333,22 @@ class Objective:
         return cls(terms, variables, references, name=spec)
 
 
-def _leaves_pi(offsets: torch.Tensor, start_reach: float) -> bool:
-    """Whether some angle start + offset may lie outside [-pi, pi), so that wrapping changes a cost (near
-    hover it never does, and the wrap's correction, ~6 elementwise passes over the angles, is skipped).
+def _leaving(offsets: torch.Tensor, start_reach: float) -> torch.Tensor | None:
+    """The rows whose angles start + offset may lie outside [-pi, pi), so that wrapping changes their
+    cost; None when no row's may (near hover none does, and the wrap's correction, ~6 elementwise
+    passes over the angles, is skipped).
 
     Bounded by sum |s| (`start_reach`, NaN for a NaN start) + max |e| (the correction is exact, so a
-    loose bound costs time, never a wrong cost): one pass over the offsets, where their min and max
-    over a strided view of candidate-major offsets (an ensemble's) took 4x longer."""
-    reach = float(offsets.abs().amax()) + start_reach
-    return not reach < math.pi  # NaN offsets: wrap, as before
-
-
-def _shifted(values: torch.Tensor, columns: slice | list[int], shift: torch.Tensor) -> torch.Tensor:
-    """(N, T, c) `values[..., columns] + shift`, computed in the values' own layout: over a step-major
-    view, a (c,) operand would make the elementwise loop c long (~2x slower)."""
-    by_step = values.permute(1, 2, 0)  # (T, d, N)
-    if by_step.is_contiguous():
-        return (by_step[:, columns] + shift[:, None]).permute(2, 0, 1)
-    return values[..., columns] + shift
+    loose bound costs time, never a wrong cost): one pass of `abs` and `amax` over all rows, where
+    their min and max over a strided view of candidate-major offsets (an ensemble's) took 4x longer;
+    only when that reaches pi, each row's own bound from the same magnitudes, so that the correction
+    runs over the few rows that turn far (over every row it was ~3 % of the shooting planner's
+    decision at 5000 x 20, where a few candidates spin)."""
+    magnitude = offsets.abs()
+    if float(magnitude.amax()) + start_reach < math.pi:
+        return None
+    reach = magnitude.amax(dim=(1, 2)) + start_reach
+    return torch.nonzero(~(reach < math.pi)).flatten()  # NaN offsets: wrap, as before
 
 
 def _wrapping(angles: torch.Tensor) -> torch.Tensor:

@@ -267,14 +267,17 @@ def test_float32_offsets_resolve_the_ionocraft_steps_that_float32_states_lose(mo
     assert float((cost - cost[4] - change).abs().max()) < 1e-2 * float(change.abs().max())
 
 
-@pytest.mark.parametrize("yaw", [3.1, 0.2])  # near pi: offsets across the wrap; far from it: none
-def test_relative_cost_equals_the_objective_on_absolute_states(yaw):
+# yaw near pi: every row's offsets may cross the wrap; far from it: none; 2.0 with three rows turning
+# 1.5 rad more: only those rows wrap (the correction runs over them alone)
+@pytest.mark.parametrize("yaw, turning", [(3.1, ()), (0.2, ()), (2.0, (3, 17, 25))])
+def test_relative_cost_equals_the_objective_on_absolute_states(yaw, turning):
     rng = np.random.default_rng(1)
     for robot, objective_name in ((CRAZYFLIE, "hover"), (IONOCRAFT, "hover"), (CRAZYFLIE, "fly-out")):
         objective = make_objective(objective_name, robot, None)
         x0 = torch.from_numpy(rng.standard_normal(12)) * 0.1
         x0[8] = yaw
         offsets = torch.from_numpy(0.1 * rng.standard_normal((30, 7, 12)))
+        offsets[list(turning), 3:, 8] += 1.5
         actions = candidates(robot, 30, 7)
         step_major = offsets.permute(1, 2, 0).contiguous().permute(2, 0, 1)  # as the fused rollout lays them
         torch.testing.assert_close(
