@@ -163,9 +163,8 @@ def test_candidates_are_drawn_around_the_mean_and_sigma_of_each_call():
     planner = make_planner("random", CRAZYFLIE, samples=4000, horizon=3)
     around_hover = planner.sample(planner.hover, planner.sigma, 4000, 3).double()
     mean, sigma = planner.hover * torch.tensor([0.9, 1.0, 1.1, 1.05]), planner.sigma * 2.0
-    moved = planner.sample(
-        mean, sigma, 4000, 3
-    ).double()  # the same shape: nothing of the first call is reused
+    # the same shape: nothing of the first call is reused
+    moved = planner.sample(mean, sigma, 4000, 3).double()
     for samples, centre, spread in ((around_hover, planner.hover, planner.sigma), (moved, mean, sigma)):
         torch.testing.assert_close(
             samples.mean(dim=(0, 1)), centre, rtol=0, atol=float(4 * spread.max() / 100)

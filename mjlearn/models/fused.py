@@ -264,13 +264,8 @@ class FusedRollout:
             layers, scratch = tile.layers, tile.scratch
             product, accumulate, hidden, last = layers.product, layers.accumulate, layers.hidden, layers.last
             first, carried, unit_rows = layers.first, layers.carried, layers.units
-            entry, units, carry, activations = (
-                scratch.entry,
-                scratch.units,
-                scratch.carry,
-                scratch.activations,
-            )
-            direct = scratch.direct_carry
+            entry, units, carry = scratch.entry, scratch.units, scratch.carry
+            activations, direct = scratch.activations, scratch.direct_carry
             for features, after, trig, half in tile.steps:
                 if direct:  # the carry straight into the next step's rows (see DIRECT_CARRY_ROWS)
                     product(carried, features, out=after)
