@@ -206,3 +206,18 @@ def test_run_flies_a_guided_mpc_and_refuses_a_guide_for_shooting(tmp_path, capsy
     capsys.readouterr()
     assert main(["run", *flags, "--planner", "shooting", "--lqr-guide", "--out", str(tmp_path / "no")]) != 0
     assert "shooting planner holds one action" in capsys.readouterr().err
+
+
+def test_a_climb_saturates_the_lqrs_thrusts_which_the_metrics_count_though_nothing_is_clipped() -> None:
+    env = suite.load("crazyflie", "hover", task_kwargs={"random": 0})
+    robot, target = env.task.robot, env.task.target
+    counts = {}
+    for climb in (0.0, 0.5):  # hold the target, or climb half a metre at once
+        controller = make_controller("lqr", robot, target=target + np.array([0.0, 0.0, climb]))
+        recorder = Recorder()
+        record = run_episode(env, controller, [recorder], seconds=1.0)
+        flown = recorder.dataset()
+        metrics = flight_metrics(robot, "hover", flown.states, record, target, 1.0, flown.actions)
+        assert metrics["clipped_actions"] == 0  # the LQR keeps its own thrusts inside the range
+        counts[climb] = metrics["saturated_actions"]
+    assert counts[0.5] >= 3 and counts[0.5] > counts[0.0], counts  # full thrust to climb

@@ -182,3 +182,5 @@ def test_mjlearn_robots_reports_the_derivation_and_the_completion(capsys):
     assert "hover command body_thrust 0.26487 (0..0.35), x_moment 0 (-1e-05..1e-05)" in out
     assert "completed: added an IMU site 'imu' at the origin of body 'cf2'" in out
     assert "hover_height" in out and "scaled to its size (30.3 cm)" in out
+    # realism a file leaves out is off, not scaled: one line says so, no list of zeros
+    assert "realism: none (ideal" in out and "gyro_noise" not in out and "control_latency" not in out

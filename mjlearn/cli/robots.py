@@ -7,6 +7,7 @@ import argparse
 import numpy as np
 
 from mjlearn.robots import WRENCH_NAMES, Robot, available_robots, load_robot
+from mjlearn.robots.params import REALISM_KEYS
 
 HELP = "list robots with their derived mass, hover thrust, timesteps and thrust-to-wrench mixer"
 
@@ -38,13 +39,20 @@ def describe(robot: Robot) -> list[str]:
     for name, row in zip(WRENCH_NAMES, robot.mixer, strict=True):
         cells = "".join(f"{v:>10.4g}" for v in np.where(row == 0.0, 0.0, row))  # no "-0"
         lines.append(f"    {name:<5}  {cells}")
-    if not robot.is_ideal:
-        lines.append("  realism: " + realism_summary(robot))
-    if robot.defaulted:
+    lines.append(
+        "  realism: "
+        + (
+            realism_summary(robot)
+            if not robot.is_ideal
+            else "none (ideal: no motor lag, latency, IMU rate, sensor noise or randomisation)"
+        )
+    )
+    scaled = [
+        name for name in robot.defaulted if name not in REALISM_KEYS
+    ]  # left-out realism is off, not scaled
+    if scaled:
         lines.append(f"  not in the file, scaled to its size ({robot.size * 100:.3g} cm) and mass:")
-        lines += [
-            f"    {name:<20} {' '.join(f'{v:.4g}' for v in robot.params[name])}" for name in robot.defaulted
-        ]
+        lines += [f"    {name:<20} {' '.join(f'{v:.4g}' for v in robot.params[name])}" for name in scaled]
     lines += [f"  completed: {note}" for note in robot.notes]
     return lines
 

@@ -80,7 +80,8 @@ def main(args: argparse.Namespace) -> int:
         video = VideoRecorder(config)
         callbacks.append(video)
     record = run_episode(env, timed, callbacks, seconds=seconds, observer=observer, observer_seed=args.seed)
-    metrics = flight_metrics(robot, args.task, recorder.dataset().states, record, env.task.target, seconds)
+    flown = recorder.dataset()
+    metrics = flight_metrics(robot, args.task, flown.states, record, env.task.target, seconds, flown.actions)
     print(
         f"{robot.name} {args.task} with {args.controller} (seed {args.seed}): flew {record.seconds:.3f} s "
         f"of {seconds:.3f} s, ended by {record.end_reason}"
@@ -90,7 +91,7 @@ def main(args: argparse.Namespace) -> int:
         f"altitude error RMS {metrics['alt_rms_m']:.4g} m (max {metrics['alt_max_m']:.4g} m), "
         f"tilt RMS {metrics['tilt_rms_rad']:.4g} rad (max {metrics['tilt_max_rad']:.4g} rad), "
         f"position RMS {metrics['pos_rms_m']:.4g} m (max {metrics['pos_max_m']:.4g} m), "
-        f"clipped actions {record.clipped_actions}, decision median {timed.decision_ms_median * 1e3:.0f} us"
+        f"clipped actions {record.clipped_actions}, saturated {metrics['saturated_actions']}, decision median {timed.decision_ms_median * 1e3:.0f} us"
     )
     if args.video:
         path = video.write(args.video)

@@ -44,7 +44,7 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--model",
         default=d.model,
-        help="lstsq, mlp, ensemble, structured, gp or oracle (default: %(default)s)",
+        help="lstsq, mlp, ensemble, structured, gp, physics, residual or oracle (default: %(default)s)",
     )
     parser.add_argument(
         "--planner",
@@ -74,7 +74,7 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
         "the MLP and ensemble MPC of crazyflie_real, 0 otherwise)",
     )
     parser.add_argument(
-        "--explore-controller", default=d.explore_controller, help="pid-noise, random or uniform"
+        "--explore-controller", default=d.explore_controller, help="pid-noise, pid, random or uniform"
     )
     parser.add_argument(
         "--explore-episodes", type=int, default=None, help="default: the robot's exploration budget"

@@ -47,6 +47,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     for action in parser._actions[first:]:
         if not isinstance(action, argparse._AppendAction):
             action.default = _Default(action.default)
+        if action.dest == "sim_threads":  # a study's cells share the cores
+            action.help = "MuJoCo threads of each cell's oracle rollouts (default: 1 per cell)"
     parser.set_defaults(_run_flags=[a.dest for a in parser._actions[first:]])
     parser.add_argument("--video", action="store_true", help="film every cell's flight (flight.mp4)")
     add_grid_flags(parser)

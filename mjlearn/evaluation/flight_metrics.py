@@ -13,9 +13,18 @@ FLY_OUT_TILT_LIMIT_RAD = np.deg2rad(30.0)  # and stay below this tilt
 
 
 def flight_metrics(
-    robot: Robot, task: str, states: np.ndarray, record: EpisodeRecord, target: np.ndarray, seconds: float
+    robot: Robot,
+    task: str,
+    states: np.ndarray,
+    record: EpisodeRecord,
+    target: np.ndarray,
+    seconds: float,
+    actions: np.ndarray | None = None,
 ) -> dict:
-    """Metrics of one flight: `states` (T+1, 12) ground truth, `record` from the rollout loop."""
+    """Metrics of one flight: `states` (T+1, 12) ground truth, `record` from the rollout loop; with the
+    (T, 4) `actions` as applied, `saturated_actions` too (steps with an actuator at a bound of its range:
+    the flight controllers keep their actions inside it, so `clipped_actions` never sees their
+    saturation)."""
     offset = states[:, 0:3] - target
     distance = np.linalg.norm(offset, axis=1)
     tilts = tilt(states[:, 6:9])
@@ -33,6 +42,9 @@ def flight_metrics(
         "yaw_drift_rad": float(yaw[-1] - yaw[0]),
         "clipped_actions": int(record.clipped_actions),
     }
+    if actions is not None:
+        at_bound = (actions <= robot.ctrl_low) | (actions >= robot.ctrl_high)
+        metrics["saturated_actions"] = int(np.any(at_bound, axis=-1).sum())
     if task == "fly-out":
         outward = np.linalg.norm(offset[:, 0:2], axis=1)
         metrics["outward_m"] = float(outward[-1])

@@ -38,22 +38,28 @@ def plot_flight(
     for i, name in enumerate(("vx", "vy", "vz")):
         axes[1, 0].plot(t, states[:, 3 + i] * length, color=colours[i], label=name)
     axes[1, 0].set_ylabel(f"body velocity ({length_unit}/s)")
-    window = max(1, actions.shape[0] // 100)  # long flights: raw thrusts faint, a moving mean on top
+    window = max(1, actions.shape[0] // 100)  # long flights: the raw spread in grey, moving means on top
+    thrust = axes[1, 1]
+    if window > 1:
+        low, high = actions.min(axis=1) * force, actions.max(axis=1) * force
+        thrust.fill_between(t[:-1], low, high, step="post", color="0.8", lw=0, label="raw: range of the four")
     for i in range(actions.shape[1]):
         raw = actions[:, i] * force
         if window == 1:
-            axes[1, 1].step(t[:-1], raw, where="post", color=colours[i], lw=0.8, label=f"u{i + 1}")
+            thrust.step(t[:-1], raw, where="post", color=colours[i], lw=0.8, label=f"u{i + 1}")
             continue
-        axes[1, 1].plot(t[:-1], raw, color=colours[i], lw=0.3, alpha=0.25)
         mean = np.convolve(raw, np.ones(window) / window, mode="valid")
         centred = t[(window - 1) // 2 :][: mean.size]
-        axes[1, 1].plot(centred, mean, color=colours[i], lw=1.2, label=f"u{i + 1} ({window}-step mean)")
-    axes[1, 1].axhline(robot.hover_thrust.mean() * force, color="k", ls="--", lw=0.8, label="hover")
-    axes[1, 1].axhline(robot.ctrl_high.max() * force, color="grey", ls=":", lw=0.8, label="limit")
-    axes[1, 1].set_ylabel(f"thrust ({force_unit})")
-    for ax in axes.flat:
+        thrust.plot(centred, mean, color=colours[i], lw=1.2, label=f"u{i + 1} ({window}-step mean)")
+    thrust.axhline(robot.hover_thrust.mean() * force, color="k", ls="--", lw=0.8, label="hover")
+    limit = robot.ctrl_high.max() * force
+    thrust.axhline(limit, color="k", ls=":", lw=0.8, label="limit")
+    bottom, top = thrust.get_ylim()
+    thrust.set_ylim(bottom, max(top, limit + 0.06 * (limit - bottom)))  # the limit inside the frame
+    thrust.set_ylabel(f"thrust ({force_unit})")
+    for ax in axes.flat:  # legends above the panels, never over the traces
         ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8, ncol=2)
+        ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), fontsize=8, ncol=4, frameon=False)
     for ax in axes[1]:
         ax.set_xlabel("time (s)")
     fig.suptitle(title)

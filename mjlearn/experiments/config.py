@@ -139,7 +139,7 @@ class RunConfig:
     objective: str | None = None  # MPC cost; default: the task's own (hover or fly-out)
     seed: int = 0  # seeds exploration, training, the flight's initial state and the planner
     seconds: float | None = None  # flight length; default: the robot's episode_seconds
-    explore_controller: str = "pid-noise"  # exploration controller: pid-noise, random, uniform
+    explore_controller: str = "pid-noise"  # exploration controller: pid-noise, pid, random, uniform
     explore_episodes: int | None = None  # exploration episodes; default: the robot's budget / steps
     explore_steps: int | None = None  # control steps per exploration episode; default: the robot's stack
     # default, else 100 (Table I)

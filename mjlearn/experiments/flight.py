@@ -270,8 +270,8 @@ def fly(
         compute_delay=config.compute_delay,
     )
     dataset = recorder.dataset()
-    states, _, _ = dataset.episode(0)
-    metrics = flight_metrics(robot, config.task, states, record, env.task.target, config.seconds)
+    states, _, actions = dataset.episode(0)
+    metrics = flight_metrics(robot, config.task, states, record, env.task.target, config.seconds, actions)
     decision_ms = timed.decision_ms_median if timed.latencies_ms else 0.0
     metrics["controller"] = config.controller
     metrics["decision_ms_median"] = decision_ms

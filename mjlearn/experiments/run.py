@@ -48,6 +48,7 @@ OUTPUTS = (
     "metrics.json",
 )
 METRICS_FILE = "metrics.json"  # written last: its presence marks a complete run
+PREDICTION_SECONDS = 0.4  # each open-loop branch of prediction.png (a fifth of a flight at most)
 
 
 def check_run(config: RunConfig, out_dir: Path) -> None:
@@ -238,7 +239,9 @@ def _summarise_fit(history) -> dict:
 
 def _plot_prediction(path: Path, robot: Robot, model, flight: Dataset, title: str) -> None:
     states, observations, actions = flight.episode(0)
-    horizon = min(20, max(1, actions.shape[0] // 5))
+    # each branch spans the same time on every robot: 20 steps were 0.4 s of the Crazyflie's flight but
+    # 20 ms of the Ionocraft's, dots on a 5 s axis
+    horizon = min(round(PREDICTION_SECONDS / robot.control_dt), max(1, actions.shape[0] // 5))
     first = model.action_delay  # the first step whose acting action the flight recorded
     starts = np.linspace(first, max(first, actions.shape[0] - horizon), 6).astype(int)
     predictions = [(int(s), episode_open_loop(model, observations, actions, s, horizon)) for s in starts]
