@@ -42,7 +42,7 @@ def plot_flight(
     thrust = axes[1, 1]
     if window > 1:
         low, high = actions.min(axis=1) * force, actions.max(axis=1) * force
-        thrust.fill_between(t[:-1], low, high, step="post", color="0.8", lw=0, label="raw: range of the four")
+        thrust.fill_between(t[:-1], low, high, step="post", color="0.8", lw=0, label="raw range")
     for i in range(actions.shape[1]):
         raw = actions[:, i] * force
         if window == 1:
@@ -50,16 +50,26 @@ def plot_flight(
             continue
         mean = np.convolve(raw, np.ones(window) / window, mode="valid")
         centred = t[(window - 1) // 2 :][: mean.size]
-        thrust.plot(centred, mean, color=colours[i], lw=1.2, label=f"u{i + 1} ({window}-step mean)")
+        thrust.plot(centred, mean, color=colours[i], lw=1.2, label=f"u{i + 1}")
     thrust.axhline(robot.hover_thrust.mean() * force, color="k", ls="--", lw=0.8, label="hover")
     limit = robot.ctrl_high.max() * force
     thrust.axhline(limit, color="k", ls=":", lw=0.8, label="limit")
     bottom, top = thrust.get_ylim()
     thrust.set_ylim(bottom, max(top, limit + 0.06 * (limit - bottom)))  # the limit inside the frame
-    thrust.set_ylabel(f"thrust ({force_unit})")
+    thrust.set_ylabel(f"thrust ({force_unit})" + (f", {window}-step means" if window > 1 else ""))
     for ax in axes.flat:  # legends above the panels, never over the traces
         ax.grid(alpha=0.3)
-        ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), fontsize=8, ncol=4, frameon=False)
+        entries = len(ax.get_legend_handles_labels()[0])
+        ax.legend(
+            loc="lower left",
+            bbox_to_anchor=(0.0, 1.0),
+            fontsize=8,
+            ncol=entries,
+            frameon=False,
+            handlelength=1.5,
+            handletextpad=0.4,
+            columnspacing=1.0,
+        )
     for ax in axes[1]:
         ax.set_xlabel("time (s)")
     fig.suptitle(title)
