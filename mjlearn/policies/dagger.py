@@ -111,7 +111,10 @@ def distill(
         )
         if log:
             score = f", held-out {fit['val_loss']:.3g} (step {fit['best_step']})" if "val_loss" in fit else ""
-            log(f"distill round {index}: {labels} labels, {restarts} restarts, loss {fit['loss']:.3g}{score}")
+            log(
+                f"distill round {index}: {labels} labels, {restarts} restarts, "
+                f"loss {fit['loss']:.3g}{score} (mean square thrust error in exploration sigmas squared)"
+            )
     return {"rounds": rounds, "labels": rounds[-1]["labels"], "final_loss": rounds[-1]["loss"]}
 
 
