@@ -93,6 +93,15 @@ def _read_only(folder: Path) -> bool:
         return False
 
 
+def missing_input(path: str | os.PathLike[str]) -> str:
+    """Why `path` cannot be read as an input file, for a message: "is a folder", "is not a regular
+    file" (a device, a FIFO) or "does not exist"."""
+    path = Path(path)
+    if path.is_dir():
+        return "is a folder"
+    return "is not a regular file" if path.exists() else "does not exist"
+
+
 def check_output_file(path: str | os.PathLike[str]) -> Path:
     """Raise unless `path` may receive an output file: nothing there, or a regular file; a writable folder.
 

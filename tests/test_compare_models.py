@@ -103,6 +103,10 @@ def test_compare_models_writes_the_table_the_results_and_the_plot(imported, tmp_
         (["--models", "lstsq,lstsq"], "model labels must be unique"),
         (["--models", "lstsq", "--split", "0.5,0.5"], "--split expects three fractions"),
         (["--models", "lstsq", "--channels", "rpm"], "takes channel(s) ['rpm'] as input"),
+        (["--models", "lstsq,mlp@"], "expected NAME or NAME@LABEL, the label not empty"),
+        (["--models", "lstsq", "--model-option", "epochz=3"], "no model in this comparison has it"),
+        (["--models", "lstsq", "--horizon", "100000"], "the test flights' longest episode has"),
+        (["--models", "lstsq", "--starts", "1"], "--starts must be a whole number >= 2"),
     ],
 )
 def test_compare_models_refuses_bad_options_before_fitting(imported, tmp_path, capsys, flags, gist):
@@ -111,3 +115,30 @@ def test_compare_models_refuses_bad_options_before_fitting(imported, tmp_path, c
     err = capsys.readouterr().err.strip()
     assert code in (2, 3) and len(err.splitlines()) == 1 and gist in err, err
     assert not (out / "results.json").exists()
+
+
+def test_an_evaluation_folder_never_mixes_two_runs(imported, tmp_path, capsys):
+    model, out = tmp_path / "model", tmp_path / "eval"
+    assert main(["train", "--data", str(imported), "--model", "lstsq", "--out", str(model)]) == 0
+    out.mkdir()
+    for name in ("kstep.json", "trajectories.png", "kstep.png"):
+        (out / name).write_text("an earlier evaluation's")
+    log = crazyflie_log(tmp_path / "one.csv", flights=1, steps=16, seed=4)
+    one = tmp_path / "one.npz"  # one flight: a single start point has its longest horizon ahead of it
+    assert (
+        main(["import", "--format", "lambert-sas", str(log), "--robot", "crazyflie", "--out", str(one)]) == 0
+    )
+    evaluate = ["evaluate", "--model", str(model), "--data", str(one), "--out", str(out)]
+    capsys.readouterr()
+    for flags, code, gist in (
+        (["--horizon", "100000"], 3, "use a shorter horizon"),
+        (["--starts", "0"], 2, "needs at least 2 start points"),
+    ):
+        assert main([*evaluate, *flags]) == code
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and gist in err, err
+        assert (out / "kstep.png").read_text() == "an earlier evaluation's"  # refused: nothing touched
+    assert main([*evaluate, "--horizon", "5"]) == 0
+    assert all(
+        (out / name).read_bytes()[:4] != b"an e" for name in ("kstep.json", "trajectories.png", "kstep.png")
+    )

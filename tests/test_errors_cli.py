@@ -94,6 +94,7 @@ def test_unknown_names_list_the_known_and_suggest_the_closest(capsys, argv, gist
         (("collect", "--episodes", "0", "--out", "x.npz"), "episodes must be a whole number >= 1"),
         (("collect", "--sigma", "-1", "--out", "x.npz"), "sigma must be a finite number of newtons >= 0"),
         (("compare", "--seeds", "0"), "--seeds must be >= 1"),
+        (("run", "--threads", "0"), "--threads (now --torch-threads) must be >= 1"),  # no deprecation line
     ],
 )
 def test_values_out_of_range_are_refused_before_any_work(capsys, argv, gist):
@@ -109,6 +110,7 @@ def test_values_out_of_range_are_refused_before_any_work(capsys, argv, gist):
         (("run", "--no-such-flag"), "unrecognized arguments: --no-such-flag"),
         (("frobnicate",), "invalid choice: 'frobnicate'"),
         (("compare", "--backend", "dask"), "argument --backend: invalid choice: 'dask'"),
+        (("compare", "--models", "mlp,,lstsq"), "a comma-separated list of names, none empty"),
     ],
 )
 def test_flags_that_do_not_parse(capsys, argv, gist):
@@ -170,6 +172,7 @@ def test_bad_dataset_files(capsys, tmp_path, tiny_dataset):
     np.savez(foreign, weights=np.zeros(3))
     cases = [
         (missing, "does not exist"),
+        (tmp_path, "is a folder: expected a .npz"),
         (truncated, "truncated or corrupt"),
         (garbage, "truncated or corrupt"),
         (foreign, "is not an mjlearn dataset"),
@@ -262,6 +265,11 @@ def test_cuda_without_a_gpu(capsys):
             2,
             "than this machine's",
         ),
+        (
+            ("train", "--data", "d.npz", "--model", "lstsq", "--tensorboard", "FILE", "--out", "OUT"),
+            2,
+            "--tensorboard: output folder",
+        ),
         (("rollout", "--seed", str(2**40)), 2, "--seed must be a whole number in [0, 2147483647]"),
         (("rollout", "--seed", "-1"), 2, "--seed must be a whole number in [0, 2147483647]"),
         (
@@ -284,10 +292,12 @@ def test_cuda_without_a_gpu(capsys):
 def test_what_used_to_fail_late_is_checked_before_any_work(capsys, tmp_path, monkeypatch, argv, code, gist):
     if "ffmpeg" in gist:
         monkeypatch.setenv("PATH", str(tmp_path / "bin-without-ffmpeg"))
-    got, err = run_cli(capsys, *(a.replace("OUT", str(tmp_path / "out")) for a in argv))
+    (tmp_path / "FILE").write_text("a file where a folder is asked for")
+    argv = [a.replace("OUT", str(tmp_path / "out")).replace("FILE", str(tmp_path / "FILE")) for a in argv]
+    got, err = run_cli(capsys, *argv)
     assert got == code, err
     assert gist in one_line(err)
-    assert list(tmp_path.iterdir()) == []  # nothing explored, fitted or written
+    assert [p.name for p in tmp_path.iterdir()] == ["FILE"]  # nothing explored, fitted or written
 
 
 def test_a_bug_is_exit_70_with_its_traceback_not_exit_1(capsys, monkeypatch):

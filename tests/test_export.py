@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from lambert_logs import crazyflie_log
 
 from mjlearn import suite
 from mjlearn.cli import main
@@ -77,6 +78,28 @@ def test_export_refuses_bad_input_in_one_line(tmp_path, capsys):
     assert exited.value.code == 2 and "invalid choice: 'd4rl'" in capsys.readouterr().err
     assert main(["export", "--format", "mbrl", str(tmp_path / "nope.npz"), "--out", "x.npz"]) == 3
     assert "does not exist" in capsys.readouterr().err
+    out = str(tmp_path / "rb.npz")
+    for robot, code, gist in (
+        ("ionocraft", 3, "the dataset was made for robot 'crazyflie', not 'ionocraft'"),  # rewards of another
+        ("crazyfly", 2, "unknown robot 'crazyfly'"),  # the flag's typo, not the dataset's fault
+    ):
+        assert main(["export", "--format", "mbrl", str(path), "--robot", robot, "--out", out]) == code
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and gist in err, err
+    assert not (tmp_path / "rb.npz").exists()
+
+
+def test_a_log_without_ground_truth_states_is_not_exported_with_rewards(tmp_path, capsys):
+    log = crazyflie_log(tmp_path / "cf.csv", flights=3, steps=8, seed=0)
+    imported = tmp_path / "real.npz"
+    assert (
+        main(["import", "--format", "lambert-sas", str(log), "--robot", "crazyflie", "--out", str(imported)])
+        == 0
+    )
+    capsys.readouterr()
+    assert main(["export", "--format", "mbrl", str(imported), "--out", str(tmp_path / "rb.npz")]) == 3
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "holds no ground-truth states" in err, err
 
 
 @pytest.mark.parametrize("robot", ["x2"])

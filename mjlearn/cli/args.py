@@ -19,10 +19,13 @@ from mjlearn.errors import check_seed as _check_seed
 
 
 def names(text: str) -> tuple[str, ...]:
-    """argparse type: a comma-separated list of names."""
-    items = tuple(n.strip() for n in text.split(",") if n.strip())
-    if not items:
-        raise argparse.ArgumentTypeError(f"expected a comma-separated list of names, got {text!r}")
+    """argparse type: a comma-separated list of names (an empty one, as in "mlp,,lstsq", is refused:
+    it is a typo more often than not)."""
+    items = tuple(n.strip() for n in text.split(","))
+    if not all(items):
+        raise argparse.ArgumentTypeError(
+            f"expected a comma-separated list of names, none empty, got {text!r}"
+        )
     return items
 
 
@@ -151,6 +154,8 @@ def resolve_threads(args: argparse.Namespace, verb: str) -> None:
     threads = getattr(args, "threads", None)
     if threads is not None:
         meaning = args._threads_mean
+        if threads < 1:  # refused in one line, before the deprecation line
+            raise ConfigError(f"--threads (now --{meaning}-threads) must be >= 1, got {threads}")
         print(
             f"mjlearn {verb}: --threads is deprecated and will be removed; use --{meaning}-threads",
             file=sys.stderr,
@@ -266,11 +271,17 @@ def _convert(action: argparse.Action, key: str, value, path) -> object:
             raise ConfigError(f"{where} must be true or false, got {value!r}")
         return value
     if isinstance(action, argparse._AppendAction):  # KEY=VALUE options: a table or a list of strings
-        if isinstance(value, dict):
-            return [f"{k}={json.dumps(v)}" for k, v in value.items()]
         if isinstance(value, list) and all(isinstance(v, str) for v in value):
             return value
-        raise ConfigError(f"{where} must be a table (epochs = 50) or a list of 'KEY=VALUE' strings")
+        if action.dest == "vary":  # an axis's values are a flag's text: no table form
+            raise ConfigError(
+                f"{where} must be a list of 'FIELD=V1,V2,...' strings (vary = [\"noise=0,0.01\"]), got {value!r}"
+            )
+        if isinstance(value, dict):
+            return [f"{k}={json.dumps(v)}" for k, v in value.items()]
+        raise ConfigError(
+            f"{where} must be a table (epochs = 50) or a list of 'KEY=VALUE' strings, got {value!r}"
+        )
     if action.nargs in ("*", "+"):
         items = value if isinstance(value, list) else [value]
         return [_scalar(action, item, where) for item in items]

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from mjlearn.cli.args import add_thread_flags, names, parse_options, resolve_threads
-from mjlearn.errors import ConfigError
+from mjlearn.errors import EXIT_FAILED, ConfigError
 
 HELP = "compare dynamics models on a dataset's held-out flights; writes table.md, results.json, kstep.png"
 DEFAULT_MODELS = "lstsq,mlp,ensemble,gp,physics,residual"
@@ -81,10 +81,14 @@ def main(args: argparse.Namespace) -> int:
     )
     data = Dataset.load(args.data)
     test = None if args.test_data is None else Dataset.load(args.test_data, robot=data.robot)
-    compare_models(data, config, args.out, test)
+    record = compare_models(data, config, args.out, test)
     print((args.out / "table.md").read_text(), end="")
-    print(f"wrote {args.out / 'table.md'}, {args.out / 'results.json'} and {args.out / 'kstep.png'}")
-    return 0
+    plot = args.out / "kstep.png"
+    print(
+        f"wrote {args.out / 'table.md'}, {args.out / 'results.json'}"
+        + (f" and {plot}" if plot.exists() else "")
+    )
+    return 0 if any("error" not in cell for cell in record["cells"]) else EXIT_FAILED  # no model fitted
 
 
 def _ints(text: str) -> tuple[int, ...]:

@@ -22,7 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, type=Path, help="output directory")
     parser.add_argument("--horizon", type=int, default=50, help="open-loop prediction steps k (default 50)")
     parser.add_argument(
-        "--starts", type=int, default=200, help="start points for the k-step error (default 200)"
+        "--starts", type=int, default=200, help="start points for the k-step error, >= 2 (default 200)"
     )
     parser.add_argument("--seed", type=int, default=0, help="seed choosing the start points (default 0)")
     parser.add_argument("--device", default="cpu", help="cpu, cuda or auto (default cpu)")
@@ -40,7 +40,8 @@ def main(args: argparse.Namespace) -> int:
     model = load_model(path, robot=data.meta.robot_identity, variables=data.variables, device=args.device)
     result = evaluation.evaluate(model, data, args.horizon, args.starts, args.seed)
     make_dir(args.out)
-    remove_output(args.out / "kstep.json")
+    for name in OUTPUTS:  # an earlier evaluation's files go first: a folder never mixes two
+        remove_output(args.out / name)
     write_json(args.out / "kstep.json", {"model_file": str(path), "data": str(args.data), **result})
     title = f"{model.name} on {data.robot}"
     evaluation.plot_trajectories(

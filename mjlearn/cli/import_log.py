@@ -41,6 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     from mjlearn.data.importers import import_log
     from mjlearn.data.log_import import ImportOptions
+    from mjlearn.fileio import check_output_file
 
     negate = None if args.negate is None else tuple(n for n in args.negate if n != "none")
     options = ImportOptions(
@@ -51,6 +52,7 @@ def main(args: argparse.Namespace) -> int:
         action_range=_range(args.action_range),
         bad_rows=args.on_bad_row,
     )
+    check_output_file(args.out)  # before the log is read: a bad --out loses no parsing
     dataset, report = import_log(args.file, args.format, options)
     print(report.summary())
     for note in report.notes:

@@ -94,7 +94,7 @@ def main(args: argparse.Namespace) -> int:
     check_outputs(args.out, Path("model.pt"), Path("metrics.json"))
     options = model_options(args)
     if args.tensorboard:
-        require_tensorboard()
+        require_tensorboard(args.tensorboard)
     if args.torch_threads:
         torch.set_num_threads(args.torch_threads)
     data = Dataset.load(args.data)

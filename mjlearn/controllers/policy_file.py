@@ -19,7 +19,7 @@ import torch
 import mjlearn
 from mjlearn.controllers.policy import Policy, PolicyConfig
 from mjlearn.errors import MjlearnError, PolicyFileError
-from mjlearn.fileio import atomic_write, read_tagged_torch_file
+from mjlearn.fileio import atomic_write, missing_input, read_tagged_torch_file
 from mjlearn.robots import Robot, load_robot
 
 FORMAT = "mjlearn.policy"
@@ -56,7 +56,7 @@ def read_policy_file(path: str | os.PathLike[str]) -> tuple[dict, dict[str, torc
     path = Path(path)
     if not path.is_file():
         raise PolicyFileError(
-            f"policy file {str(path)!r} does not exist: expected a policy.pt made by mjlearn run "
+            f"policy file {str(path)!r} {missing_input(path)}: expected a policy.pt made by mjlearn run "
             f"--controller distill or bptt"
         )
     return read_tagged_torch_file(path, PolicyFileError, "policy", FORMAT, VERSION)

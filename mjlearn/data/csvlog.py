@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from mjlearn.errors import LogFileError
+from mjlearn.fileio import missing_input
 
 
 @dataclass(frozen=True, eq=False)
@@ -61,7 +62,7 @@ def read_csv(
     """
     path = Path(path)
     if not path.is_file():
-        raise LogFileError(f"log file {str(path)!r} does not exist: expected {what} (.csv)")
+        raise LogFileError(f"log file {str(path)!r} {missing_input(path)}: expected {what} (.csv)")
     raw = path.read_bytes()
     try:
         text = raw.decode("utf-8-sig")

@@ -36,7 +36,7 @@ import numpy as np
 
 from mjlearn.data.meta import DatasetMeta
 from mjlearn.errors import ConfigError, DatasetError, check_steps
-from mjlearn.fileio import atomic_write, dumps
+from mjlearn.fileio import atomic_write, dumps, missing_input
 from mjlearn.robots.digest import RobotIdentity
 
 FORMAT = "mjlearn.dataset"
@@ -334,7 +334,7 @@ class Dataset:
         path = Path(path)
         if not path.is_file():
             raise DatasetError(
-                f"dataset file {str(path)!r} does not exist: expected a .npz made by mjlearn collect"
+                f"dataset file {str(path)!r} {missing_input(path)}: expected a .npz made by mjlearn collect"
             )
         try:
             _check_headers(path)

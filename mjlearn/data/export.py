@@ -32,21 +32,29 @@ TIME_LIMITS = ("time_limit", None)  # end reasons that are not terminal states
 def task_rewards(dataset: Dataset, robot: str | None = None, task: str | None = None) -> np.ndarray:
     """(N,) the task's reward after each transition, from the ground-truth states.
 
-    `robot` (name or MJCF path) and `task` default to the dataset's. Raises DatasetError when the
-    dataset's robot cannot be loaded by name (pass `robot`).
+    `robot` (name or MJCF path) and `task` default to the dataset's. Raises DatasetError for a dataset
+    without ground-truth states, one whose robot cannot be loaded by name (pass `robot`) or that another
+    robot flew than `robot`; UnknownNameError for an unknown `robot`.
     """
     from mjlearn import suite
 
+    if dataset.states.shape[-1] == 0:
+        raise DatasetError(
+            "the dataset holds no ground-truth states (an imported flight log): the task's rewards are "
+            "computed from them, so it cannot be exported with rewards"
+        )
+    given = robot is not None
     robot = robot or dataset.robot
     task = task or dataset.meta.task or "hover"
     try:
         env = suite.load(robot, task)
     except UnknownNameError as error:
-        if error.kind != "robot":
+        if error.kind != "robot" or given:
             raise
         raise DatasetError(
             f"the dataset's robot {robot!r} is not a shipped robot: pass its MJCF with --robot PATH.xml"
         ) from None
+    env.task.robot.identity.check(dataset.meta.robot_identity, "the dataset", DatasetError)
     physics, flyer = env.physics, env.task
     _, _, after = dataset.transitions("states")
     rewards = np.empty(after.shape[0], dtype=np.float32)

@@ -204,10 +204,17 @@ def kstep(model: DynamicsModel, data: Dataset, horizon: int = 50, n_starts: int 
     """Open-loop k-step error for k = 1..horizon, per variable and per group (see module docstring)."""
     if horizon < 1:
         raise ConfigError(f"horizon must be >= 1, got {horizon}")
+    if n_starts < 2:  # the error is normalised by the spread of the true changes over the starts
+        raise ConfigError(f"the k-step error needs at least 2 start points, got {n_starts}")
     model.transitions(data)  # checks robot and variables
     data = model.aligned(data)  # each step with the action that acted in it
     horizon = min(horizon, int(data.lengths.max()))
     true, actions, context, channels = _windows(data, horizon, n_starts, seed, model)
+    if true.shape[0] < 2:
+        raise DatasetError(
+            f"the test data's longest episode has {horizon} steps, and only {true.shape[0]} start point has "
+            f"them ahead of it: the k-step error needs at least 2; use a shorter horizon"
+        )
     predicted = open_loop_batch(model, true[:, 0], actions, context=context, channels=channels)
     error = difference(predicted[:, 1:], true[:, 1:], model.angles)  # (N, K, d)
     change = difference(true[:, 1:], true[:, :1], model.angles)

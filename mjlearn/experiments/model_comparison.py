@@ -24,12 +24,13 @@ import numpy as np
 from mjlearn.data import Dataset
 from mjlearn.errors import ConfigError, MjlearnError, check_seed
 from mjlearn.evaluation import kstep, one_step, plot_kstep, variable_groups
-from mjlearn.fileio import atomic_write, write_json
+from mjlearn.fileio import atomic_write, remove_output, write_json
 from mjlearn.models import MODELS, make_model, model_class
 
 BASELINE = "lstsq"  # the reference of the "vs lstsq" column: least squares at history 0
 PHYSICS_BASED = ("physics", "residual")  # models whose error against real data says how the MJCF fares
 GROUP_TITLES = {"attitude": "attitude", "gyro": "rates (gyro)", "accelerometer": "accelerations"}
+OUTPUTS = ("results.json", "table.md", "kstep.png")
 KSTEP_TOP = 10.0  # kstep.png's upper limit: a model 10x worse than the mean change leaves the frame
 
 
@@ -79,8 +80,8 @@ class ModelComparisonConfig:
             raise ConfigError(f"--split needs training and validation flights, got {self.split}")
         if not isinstance(self.horizon, int) or self.horizon < 1:
             raise ConfigError(f"--horizon must be a whole number >= 1, got {self.horizon!r}")
-        if not isinstance(self.starts, int) or self.starts < 1:
-            raise ConfigError(f"--starts must be a whole number >= 1, got {self.starts!r}")
+        if not isinstance(self.starts, int) or self.starts < 2:  # the k-step error needs a spread
+            raise ConfigError(f"--starts must be a whole number >= 2, got {self.starts!r}")
         if any(k < 1 or k > self.horizon for k in self.report_k):
             raise ConfigError(f"reported k {self.report_k} must lie in 1..{self.horizon}")
 
@@ -90,16 +91,24 @@ def parse_specs(entries, options) -> tuple[ModelSpec, ...]:
     model whose config has the field, a model name to that model's entries, a label to that entry."""
     specs = []
     for entry in entries:
-        name, _, label = entry.partition("@")
+        name, at, label = entry.partition("@")
+        if at and not label:
+            raise ConfigError(f"--models entry {entry!r}: expected NAME or NAME@LABEL, the label not empty")
         model_class(name)  # UnknownNameError for an unknown model
         specs.append(ModelSpec(label or name, name))
     targets = {s.label for s in specs} | {s.model for s in specs}
+    fields_of = {s.model: {f.name for f in dataclasses.fields(MODELS[s.model].Config)} for s in specs}
     for target, key, _ in options:
         if target and target not in targets:
             raise ConfigError(f"--model-option {target}:{key}=...: no model or label {target!r} in --models")
+        if not target and not any(key in fields for fields in fields_of.values()):
+            known = "; ".join(f"{m}: {', '.join(sorted(f))}" for m, f in fields_of.items())
+            raise ConfigError(
+                f"--model-option {key}: no model in this comparison has it (options of {known})"
+            )
     resolved = []
     for spec in specs:
-        fields = {f.name for f in dataclasses.fields(MODELS[spec.model].Config)}
+        fields = fields_of[spec.model]
         chosen = {}
         for target, key, value in options:
             if (target in ("", spec.model, spec.label)) and (key in fields or target):
@@ -145,9 +154,17 @@ def compare_models(
     out_dir = Path(out_dir)
     log = log or (lambda line: print(line, file=sys.stderr))
     train, validation, test = split(data, config, test)
+    longest = int(test.lengths.max()) if test.n_episodes else 0
+    if config.horizon >= longest:  # a k-step error needs at least two start points of k steps
+        raise ConfigError(
+            f"--horizon {config.horizon}: the test flights' longest episode has {longest} steps; "
+            f"give a horizon below it"
+        )
     grid = cells(config)
     for spec, k, seed in grid:  # fail fast on bad names, options and channels, before any fit
         build(spec, data, k, seed, config).transitions(train)
+    for name in OUTPUTS:  # an earlier comparison's files go first: a folder never mixes two
+        remove_output(out_dir / name)
     record = {
         "data": {
             "robot": data.robot,

@@ -95,7 +95,7 @@ def run_experiment(
     """
     say = log or (lambda message: None)
     if tensorboard is not None:
-        require_tensorboard()
+        require_tensorboard(tensorboard)
     config = config.resolve()
     robot = config.robot_spec()
     device = resolve_device(config.device)

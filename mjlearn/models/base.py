@@ -50,7 +50,7 @@ from mjlearn.errors import (
     UnknownNameError,
     check_steps,
 )
-from mjlearn.fileio import atomic_write, dumps, read_tagged_torch_file
+from mjlearn.fileio import atomic_write, dumps, missing_input, read_tagged_torch_file
 from mjlearn.history import check_history, dataset_windows, pad
 from mjlearn.models.features import angle_mask
 from mjlearn.robots.digest import RobotIdentity
@@ -300,7 +300,7 @@ class DynamicsModel(ABC):
         path = Path(path)
         if not path.is_file():
             raise ModelFileError(
-                f"model file {str(path)!r} does not exist: expected a model.pt made by mjlearn train"
+                f"model file {str(path)!r} {missing_input(path)}: expected a model.pt made by mjlearn train"
             )
         meta, tensors = read_tagged_torch_file(path, ModelFileError, "model", FORMAT, VERSION)
         _check_meta(path, meta, tensors)

@@ -18,8 +18,8 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import astuple, dataclass, fields
 from pathlib import Path
 
-from mjlearn.errors import ConfigError
-from mjlearn.fileio import atomic_write
+from mjlearn.errors import ConfigError, OutputPathError
+from mjlearn.fileio import atomic_write, check_output_dir
 
 TRAIN_LOG = "train_log.csv"  # the file name beside model.pt
 
@@ -85,8 +85,10 @@ def read_train_log(path: str | os.PathLike[str]) -> list[EpochRecord]:
         ]
 
 
-def require_tensorboard() -> None:
-    """Raise ConfigError naming the extra to install when tensorboard is missing (check before work)."""
+def require_tensorboard(log_dir: str | os.PathLike[str] | None = None) -> None:
+    """Check before work that TensorBoard logging can run: raise ConfigError naming the extra to
+    install when tensorboard is missing, OutputPathError / EnvironmentIOError when `log_dir` is not a
+    folder that can be made (`fileio.check_output_dir`)."""
     try:
         from torch.utils.tensorboard import SummaryWriter  # noqa: F401
     except ImportError:
@@ -94,6 +96,11 @@ def require_tensorboard() -> None:
             '--tensorboard needs the tensorboard package: pip install "mjlearn[tensorboard]" '
             "(or pip install tensorboard)"
         ) from None
+    if log_dir is not None:
+        try:
+            check_output_dir(log_dir)
+        except OutputPathError as error:
+            raise OutputPathError(f"--tensorboard: {error}") from None
 
 
 @contextlib.contextmanager

@@ -19,6 +19,7 @@ import mujoco
 import numpy as np
 
 from mjlearn.errors import RobotSpecError, UnknownNameError
+from mjlearn.fileio import missing_input
 from mjlearn.robots.checks import (
     check_imu,
     check_mixer,
@@ -131,7 +132,9 @@ def load_robot(name_or_path: str | os.PathLike[str]) -> Robot:
     if text.endswith(".xml") or os.sep in text:
         path = Path(text)
         if not path.is_file():
-            raise RobotSpecError(f"MJCF file {text!r} does not exist: expected a path to a robot's .xml")
+            raise RobotSpecError(
+                f"MJCF file {text!r} {missing_input(path)}: expected a path to a robot's .xml"
+            )
     else:
         path = MODELS_XML / f"{text}.xml"
         if not path.is_file():
