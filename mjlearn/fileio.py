@@ -162,6 +162,13 @@ def remove_output(path: str | os.PathLike[str]) -> None:
         raise io_error("remove", path, error) from None
 
 
+def remove_outputs(folder: str | os.PathLike[str], names) -> None:
+    """Remove an earlier run's `names` from `folder` before new work writes them, so that the folder
+    never mixes two runs' files."""
+    for name in names:
+        remove_output(Path(folder) / name)
+
+
 def _alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)

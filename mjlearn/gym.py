@@ -105,6 +105,7 @@ class FlyerEnv(gymnasium.Env):
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self._env.control_timestep())}
         self._camera, self._size = camera, (width, height)
         self._renderer = None
+        self._ended = False  # the episode terminated or was truncated: step needs a reset first
         if render_mode is not None:
             from mjlearn.render import camera_id
 
@@ -123,18 +124,27 @@ class FlyerEnv(gymnasium.Env):
         if seed is not None:
             self._env.task.seed(seed)  # the task's RandomState, exactly as task_kwargs={"random": seed}
         timestep = self._env.reset()
+        self._ended = False
         return self._flat(timestep.observation), self._info()
 
     def step(self, action):
+        """Raises gymnasium's ResetNeeded after the episode ended (dm_control would silently start a
+        new one, with no reward), ActionError for an action of the wrong shape or not finite."""
+        if self._ended:
+            raise gymnasium.error.ResetNeeded(
+                "the episode has ended (terminated or truncated): call reset() before stepping again"
+            )
         action = np.asarray(action, dtype=np.float64)
         try:
             timestep = self._env.step(action)
         except control.PhysicsError as error:
+            self._ended = True
             observation = self._flat(self._env.task.get_observation(self._env.physics))
             info = {**self._info(), "end_reason": "physics_divergence", "message": str(error)}
             return observation, 0.0, True, False, info
         terminated = timestep.last() and timestep.discount == 0.0
         truncated = timestep.last() and not terminated
+        self._ended = bool(timestep.last())
         info = self._info()
         if terminated:
             info["end_reason"] = self._env.task.end_reason

@@ -105,7 +105,6 @@ def test_compare_models_writes_the_table_the_results_and_the_plot(imported, tmp_
         (["--models", "lstsq", "--channels", "rpm"], "takes channel(s) ['rpm'] as input"),
         (["--models", "lstsq,mlp@"], "expected NAME or NAME@LABEL, the label not empty"),
         (["--models", "lstsq", "--model-option", "epochz=3"], "no model in this comparison has it"),
-        (["--models", "lstsq", "--horizon", "100000"], "the test flights' longest episode has"),
         (["--models", "lstsq", "--starts", "1"], "--starts must be a whole number >= 2"),
     ],
 )
@@ -117,17 +116,33 @@ def test_compare_models_refuses_bad_options_before_fitting(imported, tmp_path, c
     assert not (out / "results.json").exists()
 
 
+def one_flight(folder: Path) -> Path:
+    """An imported log of one flight: a single start point has its longest horizon ahead of it."""
+    log = crazyflie_log(folder / "one.csv", flights=1, steps=16, seed=4)
+    path = folder / "one.npz"
+    assert (
+        main(["import", "--format", "lambert-sas", str(log), "--robot", "crazyflie", "--out", str(path)]) == 0
+    )
+    return path
+
+
+def test_a_horizon_without_two_start_points_is_refused_before_any_fit(imported, tmp_path, capsys):
+    test, out = one_flight(tmp_path), tmp_path / "cmp"
+    capsys.readouterr()
+    argv = ["compare-models", "--data", str(imported), "--test-data", str(test), "--models", "lstsq"]
+    assert main([*argv, "--horizon", "100000", "--out", str(out)]) == 3
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "only 1 start point has them ahead of it" in err, err
+    assert not out.exists()
+
+
 def test_an_evaluation_folder_never_mixes_two_runs(imported, tmp_path, capsys):
     model, out = tmp_path / "model", tmp_path / "eval"
     assert main(["train", "--data", str(imported), "--model", "lstsq", "--out", str(model)]) == 0
     out.mkdir()
     for name in ("kstep.json", "trajectories.png", "kstep.png"):
         (out / name).write_text("an earlier evaluation's")
-    log = crazyflie_log(tmp_path / "one.csv", flights=1, steps=16, seed=4)
-    one = tmp_path / "one.npz"  # one flight: a single start point has its longest horizon ahead of it
-    assert (
-        main(["import", "--format", "lambert-sas", str(log), "--robot", "crazyflie", "--out", str(one)]) == 0
-    )
+    one = one_flight(tmp_path)
     evaluate = ["evaluate", "--model", str(model), "--data", str(one), "--out", str(out)]
     capsys.readouterr()
     for flags, code, gist in (

@@ -54,6 +54,18 @@ def test_a_flag_given_with_its_default_value_still_beats_the_file(tmp_path, caps
     assert (printed["task"], printed["seed"]) == ("hover", 0)
 
 
+def test_key_value_options_merge_key_by_key_with_the_command_line_winning(tmp_path, capsys):
+    config = write(
+        tmp_path / "run.toml",
+        'robot = "crazyflie"\nmodel-option = { epochs = 100 }\nplanner-option = { samples = 80, noise_beta = 2.5 }\n',
+    )
+    argv = ["run", "--config", str(config), "--model-option", "hidden=64", "--planner-option", "samples=40"]
+    assert main([*argv, "--print-config"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["model_options"]["epochs"] == 100 and printed["model_options"]["hidden"] == 64
+    assert printed["planner_options"]["samples"] == 40 and printed["planner_options"]["noise_beta"] == 2.5
+
+
 def test_unknown_keys_name_the_valid_keys_and_the_file(tmp_path, capsys):
     config = write(tmp_path / "bad.toml", 'robot = "crazyflie"\nexplore_episode = 3\n')
     assert main(["run", "--config", str(config), "--print-config"]) == 2

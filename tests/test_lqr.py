@@ -30,6 +30,7 @@ from mjlearn.experiments.config import RunConfig
 from mjlearn.linearize import hover_linearization
 from mjlearn.loop import run_episode
 from mjlearn.objectives import hover_weights, make_objective
+from mjlearn.planners import make_planner
 from mjlearn.recorder import Recorder
 from mjlearn.robots import load_robot
 from mjlearn.state import STATE_NAMES
@@ -42,8 +43,9 @@ def _fly(robot, controller, seconds, seed=0):
     env = suite.load(robot.name, "hover", task_kwargs={"random": seed})
     recorder = Recorder()
     record = run_episode(env, controller, [recorder], seconds=seconds)
-    states = recorder.dataset().states
-    metrics = flight_metrics(robot, "hover", states, record, env.task.target, seconds)
+    flown = recorder.dataset()
+    states = flown.states
+    metrics = flight_metrics(robot, "hover", states, record, env.task.target, seconds, flown.actions)
     return metrics, states[:, :3] - env.task.target  # position offsets from the target
 
 
@@ -221,3 +223,9 @@ def test_a_climb_saturates_the_lqrs_thrusts_which_the_metrics_count_though_nothi
         assert metrics["clipped_actions"] == 0  # the LQR keeps its own thrusts inside the range
         counts[climb] = metrics["saturated_actions"]
     assert counts[0.5] >= 3 and counts[0.5] > counts[0.0], counts  # full thrust to climb
+    # a planner's full thrust is its float32 bound, rounded just inside the range: saturated all the same
+    planner = make_planner("random", robot, samples=2, horizon=5)
+    full = planner.clamp(torch.ones(len(flown.actions), 4)).double().numpy()
+    assert (full < robot.ctrl_high).all()
+    metrics = flight_metrics(robot, "hover", flown.states, record, target, 1.0, full)
+    assert metrics["saturated_actions"] == len(full)

@@ -185,6 +185,7 @@ def test_the_estimate_counts_finished_cells_and_scales_to_them(finished):
     assert "scaled" in done.line() and "2 to run" in done.line()
     again = estimate(grid, finished, GridOptions(workers=2, resume=False))
     assert again.done == 0 and again.seconds > done.seconds and "8 to run" in again.line()
+    assert again.scale == done.scale and "scaled" in again.line() and "6 finished cells" in again.line()
 
 
 def test_dry_run_lists_cells_and_runs_none(tmp_path, capsys):

@@ -259,6 +259,8 @@ def _read_config_file(args: argparse.Namespace, parser: argparse.ArgumentParser,
             )
         if action.dest not in explicit:
             setattr(args, action.dest, _convert(action, key, value, path))
+        elif action.dest.endswith("_option"):  # KEY=VALUE options merge key by key, the command line's last
+            setattr(args, action.dest, [*_convert(action, key, value, path), *getattr(args, action.dest)])
 
 
 def _convert(action: argparse.Action, key: str, value, path) -> object:
@@ -309,7 +311,9 @@ def _scalar(action: argparse.Action, value, where: str) -> object:
             converted = kind(value if isinstance(value, str) else str(value))
         else:
             converted = value if isinstance(value, str) else str(value)
-    except (ValueError, TypeError, argparse.ArgumentTypeError):
+    except argparse.ArgumentTypeError as error:  # the flag's own reason ("... none empty")
+        raise ConfigError(f"{where}: {error}") from None
+    except (ValueError, TypeError):
         expected = {int: "a whole number", float: "a number"}.get(kind, "a string")
         raise ConfigError(f"{where} must be {expected}, got {value!r}") from None
     if action.choices is not None and converted not in action.choices:

@@ -45,7 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--horizon", type=int, default=10, help="k-step errors up to this k (default: 10)")
     parser.add_argument(
-        "--starts", type=int, default=1000, help="k-step start points, at most (default: 1000)"
+        "--starts", type=int, default=1000, help="k-step start points, at most, >= 2 (default: 1000)"
     )
     add_thread_flags(parser, torch_default=1)
     parser.add_argument("--device", default="cpu", help="cpu, cuda or auto (default cpu)")

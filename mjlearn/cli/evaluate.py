@@ -7,7 +7,7 @@ from pathlib import Path
 
 from mjlearn.cli.args import check_outputs, check_seed
 from mjlearn.data import Dataset
-from mjlearn.fileio import make_dir, remove_output, write_json
+from mjlearn.fileio import make_dir, remove_outputs, write_json
 
 OUTPUTS = ("kstep.json", "trajectories.png", "kstep.png")
 
@@ -40,8 +40,7 @@ def main(args: argparse.Namespace) -> int:
     model = load_model(path, robot=data.meta.robot_identity, variables=data.variables, device=args.device)
     result = evaluation.evaluate(model, data, args.horizon, args.starts, args.seed)
     make_dir(args.out)
-    for name in OUTPUTS:  # an earlier evaluation's files go first: a folder never mixes two
-        remove_output(args.out / name)
+    remove_outputs(args.out, OUTPUTS)
     write_json(args.out / "kstep.json", {"model_file": str(path), "data": str(args.data), **result})
     title = f"{model.name} on {data.robot}"
     evaluation.plot_trajectories(

@@ -10,6 +10,7 @@ from mjlearn.state import tilt
 
 FLY_OUT_ALTITUDE_BAND_M = 0.05  # fly-out must hold altitude within this of the hover height
 FLY_OUT_TILT_LIMIT_RAD = np.deg2rad(30.0)  # and stay below this tilt
+SATURATION_TOLERANCE = 1e-6  # of an actuator's range: a float32 bound rounded inward is off by ~1e-7
 
 
 def flight_metrics(
@@ -19,12 +20,13 @@ def flight_metrics(
     record: EpisodeRecord,
     target: np.ndarray,
     seconds: float,
-    actions: np.ndarray | None = None,
+    actions: np.ndarray,
 ) -> dict:
-    """Metrics of one flight: `states` (T+1, 12) ground truth, `record` from the rollout loop; with the
-    (T, 4) `actions` as applied, `saturated_actions` too (steps with an actuator at a bound of its range:
-    the flight controllers keep their actions inside it, so `clipped_actions` never sees their
-    saturation)."""
+    """Metrics of one flight: `states` (T+1, 12) ground truth, `actions` (T, 4) as applied, `record`
+    from the rollout loop. `saturated_actions` counts the steps with an actuator at a bound of its
+    range (flight controllers keep their actions inside it, so `clipped_actions` never sees their
+    saturation); "at" within SATURATION_TOLERANCE of the range, as a planner's float32 thrusts sit
+    just inside it."""
     offset = states[:, 0:3] - target
     distance = np.linalg.norm(offset, axis=1)
     tilts = tilt(states[:, 6:9])
@@ -42,9 +44,9 @@ def flight_metrics(
         "yaw_drift_rad": float(yaw[-1] - yaw[0]),
         "clipped_actions": int(record.clipped_actions),
     }
-    if actions is not None:
-        at_bound = (actions <= robot.ctrl_low) | (actions >= robot.ctrl_high)
-        metrics["saturated_actions"] = int(np.any(at_bound, axis=-1).sum())
+    margin = SATURATION_TOLERANCE * (robot.ctrl_high - robot.ctrl_low)
+    at_bound = (actions <= robot.ctrl_low + margin) | (actions >= robot.ctrl_high - margin)
+    metrics["saturated_actions"] = int(np.any(at_bound, axis=-1).sum())
     if task == "fly-out":
         outward = np.linalg.norm(offset[:, 0:2], axis=1)
         metrics["outward_m"] = float(outward[-1])

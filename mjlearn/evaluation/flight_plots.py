@@ -64,7 +64,7 @@ def plot_flight(
             loc="lower left",
             bbox_to_anchor=(0.0, 1.0),
             fontsize=8,
-            ncol=entries,
+            ncol=max(1, entries),
             frameon=False,
             handlelength=1.5,
             handletextpad=0.4,

@@ -200,21 +200,31 @@ def _windows(
     return np.stack(windows), np.stack(actions), np.stack(contexts), np.stack(channels) if channels else None
 
 
-def kstep(model: DynamicsModel, data: Dataset, horizon: int = 50, n_starts: int = 200, seed: int = 0) -> dict:
-    """Open-loop k-step error for k = 1..horizon, per variable and per group (see module docstring)."""
+def kstep_data(model: DynamicsModel, data: Dataset, horizon: int) -> tuple[Dataset, int]:
+    """The data as `kstep` judges `model` on it (each step with the action that acted in it) and the
+    horizon it uses (`horizon`, at most the longest episode). Raises ConfigError for a horizon < 1,
+    DatasetError for data of another robot or variables, or with fewer than two start points that
+    have that horizon ahead of them (the error is normalised by the spread of their true changes)."""
     if horizon < 1:
         raise ConfigError(f"horizon must be >= 1, got {horizon}")
+    model.transitions(data)  # checks robot and variables
+    data = model.aligned(data)
+    horizon = min(horizon, int(data.lengths.max()))
+    starts = int(np.maximum(data.lengths - horizon + 1, 0).sum())
+    if starts < 2:
+        raise DatasetError(
+            f"the test data's longest episode has {horizon} steps (after the model's action delay), and only "
+            f"{starts} start point has them ahead of it: the k-step error needs at least 2; use a shorter horizon"
+        )
+    return data, horizon
+
+
+def kstep(model: DynamicsModel, data: Dataset, horizon: int = 50, n_starts: int = 200, seed: int = 0) -> dict:
+    """Open-loop k-step error for k = 1..horizon, per variable and per group (see module docstring)."""
     if n_starts < 2:  # the error is normalised by the spread of the true changes over the starts
         raise ConfigError(f"the k-step error needs at least 2 start points, got {n_starts}")
-    model.transitions(data)  # checks robot and variables
-    data = model.aligned(data)  # each step with the action that acted in it
-    horizon = min(horizon, int(data.lengths.max()))
+    data, horizon = kstep_data(model, data, horizon)
     true, actions, context, channels = _windows(data, horizon, n_starts, seed, model)
-    if true.shape[0] < 2:
-        raise DatasetError(
-            f"the test data's longest episode has {horizon} steps, and only {true.shape[0]} start point has "
-            f"them ahead of it: the k-step error needs at least 2; use a shorter horizon"
-        )
     predicted = open_loop_batch(model, true[:, 0], actions, context=context, channels=channels)
     error = difference(predicted[:, 1:], true[:, 1:], model.angles)  # (N, K, d)
     change = difference(true[:, 1:], true[:, :1], model.angles)

@@ -23,8 +23,8 @@ import numpy as np
 
 from mjlearn.data import Dataset
 from mjlearn.errors import ConfigError, MjlearnError, check_seed
-from mjlearn.evaluation import kstep, one_step, plot_kstep, variable_groups
-from mjlearn.fileio import atomic_write, remove_output, write_json
+from mjlearn.evaluation import kstep, kstep_data, one_step, plot_kstep, variable_groups
+from mjlearn.fileio import atomic_write, remove_outputs, write_json
 from mjlearn.models import MODELS, make_model, model_class
 
 BASELINE = "lstsq"  # the reference of the "vs lstsq" column: least squares at history 0
@@ -154,17 +154,12 @@ def compare_models(
     out_dir = Path(out_dir)
     log = log or (lambda line: print(line, file=sys.stderr))
     train, validation, test = split(data, config, test)
-    longest = int(test.lengths.max()) if test.n_episodes else 0
-    if config.horizon >= longest:  # a k-step error needs at least two start points of k steps
-        raise ConfigError(
-            f"--horizon {config.horizon}: the test flights' longest episode has {longest} steps; "
-            f"give a horizon below it"
-        )
     grid = cells(config)
-    for spec, k, seed in grid:  # fail fast on bad names, options and channels, before any fit
-        build(spec, data, k, seed, config).transitions(train)
-    for name in OUTPUTS:  # an earlier comparison's files go first: a folder never mixes two
-        remove_output(out_dir / name)
+    for spec, k, seed in grid:  # fail fast on bad names, options, channels and horizons, before any fit
+        model = build(spec, data, k, seed, config)
+        model.transitions(train)
+        kstep_data(model, test, config.horizon)
+    remove_outputs(out_dir, OUTPUTS)
     record = {
         "data": {
             "robot": data.robot,

@@ -241,7 +241,7 @@ def _plot_prediction(path: Path, robot: Robot, model, flight: Dataset, title: st
     states, observations, actions = flight.episode(0)
     # each branch spans the same time on every robot: 20 steps were 0.4 s of the Crazyflie's flight but
     # 20 ms of the Ionocraft's, dots on a 5 s axis
-    horizon = min(round(PREDICTION_SECONDS / robot.control_dt), max(1, actions.shape[0] // 5))
+    horizon = max(1, min(round(PREDICTION_SECONDS / robot.control_dt), actions.shape[0] // 5))
     first = model.action_delay  # the first step whose acting action the flight recorded
     starts = np.linspace(first, max(first, actions.shape[0] - horizon), 6).astype(int)
     predictions = [(int(s), episode_open_loop(model, observations, actions, s, horizon)) for s in starts]

@@ -66,16 +66,18 @@ class Estimate:
     workers: int
     seconds: float  # expected wall time of the cells still to run
     scale: float  # measured / modelled time of the finished cells (1 when none)
+    calibrated: int = 0  # finished cells in the folder that set `scale` (with or without --resume)
 
     def line(self) -> str:
         basis = (
-            f"the cost model scaled x{self.scale:.2f} to the {self.done} finished cells"
-            if self.done
+            f"the cost model scaled x{self.scale:.2f} to the {self.calibrated} finished cells"
+            if self.calibrated
             else "the cost model of a 2-core reference machine; finished cells would calibrate it"
         )
+        duration = f"{self.seconds:.0f} s" if self.seconds < 90 else f"{self.seconds / 60:.0f} min"
         return (
             f"estimate: {self.cells} cells, {self.done} complete, {self.cells - self.done} to run: about "
-            f"{self.seconds / 60:.0f} min on {self.workers} worker{'s' if self.workers > 1 else ''} ({basis})"
+            f"{duration} on {self.workers} worker{'s' if self.workers > 1 else ''} ({basis})"
         )
 
 
@@ -83,12 +85,12 @@ def estimate(grid: list[StudyCell], out_dir: Path, options: GridOptions) -> Esti
     """The wall time of running `grid` into out_dir with these options (cells finished there with the
     same config are only skipped, and only counted as done, with --resume)."""
     workers = options.workers or os.cpu_count() or 1
-    modelled, measured, todo = 0.0, 0.0, []
+    modelled, measured, todo, calibrated = 0.0, 0.0, [], 0
     for cell in grid:
         seconds = cell_seconds(cell.config)
         metrics = completed(Path(out_dir) / "cells" / cell.name, config_hash(cell.config))
         if metrics is not None and "wall_s" in metrics:
-            modelled, measured = modelled + seconds, measured + metrics["wall_s"]
+            modelled, measured, calibrated = modelled + seconds, measured + metrics["wall_s"], calibrated + 1
             if options.resume:
                 continue
         todo.append(seconds)
@@ -98,7 +100,7 @@ def estimate(grid: list[StudyCell], out_dir: Path, options: GridOptions) -> Esti
         heapq.heapreplace(finish, finish[0] + seconds * scale)
     start = WORKER_START_S if todo else 0.0
     done = len(grid) - len(todo)
-    return Estimate(len(grid), done, workers, start + max(finish), scale)
+    return Estimate(len(grid), done, workers, start + max(finish), scale, calibrated)
 
 
 __all__ = ["Estimate", "cell_seconds", "estimate"]

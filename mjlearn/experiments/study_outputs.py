@@ -44,7 +44,8 @@ def figure_title(study: StudyConfig) -> str:
     fixed = [getattr(study.base, f) for f in ("robot", "task") if f not in [a.field for a in study.axes]]
     varied = any(a.field == "seconds" for a in study.axes)
     seconds = "" if varied or study.base.seconds is None else f", {study.base.seconds:g} s flights"
-    return f"{' '.join(Path(str(v)).stem for v in fixed)} ({study.seeds} seeds{seconds})".strip()
+    seeds = f"{study.seeds} seed{'s' if study.seeds != 1 else ''}"
+    return f"{' '.join(Path(str(v)).stem for v in fixed)} ({seeds}{seconds})".strip()
 
 
 def write_outputs(
