@@ -24,7 +24,7 @@ def describe(robot: Robot) -> list[str]:
         hover = robot.hover_thrust[0]
         commands = (
             f"hover thrust {hover * 1e3:.6g} mN per actuator "
-            f"(range {robot.ctrl_low[0] * 1e3:.4g}..{robot.ctrl_high[0] * 1e3:.4g} mN)"
+            f"(range {robot.ctrl_low[0] * 1e3:.6g}..{robot.ctrl_high[0] * 1e3:.6g} mN)"
         )
     else:
         commands = "hover command " + ", ".join(

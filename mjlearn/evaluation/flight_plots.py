@@ -53,9 +53,14 @@ def plot_flight(
         thrust.plot(centred, mean, color=colours[i], lw=1.2, label=f"u{i + 1}")
     thrust.axhline(robot.hover_thrust.mean() * force, color="k", ls="--", lw=0.8, label="hover")
     limit = robot.ctrl_high.max() * force
-    thrust.axhline(limit, color="k", ls=":", lw=0.8, label="limit")
-    bottom, top = thrust.get_ylim()
-    thrust.set_ylim(bottom, max(top, limit + 0.06 * (limit - bottom)))  # the limit inside the frame
+    low, high = min(actions.min(), robot.hover_thrust.min()) * force, actions.max() * force
+    pad = 0.06 * max(high - low, 1e-12)
+    # the limit inside the frame when the thrusts come near it; else (a 13 N limit over 3 N of hover)
+    # a frame around the thrusts alone, which the limit's line would flatten
+    near = limit <= high + 0.5 * (high - low)
+    if near:
+        thrust.axhline(limit, color="k", ls=":", lw=0.8, label="limit")
+    thrust.set_ylim(low - pad, (limit if near else high) + pad)
     thrust.set_ylabel(f"thrust ({force_unit})" + (f", {window}-step means" if window > 1 else ""))
     for ax in axes.flat:  # legends above the panels, never over the traces
         ax.grid(alpha=0.3)

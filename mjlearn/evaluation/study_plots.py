@@ -104,9 +104,13 @@ def plot_curves(path: str | os.PathLike[str], rows: list[dict], numeric: list[st
             _draw_line(top, bottom, x, group, next(colours), _label(dict(key)))
         for key, row in references.items():
             _draw_reference(top, bottom, row, next(colours), f"{_label(dict(key))} (any {field})")
+        label = field
+        if field == DATA_AXIS:  # drawn against seconds of flight: the episode counts in the label
+            counts = sorted({r["axes"][field] for r in rows if field in r["axes"]})
+            label = f"exploration data (s of flight; {field} {', '.join(map(_text, counts))})"
         for ax in (top, bottom):
             _scale_x(ax, xs)
-            ax.set_xlabel("exploration data (s of flight)" if field == DATA_AXIS else field)
+            ax.set_xlabel(label)
             ax.grid(alpha=0.3, which="both")
         top.set_ylim(-0.03, 1.03)
         top.set_ylabel("success rate (95 % Wilson interval)")
@@ -114,11 +118,13 @@ def plot_curves(path: str | os.PathLike[str], rows: list[dict], numeric: list[st
         drawn = [y for line in bottom.get_lines() for y in np.atleast_1d(line.get_ydata()) if y > 0]
         if drawn and max(drawn) / min(drawn) >= 10:
             bottom.set_yscale("log")
+        against = "exploration data" if field == DATA_AXIS else field
         top.set_title(
-            f"{title}: success against {field}" if title else f"success against {field}", fontsize=10
+            f"{title}: success against {against}" if title else f"success against {against}", fontsize=10
         )
         others = list(dict.fromkeys(f for key in [*lines, *references] for f, _ in key))
-        top.legend(fontsize=7, title=", ".join(others) or None, title_fontsize=7)
+        if len(lines) + len(references) > 1:  # one line needs no legend ("all")
+            top.legend(fontsize=7, title=", ".join(others) or None, title_fontsize=7)
     fig.tight_layout()
     return save_figure(fig, path)
 
