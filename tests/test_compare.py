@@ -13,7 +13,7 @@ from mjlearn.experiments.compare import cells, compare
 from mjlearn.experiments.grid import GridOptions
 
 TINY = small_grid(quick=True)  # 2 robots x (lstsq, mlp, oracle) x 2 seeds of 0.1 s flights
-TIMING = ("mpc_ms_median", "decision_ms_median")
+TIMING = ("mpc_ms_median", "decision_ms_median", "realtime_factor")  # wall-time figures
 
 
 def _table(rows: list[dict]) -> list[dict]:

@@ -154,6 +154,10 @@ def test_a_diverged_model_is_a_failed_flight_with_its_reason(finished):
     table = (finished / "table.md").read_text()
     assert "| mlp | 1000000 | 0 | 0/1 | 0.00-0.79 |" in table and "error 1 |" in table
     assert "| oracle | — | 0.01 | 1/1 |" in table  # the oracle has no learning rate
+    oracle = next(r for r in results["rows"] if r["axes"]["model"] == "oracle" and r["axes"]["noise"] == 0.01)
+    (cell,) = oracle["cells"]
+    factor = _records(finished)[cell]["metrics"]["realtime_factor"]  # one seed: the median is its own
+    assert "real-time factor" in table.splitlines()[0] and f"| {factor:.2f} |" in table
 
 
 def test_figures_are_drawn(finished):

@@ -75,6 +75,7 @@ def summarise(cell_records: list[dict]) -> list[dict]:
                 "seconds_aloft": quartiles(m["seconds_aloft"] for m in flown),
                 "mpc_ms_median": quartiles(m.get("mpc_ms_median") for m in flown),  # MPC flights only
                 "decision_ms_median": quartiles(m.get("decision_ms_median") for m in flown),
+                "realtime_factor": quartiles(m.get("realtime_factor") for m in flown),  # >= 1 keeps up
                 "data_seconds": quartiles(m["data_seconds"] for m in flown),
                 "explore_seconds": group[0]["explore_seconds"],
                 "failures": dict(Counter(r for r in map(failure_reason, metrics) if r)),
@@ -109,6 +110,7 @@ TABLE_COLUMNS = (
     "seconds aloft",
     "MPC ms",
     "decision ms",
+    "real-time factor",
     "data (s)",
     "failures",
 )
@@ -126,6 +128,7 @@ def table_cells(row: dict, fields: list[str]) -> list[str]:
         _median(row["seconds_aloft"]),
         _median(row["mpc_ms_median"], digits=1),
         _median(row["decision_ms_median"], digits=3),
+        _median(row["realtime_factor"]),
         _median(row["data_seconds"], digits=1),
         failures,
     ]
