@@ -105,7 +105,7 @@ class FlyerEnv(gymnasium.Env):
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self._env.control_timestep())}
         self._camera, self._size = camera, (width, height)
         self._renderer = None
-        self._ended = False  # the episode terminated or was truncated: step needs a reset first
+        self._ended = True  # no episode running (none yet, or it ended): step needs a reset first
         if render_mode is not None:
             from mjlearn.render import camera_id
 
@@ -128,11 +128,13 @@ class FlyerEnv(gymnasium.Env):
         return self._flat(timestep.observation), self._info()
 
     def step(self, action):
-        """Raises gymnasium's ResetNeeded after the episode ended (dm_control would silently start a
-        new one, with no reward), ActionError for an action of the wrong shape or not finite."""
+        """Raises gymnasium's ResetNeeded before the first reset or after the episode ended (dm_control
+        would silently start a new one, with no reward), ActionError for an action of the wrong shape or
+        not finite."""
         if self._ended:
             raise gymnasium.error.ResetNeeded(
-                "the episode has ended (terminated or truncated): call reset() before stepping again"
+                "no episode is running (none was reset yet, or it terminated or was truncated): call reset() "
+                "before stepping"
             )
         action = np.asarray(action, dtype=np.float64)
         try:

@@ -104,6 +104,7 @@ def test_compare_models_writes_the_table_the_results_and_the_plot(imported, tmp_
         (["--models", "lstsq", "--split", "0.5,0.5"], "--split expects three fractions"),
         (["--models", "lstsq", "--channels", "rpm"], "takes channel(s) ['rpm'] as input"),
         (["--models", "lstsq,mlp@"], "expected NAME or NAME@LABEL, the label not empty"),
+        (["--models", "lstsq", "--split", "0.5,0.5,0"], "--split needs test flights"),
         (["--models", "lstsq", "--model-option", "epochz=3"], "no model in this comparison has it"),
         (["--models", "lstsq", "--starts", "1"], "--starts must be a whole number >= 2"),
     ],
@@ -126,14 +127,21 @@ def one_flight(folder: Path) -> Path:
     return path
 
 
-def test_a_horizon_without_two_start_points_is_refused_before_any_fit(imported, tmp_path, capsys):
+def test_a_horizon_the_test_flights_cannot_judge_is_refused_before_any_fit(imported, tmp_path, capsys):
+    from mjlearn.data import Dataset
+
     test, out = one_flight(tmp_path), tmp_path / "cmp"
+    longest = int(Dataset.load(test).lengths.max())
     capsys.readouterr()
     argv = ["compare-models", "--data", str(imported), "--test-data", str(test), "--models", "lstsq"]
-    assert main([*argv, "--horizon", "100000", "--out", str(out)]) == 3
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "only 1 start point has them ahead of it" in err, err
-    assert not out.exists()
+    for horizon, code, gist in (
+        (longest + 1, 2, f"give a horizon of at most {longest}"),  # the table's k would run past the curves
+        (longest, 3, "only 1 start point has them ahead of it"),  # one flight: no spread to normalise by
+    ):
+        assert main([*argv, "--horizon", str(horizon), "--out", str(out)]) == code
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and gist in err, err
+        assert not out.exists()
 
 
 def test_an_evaluation_folder_never_mixes_two_runs(imported, tmp_path, capsys):

@@ -139,3 +139,12 @@ def test_a_study_reads_its_axes_and_base_from_the_file(tmp_path, capsys):
     both = write(tmp_path / "both.toml", 'vary = ["noise=0,0.01"]\nnoise = 0.01\n')  # an axis and fixed
     assert main(["study", "--config", str(both), "--print-config"]) == 2
     assert "--vary noise and --noise both set noise" in capsys.readouterr().err
+
+
+def test_trains_shortcuts_from_the_file_yield_to_the_command_lines_model_option(tmp_path, capsys):
+    config = write(tmp_path / "train.toml", 'model = "mlp"\nepochs = 100\n')
+    base = ["train", "--data", "x.npz", "--out", str(tmp_path / "m"), "--print-config"]
+    assert main([*base, "--config", str(config), "--model-option", "epochs=5"]) == 0
+    assert json.loads(capsys.readouterr().out)["config"]["epochs"] == 5  # the command line wins
+    assert main([*base, "--model", "mlp", "--model-option", "epochs=5", "--epochs", "7"]) == 0
+    assert json.loads(capsys.readouterr().out)["config"]["epochs"] == 7  # a shortcut beats its option

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -101,3 +103,20 @@ def test_groups_of_variables():
         "baro": ["baro"],
     }
     assert torch.get_num_threads() == 1
+
+
+def test_the_thrust_panel_frames_the_thrusts_and_the_limit_only_where_they_come_near_it():
+    from mjlearn.evaluation.flight_plots import thrust_frame
+    from mjlearn.robots import load_robot
+
+    crazyflie, x2 = load_robot("crazyflie"), load_robot(str(Path(__file__).parent / "menagerie" / "x2.xml"))
+    climbing = np.linspace(crazyflie.hover_thrust[0], 0.14, 40)[:, None].repeat(4, axis=1)
+    low, high, with_limit = thrust_frame(crazyflie, climbing)
+    assert with_limit and low < crazyflie.hover_thrust[0] and high > crazyflie.ctrl_high.max()
+    hovering = np.full((40, 4), x2.hover_thrust[0]) + np.linspace(-0.2, 0.2, 40)[:, None]  # 13 N limit
+    low, high, with_limit = thrust_frame(x2, hovering)
+    assert not with_limit and low < hovering.min() and hovering.max() < high < 0.5 * x2.ctrl_high.max()
+    low, high, _ = thrust_frame(crazyflie, np.full((40, 4), crazyflie.hover_thrust[0]))  # constant
+    assert high - low > 0.005 * crazyflie.ctrl_high.max()  # not a 1e-13 sliver
+    low, high, _ = thrust_frame(crazyflie, np.zeros((0, 4)))  # no steps flown: the hover line alone
+    assert low < crazyflie.hover_thrust[0] < high

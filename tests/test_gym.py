@@ -105,6 +105,8 @@ def test_a_task_ending_is_terminated_with_its_reason_and_the_observation_is_docu
     assert terminated and not truncated and info["end_reason"] in ("tilt", "left_box")
     with pytest.raises(gymnasium.error.ResetNeeded, match="call reset"):  # not a silent new episode
         env.step(lopsided)
+    with pytest.raises(gymnasium.error.ResetNeeded, match="none was reset yet"):  # unwrapped, never reset
+        gymnasium.make("mjlearn/CrazyflieHover-v0").unwrapped.step(lopsided)
     env.reset(seed=1)
     assert not env.step(lopsided)[2]  # a reset starts the next one
     full = gymnasium.make("mjlearn/IonocraftHover-v0")

@@ -192,6 +192,13 @@ def test_the_estimate_counts_finished_cells_and_scales_to_them(finished):
     assert again.scale == done.scale and "scaled" in again.line() and "6 finished cells" in again.line()
 
 
+def test_an_estimate_reads_in_seconds_below_a_minute_and_a_half():
+    from mjlearn.experiments.study_estimate import Estimate
+
+    assert "about 16 s on 2 workers" in Estimate(4, 0, 2, 16.4, 1.0).line()  # not "about 0 min"
+    assert "about 10 min on 1 worker " in Estimate(40, 0, 1, 600.0, 1.0).line()
+
+
 def test_dry_run_lists_cells_and_runs_none(tmp_path, capsys):
     out = tmp_path / "dry"
     assert main(["study", *AXES, *TINY, "--seeds", "2", "--dry-run", "--out", str(out)]) == 0

@@ -193,11 +193,17 @@ def add_config_flags(parser: argparse.ArgumentParser) -> None:
         type=Path,
         default=None,
         metavar="FILE.toml",
-        help="read flags from a TOML file (same names as the flags; flags given override it)",
+        help="read flags from a TOML file (same names as the flags; flags given override it, and "
+        "KEY=VALUE options merge with it key by key)",
     )
     parser.add_argument(
         "--print-config", action="store_true", help="print the resolved config and exit without running"
     )
+
+
+def explicit_flags(args: argparse.Namespace) -> set[str]:
+    """The dests given on the command line (as opposed to a --config file or the defaults)."""
+    return getattr(args, _EXPLICIT, set())
 
 
 def _track(action: argparse.Action) -> None:
@@ -250,7 +256,7 @@ def _read_config_file(args: argparse.Namespace, parser: argparse.ArgumentParser,
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
         raise ConfigError(f"config file {str(path)!r} is not valid TOML: {error}") from None
     keys = config_keys(parser)
-    explicit = getattr(args, _EXPLICIT, set())
+    explicit = explicit_flags(args)
     for key, value in values.items():
         action = keys.get(key.replace("_", "-"))
         if action is None:

@@ -12,6 +12,7 @@ from mjlearn.cli.args import (
     add_thread_flags,
     check_outputs,
     check_seed,
+    explicit_flags,
     names,
     parse_options,
     resolve_threads,
@@ -58,9 +59,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def model_options(args: argparse.Namespace) -> dict:
-    """--model-option pairs with the shortcut flags applied over them."""
-    options = dict(parse_options(args.model_option, "--model-option"))
-    options.update({k: getattr(args, k) for k in SHORTCUTS if getattr(args, k) is not None})
+    """--model-option pairs with the shortcut flags (--epochs, ...) applied over them; a shortcut read
+    from a --config file yields to a --model-option of the command line (the command line wins)."""
+    explicit = explicit_flags(args)
+    shortcuts = {k: getattr(args, k) for k in SHORTCUTS if getattr(args, k) is not None}
+    options = {k: v for k, v in shortcuts.items() if k not in explicit}
+    options.update(parse_options(args.model_option, "--model-option"))
+    options.update({k: v for k, v in shortcuts.items() if k in explicit})
     return options
 
 

@@ -19,6 +19,18 @@ def _force_unit(robot: Robot) -> tuple[float, str]:
     return (1e3, "mN") if robot.ctrl_high.max() < 0.01 else (1.0, "N")
 
 
+def thrust_frame(robot: Robot, actions: np.ndarray) -> tuple[float, float, bool]:
+    """(low, high) of the thrust panel, in newtons, and whether the limit is inside it: it is when the
+    thrusts come near it; else (Menagerie's X2: a 13 N limit over 3.2 N of hover) the frame holds the
+    thrusts and the hover line alone, which the limit's line would flatten."""
+    limit = float(robot.ctrl_high.max())
+    shown = np.concatenate([np.ravel(actions), robot.hover_thrust])
+    low, high = float(shown.min()), float(shown.max())
+    pad = 0.06 * max(high - low, 0.05 * limit)  # a constant thrust still gets a frame
+    near = limit <= high + 0.5 * (high - low)
+    return low - pad, (limit if near else high) + pad, near
+
+
 def plot_flight(
     path: Path, robot: Robot, states: np.ndarray, actions: np.ndarray, target: np.ndarray, title: str
 ) -> None:
@@ -52,15 +64,10 @@ def plot_flight(
         centred = t[(window - 1) // 2 :][: mean.size]
         thrust.plot(centred, mean, color=colours[i], lw=1.2, label=f"u{i + 1}")
     thrust.axhline(robot.hover_thrust.mean() * force, color="k", ls="--", lw=0.8, label="hover")
-    limit = robot.ctrl_high.max() * force
-    low, high = min(actions.min(), robot.hover_thrust.min()) * force, actions.max() * force
-    pad = 0.06 * max(high - low, 1e-12)
-    # the limit inside the frame when the thrusts come near it; else (a 13 N limit over 3 N of hover)
-    # a frame around the thrusts alone, which the limit's line would flatten
-    near = limit <= high + 0.5 * (high - low)
-    if near:
-        thrust.axhline(limit, color="k", ls=":", lw=0.8, label="limit")
-    thrust.set_ylim(low - pad, (limit if near else high) + pad)
+    low, high, with_limit = thrust_frame(robot, actions)
+    if with_limit:
+        thrust.axhline(robot.ctrl_high.max() * force, color="k", ls=":", lw=0.8, label="limit")
+    thrust.set_ylim(low * force, high * force)
     thrust.set_ylabel(f"thrust ({force_unit})" + (f", {window}-step means" if window > 1 else ""))
     for ax in axes.flat:  # legends above the panels, never over the traces
         ax.grid(alpha=0.3)

@@ -200,21 +200,31 @@ def _windows(
     return np.stack(windows), np.stack(actions), np.stack(contexts), np.stack(channels) if channels else None
 
 
-def kstep_data(model: DynamicsModel, data: Dataset, horizon: int) -> tuple[Dataset, int]:
+def kstep_data(
+    model: DynamicsModel, data: Dataset, horizon: int, shorten: bool = True
+) -> tuple[Dataset, int]:
     """The data as `kstep` judges `model` on it (each step with the action that acted in it) and the
-    horizon it uses (`horizon`, at most the longest episode). Raises ConfigError for a horizon < 1,
-    DatasetError for data of another robot or variables, or with fewer than two start points that
-    have that horizon ahead of them (the error is normalised by the spread of their true changes)."""
+    horizon it uses: `horizon`, cut to the longest episode when `shorten`. Raises ConfigError for a
+    horizon < 1 or, without `shorten`, longer than the longest episode; DatasetError for data of
+    another robot or variables, or with fewer than two start points that have the horizon ahead of
+    them (the error is normalised by the spread of their true changes)."""
     if horizon < 1:
         raise ConfigError(f"horizon must be >= 1, got {horizon}")
     model.transitions(data)  # checks robot and variables
     data = model.aligned(data)
-    horizon = min(horizon, int(data.lengths.max()))
+    longest = int(data.lengths.max())
+    delay = f" after {model.action_delay} step(s) of action delay" if model.action_delay else ""
+    if horizon > longest and not shorten:
+        raise ConfigError(
+            f"--horizon {horizon}: the test data's longest episode has {longest} steps{delay}; "
+            f"give a horizon of at most {longest}"
+        )
+    horizon = min(horizon, longest)
     starts = int(np.maximum(data.lengths - horizon + 1, 0).sum())
     if starts < 2:
         raise DatasetError(
-            f"the test data's longest episode has {horizon} steps (after the model's action delay), and only "
-            f"{starts} start point has them ahead of it: the k-step error needs at least 2; use a shorter horizon"
+            f"the test data's longest episode has {horizon} steps{delay}, and only {starts} start point has "
+            f"them ahead of it: the k-step error needs at least 2; use a shorter horizon"
         )
     return data, horizon
 

@@ -158,7 +158,7 @@ def compare_models(
     for spec, k, seed in grid:  # fail fast on bad names, options, channels and horizons, before any fit
         model = build(spec, data, k, seed, config)
         model.transitions(train)
-        kstep_data(model, test, config.horizon)
+        kstep_data(model, test, config.horizon, shorten=False)  # the table reports k up to --horizon
     remove_outputs(out_dir, OUTPUTS)
     record = {
         "data": {
@@ -220,6 +220,10 @@ def split(
         )
         return train, validation, test
     fractions = config.split
+    if fractions[2] <= 0:
+        raise ConfigError(
+            f"--split needs test flights (a third fraction > 0) or --test-data, got {fractions}"
+        )
     if data.n_flights < 3:
         raise ConfigError(f"{data.n_flights} flight(s) cannot be split into train, validation and test")
     return data.split(fractions, seed=config.split_seed)
