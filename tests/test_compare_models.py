@@ -38,6 +38,9 @@ def test_train_and_evaluate_work_on_imported_data(imported, tmp_path, capsys, mo
     metrics = json.loads((run / "metrics.json").read_text())
     assert metrics["robot"] == "crazyflie" and metrics["test"]["n"] > 0
     assert metrics["action_unit"] == "pwm" and sum(metrics["flights"].values()) == 10  # split by flight
+    parts = metrics["flight_ids"]  # the log's own flight numbers: the test part can be rebuilt
+    assert sorted(parts["train"] + parts["validation"] + parts["test"]) == list(range(10))
+    assert [len(ids) for ids in parts.values()] == list(metrics["flights"].values())
     assert metrics["config"]["history"] == (3 if model == "ensemble" else 0)
     assert metrics["channels"] == (["vbat"] if model == "residual" else [])
     out = tmp_path / f"{model}-eval"
@@ -135,13 +138,18 @@ def test_a_horizon_the_test_flights_cannot_judge_is_refused_before_any_fit(impor
     capsys.readouterr()
     argv = ["compare-models", "--data", str(imported), "--test-data", str(test), "--models", "lstsq"]
     for horizon, code, gist in (
-        (longest + 1, 2, f"give a horizon of at most {longest}"),  # the table's k would run past the curves
-        (longest, 3, "only 1 start point has them ahead of it"),  # one flight: no spread to normalise by
+        (
+            longest + 1,
+            2,
+            f"use a horizon of at most {longest - 1}",
+        ),  # the table's k would run past the curves
+        (longest, 2, f"use a horizon of at most {longest - 1}"),  # one flight: no spread to normalise by
     ):
         assert main([*argv, "--horizon", str(horizon), "--out", str(out)]) == code
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and gist in err, err
         assert not out.exists()
+    assert main([*argv, "--horizon", str(longest - 1), "--out", str(out)]) == 0  # the advice works
 
 
 def test_an_evaluation_folder_never_mixes_two_runs(imported, tmp_path, capsys):
@@ -154,7 +162,7 @@ def test_an_evaluation_folder_never_mixes_two_runs(imported, tmp_path, capsys):
     evaluate = ["evaluate", "--model", str(model), "--data", str(one), "--out", str(out)]
     capsys.readouterr()
     for flags, code, gist in (
-        (["--horizon", "100000"], 3, "use a shorter horizon"),
+        (["--horizon", "100000"], 2, "hold 1 start point(s)"),
         (["--starts", "0"], 2, "needs at least 2 start points"),
     ):
         assert main([*evaluate, *flags]) == code

@@ -56,7 +56,11 @@ def main(args: argparse.Namespace) -> int:
     print(format_one_step(result["one_step"], f"{title}, {data.n_episodes} episodes"))
     groups = result["kstep"]["groups"]
     k = result["kstep"]["horizon"]
-    print(f"k-step normalised MSE at k = {k}: " + ", ".join(f"{g} {v[-1]:.3g}" for g, v in groups.items()))
+    starts = result["kstep"]["n_starts"]  # few on short real episodes: say how few the error rests on
+    print(
+        f"k-step normalised MSE at k = {k} ({starts} start points): "
+        + ", ".join(f"{g} {v[-1]:.3g}" for g, v in groups.items())
+    )
     if "calibration" in result and result["calibration"]["mean_z2"] is not None:
         c = result["calibration"]
         print(

@@ -69,6 +69,14 @@ def model_options(args: argparse.Namespace) -> dict:
     return options
 
 
+def _flight_ids(data: Dataset, **parts: Dataset) -> dict:
+    """{"flight_ids": each part's flights, as the log numbers them} for data with flights (an imported
+    log), so that its test flights can be rebuilt; {} for data whose episodes are its flights."""
+    if not data.meta.flights:
+        return {}
+    return {"flight_ids": {name: sorted(set(part.flight_ids.tolist())) for name, part in parts.items()}}
+
+
 def resolved_config(args: argparse.Namespace) -> dict:
     """The fit this command would run (--print-config): the model's full config, data, split seed."""
     from mjlearn.models import MODELS, config_from_dict
@@ -141,6 +149,7 @@ def main(args: argparse.Namespace) -> int:
                 "test": test.n_episodes,
             },
             "flights": {"train": train.n_flights, "validation": validation.n_flights, "test": test.n_flights},
+            **_flight_ids(data, train=train, validation=validation, test=test),
             "fit": history,
             "validation": one_step(model, validation),
             "test": test_metrics,

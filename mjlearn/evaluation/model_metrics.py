@@ -204,27 +204,26 @@ def kstep_data(
     model: DynamicsModel, data: Dataset, horizon: int, shorten: bool = True
 ) -> tuple[Dataset, int]:
     """The data as `kstep` judges `model` on it (each step with the action that acted in it) and the
-    horizon it uses: `horizon`, cut to the longest episode when `shorten`. Raises ConfigError for a
-    horizon < 1 or, without `shorten`, longer than the longest episode; DatasetError for data of
-    another robot or variables, or with fewer than two start points that have the horizon ahead of
-    them (the error is normalised by the spread of their true changes)."""
+    horizon it uses: `horizon`, cut to the longest episode when `shorten`.
+
+    Raises ConfigError for a horizon < 1, or one that leaves fewer than two start points with the
+    horizon ahead of them (the error is normalised by the spread of their true changes), naming the
+    longest horizon that has two; DatasetError for data of another robot or variables."""
     if horizon < 1:
         raise ConfigError(f"horizon must be >= 1, got {horizon}")
     model.transitions(data)  # checks robot and variables
     data = model.aligned(data)
-    longest = int(data.lengths.max())
-    delay = f" after {model.action_delay} step(s) of action delay" if model.action_delay else ""
-    if horizon > longest and not shorten:
-        raise ConfigError(
-            f"--horizon {horizon}: the test data's longest episode has {longest} steps{delay}; "
-            f"give a horizon of at most {longest}"
-        )
-    horizon = min(horizon, longest)
-    starts = int(np.maximum(data.lengths - horizon + 1, 0).sum())
+    lengths = np.sort(data.lengths)
+    if shorten:
+        horizon = min(horizon, int(lengths[-1]))
+    starts = int(np.maximum(lengths - horizon + 1, 0).sum())
     if starts < 2:
-        raise DatasetError(
-            f"the test data's longest episode has {horizon} steps{delay}, and only {starts} start point has "
-            f"them ahead of it: the k-step error needs at least 2; use a shorter horizon"
+        # the longest horizon with two start points: two in the longest episode, or one in each of two
+        usable = max(int(lengths[-1]) - 1, int(lengths[-2]) if lengths.size > 1 else 0)
+        delay = f" (after {model.action_delay} step(s) of action delay)" if model.action_delay else ""
+        raise ConfigError(
+            f"--horizon {horizon}: the test data's episodes{delay} hold {starts} start point(s) with {horizon} "
+            f"steps ahead, and the k-step error needs 2; use a horizon of at most {usable}"
         )
     return data, horizon
 
