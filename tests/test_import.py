@@ -140,6 +140,15 @@ def test_ionocraft_style_log_reads_with_dt_and_accel_units(tmp_path):
     assert np.median(flipped.observations[:, -1]) == pytest.approx(9.80665, abs=0.3)
 
 
+def test_unit_mistakes_are_imported_with_a_note_saying_what_to_check(cf_log):
+    _, report = import_log(cf_log, "lambert-sas", ImportOptions())
+    assert not any("--accel-units" in n or "--dt is in seconds" in n for n in report.notes)
+    _, report = import_log(cf_log, "lambert-sas", ImportOptions(accel_units="g"))  # the log is in m/s^2
+    assert any("far from g" in n and "check --accel-units" in n for n in report.notes), report.notes
+    _, report = import_log(cf_log, "lambert-sas", ImportOptions(dt=20.0))  # 20 ms given as 20 (s)
+    assert any("--dt 20 s is" in n and "--dt is in seconds" in n for n in report.notes), report.notes
+
+
 def test_bad_rows_are_skipped_and_counted_or_refused_by_line(cf_log, tmp_path):
     def blank(names, rows):
         rows[3][names.index("pitch_0tx")] = ""

@@ -197,6 +197,11 @@ def import_lambert_sas(path, options: ImportOptions) -> tuple[Dataset, ImportRep
     checks = _checks(table, rows, columns, x0, x1, factor, step_s, names, dropped)
     notes = [f"dropped {n}: {why}" for n, why in dropped.items()]
     notes += checks.pop("notes")
+    if dt_source == "--dt" and spread and not 0.5 <= control_dt / spread["median"] <= 2.0:
+        notes.append(
+            f"--dt {control_dt:g} s is {control_dt / spread['median']:.3g}x the log's median step "
+            f"({1e3 * spread['median']:.1f} ms): --dt is in seconds"
+        )
     ignored = [n for n in table.names if n not in used and n not in columns["dx"]]
     if ignored:
         notes.append(
@@ -331,6 +336,11 @@ def _checks(table, rows, columns, x0, x1, factor, step_s, names, dropped) -> dic
             notes.append(
                 f"median az is {median_az:.2f} m/s^2: mjlearn's accelerometer reads +g at rest (z up); "
                 "the log's z axis may point down (see --negate)"
+            )
+        elif not STANDARD_GRAVITY / 3 <= median_az <= 3 * STANDARD_GRAVITY:  # thrust holds a flyer near g
+            notes.append(
+                f"median az is {median_az:.3g} m/s^2, far from g ({STANDARD_GRAVITY} m/s^2) for a flying "
+                "robot: check --accel-units"
             )
     checks["notes"] = notes
     return checks
