@@ -120,3 +120,13 @@ def test_the_thrust_panel_frames_the_thrusts_and_the_limit_only_where_they_come_
     assert high - low > 0.005 * crazyflie.ctrl_high.max()  # not a 1e-13 sliver
     low, high, _ = thrust_frame(crazyflie, np.zeros((0, 4)))  # no steps flown: the hover line alone
     assert low < crazyflie.hover_thrust[0] < high
+
+
+def test_kstep_curves_above_the_frame_are_named_on_it(tmp_path):
+    from mjlearn.evaluation.model_plots import off_scale
+
+    curve = lambda *values: {"k": list(range(1, len(values) + 1)), "groups": {"gyro": list(values)}}  # noqa: E731
+    results = {"lstsq": curve(0.2, 0.5), "physics": curve(45.0, 160.0), "mixed": curve(3.0, 40.0)}
+    assert off_scale(results, "gyro", top=10.0) == ["physics"]  # only a curve wholly outside
+    path = evaluation.plot_kstep(results, tmp_path / "kstep.png", top=10.0)
+    assert path.stat().st_size > 10_000

@@ -83,6 +83,17 @@ def _display(values: np.ndarray, name: str) -> np.ndarray:
     return values
 
 
+def off_scale(results: Mapping[str, dict], group: str, top: float) -> list[str]:
+    """The models whose whole k-step curve of `group` lies above `top` (kstep.png's frame), in order."""
+    return [
+        name
+        for name, result in results.items()
+        if group in result["groups"]
+        and all(v is None or not np.isfinite(v) or v > top for v in result["groups"][group])
+        and any(v is not None and np.isfinite(v) for v in result["groups"][group])
+    ]
+
+
 def plot_kstep(
     results: Mapping[str, dict],
     path: str | os.PathLike[str],
@@ -117,6 +128,17 @@ def plot_kstep(
         values = [v for r in results.values() for curve in r["groups"].values() for v in curve]
         positive = [v for v in values if v is not None and np.isfinite(v) and v > 0]
         axes[0, 0].set_ylim(min(positive, default=top / 10) / 1.5, top)
+        for ax, group in zip(axes.flat, groups):  # say who left the frame, not only the legend
+            if above := off_scale(results, group, top):
+                ax.text(
+                    0.02,
+                    0.97,
+                    "above the frame: " + ", ".join(above),
+                    transform=ax.transAxes,
+                    fontsize=7,
+                    va="top",
+                    color="0.3",
+                )
     axes[0, 0].set_ylabel("MSE / var(true k-step change)", fontsize=8)
     axes[0, 0].legend(fontsize=7 if len(results) > 8 else 8, ncol=2 if len(results) > 8 else 1)
     fig.suptitle(
