@@ -63,6 +63,8 @@ def test_simulated_flights_come_back_as_episodes_in_mjlearn_units(cf_log):
     # three flights; the trimmed row splits the first into two continuous runs
     assert (report.flights, report.episodes, data.n_flights) == (3, 4, 3)
     assert report.episode_ends == {"row_index_jump": 1, "new_flight": 2, "end_of_log": 1}
+    # the flight clock starts at 0 in every simulated flight: every row is airborne
+    assert report.airborne_seconds == pytest.approx(report.seconds) and "s of it airborne" in report.summary()
     assert data.n_transitions == 3 * 12 - 1 and data.lengths.tolist()[:2] == [5, 6]
     assert data.variables == ("gx", "gy", "gz", "roll", "pitch", "yaw", "ax", "ay", "az")
     assert data.meta.units == ("rad/s",) * 3 + ("rad",) * 3 + ("m/s^2",) * 3
@@ -138,6 +140,20 @@ def test_ionocraft_style_log_reads_with_dt_and_accel_units(tmp_path):
         log, "lambert-sas", ImportOptions(robot="ionocraft", dt=0.001, accel_units="g", negate=("az",))
     )
     assert np.median(flipped.observations[:, -1]) == pytest.approx(9.80665, abs=0.3)
+
+
+def test_the_summary_tells_the_logged_time_from_the_airborne_time(cf_log, tmp_path):
+    def grounded(names, rows):  # the flight clock reads -1 (on the ground) in the first three rows
+        for row in rows[:3]:
+            row[names.index("flight times")] = "-1"
+        return names, rows
+
+    _, report = import_log(edited(cf_log, tmp_path / "ground.csv", grounded), "lambert-sas", ImportOptions())
+    step = report.dt_spread["median"]
+    assert report.airborne_seconds == pytest.approx(report.seconds - 3 * step, rel=1e-6)
+    assert (
+        f"{report.seconds:.4g} s logged ({report.airborne_seconds:.4g} s of it airborne)" in report.summary()
+    )
 
 
 def test_unit_mistakes_are_imported_with_a_note_saying_what_to_check(cf_log):

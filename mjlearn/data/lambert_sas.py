@@ -218,6 +218,7 @@ def import_lambert_sas(path, options: ImportOptions) -> tuple[Dataset, ImportRep
         episodes=len(episodes),
         transitions=int(rows.size),
         seconds=float(seconds),
+        airborne_seconds=None if flight_ms is None else _airborne_seconds(flight_ms >= 0, step_s, control_dt),
         control_dt=control_dt,
         dt_source=dt_source,
         dt_spread=spread,
@@ -299,6 +300,12 @@ def _factor(kind: str, accel_units: str) -> float:
     if kind in ("rate", "angle"):
         return float(np.pi / 180.0)
     return STANDARD_GRAVITY if accel_units == "g" else 1.0
+
+
+def _airborne_seconds(airborne: np.ndarray, step_s: np.ndarray | None, control_dt: float) -> float:
+    """The logged time spent airborne: the steps whose row the flight clock marks as in flight."""
+    steps = np.full(airborne.shape, control_dt) if step_s is None else step_s
+    return float(steps[airborne].sum())
 
 
 def _checks(table, rows, columns, x0, x1, factor, step_s, names, dropped) -> dict:

@@ -72,7 +72,7 @@ class ImportReport:
     flights: int
     episodes: int
     transitions: int
-    seconds: float  # flight time the transitions cover
+    seconds: float  # the time the transitions cover, on the ground or in flight
     control_dt: float  # seconds per control step recorded in the dataset
     dt_source: str  # "timestamps" or "--dt"
     dt_spread: dict[str, float] = field(default_factory=dict)  # the log's step durations (s): quantiles
@@ -81,6 +81,7 @@ class ImportReport:
     columns_dropped: dict[str, str] = field(default_factory=dict)  # variable or channel -> why
     checks: dict = field(default_factory=dict)  # consistency checks of the log (format-specific)
     notes: tuple[str, ...] = ()  # what a user should know (one line each)
+    airborne_seconds: float | None = None  # of `seconds`, those the log marks as in flight (None: unmarked)
 
     def summary(self) -> str:
         dropped = sum(self.rows_dropped.values())
@@ -94,7 +95,9 @@ class ImportReport:
             )
         return (
             f"{self.file} ({self.format}, {self.robot}): {self.flights} flights, {self.episodes} episodes, "
-            f"{self.transitions} transitions, {self.seconds:.4g} s of flight; {period}); "
+            f"{self.transitions} transitions, {self.seconds:.4g} s logged"
+            + ("" if self.airborne_seconds is None else f" ({self.airborne_seconds:.4g} s of it airborne)")
+            + f"; {period}); "
             f"{dropped} of {self.rows} rows dropped" + (f" ({why})" if dropped else "")
         )
 
