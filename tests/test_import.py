@@ -156,6 +156,13 @@ def test_the_summary_tells_the_logged_time_from_the_airborne_time(cf_log, tmp_pa
     )
 
 
+def test_a_realistic_variant_imports_as_its_airframe(cf_log):
+    ideal, _ = import_log(cf_log, "lambert-sas", ImportOptions(robot="crazyflie"))
+    real, _ = import_log(cf_log, "lambert-sas", ImportOptions(robot="crazyflie_real"))
+    assert real.meta.robot == "crazyflie_real" and real.meta.action_range == ideal.meta.action_range
+    np.testing.assert_array_equal(real.observations, ideal.observations)  # the pitch negated alike
+
+
 def test_unit_mistakes_are_imported_with_a_note_saying_what_to_check(cf_log):
     _, report = import_log(cf_log, "lambert-sas", ImportOptions())
     assert not any("--accel-units" in n or "--dt is in seconds" in n for n in report.notes)

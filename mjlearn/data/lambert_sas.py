@@ -35,7 +35,7 @@ from mjlearn.data.log_import import STANDARD_GRAVITY, ImportOptions, ImportRepor
 from mjlearn.data.meta import DatasetMeta
 from mjlearn.errors import ConfigError, LogFileError
 from mjlearn.robots import load_robot
-from mjlearn.robots.pwm import PWM_MAPS
+from mjlearn.robots.pwm import PWM_MAPS, airframe, pwm_map
 from mjlearn.state import wrap_angle
 
 FORMAT = "lambert-sas"
@@ -57,7 +57,7 @@ ALIASES = {"linaz_0tx": "linyz_0tx", "linaz_0dx": "linyz_0dx"}  # the header's s
 ACTIONS = tuple(f"m{i}pwm_0tu" for i in range(1, 5))
 ACTION_NAMES = ("u1", "u2", "u3", "u4")
 INDEX, STEP_MS, FLIGHT_MS, VBAT_MV = "", "timesteps", "flight times", "vbat"
-NEGATE = {"crazyflie": ("pitch",)}  # the Crazyflie firmware's pitch sign (module docstring)
+NEGATE = {"crazyflie": ("pitch",)}  # the Crazyflie firmware's pitch sign, by airframe (module docstring)
 ACCEL_UNITS = "m/s2"
 LONG_STEP = 1.5  # a step longer than this many control periods is counted as long
 _CHAIN_TOLERANCE = 1e-6  # relative: _1fx of a row and _0tx of the next are the same logged numbers
@@ -142,7 +142,7 @@ def import_lambert_sas(path, options: ImportOptions) -> tuple[Dataset, ImportRep
 
     # Units: degrees to radians, the accelerometer to m/s^2, the format's sign conventions.
     accel_units = options.accel_units or ACCEL_UNITS
-    negate = NEGATE.get(robot, ()) if options.negate is None else options.negate
+    negate = NEGATE.get(airframe(robot), ()) if options.negate is None else options.negate
     names = [v[1] for v in VARIABLES]
     factor = np.array([_factor(kind, accel_units) for _, _, kind in VARIABLES])
     factor *= np.where(np.isin(names, negate), -1.0, 1.0)
@@ -277,9 +277,9 @@ def _columns(table: CsvTable) -> dict[str, list[str]]:
 def _action_range(options: ImportOptions, robot: str) -> tuple[float, float]:
     if options.action_range is not None:
         return float(options.action_range[0]), float(options.action_range[1])
-    if robot not in PWM_MAPS:
+    if airframe(robot) not in PWM_MAPS:
         raise ConfigError(f"no known PWM range for robot {robot!r}: give one with --action-range LOW,HIGH")
-    return PWM_MAPS[robot].low, PWM_MAPS[robot].high
+    return pwm_map(robot).low, pwm_map(robot).high
 
 
 def _check_actions(actions: np.ndarray, lines: np.ndarray, low: float, high: float, name: str) -> None:

@@ -76,8 +76,14 @@ IONOCRAFT = PwmMap(
 PWM_MAPS: dict[str, PwmMap] = {m.robot: m for m in (CRAZYFLIE, IONOCRAFT)}
 
 
+def airframe(robot: str) -> str:
+    """The airframe a robot name flies (a realistic variant's is its ideal robot's: crazyflie_real ->
+    crazyflie), which sets its PWM map and its firmware's conventions."""
+    return robot.removesuffix("_real")
+
+
 def pwm_map(robot: str) -> PwmMap:
-    """The PWM map of `robot` (UnknownNameError for a robot without one)."""
-    if robot not in PWM_MAPS:
+    """The PWM map of `robot`'s airframe (UnknownNameError for a robot without one)."""
+    if airframe(robot) not in PWM_MAPS:
         raise UnknownNameError("robot with a known PWM range", robot, PWM_MAPS)
-    return PWM_MAPS[robot]
+    return PWM_MAPS[airframe(robot)]
