@@ -39,17 +39,9 @@ def describe(robot: Robot) -> list[str]:
     for name, row in zip(WRENCH_NAMES, robot.mixer, strict=True):
         cells = "".join(f"{v:>10.4g}" for v in np.where(row == 0.0, 0.0, row))  # no "-0"
         lines.append(f"    {name:<5}  {cells}")
-    lines.append(
-        "  realism: "
-        + (
-            realism_summary(robot)
-            if not robot.is_ideal
-            else "none (ideal: no motor lag, latency, IMU rate, sensor noise or randomisation)"
-        )
-    )
-    scaled = [
-        name for name in robot.defaulted if name not in REALISM_KEYS
-    ]  # left-out realism is off, not scaled
+    ideal = "none (ideal: no motor lag, latency, IMU rate, sensor noise or randomisation)"
+    lines.append(f"  realism: {ideal if robot.is_ideal else realism_summary(robot)}")
+    scaled = [name for name in robot.defaulted if name not in REALISM_KEYS]  # left-out realism is off
     if scaled:
         lines.append(f"  not in the file, scaled to its size ({robot.size * 100:.3g} cm) and mass:")
         lines += [f"    {name:<20} {' '.join(f'{v:.4g}' for v in robot.params[name])}" for name in scaled]

@@ -91,7 +91,8 @@ def main(args: argparse.Namespace) -> int:
         f"altitude error RMS {metrics['alt_rms_m']:.4g} m (max {metrics['alt_max_m']:.4g} m), "
         f"tilt RMS {metrics['tilt_rms_rad']:.4g} rad (max {metrics['tilt_max_rad']:.4g} rad), "
         f"position RMS {metrics['pos_rms_m']:.4g} m (max {metrics['pos_max_m']:.4g} m), "
-        f"clipped actions {record.clipped_actions}, saturated {metrics['saturated_actions']}, decision median {timed.decision_ms_median * 1e3:.0f} us"
+        f"clipped actions {record.clipped_actions}, saturated {metrics['saturated_actions']}, "
+        f"decision median {timed.decision_ms_median * 1e3:.0f} us"
     )
     if args.video:
         path = video.write(args.video)

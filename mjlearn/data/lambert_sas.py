@@ -35,7 +35,7 @@ from mjlearn.data.log_import import STANDARD_GRAVITY, ImportOptions, ImportRepor
 from mjlearn.data.meta import DatasetMeta
 from mjlearn.errors import ConfigError, LogFileError
 from mjlearn.robots import load_robot
-from mjlearn.robots.pwm import PWM_MAPS, airframe, pwm_map
+from mjlearn.robots.pwm import PWM_MAPS, airframe
 from mjlearn.state import wrap_angle
 
 FORMAT = "lambert-sas"
@@ -277,9 +277,10 @@ def _columns(table: CsvTable) -> dict[str, list[str]]:
 def _action_range(options: ImportOptions, robot: str) -> tuple[float, float]:
     if options.action_range is not None:
         return float(options.action_range[0]), float(options.action_range[1])
-    if airframe(robot) not in PWM_MAPS:
+    known = PWM_MAPS.get(airframe(robot))
+    if known is None:
         raise ConfigError(f"no known PWM range for robot {robot!r}: give one with --action-range LOW,HIGH")
-    return pwm_map(robot).low, pwm_map(robot).high
+    return known.low, known.high
 
 
 def _check_actions(actions: np.ndarray, lines: np.ndarray, low: float, high: float, name: str) -> None:

@@ -212,8 +212,9 @@ class Planner(ABC):
         return torch.clamp(actions, low, high, out=actions if out else None)
 
     def _operand(self, value: torch.Tensor | float, rows: torch.Tensor) -> torch.Tensor:
-        """`value` as one row of `rows` in their dtype (`_per_row`); the planner's own hover, sigma and bounds, fixed
-        at construction, are tiled once per shape (tiling costs ~7 us a call, twice a decision)."""
+        """`value` as one row of `rows` in their dtype (`_per_row`); the planner's own hover, sigma and
+        bounds, fixed at construction, are tiled once per shape (tiling costs ~7 us a call, twice a
+        decision)."""
         if self._own.get(id(value)) is not value:  # another tensor, or one reassigned since
             return _per_row(value, rows)
         key = (id(value), tuple(rows.shape[-2:]) if rows.dim() > 2 else (), rows.dtype)

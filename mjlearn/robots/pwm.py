@@ -84,6 +84,7 @@ def airframe(robot: str) -> str:
 
 def pwm_map(robot: str) -> PwmMap:
     """The PWM map of `robot`'s airframe (UnknownNameError for a robot without one)."""
-    if airframe(robot) not in PWM_MAPS:
+    known = PWM_MAPS.get(airframe(robot))
+    if known is None:
         raise UnknownNameError("robot with a known PWM range", robot, PWM_MAPS)
-    return PWM_MAPS[airframe(robot)]
+    return known
