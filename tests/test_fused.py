@@ -253,18 +253,29 @@ def test_float32_offsets_resolve_the_ionocraft_steps_that_float32_states_lose(mo
     actions = torch.tensor(IONOCRAFT.hover_thrust) + nudge.expand(9, 5, 4)
     fast = ModelDynamics(model).trajectories(x0, actions)
     exact = ModelDynamics(StepByStep(model)).trajectories(x0, actions).states
-    z = 2
+    z, horizon, d = 2, actions.shape[1], exact.shape[-1]
+    eps32 = torch.finfo(torch.float32).eps
     spread = exact[:, -1, z] - exact[4, -1, z]  # how far the candidates' altitudes are apart
-    assert 0 < float(spread.abs().max()) < 3e-8  # below float32 spacing at 0.5 m
+    assert 0 < float(spread.abs().max()) < eps32 * float(x0[z])  # below float32 spacing at x0
+    # each step rounds the float32 carry e_t (eps/2 |e|) and the change, a float32 sum of the hidden
+    # units' terms (about |e| per step at most: 0.4-1.7 of T eps |e| over 12 trainings): 4 T eps |e_T|
+    offset_rounding = 4 * horizon * eps32 * float((exact[:, -1, z] - x0[z]).abs().max())
     error = (fast.states[:, -1, z] - fast.states[4, -1, z] - spread).abs().max()
-    assert float(error) < 5e-3 * float(spread.abs().max())
+    assert float(error) < 2 * offset_rounding  # the two candidates' roundings add
     lost = exact[:, -1, z].float() - exact[4, -1, z].float()  # absolute float32 states round them away
-    assert float((lost.double() - spread).abs().max()) > 0.2 * float(spread.abs().max())
+    assert float((lost.double() - spread).abs().max()) > 0.2 * float(spread.abs().max()) > 2 * offset_rounding
     objective = make_objective("hover", IONOCRAFT, model.variables)
     cost = objective.relative_cost(fast.origin, fast.offsets, actions)
+    # the cost moves by grad J . (state error), plus its own float32 sums over T d offset terms
+    # (gamma_n bound: n eps sum |w e (2 s + e)|, which is n eps |grad J| |e|)
+    states = exact.clone().requires_grad_(True)
+    (gradient,) = torch.autograd.grad(objective(states, actions).sum(), states)
+    rounding = (fast.states - exact).abs() + horizon * d * eps32 * (exact - x0).abs()
+    bound = (gradient.abs() * rounding).sum(dim=(1, 2))
     reference = objective(exact, actions)
-    change = reference - reference[4]  # resolved like the states, to ~0.5 % of the spread
-    assert float((cost - cost[4] - change).abs().max()) < 1e-2 * float(change.abs().max())
+    assert bool(((cost - reference).abs() <= bound).all()), (cost - reference, bound)
+    change = reference - reference[4]  # the bound resolves the candidates' differences
+    assert float(bound.max()) < 0.1 * float(change.abs().max())
 
 
 # yaw near pi: every row's offsets may cross the wrap; far from it: none; 2.0 with three rows turning

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from rounding import EPS, sum_rounding
 
 from mjlearn import suite
 from mjlearn.controllers.pid import PIDController, thrust_patterns
@@ -21,12 +22,22 @@ EQ9 = {"z": (1, 1, 1, 1), "roll": (1, -1, -1, 1), "pitch": (1, 1, -1, -1)}  # ke
 HOVER_BOUNDS = {"crazyflie": (10.0, 0.15, 0.12), "ionocraft": (2.0, 0.02, 0.05)}
 
 
+def _condition(mixer: np.ndarray) -> float:
+    """Condition number of the mixer on its range (the Ionocraft's zero yaw row left out), which
+    scales the pseudo-inverse's rounding: a few eps times it, relative to the K vectors' unit peak."""
+    singular = np.linalg.svd(mixer, compute_uv=False)
+    singular = singular[singular > max(mixer.shape) * EPS * singular[0]]  # numpy pinv's cut-off
+    return float(singular[0] / singular[-1])
+
+
 @pytest.mark.parametrize("name", ["crazyflie", "ionocraft"])
 def test_k_vectors_are_eq9_up_to_sign_and_scale(name: str) -> None:
-    patterns = thrust_patterns(load_robot(name))
+    robot = load_robot(name)
+    patterns = thrust_patterns(robot)
+    atol = sum_rounding(_condition(robot.mixer), terms=robot.mixer.size)  # unit-peak entries
     for axis, expected in EQ9.items():
         pattern = patterns[axis]
-        np.testing.assert_allclose(pattern / pattern[0], expected, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(pattern / pattern[0], expected, rtol=0, atol=atol)
 
 
 def test_k_vectors_move_one_wrench_component_each() -> None:
@@ -36,7 +47,10 @@ def test_k_vectors_move_one_wrench_component_each() -> None:
     for axis, row in rows.items():
         wrench = robot.mixer @ patterns[axis]
         assert wrench[row] != 0.0
-        np.testing.assert_allclose(np.delete(wrench, row), 0.0, atol=1e-15)
+        # M pinv(M) is the identity to n eps cond(M) of the terms |M| |k| of each row's sum
+        magnitude = _condition(robot.mixer) * np.abs(robot.mixer) @ np.abs(patterns[axis])
+        atol = sum_rounding(np.delete(magnitude, row), terms=len(patterns[axis]))
+        np.testing.assert_allclose(np.delete(wrench, row), 0.0, atol=atol)
 
 
 def test_ionocraft_pid_has_no_yaw_loop() -> None:
