@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 from model_data import flight
+from rounding import EXACT_NMSE
 
 from mjlearn import evaluation
 from mjlearn.controllers.mpc import MPCController
@@ -86,10 +87,10 @@ def test_a_model_with_the_right_action_delay_is_exact_and_one_without_is_not():
     model = make_model("lstsq", "toy", VARS, action_delay=1)
     model.fit(train)
     assert evaluation.one_step(without, test)["mean_nmse"] > 0.1
-    assert evaluation.one_step(model, test)["mean_nmse"] < 1e-20
+    assert evaluation.one_step(model, test)["mean_nmse"] < EXACT_NMSE
     np.testing.assert_allclose(model.B.numpy(), B, atol=1e-10)
     kstep = evaluation.kstep(model, test, horizon=20, n_starts=200)
-    assert max(max(v) for v in kstep["groups"].values()) < 1e-18
+    assert max(max(v) for v in kstep["groups"].values()) < EXACT_NMSE
     _, observations, actions = test.episode(0)
     predicted = evaluation.episode_open_loop(model, observations, actions, 5, 10)
     np.testing.assert_allclose(predicted, observations[5:16], atol=1e-10)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 from processes import DEADLINE_S
+from rounding import sum_rounding
 from toy_dynamics import double_integrator
 
 import mjlearn  # noqa: F401
@@ -49,7 +50,9 @@ def test_one_wrap_angle_for_numpy_torch_and_floats():
     angles = np.array([-7.0, -np.pi, 0.0, np.pi, 3.5, 10.0])
     wrapped = wrap_angle(angles)
     assert np.all((wrapped >= -np.pi) & (wrapped < np.pi))
-    np.testing.assert_allclose(np.cos(wrapped), np.cos(angles), atol=1e-12)
+    # wrapping subtracts a multiple of 2 pi: a few roundings of |angle| + pi, and cos's own
+    atol = sum_rounding(np.abs(angles) + np.pi, terms=4)
+    np.testing.assert_allclose(np.cos(wrapped), np.cos(angles), rtol=0, atol=atol)
     np.testing.assert_allclose(wrap_angle(torch.from_numpy(angles)).numpy(), wrapped)
     assert wrap_angle(np.pi) == pytest.approx(-np.pi)
 

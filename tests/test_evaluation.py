@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 from model_data import QUICK, flight, one_torch_thread, synthetic  # noqa: F401  (fixture)
+from rounding import EXACT_NMSE
 
 from mjlearn import evaluation
 from mjlearn.errors import DatasetError
@@ -35,7 +36,7 @@ def _exact_and_biased():
 def test_one_step_is_zero_for_the_exact_model_and_the_no_change_baseline_is_at_least_one():
     data, exact, biased = _exact_and_biased()
     metrics = evaluation.one_step(exact, data)
-    assert metrics["mean_nmse"] < 1e-20
+    assert metrics["mean_nmse"] < EXACT_NMSE
     assert all(v >= 1.0 for v in metrics["zero_change_nmse"].values())
     assert evaluation.one_step(biased, data)["mean_nmse"] > 1e-4
 
@@ -44,7 +45,7 @@ def test_kstep_error_is_zero_for_the_exact_model_and_grows_with_k_for_a_biased_o
     data, exact, biased = _exact_and_biased()
     result = evaluation.kstep(exact, data, horizon=20, n_starts=50)
     assert result["k"] == list(range(1, 21)) and result["n_starts"] == 50
-    assert max(max(v) for v in result["groups"].values()) < 1e-18
+    assert max(max(v) for v in result["groups"].values()) < EXACT_NMSE
     grown = evaluation.kstep(biased, data, horizon=20, n_starts=50)["rmse"]
     assert all(values[-1] > 5 * values[0] for values in grown.values())
     assert evaluation.kstep(exact, data, horizon=500)["horizon"] == 40  # clipped to the longest episode

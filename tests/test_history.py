@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 from model_data import QUICK, flight, one_torch_thread, synthetic  # noqa: F401  (fixture)
+from rounding import EXACT_NMSE
 
 from mjlearn import evaluation
 from mjlearn.cli import main
@@ -105,13 +106,13 @@ def test_lstsq_needs_history_to_learn_a_delayed_action_and_with_it_is_exact():
     model = make_model("lstsq", "toy", VARS, history=1)
     model.fit(train)
     assert evaluation.one_step(without, test)["mean_nmse"] > 0.1
-    assert evaluation.one_step(model, test)["mean_nmse"] < 1e-20
+    assert evaluation.one_step(model, test)["mean_nmse"] < EXACT_NMSE
     np.testing.assert_allclose(model.A.numpy(), A, atol=1e-10)
     np.testing.assert_allclose(model.B.numpy(), 0.0, atol=1e-10)  # the current action does nothing yet
     np.testing.assert_allclose(model.H[:, 3:].numpy(), B, atol=1e-10)  # the window's action does
     # k-step: from every start, padded ones included, the window shifts through the exact predictions
     kstep = evaluation.kstep(model, test, horizon=20, n_starts=300)
-    assert max(max(v) for v in kstep["groups"].values()) < 1e-18
+    assert max(max(v) for v in kstep["groups"].values()) < EXACT_NMSE
 
 
 def test_mlp_with_history_beats_the_same_mlp_without_on_a_delayed_system():

@@ -16,6 +16,7 @@ import dataclasses
 import numpy as np
 import pytest
 from model_data import flight, one_torch_thread  # noqa: F401  (fixture)
+from rounding import sum_rounding
 
 from mjlearn.linearize import dominant_couplings, expected_couplings, hover_linearization
 from mjlearn.models import make_model
@@ -27,6 +28,7 @@ CASES = {
     "crazyflie": ((10, 250, 3e-3), {"tilt": 0.02, "thrust": 0.03, "rate": 0.002}),
     "ionocraft": ((20, 500, None), {"tilt": 0.08, "thrust": 0.002, "rate": 0.002}),
 }
+FD_STEP = 1e-6  # hover_linearization's finite-difference step
 KIND = {
     "pitch->vx": "tilt",
     "roll->vy": "tilt",
@@ -43,13 +45,15 @@ def _relative(a: dict, b: dict) -> dict:
 @pytest.mark.parametrize("robot_name", sorted(CASES))
 def test_mujoco_linearization_matches_the_textbook_couplings(robot_name):
     robot = load_robot(robot_name)
-    lin = hover_linearization(robot)
+    lin = hover_linearization(robot, eps=FD_STEP)
     a, b = lin.delta_form()
     errors = _relative(dominant_couplings(a, b, robot), expected_couplings(robot))
     assert max(errors.values()) < 1e-4, errors
     s = STATE_NAMES.index
     assert abs(lin.A[s("x"), s("vx")] - robot.control_dt) < 1e-9  # position integrates velocity
-    np.testing.assert_allclose(lin.A[:3, :3], np.eye(3), atol=1e-12)
+    # centred differences of positions: their rounding (eps |x|) over the step 2 h, a few times
+    atol = sum_rounding(lin.state[:3], terms=4) / FD_STEP
+    np.testing.assert_allclose(lin.A[:3, :3], np.eye(3), rtol=0, atol=atol)
 
 
 @pytest.mark.parametrize("robot_name", sorted(CASES))
