@@ -1,4 +1,5 @@
-"""`mjlearn export --format mbrl`: mbrl-lib's replay-buffer keys, shapes and values, reloaded with numpy."""
+"""`mjlearn export --format mbrl` (and mbrl-0.1): mbrl-lib's replay-buffer keys, shapes and values, reloaded
+with numpy (tests/test_clients.py loads them in mbrl-lib itself)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from mjlearn import suite
 from mjlearn.cli import main
 from mjlearn.controllers.registry import make_controller
 from mjlearn.data import Dataset, DatasetMeta
-from mjlearn.data.export import MBRL_KEYS
+from mjlearn.data.export import MBRL_01_KEYS, MBRL_KEYS
 from mjlearn.loop import BaseCallback, run_episode
 from mjlearn.recorder import Recorder
 from mjlearn.robots import load_robot
@@ -45,28 +46,45 @@ def test_export_mbrl_writes_the_replay_buffer_keys_with_the_datasets_values(tmp_
     dataset, path, rewards = flights(tmp_path)
     reasons = dataset.meta.end_reasons
     assert "time_limit" in reasons and set(reasons) - {"time_limit"}  # both kinds of episode end
-    out = tmp_path / "replay_buffer.npz"
+    out = tmp_path / "rb" / "replay_buffer.npz"
     assert main(["export", "--format", "mbrl", str(path), "--out", str(out)]) == 0
-    assert "transitions" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "transitions" in printed and "note:" not in printed  # named as ReplayBuffer.load reads it
     with np.load(out, allow_pickle=False) as buffer:
         assert sorted(buffer.files) == sorted(MBRL_KEYS)
         arrays = {key: buffer[key] for key in MBRL_KEYS}
     n, d = dataset.n_transitions, len(dataset.variables)
     assert arrays["obs"].shape == arrays["next_obs"].shape == (n, d)
-    assert arrays["action"].shape == (n, 4) and arrays["reward"].shape == arrays["done"].shape == (n,)
-    assert arrays["obs"].dtype == np.float32 and arrays["done"].dtype == bool  # as mbrl-lib stores them
+    assert arrays["action"].shape == (n, 4) and arrays["reward"].shape == (n,)
+    assert arrays["terminated"].shape == arrays["truncated"].shape == (n,)
+    assert arrays["obs"].dtype == np.float32 and arrays["terminated"].dtype == bool  # as mbrl-lib stores them
     x, u, x_next = Dataset.load(path).transitions()
-    np.testing.assert_allclose(arrays["obs"], x, rtol=1e-6, atol=1e-7)
-    np.testing.assert_allclose(arrays["next_obs"], x_next, rtol=1e-6, atol=1e-7)
-    np.testing.assert_allclose(arrays["action"], u, rtol=1e-6)
-    np.testing.assert_allclose(arrays["reward"], rewards, rtol=1e-6, atol=1e-7)  # what the task gave
+    # float32 rounding: half an ulp of float32 (2**-24 relative), and an absolute floor at the smallest
+    # magnitudes the states reach (rates of ~1e-3 rad/s: 2**-24 * 1e-3 < 1e-10)
+    np.testing.assert_allclose(arrays["obs"], x, rtol=2**-24, atol=1e-10)
+    np.testing.assert_allclose(arrays["next_obs"], x_next, rtol=2**-24, atol=1e-10)
+    np.testing.assert_allclose(arrays["action"], u, rtol=2**-24)
+    np.testing.assert_allclose(arrays["reward"], rewards, rtol=2**-24, atol=1e-10)  # what the task gave
     ends = np.cumsum(dataset.lengths) - 1
-    expected = np.zeros(n, bool)
-    expected[ends] = [reason != "time_limit" for reason in reasons]
-    np.testing.assert_array_equal(arrays["done"], expected)
+    terminal = np.array([reason != "time_limit" for reason in reasons])
+    expected = np.zeros((2, n), bool)
+    expected[0, ends], expected[1, ends] = terminal, ~terminal
+    np.testing.assert_array_equal(arrays["terminated"], expected[0])
+    np.testing.assert_array_equal(arrays["truncated"], expected[1])  # every other episode end
+    starts = ends + 1 - dataset.lengths
+    np.testing.assert_array_equal(arrays["trajectory_indices"], np.stack([starts, ends + 1], axis=1))
+    assert arrays["trajectory_indices"].dtype == np.int64
     episode = np.repeat(np.arange(dataset.n_episodes), dataset.lengths)
     same = episode[1:] == episode[:-1]  # within an episode, next_obs is the next row's obs
     np.testing.assert_array_equal(arrays["next_obs"][:-1][same], arrays["obs"][1:][same])
+
+    old = tmp_path / "rb01.npz"
+    assert main(["export", "--format", "mbrl-0.1", str(path), "--out", str(old)]) == 0
+    assert "ReplayBuffer.load(DIR) reads DIR/replay_buffer.npz" in capsys.readouterr().out
+    with np.load(old, allow_pickle=False) as buffer:
+        assert sorted(buffer.files) == sorted(MBRL_01_KEYS)
+        np.testing.assert_array_equal(buffer["done"], arrays["terminated"])  # 0.1's done: terminal states
+        np.testing.assert_array_equal(buffer["obs"], arrays["obs"])
 
 
 def test_export_refuses_bad_input_in_one_line(tmp_path, capsys):

@@ -82,8 +82,17 @@ class Physics(mujoco.Physics):
 class FlyerTask(base.Task):
     """Shared mechanics of every flying task: start near hover, observe, end on tip-over or escape."""
 
-    def __init__(self, robot: Robot, target: np.ndarray | None = None, perturb: bool = True, random=None):
-        """`target`: world position to hold (default: above the origin at the robot's hover height)."""
+    def __init__(
+        self,
+        robot: Robot,
+        target: np.ndarray | None = None,
+        perturb: bool = True,
+        random=None,
+        physics: PhysicsDraw | None = None,
+    ):
+        """`target`: world position to hold (default: above the origin at the robot's hover height).
+        `physics`: the airframe every episode flies (one robot flown repeatedly); None: each episode
+        of a randomising robot draws its own from its seed."""
         super().__init__(random=random)
         self.robot = robot
         height = robot.param("hover_height")
@@ -93,6 +102,7 @@ class FlyerTask(base.Task):
         self.clipped_actions = 0
         self.variation = Variation(robot) if randomises(robot) else None
         self.physics_draw: PhysicsDraw = NOMINAL  # this episode's physics, relative to the robot file
+        self.airframe = physics  # the draw every episode flies, or None
 
     def action_spec(self, physics: Physics) -> specs.BoundedArray:
         return specs.BoundedArray(
@@ -121,8 +131,10 @@ class FlyerTask(base.Task):
         return x0
 
     def draw_physics(self) -> PhysicsDraw:
-        """The episode's mass, inertia and motor factors, drawn from the task's seed after x_0 (nothing is
-        drawn for a robot without randomisation ranges)."""
+        """The episode's mass, inertia and motor factors: the task's airframe when it has one, else
+        drawn from the task's seed after x_0 (nothing is drawn for a robot without randomisation ranges)."""
+        if self.airframe is not None:
+            return self.airframe
         return draw_physics(self.robot, self.random)
 
     def place(self, physics: Physics, x0: np.ndarray) -> None:
@@ -145,11 +157,7 @@ class FlyerTask(base.Task):
 
     def before_step(self, action, physics: Physics) -> None:
         """Refuse malformed actions before MuJoCo sees them; clip out-of-range ones and count them."""
-        action = np.asarray(action, dtype=float)
-        if action.shape != (4,):
-            raise ActionError(f"action must have shape (4,) (one thrust per actuator), got {action.shape}")
-        if not np.all(np.isfinite(action)):
-            raise ActionError(f"action must be finite, got {action.tolist()}")
+        action = check_action(action)
         clipped = self.robot.clip(action)
         if np.any(clipped != action):
             self.clipped_actions += 1
@@ -203,6 +211,16 @@ class FlyOut(FlyerTask):
         outward = min(np.linalg.norm(x[0:2] - self.target[0:2]) / np.linalg.norm(box[0:2]), 1.0)
         height = rewards.tolerance(x[2] - self.target[2], bounds=(-scale, scale), margin=10 * scale)
         return float(outward * height) * self._upright(physics)
+
+
+def check_action(action) -> np.ndarray:
+    """`action` as a (4,) float array; raises ActionError for another shape or a value not finite."""
+    action = np.asarray(action, dtype=float)
+    if action.shape != (4,):
+        raise ActionError(f"action must have shape (4,) (one thrust per actuator), got {action.shape}")
+    if not np.all(np.isfinite(action)):
+        raise ActionError(f"action must be finite, got {action.tolist()}")
+    return action
 
 
 def termination_codes(states: np.ndarray, robot: Robot, target: np.ndarray) -> np.ndarray:

@@ -1,0 +1,47 @@
+"""The gymnasium ids' rewards: the task's tolerance reward, or the MPC objective's own cost, negated.
+
+`tolerance` (the raw ids' default): the dm_control task's reward, in [0, 1] each step (hover: 1 within a
+robot length of the target, decaying outside, times uprightness).
+`dense` (the normalised ids' default): minus the per-step cost of the MPC objective of the task
+(`mjlearn.objectives.make_objective(task, robot, STATE_NAMES, target)`: hover's position, attitude,
+velocity, rate and effort terms with the robot-scaled weights the MPC flies with; fly-out's outward
+term on top of them) on the true state after the step and the thrusts that acted in it. A step that
+ends the episode (tilt, left the box, physics diverged) also pays the cost of its state for each step
+left to the time limit, as if the robot stayed there: without it, ending early would cut the sum of
+negative rewards short and a crash would score better than a long, imperfect hover.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mjlearn.robots import Robot
+from mjlearn.state import STATE_NAMES
+
+REWARD_TYPES = ("tolerance", "dense")
+
+
+class DenseReward:
+    """Minus the task's MPC objective per step (see the module docstring)."""
+
+    def __init__(self, robot: Robot, task: str, target: np.ndarray):
+        import torch  # with the objectives: only ids with a dense reward pay for the import
+
+        from mjlearn.objectives import make_objective
+
+        self._torch = torch
+        self.objective = make_objective(task, robot, STATE_NAMES, target=target)
+
+    def cost(self, state: np.ndarray, thrust: np.ndarray) -> float:
+        """The objective's cost of one step: 12-state `state` (after it) and the (4,) thrusts `thrust`."""
+        as_tensor = self._torch.as_tensor
+        states = as_tensor(np.asarray(state, dtype=np.float64)).view(1, 1, -1)
+        actions = as_tensor(np.asarray(thrust, dtype=np.float64)).view(1, 1, -1)
+        return float(self.objective.per_step(states, actions)[0, 0])
+
+    def __call__(self, state: np.ndarray, thrust: np.ndarray, steps_left: int = 0) -> float:
+        """The reward of a step; `steps_left`: steps to the time limit after an episode-ending step."""
+        return -self.cost(state, thrust) * (1 + steps_left)
+
+
+__all__ = ["REWARD_TYPES", "DenseReward"]
