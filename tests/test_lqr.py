@@ -9,6 +9,7 @@ import json
 import numpy as np
 import pytest
 import torch
+from rounding import sum_rounding
 from toy_dynamics import HoverLinearModel
 
 from mjlearn import suite
@@ -68,7 +69,8 @@ def test_the_ionocrafts_unactuated_yaw_mode_is_left_out_of_the_design():
     robot = load_robot("ionocraft")
     lin = hover_linearization(robot)
     # PBH test: at eigenvalue 1, [A - I, B] loses rank: yaw and yaw rate cannot be moved by any thrust
-    assert np.linalg.matrix_rank(np.hstack([lin.A - np.eye(12), lin.B]), tol=1e-12) < 12
+    # (numpy's default cut-off, n eps of the largest singular value, is rounding; the next is 1e-3)
+    assert np.linalg.matrix_rank(np.hstack([lin.A - np.eye(12), lin.B])) < 12
     assert not set(YAW) & set(design_states(robot)) and len(design_states(robot)) == 10
     gain = lqr_gain(robot, HoverModel.from_linearization(lin))
     np.testing.assert_array_equal(gain.K[:, YAW], 0.0)
@@ -110,7 +112,8 @@ def test_a_fitted_delta_model_is_recentred_on_the_hover_point():
     a, b = lin.delta_form()
     c = -(a @ lin.state + b @ lin.action)  # the hover point is the fit's equilibrium
     fitted = HoverModel.from_delta_model(a, b, c, robot, lin.state[:3])
-    np.testing.assert_allclose(fitted.drift, 0.0, atol=1e-12)
+    terms = np.abs(a) @ np.abs(lin.state) + np.abs(b) @ np.abs(lin.action)  # A x* + B u* - c cancels
+    np.testing.assert_allclose(fitted.drift, 0.0, atol=sum_rounding(terms, terms=2 * (12 + 4)))
     np.testing.assert_allclose(fitted.A, lin.A)
     with pytest.raises(ConfigError, match="12-state"):
         HoverModel.from_delta_model(a[:9, :9], b[:9], c[:9], robot, lin.state[:3])
@@ -154,7 +157,8 @@ def test_finite_differences_of_the_oracle_reproduce_mujocos_linearisation():
         make_dynamics(HoverLinearModel(robot, np.full(12, 1e-3)), robot), robot, lin.state[:3]
     )
     np.testing.assert_allclose(biased.A, lin.A, atol=1e-9)  # a linear model is recovered exactly,
-    np.testing.assert_allclose(biased.drift, 1e-3, atol=1e-12)  # its bias as the drift
+    # its bias as the drift: differences of states of size |x*| (1 m), a few roundings of it
+    np.testing.assert_allclose(biased.drift, 1e-3, rtol=0, atol=sum_rounding(lin.state, terms=4))
 
 
 def test_the_terminal_cost_is_the_lqr_cost_to_go_in_the_heading_frame():
@@ -195,7 +199,10 @@ def test_the_lqr_plan_is_its_own_closed_loop_and_a_guided_mpc_flies_it_on_mujoco
     assert error(flown[-1]) < 0.5 * error(start)
     hover = np.zeros(12)
     hover[2] = robot.param("hover_height")
-    np.testing.assert_allclose(lqr.plan(hover, horizon=3), np.tile(robot.hover_thrust, (3, 1)), atol=1e-12)
+    at_hover = np.tile(robot.hover_thrust, (3, 1))  # u* - K 0 plus the drift's correction, all ~0
+    np.testing.assert_allclose(
+        lqr.plan(hover, horizon=3), at_hover, rtol=0, atol=sum_rounding(at_hover, terms=16)
+    )
 
 
 def test_run_flies_a_guided_mpc_and_refuses_a_guide_for_shooting(tmp_path, capsys):

@@ -12,6 +12,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from rounding import sum_rounding
 
 from mjlearn import suite
 from mjlearn.cli import main
@@ -60,7 +61,9 @@ def test_cf2s_thrust_and_moments_make_a_full_rank_mixer(path):
     expected = np.zeros((4, 4))
     expected[0, 0], expected[3, 1], expected[2, 2], expected[1, 3] = 1.0, -moment, -moment, -moment
     np.testing.assert_allclose(robot.mixer, expected, rtol=1e-12)
-    np.testing.assert_allclose(robot.hover_thrust, [0.027 * G, 0, 0, 0], atol=1e-15)
+    # solved through the mixer: n eps cond(mixer) of the thrust (its moments are 1e-5 of its thrust)
+    atol = sum_rounding(np.linalg.cond(robot.mixer) * 0.027 * G, terms=4)
+    np.testing.assert_allclose(robot.hover_thrust, [0.027 * G, 0, 0, 0], rtol=0, atol=atol)
     assert robot.has_yaw_authority
     np.testing.assert_allclose(robot.command_scale, [1.0, *(3 * [robot.size / moment])])
 

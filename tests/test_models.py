@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 from model_data import QUICK, flight, one_torch_thread, synthetic  # noqa: F401  (fixture)
+from rounding import EPS32, sum_rounding
 
 from mjlearn.errors import ConfigError, DatasetError, ModelFileError, UnknownNameError
 from mjlearn.evaluation import one_step
@@ -159,17 +160,20 @@ def test_states_accumulate_in_float64():
     delta = model._delta(x64, u64, None, pad(x64, u64, 0))[
         :, z
     ].double()  # the float32 change, before it is added
-    torch.testing.assert_close(step, delta, rtol=1e-6, atol=1e-15)
+    # x + delta in float64 rounds once, at eps |x|: the change itself keeps all its float32 digits
+    torch.testing.assert_close(step, delta, rtol=0, atol=sum_rounding(x[:, z], terms=1))
 
 
 def test_constant_targets_are_predicted_at_their_mean():
     train, _, test = _split()
     model = _fit("mlp", train)
     wz = train.variables.index("wz")
-    assert model.targets.scale[wz] == 0.0
+    assert model.targets.scale[wz] == 0.0  # set to exactly 0 for an uninformative column
     x, u, _ = test.transitions()
     change = model.predict(torch.as_tensor(x), torch.as_tensor(u))[:, wz] - torch.as_tensor(x)[:, wz]
-    assert change.abs().max() < 1e-12
+    mean = float(model.targets.mean[wz])  # the change in float32 (eps32 |mean|), then x + it, - x
+    bound = EPS32 * abs(mean) + sum_rounding(np.abs(x[:, wz]) + abs(mean), terms=2)
+    assert float((change - mean).abs().max()) <= bound
 
 
 def test_angles_across_pi_use_cos_sin_and_wrap_the_output():

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from rounding import sum_rounding
 from toy_dynamics import HoverLinearModel
 
 from mjlearn import suite
@@ -42,10 +43,13 @@ def test_the_estimate_converges_to_a_constant_injected_bias_and_follows_a_change
     bias = rng.normal(0, 1e-3, 12)
     for x, u, x_next in _random_transitions(model, bias, 5, rng):
         dynamics.observe_transition(x, u, x_next)
-    np.testing.assert_allclose(dynamics.offset, bias, atol=1e-12)
+    # the window's mean of differences x_next - prediction, of states of size |x*|: 2 roundings each
+    atol = sum_rounding(model.hover_state.numpy(), terms=2 * dynamics.estimate.window)
+    np.testing.assert_allclose(dynamics.offset, bias, rtol=0, atol=atol)
     for x, u, x_next in _random_transitions(model, 2 * bias, 20, rng):  # the bias doubles
         dynamics.observe_transition(x, u, x_next)
-    np.testing.assert_allclose(dynamics.offset, 2 * bias, atol=1e-12)  # a full window later: the new one
+    # a full window later: the new one
+    np.testing.assert_allclose(dynamics.offset, 2 * bias, rtol=0, atol=atol)
     noise = 1e-3
     for x, u, x_next in _random_transitions(model, bias, 20, rng, noise=noise):
         dynamics.observe_transition(x, u, x_next)
@@ -63,7 +67,9 @@ def test_corrected_dynamics_predict_the_biased_system_step_by_step():
     x0 = nominal.hover_state + 0.01
     actions = torch.tensor(CRAZYFLIE.hover_thrust).expand(3, 8, 4) + 0.002 * torch.randn(3, 8, 4)
     expected = ModelDynamics(biased).trajectories(x0, actions).states
-    torch.testing.assert_close(dynamics.trajectories(x0, actions).states, expected, atol=1e-12, rtol=0)
+    # 8 steps of x* + A (x - x*) + B (u - u*) + offset: 12 + 4 + 3 terms of size |x| each
+    atol = sum_rounding(expected.numpy(), terms=actions.shape[1] * (12 + 4 + 3))
+    torch.testing.assert_close(dynamics.trajectories(x0, actions).states, expected, atol=atol, rtol=0)
 
 
 def test_the_window_must_be_a_positive_whole_number_and_the_oracle_takes_none():

@@ -8,6 +8,7 @@ import xml.etree.ElementTree as ET
 import mujoco
 import numpy as np
 import pytest
+from rounding import EPS, sum_rounding
 
 from mjlearn.robots import load_robot
 from mjlearn.state import EULER, qpos_qvel_from_state, quat_to_matrix, state_from_qpos_qvel
@@ -60,7 +61,9 @@ def _eq5_mixer(model: mujoco.MjModel) -> np.ndarray:
 def test_mixer_is_eq5_from_sites_and_gears(name: str) -> None:
     robot = load_robot(name)
     expected = _eq5_mixer(robot.model())
-    np.testing.assert_allclose(robot.mixer, expected, rtol=1e-12, atol=1e-18)
+    # a few roundings of each row's largest entry (rows differ by 40x: thrust and arm x thrust)
+    rounding = 4 * EPS * np.abs(expected).max(axis=1, keepdims=True)
+    assert np.all(np.abs(robot.mixer - expected) <= rounding), robot.mixer - expected
     arm, c = expected[2, 0], abs(expected[1, 0])
     pattern = np.array(
         [[1, 1, 1, 1], [-c, c, -c, c], [arm, arm, -arm, -arm], [-arm, arm, arm, -arm]]
@@ -114,10 +117,13 @@ def _random_states(rng: np.random.Generator, n: int) -> np.ndarray:
 def test_state_round_trip_is_exact() -> None:
     states = _random_states(np.random.default_rng(1), 500)
     qpos, qvel = qpos_qvel_from_state(states)
-    np.testing.assert_allclose(state_from_qpos_qvel(qpos, qvel), states, rtol=0, atol=1e-12)
+    # a dozen trig and product roundings each way, amplified up to 1 / cos(pitch) near |pitch| = 1.5
+    terms = int(16 / np.cos(1.5))
+    atol = sum_rounding(states, terms=terms)
+    np.testing.assert_allclose(state_from_qpos_qvel(qpos, qvel), states, rtol=0, atol=atol)
     again = qpos_qvel_from_state(state_from_qpos_qvel(qpos, qvel))
-    np.testing.assert_allclose(again[0], qpos, atol=1e-12)
-    np.testing.assert_allclose(again[1], qvel, atol=1e-12)
+    np.testing.assert_allclose(again[0], qpos, rtol=0, atol=sum_rounding(qpos, terms=terms))
+    np.testing.assert_allclose(again[1], qvel, rtol=0, atol=sum_rounding(qvel, terms=terms))
 
 
 @pytest.mark.parametrize("name", ROBOTS)
@@ -135,5 +141,8 @@ def test_body_velocities_agree_with_mujoco(name: str) -> None:
         np.testing.assert_allclose(local[0:3], state[9:12], atol=1e-10)  # angular, body frame
         np.testing.assert_allclose(data.sensor("gyro").data, state[9:12], atol=1e-10)
         rotation = quat_to_matrix(data.qpos[3:7])
-        np.testing.assert_allclose(rotation, data.xmat[body].reshape(3, 3), atol=1e-12)
+        # unit entries, each a few products of the quaternion's: a few roundings each way
+        np.testing.assert_allclose(
+            rotation, data.xmat[body].reshape(3, 3), rtol=0, atol=sum_rounding(1.0, 16)
+        )
         np.testing.assert_allclose(rotation.T @ data.qvel[0:3], state[3:6], atol=1e-10)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 from model_data import flight, one_torch_thread  # noqa: F401  (fixture)
+from rounding import sum_rounding
 
 from mjlearn.controllers.policy import Policy, PolicyConfig, PolicyController
 from mjlearn.controllers.policy_file import load_policy, save_policy
@@ -86,12 +87,11 @@ def test_the_flight_path_evaluates_the_training_map():
     np.testing.assert_allclose(flown, trained, rtol=0, atol=1e-12 * IONOCRAFT.ctrl_high.max())
     assert np.ptp(flown, axis=0).min() > 0  # the actions depend on the state
     features = policy.features  # the batched numpy features (normalisation, escapes) agree too
-    np.testing.assert_allclose(
-        features.numpy(states), features.torch(torch.from_numpy(states)).numpy(), atol=1e-15
-    )
-    np.testing.assert_allclose(
-        np.stack([features.one(x) for x in states]), features.numpy(states), atol=1e-15
-    )
+    batched = features.numpy(states)
+    # numpy's and torch's trig and sums may each round differently: a few eps of the features
+    atol = sum_rounding(batched, terms=8)
+    np.testing.assert_allclose(batched, features.torch(torch.from_numpy(states)).numpy(), rtol=0, atol=atol)
+    np.testing.assert_allclose(np.stack([features.one(x) for x in states]), batched, rtol=0, atol=atol)
 
 
 def test_heading_frame_features_make_the_policy_heading_invariant():

@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 import torch
+from rounding import sum_rounding
 
 import mjlearn  # noqa: F401  (sets MUJOCO_GL first)
 from mjlearn import loop as loop_module
@@ -350,7 +351,9 @@ def test_oracle_predicts_the_variant_exactly_from_the_true_state(name):
         predicted = oracle.trajectories(torch.zeros(12), candidate).states[0].numpy()
         # candidate action k acts in step t + latency + k; the state after it is states[t + latency + k + 1]
         flown = states[t + latency + 1 : t + latency + 1 + horizon]
-        np.testing.assert_allclose(predicted[: len(flown)], flown, rtol=0, atol=1e-12)
+        # the same MuJoCo steps from the same state: one rounding per step at most
+        atol = sum_rounding(flown, terms=horizon)
+        np.testing.assert_allclose(predicted[: len(flown)], flown, rtol=0, atol=atol)
 
 
 def _broken(tmp_path, name: str, pattern: str, replacement: str):

@@ -7,6 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 import scaled_quad
+from rounding import sum_rounding
 
 from mjlearn.errors import RobotSpecError, UnknownNameError
 from mjlearn.robots import MODELS_XML, available_robots, load_robot
@@ -49,7 +50,8 @@ def test_mjcf_matches_spec(name: str) -> None:
         assert actuator.trntype[0] == mujoco.mjtTrn.mjTRN_SITE
         site = actuator.trnid[0]
         assert model.site_bodyid[site] == body.id
-        np.testing.assert_allclose(model.site_pos[site], (x, y, 0.0), atol=1e-15)
+        # MuJoCo re-expresses sites in the body's inertial frame: a few roundings of the arm
+        np.testing.assert_allclose(model.site_pos[site], (x, y, 0.0), rtol=0, atol=sum_rounding(arm, terms=4))
         sign = (-1) ** (i + 1)  # -c, +c, -c, +c
         np.testing.assert_array_equal(actuator.gear, (0, 0, 1, 0, 0, sign * yaw if yaw else 0.0))
         np.testing.assert_array_equal(actuator.ctrlrange, (0.0, max_thrust))

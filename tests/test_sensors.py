@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from rounding import sum_rounding
 
 import mjlearn  # noqa: F401  (sets MUJOCO_GL first)
 from mjlearn import suite
@@ -53,8 +54,11 @@ def test_imu_observations_are_mujocos_sensor_readings(robot):
     assert np.array_equal(np.stack(spy.measured), np.stack(spy.readings))
     # the gyro is the body rate of the state, and the framequat angles are the state's Euler angles
     true = np.stack(spy.true)
-    np.testing.assert_allclose(np.stack(spy.measured)[:, 3:6], true[:, 9:12], atol=1e-12)
-    np.testing.assert_allclose(np.stack(spy.measured)[:, 6:9], true[:, 6:9], atol=1e-12)
+    # MuJoCo's site-frame readings against the state: 3-term products with a rotation matrix whose
+    # entries carry a few roundings each: 32 eps of a row's L1 norm
+    for measured, state in ((slice(3, 6), slice(9, 12)), (slice(6, 9), slice(6, 9))):
+        atol = sum_rounding(np.abs(true[:, state]).sum(axis=1), terms=32)
+        np.testing.assert_allclose(np.stack(spy.measured)[:, measured], true[:, state], rtol=0, atol=atol)
 
 
 def test_named_subset_picks_columns_in_the_given_order():
