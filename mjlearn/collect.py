@@ -18,6 +18,7 @@ import numpy as np
 from tqdm import tqdm
 
 from mjlearn import suite
+from mjlearn.budgets import check_collection
 from mjlearn.controllers.registry import EXPLORATION, OPEN_LOOP, make_controller
 from mjlearn.data import Dataset, DatasetMeta
 from mjlearn.errors import ConfigError, UnknownNameError
@@ -74,6 +75,7 @@ class CollectConfig:
             )
         if self.sim_threads is not None and self.sim_threads < 1:
             raise ConfigError(f"sim_threads must be >= 1 (or None for all cores), got {self.sim_threads!r}")
+        check_collection(self)  # counts in range, the episodes' memory within this machine's
 
 
 @dataclass(frozen=True)

@@ -302,23 +302,135 @@ def read_tagged_torch_file(
     path: Path, error: type[Exception], what: str, file_format: str, version: int
 ) -> tuple[dict, dict]:
     """(metadata, tensors) of a torch file mjlearn wrote with a JSON `metadata` tagged `file_format` and
-    `version` (a model.pt, a policy.pt). Raises `error` for a file that does not load, is not of that
-    format, or is of another version."""
-    import torch  # here, not at the top: this module is imported before anything heavy
-
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-        meta = json.loads(payload["metadata"])
-        tensors = dict(payload["tensors"])
-    except Exception as problem:  # torch raises many kinds for truncated or foreign files
-        raise error(
-            f"{path.name} is not a readable mjlearn {what} (truncated, corrupt or foreign: "
-            f"{type(problem).__name__}: {' '.join(str(problem).split())[:200]})"
-        ) from None
+    `version` (a model.pt, a policy.pt), every tensor float32 or float64 and finite, and the robot it
+    names a robot's name, never a path. Raises `error` for a file that does not load (or holds pickled
+    objects other than tensors), is not of that format, is of another version, or fails those checks."""
+    meta, tensors = _load_tagged(path, error, what)
     if not isinstance(meta, dict) or meta.get("format") != file_format:
         raise error(f"{path.name} is not an mjlearn {what} file")
     if meta.get("version") != version:
         raise error(
             f"{path.name} has {what} format version {meta.get('version')!r}; this mjlearn reads {version}"
         )
+    robot = meta.get("robot")
+    if isinstance(robot, str) and not _ROBOT_NAME.fullmatch(robot):
+        raise error(
+            f"{path.name}: {what} metadata 'robot' must be a robot's name (what it was made for, checked "
+            f"against the robot it is used with), got {robot[:80]!r}"
+        )
+    _check_tensors(path, tensors, error)
     return meta, tensors
+
+
+# a robot's name: its MJCF file's stem, never a path (a file names the robot it was made for, and the
+# loaders check it against the robot they are given or load by name; they load no MJCF it names)
+_ROBOT_NAME = re.compile(r"(?!\.{1,2}$)[^/\\\x00]{1,255}(?<!\.xml)")
+_PICKLED_GLOBAL = re.compile(r"GLOBAL (\S+)")
+STORED_DTYPES = ("float32", "float64")  # what a model's or a policy's parameters are stored as
+
+
+def _load_tagged(path: Path, error: type[Exception], what: str) -> tuple[object, dict]:
+    """(metadata, tensors) as a weights-only torch.load gives them. Raises `error`."""
+    import pickle
+
+    import torch  # here, not at the top: this module is imported before anything heavy
+
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+        return json.loads(payload["metadata"]), dict(payload["tensors"])
+    except pickle.UnpicklingError as problem:  # weights_only met something it will not build
+        found = _PICKLED_GLOBAL.search(str(problem))
+        raise error(
+            f"{path.name} holds pickled Python objects"
+            + (f" ({found[1].rstrip('.,')})" if found else "")
+            + f", code that mjlearn will not run: it is not an mjlearn {what}, which stores only tensors"
+        ) from None
+    except Exception as problem:  # torch raises many kinds for truncated or foreign files
+        raise error(
+            f"{path.name} is not a readable mjlearn {what} (truncated, corrupt or foreign: "
+            f"{type(problem).__name__}: {' '.join(str(problem).split())[:200]})"
+        ) from None
+
+
+def _check_tensors(path: Path, tensors: dict, error: type[Exception]) -> None:
+    """Every stored value a finite float32/float64 tensor under a string name. Raises `error`."""
+    import torch
+
+    for key, value in tensors.items():
+        if not isinstance(key, str) or not isinstance(value, torch.Tensor):
+            raise error(f"{path.name}: stored parameter {str(key)[:80]!r} is not a named tensor")
+        if str(value.dtype).removeprefix("torch.") not in STORED_DTYPES:
+            raise error(
+                f"{path.name}: stored parameter {key[:80]!r} is {str(value.dtype).removeprefix('torch.')}: "
+                f"mjlearn stores parameters as {' or '.join(STORED_DTYPES)} only"
+            )
+        if not bool(torch.isfinite(value).all()):
+            raise error(f"{path.name}: stored parameter {key[:80]!r} holds NaN or inf values")
+
+
+MAX_VARIABLES = 256  # observation columns a stored model or policy may name; more is not a sensor set
+SIZE_SLACK_BYTES = 1 << 20  # what a stored model may allocate beyond its tensors (index buffers, masks)
+
+
+def check_metadata(path: Path, meta: dict, kinds: dict[str, type], error: type[Exception], what: str) -> None:
+    """Every key of `kinds` in a tagged torch file's metadata, of its type, and its 'variables' (where
+    `kinds` has them) 1..MAX_VARIABLES distinct names. Raises `error`."""
+    for key, kind in kinds.items():
+        if key not in meta:
+            raise error(f"{path.name}: {what} metadata lacks {key!r}")
+        if not isinstance(meta[key], kind) or isinstance(meta[key], bool):
+            raise error(
+                f"{path.name}: {what} metadata {key!r} has the wrong type (expected {kind.__name__}): "
+                f"got {str(meta[key])[:80]!r}"
+            )
+    if "variables" not in kinds:
+        return
+    names = meta["variables"]
+    if not names or len(names) > MAX_VARIABLES or len(set(map(str, names))) != len(names):
+        raise error(f"{path.name}: {what} metadata 'variables' must be 1..{MAX_VARIABLES} distinct names")
+    if not all(isinstance(n, str) for n in names):
+        raise error(f"{path.name}: {what} metadata 'variables' must be names, got {str(names)[:80]!r}")
+
+
+def check_described_size(path: Path, error: type[Exception], what: str, build, tensors: dict) -> None:
+    """Refuse metadata describing something (`what`: "'mlp' model") far larger than the tensors the file
+    stores: `build()` makes it on torch's meta device, which allocates nothing, and its tensors are
+    counted. Something that cannot be built there is left to its loader's own shape checks. Raises
+    `error`, and whatever `build` raises for metadata that describes nothing valid."""
+    import torch
+
+    stored = sum(t.numel() * t.element_size() for t in tensors.values())
+    try:
+        with torch.device("meta"):
+            probe = build()
+    except (RuntimeError, NotImplementedError):
+        return
+    parts = probe if isinstance(probe, torch.nn.Module) else vars(probe)
+    planned = sum(t.numel() * t.element_size() for t in _tensors_in(parts))
+    if planned > 2 * stored + SIZE_SLACK_BYTES:
+        raise error(
+            f"{path.name}: its metadata describes a {what} of {planned / 2**20:.4g} MiB, "
+            f"but the file stores {stored / 2**20:.4g} MiB of parameters: corrupt or hostile"
+        )
+
+
+def _tensors_in(value, seen: set[int] | None = None):
+    """Every tensor reachable from `value` (modules' parameters and buffers, containers), once each."""
+    import torch
+
+    seen = set() if seen is None else seen
+    if id(value) in seen:
+        return
+    seen.add(id(value))
+    if isinstance(value, torch.Tensor):
+        yield value
+    elif isinstance(value, torch.nn.Module):
+        yield from (
+            t for t in [*value.parameters(), *value.buffers()] if id(t) not in seen and not seen.add(id(t))
+        )
+    elif isinstance(value, dict):
+        for item in value.values():
+            yield from _tensors_in(item, seen)
+    elif isinstance(value, (list, tuple)):
+        for item in value:
+            yield from _tensors_in(item, seen)

@@ -59,7 +59,12 @@ def _nan_weight(meta, tensors):
         ("mlp", _set("variables", "x"), "'variables' has the wrong type (expected list)"),
         ("mlp", _set("seed", "abc"), "'seed' has the wrong type (expected int)"),
         ("lstsq", _set("variables", [f"v{i}" for i in range(1000)]), "must be 1..256 distinct names"),
-        ("mlp", lambda meta, tensors: meta["config"].update(hidden=10**6), "but the file stores"),
+        ("mlp", lambda meta, tensors: meta["config"].update(hidden=60_000), "but the file stores"),
+        (
+            "mlp",
+            lambda meta, tensors: meta["config"].update(hidden=10**6),
+            "hidden = 1000000 is out of range",
+        ),
         ("mlp", lambda meta, tensors: meta["config"].update(epochs=-1), "its model config is not valid"),
         ("mlp", _nan_weight, "holds NaN or inf values"),
         ("lstsq", _nan_weight, "holds NaN or inf values"),

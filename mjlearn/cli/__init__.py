@@ -12,6 +12,7 @@ import importlib
 import sys
 import traceback
 
+from mjlearn.budgets import allocation_failure  # imports nothing heavy
 from mjlearn.cli.interrupts import Interrupts, caused_by_interrupt  # before anything heavy is imported
 from mjlearn.errors import EXIT_ENVIRONMENT, EXIT_INTERNAL, EXIT_INTERRUPTED, MjlearnError
 
@@ -130,12 +131,19 @@ def _report(call: argparse.Namespace, run) -> int:
         where = f"{error.filename!r}: " if error.filename else ""
         _say(call, f"error: {where}{describe_os_error(error)}")
         return EXIT_ENVIRONMENT
-    except MemoryError:
-        _say(call, "error: out of memory: ask for less (episodes, samples, model size) or free memory")
-        return EXIT_ENVIRONMENT
-    except Exception as error:  # a bug: show where, and say it is one
+    except Exception as error:  # a bug: show where, and say it is one (unless memory ran out)
         if caused_by_interrupt(error):
             raise KeyboardInterrupt from None
+        tried = allocation_failure(error)  # numpy's MemoryError, torch's allocators
+        if tried is not None:
+            if call.debug:
+                traceback.print_exc()
+            tried = f" ({tried})" if tried else ""
+            _say(
+                call,
+                f"error: out of memory{tried}: ask for less (episodes, samples, model size) or free memory",
+            )
+            return EXIT_ENVIRONMENT
         traceback.print_exc()
         _say(call, f"internal error (a bug in mjlearn, please report it): {type(error).__name__}: {error}")
         return EXIT_INTERNAL

@@ -12,6 +12,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
+from mjlearn.budgets import check_collection
 from mjlearn.cli.args import check_outputs, check_seed, resolve_threads
 from mjlearn.errors import ConfigError
 
@@ -86,7 +87,9 @@ def config_from_args(args: argparse.Namespace):
         "task": args.task,
         "sim_threads": args.sim_threads,
     }
-    return CollectConfig(fast=args.fast, **{k: v for k, v in given.items() if v is not None})
+    config = CollectConfig(fast=args.fast, **{k: v for k, v in given.items() if v is not None})
+    check_collection(config, args.out)  # the dataset file fits on its disk
+    return config
 
 
 def resolved_config(args: argparse.Namespace) -> dict:

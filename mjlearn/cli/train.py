@@ -100,12 +100,13 @@ def main(args: argparse.Namespace) -> int:
     import torch
 
     from mjlearn.evaluation import format_one_step, one_step
-    from mjlearn.models import make_model
+    from mjlearn.models import config_from_dict, make_model, model_class
 
     resolve_threads(args, "train")
     check_seed(args.seed)
     check_outputs(args.out, Path("model.pt"), Path("metrics.json"))
     options = model_options(args)
+    config_from_dict(model_class(args.model), options)  # a bad option fails before the data load
     if args.tensorboard:
         require_tensorboard(args.tensorboard)
     if args.torch_threads:

@@ -26,6 +26,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from mjlearn.budgets import check_sizes
 from mjlearn.errors import ConfigError
 from mjlearn.robots import Robot
 from mjlearn.state import ANGLE_NAMES, wrap_angle
@@ -49,6 +50,7 @@ class PolicyConfig:
                 raise ConfigError(f"policy {name} must be a whole number >= {lowest}, got {value!r}")
         if not isinstance(self.heading_frame, bool):
             raise ConfigError(f"policy heading_frame must be true or false, got {self.heading_frame!r}")
+        check_sizes(self, "policy")
 
 
 class PolicyFeatures:

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from typing import Literal, get_args
 
 import mjlearn
+from mjlearn.budgets import check_run
 from mjlearn.errors import ConfigError, UnknownNameError, check_positive, check_seed
 from mjlearn.robots import Robot, load_robot
 
@@ -199,6 +200,7 @@ class RunConfig:
         if self.noise is not None:
             check_positive("noise", self.noise, allow_zero=True)
         self._check_names(load_robot(self.robot))
+        check_run(self)  # sizes in range; a resolved run's data, fit, planner and policy within memory
 
     def resolve(self) -> RunConfig:
         """Fill robot-dependent defaults; the result is what runs and what is written."""

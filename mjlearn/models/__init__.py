@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 
+from mjlearn.budgets import check_memory, model_needs
 from mjlearn.models import ensemble, gp, lstsq, mlp, physics, residual, structured  # noqa: F401  (registers)
 from mjlearn.models.base import MODELS, DynamicsModel, config_from_dict, model_class, register_model
 
@@ -32,11 +33,12 @@ def make_model(
     """An unfitted model `name` for `robot` and observation `variables`; `overrides` set config fields.
 
     `channels`: data channels (an imported log's `dt`, `vbat`) the model takes as inputs beside u.
+    Raises ConfigError for an invalid option, or a model whose fit would not fit in memory.
     """
     cls = model_class(name)
-    return cls(
-        robot, variables, config_from_dict(cls, overrides), seed=seed, device=device, channels=channels
-    )
+    config = config_from_dict(cls, overrides)
+    check_memory(model_needs(config, len(variables), len(channels)))
+    return cls(robot, variables, config, seed=seed, device=device, channels=channels)
 
 
 def load_model(

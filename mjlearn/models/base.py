@@ -22,8 +22,8 @@ A saved model is one `torch.save` file holding only tensors and a JSON string, r
 `weights_only=True`: nothing is unpickled but tensors and plain containers. Loading trusts nothing it
 has not checked: the metadata's keys and types, the size of the model it describes against the
 tensors the file really holds (measured on torch's "meta" device, so an absurd size allocates
-nothing), finite parameters, and the robot: its name and MJCF digest (a model records the digest of
-the data it was fitted on; `mjlearn.robots.digest`).
+nothing), parameters of float32 or float64 only and finite, and the robot: its name (never a path)
+and MJCF digest (a model records the digest of the data it was fitted on; `mjlearn.robots.digest`).
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ import numpy as np
 import torch
 
 import mjlearn
+from mjlearn.budgets import check_sizes
 from mjlearn.data import Dataset
 from mjlearn.data.meta import NEWTONS
 from mjlearn.device import resolve_device
@@ -50,7 +51,14 @@ from mjlearn.errors import (
     UnknownNameError,
     check_steps,
 )
-from mjlearn.fileio import atomic_write, dumps, missing_input, read_tagged_torch_file
+from mjlearn.fileio import (
+    atomic_write,
+    check_described_size,
+    check_metadata,
+    dumps,
+    missing_input,
+    read_tagged_torch_file,
+)
 from mjlearn.history import check_history, dataset_windows, pad
 from mjlearn.models.features import angle_mask
 from mjlearn.robots.digest import RobotIdentity
@@ -60,8 +68,6 @@ FORMAT = "mjlearn.model"
 VERSION = 1
 # What a model file's metadata must hold, and of which type (robot_digest/robot_file: optional).
 _META_KINDS = {"model": str, "config": dict, "robot": str, "variables": list, "seed": int, "stats": dict}
-_MAX_VARIABLES = 256  # observation columns; more is not a robot's sensor set
-_SLACK_BYTES = 1 << 20  # what a model may allocate beyond its stored tensors (index buffers, masks)
 MODELS: dict[str, type[DynamicsModel]] = {}  # registry: name -> model class
 
 
@@ -84,6 +90,7 @@ class ModelConfig:
     def __post_init__(self) -> None:
         check_history(self.history)
         check_steps("action_delay", self.action_delay)
+        check_sizes(self, "model")  # every count of every model's config (width, depth, members, ...)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -303,7 +310,7 @@ class DynamicsModel(ABC):
                 f"model file {str(path)!r} {missing_input(path)}: expected a model.pt made by mjlearn train"
             )
         meta, tensors = read_tagged_torch_file(path, ModelFileError, "model", FORMAT, VERSION)
-        _check_meta(path, meta, tensors)
+        _check_meta(path, meta)
         made_on = RobotIdentity(meta["robot"], meta.get("robot_digest", ""), meta.get("robot_file", ""))
         if robot is not None:
             wanted = robot if isinstance(robot, RobotIdentity) else RobotIdentity(str(robot))
@@ -426,69 +433,28 @@ class DynamicsModel(ABC):
         return x_next
 
 
-def _check_meta(path: Path, meta: dict, tensors: dict) -> None:
-    """Every key a model file needs, of the right type, and only finite tensors. Raises ModelFileError."""
-    for key, kind in _META_KINDS.items():
-        if key not in meta:
-            raise ModelFileError(f"{path.name}: model metadata lacks {key!r}")
-        if not isinstance(meta[key], kind) or isinstance(meta[key], bool):
-            raise ModelFileError(
-                f"{path.name}: model metadata {key!r} has the wrong type (expected {kind.__name__}): got {meta[key]!r}"
-            )
+def _check_meta(path: Path, meta: dict) -> None:
+    """Every key a model file needs, of the right type (its tensors: `read_tagged_torch_file`).
+    Raises ModelFileError."""
+    check_metadata(path, meta, _META_KINDS, ModelFileError, "model")
     for key in ("robot_digest", "robot_file"):
         if not isinstance(meta.get(key, ""), str):
             raise ModelFileError(f"{path.name}: model metadata {key!r} must be a string")
-    names = meta["variables"]
-    if not names or len(names) > _MAX_VARIABLES or len(set(map(str, names))) != len(names):
-        raise ModelFileError(
-            f"{path.name}: model metadata 'variables' must be 1..{_MAX_VARIABLES} distinct names"
-        )
-    if not all(isinstance(n, str) for n in names):
-        raise ModelFileError(f"{path.name}: model metadata 'variables' must be names, got {names!r}")
-    for key, value in tensors.items():
-        if not isinstance(value, torch.Tensor):
-            raise ModelFileError(f"{path.name}: stored parameter {key!r} is not a tensor")
-        if value.is_floating_point() and not bool(torch.isfinite(value).all()):
-            raise ModelFileError(f"{path.name}: stored parameter {key!r} holds NaN or inf values")
 
 
 def _check_size(path: Path, model_cls, meta: dict, config, tensors: dict) -> None:
-    """Refuse metadata describing a model far larger than the tensors stored: its size is measured by
-    building it on torch's meta device, which allocates nothing. Raises ModelFileError."""
-    stored = sum(t.numel() * t.element_size() for t in tensors.values())
+    """Refuse metadata describing a model far larger than the tensors stored (`check_described_size`).
+    Raises ModelFileError."""
+
+    def build():
+        return model_cls(meta["robot"], meta["variables"], config, seed=meta["seed"], device="meta")
+
     try:
-        with torch.device("meta"):
-            probe = model_cls(meta["robot"], meta["variables"], config, seed=meta["seed"], device="meta")
+        check_described_size(path, ModelFileError, f"{meta['model']!r} model", build, tensors)
+    except ModelFileError:
+        raise
     except MjlearnError as error:
         raise ModelFileError(f"{path.name}: its metadata does not describe a valid model ({error})") from None
-    except (RuntimeError, NotImplementedError):
-        return  # a model that cannot be built on the meta device is sized by its own _restore checks
-    planned = sum(t.numel() * t.element_size() for t in _tensors_in(vars(probe)))
-    if planned > 2 * stored + _SLACK_BYTES:
-        raise ModelFileError(
-            f"{path.name}: its metadata describes a {meta['model']!r} model of {planned / 2**20:.4g} MiB, "
-            f"but the file stores {stored / 2**20:.4g} MiB of parameters: corrupt or hostile"
-        )
-
-
-def _tensors_in(value, seen: set[int] | None = None):
-    """Every tensor reachable from `value` (modules' parameters and buffers, containers), once each."""
-    seen = set() if seen is None else seen
-    if id(value) in seen:
-        return
-    seen.add(id(value))
-    if isinstance(value, torch.Tensor):
-        yield value
-    elif isinstance(value, torch.nn.Module):
-        yield from (
-            t for t in [*value.parameters(), *value.buffers()] if id(t) not in seen and not seen.add(id(t))
-        )
-    elif isinstance(value, dict):
-        for item in value.values():
-            yield from _tensors_in(item, seen)
-    elif isinstance(value, (list, tuple)):
-        for item in value:
-            yield from _tensors_in(item, seen)
 
 
 def config_from_dict(model_cls: type[DynamicsModel], values: dict):

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import torch
 
+from mjlearn.budgets import check_sizes
 from mjlearn.dynamics.base import TrajectoryDynamics, absolute
 from mjlearn.errors import ConfigError, check_positive
 from mjlearn.objectives import Objective
@@ -66,6 +67,7 @@ class PlannerConfig:
                 raise ConfigError(f"planner {name} must lie in [0, 1), got {value!r}")
         if self.elites > self.samples:
             raise ConfigError(f"planner elites ({self.elites}) cannot exceed samples ({self.samples})")
+        check_sizes(self, "planner")
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from mjlearn.budgets import check_sizes
 from mjlearn.controllers.policy import Policy
 from mjlearn.errors import ConfigError, check_positive
 from mjlearn.history import pad, shift
@@ -45,6 +46,7 @@ class BPTTConfig:
                 raise ConfigError(f"bptt {name} must be a whole number >= 1, got {value!r}")
         check_positive("bptt lr", self.lr)
         check_positive("bptt clip", self.clip)
+        check_sizes(self, "bptt")
 
 
 def predicted_cost(

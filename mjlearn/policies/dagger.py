@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from mjlearn.budgets import check_sizes
 from mjlearn.controllers.policy import Policy
 from mjlearn.dynamics import OneStepModel
 from mjlearn.errors import ConfigError, check_positive
@@ -53,6 +54,7 @@ class DistillConfig:
         check_positive("distill escape_std", self.escape_std)
         if not (isinstance(self.validation, (int, float)) and 0.0 <= self.validation < 1.0):
             raise ConfigError(f"distill validation must lie in [0, 1), got {self.validation!r}")
+        check_sizes(self, "distill")
 
     @property
     def labels_per_round(self) -> int:
