@@ -8,7 +8,13 @@ ffmpeg) or `atomic_write` (for writers that take a handle). Both
   every output shares one mode;
 - remove the temporaries a killed writer left in the same folder (`clean_stale_temporaries`);
 - turn an OS error (full disk, read-only file system, permissions) into `EnvironmentIOError` naming the
-  path and the reason, and leave the target untouched.
+  path and the reason, and leave the target untouched;
+- never write over an input file of the running command (`protected_inputs`): not under its own name,
+  another spelling of it, nor a hard link to it.
+
+Every file a user gives mjlearn to read is checked the same way (`check_input_file`, `read_input`):
+a regular file (through symlinks), never a folder, FIFO or device, and read with a size cap where
+mjlearn reads it whole, so that a FIFO cannot hang a command nor /dev/zero fill its memory.
 
 JSON is strict (`dumps`): NaN and infinities, which strict parsers reject, are written as null, and a
 top-level object gains `nonfinite_as_null` listing the keys where that happened.
@@ -27,7 +33,7 @@ import socket
 import stat
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import IO
 
@@ -41,6 +47,10 @@ STALE_AFTER_S = 24 * 3600  # a temporary this old is stale whoever made it (anot
 NONFINITE_KEY = "nonfinite_as_null"  # the note strict JSON adds: which keys held NaN or inf
 _HOST = hashlib.sha256(socket.gethostname().encode()).hexdigest()[:8]
 _TAG = re.compile(r"\.(?P<host>[0-9a-f]{8})-(?P<pid>\d+)\.[^.]*" + re.escape(PARTIAL_SUFFIX))
+MiB = 1 << 20
+CONFIG_MAX_BYTES = MiB  # a config file holds flags: a few hundred bytes, a thousand times that at most
+JSON_MAX_BYTES = 64 * MiB  # a record mjlearn wrote (a study cell's metrics): kilobytes, long curves included
+_PROTECTED: dict[tuple[int, int], str] = {}  # (device, inode) -> path: the running command's input files
 
 
 def is_partial(name: str) -> bool:
@@ -93,32 +103,131 @@ def _read_only(folder: Path) -> bool:
         return False
 
 
+def _not_regular(mode: int) -> str | None:
+    """Why a file of this mode is not an input file ("is a folder", "is a FIFO, not a regular file"),
+    or None for a regular file."""
+    if stat.S_ISREG(mode):
+        return None
+    return "is a folder" if stat.S_ISDIR(mode) else f"is {_kind(mode)}, not a regular file"
+
+
 def missing_input(path: str | os.PathLike[str]) -> str:
-    """Why `path` cannot be read as an input file, for a message: "is a folder", "is not a regular
-    file" (a device, a FIFO) or "does not exist"."""
+    """Why `path` cannot be read as an input file, for a message: "is a folder", "is a FIFO, not a
+    regular file" (a device, a socket), "does not exist" or why it cannot be looked at."""
+    try:
+        mode = os.stat(path).st_mode
+    except (FileNotFoundError, NotADirectoryError):
+        return "does not exist"
+    except OSError as error:
+        return f"cannot be looked at ({describe_os_error(error)})"
+    except ValueError:  # a NUL byte in the name
+        return "is not a valid path"
+    return _not_regular(mode) or "changed while mjlearn looked at it"
+
+
+def check_input_file(path: str | os.PathLike[str], kind: str, expected: str, error: type[Exception]) -> Path:
+    """`path`, when it names a regular file (through symlinks), for readers that open it themselves
+    (numpy, torch, MuJoCo). Raises `error` ("{kind} 'x' is a FIFO, not a regular file: expected
+    {expected}") for anything else: nothing there, a folder, a FIFO, a device."""
     path = Path(path)
-    if path.is_dir():
-        return "is a folder"
-    return "is not a regular file" if path.exists() else "does not exist"
+    if not path.is_file():
+        raise error(f"{kind} {str(path)!r} {missing_input(path)}: expected {expected}")
+    return path
+
+
+def read_input(
+    path: str | os.PathLike[str], kind: str, expected: str, error: type[Exception], max_bytes: int
+) -> bytes:
+    """The bytes of the input file at `path`, which must be a regular file of at most `max_bytes`.
+
+    The file is looked at before it is opened and again on the open handle (opened without blocking,
+    so a FIFO swapped in between cannot hang the read), and never read past `max_bytes` + 1, so a file
+    growing as it is read cannot fill the memory either. Raises `error` for anything but a regular
+    file, or a larger one; EnvironmentIOError when the machine refuses (permissions).
+    """
+    path = check_input_file(path, kind, expected, error)
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError as problem:
+        raise io_error("read", path, problem) from None
+    with os.fdopen(fd, "rb") as handle:
+        info = os.fstat(handle.fileno())
+        why = _not_regular(info.st_mode)
+        if why is not None:  # something else swapped in after the first look
+            raise error(f"{kind} {str(path)!r} {why}: expected {expected}")
+        data = handle.read(max_bytes + 1) if info.st_size <= max_bytes else b""
+    if info.st_size > max_bytes or len(data) > max_bytes:
+        raise error(
+            f"{kind} {str(path)!r} holds more than the {_size(max_bytes)} mjlearn reads of one: "
+            f"expected {expected}"
+        )
+    return data
+
+
+def read_json_input(
+    path: str | os.PathLike[str], kind: str, error: type[Exception], max_bytes: int = JSON_MAX_BYTES
+) -> object:
+    """The JSON value in the input file at `path` (see `read_input`). Raises `error` for a file that is
+    not UTF-8 JSON, nests deeper than the parser can follow or holds an integer too long to convert."""
+    data = read_input(path, kind, "a JSON file", error, max_bytes)
+    try:
+        return json.loads(data.decode("utf-8"))
+    except RecursionError:
+        raise error(f"{kind} {str(path)!r} nests too deeply to read: expected a JSON file") from None
+    except UnicodeDecodeError:
+        raise error(f"{kind} {str(path)!r} is not UTF-8 text: expected a JSON file") from None
+    except ValueError as problem:  # JSONDecodeError, and the integer-length limit
+        raise error(f"{kind} {str(path)!r} is not valid JSON ({problem})") from None
+
+
+def _size(n: int) -> str:
+    return f"{n / MiB:g} MiB" if n >= MiB else f"{n} bytes"
+
+
+@contextlib.contextmanager
+def protected_inputs(paths: Iterable[str | os.PathLike[str]]) -> Iterator[None]:
+    """While the block runs, no output is written over any of these input files (`check_output_file`
+    refuses them, and so every writer): not under its own name, another spelling of it, nor a hard link.
+    Names that are not regular files (a robot's name, a folder, nothing yet) are left out."""
+    previous = dict(_PROTECTED)
+    for path in paths:
+        try:
+            info = os.stat(path)
+        except (OSError, ValueError):
+            continue
+        if stat.S_ISREG(info.st_mode):
+            _PROTECTED.setdefault((info.st_dev, info.st_ino), str(path))
+    try:
+        yield
+    finally:
+        _PROTECTED.clear()
+        _PROTECTED.update(previous)
 
 
 def check_output_file(path: str | os.PathLike[str]) -> Path:
-    """Raise unless `path` may receive an output file: nothing there, or a regular file; a writable folder.
+    """Raise unless `path` may receive an output file: nothing there, or a regular file that is not one of
+    the command's inputs (`protected_inputs`); a writable folder.
 
-    Raises OutputPathError (a device, FIFO, socket, symlink or folder under that name) or
-    EnvironmentIOError (a read-only or forbidden folder).
+    Raises OutputPathError (a device, FIFO, socket, symlink or folder under that name, or an input file)
+    or EnvironmentIOError (a read-only or forbidden folder).
     """
     path = Path(path)
     try:
-        mode = os.lstat(path).st_mode
+        info = os.lstat(path)
     except (FileNotFoundError, NotADirectoryError):  # nothing there (a file in its way: see below)
-        mode = None
+        info = None
     except OSError as error:
         raise io_error("write", path, error) from None
-    if mode is not None and not stat.S_ISREG(mode):
+    if info is not None and not stat.S_ISREG(info.st_mode):
         raise OutputPathError(
-            f"output {str(path)!r} is {_kind(mode)}: mjlearn writes only over regular files "
+            f"output {str(path)!r} is {_kind(info.st_mode)}: mjlearn writes only over regular files "
             "(or where nothing exists); choose another path"
+        )
+    if info is not None and (info.st_dev, info.st_ino) in _PROTECTED:
+        raise OutputPathError(
+            f"output {str(path)!r} is the same file as the input "
+            f"{_PROTECTED[info.st_dev, info.st_ino]!r}: writing it would replace that input; choose "
+            "another path"
         )
     _check_writable_ancestor(path)
     return path

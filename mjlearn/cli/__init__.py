@@ -105,7 +105,11 @@ def _run(argv: list[str] | None, call: argparse.Namespace, interrupts: Interrupt
 
                 print(dumps(args._resolved_config(args), indent=2))
                 return 0
-        return int(args._main(args) or 0)
+        from mjlearn.cli.args import input_files
+        from mjlearn.fileio import protected_inputs
+
+        with protected_inputs(input_files(args)):  # no output of the verb replaces one of its inputs
+            return int(args._main(args) or 0)
     except Exception:
         if interrupts.received:  # whatever failed, it failed because of (or after) the Ctrl-C
             raise KeyboardInterrupt from None

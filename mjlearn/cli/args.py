@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -20,12 +21,21 @@ from mjlearn.errors import check_seed as _check_seed
 
 def names(text: str) -> tuple[str, ...]:
     """argparse type: a comma-separated list of names (an empty one, as in "mlp,,lstsq", is refused:
-    it is a typo more often than not)."""
+    it is a typo more often than not; so is one given twice)."""
     items = tuple(n.strip() for n in text.split(","))
     if not all(items):
         raise argparse.ArgumentTypeError(
             f"expected a comma-separated list of names, none empty, got {text!r}"
         )
+    return distinct(items, text)
+
+
+def distinct(items: tuple, text: str) -> tuple:
+    """The items of a comma list flag, refused (argparse's one line, exit 2) when one repeats: a repeat
+    would run the same thing twice and count it twice."""
+    repeated = [item for index, item in enumerate(items) if item in items[:index]]
+    if repeated:
+        raise argparse.ArgumentTypeError(f"{repeated[0]!r} is given twice in {text!r}")
     return items
 
 
@@ -42,6 +52,24 @@ def check_outputs(folder: Path | None, *files: Path) -> None:
         check_output_dir(folder)
     for path in files:
         check_output_file(path if folder is None else folder / path)
+
+
+# The dests of the flags that name files a verb reads: import's FILE, --data, --val-data, --test-data,
+# --model (evaluate), --policy, --robot / --robots (a path to an MJCF), --config. A value that is not a
+# regular file (a robot's or a model's name) names no input.
+INPUT_FLAGS = ("file", "data", "val_data", "test_data", "model", "policy", "robot", "robots", "config")
+
+
+def input_files(args: argparse.Namespace) -> list[str | os.PathLike[str]]:
+    """What the command's input flags name (given on the command line or in its --config): the files
+    no output of the command may replace (`mjlearn.fileio.protected_inputs`)."""
+    paths = []
+    for dest in INPUT_FLAGS:
+        value = getattr(args, dest, None)
+        for item in value if isinstance(value, list | tuple) else [value]:
+            if isinstance(item, str | Path):
+                paths.append(item)
+    return paths
 
 
 def defaults(config_class) -> argparse.Namespace:
@@ -220,21 +248,24 @@ def _track(action: argparse.Action) -> None:
 
 
 def config_keys(parser: argparse.ArgumentParser) -> dict[str, argparse.Action]:
-    """The keys a config file may set for this verb: each flag's long name (or a positional's dest)."""
+    """The keys a config file may set for this verb: every long flag without its dashes (the `no-X` of a
+    `--X/--no-X` pair too, and each alias) or a positional's dest."""
     keys = {}
     for action in parser._actions:
         if action.dest in _NOT_FROM_FILE or action.help == argparse.SUPPRESS or action.dest.startswith("_"):
             continue
-        longs = [s for s in action.option_strings if s.startswith("--")]
-        keys[longs[0][2:] if longs else action.dest.replace("_", "-")] = action
+        longs = [s[2:] for s in action.option_strings if s.startswith("--")]
+        for key in longs or [action.dest.replace("_", "-")]:
+            keys[key] = action
     return keys
 
 
 def apply_config_file(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None:
     """Fill the flags not given on the command line from `args.config` (a TOML file), in place.
 
-    Raises ConfigError for a file that is missing or not TOML, an unknown key (naming the valid ones
-    and the file) or a value of the wrong kind.
+    Raises ConfigError for a file that is missing, not a regular file, over CONFIG_MAX_BYTES or not
+    TOML, an unknown key (naming the valid ones and the file), a flag set twice (`no_video` and
+    `no-video`, `terminal-cost` and `no-terminal-cost`) or a value of the wrong kind.
     """
     path = getattr(args, "config", None)
     if path is not None:
@@ -246,27 +277,44 @@ def apply_config_file(args: argparse.Namespace, parser: argparse.ArgumentParser)
             )
 
 
-def _read_config_file(args: argparse.Namespace, parser: argparse.ArgumentParser, path: Path) -> None:
+def _load_toml(path: Path) -> dict:
     import tomllib
 
+    from mjlearn.fileio import CONFIG_MAX_BYTES, read_input
+
+    data = read_input(path, "config file", "a TOML file", ConfigError, CONFIG_MAX_BYTES)
     try:
-        values = tomllib.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"config file {str(path)!r} does not exist: expected a TOML file") from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
+        return tomllib.loads(data.decode("utf-8"))
+    except RecursionError:
+        raise ConfigError(f"config file {str(path)!r} nests too deeply to be a config") from None
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError, ValueError) as error:  # ValueError: a huge int
         raise ConfigError(f"config file {str(path)!r} is not valid TOML: {error}") from None
+
+
+def _read_config_file(args: argparse.Namespace, parser: argparse.ArgumentParser, path: Path) -> None:
+    values = _load_toml(path)
     keys = config_keys(parser)
     explicit = explicit_flags(args)
+    given: dict[str, str] = {}  # dest -> the key that set it
     for key, value in values.items():
         action = keys.get(key.replace("_", "-"))
         if action is None:
             raise ConfigError(
                 f"unknown key {key!r} in config file {str(path)!r}: expected some of {', '.join(sorted(keys))}"
             )
+        if action.dest in given:
+            raise ConfigError(
+                f"config file {str(path)!r} sets {action.option_strings[0] if action.option_strings else key} "
+                f"twice, as {given[action.dest]!r} and {key!r}: keep one"
+            )
+        given[action.dest] = key
+        converted = _convert(action, key, value, path)
+        if isinstance(action, argparse.BooleanOptionalAction) and key.replace("_", "-").startswith("no-"):
+            converted = not converted  # `no-terminal-cost = true` is --no-terminal-cost
         if action.dest not in explicit:
-            setattr(args, action.dest, _convert(action, key, value, path))
+            setattr(args, action.dest, converted)
         elif action.dest.endswith("_option"):  # KEY=VALUE options merge key by key, the command line's last
-            setattr(args, action.dest, [*_convert(action, key, value, path), *getattr(args, action.dest)])
+            setattr(args, action.dest, [*converted, *getattr(args, action.dest)])
 
 
 def _convert(action: argparse.Action, key: str, value, path) -> object:

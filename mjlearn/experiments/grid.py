@@ -32,7 +32,7 @@ from typing import Literal, get_args
 from tqdm import tqdm
 
 from mjlearn.errors import ConfigError, EnvironmentIOError, MjlearnError
-from mjlearn.fileio import make_dir, remove_output, strict_json, write_json
+from mjlearn.fileio import make_dir, read_json_input, remove_output, strict_json, write_json
 
 Backend = Literal["local", "ray"]  # a process pool on this machine, or Ray
 BACKENDS: tuple[str, ...] = get_args(Backend)
@@ -108,17 +108,38 @@ def _run_cell(
         return {"error": f"{type(error).__name__}: {error}"}
 
 
-def completed(folder: Path, digest: str | None = None) -> dict | None:
-    """The metrics of a completed cell folder (that ran the config hashed `digest`, when given), or None."""
-    path = folder / METRICS_FILE
-    if not path.is_file():
+class _UnreadableRecord(Exception):
+    """A cell's record that exists but cannot be read: its cell is rerun, as an unfinished one."""
+
+
+def _read_record(path: Path) -> dict | None:
+    """A cell's JSON object at `path`, or None where there is none; raise _UnreadableRecord for anything
+    else there (not UTF-8, not JSON, nested too deeply, too large, not an object, not a regular file)."""
+    if not os.path.lexists(path):
         return None
+    record = read_json_input(path, "cell record", _UnreadableRecord)
+    if not isinstance(record, dict):
+        raise _UnreadableRecord(f"cell record {str(path)!r} holds {type(record).__name__}, not a JSON object")
+    return record
+
+
+def _finished(folder: Path, digest: str | None) -> tuple[dict | None, str | None]:
+    """(the metrics of a completed cell folder that ran the config hashed `digest`, when given, or None;
+    why its records could not be read, or None)."""
     try:
-        if digest is not None and json.loads((folder / CELL_FILE).read_text()).get("config_hash") != digest:
-            return None
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError, AttributeError):
-        return None
+        metrics = _read_record(folder / METRICS_FILE)
+        if metrics is None or digest is None:
+            return metrics, None
+        record = _read_record(folder / CELL_FILE)
+        return (metrics if record is not None and record.get("config_hash") == digest else None), None
+    except _UnreadableRecord as error:
+        return None, str(error)
+
+
+def completed(folder: Path, digest: str | None = None) -> dict | None:
+    """The metrics of a completed cell folder (that ran the config hashed `digest`, when given), or None:
+    also where its records cannot be read, so that the cell runs again."""
+    return _finished(folder, digest)[0]
 
 
 @dataclass(frozen=True)
@@ -127,27 +148,35 @@ class ResumePlan:
 
     reused: tuple[str, ...]  # finished with the same config: kept
     rerun: tuple[str, ...]  # finished, but with another config (or an unrecorded one): run again
-    missing: tuple[str, ...]  # never finished: run
+    missing: tuple[str, ...]  # never finished (or its records unreadable): run
+    unreadable: tuple[str, ...] = ()  # why a cell's records could not be read, one per such cell
 
     def line(self) -> str:
-        return (
+        line = (
             f"resume: {len(self.reused)} cells reused, {len(self.rerun)} rerun (their config changed), "
             f"{len(self.missing)} not finished before"
         )
+        if self.unreadable:
+            more = f" and {len(self.unreadable) - 1} more" if len(self.unreadable) > 1 else ""
+            line += f"; rerun as unreadable: {self.unreadable[0]}{more}"
+        return line
 
 
 def resume_plan(cells: Sequence[Cell], out_dir: Path) -> ResumePlan:
     """Sort a grid's cells by what `resume=True` will do with them in `out_dir`."""
-    reused, rerun, missing = [], [], []
+    reused, rerun, missing, unreadable = [], [], [], []
     for cell in cells:
         folder = Path(out_dir) / cell.name
-        if completed(folder, config_hash(cell.config)) is not None:
+        metrics, problem = _finished(folder, config_hash(cell.config))
+        if problem is not None:
+            unreadable.append(problem)
+        if metrics is not None:
             reused.append(cell.name)
-        elif completed(folder) is not None:
+        elif problem is None and completed(folder) is not None:
             rerun.append(cell.name)
-        else:
+        else:  # never finished, or not readably
             missing.append(cell.name)
-    return ResumePlan(tuple(reused), tuple(rerun), tuple(missing))
+    return ResumePlan(tuple(reused), tuple(rerun), tuple(missing), tuple(unreadable))
 
 
 def run_grid(
