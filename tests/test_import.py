@@ -180,7 +180,11 @@ def test_bad_rows_are_skipped_and_counted_or_refused_by_line(cf_log, tmp_path):
 
     log = edited(cf_log, tmp_path / "holes.csv", blank)
     data, report = import_log(log, "lambert-sas", ImportOptions())
-    assert report.rows_dropped == {"with empty or non-numeric cells": 2} and data.n_transitions == 33
+    assert report.rows_dropped == {
+        "with empty or non-numeric cells": 2,
+        "with values not finite in mjlearn's units": 0,
+    }
+    assert data.n_transitions == 33
     assert report.episode_ends["bad_row"] == 2
     with pytest.raises(LogFileError, match=r"line 5: empty or non-numeric cell in column 'pitch_0tx'"):
         import_log(log, "lambert-sas", ImportOptions(bad_rows="error"))

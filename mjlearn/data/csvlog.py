@@ -1,7 +1,9 @@
 """Numeric CSV logs read by column name: the table every log importer starts from.
 
-Cells that are empty, NaN or not numbers are NaN in `values`; `bad_cells` says where, by file
-line, so an importer can skip such rows (and count them) or refuse the file naming the line.
+Cells that are empty, NaN, infinite or not numbers are NaN in `values`; `bad_cells` says where, by
+file line (and where a cell, finite in the log, is not once converted to mjlearn's units), so an
+importer can skip such rows (and count them) or refuse the file naming the line. A log is read whole,
+so it must be a regular file of at most LOG_MAX_BYTES.
 """
 
 from __future__ import annotations
@@ -18,7 +20,10 @@ from pathlib import Path
 import numpy as np
 
 from mjlearn.errors import LogFileError
-from mjlearn.fileio import missing_input
+from mjlearn.fileio import MiB, read_input
+
+# The largest log read: the shared Crazyflie log is 3 MB; parsed, a CSV takes about 5x its size in memory.
+LOG_MAX_BYTES = 256 * MiB
 
 
 @dataclass(frozen=True, eq=False)
@@ -44,10 +49,13 @@ class CsvTable:
     def _index(self) -> dict[str, int]:
         return {n: i for i, n in enumerate(self.names)}
 
-    def bad_cells(self, names) -> tuple[np.ndarray, dict[int, str]]:
-        """Rows with a NaN cell in any of the columns `names`, and for each such row its first bad column."""
+    def bad_cells(self, names, scale: dict[str, float] | None = None) -> tuple[np.ndarray, dict[int, str]]:
+        """Rows with a NaN cell in any of the columns `names`, or one that is not finite once multiplied
+        by its column's `scale` (a unit conversion), and for each such row its first bad column."""
         columns = [self._index[n] for n in names]
-        bad = ~np.isfinite(self.values[:, columns])
+        factors = np.array([(scale or {}).get(n, 1.0) for n in names])
+        with np.errstate(over="ignore", invalid="ignore"):
+            bad = ~np.isfinite(self.values[:, columns] * factors)
         rows = np.flatnonzero(bad.any(axis=1))
         return rows, {int(r): names[int(np.argmax(bad[r]))] for r in rows}
 
@@ -55,15 +63,14 @@ class CsvTable:
 def read_csv(
     path: str | os.PathLike[str], what: str, check_header: Callable[[tuple[str, ...]], None] | None = None
 ) -> CsvTable:
-    """Read a numeric CSV with a header row. Raises LogFileError for a missing, empty or ragged file.
+    """Read a numeric CSV with a header row. Raises LogFileError for a file that is missing, not a regular
+    file, over LOG_MAX_BYTES, not text, empty or ragged.
 
     `what` names the expected format in messages ("a lambert-sas log"); `check_header(names)` may
     refuse a file by its header before any row is read.
     """
     path = Path(path)
-    if not path.is_file():
-        raise LogFileError(f"log file {str(path)!r} {missing_input(path)}: expected {what} (.csv)")
-    raw = path.read_bytes()
+    raw = read_input(path, "log file", f"{what} (.csv)", LogFileError, LOG_MAX_BYTES)
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError:

@@ -25,6 +25,7 @@ empty). Files written before `channels` existed read back with k = 0.
 from __future__ import annotations
 
 import json
+import math
 import os
 import zipfile
 from collections.abc import Sequence
@@ -36,7 +37,7 @@ import numpy as np
 
 from mjlearn.data.meta import DatasetMeta
 from mjlearn.errors import ConfigError, DatasetError, check_steps
-from mjlearn.fileio import atomic_write, dumps, missing_input
+from mjlearn.fileio import atomic_write, check_input_file, dumps
 from mjlearn.robots.digest import RobotIdentity
 
 FORMAT = "mjlearn.dataset"
@@ -312,8 +313,10 @@ class Dataset:
 
     # -- files -----------------------------------------------------------------------------------
     def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write atomically to `path` (.npz); returns the path."""
+        """Write atomically to `path` (.npz); returns the path. Raises DatasetError, writing nothing, for
+        data that `load` would refuse: a NaN or infinite value, a control period that is not finite."""
         path = Path(path)
+        self._check_finite(path)
         meta = {"format": FORMAT, "version": VERSION, **self.meta.to_json()}
         with atomic_write(path) as handle:
             np.savez(
@@ -327,15 +330,32 @@ class Dataset:
             )
         return path
 
+    def _check_finite(self, path: Path) -> None:
+        """Raise DatasetError naming the first value that is not finite (its array, row and column)."""
+        if not math.isfinite(self.meta.control_dt):
+            raise DatasetError(f"not writing {path.name}: control_dt is {self.meta.control_dt}, not finite")
+        columns = {
+            "states": self.meta.state_variables,
+            "observations": self.meta.variables,
+            "actions": self.meta.action_names,
+            "channels": self.meta.channels,
+        }
+        for name, names in columns.items():
+            values = getattr(self, name)
+            bad = np.argwhere(~np.isfinite(values))
+            if bad.size:
+                row, column = (int(i) for i in bad[0])
+                label = names[column] if column < len(names) else f"column {column}"
+                raise DatasetError(
+                    f"not writing {path.name}: {name} row {row} ({label}) is {values[row, column]}; "
+                    "a dataset holds finite values only"
+                )
+
     @classmethod
     def load(cls, path: str | os.PathLike[str], robot: str | RobotIdentity | None = None) -> Dataset:
         """Read a dataset, refusing missing, corrupt, hostile or foreign files, and another robot's data:
         `robot` is a name, or a RobotIdentity (`Robot.identity`) whose MJCF digest must match too."""
-        path = Path(path)
-        if not path.is_file():
-            raise DatasetError(
-                f"dataset file {str(path)!r} {missing_input(path)}: expected a .npz made by mjlearn collect"
-            )
+        path = check_input_file(path, "dataset file", "a .npz made by mjlearn collect", DatasetError)
         try:
             _check_headers(path)
             with np.load(path, allow_pickle=False) as archive:

@@ -1,13 +1,17 @@
 """Real flight logs into mjlearn datasets, by format: `import_log(path, format, options)`.
 
 Add a format by adding a module with an `import_<format>(path, options) -> (Dataset, ImportReport)`
-function and registering it in FORMATS.
+function and registering it in FORMATS. An importer never stores a value that is not finite: it drops
+(or, with `--on-bad-row error`, refuses) the rows holding one, in the log's units or in mjlearn's, and
+`Dataset.save` refuses any that slipped through.
 """
 
 from __future__ import annotations
 
 import os
 from collections.abc import Callable
+
+import numpy as np
 
 from mjlearn.data.dataset import Dataset
 from mjlearn.data.lambert_sas import FORMAT as LAMBERT_SAS
@@ -29,4 +33,7 @@ def import_log(
     """
     if format not in FORMATS:
         raise UnknownNameError("log format", format, FORMATS)
-    return FORMATS[format](path, options)
+    # Huge logged values may overflow in an importer's checks of the log (a chain break, a _0dx that
+    # disagrees), never in what it stores (above): no warnings for those.
+    with np.errstate(over="ignore", invalid="ignore"):
+        return FORMATS[format](path, options)

@@ -61,6 +61,8 @@ NEGATE = {"crazyflie": ("pitch",)}  # the Crazyflie firmware's pitch sign, by ai
 ACCEL_UNITS = "m/s2"
 LONG_STEP = 1.5  # a step longer than this many control periods is counted as long
 _CHAIN_TOLERANCE = 1e-6  # relative: _1fx of a row and _0tx of the next are the same logged numbers
+EMPTY_CELLS = "with empty or non-numeric cells"  # the reasons a row is dropped (ImportReport.rows_dropped)
+OUT_OF_RANGE = "with values not finite in mjlearn's units"
 
 
 def import_lambert_sas(path, options: ImportOptions) -> tuple[Dataset, ImportReport]:
@@ -83,15 +85,17 @@ def import_lambert_sas(path, options: ImportOptions) -> tuple[Dataset, ImportRep
     if not table.has(STEP_MS) and options.dt is None:
         raise ConfigError(f"{name} has no {STEP_MS!r} column: give the control period with --dt SECONDS")
 
+    # Units: degrees to radians, the accelerometer to m/s^2, the format's sign conventions.
+    accel_units = options.accel_units or ACCEL_UNITS
+    negate = NEGATE.get(airframe(robot), ()) if options.negate is None else options.negate
+    names = [v[1] for v in VARIABLES]
+    factor = np.array([_factor(kind, accel_units) for _, _, kind in VARIABLES])
+    factor *= np.where(np.isin(names, negate), -1.0, 1.0)
+
     used = [INDEX, *columns["x0"], *columns["x1"], *ACTIONS]
     used += [c for c in (STEP_MS, FLIGHT_MS, VBAT_MV) if table.has(c)]
-    bad, first_bad = table.bad_cells(used)
-    if bad.size and options.bad_rows == "error":
-        row = int(bad[0])
-        raise LogFileError(
-            f"{name} line {table.lines[row]}: empty or non-numeric cell in column {first_bad[row]!r} "
-            "(use --on-bad-row skip to drop such rows)"
-        )
+    scale = dict(zip([*columns["x0"], *columns["x1"]], [*factor, *factor]))
+    bad, rows_dropped = _bad_rows(table, used, scale, options.bad_rows)
     keep = np.ones(table.values.shape[0], dtype=bool)
     keep[bad] = False
     rows = np.flatnonzero(keep)
@@ -140,13 +144,7 @@ def import_lambert_sas(path, options: ImportOptions) -> tuple[Dataset, ImportRep
     ends = [str(reasons[s - 1]) for s in stops[:-1]] + ["end_of_log"]
     flight_of_run = np.cumsum(np.concatenate([[0], new_flight[starts[1:] - 1]]))
 
-    # Units: degrees to radians, the accelerometer to m/s^2, the format's sign conventions.
-    accel_units = options.accel_units or ACCEL_UNITS
-    negate = NEGATE.get(airframe(robot), ()) if options.negate is None else options.negate
-    names = [v[1] for v in VARIABLES]
-    factor = np.array([_factor(kind, accel_units) for _, _, kind in VARIABLES])
-    factor *= np.where(np.isin(names, negate), -1.0, 1.0)
-    x0, x1 = x0 * factor, x1 * factor
+    x0, x1 = x0 * factor, x1 * factor  # finite: rows that would not be are bad rows (_bad_rows)
     angles = np.array([kind == "angle" for _, _, kind in VARIABLES])
     x0[:, angles], x1[:, angles] = wrap_angle(x0[:, angles]), wrap_angle(x1[:, angles])
 
@@ -213,7 +211,7 @@ def import_lambert_sas(path, options: ImportOptions) -> tuple[Dataset, ImportRep
         format=FORMAT,
         robot=robot,
         rows=int(table.values.shape[0]),
-        rows_dropped={"with empty or non-numeric cells": int(bad.size)},
+        rows_dropped=rows_dropped,
         flights=int(flight_of_run[-1]) + 1,
         episodes=len(episodes),
         transitions=int(rows.size),
@@ -272,6 +270,30 @@ def _columns(table: CsvTable) -> dict[str, list[str]]:
     if missing:
         raise LogFileError(f"{table.path.name} lacks required column(s): {', '.join(missing)}")
     return found
+
+
+def _bad_rows(
+    table: CsvTable, used: list[str], scale: dict[str, float], policy: str
+) -> tuple[np.ndarray, dict[str, int]]:
+    """The rows to drop, and how many for each reason: a cell in `used` that is empty, not a number or
+    not finite, or one not finite once converted to mjlearn's units (`scale`: 1e308 g is inf in m/s^2).
+    With `policy` "error", raise LogFileError naming the first such cell's line and column instead."""
+    empty, empty_at = table.bad_cells(used)
+    bad, bad_at = table.bad_cells(used, scale)  # the empty ones and the ones out of range
+    if bad.size and policy == "error":
+        row = int(bad[0])
+        if row in empty_at:
+            problem = f"empty or non-numeric cell in column {empty_at[row]!r}"
+        else:
+            column = bad_at[row]
+            problem = (
+                f"{column} is {table.column(column)[row]:g}, which is not finite once converted to "
+                f"mjlearn's units (x {abs(scale[column]):g})"
+            )
+        raise LogFileError(
+            f"{table.path.name} line {table.lines[row]}: {problem} (use --on-bad-row skip to drop such rows)"
+        )
+    return bad, {EMPTY_CELLS: int(empty.size), OUT_OF_RANGE: int(bad.size - empty.size)}
 
 
 def _action_range(options: ImportOptions, robot: str) -> tuple[float, float]:
