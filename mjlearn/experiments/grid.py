@@ -157,8 +157,8 @@ class ResumePlan:
             f"{len(self.missing)} not finished before"
         )
         if self.unreadable:
-            more = f" and {len(self.unreadable) - 1} more" if len(self.unreadable) > 1 else ""
-            line += f"; rerun as unreadable: {self.unreadable[0]}{more}"
+            more = f" (and {len(self.unreadable) - 1} more)" if len(self.unreadable) > 1 else ""
+            line += f"; {len(self.unreadable)} with unreadable records, rerun: {self.unreadable[0]}{more}"
         return line
 
 
