@@ -11,7 +11,7 @@ import argparse
 from mjlearn import suite
 from mjlearn.cli.args import check_seed
 from mjlearn.controllers.policy import PolicyController
-from mjlearn.controllers.policy_file import read_policy_file
+from mjlearn.controllers.policy_file import policy_robot
 from mjlearn.controllers.registry import CONTROLLERS, FILE_CONTROLLERS, make_controller
 from mjlearn.controllers.timing import TimedController
 from mjlearn.errors import ConfigError, check_positive
@@ -59,7 +59,7 @@ def main(args: argparse.Namespace) -> int:
         )
     robot_name = args.robot
     if robot_name is None:
-        robot_name = read_policy_file(args.policy)[0]["robot"] if args.policy else "crazyflie"
+        robot_name = policy_robot(args.policy) if args.policy else "crazyflie"
     robot = load_robot(robot_name)
     seconds = robot.param("episode_seconds") if args.seconds is None else args.seconds
     check_positive("--seconds", seconds)
