@@ -10,6 +10,9 @@ from lambert_logs import crazyflie_log
 from model_data import one_torch_thread  # noqa: F401  (one torch thread: the cores are shared)
 
 from mjlearn.cli import main
+from mjlearn.errors import ConfigError
+from mjlearn.evaluation.statistics import wilson_interval
+from mjlearn.experiments.model_comparison import ModelComparisonConfig, parse_specs, summarise
 
 
 @pytest.fixture(scope="module")
@@ -85,6 +88,8 @@ def test_compare_models_writes_the_table_the_results_and_the_plot(imported, tmp_
     assert test_flights == 3 and results["data"]["train"]["flights"] == 5
     rows = {r["name"]: r for r in results["rows"]}
     assert rows["mlp"]["seeds"] == 2 and rows["lstsq"]["vs_lstsq"] == 0.0
+    assert rows["mlp"]["n"] == 2 and rows["mlp"]["success_rate"] == 1.0 and rows["mlp"]["failures"] == {}
+    assert (rows["lstsq"]["n"], rows["lstsq"]["deterministic"]) == (1, True)  # fitted once, not 2 seeds
     assert rows["calibrated"]["model"] == "physics"
     assert rows["physics"]["one_step_mean"]["mean"] < 1e-9  # the simulated log: the simulator is exact
     assert set(rows["mlp"]["kstep"]) == {"5"} and rows["mlp"]["kstep"]["5"]["mean"]["mean"] > 0
@@ -93,9 +98,45 @@ def test_compare_models_writes_the_table_the_results_and_the_plot(imported, tmp_
     cell = next(c for c in results["cells"] if c["label"] == "calibrated")
     assert cell["fit"]["identified"]["thrust"] == pytest.approx(1.0, abs=1e-6)  # the MJCF's own thrust
     table = (out / "table.md").read_text()
-    assert "| model | seeds | one-step rates (gyro) | one-step attitude | one-step accelerations |" in table
-    assert "| mlp | 2/2 |" in table and "Share of the real one-step change explained" in table
+    assert "| model | fits ok | 95 % CI | one-step rates (gyro) | one-step attitude |" in table
+    assert "| mlp | 2/2 | 0.34-1.00 |" in table and "| lstsq | 1/1 | deterministic |" in table
+    assert "Share of the real one-step change explained" in table
     assert table in printed and (out / "kstep.png").stat().st_size > 0
+    _a_diverged_fit_counts_as_a_failure(results)
+
+
+def _a_diverged_fit_counts_as_a_failure(results: dict) -> None:
+    """One MLP fit's 5-step rollout made NaN, as a diverging model's does: it stays in n, as a failure,
+    and the errors are those of the other fit alone (never an average with the broken one)."""
+    config = ModelComparisonConfig(models=parse_specs(["lstsq", "mlp"], []), horizon=5, report_k=(5,))
+    cells = [c for c in results["cells"] if c["label"] in ("lstsq", "mlp")]
+    broken, kept = [c for c in cells if c["label"] == "mlp"]
+    broken["kstep"]["rmse"]["gx"][4] = float("nan")
+    rows = {r["name"]: r for r in summarise(cells, results["data"]["variables"], config)}
+    mlp = rows["mlp"]
+    assert (mlp["n"], mlp["success"], mlp["nonfinite"], mlp["failures"]) == (2, 1, 1, {"nonfinite": 1})
+    assert mlp["one_step_mean"]["median"] == kept["one_step"]["mean_nmse"] and mlp["one_step_mean"]["n"] == 1
+    assert mlp["success_ci95"] == pytest.approx(list(wilson_interval(1, 2)))
+
+
+@pytest.mark.parametrize(
+    "flags, gist",
+    [
+        (["--history", "0,0"], "argument --history: 0 is given twice in '0,0'"),
+        (["--history", "0,3,00"], "argument --history: 0 is given twice"),
+        (["--channels", "vbat,vbat"], "argument --channels: 'vbat' is given twice"),
+        (["--models", "lstsq,mlp,lstsq"], "argument --models: 'lstsq' is given twice"),
+    ],
+)
+def test_a_value_repeated_in_a_comma_list_is_refused(imported, tmp_path, capsys, flags, gist):
+    out = tmp_path / "cmp"
+    with pytest.raises(SystemExit) as exited:
+        main(["compare-models", "--data", str(imported), "--out", str(out), *flags])
+    err = capsys.readouterr().err.strip()
+    assert exited.value.code == 2 and len(err.splitlines()) == 1 and gist in err, err
+    assert not out.exists()
+    with pytest.raises(ConfigError, match="--history: 0 is given twice"):  # the API refuses it too
+        ModelComparisonConfig(models=parse_specs(["lstsq"], []), histories=(0, 0))
 
 
 @pytest.mark.parametrize(
@@ -103,7 +144,7 @@ def test_compare_models_writes_the_table_the_results_and_the_plot(imported, tmp_
     [
         (["--models", "lstsq,nosuch"], "unknown model 'nosuch'"),
         (["--models", "lstsq", "--model-option", "mlp:epochs=3"], "no model or label 'mlp' in --models"),
-        (["--models", "lstsq,lstsq"], "model labels must be unique"),
+        (["--models", "lstsq,mlp@lstsq"], "model labels must be unique"),
         (["--models", "lstsq", "--split", "0.5,0.5"], "--split expects three fractions"),
         (["--models", "lstsq", "--channels", "rpm"], "takes channel(s) ['rpm'] as input"),
         (["--models", "lstsq,mlp@"], "expected NAME or NAME@LABEL, the label not empty"),

@@ -151,6 +151,8 @@ def test_a_diverged_model_is_a_failed_flight_with_its_reason(finished):
     assert "training diverged" in diverged["error"]
     row = next(r for r in results["rows"] if r["axes"] == {"model": "mlp", "model.lr": 1e6, "noise": 0.0})
     assert (row["success"], row["seeds"], row["failures"]) == (0, 1, {"error": 1})
+    assert (row["n"], row["success_rate"], row["rms_median"], row["nonfinite"]) == (1, 0.0, None, 0)
+    assert results["study"]["seed_list"] == [0] and results["study"]["seed_set"] == "tuning"
     table = (finished / "table.md").read_text()
     assert "| mlp | 1000000 | 0 | 0/1 | 0.00-0.79 |" in table and "error 1 |" in table
     assert "| oracle | — | 0.01 | 1/1 |" in table  # the oracle has no learning rate
@@ -234,6 +236,9 @@ def test_dry_run_lists_cells_and_runs_none(tmp_path, capsys):
         (("--vary", "model=lstsq,mpl"), "unknown model 'mpl'"),
         (("--vary", "explore_episodes=0,1"), "explore_episodes must be a whole number >= 1"),
         (("--seeds", "0"), "--seeds must be >= 1, got 0"),
+        (("--seeds", "report", "--seed", "3"), "--seed 3 with --seeds report"),
+        (("--seeds", "1,1"), "--seeds 1,1: seed 1 is given twice"),
+        (("--seeds", "evens"), "--seeds expects report, tuning, a count N or seeds and ranges"),
     ],
 )
 def test_bad_input_is_one_line_exit_2_and_nothing_started(tmp_path, capsys, argv, gist):
@@ -330,8 +335,10 @@ def test_a_controller_axis_tabulates_flights_without_a_planner(tmp_path, capsys)
 def test_the_figure_title_names_the_fixed_robot_and_the_flight_length_when_given():
     from mjlearn.experiments.study_outputs import figure_title
 
-    assert (
-        figure_title(study("--robot", "crazyflie", "--vary", "noise=0,0.01")) == "crazyflie hover (3 seeds)"
-    )
+    report = study("--robot", "crazyflie", "--vary", "noise=0,0.01")
+    assert figure_title(report) == "crazyflie hover (20 report seeds)"
     given = study("--robot", "crazyflie", "--seconds", "2", "--vary", "noise=0,0.01", "--seeds", "2")
-    assert figure_title(given) == "crazyflie hover (2 seeds, 2 s flights)"
+    assert figure_title(given) == "crazyflie hover (2 tuning seeds, 2 s flights)"
+    assert (
+        figure_title(study("--vary", "noise=0,0.01", "--seeds", "5000-5002")) == "ionocraft hover (3 seeds)"
+    )

@@ -20,6 +20,7 @@ from mjlearn.cli.args import (
     resolve_threads,
 )
 from mjlearn.experiments.config import CompareConfig, RunConfig
+from mjlearn.experiments.protocol import DEFAULT_SEEDS, parse_seeds
 
 HELP = (
     "compare models x planners on robots over seeds (a preset of study); writes table.md, results.json, "
@@ -47,7 +48,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "flies mpc for a policy; lqr needs lstsq or the oracle, pid the oracle)",
     )
     parser.add_argument(
-        "--seeds", type=int, default=d.seeds, help="seeds per combination (default: %(default)s)"
+        "--seeds",
+        default=DEFAULT_SEEDS,
+        help="seeds per combination: report (1000-1019), tuning (0-9), a count N (0..N-1) or a list "
+        "like 0,3,5-9 (default: %(default)s; docs/protocol.md)",
     )
     parser.add_argument("--task", default=d.task)
     parser.add_argument(
@@ -70,6 +74,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     from mjlearn.experiments.compare import OUTPUTS, compare
 
+    seeds = parse_seeds(args.seeds)
     resolve_threads(args, "compare")
     base = RunConfig(
         video=False,
@@ -91,7 +96,7 @@ def main(args: argparse.Namespace) -> int:
         planners=args.planners,
         controllers=args.controllers,
         policy_options=parse_options(args.policy_option, "--policy-option"),
-        seeds=args.seeds,
+        seeds=len(seeds),
         task=args.task,
         base=base,
         model_options=parse_options(args.model_option, "--model-option"),
@@ -99,7 +104,9 @@ def main(args: argparse.Namespace) -> int:
     options = grid_options(args)
     check_outputs(args.out, *(Path(name) for name in OUTPUTS))  # every cell is checked in compare()
     command = shlex.join(["mjlearn", *args._argv])
-    compare(config, args.out, options, log=lambda line: print(line, file=sys.stderr), command=command)
+    compare(
+        config, args.out, options, log=lambda line: print(line, file=sys.stderr), command=command, seeds=seeds
+    )
     print((args.out / "table.md").read_text(), end="")
     print(
         f"wrote {args.out / 'table.md'}, {args.out / 'results.json'}, {args.out / 'compare.png'}, {args.out / 'index.html'}"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from mjlearn.cli.args import add_thread_flags, names, parse_options, resolve_threads
+from mjlearn.cli.args import add_thread_flags, distinct, names, parse_options, resolve_threads
 from mjlearn.errors import EXIT_FAILED, ConfigError
 
 HELP = "compare dynamics models on a dataset's held-out flights; writes table.md, results.json, kstep.png"
@@ -23,7 +23,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--history", type=_ints, default=(0,), help="comma-separated history lengths K (default: 0)"
     )
-    parser.add_argument("--seeds", type=int, default=3, help="seeds per random model (default: 3)")
+    parser.add_argument(
+        "--seeds",
+        type=int,
+        default=3,
+        help="seeds per random model; a deterministic one (lstsq, physics) is fitted once (default: 3)",
+    )
     parser.add_argument(
         "--split",
         default="0.65,0.1,0.25",
@@ -93,9 +98,10 @@ def main(args: argparse.Namespace) -> int:
 
 def _ints(text: str) -> tuple[int, ...]:
     try:
-        return tuple(int(v) for v in text.split(","))
+        values = tuple(int(v) for v in text.split(","))
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected comma-separated whole numbers, got {text!r}") from None
+    return distinct(values, text)
 
 
 def _fractions(text: str) -> tuple[float, float, float]:

@@ -13,6 +13,7 @@ from pathlib import Path
 from mjlearn.cli import run as run_cli
 from mjlearn.cli.args import add_grid_flags, check_outputs, grid_options, parse_options, resolve_threads
 from mjlearn.errors import EXIT_ENVIRONMENT
+from mjlearn.experiments.protocol import DEFAULT_SEEDS, parse_seeds
 
 HELP = (
     "vary any run settings (--vary FIELD=V1,V2,...) over seeds; writes results.json, table.md, "
@@ -40,7 +41,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "planner.KEY, and its values (';' between values that hold commas); repeatable",
     )
     parser.add_argument(
-        "--seeds", type=int, default=3, help="seeds per combination, from --seed (default: %(default)s)"
+        "--seeds",
+        default=DEFAULT_SEEDS,
+        help="seeds per combination: report (1000-1019), tuning (0-9), a count N (from --seed, default 0) "
+        "or a list like 0,3,5-9 (default: %(default)s; docs/protocol.md)",
     )
     first = len(parser._actions)
     run_cli.add_config_arguments(parser)  # every `mjlearn run` flag: the fixed base of every cell
@@ -79,6 +83,7 @@ def study_from_args(args: argparse.Namespace):
     from mjlearn.experiments.study import StudyConfig, parse_axis
 
     given = _given_flags(args)
+    seeds = parse_seeds(str(args.seeds), args.seed if "seed" in given else None)
     resolve_threads(args, "study")
     args.threads = None
     args.no_video = not args.video
@@ -96,7 +101,7 @@ def study_from_args(args: argparse.Namespace):
     )
     return StudyConfig(
         axes=axes,
-        seeds=args.seeds,
+        seeds=seeds,
         base=base,
         fixed=tuple(sorted(given)),
         model_options=options,

@@ -22,8 +22,9 @@ from mjlearn.experiments.study_outputs import OUTPUTS as STUDY_OUTPUTS
 OUTPUTS = (*STUDY_OUTPUTS, "compare.png")  # results.json first removed, then written last
 
 
-def study_of(config: CompareConfig) -> StudyConfig:
-    """The study a comparison is: robot x model (the oracle added) x planner, over seeds."""
+def study_of(config: CompareConfig, seeds: tuple[int, ...] | None = None) -> StudyConfig:
+    """The study a comparison is: robot x model (the oracle added) x planner, over `seeds` (None:
+    config.seeds seeds from config.base.seed; the CLI passes the protocol's report seeds by default)."""
     models = config.models if ORACLE in config.models else (*config.models, ORACLE)
     options = config.all_model_options
     base = dataclasses.replace(
@@ -37,17 +38,17 @@ def study_of(config: CompareConfig) -> StudyConfig:
         axes.append(Axis("controller", config.controllers))
     return StudyConfig(
         axes=tuple(axes),
-        seeds=config.seeds,
+        seeds=config.seeds if seeds is None else seeds,
         base=base,
         model_options=options,
         policy_options=config.policy_options,
     )
 
 
-def cells(config: CompareConfig) -> list[Cell]:
+def cells(config: CompareConfig, seeds: tuple[int, ...] | None = None) -> list[Cell]:
     """One cell per robot x (models + oracle) x planner x seed, named ROBOT-MODEL-PLANNER-seedK, each
     config resolved. Raises MjlearnError for any name or value no cell can run."""
-    return [c.cell for c in study_cells(study_of(config))]
+    return [c.cell for c in study_cells(study_of(config, seeds))]
 
 
 def compare(
@@ -56,14 +57,16 @@ def compare(
     options: GridOptions = GridOptions(),
     log=None,
     command: str | None = None,
+    seeds: tuple[int, ...] | None = None,
 ) -> list[dict]:
-    """Run the comparison's study and write its outputs and compare.png into out_dir; return the rows.
+    """Run the comparison's study over `seeds` (as `study_of`) and write its outputs and compare.png
+    into out_dir; return the rows.
 
     With `options.resume`, `log` (a callable taking a line) hears how many cells are reused and how
     many are rerun because their config changed; results.json records the same under "resume".
     """
     return run_study(
-        study_of(config),
+        study_of(config, seeds),
         Path(out_dir),
         options,
         command=command,

@@ -4,9 +4,13 @@ Every model x history x seed is fitted on the same split by whole flights (train
 test, or a separate test file) and judged on the held-out flights: one-step normalised MSE per
 variable and per group, and open-loop k-step NMSE (fed the true actions and channels) at every k up
 to the horizon, from the same start points for every model. Models whose fit does not depend on the
-seed (lstsq, physics) run once. A model may appear twice under different options: `NAME@LABEL`, with
-`LABEL:KEY=VALUE` options. Results are written after every cell, so an interrupted comparison keeps
-what it finished.
+seed (lstsq, physics) run once: one fit, not seeds. A model may appear twice under different options:
+`NAME@LABEL`, with `LABEL:KEY=VALUE` options. Results are written after every cell, so an interrupted
+comparison keeps what it finished.
+
+A row is n fits: success k/n with a 95 % Wilson interval, and the median and inter-quartile range of
+every error over the successful fits. A fit that raised ("error") or whose one-step or k-step errors are
+NaN or infinite ("nonfinite": it diverged) is a failure, counted in n, never dropped.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ import dataclasses
 import math
 import sys
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +29,7 @@ import numpy as np
 from mjlearn.data import Dataset
 from mjlearn.errors import ConfigError, MjlearnError, check_seed
 from mjlearn.evaluation import kstep, kstep_data, one_step, plot_kstep, variable_groups
+from mjlearn.evaluation.statistics import finite, quartiles, success_summary
 from mjlearn.fileio import atomic_write, remove_outputs, write_json
 from mjlearn.models import MODELS, make_model, model_class
 
@@ -69,6 +75,10 @@ class ModelComparisonConfig:
         for k in self.histories:
             if not isinstance(k, int) or isinstance(k, bool) or k < 0:
                 raise ConfigError(f"--history values must be whole numbers >= 0, got {k!r}")
+        for flag, values in (("--history", self.histories), ("--channels", self.channels)):
+            repeated = [v for i, v in enumerate(values) if v in values[:i]]
+            if repeated:  # a repeat would fit the same cell twice and count it as two seeds
+                raise ConfigError(f"{flag}: {repeated[0]!r} is given twice")
         if not isinstance(self.seeds, int) or self.seeds < 1:
             raise ConfigError(f"--seeds must be a whole number >= 1, got {self.seeds!r}")
         check_seed(self.split_seed, "--split-seed")
@@ -230,20 +240,26 @@ def split(
 
 
 def summarise(cells: list[dict], variables, config: ModelComparisonConfig) -> list[dict]:
-    """One row per label x history: means and spreads over seeds of every reported number."""
+    """One row per label x history over its fits: n, success k/n (95 % Wilson interval), failures by
+    reason, and each error's spread (mean, std, median, IQR) over the successful fits."""
     groups = variable_groups(variables)
     rows = []
     keys = list(dict.fromkeys((c["label"], c["model"], c["history"]) for c in cells))
     baseline = _baseline(cells)
     for label, model, k in keys:
         runs = [c for c in cells if (c["label"], c["history"]) == (label, k)]
-        ok = [c for c in runs if "error" not in c]
+        outcomes = [failure_reason(c) for c in runs]
+        ok = [c for c, reason in zip(runs, outcomes) if reason is None]
         row = {
             "name": label if len(config.histories) == 1 else f"{label} h={k}",
             "label": label,
             "model": model,
             "history": k,
             "seeds": len(runs),
+            "deterministic": not MODELS[model].seeded,  # fitted once: one fit, not a seed
+            **success_summary([reason is None for reason in outcomes]),
+            "failures": dict(Counter(reason for reason in outcomes if reason)),
+            "nonfinite": outcomes.count("nonfinite"),
             "errors": [c["error"] for c in runs if "error" in c],
             "seconds": _spread(c["seconds"] for c in runs),
             "one_step": {v: _spread(c["one_step"]["nmse"][v] for c in ok) for v in variables},
@@ -270,6 +286,15 @@ def summarise(cells: list[dict], variables, config: ModelComparisonConfig) -> li
     return rows
 
 
+def failure_reason(cell: dict) -> str | None:
+    """Why a fit failed (None if it did not): "error" when it raised, "nonfinite" when any of its
+    one-step or k-step errors is NaN or infinite (a diverged fit or rollout)."""
+    if "error" in cell:
+        return "error"
+    errors = [*cell["one_step"]["mse"].values(), *(e for v in cell["kstep"]["rmse"].values() for e in v)]
+    return None if all(finite(e) for e in errors) else "nonfinite"
+
+
 def sim_to_real(rows: list[dict], variables) -> list[dict]:
     """For physics-based rows: per variable, the share of the real one-step change's variance the
     prediction explains (1 - NMSE; negative: worse than predicting the average change)."""
@@ -294,27 +319,35 @@ def markdown(record: dict, config: ModelComparisonConfig) -> str:
     lines = [
         f"Held-out: {test['flights']} flights, {test['episodes']} episodes, {test['transitions']} transitions "
         f"(train {data['train']['flights']} flights, validation {data['validation']['flights']}); "
-        "NMSE = MSE / variance of the true change, mean ± std over seeds.",
+        "NMSE = MSE / variance of the true change, median [inter-quartile range] over the fits that "
+        "succeeded; a fit that raised or diverged (NaN or infinite errors) is a failure, counted in n. "
+        "A deterministic model is fitted once.",
         "",
-        "| model | seeds | one-step "
+        "| model | fits ok | 95 % CI | one-step "
         + " | one-step ".join(GROUP_TITLES.get(g, g) for g in groups)
         + " | one-step mean | vs lstsq | "
         + " | ".join(f"{k}-step mean" for k in ks)
         + " |",
-        "|---" * (4 + len(groups) + len(ks)) + "|",
+        "|---" * (5 + len(groups) + len(ks)) + "|",
     ]
     for r in rows:
-        cells = [r["name"], f"{r['seeds'] - len(r['errors'])}/{r['seeds']}"]
+        low, high = r["success_ci95"]
+        cells = [r["name"], _outcome(r), "deterministic" if r["deterministic"] else f"{low:.2f}-{high:.2f}"]
         cells += [_fmt(r["one_step_groups"][g]) for g in groups]
         cells += [_fmt(r["one_step_mean"]), "-" if r["vs_lstsq"] is None else f"{100 * r['vs_lstsq']:+.1f} %"]
         cells += [_fmt(r["kstep"][k]["mean"]) for k in ks]
         lines.append("| " + " | ".join(cells) + " |")
     variables = data["variables"]
-    lines += ["", "One-step NMSE per variable:", "", "| model | " + " | ".join(variables) + " |"]
+    lines += [
+        "",
+        "One-step NMSE per variable (median over the fits that succeeded):",
+        "",
+        "| model | " + " | ".join(variables) + " |",
+    ]
     lines.append("|---" * (1 + len(variables)) + "|")
     for r in rows:
         lines.append(
-            "| " + " | ".join([r["name"], *(_fmt(r["one_step"][v], std=False) for v in variables)]) + " |"
+            "| " + " | ".join([r["name"], *(_fmt(r["one_step"][v], iqr=False) for v in variables)]) + " |"
         )
     if record["sim_to_real"]:
         lines += [
@@ -361,9 +394,9 @@ def _baseline(cells: list[dict]) -> float | None:
     values = [
         c["one_step"]["mean_nmse"]
         for c in cells
-        if c["model"] == BASELINE and c["history"] == 0 and "error" not in c
+        if c["model"] == BASELINE and c["history"] == 0 and failure_reason(c) is None
     ]
-    return float(np.mean(values)) if values else None
+    return _mean(values)
 
 
 def _curve(ok: list[dict]) -> dict | None:
@@ -378,23 +411,40 @@ def _curve(ok: list[dict]) -> dict | None:
 
 
 def _mean(values) -> float | None:
-    kept = [v for v in values if v is not None and np.isfinite(v)]
+    """The mean of the finite values (None where a variable's change is too small to normalise by)."""
+    kept = [v for v in values if finite(v)]
     return float(np.mean(kept)) if kept else None
 
 
 def _spread(values) -> dict:
-    kept = np.asarray([v for v in values if v is not None and np.isfinite(v)], dtype=float)
-    if kept.size == 0:
-        return {"mean": None, "std": None}
-    return {"mean": float(kept.mean()), "std": float(kept.std())}
+    """Mean, std, median and inter-quartile range of the finite values (None for each when none)."""
+    kept = [float(v) for v in values if finite(v)]
+    spread = quartiles(kept)
+    if not kept:
+        return {"mean": None, "std": None, "median": None, "iqr": None, "n": 0}
+    return {
+        "mean": float(np.mean(kept)),
+        "std": float(np.std(kept)),
+        "median": spread["median"],
+        "iqr": [spread["q1"], spread["q3"]],
+        "n": spread["n"],
+    }
 
 
-def _fmt(spread: dict, std: bool = True) -> str:
-    if spread["mean"] is None:
+def _outcome(row: dict) -> str:
+    """The fits-ok cell: k/n, and the failures by reason."""
+    failures = ", ".join(f"{reason} {n}" for reason, n in sorted(row["failures"].items()))
+    return f"{row['success']}/{row['n']}" + (f" ({failures})" if failures else "")
+
+
+def _fmt(spread: dict, iqr: bool = True) -> str:
+    """A spread as its median, with the inter-quartile range when there are several values."""
+    if spread["median"] is None:
         return "-"
-    if not std or not spread["std"]:
-        return f"{spread['mean']:.3f}"
-    return f"{spread['mean']:.3f} ± {spread['std']:.3f}"
+    if not iqr or spread["n"] < 2:
+        return f"{spread['median']:.3f}"
+    low, high = spread["iqr"]
+    return f"{spread['median']:.3f} [{low:.3f}, {high:.3f}]"
 
 
 def _fit_summary(history: dict) -> dict:

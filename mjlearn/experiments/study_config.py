@@ -2,7 +2,8 @@
 
 An axis is a `RunConfig` field (`explore_episodes`, `obs`, `noise`, `robot`, `model`, ...), a model
 option (`model.epochs`) or a planner option (`planner.samples`), with the values it takes. A study
-crosses every axis and runs each combination over `seeds` seeds from `base.seed`; each cell is one
+crosses every axis and runs each combination over `seeds` (the protocol's report seeds unless told
+otherwise: docs/protocol.md); each cell is one
 `mjlearn run` (without video unless the base asks for it) in `OUT/cells/NAME/`.
 
 A cell that does not depend on an axis drops it: the oracle needs no data, so it runs once per
@@ -19,17 +20,19 @@ import itertools
 import json
 import re
 import typing
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
 from mjlearn.dynamics import is_oracle
-from mjlearn.errors import MAX_SEED, ConfigError, UnknownNameError
+from mjlearn.errors import MAX_SEED, ConfigError, UnknownNameError, check_seed
 from mjlearn.experiments.config import PLANNER_FREE, POLICY_CONTROLLERS, RunConfig
 from mjlearn.experiments.grid import Cell
+from mjlearn.experiments.protocol import REPORT_SEEDS
 
 MODEL_PREFIX, PLANNER_PREFIX = "model.", "planner."
 NOT_AXES = {  # RunConfig fields a study sets another way
-    "seed": "a study runs --seeds N seeds from --seed",
+    "seed": "a study runs every seed of --seeds",
     "model_options": "vary one model option as an axis model.KEY",
     "planner_options": "vary one planner option as an axis planner.KEY",
     "policy_options": "fixed with --policy-option; each policy takes those it has",
@@ -126,7 +129,9 @@ class StudyConfig:
     """A study: axes crossed, over seeds, on a base run config."""
 
     axes: tuple[Axis, ...] = ()  # what varies (none: the base over seeds)
-    seeds: int = 3  # seeds base.seed .. base.seed + seeds - 1 per combination
+    # the seeds each combination flies; a count N stands for base.seed .. base.seed + N - 1 (and is
+    # replaced by that tuple on construction)
+    seeds: tuple[int, ...] | int = tuple(REPORT_SEEDS)
     base: RunConfig = dataclasses.field(default_factory=lambda: RunConfig(video=False))  # the fixed rest
     fixed: tuple[str, ...] = ()  # fields (and model./planner. options) given explicitly: never axes
     # fixed model options, each given to the models of the study that have it (None: the base's own)
@@ -135,10 +140,7 @@ class StudyConfig:
     policy_options: tuple[tuple[str, object], ...] | None = None
 
     def __post_init__(self) -> None:
-        if not isinstance(self.seeds, int) or isinstance(self.seeds, bool) or self.seeds < 1:
-            raise ConfigError(f"--seeds must be >= 1, got {self.seeds!r}")
-        if self.base.seed + self.seeds - 1 > MAX_SEED:
-            raise ConfigError(f"--seed {self.base.seed} + --seeds {self.seeds} runs past seed {MAX_SEED}")
+        object.__setattr__(self, "seeds", self._seed_tuple())
         fields = [a.field for a in self.axes]
         for field in fields:
             if fields.count(field) > 1:
@@ -151,6 +153,24 @@ class StudyConfig:
                     f"--vary {field} and {flag} both set {field}: make it an axis or a fixed flag, not both"
                 )
         self._check_options()
+
+    def _seed_tuple(self) -> tuple[int, ...]:
+        """The seeds as a tuple (a count from base.seed expanded); raises ConfigError."""
+        seeds = self.seeds
+        if isinstance(seeds, int) and not isinstance(seeds, bool):
+            if seeds < 1:
+                raise ConfigError(f"--seeds must be >= 1, got {seeds!r}")
+            if self.base.seed + seeds - 1 > MAX_SEED:
+                raise ConfigError(f"--seed {self.base.seed} + --seeds {seeds} runs past seed {MAX_SEED}")
+            return tuple(range(self.base.seed, self.base.seed + seeds))
+        if not isinstance(seeds, tuple | list) or not seeds:
+            raise ConfigError(f"--seeds must be a count >= 1 or a list of seeds, got {seeds!r}")
+        for seed in seeds:
+            check_seed(seed, "--seeds")
+        repeated = sorted(seed for seed, n in Counter(seeds).items() if n > 1)
+        if repeated:
+            raise ConfigError(f"--seeds: seed {repeated[0]} is given twice")
+        return tuple(seeds)
 
     @property
     def fixed_model_options(self) -> tuple[tuple[str, object], ...]:
@@ -240,7 +260,7 @@ def cells(study: StudyConfig) -> list[StudyCell]:
     out: dict[str, StudyCell] = {}
     fields = [a.field for a in study.axes]
     for values in itertools.product(*(a.values for a in study.axes)):
-        for seed in range(study.base.seed, study.base.seed + study.seeds):
+        for seed in study.seeds:
             cell = _cell(study, dict(zip(fields, values)), seed)
             known = out.get(cell.name)
             if known is not None and known.config != cell.config:

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import mjlearn
 from mjlearn.evaluation.study_plots import plot_curves, plot_heatmap
+from mjlearn.experiments.protocol import seed_set
 from mjlearn.experiments.study_config import StudyConfig
 from mjlearn.experiments.study_page import write_page
 from mjlearn.experiments.study_table import (
@@ -33,18 +34,23 @@ def study_json(study: StudyConfig, command: str | None) -> dict:
     return {
         "command": command,
         "axes": [{"field": a.field, "values": list(a.values)} for a in study.axes],
-        "seeds": study.seeds,
+        "seeds": len(study.seeds),  # how many; seed_list says which, seed_set from which set
+        "seed_list": list(study.seeds),
+        "seed_set": seed_set(study.seeds),
         "base": study.base.to_json(),
         "mjlearn_version": mjlearn.__version__,
     }
 
 
 def figure_title(study: StudyConfig) -> str:
-    """What the figures hold besides their axes: the fixed robot and task (unless varied), the seeds."""
+    """What the figures hold besides their axes: the fixed robot and task (unless varied), the seeds
+    (how many, and from which protocol set)."""
     fixed = [getattr(study.base, f) for f in ("robot", "task") if f not in [a.field for a in study.axes]]
     varied = any(a.field == "seconds" for a in study.axes)
     seconds = "" if varied or study.base.seconds is None else f", {study.base.seconds:g} s flights"
-    seeds = f"{study.seeds} seed{'s' if study.seeds != 1 else ''}"
+    named = seed_set(study.seeds)
+    kind = f"{named} " if named in ("report", "tuning") else ""
+    seeds = f"{len(study.seeds)} {kind}seed{'s' if len(study.seeds) != 1 else ''}"
     return f"{' '.join(Path(str(v)).stem for v in fixed)} ({seeds}{seconds})".strip()
 
 

@@ -38,7 +38,7 @@ def _link(folder: Path, name: str, file: str, text: str) -> str:
 
 def _cell_html(folder: Path, record: dict) -> str:
     name, metrics = record["name"], record["metrics"]
-    if metrics.get("success"):
+    if failure_reason(metrics) is None:
         verdict = f"success, RMS {metrics['pos_rms_m'] * 100:.2f} cm"
     elif "error" in metrics:
         verdict = f'<span class="failed">error: {html.escape(metrics["error"])}</span>'

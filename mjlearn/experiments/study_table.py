@@ -1,7 +1,8 @@
 """A study's numbers: one record per cell, one row per combination over its seeds, and the table.
 
 A row's success is k of n seeds with a 95 % Wilson interval; a cell that raised counts as a failed
-flight (end reason "error", with its message), never as a missing one.
+flight (end reason "error", with its message), never as a missing one, and so does a flight whose RMS
+is NaN or infinite ("nonfinite"), whatever else it reports (docs/protocol.md).
 """
 
 from __future__ import annotations
@@ -9,10 +10,11 @@ from __future__ import annotations
 from collections import Counter
 
 from mjlearn.dynamics import is_oracle
-from mjlearn.evaluation.statistics import quartiles, wilson_interval
+from mjlearn.evaluation.statistics import finite, quartiles, success_summary
 from mjlearn.experiments.study_config import NAMED_AXES, StudyCell, StudyConfig
 
 NOT_APPLICABLE = "—"  # an axis the combination's cells do not depend on (the oracle on data size)
+RMS_KEYS = ("pos_rms_m", "tilt_rms_rad")  # a flight with either non-finite failed
 
 
 def records(grid: list[StudyCell], results: dict[str, dict]) -> list[dict]:
@@ -42,18 +44,25 @@ def records(grid: list[StudyCell], results: dict[str, dict]) -> list[dict]:
     return out
 
 
+def nonfinite(metrics: dict) -> bool:
+    """Whether a flown cell's position or tilt RMS is NaN or infinite (it diverged)."""
+    return "error" not in metrics and not all(finite(metrics.get(k)) for k in RMS_KEYS)
+
+
 def failure_reason(metrics: dict) -> str | None:
     """Why a flight failed (None if it succeeded): the loop's end reason, "strayed" when it flew the whole
-    time but left the task's bound, or "error" when the cell raised."""
+    time but left the task's bound, "nonfinite" when it claims success with a NaN or infinite RMS, or
+    "error" when the cell raised."""
     if metrics.get("success"):
-        return None
+        return "nonfinite" if nonfinite(metrics) else None
     reason = metrics.get("end_reason", "error")
     return "strayed" if reason == "time_limit" else reason
 
 
 def summarise(cell_records: list[dict]) -> list[dict]:
-    """One row per combination, over its seeds: success k/n with a 95 % Wilson interval, position and
-    tilt RMS over the successful seeds, seconds aloft, MPC latency and data over all that flew."""
+    """One row per combination, over its seeds: n, success k/n with a 95 % Wilson interval, position
+    and tilt RMS over the successful seeds (`rms_median`, `rms_iqr`: the position's), seconds aloft, MPC
+    latency and data over all that flew; every failure counted by reason, `nonfinite` the diverged."""
     groups: dict[tuple, list[dict]] = {}
     for record in cell_records:
         groups.setdefault(tuple(record["axes"].items()), []).append(record)
@@ -61,16 +70,17 @@ def summarise(cell_records: list[dict]) -> list[dict]:
     for axes, group in groups.items():
         metrics = [r["metrics"] for r in group]
         flown = [m for m in metrics if "error" not in m]
-        won = [m for m in flown if m.get("success")]
-        low, high = wilson_interval(len(won), len(metrics))
+        won = [m for m in flown if failure_reason(m) is None]
+        position = quartiles(m["pos_rms_m"] for m in won)
         rows.append(
             {
                 "axes": dict(axes),
                 "seeds": len(metrics),
-                "success": len(won),
-                "success_rate": len(won) / len(metrics),
-                "success_ci95": [low, high],
-                "pos_rms_m": quartiles(m["pos_rms_m"] for m in won),
+                **success_summary([failure_reason(m) is None for m in metrics]),
+                "rms_median": position["median"],
+                "rms_iqr": None if position["median"] is None else [position["q1"], position["q3"]],
+                "nonfinite": sum(map(nonfinite, metrics)),
+                "pos_rms_m": position,
                 "tilt_rms_rad": quartiles(m["tilt_rms_rad"] for m in won),
                 "seconds_aloft": quartiles(m["seconds_aloft"] for m in flown),
                 "mpc_ms_median": quartiles(m.get("mpc_ms_median") for m in flown),  # MPC flights only
