@@ -33,6 +33,7 @@ if ! "$PYTHON" -c "import torch" >/dev/null 2>&1; then
     "$PYTHON" -m pip install -q "torch==2.13.0+cpu" --extra-index-url https://download.pytorch.org/whl/cpu
   fi
 fi
-"$PYTHON" -m pip install -q -e ".[dev,ray,gym,tensorboard]"
+# the clients extra, then mbrl-lib without its pins (they would replace gymnasium 1.x; docs/clients.md)
+"$PYTHON" -m pip install -q -e ".[dev,ray,gym,tensorboard,clients]" && "$PYTHON" -m pip install -q --no-deps "mbrl==0.2.0"
 command -v pyenv >/dev/null 2>&1 && pyenv rehash  # make the new `mjlearn` command visible
 echo "setup: done ($("$PYTHON" -c 'import torch, mujoco; print("torch", torch.__version__, "mujoco", mujoco.__version__)'))"
