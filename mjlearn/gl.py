@@ -8,6 +8,11 @@ raises `RenderBackendError` naming both, while physics still works.
 
 mujoco reads MUJOCO_GL once, when it is imported: a program that imports mujoco before mjlearn (and
 sets no MUJOCO_GL) gets a clear error on its first render instead of a GL failure deep inside mujoco.
+
+A MUJOCO_GL that mujoco or dm_control would refuse (`MUJOCO_GL=bogus`: both raise on import, so not
+even physics would run) is set aside: rendering is disabled for mujoco's import, every verb that renders
+nothing works, and the first render (or `check_video`, before any work) raises `RenderBackendError`
+naming the value and the valid ones. The value is kept in MJLEARN_INVALID_MUJOCO_GL for child processes.
 """
 
 from __future__ import annotations
@@ -20,6 +25,11 @@ import sys
 from mjlearn.errors import EnvironmentIOError
 
 _HEADLESS = ("egl", "osmesa")
+_BACKENDS = (*_HEADLESS, "glfw")  # what a user may choose
+# MUJOCO_GL values that mujoco and dm_control both accept: the backends, glfw's synonyms, and "off"
+_GLFW_SYNONYMS = ("on", "enable", "enabled", "true", "1")
+_DISABLED = ("off", "disable", "disabled", "false", "0")
+_INVALID = "MJLEARN_INVALID_MUJOCO_GL"  # an unusable MUJOCO_GL the user set, kept for child processes
 # Whether mujoco was imported before a backend was chosen, so that it will not see our choice.
 _MUJOCO_IMPORTED_FIRST = "mujoco" in sys.modules and not os.environ.get("MUJOCO_GL")
 
@@ -73,7 +83,19 @@ def _osmesa_works() -> bool:
 
 
 def select_backend() -> str | None:
-    """Set MUJOCO_GL (and PYOPENGL_PLATFORM) unless the user already did; return the backend or None."""
+    """Set MUJOCO_GL (and PYOPENGL_PLATFORM) unless the user already did; return the backend or None.
+
+    A user's MUJOCO_GL is lower-cased (mujoco accepts "EGL", dm_control does not); one neither accepts
+    is replaced by "disable" (see the module docstring) and None returned."""
+    requested = os.environ.get("MUJOCO_GL", "").strip().lower()
+    if requested and requested not in (*_BACKENDS, *_GLFW_SYNONYMS, *_DISABLED):
+        os.environ[_INVALID] = os.environ["MUJOCO_GL"]
+        os.environ["MUJOCO_GL"] = "disable"
+        return None
+    if requested:
+        os.environ["MUJOCO_GL"] = requested
+        if requested not in _DISABLED:
+            os.environ.pop(_INVALID, None)  # a parent's bad value, overridden by a good one
     chosen = os.environ.get("MUJOCO_GL") or (
         os.environ.get("PYOPENGL_PLATFORM") if os.environ.get("PYOPENGL_PLATFORM") in _HEADLESS else None
     )
@@ -90,8 +112,19 @@ def select_backend() -> str | None:
 
 
 def require_backend() -> str:
-    """The GL backend in use, or a clear error when neither EGL nor OSMesa could be found."""
+    """The GL backend in use, or a clear error when neither EGL nor OSMesa could be found, the user's
+    MUJOCO_GL is not a backend, or rendering is disabled."""
     backend = os.environ.get("MUJOCO_GL")
+    valid = ", ".join(_BACKENDS)
+    if _INVALID in os.environ:
+        raise RenderBackendError(
+            f"MUJOCO_GL={os.environ[_INVALID]!r} is not an OpenGL backend: set it to one of {valid} "
+            "(or unset it for mjlearn to choose EGL, else OSMesa)"
+        )
+    if backend in _DISABLED:
+        raise RenderBackendError(
+            f"rendering is disabled by MUJOCO_GL={backend}: set it to one of {valid}, or unset it"
+        )
     if not backend:
         raise RenderBackendError(
             "no headless OpenGL backend: EGL (libEGL, e.g. Debian's libegl1 + libegl-mesa0) did not "

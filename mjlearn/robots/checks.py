@@ -1,7 +1,8 @@
 """What an MJCF must have to be a flying robot: compiles, a positive timestep, gravity pointing down,
-finite `<custom>` values, one free body, four thrust actuators on sites that can lift it and set thrust,
-roll and pitch independently, an IMU site with its sensors. Each check raises RobotSpecError naming
-what is wrong.
+every number finite and within MuJoCo's bounds (`check_values`: masses, inertias, positions, gears,
+ctrlranges, ... and the `<custom>` values), one free body, four thrust actuators on sites that can
+lift it and set thrust, roll and pitch independently, an IMU site with its sensors. Each check raises
+RobotSpecError naming what is wrong, and the field.
 """
 
 from __future__ import annotations
@@ -12,8 +13,23 @@ import mujoco
 import numpy as np
 
 from mjlearn.errors import RobotSpecError
+from mjlearn.robots.digest import DEFINING_ARRAYS, DEFINING_OPTIONS
 
 IMU_SENSORS = ("gyro", "accelerometer", "framequat")
+# MuJoCo's mjMAXVAL: a larger control, force or acceleration counts as a diverged simulation (MuJoCo
+# warns and resets it), so no number a robot is built from may exceed it
+MJ_MAXVAL = 1e10
+# array prefix -> the MJCF element its rows belong to (a dof's row: its joint's)
+_ELEMENTS = {
+    "body": mujoco.mjtObj.mjOBJ_BODY,
+    "jnt": mujoco.mjtObj.mjOBJ_JOINT,
+    "dof": mujoco.mjtObj.mjOBJ_JOINT,
+    "geom": mujoco.mjtObj.mjOBJ_GEOM,
+    "site": mujoco.mjtObj.mjOBJ_SITE,
+    "actuator": mujoco.mjtObj.mjOBJ_ACTUATOR,
+    "sensor": mujoco.mjtObj.mjOBJ_SENSOR,
+}
+_FIELDS = {"body_ipos": "inertial pos", "body_iquat": "inertial quat", "body_inertia": "inertia"}
 
 
 def free_body(model: mujoco.MjModel, path: Path) -> int:
@@ -74,6 +90,46 @@ def check_options(model: mujoco.MjModel, path: Path) -> None:
         )
 
 
+def check_values(model: mujoco.MjModel, path: Path) -> None:
+    """Every number that defines the robot (the options and arrays the MJCF digest hashes) finite and
+    within +-MJ_MAXVAL, refused naming the element and field (MuJoCo only warns about a NaN in the XML,
+    and a NaN gear or an infinite ctrlrange would otherwise surface as a failed SVD or "no thrust")."""
+    for name in DEFINING_OPTIONS:
+        values = np.asarray(getattr(model.opt, name), dtype=float)
+        why = _out_of_bounds(values)
+        if why:
+            raise RobotSpecError(f"{path.name}: <option {name}> {values.tolist()} {why}")
+    for name in DEFINING_ARRAYS:
+        values = getattr(model, name, None)
+        if values is None or values.dtype.kind != "f" or name.startswith("numeric_"):  # numerics: own check
+            continue
+        for row, row_values in enumerate(values.reshape(len(values), -1) if values.size else ()):
+            why = _out_of_bounds(row_values)
+            if why:
+                raise RobotSpecError(f"{path.name}: {_element(model, name, row)} {row_values.tolist()} {why}")
+
+
+def _out_of_bounds(values: np.ndarray) -> str:
+    """Why these values cannot define a robot ("" when they can)."""
+    if np.isnan(values).any():
+        return "holds NaN: every number of a robot must be finite"
+    if np.isinf(values).any():
+        return "is infinite: every number of a robot must be finite"
+    if values.size and np.abs(values).max() > MJ_MAXVAL:
+        return f"exceeds {MJ_MAXVAL:g} in magnitude, where MuJoCo counts a simulation as diverged"
+    return ""
+
+
+def _element(model: mujoco.MjModel, array: str, row: int) -> str:
+    """The MJCF element and field of row `row` of a compiled-model array ("actuator 'thrust_1' gear")."""
+    prefix, _, field = array.partition("_")
+    element = int(model.dof_jntid[row]) if prefix == "dof" else row
+    kind = _ELEMENTS[prefix]
+    name = mujoco.mj_id2name(model, kind, element) or f"#{element}"
+    tag = kind.name.removeprefix("mjOBJ_").lower()
+    return f"{tag} {name!r} {_FIELDS.get(array, field)}"
+
+
 def check_numerics(model: mujoco.MjModel, path: Path) -> None:
     """Every `<custom><numeric>` value finite (MuJoCo only warns about a NaN in the XML)."""
     for i in range(model.nnumeric):
@@ -83,6 +139,22 @@ def check_numerics(model: mujoco.MjModel, path: Path) -> None:
             raise RobotSpecError(
                 f"{path.name}: <custom><numeric name={model.numeric(i).name!r}> must be finite, "
                 f"got {values.tolist()}"
+            )
+
+
+def check_wrench(
+    mixer: np.ndarray, ctrl_low: np.ndarray, ctrl_high: np.ndarray, names: list[str], path: Path
+) -> None:
+    """Each actuator's force and torques at the ends of its ctrlrange within MJ_MAXVAL: a gear and a
+    ctrlrange each in bounds may still multiply to a wrench MuJoCo would count as diverged."""
+    reach = np.abs(mixer) * np.maximum(np.abs(ctrl_low), np.abs(ctrl_high))
+    for column, name in enumerate(names):
+        largest = float(reach[:, column].max())
+        if not largest <= MJ_MAXVAL:
+            raise RobotSpecError(
+                f"{path.name}: actuator {name!r} at the end of its ctrlrange gives a force or torque of "
+                f"{largest:.3g}, beyond {MJ_MAXVAL:g}, where MuJoCo counts a simulation as diverged: "
+                f"lower its gear or ctrlrange"
             )
 
 

@@ -10,12 +10,18 @@ added or renamed, each change recorded in `Completion.notes` (`mjlearn robots` p
 - a `track` camera following the body, scaled to its size, when the file has none of that name.
 Sites, sensors and cameras are massless and exert nothing: a rollout of the completed model equals one
 of the file's own model bit for bit (tests check it).
+
+MuJoCo's warnings while parsing and compiling ("XML contains a 'NaN'") are collected in
+`Completion.warnings` rather than printed: a bad number is refused later in one line naming its field
+(robots.checks), and a robot that loads re-issues them as Python warnings.
 """
 
 from __future__ import annotations
 
 import copy
 import functools
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -42,6 +48,7 @@ class Completion:
 
     spec: mujoco.MjSpec  # the completed spec: final (edits after the first compile are not seen)
     notes: tuple[str, ...]  # what was added or renamed, in words
+    warnings: tuple[str, ...] = ()  # MuJoCo's warnings on the file, collected instead of printed
 
     def compile(self) -> mujoco.MjModel:
         """A fresh model of the spec: a copy of its one compilation (~10x cheaper than compiling again,
@@ -52,7 +59,8 @@ class Completion:
     @functools.cached_property
     def _compiled(self) -> mujoco.MjModel:
         try:
-            return self.spec.compile()
+            with mujoco_warnings():  # the file's own again, already in `warnings`
+                return self.spec.compile()
         except ValueError as error:
             raise RobotSpecError(f"MJCF does not compile: {' '.join(str(error).split())}") from None
 
@@ -62,12 +70,32 @@ def complete(path: Path) -> Completion:
 
     Raises RobotSpecError when the file does not parse or has no single free joint.
     """
+    with mujoco_warnings() as warnings:
+        try:
+            spec = mujoco.MjSpec.from_file(str(path))
+            spec.compile()  # the file's own errors first, in MuJoCo's words
+        except ValueError as error:
+            message = " ".join(str(error).split())
+            raise RobotSpecError(f"MJCF file {path.name!r} does not compile: {message}") from None
+        notes = _completed(spec, path)
+    return Completion(spec=spec, notes=notes, warnings=tuple(dict.fromkeys(warnings)))
+
+
+@contextmanager
+def mujoco_warnings() -> Iterator[list[str]]:
+    """MuJoCo's warnings inside the block, collected into the list it yields instead of printed on
+    stderr (MuJoCo's own handler is restored after)."""
+    caught: list[str] = []
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(caught.append)
     try:
-        spec = mujoco.MjSpec.from_file(str(path))
-        spec.compile()  # the file's own errors first, in MuJoCo's words
-    except ValueError as error:
-        message = " ".join(str(error).split())
-        raise RobotSpecError(f"MJCF file {path.name!r} does not compile: {message}") from None
+        yield caught
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
+def _completed(spec: mujoco.MjSpec, path: Path) -> tuple[str, ...]:
+    """Complete the spec in place; the notes saying what was added or renamed."""
     free = [j for j in spec.joints if j.type == mujoco.mjtJoint.mjJNT_FREE]
     if len(free) != 1:
         raise RobotSpecError(
@@ -79,7 +107,7 @@ def complete(path: Path) -> Completion:
     site = _imu_site(spec, body, notes)
     _imu_sensors(spec, site, path, notes)
     _track_camera(spec, body, notes)
-    return Completion(spec=spec, notes=tuple(notes))
+    return tuple(notes)
 
 
 def _imu_site(spec: mujoco.MjSpec, body, notes: list[str]):

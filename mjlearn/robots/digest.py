@@ -25,8 +25,9 @@ import numpy as np
 
 from mjlearn.errors import MjlearnError
 
-# Option fields and MjModel arrays that define the dynamics, sensors and robot parameters.
-_OPTIONS = (
+# Option fields and MjModel arrays that define the dynamics, sensors and robot parameters (what the
+# digest hashes, and what robots.checks.check_values requires finite and within MuJoCo's bounds).
+DEFINING_OPTIONS = (
     "timestep",
     "gravity",
     "wind",
@@ -40,7 +41,7 @@ _OPTIONS = (
     "disableflags",
     "enableflags",
 )
-_ARRAYS = (
+DEFINING_ARRAYS = (
     "body_parentid",
     "body_pos",
     "body_quat",
@@ -113,9 +114,9 @@ def _canonical(value) -> bytes:
 def mjcf_digest(model: mujoco.MjModel) -> str:
     """sha256 (hex) of the compiled model's defining content (see the module docstring)."""
     sha = hashlib.sha256()
-    for name in _OPTIONS:
+    for name in DEFINING_OPTIONS:
         sha.update(name.encode() + _canonical(getattr(model.opt, name)))
-    for name in _ARRAYS:
+    for name in DEFINING_ARRAYS:
         if hasattr(model, name):
             sha.update(name.encode() + _canonical(getattr(model, name)))
     for kind, count in _NAMED:

@@ -54,6 +54,19 @@ DEFAULT_PARAMS: dict[str, tuple[float, ...]] = {
     "motor_tau_range": (0.0, 0.0),  # relative (min, max): each motor's time constant, per episode
 }
 REALISM_KEYS = tuple(DEFAULT_PARAMS)[tuple(DEFAULT_PARAMS).index("control_latency") :]
+TASK_KEYS = tuple(DEFAULT_PARAMS)[: tuple(DEFAULT_PARAMS).index("control_latency")]
+# task keys that must be > 0 (the others: >= 0); tilt_limit also <= pi
+_POSITIVE = (
+    "control_timestep",
+    "hover_height",
+    "flight_box",
+    "tilt_limit",
+    "length_scale",
+    "episode_seconds",
+)
+_POSITIVE += ("hover_bound",)
+MAX_SUBSTEPS = 10_000  # physics steps per control step (the shipped robots take 10)
+MAX_EPISODE_STEPS = 10_000_000  # control steps per episode: over a day at 100 Hz
 RANGE_KEYS = ("mass_range", "inertia_range", "thrust_gain_range", "motor_tau_range")
 _PER_AXIS = ("gyro_noise", "gyro_bias", "accel_noise", "accel_bias")
 
@@ -118,14 +131,15 @@ def read_params(
 def check_params(params: dict[str, tuple[float, ...]], physics_dt: float, path: Path) -> None:
     """Refuse realism values that cannot describe a robot, in one line naming the key and the file.
 
-    Raises RobotSpecError for a negative or fractional latency, a negative noise or bias, a wrong number
-    of values, an IMU period that is not a whole number of physics steps, or a range with min > max
-    (or one that would make a factor <= 0).
+    Raises RobotSpecError for a task parameter out of range (`_check_task_params`), a negative or
+    fractional latency, a negative noise or bias, a wrong number of values, an IMU period that is not a
+    whole number of physics steps, or a range with min > max (or one that would make a factor <= 0).
     """
 
     def refuse(key: str, why: str) -> None:
         raise RobotSpecError(f"{path.name}: <numeric name={key!r}> {why}, got {list(params[key])}")
 
+    _check_task_params(params, refuse)
     for key in REALISM_KEYS:
         values = params[key]
         expected = len(DEFAULT_PARAMS[key])
@@ -153,3 +167,26 @@ def check_params(params: dict[str, tuple[float, ...]], physics_dt: float, path: 
             refuse(key, "must be (min, max) with min <= max")
         if low <= -1:
             refuse(key, "must keep the factor 1 + min > 0 (min > -1)")
+
+
+def _check_task_params(params: dict[str, tuple[float, ...]], refuse) -> None:
+    """The task's numbers (hover point, flight box, noises, episode length) finite and in range, the
+    defaults scaled to the robot's size included (a huge robot could scale them to inf)."""
+    for key in TASK_KEYS:
+        values = params[key]
+        expected = len(DEFAULT_PARAMS[key])
+        if len(values) != expected:
+            refuse(key, f"needs {expected} value{'s' if expected > 1 else ''}")
+        if not all(math.isfinite(v) for v in values):
+            refuse(key, "must be finite")
+        if key in _POSITIVE and min(values) <= 0:
+            refuse(key, "must be > 0")
+        if min(values) < 0:
+            refuse(key, "must be >= 0")
+    if params["tilt_limit"][0] > math.pi:
+        refuse("tilt_limit", "must be at most pi radians")
+    steps = params["episode_seconds"][0] / params["control_timestep"][0]
+    if steps < 1:
+        refuse("episode_seconds", f"must be at least one control step ({params['control_timestep'][0]} s)")
+    if steps > MAX_EPISODE_STEPS:
+        refuse("episode_seconds", f"must be at most {MAX_EPISODE_STEPS} control steps")

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import os
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,13 +26,22 @@ from mjlearn.robots.checks import (
     check_mixer,
     check_numerics,
     check_options,
+    check_values,
+    check_wrench,
     free_body,
     thrust_actuators,
 )
 from mjlearn.robots.complete import Completion, complete
 from mjlearn.robots.digest import RobotIdentity, mjcf_digest
 from mjlearn.robots.mixer import missing_directions, thrust_mixer, yaw_dependence
-from mjlearn.robots.params import REALISM_KEYS, check_params, read_params, robot_size, scaled_defaults
+from mjlearn.robots.params import (
+    MAX_SUBSTEPS,
+    REALISM_KEYS,
+    check_params,
+    read_params,
+    robot_size,
+    scaled_defaults,
+)
 
 MODELS_XML = Path(os.environ.get("MJLEARN_MODELS_XML", Path(__file__).resolve().parents[2] / "models_xml"))
 
@@ -146,6 +156,7 @@ def load_robot(name_or_path: str | os.PathLike[str]) -> Robot:
 def _robot_from_path(path: Path) -> Robot:
     completion = complete(path)
     model = completion.compile()
+    check_values(model, path)
     check_options(model, path)
     check_numerics(model, path)
     body_id = free_body(model, path)
@@ -158,6 +169,11 @@ def _robot_from_path(path: Path) -> Robot:
     physics_dt = float(model.opt.timestep)
     control_dt = params["control_timestep"][0]
     substeps = control_dt / physics_dt
+    if substeps > MAX_SUBSTEPS:
+        raise RobotSpecError(
+            f"{path.name}: control_timestep {control_dt} s is {substeps:.3g} physics steps of {physics_dt} s; "
+            f"at most {MAX_SUBSTEPS} are allowed (each control step would take that many MuJoCo steps)"
+        )
     if substeps < 1 or abs(substeps - round(substeps)) > 1e-6:
         raise RobotSpecError(
             f"{path.name}: control_timestep {control_dt} s is not a whole number of physics steps "
@@ -170,7 +186,10 @@ def _robot_from_path(path: Path) -> Robot:
             f"{path.name}: <numeric name='motor_tau_range'> varies the motors' time constant, but the "
             f'actuators have no filter dynamics (dyntype="filter" dynprm="tau")'
         )
+    ctrl_low = model.actuator_ctrlrange[actuators, 0].copy()
+    ctrl_high = model.actuator_ctrlrange[actuators, 1].copy()
     mixer = thrust_mixer(model, body_id, actuators)
+    check_wrench(mixer, ctrl_low, ctrl_high, [model.actuator(i).name for i in actuators], path)
     missing = missing_directions(mixer)
     if missing:
         raise RobotSpecError(
@@ -178,8 +197,6 @@ def _robot_from_path(path: Path) -> Robot:
             f"({'; '.join(missing)}): a flying robot needs four actuated directions, thrust, roll and "
             f"pitch among them (actuators {[model.actuator(i).name for i in actuators]})"
         )
-    ctrl_low = model.actuator_ctrlrange[actuators, 0].copy()
-    ctrl_high = model.actuator_ctrlrange[actuators, 1].copy()
     check_mixer(mixer, ctrl_high, mass * gravity, path)
     hover = np.linalg.lstsq(mixer, np.array([mass * gravity, 0.0, 0.0, 0.0]), rcond=None)[0]
     if np.any(hover < ctrl_low) or np.any(hover > ctrl_high):
@@ -191,6 +208,8 @@ def _robot_from_path(path: Path) -> Robot:
         array.setflags(write=False)
     inertia = model.body_inertia[body_id].copy()
     inertia.setflags(write=False)
+    for message in completion.warnings:  # collected while parsing; the robot is sound, so shown now
+        warnings.warn(f"{path.name}: MuJoCo: {message}", RuntimeWarning, stacklevel=2)
     return Robot(
         name=path.stem,
         xml_path=path,
