@@ -2,8 +2,13 @@
 
 Episode i draws its seeds (task initial state, controller noise, sensor noise) from
 `SeedSequence(config.seed, spawn_key=(i,))`, so the same config gives a bit-identical dataset and
-episode i does not depend on how many episodes are asked for. Ctrl-C stops collection cleanly: the
-episodes finished so far are returned (the CLI then writes them).
+episode i does not depend on how many episodes are asked for (`mjlearn run` draws its other flights
+from other spawn keys: `mjlearn.experiments.seeds`). With `robot_seed` a randomising robot is one
+airframe, drawn once from that seed and flown in every episode (`airframe`); without it each episode
+draws its own (domain randomisation). A closed-loop explorer (the PID of `pid-noise`) flies on what
+the robot's sensors give: the observation set's reading when it is the 12-state, else the robot's own
+full-state sensors beside it (the loop's `estimate`). Ctrl-C stops collection cleanly: the episodes
+finished so far are returned (the CLI then writes them).
 """
 
 from __future__ import annotations
@@ -26,8 +31,8 @@ from mjlearn.fileio import dumps
 from mjlearn.loop import run_episode
 from mjlearn.open_loop_episodes import OpenLoopRunner
 from mjlearn.recorder import Recorder
-from mjlearn.robots import load_robot
-from mjlearn.robots.variation import PhysicsDraw
+from mjlearn.robots import Robot, load_robot
+from mjlearn.robots.variation import PhysicsDraw, draw_physics
 from mjlearn.sensors import ObservationModel
 
 
@@ -46,6 +51,8 @@ class CollectConfig:
     rate_hz: float | None = None  # sensor rate (zero-order hold); None: the robot's imu_rate for sets that
     # read the IMU, else every control step
     seed: int = 0  # base seed; episode i uses SeedSequence(seed, spawn_key=(i,))
+    robot_seed: int | None = None  # a randomising robot's airframe, flown in every episode; None: each
+    # episode draws its own physics
     task: str = "hover"  # task whose initial states and termination the episodes use
     fast: bool = False  # step open-loop controllers (random, uniform) in batches through mujoco.rollout
     sim_threads: int | None = None  # MuJoCo threads of the batched path; None: all cores
@@ -63,8 +70,12 @@ class CollectConfig:
             raise ConfigError(f"sensor noise std must be finite and >= 0, got {self.noise!r}")
         if self.rate_hz is not None and not (np.isfinite(self.rate_hz) and self.rate_hz > 0):
             raise ConfigError(f"measurement rate must be a number of Hz > 0, got {self.rate_hz!r}")
-        if not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
-            raise ConfigError(f"seed must be a whole number >= 0, got {self.seed!r}")
+        for name in ("seed", "robot_seed"):
+            value = getattr(self, name)
+            if name == "robot_seed" and value is None:
+                continue
+            if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 0:
+                raise ConfigError(f"{name} must be a whole number >= 0, got {value!r}")
         if self.controller not in EXPLORATION:
             raise UnknownNameError("exploration controller", self.controller, EXPLORATION)
         if self.task not in suite.TASKS:
@@ -100,10 +111,26 @@ class CollectSummary:
         ]
 
 
-def episode_seeds(seed: int, episode: int) -> tuple[int, int, int]:
-    """(task, controller, sensor) seeds of one episode."""
-    task, controller, sensor = np.random.SeedSequence(seed, spawn_key=(episode,)).generate_state(3)
+def stream_seeds(seed: int, key: tuple[int, ...]) -> tuple[int, int, int]:
+    """(task, controller, sensor) seeds of the episode with SeedSequence spawn key `key` under `seed`."""
+    task, controller, sensor = np.random.SeedSequence(seed, spawn_key=key).generate_state(3)
     return int(task), int(controller), int(sensor)
+
+
+def episode_seeds(seed: int, episode: int) -> tuple[int, int, int]:
+    """(task, controller, sensor) seeds of exploration episode `episode`."""
+    return stream_seeds(seed, (episode,))
+
+
+def airframe(robot: Robot, robot_seed: int) -> PhysicsDraw:
+    """The robot with seed `robot_seed`: one draw of a randomising robot's physics ranges (mass,
+    inertia, each motor's gain and time constant), the same in every episode it flies."""
+    return draw_physics(robot, np.random.RandomState(robot_seed))
+
+
+def task_options(robot: Robot, robot_seed: int | None) -> dict:
+    """The task's keyword arguments for one airframe (`robot_seed`), or none for per-episode draws."""
+    return {} if robot_seed is None else {"physics": airframe(robot, robot_seed)}
 
 
 def collect(config: CollectConfig, progress: bool = False) -> tuple[Dataset, CollectSummary]:
@@ -112,7 +139,7 @@ def collect(config: CollectConfig, progress: bool = False) -> tuple[Dataset, Col
     `progress` shows a tqdm bar on stderr. Ctrl-C returns the episodes finished so far.
     """
     robot = load_robot(config.robot)
-    env = suite.load(config.robot, config.task)
+    env = suite.load(config.robot, config.task, task_kwargs=task_options(robot, config.robot_seed))
     observer = ObservationModel.for_robot(robot, config.obs, config.noise, config.rate_hz)
     sigma = getattr(make_controller(config.controller, robot, sigma=config.sigma), "sigma", 0.0)
     recorder = Recorder(
@@ -155,6 +182,9 @@ def collect(config: CollectConfig, progress: bool = False) -> tuple[Dataset, Col
 
 def _fly_loop(config: CollectConfig, env, observer: ObservationModel, recorder: Recorder, bar) -> None:
     seconds = config.steps * env.control_timestep()
+    # a closed-loop explorer flies on the robot's own sensors of the 12-state (unused where the
+    # observation set is the 12-state: the loop's estimate is then that reading)
+    estimator = None if config.controller in OPEN_LOOP else ObservationModel.for_robot(env.task.robot)
     for i in range(config.episodes):
         task_seed, controller_seed, sensor_seed = episode_seeds(config.seed, i)
         env.task.seed(task_seed)
@@ -162,7 +192,13 @@ def _fly_loop(config: CollectConfig, env, observer: ObservationModel, recorder: 
             config.controller, env.task.robot, sigma=config.sigma, seed=controller_seed
         )
         run_episode(
-            env, controller, [recorder], seconds=seconds, observer=observer, observer_seed=sensor_seed
+            env,
+            controller,
+            [recorder],
+            seconds=seconds,
+            observer=observer,
+            observer_seed=sensor_seed,
+            estimator=estimator,
         )
         bar.update(1)
 

@@ -11,6 +11,14 @@ the task placed, stays applied). With `compute_delay`, a decision that took long
 periods of wall time lands k steps later still, as on a robot whose planner is slower than its control
 rate. Each observation carries the actions already decided but not yet applied (`pending_actions`,
 (latency, 4), in the order they will act), so a controller that knows the robot can predict through them.
+
+A controller sees only what the robot's sensors give (`controller_view`): the sensors' reading
+(`measured`: the observer's, by default the robot file's own full-state sensors), the 12-state as the
+robot's sensors give it (`estimate`: `measured` itself when the observer reads the 12-state, else
+the `estimator`'s reading) and its own pending actions. The true state (`state`) joins them on an
+ideal robot, whose sensors are exact; the simulator's truth (`physics`, `physics_params`, the raw
+true IMU) reaches only a controller that says it needs it (`privileged = True`: the oracle MPC).
+Callbacks (recorders, video, metrics: the lab's instruments) see the whole observation.
 """
 
 from __future__ import annotations
@@ -25,6 +33,7 @@ import numpy as np
 from dm_control.rl import control
 
 from mjlearn.errors import ActionError, ConfigError
+from mjlearn.state import STATE_NAMES
 
 END_REASONS = ("time_limit", "tilt", "left_box", "physics_divergence", "invalid_action", "interrupted")
 
@@ -55,11 +64,64 @@ class Transition:
 
 
 class Controller(Protocol):
-    """Chooses actions. `reset` at each episode start; `act` once per control step."""
+    """Chooses actions. `reset` at each episode start; `act` once per control step, on what the robot's
+    sensors give (`controller_view`). A controller with a true `privileged` attribute (the oracle MPC)
+    is handed the whole observation, the simulator's truth included."""
 
     def reset(self) -> None: ...
 
     def act(self, observation: Mapping[str, np.ndarray]) -> np.ndarray: ...
+
+
+SENSED = ("measured", "estimate", "pending_actions")  # what any controller may read
+IDEAL_SENSED = (*SENSED, "state")  # on an ideal robot, whose sensors read the true state exactly
+
+
+class PrivilegedObservationError(KeyError):
+    """A controller read what no sensor of the robot gives (the true state of a realistic robot, the
+    simulator's state): a bug in that controller, which should read `measured` or `estimate`, or say
+    it is privileged."""
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0])
+
+
+class SensorView(Mapping):
+    """The observation as a controller may read it: the `allowed` entries of the loop's observation."""
+
+    def __init__(self, observation: Mapping[str, np.ndarray], allowed: tuple[str, ...], robot: str):
+        self._observation, self._allowed, self._robot = observation, allowed, robot
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        if key in self._allowed and key in self._observation:
+            return self._observation[key]
+        if key in self._observation:
+            raise PrivilegedObservationError(
+                f"a controller read {key!r}, which no sensor of {self._robot} gives: it sees "
+                f"{', '.join(k for k in self._allowed if k in self._observation)} (set privileged = True "
+                "only for a controller that plans on the simulator's truth, as the oracle MPC does)"
+            )
+        raise KeyError(key)
+
+    def __iter__(self):
+        return (key for key in self._allowed if key in self._observation)
+
+    def __len__(self) -> int:
+        return sum(1 for _ in self)
+
+
+def observation_key(observation: Mapping[str, np.ndarray], sensor: str) -> str:
+    """The entry a controller reads by default: the loop's `sensor` entry ("measured", "estimate") in a
+    flight, else "state" (a controller called directly on a state, outside the loop)."""
+    return sensor if sensor in observation else "state"
+
+
+def controller_view(observation: Mapping[str, np.ndarray], controller, robot) -> Mapping[str, np.ndarray]:
+    """What `controller` may read of `observation` on `robot` (None: a task without one, whose sensors
+    the loop cannot know, so the whole observation): the whole of it for a privileged controller."""
+    if robot is None or getattr(controller, "privileged", False):
+        return observation
+    return SensorView(observation, IDEAL_SENSED if robot.is_ideal else SENSED, robot.name)
 
 
 @runtime_checkable
@@ -140,6 +202,25 @@ def robot_latency(env: control.Environment) -> int:
     return int(getattr(robot, "control_latency", 0))
 
 
+def estimator_seed(observer_seed: int | None) -> int | None:
+    """The `estimator`'s sensor seed: its own stream beside the observer's (None: fresh entropy)."""
+    if observer_seed is None:
+        return None
+    return int(np.random.SeedSequence(observer_seed, spawn_key=(1,)).generate_state(1)[0])
+
+
+def _sensors(robot, observer: Observer | None, estimator: Observer | None):
+    """(observer, estimator, whether the observer reads the 12-state) the loop measures with: the
+    robot's own full-state sensors when no observer is given, no estimator where the observer reads
+    the 12-state (`estimate` is `measured` there)."""
+    if observer is None and robot is not None:
+        from mjlearn.sensors import ObservationModel
+
+        observer = ObservationModel.for_robot(robot, "full")
+    reads_state = tuple(getattr(observer, "variables", ())) == STATE_NAMES
+    return observer, None if reads_state else estimator, reads_state
+
+
 def run_episode(
     env: control.Environment,
     controller: Controller,
@@ -150,17 +231,24 @@ def run_episode(
     observer_seed: int | None = None,
     latency: int | None = None,
     compute_delay: bool = False,
+    estimator: Observer | None = None,
 ) -> EpisodeRecord:
     """Fly one episode of `env` under `controller`, calling `callbacks`; return what happened.
 
     `seconds` defaults to the environment's `time_limit` (mjlearn.suite environments have one; any
-    other dm_control environment needs `seconds`). With an `observer`, each observation gains a
-    "measured" entry (what the sensors saw), which controllers may use instead of the true "state".
+    other dm_control environment needs `seconds`). Each observation gains a "measured" entry, what the
+    `observer`'s sensors saw (default: the robot file's own sensors of the 12-state), seeded with
+    `observer_seed`, and an "estimate" entry, the 12-state as the robot's sensors give it: "measured"
+    when the observer reads the 12-state, else the `estimator`'s reading (the robot's flight
+    controller's own sensors beside a data set of other variables; its stream `estimator_seed`).
+    The controller reads them through `controller_view`, never the true state of a realistic robot.
     `latency` (control steps from a decision to the step it first acts in) defaults to the robot's
     `control_latency`; `compute_delay` delays each action by the whole control periods its decision
     took (wall time of `controller.act`). Raises ConfigError when the episode length is unknown.
     """
     physics, task = env.physics, env.task
+    robot = getattr(task, "robot", None)
+    observer, estimator, reads_state = _sensors(robot, observer, estimator)
     control_dt = env.control_timestep()
     n_sub = int(round(control_dt / physics.timestep()))
     latency = robot_latency(env) if latency is None else latency
@@ -176,6 +264,10 @@ def run_episode(
         obs = dict(obs)
         if observer is not None:
             obs["measured"] = observer(obs, physics.data.time)
+            if reads_state:
+                obs["estimate"] = obs["measured"]
+        if estimator is not None:
+            obs["estimate"] = estimator(obs, physics.data.time)
         obs["pending_actions"] = pipeline.pending(step)
         return obs
 
@@ -184,6 +276,8 @@ def run_episode(
     steps, total_reward, reason, message, late = 0, 0.0, "time_limit", "", 0
     if observer is not None:
         observer.reset(observer_seed)
+    if estimator is not None:
+        estimator.reset(estimator_seed(observer_seed))
     controller.reset()
     observation = observe(timestep.observation, 0)
     for cb in callbacks:
@@ -192,7 +286,7 @@ def run_episode(
 
     while steps < max_steps:
         started = time.perf_counter()
-        action = controller.act(observation)
+        action = controller.act(controller_view(observation, controller, robot))
         delay = math.floor((time.perf_counter() - started) / control_dt) if compute_delay else 0
         late += delay > 0
         applied = pipeline.push(steps, action, delay) if latency or compute_delay else action

@@ -66,7 +66,7 @@ def test_mjlearn_run_with_a_broken_ffmpeg_still_writes_every_result(tmp_path, br
         "prediction.png",
         "metrics.json",
     }
-    assert Dataset.load(out / "flight.npz").n_episodes == 1
+    assert Dataset.load(out / "flight.npz").n_episodes == metrics["eval_episodes"]  # every evaluation flight
     assert not [n for n in names if is_partial(n)]
 
 

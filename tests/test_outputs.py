@@ -188,7 +188,17 @@ def test_json_is_strict_nan_and_inf_become_null_with_a_note(tmp_path, value, key
 
 def test_every_output_of_a_run_has_the_same_mode(tmp_path, capsys):
     out = tmp_path / "run"
-    argv = ["run", "--robot", "crazyflie", "--seconds", "0.2", "--explore-episodes", "2"]
+    argv = [
+        "run",
+        "--robot",
+        "crazyflie",
+        "--seconds",
+        "0.2",
+        "--explore-episodes",
+        "2",
+        "--eval-episodes",
+        "1",
+    ]
     assert main([*argv, "--model", "lstsq", "--out", str(out)]) == 0, capsys.readouterr().err
     modes = {name: stat.S_IMODE(os.stat(out / name).st_mode) for name in os.listdir(out)}
     assert "flight.mp4" in modes

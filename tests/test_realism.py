@@ -455,7 +455,8 @@ def test_mpc_flies_each_variant_on_its_stack_defaults(tmp_path, name, seconds):
         assert config["planner_options"] == {"samples": 50, "horizon": 10, "sigma": 2.5e-6}
         assert config["oracle_physics_steps"] == 10 and config["explore_steps"] == 10
     flown = Dataset.load(tmp_path / "flight.npz")
-    assert len(flown.meta.physics_draws) == 1  # the flight's own physics, recorded with it
+    assert flown.n_episodes == metrics["eval_episodes"] == 3  # the held-out evaluation flights
+    assert len(set(map(str, flown.meta.physics_draws))) == 1  # one airframe, recorded with each flight
     assert flown.meta.observation["noise"][0] == load_robot(name).param("mocap_position_noise")
 
 

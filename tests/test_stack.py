@@ -97,18 +97,24 @@ def test_same_seed_same_bytes_same_model_same_metrics(tmp_path):
         predictions = [m.predict(torch.from_numpy(x), torch.from_numpy(u)).numpy() for m in models]
     np.testing.assert_array_equal(predictions[0], predictions[1])
     timing = {"mpc_ms_median", "decision_ms_median", "realtime_factor", "wall_s", "rounds"}
-    assert {k: v for k, v in first.items() if k not in timing} == {
-        k: v for k, v in second.items() if k not in timing
-    }
+
+    def untimed(metrics: dict) -> dict:
+        flights = [untimed(flight) for flight in metrics.get("eval_flights", [])]
+        return {k: v for k, v in metrics.items() if k not in timing} | (
+            {"eval_flights": flights} if flights else {}
+        )
+
+    assert untimed(first) == untimed(second)
 
 
 def test_iterations_add_flown_data_and_refit(tmp_path):
     config = RunConfig(**{**SMALL, "seconds": 0.4, "video": False, "iterations": 1})
     metrics = run_experiment(config, tmp_path)
-    assert [r["round"] for r in metrics["rounds"]] == [0, 1]
-    first_flight = int(round(metrics["rounds"][0]["seconds_aloft"] / 0.02))
-    explored = Dataset.load(tmp_path / "data.npz").n_transitions
-    assert metrics["data_transitions"] == explored + first_flight
+    assert [r["round"] for r in metrics["rounds"]] == [0]  # one training flight, then the evaluation
+    round_flight = int(round(metrics["rounds"][0]["seconds_aloft"] / 0.02))
+    data = Dataset.load(tmp_path / "data.npz")  # exploration and the round's flight: what was refit on
+    assert data.n_episodes == 8 + 1 and data.lengths[-1] == round_flight
+    assert metrics["data_transitions"] == data.n_transitions
 
 
 def _readable(path: Path) -> bool:

@@ -64,14 +64,28 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--objective", default=None, help="MPC cost (default: the task's)")
     parser.add_argument("--seed", type=int, default=d.seed)
     parser.add_argument(
+        "--robot-seed",
+        type=int,
+        default=None,
+        help="the airframe: a realistic variant's randomised physics, drawn once from this seed and "
+        "flown in every episode (default: --seed)",
+    )
+    parser.add_argument(
         "--seconds", type=float, default=None, help="flight length (default: the robot's episode)"
     )
     parser.add_argument(
         "--iterations",
         type=int,
         default=None,
-        help="model-based RL rounds after the first flight (default: the robot's stack default: 8 for "
-        "the MLP and ensemble MPC of crazyflie_real, 0 otherwise)",
+        help="model-based RL rounds: each flies a training flight from a new start and refits on it "
+        "(default: the robot's stack default: 8 for the MLP and ensemble MPC of crazyflie_real, 0 otherwise)",
+    )
+    parser.add_argument(
+        "--eval-episodes",
+        type=int,
+        default=d.eval_episodes,
+        metavar="K",
+        help="evaluation flights from held-out starts; the run succeeds when all K do (default: %(default)s)",
     )
     parser.add_argument(
         "--explore-controller", default=d.explore_controller, help="pid-noise, pid, random or uniform"
@@ -124,6 +138,8 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
     """The RunConfig the flags describe (not yet resolved)."""
     resolve_threads(args, "run")
     check_seed(args.seed)
+    if args.robot_seed is not None:
+        check_seed(args.robot_seed, "--robot-seed")
     return RunConfig(
         robot=args.robot,
         task=args.task,
@@ -135,8 +151,10 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         lqr_guide=args.lqr_guide,
         objective=args.objective,
         seed=args.seed,
+        robot_seed=args.robot_seed,
         seconds=args.seconds,
         iterations=args.iterations,
+        eval_episodes=args.eval_episodes,
         explore_controller=args.explore_controller,
         explore_episodes=args.explore_episodes,
         explore_steps=args.explore_steps,
@@ -191,6 +209,7 @@ def main(args: argparse.Namespace) -> int:
     )
     print(
         f"{verdict}: {metrics['robot']} {metrics['task']} with {describe_controller(config)}: "
+        f"{_held(metrics)}; first flight "
         f"{metrics['seconds_aloft']:.2f} s aloft ({metrics['end_reason']}), position RMS "
         f"{metrics['pos_rms_m'] * 100:.2f} cm, tilt RMS {metrics['tilt_rms_rad']:.3f} rad, yaw drift "
         f"{metrics['yaw_drift_rad']:.3f} rad, {_decision(metrics['decision_ms_median'])}/decision "
@@ -218,6 +237,18 @@ def slower_than_real_time(metrics: dict, control_dt: float) -> str:
         f" (WARNING: {who} slower than real time: {metrics['decision_ms_median']:.2f} ms per decision "
         f"against a {1e3 * control_dt:g} ms control period, realtime_factor {factor:.2f}; a robot would "
         "not wait)"
+    )
+
+
+def _held(metrics: dict) -> str:
+    """The evaluation's verdict in words: "3 of 3 held-out flights succeeded (position RMS median
+    0.31 cm, worst 0.40 cm)"."""
+    text = f"{metrics['eval_successes']} of {metrics['eval_episodes']} held-out flights succeeded"
+    if metrics["pos_rms_median_m"] is None:
+        return text
+    return (
+        f"{text} (position RMS median {metrics['pos_rms_median_m'] * 100:.2f} cm, worst "
+        f"{metrics['pos_rms_worst_m'] * 100:.2f} cm)"
     )
 
 

@@ -7,6 +7,10 @@ PID hover controller, which keeps the robot aloft for longer and so explores fur
 `uniform` draws thrusts uniformly over the actuator range. Every controller owns a seeded numpy
 Generator; `reset()` keeps its stream going, so a fresh controller per seed gives fresh noise.
 They are made by name through `mjlearn.controllers.registry`.
+
+The PID of `pid-noise` flies on what the robot's sensors give (the rollout loop's `estimate`: on a
+realistic variant motion-capture noise and the attitude filter's error), never the true state: the
+exploration a learned model is trained on is flown as the robot could fly it.
 """
 
 from __future__ import annotations
@@ -71,7 +75,7 @@ class PIDNoiseController(_Exploration):
         self, robot: Robot, sigma: float | None = None, seed: int = 0, target: np.ndarray | None = None
     ):
         super().__init__(robot, sigma, seed)
-        self.pid = PIDController(robot, target=target)
+        self.pid = PIDController(robot, target=target)  # in a flight: the loop's "estimate"
 
     def reset(self) -> None:
         self.pid.reset()

@@ -41,6 +41,7 @@ from mjlearn.dynamics.base import TrajectoryDynamics
 from mjlearn.dynamics.offset import OffsetEstimate
 from mjlearn.errors import ConfigError, check_positive
 from mjlearn.linearize import Linearization
+from mjlearn.loop import observation_key
 from mjlearn.objectives import hover_weights
 from mjlearn.robots import Robot
 from mjlearn.state import ANGLE_NAMES, STATE_NAMES, wrap_angle
@@ -236,9 +237,11 @@ class LQRController:
         model: HoverModel,
         target: np.ndarray | None = None,
         config: LQRConfig = LQRConfig(),
-        observation_key: str = "state",
+        observation_key: str | None = None,
     ):
-        """Raises ConfigError when the model admits no stabilising LQR."""
+        """`observation_key`: the 12-state it reads; None: the rollout loop's "estimate" (what the robot's
+        sensors give), or "state" in an observation without one. Raises ConfigError when the model
+        admits no stabilising LQR."""
         self.robot, self.model, self.config, self.key = robot, model, config, observation_key
         self.target = (
             np.array([0.0, 0.0, robot.param("hover_height")]) if target is None else np.asarray(target, float)
@@ -281,9 +284,10 @@ class LQRController:
 
     def act(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
         start = time.perf_counter()
-        state = np.asarray(observation[self.key], dtype=np.float64)
+        key = self.key or observation_key(observation, "estimate")
+        state = np.asarray(observation[key], dtype=np.float64)
         if state.shape != (12,):
-            raise ConfigError(f"the LQR needs the 12-state in {self.key!r}, got shape {state.shape}")
+            raise ConfigError(f"the LQR needs the 12-state in {key!r}, got shape {state.shape}")
         if self._estimate is not None and self._last is not None:
             xi_before, heading, du = self._last  # the step's error, both ends in the frame it started in
             predicted = self.model.A @ xi_before + self.model.B @ du + self.model.drift

@@ -27,6 +27,7 @@ import torch
 
 from mjlearn.dynamics.base import TrajectoryDynamics
 from mjlearn.errors import ConfigError
+from mjlearn.loop import observation_key
 from mjlearn.objectives import Objective
 from mjlearn.planners import Planner
 from mjlearn.robots import Robot
@@ -34,6 +35,10 @@ from mjlearn.robots import Robot
 
 class MPCController:
     """Receding-horizon control through a planner; records latency, predictions and fallbacks.
+
+    It plans from what the sensors give (the rollout loop hands a controller the true state only on an
+    ideal robot); `privileged` (the oracle's dynamics) has the loop hand it the whole observation, from
+    which the oracle takes the true MuJoCo state.
 
     `latencies_ms` holds each decision's wall time; `predicted` each chosen plan's predicted states
     (T, d) (for plots of predicted vs flown); `fallbacks` counts decisions where the dynamics gave no
@@ -47,12 +52,14 @@ class MPCController:
         dynamics: TrajectoryDynamics,
         planner: Planner,
         objective: Objective,
-        observation_key: str = "state",
+        observation_key: str | None = None,
         device: str | torch.device = "cpu",
         guide: Callable[[np.ndarray], np.ndarray] | None = None,
     ):
         """`dynamics`: what the planner predicts through (`mjlearn.dynamics.make_dynamics`); `guide`:
-        the observation -> a (T, 4) plan scored among the candidates at each decision.
+        the observation -> a (T, 4) plan scored among the candidates at each decision;
+        `observation_key`: what it plans from (None: the rollout loop's "measured", what the sensors
+        give, or "state" in an observation without it).
 
         Raises ConfigError when it is not a TrajectoryDynamics, predicts other variables than the
         objective is over, or a guide is given to a planner that takes none.
@@ -75,6 +82,7 @@ class MPCController:
             )
         self.guide = guide
         self.key = observation_key
+        self.privileged = dynamics.privileged  # the oracle's MPC reads the simulator's truth
         self.device = torch.device(device)
         self.hover = np.asarray(robot.hover_thrust, dtype=np.float64)
         self.history = int(dynamics.history)
@@ -100,10 +108,11 @@ class MPCController:
 
     def act(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
         start = time.perf_counter()
-        x = np.asarray(observation[self.key], dtype=np.float64)
+        key = self.key or observation_key(observation, "measured")
+        x = np.asarray(observation[key], dtype=np.float64)
         if x.shape != (len(self.dynamics.variables),):
             raise ConfigError(
-                f"observation {self.key!r} has shape {x.shape}, expected ({len(self.dynamics.variables)},) "
+                f"observation {key!r} has shape {x.shape}, expected ({len(self.dynamics.variables)},) "
                 f"for variables {list(self.dynamics.variables)}"
             )
         self.dynamics.observe(observation)

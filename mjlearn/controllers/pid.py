@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjlearn.errors import ConfigError, check_positive
+from mjlearn.loop import observation_key
 from mjlearn.robots import Robot
 from mjlearn.state import STATE_NAMES, wrap_angle
 
@@ -100,8 +101,10 @@ class PIDController:
         robot: Robot,
         target: np.ndarray | None = None,
         config: PIDConfig = PIDConfig(),
-        observation_key: str = "state",
+        observation_key: str | None = None,
     ):
+        """`observation_key`: the 12-state it reads; None: the rollout loop's "estimate" (what the robot's
+        sensors give), or "state" in an observation without one (called directly on a state)."""
         self.robot = robot
         self.config = config
         self.target = (
@@ -138,7 +141,7 @@ class PIDController:
 
     def act(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
         dt = self.robot.control_dt
-        error = self.error(np.asarray(observation[self.key]))
+        error = self.error(np.asarray(observation[self.key or observation_key(observation, "estimate")]))
         if self._last_error is None:
             self._last_error = error
         # eq. (7), forward Euler: I[k+1] = I[k] + T_s e[k];  D[k+1] = (1 - N T_s) D[k] + N (e[k+1] - e[k])

@@ -28,6 +28,7 @@ from torch import nn
 
 from mjlearn.budgets import check_sizes
 from mjlearn.errors import ConfigError
+from mjlearn.loop import observation_key
 from mjlearn.robots import Robot
 from mjlearn.state import ANGLE_NAMES, wrap_angle
 
@@ -285,7 +286,9 @@ class NumpyPolicy:
 class PolicyController:
     """Flies a policy: `act` reads the observation under `observation_key` and evaluates the network."""
 
-    def __init__(self, policy: Policy, observation_key: str = "state"):
+    def __init__(self, policy: Policy, observation_key: str | None = None):
+        """`observation_key`: what the policy reads; None: the rollout loop's "measured" (the sensors it
+        was trained on), or "state" in an observation without it."""
         self.policy = policy
         self.key = observation_key
         self._map = policy.snapshot()
@@ -295,10 +298,11 @@ class PolicyController:
         pass  # a policy has no memory between steps
 
     def act(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
-        x = observation[self.key]
+        key = self.key or observation_key(observation, "measured")
+        x = observation[key]
         if len(x) != self._size:
             raise ConfigError(
-                f"observation {self.key!r} has shape {np.shape(x)}, expected ({self._size},) for the "
+                f"observation {key!r} has shape {np.shape(x)}, expected ({self._size},) for the "
                 f"policy's variables {list(self.policy.variables)}"
             )
         return self._map(x)

@@ -1,6 +1,9 @@
 """The one registry of controllers by name: what `collect`, `mjlearn rollout` and the stack's exploration use.
 
-`lqr` is the LQR on MuJoCo's linearisation at hover, a baseline to fly, not to explore with.
+`lqr` is the LQR on MuJoCo's linearisation at hover, a baseline to fly, not to explore with. In a
+flight every controller reads what the robot's sensors give (`mjlearn.loop.controller_view`): the
+feedback laws (`pid`, `pid-noise`, `lqr`) the loop's `estimate` (the 12-state as the sensors give
+it), a policy the `measured` reading it was trained on.
 
 A factory takes (robot, target, sigma, seed): `target` the world position to hold (None: the robot's
 hover point), `sigma` the exploration noise in newtons (None: the robot's `exploration_sigma`),

@@ -15,6 +15,7 @@ class TimedController:
 
     def __init__(self, controller: Controller):
         self.controller = controller
+        self.privileged = bool(getattr(controller, "privileged", False))  # what the loop hands it
         self.latencies_ms: list[float] = []
 
     def reset(self) -> None:

@@ -116,6 +116,9 @@ class TrajectoryDynamics(ABC):
     variables: Sequence[str]  # names of the state columns predicted
     device: torch.device  # where the tensors live
     history: int = 0  # K: past (observation, action) rows the prediction conditions on
+    # plans from the simulator's truth (the oracle: MuJoCo's state, the episode's physics), so the
+    # controller flying it is handed the whole observation (mjlearn.loop.controller_view)
+    privileged: bool = False
 
     @abstractmethod
     def trajectories(self, x0: torch.Tensor, actions: torch.Tensor) -> Prediction:

@@ -35,6 +35,8 @@ _SPEC = FULL_STATE
 class OracleDynamics(TrajectoryDynamics):
     """Batched trajectory prediction on the robot's own compiled MJCF."""
 
+    privileged = True  # it reads the true MuJoCo state and physics draw: no sensor gives them
+
     def __init__(self, robot: Robot, threads: int | None = None, physics_steps: int | None = None):
         """`threads`: MjData (and worker threads) for mujoco.rollout, in `data`; default: all cores.
 

@@ -138,7 +138,10 @@ class RunConfig:
     # the robot's stack default says so (the Crazyflie's MPC)
     lqr_guide: bool | None = None
     objective: str | None = None  # MPC cost; default: the task's own (hover or fly-out)
-    seed: int = 0  # seeds exploration, training, the flight's initial state and the planner
+    seed: int = 0  # seeds exploration, training, the flights' initial states and the planner
+    # (mjlearn.experiments.seeds: the episodes trained on and the flights reported never share a seed)
+    robot_seed: int | None = None  # the airframe: a randomising robot's physics (mass, inertia, motor
+    # gains and time constants), drawn once and flown in every episode of the run; None: the seed
     seconds: float | None = None  # flight length; default: the robot's episode_seconds
     explore_controller: str = "pid-noise"  # exploration controller: pid-noise, pid, random, uniform
     explore_episodes: int | None = None  # exploration episodes; default: the robot's budget / steps
@@ -152,6 +155,8 @@ class RunConfig:
     # model-based RL rounds after the first flight (add the flight to the data, refit, fly again);
     # None: the robot's stack default for this model's MPC (crazyflie_real's networks), else 0
     iterations: int | None = None
+    # evaluation flights from held-out starts, after the last fit: the run succeeds when all succeed
+    eval_episodes: int = 3
     video: bool = True  # render flight.mp4
     camera: str = "track"  # video camera
     fps: int = 30  # video frames per second
@@ -176,7 +181,9 @@ class RunConfig:
         controller, observation variable or camera, and ConfigError for a value out of range.
         """
         check_seed(self.seed)
-        for name in ("iterations", "fps", "width", "height", "torch_threads"):
+        if self.robot_seed is not None:
+            check_seed(self.robot_seed, "robot_seed")
+        for name in ("iterations", "eval_episodes", "fps", "width", "height", "torch_threads"):
             value = getattr(self, name)
             lowest = 0 if name == "iterations" else 1
             if name == "iterations" and value is None:
@@ -239,6 +246,7 @@ class RunConfig:
             terminal_cost=self._stack_switch("terminal_cost", defaults),
             lqr_guide=self._lqr_guide(defaults, robot),
             iterations=self._iterations(defaults),
+            robot_seed=self.seed if self.robot_seed is None else self.robot_seed,
         )
 
     def _action_delay(self, robot: Robot) -> dict[str, int]:
@@ -351,7 +359,13 @@ class RunConfig:
             )
 
     def _check_classical(self) -> None:
-        """The LQR needs a linear model of the full 12-state; the PID flies without a model."""
+        """The LQR needs a linear model of the full 12-state; the PID flies without a model; rounds of
+        model-based RL refit a learned one."""
+        if self.iterations and self.model == "oracle":
+            raise ConfigError(
+                f"--iterations {self.iterations} refits a learned model between flights; the oracle "
+                "learns nothing (use --iterations 0, or a learned --model)"
+            )
         if self.controller == "pid" and self.model != "oracle":
             raise ConfigError(
                 "--controller pid flies no model: use --model oracle (no exploration, no fit), "

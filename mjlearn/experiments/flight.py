@@ -8,6 +8,11 @@ flight times each decision the same way (`TimedController`), whatever decides.
 is the infinite-horizon LQR on MuJoCo's linearisation (model `oracle`) or on the least-squares fit
 (model `lstsq`); `pid` the PID of eqs. (7)-(9) (model `oracle`: it needs none), so every baseline
 flies the same initial states through the same stack.
+
+`fly` builds (and for a policy trains) the controller once and flies it from each of the starts it is
+given (`mjlearn.experiments.seeds`: a round's training flight, or the run's evaluation flights), each
+with its own sensor stream, on the run's one airframe (`robot_seed`). Every controller reads what the
+robot's sensors give (the rollout loop's `controller_view`); only the oracle's MPC sees the truth.
 """
 
 from __future__ import annotations
@@ -15,12 +20,13 @@ from __future__ import annotations
 import dataclasses
 import functools
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import torch
 
 from mjlearn import suite
+from mjlearn.collect import task_options
 from mjlearn.controllers.lqr import HoverModel, LQRConfig, LQRController, terminal_matrix
 from mjlearn.controllers.mpc import MPCController
 from mjlearn.controllers.pid import PIDController
@@ -31,6 +37,7 @@ from mjlearn.dynamics import ModelDynamics, make_dynamics
 from mjlearn.dynamics.offset import default_window
 from mjlearn.evaluation import flight_metrics
 from mjlearn.experiments.config import RunConfig
+from mjlearn.experiments.seeds import EpisodeSeeds
 from mjlearn.linearize import hover_linearization
 from mjlearn.loop import Controller, run_episode
 from mjlearn.objectives import make_objective
@@ -40,7 +47,6 @@ from mjlearn.robots import Robot
 from mjlearn.sensors import ObservationModel
 from mjlearn.state import STATE_NAMES
 
-FLIGHT_SEED_OFFSET = 10_000  # the evaluation flight's initial state never repeats an exploration episode's
 EXPERT_SEED_STRIDE = 1_000  # a distilled policy's labelling MPCs: planner seed = seed + stride * (slot + 1)
 
 
@@ -59,10 +65,11 @@ def hover_target(robot: Robot) -> np.ndarray:
 class Flight:
     """One flight of the true robot."""
 
-    dataset: Dataset  # what was flown (states, observations, actions)
+    dataset: Dataset  # what was flown (states, observations, actions): one episode
     metrics: dict  # flight metrics plus the controller's statistics
     frames: list  # video frames (empty without video)
     policy: Policy | None = None  # the trained policy that flew (saved as policy.pt), None for MPC
+    seeds: EpisodeSeeds = (0, 0, 0)  # its (task, controller, sensor) seeds
 
 
 def offset_window(config: RunConfig, robot: Robot) -> int | None:
@@ -182,8 +189,9 @@ def _lqr_builder(config, robot, model, device, data, log) -> Controller:
 
 
 def _pid_builder(config, robot, model, device, data, log) -> Controller:
-    """The PID hover controller of eqs. (7)-(9) (`--model oracle`: it needs no model)."""
-    return PIDController(robot, target=hover_target(robot), observation_key="measured")
+    """The PID hover controller of eqs. (7)-(9) (`--model oracle`: it needs no model), on the robot's
+    sensors of the 12-state."""
+    return PIDController(robot, target=hover_target(robot), observation_key="estimate")
 
 
 FlightBuilder = Callable[..., Controller]  # (config, robot, model, device, data, log) -> Controller
@@ -219,42 +227,43 @@ def fly(
     robot: Robot,
     model,
     device: torch.device,
+    starts: Sequence[EpisodeSeeds],
     video: bool,
     data: Dataset | None = None,
     log=None,
-) -> Flight:
-    """One flight of the true robot under the config's controller on `model` (None for the oracle)."""
+) -> list[Flight]:
+    """Flights of the true robot under the config's controller on `model` (None for the oracle), built
+    once, one from each of `starts`; the first filmed when `video`."""
     env = suite.load(
         config.robot,
         config.task,
-        task_kwargs={"random": config.seed + FLIGHT_SEED_OFFSET},
+        task_kwargs=task_options(robot, config.robot_seed),
         environment_kwargs={"time_limit": config.seconds},
     )
-    observer = ObservationModel.for_robot(robot, config.obs, config.noise)  # what the model was trained on
     started = time.perf_counter()
     controller = make_flight_controller(config, robot, model, device, data, log)
     train_s = time.perf_counter() - started
+    return [
+        _fly_once(config, robot, env, controller, seeds, video and index == 0, train_s)
+        for index, seeds in enumerate(starts)
+    ]
+
+
+def _fly_once(
+    config: RunConfig,
+    robot: Robot,
+    env,
+    controller: Controller,
+    seeds: EpisodeSeeds,
+    video: bool,
+    train_s: float,
+) -> Flight:
+    """One flight from the start and with the sensor stream of `seeds`."""
+    task_seed, _, sensor_seed = seeds
+    env.task.seed(task_seed)
+    observer = ObservationModel.for_robot(robot, config.obs, config.noise)  # what the model was trained on
     timed = TimedController(controller)
-    recorder = Recorder(
-        DatasetMeta(
-            robot=robot.name,
-            robot_digest=robot.digest,
-            robot_file=str(robot.xml_path),
-            task=config.task,
-            control_dt=robot.control_dt,
-            physics_dt=robot.physics_dt,
-            variables=observer.variables,
-            units=observer.units,
-            controller=config.controller,
-            controller_config={
-                "planner": config.planner,
-                "model": config.model,
-                "offset_free": config.offset_free,
-            },
-            observation=observer.config(),
-            seed=config.seed,
-        )
-    )
+    recorder = Recorder(_flight_meta(config, robot, observer))
     callbacks = [recorder]
     if video:
         from mjlearn.render import VideoConfig, VideoRecorder
@@ -266,16 +275,49 @@ def fly(
         timed,
         callbacks,
         observer=observer,
-        observer_seed=config.seed,
+        observer_seed=sensor_seed,
         compute_delay=config.compute_delay,
+        estimator=ObservationModel.for_robot(robot),  # the PID's 12-state beside another observation set
     )
     dataset = recorder.dataset()
     states, _, actions = dataset.episode(0)
     metrics = flight_metrics(robot, config.task, states, record, env.task.target, config.seconds, actions)
+    metrics.update(_controller_metrics(config, robot, controller, timed, train_s))
+    metrics["late_actions"] = int(record.late_actions)
+    frames = list(camera.frames) if video else []
+    policy = controller.policy if isinstance(controller, PolicyController) else None
+    return Flight(dataset=dataset, metrics=metrics, frames=frames, policy=policy, seeds=tuple(seeds))
+
+
+def _flight_meta(config: RunConfig, robot: Robot, observer: ObservationModel) -> DatasetMeta:
+    return DatasetMeta(
+        robot=robot.name,
+        robot_digest=robot.digest,
+        robot_file=str(robot.xml_path),
+        task=config.task,
+        control_dt=robot.control_dt,
+        physics_dt=robot.physics_dt,
+        variables=observer.variables,
+        units=observer.units,
+        controller=config.controller,
+        controller_config={
+            "planner": config.planner,
+            "model": config.model,
+            "offset_free": config.offset_free,
+        },
+        observation=observer.config(),
+        seed=config.seed,
+    )
+
+
+def _controller_metrics(config: RunConfig, robot: Robot, controller, timed, train_s: float) -> dict:
+    """The flight controller's statistics of one flight: decision times, a policy's training, the MPC's."""
     decision_ms = timed.decision_ms_median if timed.latencies_ms else 0.0
-    metrics["controller"] = config.controller
-    metrics["decision_ms_median"] = decision_ms
-    metrics["realtime_factor"] = realtime_factor(robot.control_dt, decision_ms)
+    metrics = {
+        "controller": config.controller,
+        "decision_ms_median": decision_ms,
+        "realtime_factor": realtime_factor(robot.control_dt, decision_ms),
+    }
     policy = controller.policy if isinstance(controller, PolicyController) else None
     metrics["policy_train_s"] = train_s if policy is not None else 0.0
     if policy is not None:
@@ -287,6 +329,4 @@ def fly(
         metrics["lqr_guide"] = controller.guide is not None
     metrics["control_latency_steps"] = robot.control_latency
     metrics["compute_delay"] = config.compute_delay
-    metrics["late_actions"] = int(record.late_actions)
-    frames = list(camera.frames) if video else []
-    return Flight(dataset=dataset, metrics=metrics, frames=frames, policy=policy)
+    return metrics

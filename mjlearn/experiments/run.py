@@ -1,9 +1,14 @@
-"""The full stack: explore -> fit -> fly the true robot with MPC on the model -> evaluate.
+"""The full stack: explore -> fit -> (fly a training flight, refit) x rounds -> evaluate on held-out starts.
 
 `run_experiment(config, out_dir)` writes, in order, each file atomically:
-config.json (resolved), data.npz, model.pt, policy.pt (a trained policy's flights: --controller
-distill or bptt), flight.npz, flight.mp4, flight.png, prediction.png and
-metrics.json last (its presence marks a complete run).
+config.json (resolved), data.npz, model.pt (both again after each model-based RL round: data.npz
+holds every transition the model in model.pt was trained on), policy.pt (a trained policy's flights:
+--controller distill or bptt), flight.npz (the evaluation flights only), flight.mp4, flight.png,
+prediction.png (the first evaluation flight) and metrics.json last (its presence marks a complete run).
+
+The evaluation is held out by construction (`mjlearn.experiments.seeds`): its `eval_episodes` flights
+start from initial states, and read sensor streams, that no exploration episode and no training flight
+used, and they never enter the data. The run succeeds when every evaluation flight does.
 
 Everything the run will use is checked before the first episode (`check_run`): names and values (the
 config itself), the output folder and every file name in it, the planner's memory, and with video the
@@ -30,7 +35,8 @@ from mjlearn.dynamics import is_oracle
 from mjlearn.errors import ConfigError, MjlearnError
 from mjlearn.evaluation import episode_open_loop, flight_plots
 from mjlearn.experiments.config import RunConfig
-from mjlearn.experiments.flight import fly, hover_target
+from mjlearn.experiments.flight import Flight, fly, hover_target
+from mjlearn.experiments.seeds import RunSeeds, run_seeds
 from mjlearn.fileio import check_output_dir, check_output_file, make_dir, remove_output, write_json
 from mjlearn.models import make_model
 from mjlearn.models.train_log import require_tensorboard, tensorboard_logging
@@ -107,49 +113,24 @@ def run_experiment(
     torch.manual_seed(config.seed)
     torch.set_num_threads(config.torch_threads)
     started = time.perf_counter()
+    explored = 0 if is_oracle(config.model) else config.explore_episodes
+    seeds = run_seeds(config.seed, explored, config.iterations, config.eval_episodes)
 
     model, data, fit_info = None, None, {}
     if not is_oracle(config.model):
-        say(
-            f"exploring: {config.explore_episodes} episodes x {config.explore_steps} steps ({config.explore_controller})"
-        )
-        data, summary = collect(
-            CollectConfig(
-                robot=config.robot,
-                controller=config.explore_controller,
-                episodes=config.explore_episodes,
-                steps=config.explore_steps,
-                sigma=config.sigma,
-                obs=config.obs,
-                noise=config.noise,
-                seed=config.seed,
-            ),
-            progress=progress,
-        )
-        if summary.interrupted:
-            raise KeyboardInterrupt  # collect stops quietly on Ctrl-C; the run stops with it
-        data.save(out_dir / "data.npz")
+        data = _explore(config, out_dir, progress, say)
         say(f"fitting {config.model} on {data.n_transitions} transitions ({data.seconds:.2f} s of flight)")
         model, fit_info = _fit(config, data, device, progress, tensorboard, 0)
         model.save(out_dir / "model.pt")
 
-    rounds = []
-    for round_index in range(config.iterations + 1):
-        last = round_index == config.iterations
-        say(f"flying {config.seconds:g} s with {describe_controller(config)} (round {round_index})")
-        flight = fly(config, robot, model, device, video=last and config.video, data=data, log=say)
-        if flight.policy is not None:
-            save_policy(flight.policy, out_dir / "policy.pt")
-        rounds.append({"round": round_index, **flight.metrics})
-        if not last:
-            data = data.concatenate(flight.dataset)
-            model, fit_info = _fit(config, data, device, progress, tensorboard, round_index + 1)
-            model.save(out_dir / "model.pt")
-
-    flight.dataset.save(out_dir / "flight.npz")
-    failed = _late_outputs(config, robot, model, flight, out_dir, say)
+    rounds, model, data, fit_info = _rounds(
+        config, seeds, model, data, fit_info, out_dir, device, progress, tensorboard, say
+    )
+    flights = _evaluate(config, robot, model, device, seeds, data, out_dir, say)
+    failed = _late_outputs(config, robot, model, flights[0], out_dir, say)
     metrics = {
-        **flight.metrics,
+        **flights[0].metrics,
+        **evaluation_metrics(flights, seeds),
         "model": config.model,
         "planner": config.planner,
         "controller": config.controller,
@@ -157,6 +138,7 @@ def run_experiment(
         "robot": robot.name,
         "task": config.task,
         "seed": config.seed,
+        "robot_seed": config.robot_seed,
         "data_seconds": float(data.seconds) if data is not None else 0.0,
         "data_transitions": int(data.n_transitions) if data is not None else 0,
         "fit": fit_info,
@@ -166,6 +148,99 @@ def run_experiment(
     }
     write_json(out_dir / METRICS_FILE, metrics)
     return metrics
+
+
+def _rounds(
+    config: RunConfig,
+    seeds: RunSeeds,
+    model,
+    data: Dataset,
+    fit_info: dict,
+    out_dir: Path,
+    device: torch.device,
+    progress: bool,
+    tensorboard: Path | None,
+    say,
+) -> tuple[list[dict], object, Dataset, dict]:
+    """Model-based RL: each round flies a training flight from its own new start, adds it to the data
+    (data.npz) and refits (model.pt). Returns (the rounds' flight metrics, model, data, fit summary)."""
+    rounds = []
+    for round_index, start in enumerate(seeds.training):
+        say(
+            f"round {round_index}: flying {config.seconds:g} s with {describe_controller(config)} to train on"
+        )
+        (flight,) = fly(config, config.robot_spec(), model, device, [start], video=False, data=data, log=say)
+        rounds.append({"round": round_index, "seeds": list(start), **flight.metrics})
+        data = data.concatenate(flight.dataset)
+        data.save(out_dir / "data.npz")
+        model, fit_info = _fit(config, data, device, progress, tensorboard, round_index + 1)
+        model.save(out_dir / "model.pt")
+    return rounds, model, data, fit_info
+
+
+def _evaluate(
+    config: RunConfig,
+    robot: Robot,
+    model,
+    device: torch.device,
+    seeds: RunSeeds,
+    data: Dataset | None,
+    out_dir: Path,
+    say,
+) -> list[Flight]:
+    """The evaluation flights from held-out starts, saved as flight.npz (with the policy that flew them)."""
+    say(
+        f"evaluating: {config.eval_episodes} flight(s) of {config.seconds:g} s with "
+        f"{describe_controller(config)} from held-out starts"
+    )
+    flights = fly(config, robot, model, device, seeds.evaluation, video=config.video, data=data, log=say)
+    if flights[0].policy is not None:
+        save_policy(flights[0].policy, out_dir / "policy.pt")
+    flights[0].dataset.concatenate(*(f.dataset for f in flights[1:])).save(out_dir / "flight.npz")
+    return flights
+
+
+def _explore(config: RunConfig, out_dir: Path, progress: bool, say) -> Dataset:
+    """The exploration episodes (as `mjlearn collect` flies them, on the run's airframe), saved as data.npz."""
+    say(
+        f"exploring: {config.explore_episodes} episodes x {config.explore_steps} steps ({config.explore_controller})"
+    )
+    data, summary = collect(
+        CollectConfig(
+            robot=config.robot,
+            controller=config.explore_controller,
+            episodes=config.explore_episodes,
+            steps=config.explore_steps,
+            sigma=config.sigma,
+            obs=config.obs,
+            noise=config.noise,
+            seed=config.seed,
+            robot_seed=config.robot_seed,
+        ),
+        progress=progress,
+    )
+    if summary.interrupted:
+        raise KeyboardInterrupt  # collect stops quietly on Ctrl-C; the run stops with it
+    data.save(out_dir / "data.npz")
+    return data
+
+
+def evaluation_metrics(flights: list[Flight], seeds: RunSeeds) -> dict:
+    """The run's verdict over its evaluation flights: `success` when all succeeded, the success rate, and
+    the median and worst position RMS of the flights that succeeded (a failed flight's RMS covers only
+    the time it flew; None when none succeeded), with every flight's metrics and seeds."""
+    held = [f.metrics["pos_rms_m"] for f in flights if f.metrics["success"]]
+    return {
+        "success": len(held) == len(flights),
+        "eval_episodes": len(flights),
+        "eval_successes": len(held),
+        "success_rate": len(held) / len(flights),
+        "pos_rms_median_m": float(np.median(held)) if held else None,
+        "pos_rms_worst_m": float(max(held)) if held else None,
+        "eval_seeds": [list(f.seeds) for f in flights],
+        "train_episode_seeds": [list(episode) for episode in seeds.trained_on],
+        "eval_flights": [{"seeds": list(f.seeds), **f.metrics} for f in flights],
+    }
 
 
 def _late_outputs(config: RunConfig, robot: Robot, model, flight, out_dir: Path, say) -> dict[str, str]:
