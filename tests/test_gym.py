@@ -21,6 +21,7 @@ import mjlearn.gym as mjgym  # noqa: E402
 from mjlearn import suite  # noqa: E402
 from mjlearn.controllers.pid import PIDController  # noqa: E402
 from mjlearn.errors import ConfigError, UnknownNameError  # noqa: E402
+from mjlearn.gym.rewards import DenseReward  # noqa: E402
 from mjlearn.gym.spaces import ThrustScale  # noqa: E402
 from mjlearn.loop import BaseCallback, run_episode  # noqa: E402
 from mjlearn.objectives import make_objective  # noqa: E402
@@ -243,8 +244,13 @@ def test_the_dense_reward_is_minus_the_mpc_objectives_cost_and_a_crash_pays_the_
         if pilot is None:  # the last reward: the final step's cost for it and for each step left
             state = env.unwrapped.true_state()
             last = float(objective.per_step(torch_row(state), torch_row(spec.clip(thrust)))[0, 0])
-            assert terminated and reward == pytest.approx(-last * (1 + 50 - steps), rel=1e-12)
+            assert terminated and last > 0 and reward == pytest.approx(-last * (1 + 50 - steps), rel=1e-12)
     assert returns["pid"] > returns["crash"]  # ending early is no way out of the cost
+    fly_out = DenseReward(spec, "fly-out", np.array([0.0, 0.0, spec.param("hover_height")]))
+    far = np.zeros(12)
+    far[0:3] = [1.9, 0.0, spec.param("hover_height")]  # level, at height, near the box's wall: cost < 0
+    assert fly_out.cost(far, spec.hover_thrust) < 0
+    assert fly_out(far, spec.hover_thrust, steps_left=100) == -fly_out.cost(far, spec.hover_thrust)
 
 
 def torch_row(values):
@@ -273,8 +279,8 @@ def test_a_bad_mujoco_gl_stops_only_rendering(tmp_path):
     script = (
         "import gymnasium, numpy as np, mjlearn.gym\n"
         "from mjlearn.errors import EnvironmentIOError\n"
-        "env = gymnasium.make('mjlearn/CrazyflieHoverNorm-v0')\n"
-        "env.reset(seed=0); env.step(np.zeros(4, np.float32))\n"
+        "env = gymnasium.make('mjlearn/CrazyflieRealHover-v0')\n"
+        "env.reset(seed=0); env.step(env.unwrapped.robot.hover_thrust)\n"
         "try:\n"
         "    gymnasium.make('mjlearn/CrazyflieHover-v0', render_mode='rgb_array')\n"
         "except EnvironmentIOError as error:\n"

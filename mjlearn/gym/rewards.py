@@ -6,9 +6,10 @@ robot length of the target, decaying outside, times uprightness).
 (`mjlearn.objectives.make_objective(task, robot, STATE_NAMES, target)`: hover's position, attitude,
 velocity, rate and effort terms with the robot-scaled weights the MPC flies with; fly-out's outward
 term on top of them) on the true state after the step and the thrusts that acted in it. A step that
-ends the episode (tilt, left the box, physics diverged) also pays the cost of its state for each step
-left to the time limit, as if the robot stayed there: without it, ending early would cut the sum of
-negative rewards short and a crash would score better than a long, imperfect hover.
+ends the episode (tilt, left the box, physics diverged) also pays its cost, where positive, for each
+step left to the time limit, as if the robot stayed there: without it, ending early would cut the sum
+of negative rewards short and a crash would score better than a long, imperfect hover; where the cost
+is negative (fly-out's outward term outweighing the rest), ending earns nothing for the steps not flown.
 """
 
 from __future__ import annotations
@@ -34,14 +35,15 @@ class DenseReward:
 
     def cost(self, state: np.ndarray, thrust: np.ndarray) -> float:
         """The objective's cost of one step: 12-state `state` (after it) and the (4,) thrusts `thrust`."""
-        as_tensor = self._torch.as_tensor
-        states = as_tensor(np.asarray(state, dtype=np.float64)).view(1, 1, -1)
-        actions = as_tensor(np.asarray(thrust, dtype=np.float64)).view(1, 1, -1)
+        tensor = self._torch.tensor  # a copy: the robot's hover thrust is a read-only array
+        states = tensor(np.asarray(state, dtype=np.float64)).view(1, 1, -1)
+        actions = tensor(np.asarray(thrust, dtype=np.float64)).view(1, 1, -1)
         return float(self.objective.per_step(states, actions)[0, 0])
 
     def __call__(self, state: np.ndarray, thrust: np.ndarray, steps_left: int = 0) -> float:
         """The reward of a step; `steps_left`: steps to the time limit after an episode-ending step."""
-        return -self.cost(state, thrust) * (1 + steps_left)
+        cost = self.cost(state, thrust)
+        return -(cost + steps_left * max(cost, 0.0))
 
 
 __all__ = ["REWARD_TYPES", "DenseReward"]
