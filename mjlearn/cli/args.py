@@ -334,7 +334,12 @@ def _convert(action: argparse.Action, key: str, value, path) -> object:
                 f"{where} must be a list of 'FIELD=V1,V2,...' strings (vary = [\"noise=0,0.01\"]), got {value!r}"
             )
         if isinstance(value, dict):
-            return [f"{k}={json.dumps(v)}" for k, v in value.items()]
+            try:
+                return [f"{k}={json.dumps(v)}" for k, v in value.items()]
+            except TypeError:  # a TOML date or time: no option takes one
+                raise ConfigError(
+                    f"{where} must be a table of numbers, strings, booleans or lists of them, got {value!r}"
+                ) from None
         raise ConfigError(
             f"{where} must be a table (epochs = 50) or a list of 'KEY=VALUE' strings, got {value!r}"
         )
