@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -39,6 +40,7 @@ IMU_SENSOR_TYPES = {
     "framequat": (mujoco.mjtSensor.mjSENS_FRAMEQUAT, "orientation"),
 }
 _SITE = mujoco.mjtObj.mjOBJ_SITE
+_WARNING_HANDLER = threading.RLock()
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,12 +88,13 @@ def mujoco_warnings() -> Iterator[list[str]]:
     """MuJoCo's warnings inside the block, collected into the list it yields instead of printed on
     stderr (MuJoCo's own handler is restored after)."""
     caught: list[str] = []
-    previous = mujoco.get_mju_user_warning()
-    mujoco.set_mju_user_warning(caught.append)
-    try:
-        yield caught
-    finally:
-        mujoco.set_mju_user_warning(previous)
+    with _WARNING_HANDLER:  # one process-wide handler: threads loading robots take turns
+        previous = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(caught.append)
+        try:
+            yield caught
+        finally:
+            mujoco.set_mju_user_warning(previous)
 
 
 def _completed(spec: mujoco.MjSpec, path: Path) -> tuple[str, ...]:
