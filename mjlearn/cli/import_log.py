@@ -34,7 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--on-bad-row",
         default="skip",
-        help="rows with empty or NaN cells: skip (and count them) or error (default: skip)",
+        help="rows with an empty, NaN or non-numeric cell, or one not finite in mjlearn's units: skip "
+        "(and count them) or error (default: skip)",
     )
 
 
