@@ -265,7 +265,8 @@ def apply_config_file(args: argparse.Namespace, parser: argparse.ArgumentParser)
 
     Raises ConfigError for a file that is missing, not a regular file, over CONFIG_MAX_BYTES or not
     TOML, an unknown key (naming the valid ones and the file), a flag set twice (`no_video` and
-    `no-video`, `terminal-cost` and `no-terminal-cost`) or a value of the wrong kind.
+    `no-video`, `terminal-cost` and `no-terminal-cost`) or a value of the wrong kind;
+    EnvironmentIOError for a file the machine will not let it read.
     """
     path = getattr(args, "config", None)
     if path is not None:
@@ -278,6 +279,8 @@ def apply_config_file(args: argparse.Namespace, parser: argparse.ArgumentParser)
 
 
 def _load_toml(path: Path) -> dict:
+    """The table of a config file: read as a regular file of at most CONFIG_MAX_BYTES (a FIFO would
+    hang the read, /dev/zero fill the memory), with every way TOML can fail as a ConfigError."""
     import tomllib
 
     from mjlearn.fileio import CONFIG_MAX_BYTES, read_input
