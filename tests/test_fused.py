@@ -69,6 +69,38 @@ def candidates(robot, n, horizon, seed=0, spread=0.3):
     return torch.from_numpy(np.clip(actions, robot.ctrl_low, robot.ctrl_high))
 
 
+@torch.no_grad()
+def _float32_bound(model, x0, actions):
+    """(T, d) bound on how far two float32 evaluations of `model` iterated from x0 (d,) over `actions`
+    (T, 4), with no past, may drift apart, whatever order a CPU's BLAS sums in: each step's network
+    sums round by at most n eps32 of their absolute terms (Higham's worst case), n the terms summed
+    over the layers; those terms are the network run with |W| on |inputs| (then through the output
+    scale), and the float32 carry adds eps32 |x_t - x0|. Summed over the steps, for two paths. Being a
+    worst case it is loose (measured errors are 1e-4 to 1e-2 of it), most on columns that hardly move."""
+    net, eps32 = model._network(), torch.finfo(torch.float32).eps
+    terms = sum(weight.shape[-2] + 1 for weight in net.weights)
+    x, u = x0[None], actions[:, None]
+    context = pad(x, u[0], model.history)
+    total, bounds = torch.zeros_like(x0), []
+    for t in range(actions.shape[0]):
+        features = model.inputs.normalize(model._encode(x, u[t], context)).abs()
+        h = features
+        for weight, bias in zip(net.weights, net.biases):
+            h = bias.abs().double() + h @ weight.abs().double()
+        means = h[..., : len(model.columns)]
+        if net.skip is not None:
+            means = means + features @ net.skip.abs().double()
+        magnitude = torch.zeros_like(x0)
+        magnitude[model.columns] = means.amax(dim=(0, 1)) * model.targets.scale + model.targets.mean.abs()
+        x_next = model.predict(x, u[t], None, context)
+        if model.history:
+            context = shift(context, x, u[t])
+        x = x_next
+        total = total + magnitude + (x[0] - x0).abs()
+        bounds.append(2 * terms * eps32 * total)
+    return torch.stack(bounds)
+
+
 def _assert_stepwise(model, x0, actions, member, context, fast):
     """`fast` (R, T, d) offsets are `predict` iterated from x0 through `context` (R, K, d + 4), to float32 rounding."""
     x, reference = x0.expand(actions.shape[0], -1), []
@@ -228,20 +260,21 @@ def test_planners_choose_the_same_plan_on_the_fused_path_as_on_predict(models, p
             chooser = make_planner(planner, robot, samples=64, horizon=6, seed=3)
             plans.append([chooser.plan(dynamics.with_history(None), objective, x0) for _ in range(3)])
         for fast, reference in zip(*plans):  # three decisions: warm starts carry the plan along
-            if planner == "mppi":  # a cost-weighted mean: float32 costs move its weights by ~1e-5
-                torch.testing.assert_close(fast.actions, reference.actions, rtol=1e-4, atol=0)
-            else:  # the same candidates, and the same one chosen
-                assert torch.equal(fast.actions, reference.actions)
             assert fast.cost == pytest.approx(reference.cost, rel=1e-4)
-            scale = (reference.states - x0).abs().amax(dim=0).clamp(min=1e-12)
-            error = float(((fast.states - reference.states).abs().amax(dim=0) / scale).max())
-            # float32 offsets through three layers: ~1e-4 of a column's change on some candidates
-            # (iCEM's choice on the 3-layer ensemble: 1.14e-4); a linear skip over a history window
-            # weighs the slots' offsets with near-opposite weights (a difference of states): float32
-            # cancellation costs it a decade more
-            cancels = model.config.linear_skip and model.history
-            tolerance = 1e-2 if planner == "mppi" else 3e-3 if cancels else 2e-4
-            assert error < tolerance, (model.name, error)
+            if planner == "mppi":  # a cost-weighted mean: float32 costs move its weights by ~1e-5,
+                # so its actions, and the states they lead to, differ by more than rounding
+                torch.testing.assert_close(fast.actions, reference.actions, rtol=1e-4, atol=0)
+                scale = (reference.states - x0).abs().amax(dim=0).clamp(min=1e-12)
+                error = float(((fast.states - reference.states).abs().amax(dim=0) / scale).max())
+                assert error < 1e-2, (model.name, error)
+                continue
+            assert torch.equal(fast.actions, reference.actions)  # the same candidates, the same choice
+            # float32 rounding of the network's sums, not of the (often tiny) change of a column: a
+            # linear skip over a history window weighs near-equal slots with near-opposite weights, its
+            # large terms cancel, and the bound (from those terms) says how much that may cost
+            bound = _float32_bound(model, x0, reference.actions)
+            error = (fast.states - reference.states).abs()
+            assert bool((error <= bound).all()), (model.name, float((error / bound).max()))
 
 
 def test_float32_offsets_resolve_the_ionocraft_steps_that_float32_states_lose(models):
