@@ -56,7 +56,7 @@ def test_ionocraft_hover_ignores_yaw_and_yaw_rate():
     states, actions = at_target(IONOCRAFT)
     states[..., STATE_NAMES.index("yaw")] = 1.0
     states[..., STATE_NAMES.index("wz")] = 5.0
-    assert objective(states, actions).item() == 0.0
+    assert objective(states, actions).item() == 0.0  # exact: zero weights, zero offsets elsewhere
 
 
 def test_angles_are_wrapped_before_they_are_costed():
@@ -94,7 +94,7 @@ def test_min_max_norm_and_power_of_user_terms():
 def test_action_terms_measure_offsets_from_hover():
     objective = make_objective("min:u1+u2:1", CRAZYFLIE, STATE_NAMES)
     states, actions = at_target(CRAZYFLIE, horizon=1)
-    assert objective(states, actions).item() == 0.0
+    assert objective(states, actions).item() == 0.0  # exact: u - u* is 0.0 at hover, whatever the CPU
     actions[0, 0, 0] += 0.02
     assert objective(states, actions).item() == pytest.approx(4e-4)
 

@@ -229,7 +229,8 @@ def test_ensemble_particles_ts_inf_and_ts1_and_the_variance_cost():
             start(), actions
         )
         assert prediction.states.shape == (16, 3, 12) and prediction.particles == 8
-        assert float(prediction.variance[0].abs().max()) == 0.0  # members agree at hover
+        # members agree at hover exactly: their disagreement is 10 (u - u*), and u - u* is 0.0 there
+        assert float(prediction.variance[0].abs().max()) == 0.0
         assert float(prediction.variance[1].max()) > 0.0
     steps = ModelDynamics(model, "tsinf", particles=8).trajectories(start(), actions).states[8:].diff(dim=1)
     torch.testing.assert_close(steps[:, 0], steps[:, 1])  # TS-inf: a particle keeps its member

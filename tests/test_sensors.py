@@ -85,7 +85,7 @@ def test_noise_has_the_configured_std_per_variable():
     errors = measured - model.true_values(observations)
     np.testing.assert_allclose(errors.std(axis=0), std, rtol=0.03)
     np.testing.assert_allclose(errors.mean(axis=0), 0.0, atol=0.01)
-    assert np.all(errors[:, 1] == 0.0)
+    assert np.all(errors[:, 1] == 0.0)  # exact: a zero std adds 0.0 * noise
 
 
 def test_one_noise_std_for_all_variables_and_seeded_streams():
