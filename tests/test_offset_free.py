@@ -4,6 +4,8 @@ steady position offset that the offset-free MPC removes."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -102,13 +104,40 @@ def test_offset_free_mpc_removes_the_steady_offset_plain_mpc_keeps_on_a_biased_m
     np.testing.assert_allclose(estimates[10][[3, 5]], -BIAS[[3, 5]], atol=1e-3)
 
 
-def test_offset_free_defaults_follow_the_measurements():
+def _steady_offset(controller, seed: int = 1) -> np.ndarray:
+    """The mean position error over the last second of a 4 s hover of the Crazyflie under `controller`."""
+    env = suite.load("crazyflie", "hover", task_kwargs={"random": seed})
+    recorder = Recorder()
+    assert run_episode(env, controller, [recorder], seconds=4.0).end_reason == "time_limit"
+    return recorder.dataset().states[-50:, :3].mean(0) - env.task.target
+
+
+def test_the_crazyflies_stack_mpc_is_offset_free_and_removes_the_bias_its_plain_twin_keeps():
+    """The default as `mjlearn run` flies it (measured: median RMS 5.2 -> 3.4 cm over seeds 0-9): the
+    Crazyflie's stack MPC (MPPI, terminal cost, LQR guide) on a biased model holds the target, the same
+    MPC with the correction off settles where the biased model hovers."""
     from mjlearn.experiments.config import RunConfig
+    from mjlearn.experiments.flight import make_mpc
+
+    config = RunConfig(robot="crazyflie", planner_options=(("samples", 200),)).resolve()
+    assert config.offset_free and config.terminal_cost and config.lqr_guide
+    offsets = {
+        free: _steady_offset(
+            make_mpc(
+                dataclasses.replace(config, offset_free=free),
+                CRAZYFLIE,
+                HoverLinearModel(CRAZYFLIE, BIAS),
+                torch.device("cpu"),
+            )
+        )
+        for free in (True, False)
+    }
+    assert np.linalg.norm(offsets[False]) > 0.01, offsets  # the terminal cost and guide pull it in a little
+    assert np.linalg.norm(offsets[True]) < 0.1 * np.linalg.norm(offsets[False]), offsets
 
     def resolved(**fields) -> bool:
         return RunConfig(**fields).resolve().offset_free
 
-    assert resolved(robot="crazyflie")  # its MPC: median RMS 5.2 -> 3.4 cm over seeds 0-9
     assert not resolved(robot="ionocraft")  # not measured there
     assert resolved(robot="ionocraft_real")  # its thrusters' gain spread: a steady torque
     assert resolved(robot="ionocraft", controller="lqr", model="lstsq")  # the LQR on a fit needs it
@@ -116,31 +145,41 @@ def test_offset_free_defaults_follow_the_measurements():
     assert not resolved(robot="crazyflie", offset_free=False)  # the flag wins
 
 
-def test_terminal_cost_defaults_follow_the_measurements():
+def _flown_mpc(**fields):
+    """The MPC `mjlearn run` flies for these fields, on the oracle (which needs no data)."""
+    from mjlearn.experiments.config import RunConfig
+    from mjlearn.experiments.flight import make_mpc
+
+    config = RunConfig(model="oracle", sim_threads=1, **fields).resolve()
+    return make_mpc(config, config.robot_spec(), None, torch.device("cpu"))
+
+
+def test_the_flown_mpc_carries_the_terminal_cost_where_it_was_measured():
     from mjlearn.experiments.config import RunConfig
 
-    def resolved(**fields) -> bool:
-        return RunConfig(**fields).resolve().terminal_cost
+    def terminal(**fields) -> bool:
+        return _flown_mpc(**fields).objective.terminal is not None
 
-    assert resolved(robot="crazyflie")  # its MPC: 7/10 -> 8/10 within 2 cm over seeds 0-9
-    assert not resolved(robot="ionocraft") and not resolved(robot="crazyflie_real")  # not measured there
-    assert not resolved(robot="crazyflie", controller="distill")  # a policy's labelling MPC: as measured
-    assert not resolved(robot="crazyflie", terminal_cost=False)  # the flag wins
-    assert resolved(robot="ionocraft", terminal_cost=True)
+    assert terminal(robot="crazyflie")  # its MPC: 7/10 -> 8/10 within 2 cm over seeds 0-9
+    assert not terminal(robot="ionocraft") and not terminal(robot="crazyflie_real")  # not measured there
+    assert not terminal(robot="crazyflie", terminal_cost=False)  # the flag wins
+    assert terminal(robot="ionocraft", terminal_cost=True)
+    # a policy's labelling MPC: as measured (its flight flies no MPC)
+    assert not RunConfig(robot="crazyflie", controller="distill").resolve().terminal_cost
 
 
-def test_lqr_guide_defaults_follow_the_measurements():
+def test_the_flown_mpc_scores_the_lqr_guide_where_it_was_measured():
     from mjlearn.experiments.config import RunConfig
 
-    def resolved(**fields) -> bool:
-        return RunConfig(**fields).resolve().lqr_guide
+    def guided(**fields) -> bool:
+        return _flown_mpc(**fields).guide is not None
 
-    assert resolved(robot="crazyflie")  # its MPC: MLP median 0.94 -> 0.85 cm over seeds 0-9
-    assert not resolved(robot="ionocraft") and not resolved(robot="crazyflie_real")
-    assert not resolved(robot="crazyflie", controller="distill")  # a policy's labelling MPC: as measured
-    assert not resolved(robot="crazyflie", lqr_guide=False)  # the flag wins
-    assert not resolved(robot="crazyflie", planner="shooting")  # Algorithm 1 holds one action: no guide
-    assert resolved(robot="ionocraft", lqr_guide=True)
+    assert guided(robot="crazyflie")  # its MPC: MLP median 0.94 -> 0.85 cm over seeds 0-9
+    assert not guided(robot="ionocraft") and not guided(robot="crazyflie_real")
+    assert not guided(robot="crazyflie", lqr_guide=False)  # the flag wins
+    assert not guided(robot="crazyflie", planner="shooting")  # Algorithm 1 holds one action: no guide
+    assert guided(robot="ionocraft", lqr_guide=True)
+    assert not RunConfig(robot="crazyflie", controller="distill").resolve().lqr_guide
 
 
 def test_model_based_rl_rounds_default_to_the_robots_measured_stack():

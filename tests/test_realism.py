@@ -173,12 +173,14 @@ def test_imu_holds_its_reading_between_samples_at_imu_rate():
     }
     measured = observer.measure(truth, times)
     sample = np.floor(times * rate + 1e-9).astype(int)
+    noise = np.asarray(robot_sensors(robot, "imu")["noise"][:3])
     for k in np.unique(sample):
         rows = measured[sample == k]
         assert np.all(rows == rows[0])  # held over the whole sample period
-        assert rows[0][0] - truth["accelerometer"][sample == k][0, 0] == pytest.approx(
-            measured[sample == k][0, 0] - truth["accelerometer"][sample == k][0, 0]
-        )
+        # read at the period's first physics step (the truth grows by 1 a step): that step's truth,
+        # the episode's bias and one reading's noise, far from the next step's truth
+        error = rows[0, :3] - truth["accelerometer"][sample == k][0] - observer.bias[:3]
+        assert np.all(np.abs(error) < 5 * noise), (k, error)
     assert len(np.unique(measured[:, 0])) == len(np.unique(sample))  # and a fresh reading each period
 
 

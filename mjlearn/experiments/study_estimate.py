@@ -42,7 +42,8 @@ def cell_seconds(config: RunConfig) -> float:
     config = config.resolve()
     robot = config.robot_spec()
     planner = planner_config(config.planner, robot, **dict(config.planner_options))
-    decisions = (config.iterations + 1) * config.seconds / robot.control_dt
+    # the rounds' training flights and the evaluation flights
+    decisions = (config.iterations + config.eval_episodes) * config.seconds / robot.control_dt
     if is_oracle(config.model):
         per_decision = planner.samples * planner.horizon * robot.n_substeps * ORACLE_STEP_S
         return CELL_FIXED_S + decisions * per_decision
