@@ -21,6 +21,7 @@ need a model's or a planner's config import those where they are called.
 from __future__ import annotations
 
 import dataclasses
+import mmap
 import numbers
 import os
 import re
@@ -39,7 +40,6 @@ SIZE_LIMITS: dict[str, tuple[int, str]] = {
     "members": (1_024, "ensemble members"),
     "history": (1_000, "past steps"),
     "action_delay": (1_000, "control steps"),
-    "epochs": (10**6, "passes over the data"),
     "batch_size": (10**7, "rows per step"),
     "max_points": (100_000, "kept training points"),
     "hyper_points": (100_000, "training points"),
@@ -282,18 +282,55 @@ def policy_needs(network, trainer, n_variables: int, model_width: int, mpc_horiz
 
 
 # -- failures the estimates did not foresee ------------------------------------------------------------
-_ALLOCATOR_MESSAGES = ("can't allocate memory", "not enough memory", "out of memory")
+class AddressReserve:
+    """Address space held back, to be given back when an allocation fails, so that the work done so far
+    can still be assembled and written. Under an address-space limit (ulimit -v), where running out of
+    memory is a MemoryError rather than the kernel's OOM kill, the last step (building and writing a
+    dataset of everything recorded) needs about as much again as what was recorded; the reserve is a
+    read-only private mapping that is never touched, so it uses no memory and commits nothing."""
+
+    def __init__(self) -> None:
+        self._map: mmap.mmap | None = None
+
+    @property
+    def size(self) -> int:
+        return 0 if self._map is None else len(self._map)
+
+    def hold(self, nbytes: int) -> None:
+        """Hold at least `nbytes`, growing by doubling; where the machine refuses, keep what is held."""
+        if nbytes <= self.size:
+            return
+        flags = mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS | getattr(mmap, "MAP_NORESERVE", 0)
+        try:
+            grown = mmap.mmap(-1, max(nbytes, 2 * self.size), flags=flags, prot=mmap.PROT_READ)
+        except (OSError, MemoryError, OverflowError, ValueError):
+            return
+        self.release()
+        self._map = grown
+
+    def release(self) -> None:
+        """Give the reserve back (before the step it was held for)."""
+        if self._map is not None:
+            self._map.close()
+            self._map = None
+
+
+# what allocators say when they fail: torch's CPU allocator ("DefaultCPUAllocator: can't allocate
+# memory"), its CUDA one ("CUDA out of memory"), MuJoCo's FatalError ("Could not allocate memory")
+_ALLOCATOR_FAILED = re.compile(
+    r"(can't|cannot|could not|unable to|failed to) allocate|not enough memory|out of memory", re.IGNORECASE
+)
 _TRIED = re.compile(r"allocate\s+(\d+) bytes")  # torch's CPU allocator
 _NUMPY_TRIED = re.compile(r"Unable to allocate ([\d.]+ [KMGTPE]?i?B)")  # numpy's _ArrayMemoryError
 
 
 def allocation_failure(error: BaseException) -> str | None:
-    """For a failed allocation (MemoryError, torch's OutOfMemoryError or an allocator's RuntimeError),
-    what it tried to allocate, in words ("" where it does not say); None for any other error."""
+    """For a failed allocation (MemoryError, numpy's among them, torch's OutOfMemoryError, or any
+    library's error saying its allocator failed), what it tried to allocate, in words ("" where it does
+    not say); None for any other error."""
     text = str(error)
     if not isinstance(error, MemoryError) and not (
-        type(error).__name__ == "OutOfMemoryError"
-        or (isinstance(error, RuntimeError) and any(m in text.lower() for m in _ALLOCATOR_MESSAGES))
+        isinstance(error, Exception) and _ALLOCATOR_FAILED.search(text)
     ):
         return None
     if match := _TRIED.search(text):

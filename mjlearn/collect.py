@@ -23,7 +23,7 @@ import numpy as np
 from tqdm import tqdm
 
 from mjlearn import suite
-from mjlearn.budgets import check_collection
+from mjlearn.budgets import AddressReserve, allocation_failure, check_collection
 from mjlearn.controllers.registry import EXPLORATION, OPEN_LOOP, make_controller
 from mjlearn.data import Dataset, DatasetMeta
 from mjlearn.errors import ConfigError, UnknownNameError
@@ -89,6 +89,10 @@ class CollectConfig:
         check_collection(self)  # counts in range, the episodes' memory within this machine's
 
 
+STOPPED_BY_INTERRUPT = "interrupted"  # Ctrl-C (SIGINT)
+STOPPED_BY_MEMORY = "out of memory"  # an allocation failed: the episodes finished before it are kept
+
+
 @dataclass(frozen=True)
 class CollectSummary:
     """What a collection produced."""
@@ -97,14 +101,23 @@ class CollectSummary:
     transitions: int  # control steps recorded
     seconds: float  # simulated flight time
     early_ends: dict[str, int]  # episodes that ended before `steps`, counted per end reason
-    interrupted: bool  # Ctrl-C stopped the collection before all episodes were flown
+    requested: int  # episodes asked for
+    stopped_by: str | None = None  # what stopped it before all were flown: STOPPED_BY_*; None: nothing
+    dropped: int = 0  # episodes flown, then dropped: the memory left could not hold them in the dataset
+
+    @property
+    def interrupted(self) -> bool:
+        """Whether Ctrl-C stopped the collection before all episodes were flown."""
+        return self.stopped_by == STOPPED_BY_INTERRUPT
 
     def lines(self) -> list[str]:
         """A human-readable summary."""
         early = sum(self.early_ends.values())
         why = ", ".join(f"{reason} {count}" for reason, count in sorted(self.early_ends.items()))
+        stopped = "" if self.stopped_by is None else f" ({self.stopped_by})"
+        stopped += f" ({self.dropped} more flown, dropped for want of memory)" if self.dropped else ""
         return [
-            f"episodes: {self.episodes}" + (" (interrupted)" if self.interrupted else ""),
+            f"episodes: {self.episodes} of {self.requested}{stopped}",
             f"transitions: {self.transitions}",
             f"flight seconds: {self.seconds:.6g}",
             f"episodes ended early: {early}" + (f" ({why})" if why else ""),
@@ -136,13 +149,15 @@ def task_options(robot: Robot, robot_seed: int | None) -> dict:
 def collect(config: CollectConfig, progress: bool = False) -> tuple[Dataset, CollectSummary]:
     """Fly `config.episodes` episodes and return them as a Dataset, with a summary.
 
-    `progress` shows a tqdm bar on stderr. Ctrl-C returns the episodes finished so far.
+    `progress` shows a tqdm bar on stderr. Ctrl-C, or memory running out, returns the episodes
+    finished so far: the summary says what stopped it, the dataset's metadata is `interrupted` and its
+    `collect_report` gives the episodes asked for and gathered.
     """
     robot = load_robot(config.robot)
     env = suite.load(config.robot, config.task, task_kwargs=task_options(robot, config.robot_seed))
     observer = ObservationModel.for_robot(robot, config.obs, config.noise, config.rate_hz)
     sigma = getattr(make_controller(config.controller, robot, sigma=config.sigma), "sigma", 0.0)
-    recorder = Recorder(
+    recorder = Recorder(  # with a reserve: memory running out still leaves room to write what was flown
         DatasetMeta(
             robot=robot.name,
             robot_digest=robot.digest,
@@ -157,17 +172,11 @@ def collect(config: CollectConfig, progress: bool = False) -> tuple[Dataset, Col
             observation=observer.config(),
             seed=config.seed,
             collect_config=json.loads(dumps(dataclasses.asdict(config))),  # plain JSON types
-        )
+        ),
+        reserve=AddressReserve(),
     )
-    interrupted = False
-    with tqdm(total=config.episodes, disable=not progress, file=sys.stderr, unit="episode") as bar:
-        try:
-            if config.fast:
-                _fly_fast(config, env, observer, recorder, bar)
-            else:
-                _fly_loop(config, env, observer, recorder, bar)
-        except KeyboardInterrupt:
-            interrupted = True
+    stopped_by = _fly(config, env, observer, recorder, progress)
+    dataset, stopped_by, dropped = _recorded(recorder, stopped_by, config.episodes)
     records = recorder.records
     early = collections.Counter(r.end_reason for r in records if r.steps < config.steps)
     summary = CollectSummary(
@@ -175,9 +184,57 @@ def collect(config: CollectConfig, progress: bool = False) -> tuple[Dataset, Col
         transitions=sum(r.steps for r in records),
         seconds=sum(r.steps for r in records) * robot.control_dt,
         early_ends=dict(early),
-        interrupted=interrupted,
+        requested=config.episodes,
+        stopped_by=stopped_by,
+        dropped=dropped,
     )
-    return recorder.dataset(), summary
+    return dataset, summary
+
+
+def _fly(config: CollectConfig, env, observer: ObservationModel, recorder: Recorder, progress: bool):
+    """Fly the episodes into `recorder`; what stopped it early (a STOPPED_BY_*), None where nothing did."""
+    with tqdm(total=config.episodes, disable=not progress, file=sys.stderr, unit="episode") as bar:
+        try:
+            if config.fast:
+                _fly_fast(config, env, observer, recorder, bar)
+            else:
+                _fly_loop(config, env, observer, recorder, bar)
+        except KeyboardInterrupt:
+            return STOPPED_BY_INTERRUPT
+        except Exception as error:  # numpy's, MuJoCo's or Python's allocations
+            if allocation_failure(error) is None:
+                raise
+            return STOPPED_BY_MEMORY
+        finally:
+            recorder.discard_episode()  # an episode cut short is not kept (and its rows are freed)
+    return None
+
+
+def _recorded(recorder: Recorder, stopped_by: str | None, requested: int) -> tuple[Dataset, str | None, int]:
+    """(the recorded episodes as a dataset, what stopped the collection, episodes dropped): where the
+    memory left cannot hold the dataset beside the episodes, the newest half is dropped until it can
+    (a dropped episode frees what its copy in the dataset needs). The dataset's metadata says whether
+    the collection was cut short (`interrupted`) and what it asked for and holds (`collect_report`)."""
+    gathered = len(recorder.records)
+    while True:
+        kept = len(recorder.records)
+        report = {
+            "episodes_requested": requested,
+            "episodes_gathered": kept,
+            "episodes_dropped": gathered - kept,  # flown, then dropped for want of memory
+            "stopped_by": stopped_by,
+        }
+        try:
+            return (
+                recorder.dataset(interrupted=stopped_by is not None, collect_report=report),
+                stopped_by,
+                gathered - kept,
+            )
+        except MemoryError:
+            if kept <= 1:
+                raise
+            stopped_by = STOPPED_BY_MEMORY
+            recorder.keep(kept // 2)
 
 
 def _fly_loop(config: CollectConfig, env, observer: ObservationModel, recorder: Recorder, bar) -> None:

@@ -7,9 +7,13 @@ from collections.abc import Mapping
 import numpy as np
 
 import mjlearn
+from mjlearn.budgets import AddressReserve
 from mjlearn.data import Dataset, DatasetMeta
 from mjlearn.loop import BaseCallback, EpisodeRecord, Transition
 from mjlearn.robots.variation import PhysicsDraw
+
+RESERVE_FACTOR = 2  # a dataset's arrays and the checks and copies of building and writing it
+RESERVE_SLACK = 16 << 20  # bytes: the metadata, a write's buffers
 
 
 class Recorder(BaseCallback):
@@ -21,8 +25,12 @@ class Recorder(BaseCallback):
     (`FlyerTask.physics_draw`) is kept for the dataset metadata when the robot randomises its physics.
     """
 
-    def __init__(self, meta: DatasetMeta = DatasetMeta()):
+    def __init__(self, meta: DatasetMeta = DatasetMeta(), reserve: AddressReserve | None = None):
+        """`reserve`: address space held back as the episodes are recorded (RESERVE_FACTOR times their
+        bytes) and given back when the dataset is built, so that it can be built after memory ran out."""
         self.meta = meta
+        self.reserve = reserve
+        self._bytes = 0  # of the episodes' arrays
         # one tuple (states, observations, actions, record, physics draw) per finished episode: a single
         # append, so a KeyboardInterrupt can never leave a half-added episode behind
         self._episodes: list[
@@ -54,6 +62,16 @@ class Recorder(BaseCallback):
         low, high = self._bounds
         self._ep_actions.append(np.minimum(np.maximum(transition.action, low), high))  # np.clip, 3x cheaper
 
+    def keep(self, episodes: int) -> None:
+        """Keep only the first `episodes` finished episodes (freeing the others)."""
+        del self._episodes[episodes:]
+        self._bytes = sum(sum(a.nbytes for a in episode[:3]) for episode in self._episodes)
+
+    def discard_episode(self) -> None:
+        """Forget the episode in progress, if any (one an interrupt or an error cut short): only whole
+        episodes are recorded, and its rows are freed."""
+        self._ep_states, self._ep_observations, self._ep_actions = [], [], []
+
     def on_episode_end(self, record: EpisodeRecord) -> None:
         actions = np.stack(self._ep_actions) if self._ep_actions else np.zeros((0, 4))
         states, observations = np.stack(self._ep_states), np.stack(self._ep_observations)
@@ -70,9 +88,15 @@ class Recorder(BaseCallback):
         """Add a whole episode (T+1 states and observations, T actions, its physics draw when the robot
         randomises), as the fast path does."""
         self._episodes.append((states, observations, actions, record, physics))
+        self._bytes += states.nbytes + observations.nbytes + actions.nbytes
+        if self.reserve is not None:
+            self.reserve.hold(RESERVE_FACTOR * self._bytes + RESERVE_SLACK)
 
     def dataset(self, **fields) -> Dataset:
-        """The episodes recorded so far, with `fields` of DatasetMeta set on the recorder's meta."""
+        """The episodes recorded so far, with `fields` of DatasetMeta set on the recorder's meta (the
+        reserve given back first)."""
+        if self.reserve is not None:
+            self.reserve.release()
         draws = [episode[4] for episode in self._episodes]
         meta = self.meta.replace(
             mjlearn_version=mjlearn.__version__,

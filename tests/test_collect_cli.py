@@ -104,7 +104,7 @@ def test_config_validation():
 class Collecting:
     """`mjlearn collect` in a subprocess, with its progress bar watched until episodes are done."""
 
-    def __init__(self, out, episodes=100000):
+    def __init__(self, out, episodes=20000):
         command = [
             sys.executable,
             "-m",
@@ -146,8 +146,16 @@ def test_ctrl_c_saves_the_finished_episodes(tmp_path):
     stdout, _ = run.process.communicate(timeout=DEADLINE_S)
     assert run.process.returncode == 130
     data = Dataset.load(out)
-    assert 3 <= data.n_episodes < 100000
-    assert f"episodes: {data.n_episodes} (interrupted)" in stdout.decode()
+    assert 3 <= data.n_episodes < run.episodes
+    assert f"episodes: {data.n_episodes} of {run.episodes} (interrupted)" in stdout.decode()
+    assert f"({data.n_episodes} of {run.episodes} episodes, marked interrupted)" in stdout.decode()
+    assert data.meta.interrupted and data.meta.collect_config["episodes"] == run.episodes
+    assert data.meta.collect_report == {
+        "episodes_requested": run.episodes,
+        "episodes_gathered": data.n_episodes,
+        "episodes_dropped": 0,
+        "stopped_by": "interrupted",
+    }
     assert np.all(data.lengths > 0)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["data.npz"]
 

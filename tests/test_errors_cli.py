@@ -259,11 +259,22 @@ def test_cuda_without_a_gpu(capsys):
     "argv, code, gist",
     [
         (("run", "--width", "5000", "--out", "OUT"), 2, "exceeds the model's offscreen buffer"),
-        (("run", "--planner-option", "samples=100000000", "--out", "OUT"), 2, "planner samples 100000000 x"),
         (
-            ("run", "--no-video", "--planner-option", "samples=100000000", "--out", "OUT"),
+            ("run", "--planner-option", "samples=100000000", "--out", "OUT"),
             2,
-            "than this machine's",
+            "planner samples = 100000000 is out of range: at most 10,000,000",
+        ),
+        (
+            (
+                "run",
+                "--no-video",
+                "--planner-option",
+                "samples=1000000",
+                "--planner-option",
+                "horizon=100000",
+            ),
+            2,
+            "planner samples x horizon = 1000000 x 100000 needs about",
         ),
         (
             ("train", "--data", "d.npz", "--model", "lstsq", "--tensorboard", "FILE", "--out", "OUT"),

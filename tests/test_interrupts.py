@@ -2,7 +2,7 @@
 
 Each test waits for a moment (a library being loaded, a stage's line on stderr), then interrupts a
 process that is certainly still running (stopped while signalled, see tests/processes.py), with work
-that cannot finish on its own (a million episodes, a 100000 s flight).
+that cannot finish before the test interrupts it (twenty thousand episodes, a 100000 s flight).
 """
 
 from __future__ import annotations
@@ -26,7 +26,8 @@ def endless(verb: str, tmp) -> list[str]:
     return {
         "robots": ["robots"],
         "rollout": ["rollout", "--robot", "crazyflie", "--seconds", "100000"],
-        "collect": ["collect", "--robot", "crazyflie", "--episodes", "1000000", "--out", f"{tmp}/d.npz"],
+        # many episodes, each as long as the default, within any machine's memory budget
+        "collect": ["collect", "--robot", "crazyflie", "--episodes", "20000", "--out", f"{tmp}/d.npz"],
         "train": ["train", "--data", f"{tmp}/d.npz", "--model", "mlp", "--out", f"{tmp}/m"],
         "evaluate": ["evaluate", "--model", f"{tmp}/m", "--data", f"{tmp}/d.npz", "--out", f"{tmp}/e"],
         "run": [
@@ -113,7 +114,7 @@ def test_sigint_at_every_stage_of_run(moment, extra, tmp_path):
 def test_sigint_while_collecting_saves_the_finished_episodes(tmp_path):
     out = tmp_path / "d.npz"
     child = Child(mjlearn_argv(*endless("collect", tmp_path), "--steps", "20"))
-    child.wait_for(lambda: re.search(r"\| *[1-9]\d*/1000000", child.stderr), "a finished episode")
+    child.wait_for(lambda: re.search(r"\| *[1-9]\d*/20000", child.stderr), "a finished episode")
     child.interrupt()
     code = child.finish()
     assert code == 130, child.stderr

@@ -2,7 +2,9 @@
 
 Flags left out take `CollectConfig`'s defaults, which reproduce Table I for the Ionocraft: 250
 sequences of 100 control steps, sigma_u 25 uN (the robot's `exploration_sigma`). Ctrl-C writes the
-episodes finished so far and exits 130.
+episodes finished so far and exits 130; memory running out writes them too and exits 4. Either way
+the dataset says so: its metadata's `interrupted` is true and `collect_report` gives the episodes
+asked for and gathered.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from pathlib import Path
 
 from mjlearn.budgets import check_collection
 from mjlearn.cli.args import check_outputs, check_seed, resolve_threads
-from mjlearn.errors import ConfigError
+from mjlearn.errors import EXIT_ENVIRONMENT, EXIT_FAILED, EXIT_INTERRUPTED, ConfigError
 
 HELP = "fly exploration episodes (random, pid-noise or uniform) and write them as a dataset"
 
@@ -98,15 +100,26 @@ def resolved_config(args: argparse.Namespace) -> dict:
 
 
 def main(args: argparse.Namespace) -> int:
-    from mjlearn.collect import collect
+    from mjlearn.collect import STOPPED_BY_MEMORY, collect
 
     config = config_from_args(args)
     dataset, summary = collect(config, progress=not args.no_progress)
     for line in summary.lines():
         print(line)
-    if dataset.n_episodes == 0:
-        print(f"mjlearn collect: no episode finished; {args.out} not written", file=sys.stderr)
-        return 130 if summary.interrupted else 1
-    dataset.save(args.out)
-    print(f"wrote {args.out}")
-    return 130 if summary.interrupted else 0
+    kept = f"no episode finished; {args.out} not written"
+    if dataset.n_episodes:
+        dataset.save(args.out)  # a collection cut short is marked so (metadata interrupted: true)
+        partial = f" ({summary.episodes} of {summary.requested} episodes, marked interrupted)"
+        print(f"wrote {args.out}" + (partial if summary.stopped_by else ""))
+        kept = f"{args.out} holds the {summary.episodes} finished"
+    if summary.stopped_by == STOPPED_BY_MEMORY:
+        print(
+            f"mjlearn collect: error: out of memory after {summary.episodes} of {summary.requested} "
+            f"episodes: {kept}",
+            file=sys.stderr,
+        )
+        return EXIT_ENVIRONMENT
+    if not dataset.n_episodes:
+        print(f"mjlearn collect: {kept}", file=sys.stderr)
+        return EXIT_INTERRUPTED if summary.interrupted else EXIT_FAILED
+    return EXIT_INTERRUPTED if summary.interrupted else 0

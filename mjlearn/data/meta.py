@@ -31,6 +31,8 @@ _KINDS: dict[str, tuple[type, ...]] = {
     "observation": (dict,),
     "seed": (int, type(None)),
     "collect_config": (dict,),
+    "interrupted": (bool,),
+    "collect_report": (dict,),
     "mjlearn_version": (str,),
     "extra": (dict,),
 }
@@ -62,6 +64,10 @@ class DatasetMeta:
     observation: dict = field(default_factory=dict)  # the sensor model (set, noise, rate)
     seed: int | None = None  # base seed of the collection
     collect_config: dict = field(default_factory=dict)  # the collection's full config
+    # stopped (Ctrl-C, memory running out) before all the episodes asked for were flown
+    interrupted: bool = False
+    # what a collection asked for and gathered: episodes_requested, episodes_gathered, stopped_by
+    collect_report: dict = field(default_factory=dict)
     end_reasons: tuple[str | None, ...] = ()  # how each episode ended (None where unknown)
     physics_draws: tuple[dict | None, ...] = ()  # each episode's physics factors relative to the robot
     # file (mass, inertia, thrust_gain and motor_tau per motor; mjlearn.robots.variation); () when the
@@ -139,7 +145,10 @@ class DatasetMeta:
         names = {f.name for f in dataclasses.fields(cls)}
         known = {k: v for k, v in values.items() if k in names}
         for key, kinds in _KINDS.items():
-            if key in known and (not isinstance(known[key], kinds) or isinstance(known[key], bool)):
+            value = known.get(key)
+            if key in known and (
+                not isinstance(value, kinds) or (isinstance(value, bool) and bool not in kinds)
+            ):
                 raise DatasetError(f"{source}: metadata {key!r} has the wrong type: {known[key]!r}")
         extra = {**known.pop("extra", {}), **{k: v for k, v in values.items() if k not in names}}
         for key in (*_LIST_ITEMS, "end_reasons", "sources"):
