@@ -363,37 +363,47 @@ def check_run(config) -> None:
         return  # not resolved: RunConfig.resolve() checks the run it resolves to
     robot = config.robot_spec()
     d = len(ObservationModel(config.obs).variables)
-    flight_steps = (config.iterations + 1) * max(1, round(config.seconds / robot.control_dt))
-    needs = [
-        data_need(
-            "explore_episodes x explore_steps",
-            f"{config.explore_episodes} x {config.explore_steps}",
-            config.explore_episodes,
-            config.explore_steps,
-            d,
-            "the exploration data",
-        ),
-        data_need(
-            "(iterations + 1) x seconds",
-            f"{config.iterations + 1} x {config.seconds:g}",
-            1,
-            flight_steps,
-            d,
-            "the flights' records",
-        ),
-    ]
-    if config.video:
-        frames = config.seconds * config.fps
+    flights = config.iterations + getattr(config, "eval_episodes", 1)  # training rounds' and evaluation's
+    video = (config.fps, config.width, config.height) if config.video else None
+    exploration = data_need(
+        "explore_episodes x explore_steps",
+        f"{config.explore_episodes} x {config.explore_steps}",
+        config.explore_episodes,
+        config.explore_steps,
+        d,
+        "the exploration data",
+    )
+    steps = _steps(config.seconds, robot.control_dt)
+    rows = config.explore_episodes * config.explore_steps + config.iterations * steps  # the last fit's
+    needs = flight_needs(config.seconds, robot.control_dt, d, flights, video)
+    check_memory([exploration, *needs, *_learning_needs(config, robot, d, rows)])
+
+
+def _steps(seconds: float, control_dt: float) -> int:
+    return max(1, round(seconds / control_dt))
+
+
+def flight_needs(
+    seconds: float, control_dt: float, n_variables: int, flights: int = 1, video: tuple | None = None
+) -> list[Need]:
+    """The records of `flights` flights of `seconds` (DATA_COPIES each), and with `video` (fps, width,
+    height) the frames of one, held in memory until it is written."""
+    steps = _steps(seconds, control_dt)
+    field, value = (
+        ("flights x seconds", f"{flights} x {seconds:g}") if flights > 1 else ("seconds", f"{seconds:g}")
+    )
+    needs = [data_need(field, value, flights, steps, n_variables, "the flights' records")]
+    if video is not None:
+        fps, width, height = video
         needs.append(
             Need(
                 "seconds x fps x width x height",
-                f"{config.seconds:g} x {config.fps} x {config.width} x {config.height}",
-                frames * config.width * config.height * 3,
+                f"{seconds:g} x {fps:g} x {width} x {height}",
+                seconds * fps * width * height * 3,
                 "the video's frames",
             )
         )
-    rows = config.explore_episodes * config.explore_steps + flight_steps  # the last fit's transitions
-    check_memory([*needs, *_learning_needs(config, robot, d, rows)])
+    return needs
 
 
 def _learning_needs(config, robot, d: int, rows: int) -> list[Need]:

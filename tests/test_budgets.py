@@ -77,10 +77,16 @@ def _options(flag: str, values) -> list[str]:
             "episodes x steps = 10000000 x 10000 needs about",
         ),
         (["collect", "--steps", "1000000000"], "steps = 1000000000 is out of range"),
+        (["rollout", "--seconds", "1e9"], "seconds = 1e+09 needs about"),
+        (
+            ["rollout", "--seconds", "1e5", "--video", "VIDEO"],
+            "seconds x fps x width x height = 100000 x 30 x",
+        ),
     ],
 )
 def test_sizes_are_refused_before_any_work(capsys, tmp_path, argv, gist):
-    code = main([*argv, "--out", str(tmp_path / "out")])
+    out = ["--out", str(tmp_path / "out")] if argv[0] != "rollout" else []
+    code = main([*(str(tmp_path / "v.mp4") if a == "VIDEO" else a for a in argv), *out])
     line = one_line(capsys.readouterr().err)
     assert code == 2 and gist in line, line
     assert not any(tmp_path.iterdir())  # nothing explored, fitted or collected, nothing written

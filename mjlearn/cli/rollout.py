@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 
 from mjlearn import suite
+from mjlearn.budgets import check_memory, flight_needs
 from mjlearn.cli.args import check_seed
 from mjlearn.controllers.policy import PolicyController
 from mjlearn.controllers.policy_file import policy_robot
@@ -21,6 +22,7 @@ from mjlearn.recorder import Recorder
 from mjlearn.render import VideoConfig, VideoRecorder, check_video, check_video_path
 from mjlearn.robots import load_robot
 from mjlearn.sensors import ObservationModel
+from mjlearn.state import STATE_NAMES
 
 HELP = "fly one episode (e.g. PID hover), print how it went and optionally write an mp4"
 
@@ -63,6 +65,8 @@ def main(args: argparse.Namespace) -> int:
     robot = load_robot(robot_name)
     seconds = robot.param("episode_seconds") if args.seconds is None else args.seconds
     check_positive("--seconds", seconds)
+    video = (args.fps, args.width, args.height) if args.video else None
+    check_memory(flight_needs(seconds, robot.control_dt, len(STATE_NAMES), video=video))  # before flying
     env = suite.load(robot_name, args.task, task_kwargs={"random": args.seed})
     controller = make_controller(
         args.controller, robot, target=env.task.target, seed=args.seed, path=args.policy
