@@ -10,9 +10,9 @@ Two checks, each refusing with a ConfigError (exit 2) that names the field, its 
 
 The estimates count the big arrays (parameters, their gradients and optimiser state, a batch's
 activations, candidate trajectories, recorded data) and the copies every such step makes, not
-Python's or the libraries' overheads: they are what the work needs at least, so a refusal is not a
-false alarm, and work that passes can still run out. Then the CLI says so in one line and exits 4
-(`allocation_failure`).
+Python's or the libraries' overheads: they aim at what the work needs at least, so that a refusal is
+no false alarm, and work that passes can still run out. Then the CLI says so in one line and exits 4
+(`allocation_failure`), and a collection keeps what it flew (`AddressReserve`).
 
 This module imports nothing heavy (it is read by every config's validation); the estimates that
 need a model's or a planner's config import those where they are called.
