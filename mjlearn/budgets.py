@@ -4,9 +4,13 @@ against the memory the work it asks for would take.
 Two checks, each refusing with a ConfigError (exit 2) that names the field, its value and the limit:
 - `check_sizes(config, owner)`: every count a config holds (network width and depth, ensemble members,
   planner samples and horizon, episodes, steps, ...) is a whole number within SIZE_LIMITS: far beyond
-  what any study here uses, far below what overflows or could never be allocated.
-- `check_memory(needs)`: each `Need`, an estimate of what one part of the work holds at once (a
-  model's fit, a planner's candidates, a collection's data), against `available_memory()`.
+  what any study here uses, far below what overflows or could never be allocated. Every config class
+  calls it from its validation.
+- `check_memory(needs)`: each `Need`, an estimate of what one part of the work holds at once, against
+  `available_memory()`. The estimates are this module's arithmetic (`training_need`, `planner_need`,
+  `data_need`, `flight_needs`), applied by each config class to what it knows: a model config's
+  `memory_needs` (its fit), a policy trainer's (its training), a collection's (`collect`) and a run's
+  (`mjlearn.experiments.run_budget`: exploration, fit, planner, policy, flights).
 
 The estimates count the big arrays (parameters, their gradients and optimiser state, a batch's
 activations, candidate trajectories, recorded data) and the copies every such step makes, not
@@ -14,8 +18,7 @@ Python's or the libraries' overheads: they aim at what the work needs at least, 
 no false alarm, and work that passes can still run out. Then the CLI says so in one line and exits 4
 (`allocation_failure`), and a collection keeps what it flew (`AddressReserve`).
 
-This module imports nothing heavy (it is read by every config's validation); the estimates that
-need a model's or a planner's config import those where they are called.
+This module imports nothing of mjlearn's but its errors, and nothing heavy: every layer reads it.
 """
 
 from __future__ import annotations
@@ -192,43 +195,13 @@ def data_need(
     return Need(field, value, copies * episodes * episode_bytes(steps, n_variables), what)
 
 
-def model_needs(config, n_variables: int, n_channels: int = 0, rows: int | None = None) -> list[Need]:
-    """What fitting a model of `config` to d = n_variables observations holds at once: a network's
-    parameters (TRAINING_COPIES) and a batch's activations, or an exact GP's kernel matrices (of its
-    max_points, or of the `rows` transitions where fewer); nothing for closed forms and physics."""
-    from mjlearn.models.features import n_features
-    from mjlearn.models.gp import GPConfig
-    from mjlearn.models.training import NetworkConfig
-
-    if isinstance(config, GPConfig):
-        n = config.max_points if rows is None else min(config.max_points, rows)
-        hyper, chunk = min(config.hyper_points, n), min(config.chunk, n)
-        kernels = n_variables * FLOAT64 * (3 * n * n + 4 * hyper * hyper + 2 * chunk * n)
-        return [Need("gp max_points", str(n), kernels, "the GP's kernel matrices and their factors")]
-    if not isinstance(config, NetworkConfig):
-        return []
-    members = getattr(config, "members", 1)
-    heads = 2 if hasattr(config, "members") else 1  # an ensemble's members give a mean and a variance
-    n_in = n_features(n_variables, min(n_variables, 3), config.history, n_channels)
-    weights = members * layer_parameters(n_in, heads * n_variables, config.hidden, config.layers)
-    batch = members * config.batch_size * config.hidden * config.layers * ACTIVATION_COPIES
-    return [
-        Need(
-            "model hidden x layers x members",
-            f"{config.hidden} x {config.layers} x {members}",
-            FLOAT32 * (TRAINING_COPIES * weights + batch),
-            "the network's weights, gradients and Adam state and a batch's activations",
-        )
-    ]
-
-
-def network_width(config) -> int:
-    """Units a model evaluates per row and step (hidden x layers x members; 0 for models without)."""
-    from mjlearn.models.training import NetworkConfig
-
-    if not isinstance(config, NetworkConfig):
-        return 0
-    return config.hidden * config.layers * getattr(config, "members", 1)
+def training_need(
+    field: str, value: str, parameters: int, activations: int, value_bytes: int, what: str
+) -> Need:
+    """A network's training: its `parameters` (TRAINING_COPIES: weights, gradients, Adam's moments, the
+    best epoch's copy) and the `activations` it computes at once (ACTIVATION_COPIES), `value_bytes` each."""
+    held = TRAINING_COPIES * parameters + ACTIVATION_COPIES * activations
+    return Need(field, value, value_bytes * held, what)
 
 
 def planner_need(samples: int, horizon: int, n_variables: int, width: int, field: str = "planner") -> Need:
@@ -243,42 +216,32 @@ def planner_need(samples: int, horizon: int, n_variables: int, width: int, field
     )
 
 
-def policy_needs(network, trainer, n_variables: int, model_width: int, mpc_horizon: int) -> list[Need]:
-    """What training a policy (mjlearn.policies) holds at once: its network (float64, TRAINING_COPIES),
-    a batch's activations (through the model and every step of the horizon for bptt), and for
-    distillation its labels and the labelling MPC's candidates."""
-    k = n_variables  # features: at most one per observation variable
-    weights = layer_parameters(k, 4, network.hidden, network.layers) + 4 * (k + 1)
-    field = f"policy hidden x layers = {network.hidden} x {network.layers}, "
-    if hasattr(trainer, "rollout_steps"):  # distillation (DAgger)
-        batch = trainer.batch_size * network.hidden * network.layers * ACTIVATION_COPIES
-        labels = trainer.rounds * trainer.rollouts * trainer.rollout_steps * (4 + n_variables) * FLOAT64
-        expert = planner_need(trainer.expert_samples, mpc_horizon, n_variables, model_width, "labelling MPC")
-        return [
+def flight_steps(seconds: float, control_dt: float) -> int:
+    """Control steps of a flight of `seconds`."""
+    return max(1, round(seconds / control_dt))
+
+
+def flight_needs(
+    seconds: float, control_dt: float, n_variables: int, flights: int = 1, video: tuple | None = None
+) -> list[Need]:
+    """The records of `flights` flights of `seconds` (DATA_COPIES each), and with `video` (fps, width,
+    height) the frames of one, held in memory until it is written."""
+    steps = flight_steps(seconds, control_dt)
+    field, value = (
+        ("flights x seconds", f"{flights} x {seconds:g}") if flights > 1 else ("seconds", f"{seconds:g}")
+    )
+    needs = [data_need(field, value, flights, steps, n_variables, "the flights' records")]
+    if video is not None:
+        fps, width, height = video
+        needs.append(
             Need(
-                field + "batch_size",
-                str(trainer.batch_size),
-                FLOAT64 * (TRAINING_COPIES * weights + batch),
-                "the policy's weights, gradients and Adam state and a batch's activations",
-            ),
-            Need(
-                "policy rounds x rollouts x rollout_steps",
-                f"{trainer.rounds} x {trainer.rollouts} x {trainer.rollout_steps}",
-                labels,
-                "the distillation's labels",
-            ),
-            dataclasses.replace(expert, bytes=expert.bytes * trainer.rollouts),
-        ]
-    horizon = trainer.horizon or 2 * mpc_horizon
-    per_step = network.hidden * network.layers * FLOAT64 + model_width * FLOAT32 + (4 + n_variables) * FLOAT64
-    return [
-        Need(
-            field + "batch_size x horizon",
-            f"{trainer.batch_size} x {horizon}",
-            FLOAT64 * TRAINING_COPIES * weights + ACTIVATION_COPIES * trainer.batch_size * horizon * per_step,
-            "the policy's weights and Adam state and every step's activations, kept for the gradient",
+                "seconds x fps x width x height",
+                f"{seconds:g} x {fps:g} x {width} x {height}",
+                seconds * fps * width * height * 3,
+                "the video's frames",
+            )
         )
-    ]
+    return needs
 
 
 # -- failures the estimates did not foresee ------------------------------------------------------------
@@ -336,93 +299,3 @@ def allocation_failure(error: BaseException) -> str | None:
     if match := _TRIED.search(text):
         return f"{describe_bytes(int(match[1]))} at once"
     return f"{match[1]} at once" if (match := _NUMPY_TRIED.search(text)) else ""
-
-
-# -- whole commands ----------------------------------------------------------------------------------
-def check_collection(config, out: str | os.PathLike[str] | None = None) -> None:
-    """A CollectConfig's sizes, the memory of the data it records (the recorder's episodes and the
-    dataset they make) and, with `out`, the disk space of the dataset file. Raises ConfigError."""
-    from mjlearn.sensors import ObservationModel
-
-    check_sizes(config)
-    d = len(ObservationModel(config.obs).variables)
-    field, value = "episodes x steps", f"{config.episodes} x {config.steps}"
-    check_memory([data_need(field, value, config.episodes, config.steps, d, "the episodes it records", 2)])
-    if out is not None:
-        check_disk(data_need(field, value, config.episodes, config.steps, d, "the dataset file", 1), out)
-
-
-def check_run(config) -> None:
-    """A RunConfig's sizes, and for a resolved one (every default filled) the memory of its exploration
-    data, flights and video, the model's fit, the planner's decisions and the policy's training.
-    Raises ConfigError."""
-    from mjlearn.sensors import ObservationModel
-
-    check_sizes(config)
-    if config.planner is None or config.explore_episodes is None or config.seconds is None:
-        return  # not resolved: RunConfig.resolve() checks the run it resolves to
-    robot = config.robot_spec()
-    d = len(ObservationModel(config.obs).variables)
-    flights = config.iterations + getattr(config, "eval_episodes", 1)  # training rounds' and evaluation's
-    video = (config.fps, config.width, config.height) if config.video else None
-    exploration = data_need(
-        "explore_episodes x explore_steps",
-        f"{config.explore_episodes} x {config.explore_steps}",
-        config.explore_episodes,
-        config.explore_steps,
-        d,
-        "the exploration data",
-    )
-    steps = _steps(config.seconds, robot.control_dt)
-    rows = config.explore_episodes * config.explore_steps + config.iterations * steps  # the last fit's
-    needs = flight_needs(config.seconds, robot.control_dt, d, flights, video)
-    check_memory([exploration, *needs, *_learning_needs(config, robot, d, rows)])
-
-
-def _steps(seconds: float, control_dt: float) -> int:
-    return max(1, round(seconds / control_dt))
-
-
-def flight_needs(
-    seconds: float, control_dt: float, n_variables: int, flights: int = 1, video: tuple | None = None
-) -> list[Need]:
-    """The records of `flights` flights of `seconds` (DATA_COPIES each), and with `video` (fps, width,
-    height) the frames of one, held in memory until it is written."""
-    steps = _steps(seconds, control_dt)
-    field, value = (
-        ("flights x seconds", f"{flights} x {seconds:g}") if flights > 1 else ("seconds", f"{seconds:g}")
-    )
-    needs = [data_need(field, value, flights, steps, n_variables, "the flights' records")]
-    if video is not None:
-        fps, width, height = video
-        needs.append(
-            Need(
-                "seconds x fps x width x height",
-                f"{seconds:g} x {fps:g} x {width} x {height}",
-                seconds * fps * width * height * 3,
-                "the video's frames",
-            )
-        )
-    return needs
-
-
-def _learning_needs(config, robot, d: int, rows: int) -> list[Need]:
-    """The model's fit, the planner's decisions and the policy's training of a resolved RunConfig."""
-    from mjlearn.dynamics import is_oracle
-    from mjlearn.models import MODELS, config_from_dict
-    from mjlearn.planners import planner_config
-
-    needs, width = [], 0
-    if not is_oracle(config.model):
-        model = config_from_dict(MODELS[config.model], dict(config.model_options))
-        needs += model_needs(model, d, rows=rows)
-        width = network_width(model)
-    if config.controller in ("lqr", "pid"):
-        return needs
-    planner = planner_config(config.planner, robot, **dict(config.planner_options))
-    if config.controller == "mpc":
-        return [*needs, planner_need(planner.samples, planner.horizon, d, width)]
-    from mjlearn.policies import policy_configs
-
-    network, trainer = policy_configs(config.controller, dict(config.policy_options))
-    return [*needs, *policy_needs(network, trainer, d, width, planner.horizon)]

@@ -16,6 +16,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import json
+import os
 import sys
 from dataclasses import dataclass
 
@@ -23,7 +24,14 @@ import numpy as np
 from tqdm import tqdm
 
 from mjlearn import suite
-from mjlearn.budgets import AddressReserve, allocation_failure, check_collection
+from mjlearn.budgets import (
+    AddressReserve,
+    allocation_failure,
+    check_disk,
+    check_memory,
+    check_sizes,
+    data_need,
+)
 from mjlearn.controllers.registry import EXPLORATION, OPEN_LOOP, make_controller
 from mjlearn.data import Dataset, DatasetMeta
 from mjlearn.errors import ConfigError, UnknownNameError
@@ -87,6 +95,18 @@ class CollectConfig:
         if self.sim_threads is not None and self.sim_threads < 1:
             raise ConfigError(f"sim_threads must be >= 1 (or None for all cores), got {self.sim_threads!r}")
         check_collection(self)  # counts in range, the episodes' memory within this machine's
+
+
+def check_collection(config: CollectConfig, out: str | os.PathLike[str] | None = None) -> None:
+    """A collection's counts in range (mjlearn.budgets), the memory of the episodes it records (the
+    recorder's and the dataset's copies) within what the machine has available, and with `out` the
+    dataset file within its disk's free space. Raises ConfigError."""
+    check_sizes(config)
+    d = len(ObservationModel(config.obs).variables)
+    field, value = "episodes x steps", f"{config.episodes} x {config.steps}"
+    check_memory([data_need(field, value, config.episodes, config.steps, d, "the episodes it records", 2)])
+    if out is not None:
+        check_disk(data_need(field, value, config.episodes, config.steps, d, "the dataset file", 1), out)
 
 
 STOPPED_BY_INTERRUPT = "interrupted"  # Ctrl-C (SIGINT)

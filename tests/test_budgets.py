@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import torch
 
-from mjlearn.budgets import SIZE_LIMITS, available_memory, check_memory, model_needs
+from mjlearn.budgets import SIZE_LIMITS, available_memory, check_memory
 from mjlearn.cli import _report, main
 from mjlearn.collect import STOPPED_BY_MEMORY, CollectConfig, _recorded, collect
 from mjlearn.data import Dataset
@@ -66,7 +66,7 @@ def _options(flag: str, values) -> list[str]:
         (
             ["run", "--robot", "crazyflie", "--model", "lstsq", "--controller", "bptt"]
             + ["--policy-option", "batch_size=10000000", "--policy-option", "horizon=100000"],
-            "policy hidden x layers = 64 x 2, batch_size x horizon = 10000000 x 100000 needs about",
+            "policy hidden x layers = 64 x 2, bptt batch_size x horizon = 10000000 x 100000 needs about",
         ),
         (
             ["collect", "--episodes", "1000000000000"],
@@ -127,7 +127,7 @@ def test_every_limit_is_reachable_and_guarded():
         with pytest.raises(ConfigError, match="model hidden"):
             config_from_dict(mlp, {"hidden": value})
     # the estimate is what the network holds: 4 bytes x (5 copies of its parameters + a batch's activations)
-    (need,) = model_needs(config_from_dict(mlp, {"hidden": 100, "layers": 2, "batch_size": 256}), 12)
+    (need,) = config_from_dict(mlp, {"hidden": 100, "layers": 2, "batch_size": 256}).memory_needs(12)
     weights = (19 + 1) * 100 + (100 + 1) * 100 + (100 + 1) * 12  # in: 12 variables, 3 angles twice, 4 actions
     assert need.bytes == 4 * (5 * weights + 256 * 100 * 2 * 3)
     check_memory([need])  # the paper's network fits any machine

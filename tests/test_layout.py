@@ -16,6 +16,7 @@ PACKAGE = Path(mjlearn.__file__).parent
 LAYERS = (
     (
         "mjlearn.errors",
+        "mjlearn.budgets",
         "mjlearn.gl",
         "mjlearn.fileio",
         "mjlearn.device",

@@ -14,7 +14,6 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from mjlearn.budgets import check_collection
 from mjlearn.cli.args import check_outputs, check_seed, resolve_threads
 from mjlearn.errors import EXIT_ENVIRONMENT, EXIT_FAILED, EXIT_INTERRUPTED, ConfigError
 
@@ -70,7 +69,7 @@ def parse_noise(text: str | None) -> float | tuple[float, ...] | None:
 
 def config_from_args(args: argparse.Namespace):
     """The CollectConfig the flags describe (flags left out take its defaults)."""
-    from mjlearn.collect import CollectConfig
+    from mjlearn.collect import CollectConfig, check_collection
 
     resolve_threads(args, "collect")
     if args.seed is not None:

@@ -26,7 +26,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from mjlearn.budgets import check_sizes
+from mjlearn.budgets import check_sizes, layer_parameters
 from mjlearn.errors import ConfigError
 from mjlearn.loop import observation_key
 from mjlearn.robots import Robot
@@ -52,6 +52,16 @@ class PolicyConfig:
         if not isinstance(self.heading_frame, bool):
             raise ConfigError(f"policy heading_frame must be true or false, got {self.heading_frame!r}")
         check_sizes(self, "policy")
+
+    def parameters(self, n_features: int) -> int:
+        """Weights and biases of the network on `n_features` features: the linear part and the MLP."""
+        mlp = layer_parameters(n_features, 4, self.hidden, self.layers) if self.layers else 0
+        return 4 * (n_features + 1) + mlp
+
+    @property
+    def field(self) -> str:
+        """The network's size as a budget names it ("policy hidden x layers = 32 x 1")."""
+        return f"policy hidden x layers = {self.hidden} x {self.layers}"
 
 
 class PolicyFeatures:

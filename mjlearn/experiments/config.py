@@ -7,8 +7,8 @@ from dataclasses import dataclass
 from typing import Literal, get_args
 
 import mjlearn
-from mjlearn.budgets import check_run
 from mjlearn.errors import ConfigError, UnknownNameError, check_positive, check_seed
+from mjlearn.experiments.run_budget import check_run
 from mjlearn.robots import Robot, load_robot
 
 # Exploration flight budget per robot when not given: Table I for the Ionocraft (25 x 100 steps of

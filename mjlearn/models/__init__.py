@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 
-from mjlearn.budgets import check_memory, model_needs
+from mjlearn.budgets import check_memory
 from mjlearn.models import ensemble, gp, lstsq, mlp, physics, residual, structured  # noqa: F401  (registers)
 from mjlearn.models.base import MODELS, DynamicsModel, config_from_dict, model_class, register_model
 
@@ -37,7 +37,7 @@ def make_model(
     """
     cls = model_class(name)
     config = config_from_dict(cls, overrides)
-    check_memory(model_needs(config, len(variables), len(channels)))
+    check_memory(config.memory_needs(len(variables), len(channels)))
     return cls(robot, variables, config, seed=seed, device=device, channels=channels)
 
 

@@ -39,7 +39,7 @@ import numpy as np
 import torch
 
 import mjlearn
-from mjlearn.budgets import check_sizes
+from mjlearn.budgets import Need, check_sizes
 from mjlearn.data import Dataset
 from mjlearn.data.meta import NEWTONS
 from mjlearn.device import resolve_device
@@ -91,6 +91,16 @@ class ModelConfig:
         check_history(self.history)
         check_steps("action_delay", self.action_delay)
         check_sizes(self, "model")  # every count of every model's config (width, depth, members, ...)
+
+    def memory_needs(self, n_variables: int, n_channels: int = 0, rows: int | None = None) -> list[Need]:
+        """What fitting this model to `n_variables` observations (and `rows` transitions, where known)
+        holds in memory at once (mjlearn.budgets); nothing worth counting for closed forms and physics."""
+        return []
+
+    @property
+    def units_per_row(self) -> int:
+        """Network units the model evaluates per predicted row and step (0 without a network)."""
+        return 0
 
 
 @dataclasses.dataclass(frozen=True)

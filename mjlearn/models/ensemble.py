@@ -11,6 +11,7 @@ members' mean aleatoric variance plus the variance of their means (epistemic).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import torch
 from torch import nn
@@ -31,10 +32,16 @@ class EnsembleConfig(NetworkConfig):
     bootstrap: bool = True  # each member trains on its own resample (with replacement) of the data
     bound_penalty: float = 0.01  # weight of (max_logvar - min_logvar) in the loss
 
+    outputs_per_variable: ClassVar[int] = 2  # each member's mean and log-variance
+
     def __post_init__(self) -> None:
         super().__post_init__()
         if not isinstance(self.members, int) or self.members < 1:
             raise ConfigError(f"members must be a whole number >= 1, got {self.members!r}")
+
+    @property
+    def n_members(self) -> int:
+        return self.members
 
 
 class GaussianEnsemble(nn.Module):

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import torch
 from tqdm import tqdm
 
+from mjlearn.budgets import FLOAT64, Need
 from mjlearn.errors import ConfigError
 from mjlearn.models.base import DynamicsModel, ModelConfig, Transitions, register_model
 from mjlearn.models.features import Normalizer, encode_window
@@ -39,6 +40,14 @@ class GPConfig(ModelConfig):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ConfigError(f"{name} must be a whole number >= 1, got {value!r}")
+
+    def memory_needs(self, n_variables: int, n_channels: int = 0, rows: int | None = None) -> list[Need]:
+        """The kernel matrices and their factors, one per output, of the points kept (max_points, or
+        the `rows` transitions where fewer), float64."""
+        n = self.max_points if rows is None else min(self.max_points, rows)
+        hyper, chunk = min(self.hyper_points, n), min(self.chunk, n)
+        kernels = n_variables * FLOAT64 * (3 * n * n + 4 * hyper * hyper + 2 * chunk * n)
+        return [Need("gp max_points", str(n), kernels, "the GP's kernel matrices and their factors")]
 
 
 def rbf(a: torch.Tensor, b: torch.Tensor, log_ell: torch.Tensor, log_sf2: torch.Tensor) -> torch.Tensor:

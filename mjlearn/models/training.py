@@ -11,12 +11,15 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import ClassVar
 
 import torch
 from tqdm import tqdm
 
+from mjlearn.budgets import FLOAT32, Need, layer_parameters, training_need
 from mjlearn.errors import ConfigError, check_positive
 from mjlearn.models.base import ModelConfig
+from mjlearn.models.features import n_features
 from mjlearn.models.train_log import EpochRecord, notify
 
 
@@ -34,6 +37,7 @@ class NetworkConfig(ModelConfig):
     # a linear map from the inputs to the learned change beside the layers, started at the least-squares
     # fit, so the network learns what a linear model leaves (mjlearn.models.networks)
     linear_skip: bool = False
+    outputs_per_variable: ClassVar[int] = 1  # network outputs per learned column (2: mean, variance)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -43,6 +47,31 @@ class NetworkConfig(ModelConfig):
                 raise ConfigError(f"{name} must be a whole number >= 1, got {value!r}")
         check_positive("lr", self.lr)
         check_positive("weight_decay", self.weight_decay, allow_zero=True)
+
+    @property
+    def n_members(self) -> int:
+        """Networks trained side by side (an ensemble's members)."""
+        return 1
+
+    @property
+    def units_per_row(self) -> int:
+        return self.hidden * self.layers * self.n_members
+
+    def memory_needs(self, n_variables: int, n_channels: int = 0, rows: int | None = None) -> list[Need]:
+        """The network's weights, gradients and Adam state and a batch's activations (float32)."""
+        n_in = n_features(n_variables, min(n_variables, 3), self.history, n_channels)
+        n_out = self.outputs_per_variable * n_variables
+        parameters = self.n_members * layer_parameters(n_in, n_out, self.hidden, self.layers)
+        return [
+            training_need(
+                "model hidden x layers x members",
+                f"{self.hidden} x {self.layers} x {self.n_members}",
+                parameters,
+                self.batch_size * self.units_per_row,
+                FLOAT32,
+                "the network's weights, gradients and Adam state and a batch's activations",
+            )
+        ]
 
 
 def train(

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from mjlearn.budgets import check_sizes
-from mjlearn.controllers.policy import Policy
+from mjlearn.budgets import FLOAT64, Need, check_sizes, training_need
+from mjlearn.controllers.policy import Policy, PolicyConfig
 from mjlearn.errors import ConfigError, check_positive
 from mjlearn.history import pad, shift
 from mjlearn.objectives import Objective
@@ -47,6 +47,27 @@ class BPTTConfig:
         check_positive("bptt lr", self.lr)
         check_positive("bptt clip", self.clip)
         check_sizes(self, "bptt")
+
+    def memory_needs(
+        self, network: PolicyConfig, n_variables: int, model_units: int, mpc_horizon: int
+    ) -> list[Need]:
+        """What training a policy of `network` through a model of `model_units` units per row holds at
+        once: every step's activations of the policy and the model, kept for the gradient (the horizon
+        defaults to twice the MPC's), and the policy's weights and Adam state, in float64 values."""
+        horizon = self.horizon or 2 * mpc_horizon
+        per_step = (
+            network.hidden * network.layers + 4 + n_variables + model_units // 2
+        )  # the model's: float32
+        return [
+            training_need(
+                f"{network.field}, bptt batch_size x horizon",
+                f"{self.batch_size} x {horizon}",
+                network.parameters(n_variables),
+                self.batch_size * horizon * per_step,
+                FLOAT64,
+                "the policy's weights and Adam state and every step's activations, kept for the gradient",
+            )
+        ]
 
 
 def predicted_cost(

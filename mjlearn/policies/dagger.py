@@ -12,14 +12,15 @@ restarts from a fresh start.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
-from mjlearn.budgets import check_sizes
-from mjlearn.controllers.policy import Policy
+from mjlearn.budgets import FLOAT64, Need, check_sizes, planner_need, training_need
+from mjlearn.controllers.policy import Policy, PolicyConfig
 from mjlearn.dynamics import OneStepModel
 from mjlearn.errors import ConfigError, check_positive
 from mjlearn.loop import Controller
@@ -59,6 +60,32 @@ class DistillConfig:
     @property
     def labels_per_round(self) -> int:
         return self.rollouts * self.rollout_steps
+
+    def memory_needs(
+        self, network: PolicyConfig, n_variables: int, model_units: int, mpc_horizon: int
+    ) -> list[Need]:
+        """What distilling a policy of `network` on `n_variables` observations holds at once: its training
+        (float64), the labels of every round, and the labelling MPCs' candidates (one per rollout) on a
+        model of `model_units` units per row (mjlearn.budgets)."""
+        labelling = f"labelling MPC ({self.rollouts} rollouts)"
+        expert = planner_need(self.expert_samples, mpc_horizon, n_variables, model_units, labelling)
+        return [
+            training_need(
+                f"{network.field}, batch_size",
+                str(self.batch_size),
+                network.parameters(n_variables),
+                self.batch_size * network.hidden * network.layers,
+                FLOAT64,
+                "the policy's weights, gradients and Adam state and a batch's activations",
+            ),
+            Need(
+                "distill rounds x rollouts x rollout_steps",
+                f"{self.rounds} x {self.rollouts} x {self.rollout_steps}",
+                self.rounds * self.labels_per_round * (4 + n_variables) * FLOAT64,
+                "the distillation's labels",
+            ),
+            dataclasses.replace(expert, bytes=expert.bytes * self.rollouts),
+        ]
 
 
 ExpertFactory = Callable[[int], Controller]  # slot -> an MPC reading the model's state under "state"
