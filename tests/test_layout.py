@@ -47,7 +47,7 @@ LAYERS = (
         "mjlearn.dynamics",
         "mjlearn.gym",
     ),
-    ("mjlearn.collect", "mjlearn.models", "mjlearn.planners"),
+    ("mjlearn.collect", "mjlearn.models", "mjlearn.planners", "mjlearn.calibration"),
     ("mjlearn.controllers.mpc", "mjlearn.evaluation"),
     ("mjlearn.policies",),
     ("mjlearn.experiments",),

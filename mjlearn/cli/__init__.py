@@ -32,6 +32,7 @@ COMMANDS = {
     "sweep": "sweep",
     "bench": "bench",
     "export": "export",
+    "calibrate": "calibrate",
 }
 
 

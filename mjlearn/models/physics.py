@@ -51,7 +51,7 @@ from mjlearn.data.meta import NEWTONS
 from mjlearn.errors import ConfigError
 from mjlearn.models.base import DynamicsModel, ModelConfig, Transitions, register_model
 from mjlearn.robots import Robot, load_robot
-from mjlearn.robots.pwm import pwm_map
+from mjlearn.robots.pwm import motor_order, pwm_map, rotor_quadrants
 from mjlearn.sensors import IMU_NAMES
 from mjlearn.state import (
     STATE_NAMES,
@@ -126,10 +126,7 @@ class PhysicsModel(DynamicsModel):
             name: slice(model.sensor(name).adr[0], model.sensor(name).adr[0] + model.sensor(name).dim[0])
             for name in ("gyro", "accelerometer", "orientation")
         }
-        self._rotor_xy = [
-            tuple(np.sign(model.site_pos[model.actuator_trnid[i, 0], :2]).astype(int))
-            for i in range(model.nu)
-        ]
+        self._rotor_xy = rotor_quadrants(model)
 
     def fit(self, train: Dataset, validation: Dataset | None = None, progress: bool = False) -> dict:
         """Take the data's units, control period and (where it has them) the `dt` and `airborne`
@@ -280,14 +277,7 @@ class PhysicsModel(DynamicsModel):
         return thrust * self.gains["thrust"]
 
     def _motor_order(self) -> list[int]:
-        """The MJCF actuator each logged motor drives: the rotor whose site lies in that motor's quadrant."""
-        layout = pwm_map(self.robot).motor_xy
-        if layout is None:
-            raise ConfigError(f"the {self.robot}'s motor layout is unknown: its PWM columns cannot be mapped")
-        missing = [m + 1 for m, xy in enumerate(layout) if xy not in self._rotor_xy]
-        if missing:
-            raise ConfigError(f"no MJCF rotor of the {self.robot} sits where logged motor(s) {missing} do")
-        return [self._rotor_xy.index(xy) for xy in layout]
+        return motor_order(self.robot, self._rotor_xy)
 
     def _mj_model(self) -> mujoco.MjModel:
         """The robot's MjModel with the identified torque gains applied."""

@@ -78,8 +78,28 @@ PWM_MAPS: dict[str, PwmMap] = {m.robot: m for m in (CRAZYFLIE, IONOCRAFT)}
 
 def airframe(robot: str) -> str:
     """The airframe a robot name flies (a realistic variant's is its ideal robot's: crazyflie_real ->
-    crazyflie), which sets its PWM map and its firmware's conventions."""
-    return robot.removesuffix("_real")
+    crazyflie; a calibrated twin's, crazyflie_twin, too), which sets its PWM map and its firmware's conventions."""
+    return robot.removesuffix("_twin").removesuffix("_real")
+
+
+def rotor_quadrants(model) -> list[tuple[int, int]]:
+    """Signs of (x, y) of each actuator's site in the body frame: where each rotor sits."""
+    return [
+        tuple(int(v) for v in np.sign(model.site_pos[model.actuator_trnid[i, 0], :2]))
+        for i in range(model.nu)
+    ]
+
+
+def motor_order(robot: str, rotor_xy: list[tuple[int, int]]) -> list[int]:
+    """The actuator each logged motor drives: the rotor whose site lies in that motor's quadrant.
+    Raises ConfigError for a robot without a known layout or an MJCF whose rotors sit elsewhere."""
+    layout = pwm_map(robot).motor_xy
+    if layout is None:
+        raise ConfigError(f"the {robot}'s motor layout is unknown: its PWM columns cannot be mapped")
+    missing = [m + 1 for m, xy in enumerate(layout) if xy not in rotor_xy]
+    if missing:
+        raise ConfigError(f"no MJCF rotor of the {robot} sits where logged motor(s) {missing} do")
+    return [rotor_xy.index(xy) for xy in layout]
 
 
 def pwm_map(robot: str) -> PwmMap:

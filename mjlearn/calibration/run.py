@@ -1,0 +1,117 @@
+"""`mjlearn calibrate` end to end: split the log by flight, identify on the training flights, judge on
+the held-out ones, and write the twin MJCF, calibration.json and calibration.png."""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+from pathlib import Path
+
+import numpy as np
+
+from mjlearn.calibration.identify import CalibrationConfig, Fit, identify, kstep_nmse, warm_rows
+from mjlearn.calibration.shooting import Shooter, nominal
+from mjlearn.calibration.twin import twin_spec, write_twin
+from mjlearn.data import Dataset
+from mjlearn.errors import ConfigError
+from mjlearn.fileio import write_json
+from mjlearn.robots import Robot
+
+HELD_OUT = 0.25  # fraction of the flights kept back
+
+
+def split_flights(data: Dataset, seed: int = 0) -> tuple[Dataset, Dataset]:
+    """(training, held-out) by whole flights (Dataset.split: a single flight splits into time blocks)."""
+    train, held_out = data.split((1.0 - HELD_OUT, HELD_OUT), seed=seed)
+    return train, held_out
+
+
+def calibrate(
+    robot: Robot, data: Dataset, out: Path, config: CalibrationConfig, seed: int = 0, progress=print
+) -> dict:
+    """Identify `robot` from `data` and write `out`/<robot>_twin.xml, calibration.json and
+    calibration.png; returns the calibration record. Raises ConfigError for data it cannot use."""
+    if data.meta.robot and data.meta.robot.removesuffix("_real") != robot.name.removesuffix("_real"):
+        progress(f"note: the data is of {data.meta.robot}; calibrating {robot.name} to it")
+    train, held_out = split_flights(data, seed)
+    fit = identify(robot, train, config, progress)
+    warm = warm_rows(config, data.meta.control_dt)
+    before = kstep_nmse(robot, held_out, nominal(robot), warm, threads=config.threads)
+    after = kstep_nmse(robot, held_out, fit.parameters, warm, threads=config.threads)
+    record = _record(robot, data, train, held_out, fit, config, before, after)
+    twin = out / f"{robot.name.removesuffix('_real')}_twin.xml"
+    spec = twin_spec(robot, fit.parameters, fit.noise, fit.intervals)
+    write_twin(spec, twin, _header(robot, record))
+    write_json(out / "calibration.json", record)
+    plot_heldout(robot, held_out, fit, warm, out / "calibration.png", config)
+    return record
+
+
+def _record(robot, data, train, held_out, fit: Fit, config, before, after) -> dict:
+    p = fit.parameters
+    return {
+        "robot": robot.name,
+        "robot_file": str(robot.xml_path),
+        "data": str(data.meta.source_file or ""),
+        "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "config": dataclasses.asdict(config),
+        "parameters": dataclasses.asdict(p),
+        "intervals_95": fit.intervals,
+        "noise": fit.noise,
+        "latency_cost": {str(k): v for k, v in fit.latency_cost.items()},
+        "training_windows": fit.windows,
+        "flights": {
+            "train": sorted(set(train.flight_ids.tolist())),
+            "held_out": sorted(set(held_out.flight_ids.tolist())),
+        },
+        "kstep_nmse_held_out": {
+            "nominal": {str(k): v for k, v in before.items()},
+            "twin": {str(k): v for k, v in after.items()},
+        },
+    }
+
+
+def _header(robot: Robot, record: dict) -> str:
+    p = record["parameters"]
+    return (
+        f"{robot.name} calibrated by mjlearn calibrate ({record['created']}) from {record['data'] or 'a dataset'}: "
+        f"thrust scale {np.round(p['thrust_scale'], 4).tolist()}, inertia scale "
+        f"{np.round(p['inertia_scale'], 4).tolist()}, motor tau {p['motor_tau']:.4g} s, latency "
+        f"{p['latency']} control steps, gyro bias {np.round(p['gyro_bias'], 4).tolist()} rad/s. "
+        "Intervals, noise and the flights used: calibration.json beside this file."
+    )
+
+
+def plot_heldout(
+    robot: Robot, held_out: Dataset, fit: Fit, warm: int, path: Path, config: CalibrationConfig
+) -> None:
+    """Predicted (nominal and twin, k rows ahead from each logged row) vs real over the held-out
+    flights' first rows, one panel per variable."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    shooter = Shooter(robot, held_out, config.threads)
+    k = config.k
+    windows = shooter.windows(k, 1, warm=warm)
+    if len(windows.start) == 0:
+        raise ConfigError(f"the held-out flights hold no window of {k} airborne control steps to plot")
+    windows = dataclasses.replace(windows, start=windows.start[:300])
+    truth = shooter.truth(windows)[:, -1]
+    lines = {"nominal MJCF": shooter.predict(nominal(robot), windows)[:, -1]}
+    lines["twin"] = shooter.predict(fit.parameters, windows)[:, -1]
+    names = shooter.variables
+    figure, axes = plt.subplots(len(names), 1, figsize=(10, 1.6 * len(names)), sharex=True)
+    x = np.arange(len(windows.start))
+    for i, (axis, name) in enumerate(zip(np.atleast_1d(axes), names)):
+        axis.plot(x, truth[:, i], "k.", markersize=2, label="real")
+        for label, values in lines.items():
+            axis.plot(x, values[:, i], ".", markersize=2, label=label)
+        axis.set_ylabel(name)
+    np.atleast_1d(axes)[0].legend(loc="upper right", fontsize=7, markerscale=4)
+    np.atleast_1d(axes)[-1].set_xlabel(f"held-out window (each predicted {k} control steps ahead)")
+    figure.suptitle(f"{robot.name}: held-out flights, {k}-step prediction vs real")
+    figure.tight_layout()
+    figure.savefig(path, dpi=90)
+    plt.close(figure)

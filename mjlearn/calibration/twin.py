@@ -1,0 +1,90 @@
+"""The identified robot as an MJCF: a realistic variant in the form of the shipped `*_real` files.
+
+Copied from the starting MJCF through `mujoco.MjSpec`: each thrust actuator's gear scaled by its
+thrust scale (force and yaw reaction alike), the body's principal moments by the inertia scales, a
+first-order motor lag (dyntype filter, dynprm tau), and the realism numerics the `*_real` files use:
+control_latency, gyro_noise, accel_noise, imu_attitude_noise (the identified noise), gyro_bias (the
+identified offset's size per axis, drawn per episode as the simulator does) and the randomisation
+ranges thrust_gain_range, inertia_range, motor_tau_range (the fit's 95 % intervals, relative).
+The hover keyframe is rescaled so that it stays an equilibrium.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from mjlearn.calibration.shooting import Parameters
+from mjlearn.fileio import atomic_write
+from mjlearn.robots import Robot
+
+
+def twin_spec(
+    robot: Robot, p: Parameters, noise: dict | None = None, intervals: dict | None = None
+) -> mujoco.MjSpec:
+    """The starting robot's MjSpec with the parameters `p` (and the noise and intervals) set."""
+    spec = mujoco.MjSpec.from_file(str(robot.xml_path))
+    scales = np.asarray(p.thrust_scale, dtype=float)
+    for actuator, scale in zip(spec.actuators, scales, strict=True):
+        actuator.gear = np.asarray(actuator.gear) * scale
+        actuator.dyntype = mujoco.mjtDyn.mjDYN_FILTER
+        actuator.dynprm[0] = p.motor_tau
+    body = spec.body(robot.body)
+    body.inertia = np.asarray(body.inertia) * np.asarray(p.inertia_scale)
+    hover = np.asarray(robot.hover_thrust) / scales
+    for key in spec.keys:
+        key.ctrl = hover.tolist()
+        key.act = hover.tolist()
+    values = {"control_latency": [float(p.latency)], "gyro_bias": [abs(b) for b in p.gyro_bias]}
+    values.update(_noise_numerics(noise or {}))
+    values.update(_range_numerics(p, intervals or {}))
+    for name, data in values.items():
+        _set_numeric(spec, name, data)
+    return spec
+
+
+def _noise_numerics(noise: dict) -> dict:
+    out = {}
+    std = {v: entry["std"] for v, entry in noise.items()}
+    if all(f"g{a}" in std for a in "xyz"):
+        out["gyro_noise"] = [std[f"g{a}"] for a in "xyz"]
+    if all(f"a{a}" in std for a in "xyz"):
+        out["accel_noise"] = [std[f"a{a}"] for a in "xyz"]
+    angles = [std[a] for a in ("roll", "pitch", "yaw") if a in std]
+    if angles:
+        out["imu_attitude_noise"] = [float(np.mean(angles))]
+    return out
+
+
+def _range_numerics(p: Parameters, intervals: dict) -> dict:
+    """Randomisation ranges from the 95 % intervals, relative to the identified values."""
+    out = {}
+    for key, name, value in (
+        ("thrust_gain_range", "thrust_scale", np.asarray(p.thrust_scale)),
+        ("inertia_range", "inertia_scale", np.asarray(p.inertia_scale)),
+        ("motor_tau_range", "motor_tau", np.atleast_1d(p.motor_tau)),
+    ):
+        if name in intervals:
+            half = np.mean([(hi - lo) / 2 / v for (lo, hi), v in zip(intervals[name], value)])
+            out[key] = [-float(half), float(half)]
+    return out
+
+
+def _set_numeric(spec: mujoco.MjSpec, name: str, data: list[float]) -> None:
+    for numeric in spec.numerics:
+        if numeric.name == name:
+            numeric.data = data
+            return
+    spec.add_numeric(name=name, data=data)
+
+
+def write_twin(spec: mujoco.MjSpec, path: Path, header: str) -> Path:
+    """Write the spec as MJCF with `header` as its leading comment (written whole or not at all)."""
+    spec.compile()  # a spec that does not compile is a bug here, before anything is written
+    text = spec.to_xml()
+    comment = "<!-- " + header.replace("--", "- -") + " -->\n"
+    with atomic_write(path, "w") as handle:
+        handle.write(comment + text)
+    return path
