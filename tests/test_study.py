@@ -37,7 +37,8 @@ SHORT = [
     "--workers",
     "1",
 ]
-TINY = [*SHORT, "--explore-episodes", "2"]
+# one evaluation flight a cell: the page's curves need cells that succeed after 2 episodes of data
+TINY = [*SHORT, "--explore-episodes", "2", "--eval-episodes", "1"]
 # lstsq (no lr), mlp at a sane and an absurd learning rate (training diverges), the oracle (no data).
 AXES = [
     *("--vary", "model=lstsq,mlp,oracle", "--vary", "model.lr=0.001,1000000", "--vary", "noise=0,0.01"),

@@ -190,7 +190,7 @@ def _evaluate(
 ) -> list[Flight]:
     """The evaluation flights from held-out starts, saved as flight.npz (with the policy that flew them)."""
     say(
-        f"evaluating: {config.eval_episodes} flight(s) of {config.seconds:g} s with "
+        f"flying {config.eval_episodes} evaluation flight(s) of {config.seconds:g} s with "
         f"{describe_controller(config)} from held-out starts"
     )
     flights = fly(config, robot, model, device, seeds.evaluation, video=config.video, data=data, log=say)
