@@ -116,12 +116,18 @@ def observation_key(observation: Mapping[str, np.ndarray], sensor: str) -> str:
     return sensor if sensor in observation else "state"
 
 
-def controller_view(observation: Mapping[str, np.ndarray], controller, robot) -> Mapping[str, np.ndarray]:
-    """What `controller` may read of `observation` on `robot` (None: a task without one, whose sensors
-    the loop cannot know, so the whole observation): the whole of it for a privileged controller."""
+def sensed_keys(controller, robot) -> tuple[str, ...] | None:
+    """The observation entries `controller` may read on `robot`; None for all of them: a privileged
+    controller, or a task without a robot (whose sensors the loop cannot know)."""
     if robot is None or getattr(controller, "privileged", False):
-        return observation
-    return SensorView(observation, IDEAL_SENSED if robot.is_ideal else SENSED, robot.name)
+        return None
+    return IDEAL_SENSED if robot.is_ideal else SENSED
+
+
+def controller_view(observation: Mapping[str, np.ndarray], controller, robot) -> Mapping[str, np.ndarray]:
+    """What `controller` may read of `observation` on `robot` (`sensed_keys`)."""
+    keys = sensed_keys(controller, robot)
+    return observation if keys is None else SensorView(observation, keys, robot.name)
 
 
 @runtime_checkable
@@ -249,6 +255,7 @@ def run_episode(
     physics, task = env.physics, env.task
     robot = getattr(task, "robot", None)
     observer, estimator, reads_state = _sensors(robot, observer, estimator)
+    sensed = sensed_keys(controller, robot)  # what the controller may read, once an episode
     control_dt = env.control_timestep()
     n_sub = int(round(control_dt / physics.timestep()))
     latency = robot_latency(env) if latency is None else latency
@@ -286,7 +293,9 @@ def run_episode(
 
     while steps < max_steps:
         started = time.perf_counter()
-        action = controller.act(controller_view(observation, controller, robot))
+        action = controller.act(
+            observation if sensed is None else SensorView(observation, sensed, robot.name)
+        )
         delay = math.floor((time.perf_counter() - started) / control_dt) if compute_delay else 0
         late += delay > 0
         applied = pipeline.push(steps, action, delay) if latency or compute_delay else action
