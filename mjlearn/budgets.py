@@ -224,13 +224,14 @@ def flight_steps(seconds: float, control_dt: float) -> int:
 def flight_needs(
     seconds: float, control_dt: float, n_variables: int, flights: int = 1, video: tuple | None = None
 ) -> list[Need]:
-    """The records of `flights` flights of `seconds` (DATA_COPIES each), and with `video` (fps, width,
-    height) the frames of one, held in memory until it is written."""
+    """The records of `flights` flights of `seconds`, each kept (the one being flown in DATA_COPIES
+    copies), and with `video` (fps, width, height) the frames of one, held until it is written."""
     steps = flight_steps(seconds, control_dt)
     field, value = (
         ("flights x seconds", f"{flights} x {seconds:g}") if flights > 1 else ("seconds", f"{seconds:g}")
     )
-    needs = [data_need(field, value, flights, steps, n_variables, "the flights' records")]
+    copies = DATA_COPIES + flights - 1
+    needs = [data_need(field, value, 1, steps, n_variables, "the flights' records", copies)]
     if video is not None:
         fps, width, height = video
         needs.append(

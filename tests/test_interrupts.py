@@ -2,7 +2,8 @@
 
 Each test waits for a moment (a library being loaded, a stage's line on stderr), then interrupts a
 process that is certainly still running (stopped while signalled, see tests/processes.py), with work
-that cannot finish before the test interrupts it (twenty thousand episodes, a 100000 s flight).
+that cannot finish before the test interrupts it (twenty thousand episodes, a 10000 s flight), within
+any machine's memory budget (mjlearn.budgets).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ def endless(verb: str, tmp) -> list[str]:
     """argv of `verb` with work that does not end by itself."""
     return {
         "robots": ["robots"],
-        "rollout": ["rollout", "--robot", "crazyflie", "--seconds", "100000"],
+        "rollout": ["rollout", "--robot", "crazyflie", "--seconds", "10000"],
         # many episodes, each as long as the default, within any machine's memory budget
         "collect": ["collect", "--robot", "crazyflie", "--episodes", "20000", "--out", f"{tmp}/d.npz"],
         "train": ["train", "--data", f"{tmp}/d.npz", "--model", "mlp", "--out", f"{tmp}/m"],
@@ -35,7 +36,7 @@ def endless(verb: str, tmp) -> list[str]:
             "--robot",
             "crazyflie",
             "--explore-episodes",
-            "100000",
+            "20000",
             "--no-video",
             "--out",
             f"{tmp}/r",
@@ -86,7 +87,7 @@ def test_sigint_while_importing_ends_any_verb_with_130_and_one_line(verb, tmp_pa
             "fitting ",
             ("--explore-episodes", "2", "--explore-steps", "20", "--model-option", "epochs=10000000"),
         ),
-        ("flying ", ("--model", "oracle", "--seconds", "100000")),
+        ("flying ", ("--model", "oracle", "--seconds", "10000")),
     ],
 )
 def test_sigint_at_every_stage_of_run(moment, extra, tmp_path):
