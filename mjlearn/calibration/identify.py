@@ -11,6 +11,8 @@ their start, so the intervals are a lower bound on the uncertainty, not a guaran
 Sensor noise is read from the one-step residuals r_t at the optimum: var(r_t) + cov(r_t, r_t+1)
 per variable, which is the measurement noise's variance both where a row's own noise carries into
 the next prediction (gyro, attitude: r = n_t+1 - n_t) and where it does not (accelerometer: r = n_t+1).
+The z moment of inertia is fitted as I_z / (I_x + I_y) in [0.05, 1], so every candidate is a rigid
+body MuJoCo compiles; its interval is the ratio's at the identified I_x + I_y.
 Its interval comes from 20 contiguous blocks of the residuals.
 """
 
@@ -37,6 +39,7 @@ _BOUNDS = {
     "gyro_bias": (-1.0, 1.0),
 }
 MAX_TAU = 0.5  # s: the lag's upper bound
+YAW_RATIO = (0.05, 1.0)  # bounds of I_z / (I_x + I_y): a rigid body's triangle inequality
 
 
 @dataclass(frozen=True)
@@ -83,14 +86,30 @@ def layout(shooter: Shooter) -> list[tuple[str, int]]:
     return [p for p in [*parts, ("motor_tau", 1), ("gyro_bias", 3)] if p[1]]
 
 
+def _yaw_ratio(shooter: Shooter, scale) -> float:
+    """I_z / (I_x + I_y) of the body at these inertia scales: a rigid body's is at most 1."""
+    moments = shooter.nominal_inertia * np.asarray(scale)
+    return float(moments[2] / (moments[0] + moments[1]))
+
+
 def to_vector(p: Parameters, shooter: Shooter) -> np.ndarray:
-    return np.concatenate([np.atleast_1d(np.asarray(getattr(p, name), float)) for name, _ in layout(shooter)])
+    """The continuous parameters; the z inertia enters as I_z / (I_x + I_y), bounded by 1."""
+    parts = []
+    for name, _ in layout(shooter):
+        value = np.atleast_1d(np.asarray(getattr(p, name), float)).copy()
+        if name == "inertia_scale":
+            value[2] = _yaw_ratio(shooter, value)
+        parts.append(value)
+    return np.concatenate(parts)
 
 
 def from_vector(x: np.ndarray, shooter: Shooter, latency: int) -> Parameters:
     values, i = {}, 0
     for name, size in layout(shooter):
         chunk = [float(v) for v in x[i : i + size]]
+        if name == "inertia_scale":
+            moments = shooter.nominal_inertia
+            chunk[2] = chunk[2] * (chunk[0] * moments[0] + chunk[1] * moments[1]) / moments[2]
         values[name] = chunk[0] if name in ("curvature", "motor_tau") else tuple(chunk)
         i += size
     values.setdefault("curvature", 0.0)
@@ -103,6 +122,8 @@ def bounds(shooter: Shooter) -> tuple[np.ndarray, np.ndarray]:
         lo, hi = (MIN_TAU_STEPS * shooter.h, MAX_TAU) if name == "motor_tau" else _BOUNDS[name]
         low += [lo] * size
         high += [hi] * size
+        if name == "inertia_scale":
+            low[-1], high[-1] = YAW_RATIO
     return np.array(low), np.array(high)
 
 
@@ -174,6 +195,10 @@ def _intervals(result, shooter: Shooter, latency: int) -> dict:
     out, i = {}, 0
     for name, size in layout(shooter):
         out[name] = [[float(result.x[j] - half[j]), float(result.x[j] + half[j])] for j in range(i, i + size)]
+        if name == "inertia_scale":  # the ratio's interval at the identified I_x + I_y
+            z = from_vector(result.x, shooter, latency).inertia_scale[2]
+            ratio = result.x[i + 2]
+            out[name][2] = [z * (ratio - half[i + 2]) / ratio, z * (ratio + half[i + 2]) / ratio]
         i += size
     out["latency"] = [[latency, latency]]
     return out

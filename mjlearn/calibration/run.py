@@ -21,7 +21,11 @@ HELD_OUT = 0.25  # fraction of the flights kept back
 
 
 def split_flights(data: Dataset, seed: int = 0) -> tuple[Dataset, Dataset]:
-    """(training, held-out) by whole flights (Dataset.split: a single flight splits into time blocks)."""
+    """(training, held-out) by whole flights; a simulated dataset's episodes are numbered as its
+    flights first, so that both parts name the episodes of the file they came from."""
+    if not data.meta.flights:
+        data = data.select(range(data.n_episodes))
+        data = dataclasses.replace(data, meta=data.meta.replace(flights=tuple(range(data.n_episodes))))
     train, held_out = data.split((1.0 - HELD_OUT, HELD_OUT), seed=seed)
     return train, held_out
 

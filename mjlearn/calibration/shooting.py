@@ -78,6 +78,7 @@ class Shooter:
         self._gear = self.model.actuator_gear.copy()
         self._body = self.model.body(robot.body).id
         self._inertia = self.model.body_inertia[self._body].copy()
+        self.nominal_inertia = self._inertia.copy()  # principal moments of the starting MJCF
         self.h = float(self.model.opt.timestep)
         self.pwm = not data.meta.actions_in_newtons
         self._order = motor_order(robot.name, rotor_quadrants(self.model)) if self.pwm else None

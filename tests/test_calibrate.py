@@ -1,0 +1,127 @@
+"""`mjlearn calibrate` (issue 40): parameters of a perturbed MJCF recovered from its own flights.
+
+The logs are flown by mjlearn's simulator (the exploration PID of `mjlearn collect`, the loop's
+latency pipeline, the IMU's noise) on a robot perturbed in thrust (per motor), inertia (per axis),
+motor lag and latency; calibration starts from the nominal MJCF and knows none of them.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjlearn.calibration.identify import CalibrationConfig, identify
+from mjlearn.calibration.shooting import Parameters
+from mjlearn.calibration.twin import twin_spec, write_twin
+from mjlearn.collect import CollectConfig, collect
+from mjlearn.robots import load_robot
+
+TRUE = Parameters((1.15, 0.85, 1.1, 0.9), 0.0, (1.25, 0.75, 1.2), 0.035, 1, (0.0, 0.0, 0.0))
+NOISE = dict(
+    zip(
+        ("gx", "gy", "gz", "roll", "pitch", "yaw", "ax", "ay", "az"), (0.01,) * 3 + (0.002,) * 3 + (0.05,) * 3
+    )
+)
+
+
+def perturbed_log(tmp_path: Path, episodes: int, steps: int):
+    """A perturbed Crazyflie (TRUE, NOISE) written as a twin MJCF, and its PID-flown IMU log."""
+    robot = load_robot("crazyflie")
+    noise = {v: {"std": s} for v, s in NOISE.items()}
+    path = write_twin(twin_spec(robot, TRUE, noise), tmp_path / "perturbed.xml", "perturbed for a test")
+    config = CollectConfig(
+        robot=str(path),
+        controller="pid-noise",
+        episodes=episodes,
+        steps=steps,
+        obs="imu",
+        seed=1,
+        sigma=0.003,
+    )
+    data, summary = collect(config)
+    assert summary.transitions == episodes * steps, summary.early_ends  # flown whole: 60 s
+    return robot, data, path
+
+
+def check_recovered(fit, tolerance: float = 0.05) -> None:
+    p = fit.parameters
+    assert p.latency == TRUE.latency
+    for name in ("thrust_scale", "inertia_scale", "motor_tau"):
+        true = np.atleast_1d(getattr(TRUE, name))
+        found = np.atleast_1d(getattr(p, name))
+        np.testing.assert_allclose(found, true, rtol=tolerance, err_msg=name)
+        for value, (low, high) in zip(true, fit.intervals[name]):
+            assert low <= value <= high, (name, value, low, high)
+    for variable, std in NOISE.items():
+        if variable in ("ax", "ay"):
+            continue  # no drag: the body's x and y specific force is pure noise, read the same way
+        assert fit.noise[variable]["std"] == pytest.approx(std, rel=tolerance), variable
+
+
+def test_calibrate_recovers_a_perturbed_crazyflie_from_60_s_of_flight(tmp_path):
+    robot, data, _ = perturbed_log(tmp_path, episodes=12, steps=250)  # 12 x 5 s at 50 Hz
+    fit = identify(robot, data, CalibrationConfig(k=5, stride=10, max_nfev=20, max_latency=2))
+    check_recovered(fit)
+    assert min(fit.latency_cost, key=fit.latency_cost.get) == 1
+
+
+def test_calibrate_cli_writes_a_twin_every_verb_loads(tmp_path):
+    robot, data, _ = perturbed_log(tmp_path, episodes=8, steps=100)
+    data.save(tmp_path / "log.npz")
+    out = tmp_path / "twin"
+    run = [sys.executable, "-m", "mjlearn"]
+    done = subprocess.run(
+        [
+            *run,
+            "calibrate",
+            "--data",
+            str(tmp_path / "log.npz"),
+            "--out",
+            str(out),
+            "--k",
+            "5",
+            "--max-nfev",
+            "5",
+            "--max-latency",
+            "1",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    record = json.loads((out / "calibration.json").read_text())
+    assert set(record["flights"]["train"]).isdisjoint(record["flights"]["held_out"])
+    assert record["flights"]["held_out"]
+    assert {"nominal", "twin"} <= set(record["kstep_nmse_held_out"])
+    assert (out / "calibration.png").stat().st_size > 0
+    twin = load_robot(out / "crazyflie_twin.xml")
+    assert twin.control_latency == record["parameters"]["latency"]
+    # MuJoCo writes MJCF numbers to 6 significant digits
+    np.testing.assert_allclose(twin.motor_tau, record["parameters"]["motor_tau"], rtol=1e-5)
+    for verb in (
+        ["robots", str(out / "crazyflie_twin.xml")],
+        ["rollout", "--robot", str(out / "crazyflie_twin.xml"), "--seconds", "0.2"],
+    ):
+        done = subprocess.run([*run, *verb], capture_output=True, text=True, cwd=tmp_path)
+        assert done.returncode == 0, (verb, done.stderr)
+
+
+def test_calibrate_refuses_data_without_gyro(tmp_path):
+    robot, data, _ = perturbed_log(tmp_path, episodes=1, steps=50)
+    from mjlearn.errors import ConfigError
+
+    names = ("ax", "ay", "az", "roll", "pitch", "yaw")
+    keep = [data.variables.index(v) for v in names]
+    without = data.meta.replace(variables=names, units=tuple(data.meta.units[i] for i in keep))
+    from mjlearn.data import Dataset
+
+    stripped = Dataset(
+        data.states, data.observations[:, keep], data.actions, data.lengths, without, data.channels
+    )
+    with pytest.raises(ConfigError, match="gyro"):
+        identify(robot, stripped, CalibrationConfig(k=5))
