@@ -125,3 +125,19 @@ def test_calibrate_refuses_data_without_gyro(tmp_path):
     )
     with pytest.raises(ConfigError, match="gyro"):
         identify(robot, stripped, CalibrationConfig(k=5))
+
+
+def test_calibrate_recovers_a_perturbed_ionocraft(tmp_path):
+    """The Ionocraft (its own axes, no yaw torque: its z inertia is held by the fit's bounds only,
+    so it is not checked); the PID tips it within ~0.15 s, so the log is short."""
+    robot = load_robot("ionocraft")
+    true = Parameters((1.15, 0.85, 1.1, 0.9), 0.0, (1.25, 0.75, 1.0), 0.02, 2, (0.0, 0.0, 0.0))
+    path = write_twin(twin_spec(robot, true), tmp_path / "iono.xml", "perturbed for a test")
+    data, _ = collect(
+        CollectConfig(robot=str(path), controller="pid-noise", episodes=4, steps=1000, obs="imu", seed=1)
+    )
+    fit = identify(robot, data, CalibrationConfig(k=10, stride=20, max_nfev=30, max_latency=3))
+    assert fit.parameters.latency == 2
+    np.testing.assert_allclose(fit.parameters.thrust_scale, true.thrust_scale, rtol=0.05)
+    np.testing.assert_allclose(fit.parameters.inertia_scale[:2], true.inertia_scale[:2], rtol=0.05)
+    assert fit.parameters.motor_tau == pytest.approx(true.motor_tau, rel=0.05)
