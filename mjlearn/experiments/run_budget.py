@@ -26,11 +26,13 @@ def check_run(config) -> None:
     from mjlearn.sensors import ObservationModel
 
     check_sizes(config)
-    if config.planner is None or config.explore_episodes is None or config.seconds is None:
+    unresolved = (config.planner, config.explore_episodes, config.explore_steps, config.seconds)
+    if any(value is None for value in unresolved):
         return  # not resolved: RunConfig.resolve() checks the run it resolves to
     robot = config.robot_spec()
     d = len(ObservationModel(config.obs).variables)
-    flights = config.iterations + getattr(config, "eval_episodes", 1)  # training rounds', evaluation's
+    rounds = config.iterations or 0  # None: the model's default rounds, resolved later (compare's cells)
+    flights = rounds + getattr(config, "eval_episodes", 1)  # training rounds', evaluation's
     video = (config.fps, config.width, config.height) if config.video else None
     exploration = data_need(
         "explore_episodes x explore_steps",
@@ -41,7 +43,7 @@ def check_run(config) -> None:
         "the exploration data",
     )
     # the last fit's transitions: the exploration's and every training round's flight
-    rows = config.explore_episodes * config.explore_steps + config.iterations * flight_steps(
+    rows = config.explore_episodes * config.explore_steps + rounds * flight_steps(
         config.seconds, robot.control_dt
     )
     needs = flight_needs(config.seconds, robot.control_dt, d, flights, video)
