@@ -1,7 +1,8 @@
 """`mjlearn rollout`: fly one episode of a task with a controller, summarise it, optionally film it.
 
 `--controller policy --policy DIR/policy.pt` flies a policy trained by `mjlearn run --controller
-distill|bptt`, through the sensors it was trained on; the robot defaults to the policy's.
+distill|bptt`, through the robot's sensor models (noise, bias, rate, attitude filter, as `run` flies
+it) of the observation set it was trained on; the robot defaults to the policy's.
 """
 
 from __future__ import annotations
@@ -71,9 +72,9 @@ def main(args: argparse.Namespace) -> int:
     controller = make_controller(
         args.controller, robot, target=env.task.target, seed=args.seed, path=args.policy
     )
-    observer = None
-    if isinstance(controller, PolicyController):  # the sensors it was trained on
-        observer = ObservationModel(controller.policy.observation)
+    observer = None  # the loop's default: the robot's own sensors of the 12-state
+    if isinstance(controller, PolicyController):  # the robot's sensors of the set it was trained on
+        observer = ObservationModel.for_robot(robot, controller.policy.observation)
     timed = TimedController(controller)
     recorder = Recorder()
     callbacks = [recorder]
