@@ -1,9 +1,13 @@
 """Datasets: exact file round trips, episode-respecting splits and transitions, refusal of bad files."""
 
+import json
+
 import numpy as np
 import pytest
+from model_data import flight
 
 import mjlearn  # noqa: F401  (sets MUJOCO_GL first)
+from mjlearn.cli import main
 from mjlearn.collect import CollectConfig, collect
 from mjlearn.data import Dataset, DatasetMeta
 from mjlearn.errors import ConfigError, DatasetError
@@ -62,6 +66,57 @@ def test_split_keeps_whole_episodes_in_one_part():
     assert [p.n_episodes for p in data.split((0.8, 0.1, 0.1), seed=3)] == [16, 2, 2]
     with pytest.raises(ConfigError):
         data.split((0.5, 0.6))
+
+
+def one_flight(lengths) -> Dataset:
+    """`labelled` episodes recorded as continuous runs of one flight (a log of one long flight)."""
+    data = labelled(lengths)
+    return Dataset(
+        data.states,
+        data.observations,
+        data.actions,
+        data.lengths,
+        data.meta.replace(flights=(0,) * len(lengths)),
+    )
+
+
+def recorded_steps(part: Dataset, data: Dataset) -> list[int]:
+    """Each transition of `part` as its index in `data`'s recorded order (checking it is that step)."""
+    starts = np.concatenate([[0], np.cumsum(data.lengths)[:-1]])
+    steps = []
+    for e in range(part.n_episodes):
+        states, _, actions = part.episode(e)
+        episode, first = int(states[0, 1]), int(states[0, 0])
+        assert np.array_equal(states[:, 0], first + np.arange(len(states)))  # consecutive steps
+        assert np.all(states[:, 1] == episode) and np.all(actions == 100.0 + episode)
+        steps.extend(int(starts[episode]) + first + np.arange(len(actions)))
+    return steps
+
+
+def test_one_flight_splits_into_contiguous_time_blocks_with_a_gap():
+    data = one_flight([30, 130, 40])  # 200 steps, cut inside the second and third episodes
+    parts = data.split((0.8, 0.1, 0.1), seed=5, gap=5)
+    steps = [recorded_steps(p, data) for p in parts]
+    assert [len(s) for s in steps] == [152, 19, 19]  # the fractions of 200 - 2 gaps of 5
+    for block in steps:
+        assert block == list(range(block[0], block[0] + len(block)))  # contiguous in time
+    assert steps[1][0] - steps[0][-1] == steps[2][0] - steps[1][-1] == 6  # 5 steps between blocks
+    assert steps[0][0] == 0 and steps[2][-1] == 199  # in recorded order: the test block is the last
+    assert [p.meta.flights for p in parts] == [(0, 0), (0, 0), (0,)]
+    assert [len(p.meta.end_reasons) for p in parts] == [p.n_episodes for p in parts]
+    assert [p.n_transitions for p in data.split((0.8, 0.1, 0.1), seed=6, gap=5)] == [152, 19, 19]
+
+
+def test_a_single_simulated_episode_splits_in_time_and_a_short_one_is_refused():
+    data = labelled([200])
+    assert data.splits_in_time(3) and not labelled([5, 5, 5]).splits_in_time(3)
+    parts = data.split((0.8, 0.1, 0.1))  # the default gap: 25 steps
+    assert [p.n_transitions for p in parts] == [120, 15, 15]
+    assert all(p.meta.flights == (0,) for p in parts)
+    with pytest.raises(ConfigError, match="too short to split in time into 3 blocks 25 steps apart"):
+        labelled([52]).split((0.8, 0.1, 0.1))
+    with pytest.raises(ConfigError, match="too short"):
+        Dataset.from_episodes([], DatasetMeta(robot="crazyflie"), width=12).split((0.8, 0.1, 0.1))
 
 
 def test_concatenate_appends_episodes_and_refuses_other_robots():
@@ -136,3 +191,18 @@ def test_from_episodes_stores_episodes_back_to_back():
     np.testing.assert_array_equal(data.episode(1)[2], np.full((5, 4), 5))
     empty = Dataset.from_episodes([], DatasetMeta(robot="crazyflie"))
     assert empty.n_episodes == 0 and empty.observations.shape == (0, 12)
+
+
+def test_train_splits_one_flight_in_time_and_evaluate_fits_its_horizon_to_short_episodes(tmp_path, capsys):
+    flight(episodes=1, steps=300).save(tmp_path / "one.npz")
+    flight(episodes=3, steps=12, seed=1).save(tmp_path / "short.npz")
+    args = ["train", "--data", str(tmp_path / "one.npz"), "--model", "lstsq", "--out", str(tmp_path / "m")]
+    assert main(args) == 0
+    assert "1 flight(s) for 3 parts: split into contiguous time blocks" in capsys.readouterr().out
+    episodes = json.loads((tmp_path / "m" / "metrics.json").read_text())["episodes"]
+    assert episodes == {"train": 1, "validation": 1, "test": 1}
+    args = ["evaluate", "--model", str(tmp_path / "m"), "--data", str(tmp_path / "short.npz")]
+    assert main([*args, "--out", str(tmp_path / "e"), "--starts", "30"]) == 0
+    printed = capsys.readouterr().out
+    assert "note: horizon 6 (default: at most 50, the longest with 20 start points in the data" in printed
+    assert json.loads((tmp_path / "e" / "kstep.json").read_text())["kstep"]["horizon"] == 6  # 3 x 7 starts

@@ -20,7 +20,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--data", required=True, help="test dataset .npz")
     parser.add_argument("--out", required=True, type=Path, help="output directory")
-    parser.add_argument("--horizon", type=int, default=50, help="open-loop prediction steps k (default 50)")
+    parser.add_argument(
+        "--horizon",
+        type=int,
+        default=None,
+        help="open-loop prediction steps k (default: the longest up to 50 that leaves 20 start points in the data)",
+    )
     parser.add_argument(
         "--starts", type=int, default=200, help="start points for the k-step error, >= 2 (default 200)"
     )
@@ -31,6 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     from mjlearn import evaluation
     from mjlearn.evaluation import format_one_step
+    from mjlearn.evaluation.model_metrics import default_horizon
     from mjlearn.models import load_model
 
     check_seed(args.seed)
@@ -38,7 +44,11 @@ def main(args: argparse.Namespace) -> int:
     data = Dataset.load(args.data)
     path = args.model / "model.pt" if args.model.is_dir() else args.model
     model = load_model(path, robot=data.meta.robot_identity, variables=data.variables, device=args.device)
-    result = evaluation.evaluate(model, data, args.horizon, args.starts, args.seed)
+    horizon = args.horizon
+    if horizon is None:
+        horizon, why = default_horizon(model, data)
+        print(f"note: {why}")
+    result = evaluation.evaluate(model, data, horizon, args.starts, args.seed)
     make_dir(args.out)
     remove_outputs(args.out, OUTPUTS)
     write_json(args.out / "kstep.json", {"model_file": str(path), "data": str(args.data), **result})

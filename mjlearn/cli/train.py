@@ -18,7 +18,7 @@ from mjlearn.cli.args import (
     resolve_threads,
 )
 from mjlearn.data import Dataset
-from mjlearn.errors import ConfigError
+from mjlearn.data.dataset import SPLIT_GAP
 from mjlearn.fileio import make_dir, remove_output, write_json
 from mjlearn.models.train_log import TRAIN_LOG, require_tensorboard, tensorboard_logging
 
@@ -164,10 +164,10 @@ def main(args: argparse.Namespace) -> int:
 
 
 def _split(data: Dataset, fractions: tuple[float, ...], seed: int) -> tuple[Dataset, ...]:
-    if data.n_flights < len(fractions):
-        unit = "flight" if data.meta.flights else "episode"
-        raise ConfigError(
-            f"{data.n_flights} {unit}(s) cannot be split by {unit} into {len(fractions)} parts; "
-            f"record more {unit}s or pass --val-data"
+    """By flights, or (fewer flights than parts) by contiguous time blocks, which it says on stdout."""
+    if data.splits_in_time(len(fractions)):
+        print(
+            f"note: {data.n_flights} flight(s) for {len(fractions)} parts: split into contiguous time blocks "
+            f"({'/'.join(f'{f:g}' for f in fractions)} of the steps, {SPLIT_GAP} steps dropped at each cut)"
         )
     return data.split(fractions, seed=seed)

@@ -57,6 +57,7 @@ _HEADER_READERS = {
 }
 _MAX_DEFLATE_RATIO = 1100  # deflate cannot expand more than ~1032:1, so a member claiming more lies
 PER_EPISODE_META = ("end_reasons", "physics_draws")  # DatasetMeta fields with one entry per episode
+SPLIT_GAP = 25  # control steps dropped between time blocks: the longest k-step horizon reported (k = 25)
 
 
 @dataclass(frozen=True, eq=False)
@@ -242,29 +243,31 @@ class Dataset:
             channels.append(data.episode_channels(e)[delay:])
         return Dataset.from_episodes(parts, data.meta, width=self.observations.shape[1], channels=channels)
 
-    def split(self, fractions=(0.8, 0.1, 0.1), seed: int = 0) -> tuple[Dataset, ...]:
-        """Split by whole flights (shuffled by `seed`) into parts of the given fractions of flights.
+    def splits_in_time(self, parts: int) -> bool:
+        """Whether `split` into `parts` parts cuts time blocks (fewer flights than parts), not flights."""
+        return self.n_flights < parts
 
-        Simulated episodes are each their own flight; an imported log's episodes (continuous runs)
-        keep their flight together, so no flight is both trained and tested on.
+    def split(self, fractions=(0.8, 0.1, 0.1), seed: int = 0, gap: int = SPLIT_GAP) -> tuple[Dataset, ...]:
+        """Split into parts of the given fractions: by whole flights, or by time where flights are too few.
+
+        With at least one flight per part, whole flights (shuffled by `seed`) go to each part. Simulated
+        episodes are each their own flight; an imported log's episodes (continuous runs) keep their
+        flight together, so no flight is both trained and tested on. With fewer flights than parts (one
+        long flight), the log is cut into contiguous time blocks in recorded order (the first part
+        earliest), of the given fractions of its steps, with `gap` steps dropped at each cut so that no
+        part's window or history reaches into the steps next to another part's; `seed` plays no part.
+        Raises ConfigError for fractions that are negative or do not sum to 1, and for a log too short
+        to give every asked-for part a step once the gaps are dropped.
         """
         fractions = np.asarray(fractions, dtype=float)
         if np.any(fractions < 0) or not np.isclose(fractions.sum(), 1.0):
             raise ConfigError(f"split fractions must be non-negative and sum to 1, got {fractions.tolist()}")
+        if self.splits_in_time(len(fractions)):
+            return self._split_in_time(fractions, check_steps("split gap", gap))
         flights = self.flight_ids
         unique = np.unique(flights)
-        n = unique.size
-        if n < len(fractions):
-            unit = "episodes" if not self.meta.flights else "flights"
-            raise ConfigError(f"cannot split {n} {unit} into {len(fractions)} parts")
-        order = unique[np.random.default_rng(seed).permutation(n)]
-        counts = np.floor(fractions * n).astype(int)
-        counts[np.argmax(fractions)] += n - counts.sum()
-        for i in np.flatnonzero((counts == 0) & (fractions > 0)):  # every asked-for part gets one
-            donor = int(np.argmax(counts))
-            counts[donor] -= 1
-            counts[i] += 1
-        bounds = np.concatenate([[0], np.cumsum(counts)])
+        order = unique[np.random.default_rng(seed).permutation(unique.size)]
+        bounds = np.concatenate([[0], np.cumsum(_part_sizes(fractions, unique.size))])
         episodes_of: dict[int, list[int]] = {}
         for episode, flight in enumerate(flights.tolist()):
             episodes_of.setdefault(flight, []).append(episode)
@@ -272,6 +275,39 @@ class Dataset:
             self.select([e for f in order[a:b].tolist() for e in episodes_of[f]])
             for a, b in zip(bounds[:-1], bounds[1:])
         )
+
+    def _split_in_time(self, fractions: np.ndarray, gap: int) -> tuple[Dataset, ...]:
+        """Contiguous blocks of the transitions in recorded order, `gap` transitions apart."""
+        usable = self.n_transitions - gap * (len(fractions) - 1)
+        sizes = _part_sizes(fractions, max(usable, 0))
+        if usable < np.count_nonzero(fractions) or np.any(sizes[fractions > 0] == 0):
+            raise ConfigError(
+                f"{self.n_flights} flight(s) of {self.n_transitions} steps are too short to split in time "
+                f"into {len(fractions)} blocks {gap} steps apart; record a longer flight or more flights"
+            )
+        starts = np.concatenate([[0], np.cumsum(sizes[:-1] + gap)])
+        return tuple(self._time_block(int(a), int(a + n)) for a, n in zip(starts, sizes))
+
+    def _time_block(self, start: int, stop: int) -> Dataset:
+        """The transitions [start, stop) of the recorded order, as pieces of the episodes they lie in."""
+        parts, channels, kept = [], [], []
+        _, action_start = self._offsets()
+        for e in range(self.n_episodes):
+            a = max(start - int(action_start[e]), 0)
+            b = min(stop - int(action_start[e]), int(self.lengths[e]))
+            if b <= a:
+                continue
+            states, observations, actions = self.episode(e)
+            parts.append((states[a : b + 1], observations[a : b + 1], actions[a:b]))
+            channels.append(self.episode_channels(e)[a : b + 1])
+            kept.append(e)
+        per_episode = {
+            key: tuple(values[e] for e in kept)
+            for key in PER_EPISODE_META
+            if (values := getattr(self.meta, key))
+        }
+        meta = self.meta.replace(**per_episode, flights=tuple(int(self.flight_ids[e]) for e in kept))
+        return Dataset.from_episodes(parts, meta, width=self.observations.shape[1], channels=channels)
 
     def concatenate(self, *others: Dataset) -> Dataset:
         """This dataset's episodes followed by the others' (same robot and variables required)."""
@@ -393,6 +429,19 @@ class Dataset:
         if not all(np.all(np.isfinite(a)) for a in arrays):
             raise DatasetError(f"{path.name} contains NaN or inf values")
         return dataset
+
+
+def _part_sizes(fractions: np.ndarray, n: int) -> np.ndarray:
+    """Items per part: the fractions of `n`, rounded down, the rest to the largest part, and one moved
+    from the largest to every asked-for part (fraction > 0) that would otherwise get none."""
+    counts = np.floor(fractions * n).astype(int)
+    counts[np.argmax(fractions)] += n - counts.sum()
+    for i in np.flatnonzero((counts == 0) & (fractions > 0)):
+        donor = int(np.argmax(counts))
+        if counts[donor] > 1:
+            counts[donor] -= 1
+            counts[i] += 1
+    return counts
 
 
 def _check_headers(path: Path) -> None:

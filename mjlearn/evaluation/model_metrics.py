@@ -216,7 +216,7 @@ def kstep_data(
     lengths = np.sort(data.lengths)
     if shorten:
         horizon = min(horizon, int(lengths[-1]))
-    starts = int(np.maximum(lengths - horizon + 1, 0).sum())
+    starts = start_points(lengths, horizon)
     if starts < 2:
         # the longest horizon with two start points: two in the longest episode, or one in each of two
         usable = max(int(lengths[-1]) - 1, int(lengths[-2]) if lengths.size > 1 else 0)
@@ -226,6 +226,35 @@ def kstep_data(
             f"steps ahead, and the k-step error needs 2; use a horizon of at most {usable}"
         )
     return data, horizon
+
+
+DEFAULT_HORIZON = 50  # the longest k a default horizon reaches
+DEFAULT_MIN_STARTS = 20  # start points a default horizon leaves, where the data allow
+
+
+def start_points(lengths: np.ndarray, horizon: int) -> int:
+    """Start points with `horizon` steps ahead inside episodes of the given lengths."""
+    return int(np.maximum(np.asarray(lengths) - horizon + 1, 0).sum())
+
+
+def default_horizon(
+    model: DynamicsModel, data: Dataset, longest: int = DEFAULT_HORIZON, min_starts: int = DEFAULT_MIN_STARTS
+) -> tuple[int, str]:
+    """The horizon that fits the data met, and a line saying why: the longest k <= `longest` that leaves
+    `min_starts` start points, or on data too short for that, the longest that leaves 2 (what the
+    k-step error needs). Short real episodes cannot carry a long fixed horizon. Raises ConfigError for
+    data with no such horizon (fewer than two steps in all); DatasetError as `kstep_data`."""
+    model.transitions(data)  # checks robot and variables
+    lengths = model.aligned(data).lengths
+    for needed in (min_starts, 2):
+        fitting = [h for h in range(1, longest + 1) if start_points(lengths, h) >= needed]
+        if fitting:
+            horizon = max(fitting)
+            reason = "" if horizon == longest else f", the longest with {needed} start points in the data"
+            return horizon, f"horizon {horizon} (default: at most {longest}{reason}; --horizon sets it)"
+    raise ConfigError(
+        f"the data hold {start_points(lengths, 1)} step(s) a model can be judged on, and the k-step error needs 2"
+    )
 
 
 def kstep(model: DynamicsModel, data: Dataset, horizon: int = 50, n_starts: int = 200, seed: int = 0) -> dict:

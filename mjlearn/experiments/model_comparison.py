@@ -218,7 +218,8 @@ def compare_models(
 def split(
     data: Dataset, config: ModelComparisonConfig, test: Dataset | None
 ) -> tuple[Dataset, Dataset, Dataset]:
-    """Train, validation and test parts by whole flights (the test part from `test` when given)."""
+    """Train, validation and test parts by whole flights, or time blocks of fewer flights than parts (the
+    test part from `test` when given)."""
     if test is not None:
         if tuple(test.variables) != tuple(data.variables) or test.robot != data.robot:
             raise ConfigError(
@@ -234,8 +235,6 @@ def split(
         raise ConfigError(
             f"--split needs test flights (a third fraction > 0) or --test-data, got {fractions}"
         )
-    if data.n_flights < 3:
-        raise ConfigError(f"{data.n_flights} flight(s) cannot be split into train, validation and test")
     return data.split(fractions, seed=config.split_seed)
 
 
