@@ -11,28 +11,28 @@ start from initial states, and read sensor streams, that no exploration episode 
 used, and they never enter the data. The run succeeds when every evaluation flight does.
 
 Everything the run will use is checked before the first episode (`check_run`): names and values (the
-config itself), the output folder and every file name in it, the planner's memory, and with video the
-camera, the image size, a GL context and ffmpeg. A run into an existing folder first removes that
-folder's metrics.json, so a folder is complete only when its own run finished. The late steps (video,
-plots) cannot cost the results: a failure there is recorded in metrics.json under `failed_outputs`
-(file name -> reason) and metrics.json is written all the same.
+config itself, its memory budget included), the output folder and every file name in it, and with
+video the camera, the image size, a GL context and ffmpeg. A run into an existing folder first removes
+that folder's metrics.json, so a folder is complete only when its own run finished. An exploration cut
+short (Ctrl-C, memory) stops the run before any fit, the episodes flown kept in data.npz. The late
+steps (video, plots) cannot cost the results: a failure there is recorded in metrics.json under
+`failed_outputs` (file name -> reason) and metrics.json is written all the same.
 """
 
 from __future__ import annotations
 
-import os
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from mjlearn.collect import CollectConfig, collect
+from mjlearn.collect import STOPPED_BY_MEMORY, CollectConfig, CollectSummary, collect
 from mjlearn.controllers.policy_file import save_policy
 from mjlearn.data import Dataset
 from mjlearn.device import resolve_device
 from mjlearn.dynamics import is_oracle
-from mjlearn.errors import ConfigError, MjlearnError
+from mjlearn.errors import EnvironmentIOError, MjlearnError
 from mjlearn.evaluation import episode_open_loop, flight_plots
 from mjlearn.experiments.config import RunConfig
 from mjlearn.experiments.flight import Flight, fly, hover_target
@@ -59,32 +59,19 @@ PREDICTION_SECONDS = 0.4  # each open-loop branch of prediction.png (a fifth of 
 
 def check_run(config: RunConfig, out_dir: Path) -> None:
     """Everything a resolved config's run needs that the config itself cannot know: the output paths,
-    the planner's memory, and with video a camera, image size, GL context and ffmpeg.
+    and with video a camera, image size, GL context and ffmpeg (the memory of every stage, the
+    planner's included, is the config's own check: `mjlearn.experiments.run_budget`).
 
     Raises OutputPathError / ConfigError (exit 2) or EnvironmentIOError (exit 4).
     """
     check_output_dir(out_dir)
     for name in OUTPUTS:
         check_output_file(Path(out_dir) / name)
-    robot = config.robot_spec()
-    _check_planner_memory(config, robot)
     if config.video:
         from mjlearn.render import VideoConfig, check_video
 
-        check_video(robot.model(), VideoConfig(config.camera, config.fps, config.width, config.height))
-
-
-def _check_planner_memory(config: RunConfig, robot: Robot) -> None:
-    """Refuse a planner whose candidate batch (N x T x (4 + 12) float64, a few copies) exceeds memory."""
-    from mjlearn.planners import planner_config
-
-    planner = planner_config(config.planner, robot, **dict(config.planner_options))
-    need = 4 * planner.samples * planner.horizon * (4 + 12) * 8
-    memory = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    if need > memory:
-        raise ConfigError(
-            f"planner samples {planner.samples} x horizon {planner.horizon} need about {need / 2**30:.3g} GiB "
-            f"per decision, more than this machine's {memory / 2**30:.3g} GiB: ask for fewer samples"
+        check_video(
+            config.robot_spec().model(), VideoConfig(config.camera, config.fps, config.width, config.height)
         )
 
 
@@ -97,7 +84,8 @@ def run_experiment(
     epochs for TensorBoard under tensorboard/round-K (K = 0 for the first fit).
 
     Raises MjlearnError subclasses before any work when something the run needs is wrong or missing
-    (see `check_run`), KeyboardInterrupt when interrupted (exploration included).
+    (see `check_run`), KeyboardInterrupt when interrupted (exploration included), and
+    EnvironmentIOError when memory ran out while exploring (the episodes flown kept in data.npz).
     """
     say = log or (lambda message: None)
     if tensorboard is not None:
@@ -219,10 +207,29 @@ def _explore(config: RunConfig, out_dir: Path, progress: bool, say) -> Dataset:
         ),
         progress=progress,
     )
-    if summary.interrupted:
-        raise KeyboardInterrupt  # collect stops quietly on Ctrl-C; the run stops with it
+    _stop_if_cut_short(summary, data, out_dir / "data.npz")
     data.save(out_dir / "data.npz")
     return data
+
+
+def _stop_if_cut_short(summary: CollectSummary, data: Dataset, path: Path) -> None:
+    """A run never fits on an exploration cut short: collect returns quietly on Ctrl-C or when memory
+    runs out, and the run stops there, the episodes flown written to `path` (marked interrupted).
+
+    Raises KeyboardInterrupt (Ctrl-C) or EnvironmentIOError (exit 4: out of memory).
+    """
+    if summary.stopped_by is None:
+        return
+    kept = f"no episode finished; {path} not written"
+    if data.n_episodes:
+        data.save(path)
+        kept = f"{path} holds the {data.n_episodes} finished (marked interrupted)"
+    if summary.stopped_by == STOPPED_BY_MEMORY:
+        raise EnvironmentIOError(
+            f"out of memory after {summary.episodes} of {summary.requested} exploration episodes, "
+            f"before any fit: {kept}; ask for fewer --explore-episodes or free memory"
+        )
+    raise KeyboardInterrupt
 
 
 def evaluation_metrics(flights: list[Flight], seeds: RunSeeds) -> dict:
