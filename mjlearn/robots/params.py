@@ -63,8 +63,8 @@ _POSITIVE = (
     "tilt_limit",
     "length_scale",
     "episode_seconds",
+    "hover_bound",
 )
-_POSITIVE += ("hover_bound",)
 MAX_SUBSTEPS = 10_000  # physics steps per control step (the shipped robots take 10)
 MAX_EPISODE_STEPS = 10_000_000  # control steps per episode: over a day at 100 Hz
 RANGE_KEYS = ("mass_range", "inertia_range", "thrust_gain_range", "motor_tau_range")
@@ -140,13 +140,7 @@ def check_params(params: dict[str, tuple[float, ...]], physics_dt: float, path: 
         raise RobotSpecError(f"{path.name}: <numeric name={key!r}> {why}, got {list(params[key])}")
 
     _check_task_params(params, refuse)
-    for key in REALISM_KEYS:
-        values = params[key]
-        expected = len(DEFAULT_PARAMS[key])
-        if len(values) != expected:
-            refuse(key, f"needs {expected} value{'s' if expected > 1 else ''}")
-        if not all(math.isfinite(v) for v in values):
-            refuse(key, "must be finite")
+    _check_counts_and_finite(params, REALISM_KEYS, refuse)
     latency = params["control_latency"][0]
     if latency < 0 or latency != round(latency):
         refuse("control_latency", "must be a whole number of control steps >= 0")
@@ -172,13 +166,9 @@ def check_params(params: dict[str, tuple[float, ...]], physics_dt: float, path: 
 def _check_task_params(params: dict[str, tuple[float, ...]], refuse) -> None:
     """The task's numbers (hover point, flight box, noises, episode length) finite and in range, the
     defaults scaled to the robot's size included (a huge robot could scale them to inf)."""
+    _check_counts_and_finite(params, TASK_KEYS, refuse)
     for key in TASK_KEYS:
         values = params[key]
-        expected = len(DEFAULT_PARAMS[key])
-        if len(values) != expected:
-            refuse(key, f"needs {expected} value{'s' if expected > 1 else ''}")
-        if not all(math.isfinite(v) for v in values):
-            refuse(key, "must be finite")
         if key in _POSITIVE and min(values) <= 0:
             refuse(key, "must be > 0")
         if min(values) < 0:
@@ -190,3 +180,14 @@ def _check_task_params(params: dict[str, tuple[float, ...]], refuse) -> None:
         refuse("episode_seconds", f"must be at least one control step ({params['control_timestep'][0]} s)")
     if steps > MAX_EPISODE_STEPS:
         refuse("episode_seconds", f"must be at most {MAX_EPISODE_STEPS} control steps")
+
+
+def _check_counts_and_finite(params: dict[str, tuple[float, ...]], keys: tuple[str, ...], refuse) -> None:
+    """Each of `keys` holds as many values as its default, every one finite."""
+    for key in keys:
+        values = params[key]
+        expected = len(DEFAULT_PARAMS[key])
+        if len(values) != expected:
+            refuse(key, f"needs {expected} value{'s' if expected > 1 else ''}")
+        if not all(math.isfinite(v) for v in values):
+            refuse(key, "must be finite")
