@@ -124,10 +124,12 @@ def sensed_keys(controller, robot) -> tuple[str, ...] | None:
     return IDEAL_SENSED if robot.is_ideal else SENSED
 
 
-def controller_view(observation: Mapping[str, np.ndarray], controller, robot) -> Mapping[str, np.ndarray]:
-    """What `controller` may read of `observation` on `robot` (`sensed_keys`)."""
-    keys = sensed_keys(controller, robot)
-    return observation if keys is None else SensorView(observation, keys, robot.name)
+def controller_view(
+    observation: Mapping[str, np.ndarray], sensed: tuple[str, ...] | None, robot
+) -> Mapping[str, np.ndarray]:
+    """What a controller may read of `observation` on `robot`: the entries `sensed` (its `sensed_keys`,
+    decided once an episode: deciding them each step would cost several times the view itself)."""
+    return observation if sensed is None else SensorView(observation, sensed, robot.name)
 
 
 @runtime_checkable
@@ -293,9 +295,7 @@ def run_episode(
 
     while steps < max_steps:
         started = time.perf_counter()
-        action = controller.act(
-            observation if sensed is None else SensorView(observation, sensed, robot.name)
-        )
+        action = controller.act(controller_view(observation, sensed, robot))
         delay = math.floor((time.perf_counter() - started) / control_dt) if compute_delay else 0
         late += delay > 0
         applied = pipeline.push(steps, action, delay) if latency or compute_delay else action
