@@ -168,17 +168,7 @@ def _robot_from_path(path: Path) -> Robot:
     params = read_params(model, scaled_defaults(size, mass * gravity))
     physics_dt = float(model.opt.timestep)
     control_dt = params["control_timestep"][0]
-    substeps = control_dt / physics_dt
-    if substeps > MAX_SUBSTEPS:
-        raise RobotSpecError(
-            f"{path.name}: control_timestep {control_dt} s is {substeps:.3g} physics steps of {physics_dt} s; "
-            f"at most {MAX_SUBSTEPS} are allowed (each control step would take that many MuJoCo steps)"
-        )
-    if substeps < 1 or abs(substeps - round(substeps)) > 1e-6:
-        raise RobotSpecError(
-            f"{path.name}: control_timestep {control_dt} s is not a whole number of physics steps "
-            f"({physics_dt} s)"
-        )
+    _check_substeps(control_dt, physics_dt, path)
     check_params(params, physics_dt, path)
     motor_tau = motor_time_constants(model, actuators, physics_dt, path)
     if any(params["motor_tau_range"]) and not np.all(motor_tau > 0):
@@ -232,6 +222,21 @@ def _robot_from_path(path: Path) -> Robot:
         yaw_authority_reason=yaw_dependence(mixer) or "",
         completion=completion,
     )
+
+
+def _check_substeps(control_dt: float, physics_dt: float, path: Path) -> None:
+    """Raise RobotSpecError unless a control step is a whole number of physics steps, 1 to MAX_SUBSTEPS."""
+    substeps = control_dt / physics_dt
+    if substeps > MAX_SUBSTEPS:
+        raise RobotSpecError(
+            f"{path.name}: control_timestep {control_dt} s is {substeps:.3g} physics steps of {physics_dt} s; "
+            f"at most {MAX_SUBSTEPS} are allowed (each control step would take that many MuJoCo steps)"
+        )
+    if substeps < 1 or abs(substeps - round(substeps)) > 1e-6:
+        raise RobotSpecError(
+            f"{path.name}: control_timestep {control_dt} s is not a whole number of physics steps "
+            f"({physics_dt} s)"
+        )
 
 
 _FILTERS = (int(mujoco.mjtDyn.mjDYN_FILTER), int(mujoco.mjtDyn.mjDYN_FILTEREXACT))
