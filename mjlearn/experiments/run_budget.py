@@ -32,7 +32,7 @@ def check_run(config) -> None:
     robot = config.robot_spec()
     d = len(ObservationModel(config.obs).variables)
     rounds = config.iterations or 0  # None: the model's default rounds, resolved later (compare's cells)
-    flights = rounds + getattr(config, "eval_episodes", 1)  # training rounds', evaluation's
+    flights = rounds + config.eval_episodes  # training rounds', evaluation's
     video = (config.fps, config.width, config.height) if config.video else None
     exploration = data_need(
         "explore_episodes x explore_steps",
