@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -9,10 +10,14 @@ import pytest
 from lambert_logs import crazyflie_log
 from model_data import one_torch_thread  # noqa: F401  (one torch thread: the cores are shared)
 
+from mjlearn.calibration.shooting import Parameters
+from mjlearn.calibration.twin import twin_spec, write_twin
 from mjlearn.cli import main
+from mjlearn.collect import CollectConfig, collect
 from mjlearn.errors import ConfigError
 from mjlearn.evaluation.statistics import wilson_interval
 from mjlearn.experiments.model_comparison import ModelComparisonConfig, parse_specs, summarise
+from mjlearn.robots import load_robot
 
 
 @pytest.fixture(scope="module")
@@ -92,13 +97,14 @@ def test_compare_models_writes_the_table_the_results_and_the_plot(imported, tmp_
     assert (rows["lstsq"]["n"], rows["lstsq"]["deterministic"]) == (1, True)  # fitted once, not 2 seeds
     assert rows["calibrated"]["model"] == "physics"
     assert rows["physics"]["one_step_mean"]["mean"] < 1e-9  # the simulated log: the simulator is exact
-    assert set(rows["mlp"]["kstep"]) == {"5"} and rows["mlp"]["kstep"]["5"]["mean"]["mean"] > 0
+    assert set(rows["mlp"]["kstep"]) == {"1", "3"} and rows["mlp"]["kstep"]["3"]["mean"]["mean"] > 0
     explained = {s["name"]: s["explained"] for s in results["sim_to_real"]}
     assert set(explained) == {"physics", "calibrated"} and explained["physics"]["gx"] > 0.999999
     cell = next(c for c in results["cells"] if c["label"] == "calibrated")
     assert cell["fit"]["identified"]["thrust"] == pytest.approx(1.0, abs=1e-6)  # the MJCF's own thrust
     table = (out / "table.md").read_text()
     assert "| model | fits ok | 95 % CI | one-step rates (gyro) | one-step attitude |" in table
+    assert "| 1-step mean | 3-step mean | NMSE > 1 from k |" in table
     assert "| mlp | 2/2 | 0.34-1.00 |" in table and "| lstsq | 1/1 | deterministic |" in table
     assert "Share of the real one-step change explained" in table
     assert table in printed and (out / "kstep.png").stat().st_size > 0
@@ -214,3 +220,29 @@ def test_an_evaluation_folder_never_mixes_two_runs(imported, tmp_path, capsys):
     assert all(
         (out / name).read_bytes()[:4] != b"an e" for name in ("kstep.json", "trajectories.png", "kstep.png")
     )
+
+
+def test_compare_models_flies_a_twin_robot_file_per_physics_entry(tmp_path, capsys):
+    """Flights of a perturbed Crazyflie (thrust, inertia, motor lag, one step of latency), judged by the
+    nominal MJCF and by the perturbed MJCF given as `twin:robot=PATH`: the twin, which takes its latency
+    and motor lag from its file, predicts the held-out flights far better at every reported k (not
+    exactly: each step's motors start at the previous command, the filter's state being unobserved)."""
+    robot = load_robot("crazyflie")
+    true = Parameters((1.15, 0.85, 1.1, 0.9), 0.0, (1.25, 0.75, 1.2), 0.035, 1, (0.0, 0.0, 0.0))
+    twin = write_twin(twin_spec(robot, true), tmp_path / "crazyflie_twin.xml", "perturbed for a test")
+    config = CollectConfig(robot=str(twin), controller="pid-noise", episodes=8, steps=100, obs="imu", seed=1)
+    data = collect(config)[0]
+    data = dataclasses.replace(
+        data, meta=data.meta.replace(robot="crazyflie", robot_digest="", robot_file="")
+    )
+    data.save(tmp_path / "log.npz")  # a log of the real robot: the nominal MJCF's name, its own physics
+    argv = ["compare-models", "--data", str(tmp_path / "log.npz"), "--models", "physics,physics@twin"]
+    argv += ["--model-option", f"twin:robot={twin}", "--split", "0.5,0.2,0.3", "--out", str(tmp_path / "cmp")]
+    assert main(argv) == 0, capsys.readouterr().err
+    results = json.loads((tmp_path / "cmp" / "results.json").read_text())
+    rows = {r["name"]: r for r in results["rows"]}
+    for k in ("1", "3", "10", "25"):
+        nominal, calibrated = (rows[name]["kstep"][k]["mean"]["mean"] for name in ("physics", "twin"))
+        assert calibrated < 0.5 * nominal, (k, calibrated, nominal)
+    assert (rows["twin"]["crosses_1"] or 26) > rows["physics"]["crosses_1"]  # None: not up to k = 25
+    assert "| twin | 1/1 | deterministic |" in (tmp_path / "cmp" / "table.md").read_text()

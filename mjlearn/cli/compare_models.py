@@ -10,6 +10,7 @@ from mjlearn.errors import EXIT_FAILED, ConfigError
 
 HELP = "compare dynamics models on a dataset's held-out flights; writes table.md, results.json, kstep.png"
 DEFAULT_MODELS = "lstsq,mlp,ensemble,gp,physics,residual"
+REPORT_K = (1, 3, 10, 25)  # the k-step errors the table reports (those up to --horizon)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -48,7 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="[TARGET:]KEY=VALUE",
         help="model config field, for every model that has it or for one model name or label (repeatable)",
     )
-    parser.add_argument("--horizon", type=int, default=10, help="k-step errors up to this k (default: 10)")
+    parser.add_argument("--horizon", type=int, default=25, help="k-step errors up to this k (default: 25)")
     parser.add_argument(
         "--starts", type=int, default=1000, help="k-step start points, at most, >= 2 (default: 1000)"
     )
@@ -81,7 +82,7 @@ def main(args: argparse.Namespace) -> int:
         channels=args.channels,
         horizon=args.horizon,
         starts=args.starts,
-        report_k=tuple(k for k in (5, 10) if k <= args.horizon) or (args.horizon,),
+        report_k=tuple(k for k in REPORT_K if k <= args.horizon) or (args.horizon,),
         device=args.device,
     )
     data = Dataset.load(args.data)

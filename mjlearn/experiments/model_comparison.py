@@ -32,6 +32,7 @@ from mjlearn.evaluation import kstep, kstep_data, one_step, plot_kstep, variable
 from mjlearn.evaluation.statistics import finite, quartiles, success_summary
 from mjlearn.fileio import atomic_write, remove_outputs, write_json
 from mjlearn.models import MODELS, make_model, model_class
+from mjlearn.robots import load_robot
 
 BASELINE = "lstsq"  # the reference of the "vs lstsq" column: least squares at history 0
 PHYSICS_BASED = ("physics", "residual")  # models whose error against real data says how the MJCF fares
@@ -63,7 +64,7 @@ class ModelComparisonConfig:
     ] = ()  # data channels every model takes beside the actions (physics: dt, airborne always)
     horizon: int = 10  # k-step errors for k = 1..horizon
     starts: int = 1000  # k-step start points (at most; all there are when fewer)
-    report_k: tuple[int, ...] = (5, 10)  # the k the table reports
+    report_k: tuple[int, ...] = (1, 3, 10)  # the k the table reports
     device: str = "cpu"
 
     def __post_init__(self) -> None:
@@ -142,6 +143,7 @@ def build(spec: ModelSpec, data: Dataset, history: int, seed: int, config: Model
     options = dict(spec.options)
     if history:
         options["history"] = history
+    options = {**twin_defaults(options), **options}
     return make_model(
         spec.model,
         data.robot,
@@ -149,8 +151,21 @@ def build(spec: ModelSpec, data: Dataset, history: int, seed: int, config: Model
         seed=seed,
         device=config.device,
         channels=config.channels,
-        **options,
+        options=options,
     )
+
+
+def twin_defaults(options: dict) -> dict:
+    """What a physics-based entry flying a robot file (`robot=PATH`, a calibrated twin) takes from that
+    file unless given: its latency as the action delay, and (for its motor lag, which starts from the
+    previous command) a history of 1. Raises RobotSpecError for a file that is not a robot."""
+    if not options.get("robot"):
+        return {}
+    twin = load_robot(str(options["robot"]))
+    defaults = {"action_delay": twin.control_latency}
+    if np.any(twin.motor_tau > 0):
+        defaults["history"] = 1
+    return defaults
 
 
 def compare_models(
@@ -278,6 +293,7 @@ def summarise(cells: list[dict], variables, config: ModelComparisonConfig) -> li
                 for kk in config.report_k
             },
             "kstep_curve": _curve(ok),
+            "crosses_1": _crossing(ok, variables),
         }
         mean = row["one_step_mean"]["mean"]
         row["vs_lstsq"] = None if mean is None or not baseline else mean / baseline - 1.0
@@ -326,8 +342,8 @@ def markdown(record: dict, config: ModelComparisonConfig) -> str:
         + " | one-step ".join(GROUP_TITLES.get(g, g) for g in groups)
         + " | one-step mean | vs lstsq | "
         + " | ".join(f"{k}-step mean" for k in ks)
-        + " |",
-        "|---" * (5 + len(groups) + len(ks)) + "|",
+        + " | NMSE > 1 from k |",
+        "|---" * (6 + len(groups) + len(ks)) + "|",
     ]
     for r in rows:
         low, high = r["success_ci95"]
@@ -335,6 +351,7 @@ def markdown(record: dict, config: ModelComparisonConfig) -> str:
         cells += [_fmt(r["one_step_groups"][g]) for g in groups]
         cells += [_fmt(r["one_step_mean"]), "-" if r["vs_lstsq"] is None else f"{100 * r['vs_lstsq']:+.1f} %"]
         cells += [_fmt(r["kstep"][k]["mean"]) for k in ks]
+        cells.append(f"> {config.horizon}" if r["crosses_1"] is None else str(r["crosses_1"]))
         lines.append("| " + " | ".join(cells) + " |")
     variables = data["variables"]
     lines += [
@@ -407,6 +424,16 @@ def _curve(ok: list[dict]) -> dict | None:
         "k": ok[0]["kstep"]["k"],
         "groups": {g: np.nanmean([c["kstep"]["groups"][g] for c in ok], axis=0).tolist() for g in groups},
     }
+
+
+def _crossing(ok: list[dict], variables) -> int | None:
+    """The first k at which the fits' mean k-step NMSE (mean over variables) exceeds 1, the error of
+    predicting the mean change; None when it stays at or below 1 up to the horizon (or no fit succeeded)."""
+    if not ok:
+        return None
+    horizon = len(ok[0]["kstep"]["k"])
+    curve = [_mean(_mean(c["kstep"]["nmse"][v][k] for v in variables) for c in ok) for k in range(horizon)]
+    return next((k + 1 for k, value in enumerate(curve) if value is not None and value > 1.0), None)
 
 
 def _mean(values) -> float | None:

@@ -9,7 +9,7 @@ Add a model by adding a module with a `@register_model` class and importing it h
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 from mjlearn.budgets import check_memory
 from mjlearn.models import ensemble, gp, lstsq, mlp, physics, residual, structured  # noqa: F401  (registers)
@@ -28,15 +28,17 @@ def make_model(
     seed: int = 0,
     device: str = "cpu",
     channels: Sequence[str] = (),
+    options: Mapping[str, object] | None = None,
     **overrides,
 ) -> DynamicsModel:
-    """An unfitted model `name` for `robot` and observation `variables`; `overrides` set config fields.
+    """An unfitted model `name` for `robot` and observation `variables`; `overrides` set config fields,
+    as do `options` (for fields named like an argument here: the physics model's `robot` file).
 
     `channels`: data channels (an imported log's `dt`, `vbat`) the model takes as inputs beside u.
     Raises ConfigError for an invalid option, or a model whose fit would not fit in memory.
     """
     cls = model_class(name)
-    config = config_from_dict(cls, overrides)
+    config = config_from_dict(cls, {**(options or {}), **overrides})
     check_memory(config.memory_needs(len(variables), len(channels)))
     return cls(robot, variables, config, seed=seed, device=device, channels=channels)
 

@@ -28,7 +28,11 @@ about x and y, from gx and gy) and `yaw_torque` (the rotors' yaw reaction coeffi
 negative gain means the MJCF's rotors spin the wrong way). Only the torque-to-inertia ratio is
 observable, so a torque gain g equally means an inertia 1/g times the MJCF's. The thrust gain is
 fitted first, then the three torque gains together. Actuator states, where an MJCF has them
-(filter dynamics), start at the commanded thrust: the log does not observe them.
+(filter dynamics), are not observed by the log: they start at the previous row's command (with
+history >= 1; else at the row's own), and MuJoCo's filter is the motor lag.
+
+`robot=PATH` flies another MJCF of the data's airframe in place of the data's robot: a calibrated
+twin (`mjlearn calibrate`), with its thrust, inertia and (filter) motor lag.
 
 `motor_tau` (s) adds what the ideal MJCF lacks, a first-order lag of each rotor's thrust: with a
 history window (history >= 1) a row's thrust starts at the previous row's command and approaches
@@ -51,7 +55,7 @@ from mjlearn.data.meta import NEWTONS
 from mjlearn.errors import ConfigError
 from mjlearn.models.base import DynamicsModel, ModelConfig, Transitions, register_model
 from mjlearn.robots import Robot, load_robot
-from mjlearn.robots.pwm import motor_order, pwm_map, rotor_quadrants
+from mjlearn.robots.pwm import airframe, motor_order, pwm_map, rotor_quadrants
 from mjlearn.sensors import IMU_NAMES
 from mjlearn.state import (
     STATE_NAMES,
@@ -81,6 +85,7 @@ class PhysicsConfig(ModelConfig):
     identify: str = ""  # comma-separated: thrust, roll_torque, pitch_torque, yaw_torque, motor_tau
     motor_tau: float = 0.0  # s, rotor thrust lag (needs history >= 1 for the previous command); 0: none
     threads: int = 1  # MuJoCo rollout threads
+    robot: str = ""  # MJCF file flown in place of the data's robot (a calibrated twin); "": the data's
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -117,7 +122,7 @@ class PhysicsModel(DynamicsModel):
             raise ConfigError(
                 f"the physics model predicts the 12-state and IMU variables; {unknown} are neither"
             )
-        self.sim = load_robot(self.robot)
+        self.sim = self._load_sim()
         self.gains = {p: 1.0 for p in IDENTIFIABLE}  # identified scale factors (1: the MJCF as it is)
         self.motor_tau = float(self.config.motor_tau)
         self.control_dt = self.sim.control_dt
@@ -127,6 +132,26 @@ class PhysicsModel(DynamicsModel):
             for name in ("gyro", "accelerometer", "orientation")
         }
         self._rotor_xy = rotor_quadrants(model)
+        self._mjcf_lag = (
+            model.na > 0
+        )  # filter-type motors: the MJCF's own lag, started from the previous command
+        if self._mjcf_lag and (self.config.motor_tau > 0 or LAG in self.config.parameters):
+            raise ConfigError(
+                f"{self.sim.name} has its own motor lag (filter actuators); motor_tau and identify=motor_tau "
+                "add one to an MJCF without"
+            )
+
+    def _load_sim(self) -> Robot:
+        """The MJCF flown: the data's robot, or the `robot` file of the same airframe (its twin).
+        Raises RobotSpecError for a file that is not a robot, ConfigError for another airframe's."""
+        if not self.config.robot:
+            return load_robot(self.robot)
+        sim = load_robot(self.config.robot)
+        if airframe(sim.name) != airframe(self.robot):
+            raise ConfigError(
+                f"robot={self.config.robot} is a {airframe(sim.name)!r} MJCF; the data are of the {self.robot}"
+            )
+        return sim
 
     def fit(self, train: Dataset, validation: Dataset | None = None, progress: bool = False) -> dict:
         """Take the data's units, control period and (where it has them) the `dt` and `airborne`
@@ -186,7 +211,8 @@ class PhysicsModel(DynamicsModel):
 
     def _previous(self, context) -> np.ndarray | None:
         """(n, 4) the previous row's actions from a history window, when a motor lag needs them."""
-        if self.history < 1 or context is None or (self.motor_tau <= 0 and LAG not in self.config.parameters):
+        lagged = self.motor_tau > 0 or LAG in self.config.parameters or self._mjcf_lag
+        if self.history < 1 or context is None or not lagged:
             return None
         context = context.detach().cpu().numpy() if isinstance(context, torch.Tensor) else np.asarray(context)
         return context[:, -1, len(self.variables) : len(self.variables) + 4].astype(np.float64)
@@ -213,12 +239,12 @@ class PhysicsModel(DynamicsModel):
         duration = self._channel(inputs, DT_CHANNEL, self.control_dt)
         steps = np.maximum(1, np.round(duration / model.opt.timestep)).astype(int)
         grounded = self._channel(inputs, AIRBORNE_CHANNEL, 1.0) < 0.5
-        start = self._initial_states(model, x, thrust, grounded)
+        before_thrust = thrust if previous is None else self.thrusts(previous)
+        start = self._initial_states(model, x, before_thrust if self._mjcf_lag else thrust, grounded)
         if grounded.any():
             settle = np.repeat(thrust[grounded, None, :], SETTLE_STEPS, axis=1)
             start[grounded] = self._run(model, start[grounded], settle)[0][:, -1]
             start[grounded, 0] = 0.0  # the clock restarts after settling
-        before_thrust = thrust if previous is None else self.thrusts(previous)
         end = np.empty_like(start)
         readings = np.empty((n, 2, model.nsensordata))  # in the last step, and at the new state (+1 step)
         for count in np.unique(steps):  # rows of one duration together: none runs longer than it needs
@@ -252,7 +278,7 @@ class PhysicsModel(DynamicsModel):
     def _lagged(self, before: np.ndarray, after: np.ndarray, steps: int, h: float) -> np.ndarray:
         """(n, steps, 4) thrusts per physics step: from `before` towards `after` with the motor lag
         (at each step's midpoint), or `after` throughout without one."""
-        if self.motor_tau <= 0:
+        if self.motor_tau <= 0 or self._mjcf_lag:  # the MJCF's filter lags from the state's activations
             return np.repeat(after[:, None, :], steps, axis=1)
         remaining = np.exp(-(np.arange(steps) + 0.5) * h / self.motor_tau)[None, :, None]
         return after[:, None, :] + (before - after)[:, None, :] * remaining

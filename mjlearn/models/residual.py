@@ -36,6 +36,7 @@ class ResidualConfig(EnsembleConfig):
     learner: Literal["mlp", "ensemble"] = "ensemble"  # the correction: mlp or ensemble
     physics_input: bool = True  # feed the physics model's predicted change to the correction
     identify: str = "thrust,roll_torque,pitch_torque,yaw_torque"  # physics fitted first ("": nothing)
+    robot: str = ""  # MJCF file the physics flies in place of the data's robot (a twin); "": the data's
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -44,7 +45,9 @@ class ResidualConfig(EnsembleConfig):
         self.physics_config()  # validates the names
 
     def physics_config(self) -> PhysicsConfig:
-        return PhysicsConfig(identify=self.identify, history=self.history, action_delay=self.action_delay)
+        return PhysicsConfig(
+            identify=self.identify, history=self.history, action_delay=self.action_delay, robot=self.robot
+        )
 
     def learner_config(self) -> NetworkConfig:
         cls = LEARNERS[self.learner].Config
