@@ -16,6 +16,7 @@ from mjlearn.data import Dataset
 from mjlearn.errors import ConfigError
 from mjlearn.fileio import write_json
 from mjlearn.robots import Robot
+from mjlearn.sensors import VARIABLES
 
 HELD_OUT = 0.25  # fraction of the flights kept back
 
@@ -107,15 +108,40 @@ def plot_heldout(
     lines["twin"] = shooter.predict(fit.parameters, windows)[:, -1]
     names = shooter.variables
     figure, axes = plt.subplots(len(names), 1, figsize=(10, 1.6 * len(names)), sharex=True)
-    x = np.arange(len(windows.start))
     for i, (axis, name) in enumerate(zip(np.atleast_1d(axes), names)):
-        axis.plot(x, truth[:, i], "k.", markersize=2, label="real")
-        for label, values in lines.items():
-            axis.plot(x, values[:, i], ".", markersize=2, label=label)
-        axis.set_ylabel(name)
-    np.atleast_1d(axes)[0].legend(loc="upper right", fontsize=7, markerscale=4)
-    np.atleast_1d(axes)[-1].set_xlabel(f"held-out window (each predicted {k} control steps ahead)")
-    figure.suptitle(f"{robot.name}: held-out flights, {k}-step prediction vs real")
+        _panel(axis, name, truth[:, i], {label: values[:, i] for label, values in lines.items()})
+    np.atleast_1d(axes)[-1].set_xlabel(
+        f"held-out window, in log order (each point: the value {k} control steps after the window's start)"
+    )
+    figure.suptitle(
+        f"{robot.name}: held-out flights, {k}-step open-loop prediction vs real\n"
+        "(in brackets: MSE / variance of the real values; y range: the real values')"
+    )
     figure.tight_layout()
     figure.savefig(path, dpi=90)
     plt.close(figure)
+
+
+def _panel(axis, name: str, truth: np.ndarray, predicted: dict[str, np.ndarray]) -> None:
+    """One variable: the real values and each prediction (labelled with its MSE over the real values'
+    variance), framed on the real values so that a far-off prediction does not flatten them;
+    the points left out of frame are counted, and a prediction that is constant says why."""
+    x = np.arange(truth.size)
+    axis.plot(x, truth, "k.", markersize=2, label="real")
+    low, high = np.min(truth), np.max(truth)
+    margin = 0.15 * max(high - low, 1e-9)
+    spread = max(float(np.var(truth)), 1e-300)
+    notes = []
+    for label, values in predicted.items():
+        nmse = float(np.mean((values - truth) ** 2)) / spread
+        axis.plot(x, values, ".", markersize=2, label=f"{label} [{nmse:.3g}]")
+        outside = int(np.sum((values < low - margin) | (values > high + margin)))
+        if outside:
+            notes.append(f"{label}: {outside} point(s) off frame")
+        if np.ptp(values) <= 1e-6 * max(high - low, 1e-9):
+            notes.append(f"{label}: constant (nothing in the MJCF moves it: no drag)")
+    axis.set_ylim(low - margin, high + margin)
+    axis.legend(loc="upper left", fontsize=6, markerscale=4, ncol=3)
+    axis.set_ylabel(f"{name} ({VARIABLES[name][2]})")
+    if notes:
+        axis.text(0.99, 0.95, "; ".join(notes), transform=axis.transAxes, ha="right", va="top", fontsize=7)
