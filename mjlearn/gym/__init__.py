@@ -29,6 +29,11 @@ The environment wraps the same dm_control task:
 - `render_mode="rgb_array"`: frames from the MJCF camera `camera` (default `track`) through mjlearn's
   headless renderer (EGL, or OSMesa), `width` x `height` pixels; only then is a GL backend needed.
 
+`mjlearn/LearnedModel-v0` and `mjlearn/LearnedModelNorm-v0` (`make(id, model="model.pt", task="hover")`,
+`gymnasium.make_vec(id, num_envs, vectorization_mode="vector_entry_point", model=..., task=...)`) fly a
+task on a fitted dynamics model instead of MuJoCo, with the task's start, reward and termination
+(`mjlearn.gym.model_env`).
+
 Requires the `gym` extra (`pip install "mjlearn[gym]"`, which scripts/setup.sh installs).
 """
 
@@ -44,6 +49,7 @@ except ImportError:  # the optional extra
 from mjlearn import suite
 from mjlearn.errors import UnknownNameError
 from mjlearn.gym.env import FlyerEnv
+from mjlearn.gym.model_env import ModelEnv, ModelVectorEnv
 from mjlearn.gym.rewards import REWARD_TYPES
 
 NAMESPACE = "mjlearn"
@@ -63,9 +69,18 @@ NORMALIZED_IDS: dict[str, tuple[str, str]] = {
     env_id(robot, task, normalized=True): (robot, task) for robot, task in suite.ALL_TASKS
 }
 
+# A fitted model's task (mjlearn.gym.model_env): make(MODEL_ID, model="model.pt", task="hover")
+MODEL_IDS: dict[str, dict] = {
+    f"{NAMESPACE}/LearnedModel-v{VERSION}": {},
+    f"{NAMESPACE}/LearnedModel{NORMALIZED_SUFFIX}-v{VERSION}": {"normalize_actions": True},
+}
+
 
 def register_envs() -> None:
-    """Register every id of ENV_IDS and NORMALIZED_IDS with gymnasium (idempotent)."""
+    """Register every id of ENV_IDS, NORMALIZED_IDS and MODEL_IDS with gymnasium (idempotent)."""
+    for name, extra in MODEL_IDS.items():
+        if name not in gymnasium.registry:
+            gymnasium.register(id=name, entry_point=ModelEnv, vector_entry_point=ModelVectorEnv, kwargs=extra)
     for ids, extra in ((ENV_IDS, {}), (NORMALIZED_IDS, {"normalize_actions": True})):
         for name, (robot, task) in ids.items():
             if name not in gymnasium.registry:
@@ -77,14 +92,25 @@ def register_envs() -> None:
 def make(name: str, **kwargs) -> gymnasium.Env:
     """`gymnasium.make(name, **kwargs)` for a mjlearn id; an unknown id lists the registered ones.
 
-    Raises UnknownNameError for an id that is not one of ENV_IDS or NORMALIZED_IDS.
+    Raises UnknownNameError for an id that is not one of ENV_IDS, NORMALIZED_IDS or MODEL_IDS.
     """
-    if name not in ENV_IDS and name not in NORMALIZED_IDS:
-        raise UnknownNameError("gym id", name, [*ENV_IDS, *NORMALIZED_IDS])
+    if name not in ENV_IDS and name not in NORMALIZED_IDS and name not in MODEL_IDS:
+        raise UnknownNameError("gym id", name, [*ENV_IDS, *NORMALIZED_IDS, *MODEL_IDS])
     register_envs()
     return gymnasium.make(name, **kwargs)
 
 
 register_envs()
 
-__all__ = ["ENV_IDS", "NORMALIZED_IDS", "REWARD_TYPES", "FlyerEnv", "env_id", "make", "register_envs"]
+__all__ = [
+    "ENV_IDS",
+    "MODEL_IDS",
+    "NORMALIZED_IDS",
+    "REWARD_TYPES",
+    "FlyerEnv",
+    "ModelEnv",
+    "ModelVectorEnv",
+    "env_id",
+    "make",
+    "register_envs",
+]

@@ -9,13 +9,12 @@ from collections.abc import Sequence
 import gymnasium
 import numpy as np
 from dm_control.rl import control
-from gymnasium import spaces
 
 from mjlearn import suite
 from mjlearn.errors import ConfigError, UnknownNameError
 from mjlearn.gym.rewards import REWARD_TYPES, DenseReward
 from mjlearn.gym.sensing import Sensors
-from mjlearn.gym.spaces import ThrustScale, observation_bounds
+from mjlearn.gym.spaces import ThrustScale, interface_spaces, observation_bounds, rl_observation
 from mjlearn.loop import ActionPipeline
 from mjlearn.robots import load_robot
 from mjlearn.suite.flyer import check_action
@@ -73,7 +72,9 @@ class FlyerEnv(gymnasium.Env):
         self.reward_type = reward_type
         self._scale = ThrustScale.for_robot(self.robot) if self.normalized else None
         self._bounds = observation_bounds(self._keys, sizes, self.robot, self._env.task.target)
-        self._define_spaces(sum(sizes.values()))
+        self.observation_space, self.action_space = interface_spaces(
+            self.normalized, self._bounds, self.robot
+        )
         self._sensors = None if self.robot.is_ideal else Sensors(self.robot, self._keys)
         self._dense = DenseReward(self.robot, task, self._env.task.target) if reward_type == "dense" else None
         self._max_steps = round(self._env.time_limit / self._env.control_timestep())
@@ -89,21 +90,6 @@ class FlyerEnv(gymnasium.Env):
             require_backend()  # a missing or bad GL backend fails now, not at render()
             camera_id(self._env.physics.model.ptr, camera)  # an unknown camera too
 
-    def _define_spaces(self, size: int) -> None:
-        """Thrust-space float64 Boxes (the dm_env specs), or the RL interface's float32 ones."""
-        if not self.normalized:
-            action = self._env.action_spec()
-            self.observation_space = spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float64)
-            self.action_space = spaces.Box(
-                low=np.asarray(action.minimum, np.float64),
-                high=np.asarray(action.maximum, np.float64),
-                dtype=np.float64,
-            )
-            return
-        low, high = (bound.astype(np.float32) for bound in self._bounds)
-        self.observation_space = spaces.Box(low, high, dtype=np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
-
     @property
     def dm_env(self) -> suite.Environment:
         """The dm_control environment underneath."""
@@ -118,7 +104,7 @@ class FlyerEnv(gymnasium.Env):
         if self._sensors is not None:
             observation = self._sensors(observation, float(self._env.physics.data.time))
         flat = np.concatenate([np.asarray(observation[k], np.float64).ravel() for k in self._keys])
-        return np.clip(flat, *self._bounds).astype(np.float32) if self.normalized else flat
+        return rl_observation(flat, self._bounds) if self.normalized else flat
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -174,8 +160,9 @@ class FlyerEnv(gymnasium.Env):
     def _reward(self, tolerance: float, applied: np.ndarray, terminated: bool) -> float:
         if self._dense is None:
             return tolerance
-        steps_left = max(self._max_steps - self._steps, 0) if terminated else 0
-        return self._dense(self._last_state, self.robot.clip(applied), steps_left)
+        return self._dense.step(
+            self._last_state, self.robot.clip(applied), self._max_steps - self._steps, terminated
+        )
 
     def _info(self) -> dict:
         return {"time": float(self._env.physics.data.time), "clipped_actions": self._env.task.clipped_actions}

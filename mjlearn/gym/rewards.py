@@ -45,5 +45,10 @@ class DenseReward:
         cost = self.cost(state, thrust)
         return -(cost + steps_left * max(cost, 0.0))
 
+    def step(self, state: np.ndarray, thrust: np.ndarray, steps_to_limit: int, terminated: bool) -> float:
+        """The reward of an episode's step, `steps_to_limit` steps before its time limit: an ending
+        (`terminated`) step pays for the steps left, as in `__call__`."""
+        return self(state, thrust, max(steps_to_limit, 0) if terminated else 0)
+
 
 __all__ = ["REWARD_TYPES", "DenseReward"]

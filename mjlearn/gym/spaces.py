@@ -22,6 +22,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from gymnasium import spaces
 
 from mjlearn.errors import ConfigError
 from mjlearn.robots import Robot
@@ -62,6 +63,25 @@ class ThrustScale:
         return self.hover + np.asarray(action, dtype=np.float64) * self.half_width
 
 
+def rl_observation(flat: np.ndarray, bounds: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """A flat observation as the RL interface gives it: clipped into `bounds` (low, high), float32."""
+    return np.clip(np.asarray(flat, dtype=np.float64), *bounds).astype(np.float32)
+
+
+def interface_spaces(
+    normalized: bool, bounds: tuple[np.ndarray, np.ndarray], robot: Robot
+) -> tuple[spaces.Box, spaces.Box]:
+    """(observation, action) spaces: thrust-space float64 Boxes (unbounded observations, the actuator
+    ranges), or the RL interface's float32 ones (observations in `bounds`, actions in [-1, 1])."""
+    if not normalized:
+        size = bounds[0].size
+        observation = spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float64)
+        low, high = (np.asarray(bound, np.float64) for bound in (robot.ctrl_low, robot.ctrl_high))
+        return observation, spaces.Box(low=low, high=high, dtype=np.float64)
+    low, high = (bound.astype(np.float32) for bound in bounds)
+    return spaces.Box(low, high, dtype=np.float32), spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
+
+
 def entry_bounds(key: str, size: int, robot: Robot, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) of one observation entry (`size` values): finite where physics bounds it."""
     low, high = np.full(size, -np.inf), np.full(size, np.inf)
@@ -83,4 +103,4 @@ def observation_bounds(
     return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
 
 
-__all__ = ["ThrustScale", "entry_bounds", "observation_bounds"]
+__all__ = ["ThrustScale", "entry_bounds", "interface_spaces", "observation_bounds", "rl_observation"]
