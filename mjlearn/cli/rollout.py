@@ -43,7 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--policy",
         metavar="FILE",
         default=None,
-        help="policy.pt flown by --controller policy (from mjlearn run)",
+        help="policy.pt flown by --controller policy (from mjlearn run), or a stable-baselines3 .zip by --controller sb3",
     )
     parser.add_argument("--seconds", type=float, help="simulated seconds (default: the robot's episode)")
     parser.add_argument("--seed", type=int, default=0, help="seeds the initial state and the controller")
@@ -58,11 +58,11 @@ def main(args: argparse.Namespace) -> int:
     check_seed(args.seed)
     if args.policy is not None and args.controller not in FILE_CONTROLLERS:
         raise ConfigError(
-            f"--policy FILE is flown by --controller policy, not --controller {args.controller}"
+            f"--policy FILE is flown by --controller {' or '.join(FILE_CONTROLLERS)}, not --controller {args.controller}"
         )
     robot_name = args.robot
     if robot_name is None:
-        robot_name = policy_robot(args.policy) if args.policy else "crazyflie"
+        robot_name = policy_robot(args.policy) if args.policy and args.controller == "policy" else "crazyflie"
     robot = load_robot(robot_name)
     seconds = robot.param("episode_seconds") if args.seconds is None else args.seconds
     check_positive("--seconds", seconds)

@@ -9,7 +9,8 @@ A factory takes (robot, target, sigma, seed): `target` the world position to hol
 hover point), `sigma` the exploration noise in newtons (None: the robot's `exploration_sigma`),
 `seed` the controller's random stream. Controllers that ignore their observations (`OPEN_LOOP`)
 also draw whole episodes at once, which the batched collection path uses. Controllers read from a
-file (`FILE_CONTROLLERS`: a trained policy) take its path as `path`.
+file (`FILE_CONTROLLERS`: a trained policy.pt, or a stable-baselines3 .zip for `sb3`) take its path
+as `path`.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from mjlearn.controllers.lqr import HoverModel, LQRController
 from mjlearn.controllers.pid import PIDController
 from mjlearn.controllers.policy import PolicyController
 from mjlearn.controllers.policy_file import load_policy
-from mjlearn.errors import ConfigError, UnknownNameError
+from mjlearn.errors import ConfigError, EnvironmentIOError, UnknownNameError
 from mjlearn.linearize import hover_linearization
 from mjlearn.loop import Controller
 from mjlearn.robots import Robot
@@ -46,7 +47,19 @@ FileControllerFactory = Callable[[str | os.PathLike[str], Robot], Controller]
 # A policy reads the sensors' "measured" observation: fly it with ObservationModel(policy.observation).
 FILE_CONTROLLERS: dict[str, FileControllerFactory] = {
     "policy": lambda path, robot: PolicyController(load_policy(path, robot), observation_key="measured"),
+    "sb3": lambda path, robot: _sb3_controller(path, robot),  # a stable-baselines3 .zip (controllers.sb3)
 }
+
+
+def _sb3_controller(path: str | os.PathLike[str], robot: Robot) -> Controller:
+    """The sb3 controller, imported only when flown (it needs the gym and rl extras)."""
+    try:
+        from mjlearn.controllers.sb3 import SB3Controller, load_sb3
+    except ImportError as error:
+        raise EnvironmentIOError(
+            f'--controller sb3 needs the rl extra: pip install "mjlearn[rl]" ({error})'
+        ) from None
+    return SB3Controller(load_sb3(path, robot), robot)
 
 
 def register_controller(name: str, factory: ControllerFactory) -> None:
