@@ -161,3 +161,35 @@ def test_touching_down_on_the_floor_ends_the_episode(name) -> None:
             break
     assert timestep.discount == 0.0 and env.task.end_reason == "left_box"
     assert 0 < env.physics.position()[2] <= bottom
+
+
+def test_every_start_lies_inside_the_hover_bound_and_inside_draws_are_kept() -> None:
+    """A start beyond the hover bound fails before any controller acts: such draws are redrawn, and a
+    draw already inside is the plain normal draw (most seeds start as they always did)."""
+    from mjlearn.suite.flyer import START_BOUND_FRACTION, start_offset
+
+    noise, bound = 0.05, 0.15  # the Crazyflie's: a 3-sigma bound, about 3 % of plain draws outside
+    limit = START_BOUND_FRACTION * bound
+    redrawn = kept = 0
+    for seed in range(400):
+        plain = np.random.RandomState(seed).normal(0.0, noise, 3)
+        offset = start_offset(np.random.RandomState(seed), noise, bound)
+        assert np.linalg.norm(offset) <= limit
+        if np.linalg.norm(plain) <= limit:
+            np.testing.assert_array_equal(offset, plain)
+            kept += 1
+        else:
+            assert not np.array_equal(offset, plain)
+            redrawn += 1
+    assert redrawn > 0 and kept > redrawn  # both branches met
+    wide = start_offset(np.random.RandomState(0), 10.0, bound)  # a noise far wider than the bound
+    assert np.linalg.norm(wide) == pytest.approx(limit, rel=8 * np.finfo(float).eps)
+
+
+def test_the_task_draws_its_starts_inside_the_bound() -> None:
+    env = suite.load("crazyflie", "hover")
+    task = env.task
+    bound = task.robot.param("hover_bound")
+    for seed in range(200):
+        task.seed(seed)
+        assert np.linalg.norm(task.initial_state()[0:3] - task.target) <= bound

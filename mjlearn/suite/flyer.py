@@ -39,6 +39,24 @@ def register_task(name: str):
     return wrap
 
 
+START_BOUND_FRACTION = 0.8  # a start's position offset lies within this fraction of the hover bound
+START_DRAWS = 100  # redraws before an offset is pulled onto that sphere (a noise far wider than the bound)
+
+
+def start_offset(rng: np.random.RandomState, noise: float, hover_bound: float) -> np.ndarray:
+    """A normal position offset of std `noise`, redrawn until it lies within START_BOUND_FRACTION of the
+    hover bound. Why: a hover succeeds only if the robot never strays beyond the bound, so a start drawn
+    outside it (about 3 % of the Crazyflie's, whose 5 cm std meets a 15 cm bound) failed before any
+    controller acted. A draw already inside is kept, so most seeds start exactly as before."""
+    limit = START_BOUND_FRACTION * hover_bound
+    for _ in range(START_DRAWS):
+        offset = rng.normal(0.0, noise, 3)
+        distance = float(np.linalg.norm(offset))
+        if distance <= limit:
+            return offset
+    return offset * (limit / distance)
+
+
 class Physics(mujoco.Physics):
     """Physics with named getters for a robot's free body and IMU."""
 
@@ -124,7 +142,7 @@ class FlyerTask(base.Task):
         x0 = np.zeros(12)
         x0[state_lib.POSITION] = self.target
         if self.perturb:
-            x0[0:3] += rng.normal(0.0, robot.param("init_position_noise"), 3)
+            x0[0:3] += start_offset(rng, robot.param("init_position_noise"), robot.param("hover_bound"))
             x0[3:6] = rng.normal(0.0, robot.param("init_velocity_noise"), 3)
             x0[6:9] = rng.normal(0.0, robot.param("init_angle_noise"), 3)
             x0[9:12] = rng.normal(0.0, robot.param("init_rate_noise"), 3)
