@@ -24,6 +24,7 @@ This module imports nothing of mjlearn's but its errors, and nothing heavy: ever
 from __future__ import annotations
 
 import dataclasses
+import math
 import mmap
 import numbers
 import os
@@ -71,6 +72,7 @@ SIZE_LIMITS: dict[str, tuple[int, str]] = {
     "height": (8_192, "pixels"),
 }
 FLOAT32, FLOAT64 = 4, 8  # bytes per value
+MAX_COUNTED_STEPS = 10**15  # control steps a flight's estimate may count (far past any memory)
 STATE_COLUMNS = 12  # a dataset's ground-truth state columns, beside the observations and 4 actions
 TRAINING_COPIES = 5  # a network's weights, gradients, Adam's two moments and the best epoch's copy
 ACTIVATION_COPIES = 3  # a layer's output, its activation and the gradient of either
@@ -217,8 +219,15 @@ def planner_need(samples: int, horizon: int, n_variables: int, width: int, field
 
 
 def flight_steps(seconds: float, control_dt: float) -> int:
-    """Control steps of a flight of `seconds`."""
-    return max(1, round(seconds / control_dt))
+    """Control steps of a flight of `seconds`. Raises ConfigError past MAX_COUNTED_STEPS (a finite but
+    huge `seconds` such as 1e308 made an infinite step count); the memory check refuses far less."""
+    steps = seconds / control_dt
+    if not math.isfinite(steps) or steps > MAX_COUNTED_STEPS:
+        raise ConfigError(
+            f"seconds = {seconds:g} is out of range: {steps:g} control steps of {control_dt:g} s, "
+            f"beyond the {MAX_COUNTED_STEPS:.0e} any estimate counts"
+        )
+    return max(1, round(steps))
 
 
 def flight_needs(

@@ -78,6 +78,8 @@ def _options(flag: str, values) -> list[str]:
         ),
         (["collect", "--steps", "1000000000"], "steps = 1000000000 is out of range"),
         (["rollout", "--seconds", "1e9"], "seconds = 1e+09 needs about"),
+        (["run", "--seconds", "1e308"], "seconds = 1e+308 is out of range"),  # inf steps: no count
+        (["rollout", "--seconds", "1e300"], "seconds = 1e+300 is out of range"),
         (
             ["rollout", "--seconds", "1e5", "--video", "VIDEO"],
             "seconds x fps x width x height = 100000 x 30 x",
