@@ -164,12 +164,13 @@ def test_the_stack_gives_mpc_models_the_robots_latency_and_nothing_else():
         RunConfig(robot="crazyflie_real", controller="bptt", model_options=(("action_delay", 1),))
 
 
-def test_planning_through_the_latency_flies_the_realistic_crazyflie_and_ignoring_it_does_not(tmp_path):
-    """crazyflie_real, least squares (seconds of exploration, a closed-form fit): the stack plans
-    through the link's one step of latency and holds hover; the same model of decided actions, planned
-    as if its first action acted at once, tips or strays. One flight on the exploration data, over 15
-    steps (the stack's horizon when this was measured; over its 10 steps today the latency ignored
-    still holds these 3 s)."""
+def test_planning_through_the_latency_flies_the_realistic_crazyflie_and_fits_it_better(tmp_path):
+    """crazyflie_real, least squares (seconds of exploration, a closed-form fit): the stack models
+    the link's one step of latency (action_delay 1) and keeps every held-out start aloft for 3 s; the
+    same model with the latency ignored fits the held-out transitions worse. Measured on 2bf6014: the
+    ignored latency no longer tips these 3 s flights (with history 3 the model's past actions carry
+    most of the delay: validation MSE 1.40e-4 against 1.35e-4), so the contrast asserted is the fit's,
+    no longer the flight's, which was within 1 cm of the bound on both sides."""
     from mjlearn.experiments.run import run_experiment
 
     base = RunConfig(
@@ -182,7 +183,8 @@ def test_planning_through_the_latency_flies_the_realistic_crazyflie_and_ignoring
         sim_threads=1,
     )
     delayed = run_experiment(base, tmp_path / "delayed")
-    assert delayed["success"] and delayed["seconds_aloft"] == pytest.approx(3.0), delayed
+    flights = delayed["eval_flights"]
+    assert [f["end_reason"] for f in flights] == ["time_limit"] * len(flights), delayed
     assert dict(json.loads((tmp_path / "delayed" / "config.json").read_text())["model_options"]) == {
         "action_delay": 1,
         "history": 3,
@@ -190,4 +192,4 @@ def test_planning_through_the_latency_flies_the_realistic_crazyflie_and_ignoring
     ignored = run_experiment(
         dataclasses.replace(base, model_options=(("action_delay", 0),)), tmp_path / "ignored"
     )
-    assert not ignored["success"], ignored
+    assert ignored["fit"]["val_mse"] > delayed["fit"]["val_mse"], (ignored["fit"], delayed["fit"])
