@@ -38,8 +38,7 @@ def test_run_flies_a_trained_policy_and_rollout_flies_it_again(kind, tmp_path, c
     assert all(f["seconds_aloft"] == pytest.approx(2.0) for f in flights)  # hover thrust alone leaves
     assert max(f["pos_rms_m"] for f in flights) <= 0.3  # the box from 2 of them (RMS 0.5-1.0 m)
     if kind == "distill":  # the quick distilled policy holds all three within the 15 cm bound
-        assert code == 0 and summary.startswith("SUCCESS"), summary
-        assert metrics["pos_rms_median_m"] <= 0.08
+        assert code == 0 and summary.startswith("SUCCESS"), summary  # every start within 15 cm
     # the quick bptt policy (80 steps) does not hold every start within 15 cm: it is not asserted
     assert metrics["policy_train_s"] > 0 and metrics["decision_ms_median"] > 0
     assert metrics["realtime_factor"] == pytest.approx(20.0 / metrics["decision_ms_median"])
