@@ -16,7 +16,7 @@ from mjlearn.robots import Robot, load_robot
 # budgets as their ideal robots.
 # ionocraft_real: four times the ideal's 2.5 s. Its 10 ms control step gives a tenth of the transitions
 # per second of the ideal's 1 ms (2.5 s: 250); with 10 s the MLP MPC holds seeds 0-9 within 1.3 cm,
-# with 2.5 s no learned model holds any, and with 5 s least squares tips over in 2 of 10 (docs/results.md)
+# with 2.5 s no learned model holds any, and with 5 s least squares tips over in 2 of 10 (docs/notebook/2026-12-14-tuning-seeds.md)
 EXPLORE_SECONDS = {"ionocraft": 2.5, "crazyflie": 30.0, "ionocraft_real": 10.0, "crazyflie_real": 30.0}
 DEFAULT_EXPLORE_SECONDS = 30.0
 DEFAULT_EXPLORE_STEPS = 100  # control steps per exploration episode (Table I)
@@ -28,7 +28,7 @@ DEFAULT_EXPLORE_STEPS = 100  # control steps per exploration episode (Table I)
 # and 100 epochs left the MLP undertrained. A linear skip (started at the least-squares fit): over seeds
 # 0-9 the MLP MPC's position RMS median went 1.80 -> 1.44 cm on the Crazyflie and 9/10 at 0.43 -> 10/10
 # at 0.33 cm on the Ionocraft, the ensemble's 2.69 -> 1.71 cm and 0.36 cm with 7/10 -> 10/10 within
-# 0.5 cm (docs/results.md, "A linear skip in the networks").
+# 0.5 cm (docs/notebook/2026-12-14-tuning-seeds.md, "A linear skip in the networks").
 STACK_MODEL_OPTIONS: dict[str, dict[str, object]] = {
     "mlp": {"epochs": 300, "invariant_inputs": True, "linear_skip": True},
     "ensemble": {"invariant_inputs": True, "linear_skip": True},
@@ -52,7 +52,7 @@ LINEAR_MODELS = ("oracle", "lstsq")  # what an LQR can be designed on: MuJoCo's 
 # labelling MPC: like "offset_free" and "terminal_cost", measured on those flights), "model_options"
 # apply to every model that has the field (after STACK_MODEL_OPTIONS), "oracle_physics_steps" is the
 # oracle's integration steps per control step, "explore_steps" control steps per exploration episode.
-# Measured (docs/results.md, realistic robots):
+# Measured (docs/notebook/2026-12-14-tuning-seeds.md, realistic robots):
 # - history 3 (Lambert et al. 2019 needed 3 past states and actions for a real Crazyflie): with the
 #   variants' latency and motor lag a decided action acts steps later, which a model without history
 #   cannot see (crazyflie_real, MLP, 10-step attitude / rate error 0.57 / 0.46 without, 0.063 / 0.041 with).
@@ -79,7 +79,7 @@ STACK_ROBOT_DEFAULTS: dict[str, dict[str, object]] = {
     # values what lies beyond; the MLP's errors compound over longer horizons): 1.22 -> 0.95 cm,
     # 10/10 within 2 cm; then the LQR guide (its plan on the model's own linearisation scored among the
     # samples: a faster approach from the random start): MLP 0.94 -> 0.85 cm, worst seed 1.90 -> 1.54,
-    # lstsq and the ensemble alike (docs/results.md)
+    # lstsq and the ensemble alike (docs/notebook/2026-12-14-tuning-seeds.md)
     "crazyflie": {
         "offset_free": True,
         "terminal_cost": True,
