@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -150,5 +151,9 @@ def test_a_policy_claiming_a_huge_network_is_refused_before_it_is_allocated(file
         pid = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=err).pid
         _, status, usage = os.wait4(pid, 0)  # that child's own rusage (not every child's, as getrusage)
     assert os.waitstatus_to_exitcode(status) == 3
-    assert "but the file stores" in (tmp_path / "err.txt").read_text()
-    assert usage.ru_maxrss * 1024 < 2**30  # ru_maxrss is in KiB on Linux
+    message = (tmp_path / "err.txt").read_text()
+    assert "but the file stores" in message
+    claimed = float(re.search(r"network of ([0-9.]+) MiB", message).group(1)) * 2**20
+    # building the claimed network alone would take `claimed` bytes; the refusing process (imports,
+    # torch and MuJoCo included) peaks below a quarter of that (ru_maxrss is in KiB on Linux)
+    assert usage.ru_maxrss * 1024 < claimed / 4, (usage.ru_maxrss, claimed)

@@ -45,9 +45,9 @@ LAYERS = (
         "mjlearn.controllers.timing",
         "mjlearn.render",
         "mjlearn.dynamics",
-        "mjlearn.gym",
+        "mjlearn.gym.spaces",  # the normalised interface, which controllers.sb3 flies too
     ),
-    ("mjlearn.collect", "mjlearn.models", "mjlearn.planners", "mjlearn.calibration"),
+    ("mjlearn.collect", "mjlearn.models", "mjlearn.planners", "mjlearn.calibration", "mjlearn.gym"),
     ("mjlearn.controllers.mpc", "mjlearn.evaluation"),
     ("mjlearn.policies",),
     ("mjlearn.experiments",),
