@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
+from tampering import set_key, tampered
 
 from mjlearn.cli import main
 from mjlearn.collect import CollectConfig, collect
@@ -34,19 +34,6 @@ def files(tmp_path_factory) -> dict[str, Path]:
     return {"data": folder / "data.npz", "mlp": folder / "mlp.pt", "lstsq": folder / "lstsq.pt"}
 
 
-def _tampered_model(source: Path, target: Path, change) -> Path:
-    payload = torch.load(source, weights_only=True)
-    meta = json.loads(payload["metadata"])
-    change(meta, payload["tensors"])
-    payload["metadata"] = json.dumps(meta)
-    torch.save(payload, target)
-    return target
-
-
-def _set(key, value):
-    return lambda meta, tensors: meta.__setitem__(key, value)
-
-
 def _nan_weight(meta, tensors):
     name = next(k for k, v in tensors.items() if v.is_floating_point() and v.numel() > 1)
     tensors[name] = tensors[name].clone().fill_(float("nan"))
@@ -56,9 +43,9 @@ def _nan_weight(meta, tensors):
     "model, change, gist",
     [
         ("mlp", lambda meta, tensors: meta.pop("robot"), "model metadata lacks 'robot'"),
-        ("mlp", _set("variables", "x"), "'variables' has the wrong type (expected list)"),
-        ("mlp", _set("seed", "abc"), "'seed' has the wrong type (expected int)"),
-        ("lstsq", _set("variables", [f"v{i}" for i in range(1000)]), "must be 1..256 distinct names"),
+        ("mlp", set_key("variables", "x"), "'variables' has the wrong type (expected list)"),
+        ("mlp", set_key("seed", "abc"), "'seed' has the wrong type (expected int)"),
+        ("lstsq", set_key("variables", [f"v{i}" for i in range(1000)]), "must be 1..256 distinct names"),
         ("mlp", lambda meta, tensors: meta["config"].update(hidden=60_000), "but the file stores"),
         (
             "mlp",
@@ -71,7 +58,7 @@ def _nan_weight(meta, tensors):
     ],
 )
 def test_hostile_model_files_are_refused_in_one_line(files, tmp_path, capsys, model, change, gist):
-    path = _tampered_model(files[model], tmp_path / "model.pt", change)
+    path = tampered(files[model], tmp_path / "model.pt", change)
     with pytest.raises(ModelFileError, match=gist.replace("(", r"\(").replace(")", r"\)")):
         load_model(path)
     code = main(

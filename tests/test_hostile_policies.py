@@ -5,7 +5,6 @@ same tensor kinds."""
 
 from __future__ import annotations
 
-import json
 import os
 import re
 import subprocess
@@ -14,6 +13,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from tampering import set_key, tampered
 
 from mjlearn.cli import main
 from mjlearn.collect import CollectConfig, collect
@@ -41,19 +41,6 @@ def files(tmp_path_factory) -> dict[str, Path]:
     }
 
 
-def _tampered(source: Path, target: Path, change) -> Path:
-    payload = torch.load(source, weights_only=True)
-    meta = json.loads(payload["metadata"])
-    change(meta, payload["tensors"])
-    payload["metadata"] = json.dumps(meta)
-    torch.save(payload, target)
-    return target
-
-
-def _set(key, value):
-    return lambda meta, tensors: meta.__setitem__(key, value)
-
-
 def _as(dtype):
     def change(meta, tensors):
         name = next(k for k, v in tensors.items() if v.numel() > 1)
@@ -77,7 +64,7 @@ TENSOR_CASES = [
     (_as(torch.int64), "is int64: mjlearn stores parameters as float32 or float64 only"),
     (_as(torch.float16), "is float16: mjlearn stores parameters as float32 or float64 only"),
     (_as(torch.complex128), "is complex128: mjlearn stores parameters as float32 or float64 only"),
-    (_set("robot", "../../models_xml/crazyflie.xml"), "'robot' must be a robot's name"),
+    (set_key("robot", "../../models_xml/crazyflie.xml"), "'robot' must be a robot's name"),
 ]
 
 
@@ -91,16 +78,16 @@ TENSOR_CASES = [
             "policy hidden = 1000000000 is out of range",
         ),
         (lambda meta, tensors: meta.pop("kind"), "policy metadata lacks 'kind'"),
-        (_set("seed", "abc"), "'seed' has the wrong type (expected int)"),
-        (_set("target", [0.0, float("nan"), 1.0]), "'target' must be 3 finite numbers"),
-        (_set("variables", ["x"] * 300), "must be 1..256 distinct names"),
-        (_set("robot", "my_quad"), "which is not one mjlearn ships"),
-        (_set("observation", "imu"), "does not give the variables it names"),
+        (set_key("seed", "abc"), "'seed' has the wrong type (expected int)"),
+        (set_key("target", [0.0, float("nan"), 1.0]), "'target' must be 3 finite numbers"),
+        (set_key("variables", ["x"] * 300), "must be 1..256 distinct names"),
+        (set_key("robot", "my_quad"), "which is not one mjlearn ships"),
+        (set_key("observation", "imu"), "does not give the variables it names"),
         (lambda meta, tensors: meta["mjcf"].pop("sha256"), "'mjcf' must name the MJCF's file and sha256"),
     ],
 )
 def test_hostile_policy_files_are_refused_in_one_line(files, tmp_path, capsys, change, gist):
-    path = _tampered(files["policy"], tmp_path / "policy.pt", change)
+    path = tampered(files["policy"], tmp_path / "policy.pt", change)
     with pytest.raises(PolicyFileError, match=gist.replace("(", r"\(").replace(")", r"\)")):
         load_policy(path)
     code = main(["rollout", "--controller", "policy", "--policy", str(path), "--seconds", "0.1"])
@@ -110,7 +97,7 @@ def test_hostile_policy_files_are_refused_in_one_line(files, tmp_path, capsys, c
 
 @pytest.mark.parametrize("change, gist", TENSOR_CASES)
 def test_model_files_refuse_the_same_tensors(files, tmp_path, change, gist):
-    path = _tampered(files["model"], tmp_path / "model.pt", change)
+    path = tampered(files["model"], tmp_path / "model.pt", change)
     with pytest.raises(ModelFileError, match=gist.replace("(", r"\(").replace(")", r"\)")):
         load_model(path)
 
@@ -145,7 +132,7 @@ def test_a_policy_claiming_a_huge_network_is_refused_before_it_is_allocated(file
     """20000 x 4 hidden float64 units are 3.2 GB: refused from the 9 KB file's own tensors, while the
     refusing process stays far below that (its peak RSS, as the kernel reports it for that child)."""
     change = lambda meta, tensors: meta["config"].update(hidden=20_000, layers=4)  # noqa: E731
-    path = _tampered(files["policy"], tmp_path / "policy.pt", change)
+    path = tampered(files["policy"], tmp_path / "policy.pt", change)
     argv = [sys.executable, "-m", "mjlearn", "rollout", "--controller", "policy", "--policy", str(path)]
     with open(tmp_path / "err.txt", "w") as err:
         pid = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=err).pid
