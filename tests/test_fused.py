@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import torch
 from model_data import flight, one_torch_thread  # noqa: F401  (fixture)
+from rounding import sum_rounding
 
 from mjlearn.dynamics import ModelDynamics
 from mjlearn.dynamics.base import HorizonModel
@@ -426,7 +427,9 @@ def test_candidate_states_average_particles_for_any_index(particles):
     picks = [0, -1, slice(1, 3), torch.tensor([2]), torch.tensor([True, False, True, False])]
     picks += [(slice(None), 0), (Ellipsis, 0), (0, 3), Ellipsis, (None, 1)]
     for index in picks:
-        torch.testing.assert_close(states[index], averaged[index], rtol=1e-12, atol=1e-14)
+        # a mean of `particles` offsets plus the origin, summed in any order: Higham's bound
+        atol = sum_rounding(particles * offsets.abs().max().item() + origin.abs().max().item(), particles + 1)
+        torch.testing.assert_close(states[index], averaged[index], rtol=0, atol=atol)
 
 
 def test_ensemble_variance_on_the_fused_path_equals_it_on_predict(models):

@@ -107,8 +107,13 @@ def test_heading_frame_features_make_the_policy_heading_invariant():
         offset = x[0:2] - target[0:2]
         turned[0:2] = target[0:2] + np.array([c * offset[0] - s * offset[1], s * offset[0] + c * offset[1]])
         turned[8] = wrap_angle(x[8] + turn)
+        # the yaw rotation rounds the features by a few eps, which the network carries to the thrusts:
+        # 1e-10 of the thrust range is far above that and far below a heading-dependent policy's change
         np.testing.assert_allclose(
-            controller.act({"state": turned}), controller.act({"state": x}), atol=1e-15
+            controller.act({"state": turned}),
+            controller.act({"state": x}),
+            rtol=0,
+            atol=1e-10 * IONOCRAFT.ctrl_high.max(),
         )
     assert "yaw" not in policy.features.names  # the Ionocraft cannot turn it: the policy ignores it
     assert "yaw" in Policy(CRAZYFLIE, STATE_NAMES).features.names

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from rounding import sum_rounding
 
 from mjlearn.cli import build_parser
 from mjlearn.cli.study import study_from_args
@@ -120,7 +121,8 @@ def test_the_paired_bootstrap_finds_a_known_shift_and_not_a_missing_one():
     same = {s: base[s] + noise[s] for s in range(20)}  # A: B plus noise, no shift
     b = dict(enumerate(base))
     worse = paired_bootstrap(shifted, b, seed=1)
-    assert worse["difference"] == pytest.approx(0.005, abs=1e-15)
+    # a mean of 20 paired differences of values under 0.1 m: Higham's bound on its rounding
+    assert worse["difference"] == pytest.approx(0.005, abs=sum_rounding(list(shifted.values()), 2 * 20))
     assert worse["excludes_zero"] and 0 < worse["ci95"][0] < 0.005 < worse["ci95"][1]
     assert worse["n"] == 20 and worse == paired_bootstrap(shifted, b, seed=1)  # seeded: it repeats
     level = paired_bootstrap(same, b, seed=1)
