@@ -27,6 +27,24 @@ ENTRY_NAMES = {
 }
 
 
+def acting_action(action, ended: bool, scale, pipeline, step: int) -> np.ndarray:
+    """The (4,) thrusts that act at control step `step` for the decided `action` of an env: mapped from
+    [-1, 1] by `scale` (normalised ids), delayed by `pipeline` (the latency; None: none), not yet clipped.
+    Shared by the MuJoCo and the learned-model envs.
+
+    Raises gymnasium's ResetNeeded when no episode runs (`ended`), ActionError for an action of the
+    wrong shape or not finite.
+    """
+    if ended:
+        raise gymnasium.error.ResetNeeded(
+            "no episode is running (none was reset yet, or it terminated or was truncated): call reset() "
+            "before stepping"
+        )
+    thrust = check_action(action)
+    thrust = scale.thrust(thrust) if scale is not None else thrust
+    return pipeline.push(step, thrust) if pipeline is not None else thrust
+
+
 class FlyerEnv(gymnasium.Env):
     """A mjlearn suite task (`suite.load(robot, task)`) behind the gymnasium API (see `mjlearn.gym`)."""
 
@@ -83,6 +101,7 @@ class FlyerEnv(gymnasium.Env):
         self._camera, self._size = camera, (width, height)
         self._renderer = None
         self._ended = True  # no episode running (none yet, or it ended): step needs a reset first
+        self._pipeline, self._steps = None, 0  # set by reset()
         if render_mode is not None:
             from mjlearn.gl import require_backend
             from mjlearn.render import camera_id
@@ -124,14 +143,7 @@ class FlyerEnv(gymnasium.Env):
         """Raises gymnasium's ResetNeeded before the first reset or after the episode ended (dm_control
         would silently start a new one, with no reward), ActionError for an action of the wrong shape or
         not finite."""
-        if self._ended:
-            raise gymnasium.error.ResetNeeded(
-                "no episode is running (none was reset yet, or it terminated or was truncated): call reset() "
-                "before stepping"
-            )
-        thrust = check_action(action)
-        thrust = self._scale.thrust(thrust) if self._scale is not None else thrust
-        applied = self._pipeline.push(self._steps, thrust) if self._pipeline is not None else thrust
+        applied = acting_action(action, self._ended, self._scale, self._pipeline, self._steps)
         self._steps += 1
         try:
             timestep = self._env.step(applied)

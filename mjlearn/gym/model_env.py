@@ -35,14 +35,14 @@ import torch
 from mjlearn import suite
 from mjlearn.data.meta import NEWTONS
 from mjlearn.errors import ConfigError, ModelFileError, UnknownNameError
-from mjlearn.gym.env import _time_limit
+from mjlearn.gym.env import _time_limit, acting_action
 from mjlearn.gym.rewards import REWARD_TYPES, DenseReward
 from mjlearn.gym.spaces import ThrustScale, interface_spaces, observation_bounds, rl_observation
 from mjlearn.loop import ActionPipeline
 from mjlearn.models import DynamicsModel, load_model
 from mjlearn.robots import load_robot
 from mjlearn.state import STATE_NAMES
-from mjlearn.suite.flyer import TERMINATIONS, check_action, termination_codes
+from mjlearn.suite.flyer import TERMINATIONS, termination_codes
 
 
 class StatePhysics:
@@ -135,6 +135,7 @@ class ModelEnv(gymnasium.Env):
         )
         self._max_steps = max(round(seconds / self.robot.control_dt), 1)
         self._ended = True  # no episode running: step needs a reset first
+        self._pipeline, self._steps = None, 0  # set by reset()
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -158,14 +159,7 @@ class ModelEnv(gymnasium.Env):
     def acting_thrust(self, action) -> np.ndarray:
         """The (4,) thrusts acting in this step for the decided `action`: mapped from [-1, 1] when
         normalised, through the action delay the model was fitted with, clipped to the actuator range."""
-        if self._ended:
-            raise gymnasium.error.ResetNeeded(
-                "no episode is running (none was reset yet, or it terminated or was truncated): call reset() "
-                "before stepping"
-            )
-        thrust = check_action(action)
-        thrust = self._scale.thrust(thrust) if self._scale is not None else thrust
-        applied = self._pipeline.push(self._steps, thrust) if self._pipeline is not None else thrust
+        applied = acting_action(action, self._ended, self._scale, self._pipeline, self._steps)
         clipped = self.robot.clip(applied)
         self._clipped += int(np.any(clipped != applied))
         return clipped
