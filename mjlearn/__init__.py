@@ -1,6 +1,6 @@
 """mjlearn: learn the dynamics of small flying robots in MuJoCo and fly them with MPC."""
 
-from mjlearn.gl import select_backend as _select_backend
+from mjlearn.sim.gl import select_backend as _select_backend
 
 GL_BACKEND = _select_backend()  # must run before mujoco / dm_control are imported anywhere
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mjlearn.collect import CollectConfig, collect
+from mjlearn.experiments.collect import CollectConfig, collect
 
 VARS = ("omegax", "omegay", "omegaz", "pitch", "roll", "yaw", "linax", "linay", "linaz")
 MOTOR_ROTOR = (3, 0, 1, 2)  # MJCF actuator index of logged motors M1..M4

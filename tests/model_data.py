@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from mjlearn.collect import CollectConfig, collect
 from mjlearn.data import Dataset, DatasetMeta
+from mjlearn.experiments.collect import CollectConfig, collect
 
 # Small model settings: fast fits that still learn the Ionocraft's hover dynamics.
 QUICK = {

@@ -13,15 +13,15 @@ from model_data import flight
 from rounding import EXACT_NMSE
 
 from mjlearn import evaluation
-from mjlearn.controllers.mpc import MPCController
 from mjlearn.data import Dataset, DatasetMeta
-from mjlearn.dynamics import DelayedDynamics, ModelDynamics, make_dynamics
 from mjlearn.errors import ConfigError
 from mjlearn.experiments.config import RunConfig
 from mjlearn.models import load_model, make_model
-from mjlearn.objectives import make_objective
-from mjlearn.planners import make_planner
+from mjlearn.mpc.controller import MPCController
+from mjlearn.mpc.dynamics import DelayedDynamics, ModelDynamics, make_dynamics
+from mjlearn.mpc.planners import make_planner
 from mjlearn.robots import load_robot
+from mjlearn.suite.objectives import make_objective
 
 VARS = ("s0", "s1", "s2")
 RNG = np.random.default_rng(11)

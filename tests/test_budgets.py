@@ -14,14 +14,14 @@ import numpy as np
 import pytest
 import torch
 
-from mjlearn.budgets import SIZE_LIMITS, available_memory, check_memory
 from mjlearn.cli import _report, main
-from mjlearn.collect import STOPPED_BY_MEMORY, CollectConfig, _recorded, collect
+from mjlearn.core.budgets import SIZE_LIMITS, available_memory, check_memory
 from mjlearn.data import Dataset
 from mjlearn.errors import ConfigError
-from mjlearn.loop import EpisodeRecord
+from mjlearn.experiments.collect import STOPPED_BY_MEMORY, CollectConfig, _recorded, collect
 from mjlearn.models import MODELS, config_from_dict
-from mjlearn.recorder import Recorder
+from mjlearn.sim.loop import EpisodeRecord
+from mjlearn.sim.recorder import Recorder
 
 HUGE = "1000000000"
 # in range, but no machine holds them: 1024 members of 64 layers of 65536 units (~5 PiB to train)

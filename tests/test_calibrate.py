@@ -18,7 +18,7 @@ import pytest
 from mjlearn.calibration.identify import CalibrationConfig, identify
 from mjlearn.calibration.shooting import Parameters
 from mjlearn.calibration.twin import twin_spec, write_twin
-from mjlearn.collect import CollectConfig, collect
+from mjlearn.experiments.collect import CollectConfig, collect
 from mjlearn.robots import load_robot
 
 TRUE = Parameters((1.15, 0.85, 1.1, 0.9), 0.0, (1.25, 0.75, 1.2), 0.035, 1, (0.0, 0.0, 0.0))

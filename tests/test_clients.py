@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from mjlearn.cli import main
-from mjlearn.collect import CollectConfig, collect
 from mjlearn.data.export import mbrl_arrays
+from mjlearn.experiments.collect import CollectConfig, collect
 
 EXTRA = (
     'the clients extra: pip install -e ".[clients]" && pip install --no-deps mbrl==0.2.0 (scripts/setup.sh)'
@@ -148,9 +148,9 @@ def test_mbrl_lib_plans_with_pets_on_the_ensemble_and_flies_the_gym_id(exported)
     import omegaconf
 
     import mjlearn.gym  # noqa: F401  (registers the ids)
-    from mjlearn.objectives import make_objective
-    from mjlearn.state import STATE_NAMES
+    from mjlearn.robots.state import STATE_NAMES
     from mjlearn.suite.flyer import termination_codes
+    from mjlearn.suite.objectives import make_objective
 
     torch.manual_seed(0)
     model = mbrl.util.common.create_one_dim_tr_model(ensemble_config(omegaconf), (12,), (4,))

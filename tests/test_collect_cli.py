@@ -14,9 +14,9 @@ from processes import DEADLINE_S
 
 import mjlearn  # noqa: F401  (sets MUJOCO_GL first)
 from mjlearn.cli import main
-from mjlearn.collect import CollectConfig, collect
 from mjlearn.data import Dataset
 from mjlearn.errors import ConfigError
+from mjlearn.experiments.collect import CollectConfig, collect
 
 
 def test_collect_writes_a_dataset_and_a_summary(tmp_path, capsys):

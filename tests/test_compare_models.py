@@ -13,9 +13,9 @@ from model_data import one_torch_thread  # noqa: F401  (one torch thread: the co
 from mjlearn.calibration.shooting import Parameters
 from mjlearn.calibration.twin import twin_spec, write_twin
 from mjlearn.cli import main
-from mjlearn.collect import CollectConfig, collect
 from mjlearn.errors import ConfigError
 from mjlearn.evaluation.statistics import wilson_interval
+from mjlearn.experiments.collect import CollectConfig, collect
 from mjlearn.experiments.model_comparison import ModelComparisonConfig, parse_specs, summarise
 from mjlearn.robots import load_robot
 

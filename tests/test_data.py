@@ -8,9 +8,9 @@ from model_data import flight
 
 import mjlearn  # noqa: F401  (sets MUJOCO_GL first)
 from mjlearn.cli import main
-from mjlearn.collect import CollectConfig, collect
 from mjlearn.data import Dataset, DatasetMeta
 from mjlearn.errors import ConfigError, DatasetError
+from mjlearn.experiments.collect import CollectConfig, collect
 
 
 def labelled(lengths, robot="crazyflie") -> Dataset:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from mjlearn.device import resolve_device
+from mjlearn.core.device import resolve_device
 from mjlearn.errors import DeviceError, UnknownNameError
 
 

@@ -1,4 +1,4 @@
-"""mjlearn.dynamics: make_dynamics owns the oracle decision; MPC takes trajectory dynamics only."""
+"""mjlearn.mpc.dynamics: make_dynamics owns the oracle decision; MPC takes trajectory dynamics only."""
 
 from __future__ import annotations
 
@@ -13,13 +13,13 @@ from rounding import sum_rounding
 from toy_dynamics import double_integrator
 
 import mjlearn  # noqa: F401
-from mjlearn.controllers.mpc import MPCController
-from mjlearn.dynamics import ORACLE, ModelDynamics, OracleDynamics, is_oracle, make_dynamics
 from mjlearn.errors import ConfigError
-from mjlearn.objectives import make_objective
-from mjlearn.planners import make_planner
+from mjlearn.mpc.controller import MPCController
+from mjlearn.mpc.dynamics import ORACLE, ModelDynamics, OracleDynamics, is_oracle, make_dynamics
+from mjlearn.mpc.planners import make_planner
 from mjlearn.robots import load_robot
-from mjlearn.state import STATE_NAMES, wrap_angle
+from mjlearn.robots.state import STATE_NAMES, wrap_angle
+from mjlearn.suite.objectives import make_objective
 
 CRAZYFLIE = load_robot("crazyflie")
 

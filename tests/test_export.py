@@ -12,9 +12,9 @@ from mjlearn.cli import main
 from mjlearn.controllers.registry import make_controller
 from mjlearn.data import Dataset, DatasetMeta
 from mjlearn.data.export import MBRL_01_KEYS, MBRL_KEYS
-from mjlearn.loop import BaseCallback, run_episode
-from mjlearn.recorder import Recorder
 from mjlearn.robots import load_robot
+from mjlearn.sim.loop import BaseCallback, run_episode
+from mjlearn.sim.recorder import Recorder
 
 
 class Rewards(BaseCallback):

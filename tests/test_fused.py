@@ -15,17 +15,17 @@ import torch
 from model_data import flight, one_torch_thread  # noqa: F401  (fixture)
 from rounding import sum_rounding
 
-from mjlearn.dynamics import ModelDynamics
-from mjlearn.dynamics.base import HorizonModel
-from mjlearn.dynamics.offset import OffsetFreeDynamics, OffsetModel
+from mjlearn.data.history import pad, shift
 from mjlearn.errors import ConfigError
-from mjlearn.history import pad, shift
 from mjlearn.models import make_model
 from mjlearn.models.fused import DIRECT_CARRY_ROWS, FusedRollout
-from mjlearn.objectives import make_objective
-from mjlearn.planners import make_planner
-from mjlearn.planners.noise import Gaussian
+from mjlearn.mpc.dynamics import ModelDynamics
+from mjlearn.mpc.dynamics.base import HorizonModel
+from mjlearn.mpc.dynamics.offset import OffsetFreeDynamics, OffsetModel
+from mjlearn.mpc.planners import make_planner
+from mjlearn.mpc.planners.noise import Gaussian
 from mjlearn.robots import load_robot
+from mjlearn.suite.objectives import make_objective
 
 IONOCRAFT, CRAZYFLIE = load_robot("ionocraft"), load_robot("crazyflie")
 
@@ -356,7 +356,7 @@ def test_relative_cost_equals_the_objective_on_absolute_states(yaw, turning):
 @pytest.mark.parametrize("yaw", [3.1, 0.2])
 def test_relative_cost_does_not_depend_on_the_order_of_the_state_columns(yaw):
     """Angles apart from each other (indexed by a list, not a slice) are wrapped and costed alike."""
-    from mjlearn.state import STATE_NAMES
+    from mjlearn.robots.state import STATE_NAMES
 
     order = [6, 0, 1, 7, 2, 3, 4, 5, 8, 9, 10, 11]  # roll, x, y, pitch, ...: no two angles adjacent
     rng = np.random.default_rng(2)
@@ -417,7 +417,7 @@ def test_correlated_noise_is_the_ar1_recursion_drawn_in_one_call():
 @pytest.mark.parametrize("particles", [1, 3])
 def test_candidate_states_average_particles_for_any_index(particles):
     """Indexed like the (N, T, d) states averaged over each candidate's particles, whatever the index."""
-    from mjlearn.planners.base import CandidateStates
+    from mjlearn.mpc.planners.base import CandidateStates
 
     offsets = torch.from_numpy(np.random.default_rng(3).standard_normal((4 * particles, 5, 2)))
     origin = torch.tensor([0.5, -1.0], dtype=torch.float64)

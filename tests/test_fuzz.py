@@ -7,8 +7,8 @@ import collections
 import numpy as np
 import pytest
 
-from mjlearn.loop import END_REASONS, run_episode
 from mjlearn.robots import load_robot
+from mjlearn.sim.loop import END_REASONS, run_episode
 from mjlearn.suite.flyer import Environment, Hover, Physics
 
 EPISODES = 150  # per robot

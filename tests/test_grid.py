@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
+from mjlearn.core.fileio import write_json
 from mjlearn.errors import ConfigError, MjlearnError
 from mjlearn.experiments.grid import Cell, GridOptions, run_grid
-from mjlearn.fileio import write_json
 
 
 def square_cell(config: dict, folder: Path) -> dict:

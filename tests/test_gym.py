@@ -23,11 +23,11 @@ from mjlearn.controllers.pid import PIDController  # noqa: E402
 from mjlearn.errors import ConfigError, UnknownNameError  # noqa: E402
 from mjlearn.gym.rewards import DenseReward  # noqa: E402
 from mjlearn.gym.spaces import ThrustScale  # noqa: E402
-from mjlearn.loop import BaseCallback, run_episode  # noqa: E402
-from mjlearn.objectives import make_objective  # noqa: E402
-from mjlearn.render import render_frame  # noqa: E402
 from mjlearn.robots import load_robot  # noqa: E402
-from mjlearn.state import STATE_NAMES  # noqa: E402
+from mjlearn.robots.state import STATE_NAMES  # noqa: E402
+from mjlearn.sim.loop import BaseCallback, run_episode  # noqa: E402
+from mjlearn.sim.render import render_frame  # noqa: E402
+from mjlearn.suite.objectives import make_objective  # noqa: E402
 
 UNBOUNDED = "observation space m"  # gymnasium warns that the dm_env specs' Box is unbounded; nothing else
 

@@ -12,17 +12,17 @@ from rounding import EXACT_NMSE
 
 from mjlearn import evaluation
 from mjlearn.cli import main
-from mjlearn.controllers.mpc import MPCController
 from mjlearn.data import Dataset, DatasetMeta
-from mjlearn.dynamics import ModelDynamics, make_dynamics
+from mjlearn.data.history import dataset_windows, episode_windows, pad, shift, window_at
 from mjlearn.errors import ConfigError
 from mjlearn.experiments.config import RunConfig
 from mjlearn.experiments.run import run_experiment
-from mjlearn.history import dataset_windows, episode_windows, pad, shift, window_at
 from mjlearn.models import load_model, make_model
-from mjlearn.objectives import make_objective
-from mjlearn.planners import make_planner
+from mjlearn.mpc.controller import MPCController
+from mjlearn.mpc.dynamics import ModelDynamics, make_dynamics
+from mjlearn.mpc.planners import make_planner
 from mjlearn.robots import load_robot
+from mjlearn.suite.objectives import make_objective
 
 MODELS = ("lstsq", "mlp", "ensemble", "structured", "gp")
 VARS = ("s0", "s1", "s2")

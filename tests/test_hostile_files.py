@@ -15,9 +15,9 @@ import pytest
 from tampering import set_key, tampered
 
 from mjlearn.cli import main
-from mjlearn.collect import CollectConfig, collect
 from mjlearn.data import Dataset
 from mjlearn.errors import DatasetError, ModelFileError
+from mjlearn.experiments.collect import CollectConfig, collect
 from mjlearn.models import load_model, make_model
 from mjlearn.robots import MODELS_XML, load_robot
 

@@ -16,13 +16,13 @@ import torch
 from tampering import set_key, tampered
 
 from mjlearn.cli import main
-from mjlearn.collect import CollectConfig, collect
 from mjlearn.controllers.policy import Policy, PolicyConfig
 from mjlearn.controllers.policy_file import load_policy, save_policy
 from mjlearn.errors import ModelFileError, PolicyFileError
+from mjlearn.experiments.collect import CollectConfig, collect
 from mjlearn.models import load_model, make_model
 from mjlearn.robots import load_robot
-from mjlearn.state import STATE_NAMES
+from mjlearn.robots.state import STATE_NAMES
 
 PAYLOAD_MARK = "mjlearn-test-payload-ran"  # what the pickled payload would print, had it run
 

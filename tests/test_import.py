@@ -23,12 +23,12 @@ from lambert_logs import crazyflie_log, header, ionocraft_log
 from model_data import one_torch_thread  # noqa: F401  (one torch thread: the cores are shared)
 
 from mjlearn.cli import main
-from mjlearn.collect import CollectConfig, collect
 from mjlearn.data import Dataset
 from mjlearn.data.importers import import_log
 from mjlearn.data.log_import import ImportOptions
 from mjlearn.errors import ConfigError, LogFileError
 from mjlearn.evaluation import one_step
+from mjlearn.experiments.collect import CollectConfig, collect
 from mjlearn.models import make_model
 
 REAL = os.environ.get(

@@ -17,11 +17,11 @@ from test_errors_cli import one_line
 from test_import import edited
 
 from mjlearn.cli import main
+from mjlearn.core.fileio import CONFIG_MAX_BYTES, protected_inputs, write_json
 from mjlearn.data import Dataset
 from mjlearn.data.importers import import_log
 from mjlearn.errors import DatasetError, OutputPathError
 from mjlearn.experiments.grid import CELL_FILE, METRICS_FILE, Cell, GridOptions, resume_plan, run_grid
-from mjlearn.fileio import CONFIG_MAX_BYTES, protected_inputs, write_json
 from mjlearn.robots import MODELS_XML
 
 IMPORT = ["import", "--format", "lambert-sas"]

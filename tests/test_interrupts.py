@@ -3,7 +3,7 @@
 Each test waits for a moment (a library being loaded, a stage's line on stderr), then interrupts a
 process that is certainly still running (stopped while signalled, see tests/processes.py), with work
 that cannot finish before the test interrupts it (twenty thousand episodes, a 10000 s flight), within
-any machine's memory budget (mjlearn.budgets).
+any machine's memory budget (mjlearn.core.budgets).
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ import re
 import pytest
 from processes import Child, mjlearn_argv, stderr_lines
 
+from mjlearn.core.fileio import is_partial
 from mjlearn.data import Dataset
-from mjlearn.fileio import is_partial
 
 pytestmark = pytest.mark.skipif(not os.path.exists("/proc/self/maps"), reason="needs Linux /proc")
 

@@ -14,10 +14,10 @@ import pytest
 from processes import DEADLINE_S
 
 from mjlearn.cli import main
+from mjlearn.core.fileio import is_partial
 from mjlearn.data import Dataset
 from mjlearn.experiments.config import RunConfig
 from mjlearn.experiments.run import run_experiment
-from mjlearn.fileio import is_partial
 
 BROKEN_FFMPEG = """#!/bin/sh
 echo "ffmpeg: this one is broken" >&2

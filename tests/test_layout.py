@@ -14,41 +14,18 @@ import mjlearn
 PACKAGE = Path(mjlearn.__file__).parent
 # Lowest first. A module may import from its own layer or any lower one.
 LAYERS = (
-    (
-        "mjlearn.errors",
-        "mjlearn.budgets",
-        "mjlearn.gl",
-        "mjlearn.fileio",
-        "mjlearn.device",
-        "mjlearn.state",
-        "mjlearn.attitude_filter",
-    ),
+    ("mjlearn.errors", "mjlearn.core"),
     ("mjlearn.robots",),
+    ("mjlearn.data",),  # datasets, their metadata, log importers and history windows: no physics
+    ("mjlearn.sim", "mjlearn.suite"),  # the only code that steps physics; the tasks and their costs
     (
-        "mjlearn.suite",
-        "mjlearn.sensors",
-        "mjlearn.loop",
-        "mjlearn.linearize",
-        "mjlearn.objectives",
-        "mjlearn.data",
-        "mjlearn.history",
-    ),
-    (
-        "mjlearn.recorder",
-        "mjlearn.open_loop_episodes",
         "mjlearn.controllers",
-        "mjlearn.controllers.pid",
-        "mjlearn.controllers.exploration",
-        "mjlearn.controllers.registry",
-        "mjlearn.controllers.policy",
-        "mjlearn.controllers.policy_file",
-        "mjlearn.controllers.timing",
-        "mjlearn.render",
-        "mjlearn.dynamics",
+        "mjlearn.mpc.dynamics",  # what planners (and the LQR on a fitted model) predict through
         "mjlearn.gym.spaces",  # the normalised interface, which controllers.sb3 flies too
+        "mjlearn.data.export",  # writes the task's termination beside the data
     ),
-    ("mjlearn.collect", "mjlearn.models", "mjlearn.planners", "mjlearn.calibration", "mjlearn.gym"),
-    ("mjlearn.controllers.mpc", "mjlearn.evaluation"),
+    ("mjlearn.models", "mjlearn.mpc.planners", "mjlearn.calibration", "mjlearn.gym"),
+    ("mjlearn.mpc", "mjlearn.evaluation"),
     ("mjlearn.policies",),
     ("mjlearn.experiments",),
     ("mjlearn.bench", "mjlearn.cli", "mjlearn.__main__"),
@@ -125,3 +102,9 @@ def test_no_import_circles():
         if node not in state:
             visit(node, [node])
     assert not cycles, "\n".join(cycles)
+
+
+def test_only_entry_points_at_the_package_top():
+    """Every module lives in the package of its layer; the top holds only the entry points and errors."""
+    loose = sorted(p.name for p in PACKAGE.glob("*.py") if p.name not in {"__init__.py", "__main__.py", "errors.py"})
+    assert not loose, f"move these into the package of their layer: {loose}"

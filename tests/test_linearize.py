@@ -18,10 +18,10 @@ import pytest
 from model_data import flight, one_torch_thread  # noqa: F401  (fixture)
 from rounding import sum_rounding
 
-from mjlearn.linearize import dominant_couplings, expected_couplings, hover_linearization
 from mjlearn.models import make_model
 from mjlearn.robots import load_robot
-from mjlearn.state import STATE_NAMES
+from mjlearn.robots.state import STATE_NAMES
+from mjlearn.sim.linearize import dominant_couplings, expected_couplings, hover_linearization
 
 # robot -> (data: episodes, steps, sigma), tolerance per coupling kind
 CASES = {

@@ -6,8 +6,8 @@ import pytest
 import mjlearn  # noqa: F401  (sets MUJOCO_GL first)
 from mjlearn import suite
 from mjlearn.controllers.registry import make_controller
-from mjlearn.loop import BaseCallback, run_episode
-from mjlearn.recorder import Recorder
+from mjlearn.sim.loop import BaseCallback, run_episode
+from mjlearn.sim.recorder import Recorder
 
 
 class Log(BaseCallback):

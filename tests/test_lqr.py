@@ -24,17 +24,17 @@ from mjlearn.controllers.lqr import (
     terminal_matrix,
 )
 from mjlearn.controllers.registry import make_controller
-from mjlearn.dynamics import make_dynamics
 from mjlearn.errors import ConfigError, UnknownNameError
 from mjlearn.evaluation import flight_metrics
 from mjlearn.experiments.config import RunConfig
-from mjlearn.linearize import hover_linearization
-from mjlearn.loop import run_episode
-from mjlearn.objectives import hover_weights, make_objective
-from mjlearn.planners import make_planner
-from mjlearn.recorder import Recorder
+from mjlearn.mpc.dynamics import make_dynamics
+from mjlearn.mpc.planners import make_planner
 from mjlearn.robots import load_robot
-from mjlearn.state import STATE_NAMES
+from mjlearn.robots.state import STATE_NAMES
+from mjlearn.sim.linearize import hover_linearization
+from mjlearn.sim.loop import run_episode
+from mjlearn.sim.recorder import Recorder
+from mjlearn.suite.objectives import hover_weights, make_objective
 
 ROBOTS = ("crazyflie", "ionocraft")
 YAW = [STATE_NAMES.index("yaw"), STATE_NAMES.index("wz")]

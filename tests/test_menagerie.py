@@ -18,9 +18,9 @@ from mjlearn import suite
 from mjlearn.cli import main
 from mjlearn.controllers.pid import PIDController
 from mjlearn.errors import RobotSpecError
-from mjlearn.loop import run_episode
-from mjlearn.render import render_frame
 from mjlearn.robots import load_robot
+from mjlearn.sim.loop import run_episode
+from mjlearn.sim.render import render_frame
 
 MENAGERIE = Path(__file__).parent / "menagerie"
 X2, CF2, CF2_FIRST = (MENAGERIE / name for name in ("x2.xml", "cf2.xml", "cf2_first_release.xml"))

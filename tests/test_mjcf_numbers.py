@@ -12,11 +12,11 @@ from pathlib import Path
 import pytest
 from processes import DEADLINE_S, mjlearn_argv
 
-from mjlearn import gl
 from mjlearn.cli import main
 from mjlearn.errors import RobotSpecError
 from mjlearn.gym.env import FlyerEnv
 from mjlearn.robots import MODELS_XML, load_robot
+from mjlearn.sim import gl
 
 GOOD = (MODELS_XML / "crazyflie.xml").read_text()
 CTRLRANGE, GEAR = 'ctrlrange="0 0.149"', 'gear="0 0 1 0 0 -0.0251"'

@@ -14,8 +14,8 @@ from gymnasium.utils.env_checker import check_env  # noqa: E402
 from model_data import one_torch_thread  # noqa: E402, F401  (fixture)
 
 import mjlearn.gym as mjgym  # noqa: E402
-from mjlearn.collect import CollectConfig, collect  # noqa: E402
 from mjlearn.errors import ConfigError, UnknownNameError  # noqa: E402
+from mjlearn.experiments.collect import CollectConfig, collect  # noqa: E402
 from mjlearn.gym.model_env import ModelEnv, ModelVectorEnv, predict  # noqa: E402
 from mjlearn.gym.rewards import DenseReward  # noqa: E402
 from mjlearn.models import make_model  # noqa: E402

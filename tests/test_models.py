@@ -11,9 +11,9 @@ import torch
 from model_data import QUICK, flight, one_torch_thread, synthetic  # noqa: F401  (fixture)
 from rounding import EPS32, sum_rounding
 
+from mjlearn.data.history import pad
 from mjlearn.errors import ConfigError, DatasetError, ModelFileError, UnknownNameError
 from mjlearn.evaluation import one_step
-from mjlearn.history import pad
 from mjlearn.models import available_models, load_model, make_model
 from mjlearn.models.features import encode
 

@@ -9,14 +9,14 @@ from toy_dynamics import NaNModel, double_integrator
 
 import mjlearn  # noqa: F401
 from mjlearn import suite
-from mjlearn.controllers.mpc import MPCController
-from mjlearn.dynamics import ModelDynamics, OracleDynamics
 from mjlearn.errors import ConfigError
-from mjlearn.loop import BaseCallback, run_episode
-from mjlearn.objectives import make_objective
-from mjlearn.planners import DEFAULT_PLANNER, make_planner
+from mjlearn.mpc.controller import MPCController
+from mjlearn.mpc.dynamics import ModelDynamics, OracleDynamics
+from mjlearn.mpc.planners import DEFAULT_PLANNER, make_planner
 from mjlearn.robots import load_robot
-from mjlearn.state import STATE_NAMES
+from mjlearn.robots.state import STATE_NAMES
+from mjlearn.sim.loop import BaseCallback, run_episode
+from mjlearn.suite.objectives import make_objective
 
 CRAZYFLIE = load_robot("crazyflie")
 

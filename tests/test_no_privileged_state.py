@@ -13,21 +13,21 @@ import torch
 from model_data import one_torch_thread  # noqa: F401  (fixture)
 
 from mjlearn import suite
-from mjlearn.collect import CollectConfig, collect
 from mjlearn.controllers.lqr import HoverModel, LQRConfig, LQRController
-from mjlearn.controllers.mpc import MPCController
 from mjlearn.controllers.policy import Policy, PolicyConfig, PolicyController
 from mjlearn.controllers.registry import make_controller
-from mjlearn.dynamics import make_dynamics
-from mjlearn.loop import BaseCallback, PrivilegedObservationError, run_episode
+from mjlearn.experiments.collect import CollectConfig, collect
 from mjlearn.models import make_model
-from mjlearn.objectives import make_objective
-from mjlearn.planners import make_planner
+from mjlearn.mpc.controller import MPCController
+from mjlearn.mpc.dynamics import make_dynamics
+from mjlearn.mpc.planners import make_planner
 from mjlearn.policies.imitation import fit_policy
 from mjlearn.policies.starts import StartSampler
 from mjlearn.robots import load_robot
-from mjlearn.sensors import ObservationModel
-from mjlearn.state import STATE_NAMES
+from mjlearn.robots.state import STATE_NAMES
+from mjlearn.sim.loop import BaseCallback, PrivilegedObservationError, run_episode
+from mjlearn.sim.sensors import ObservationModel
+from mjlearn.suite.objectives import make_objective
 
 ROBOT = load_robot("crazyflie_real")
 TRUTH = ("state", "gyro", "accelerometer", "orientation", "physics", "physics_params")  # no sensor's

@@ -9,9 +9,9 @@ import torch
 
 import mjlearn  # noqa: F401
 from mjlearn.errors import ConfigError, UnknownNameError
-from mjlearn.objectives import ACTION_NAMES, Objective, Term, hover_weights, make_objective
 from mjlearn.robots import load_robot
-from mjlearn.state import STATE_NAMES
+from mjlearn.robots.state import STATE_NAMES
+from mjlearn.suite.objectives import ACTION_NAMES, Objective, Term, hover_weights, make_objective
 
 CRAZYFLIE, IONOCRAFT = load_robot("crazyflie"), load_robot("ionocraft")
 

@@ -13,15 +13,15 @@ from rounding import sum_rounding
 from toy_dynamics import HoverLinearModel
 
 from mjlearn import suite
-from mjlearn.controllers.mpc import MPCController
-from mjlearn.dynamics import ModelDynamics, OffsetEstimate, OffsetFreeDynamics, make_dynamics
 from mjlearn.errors import ConfigError
-from mjlearn.loop import run_episode
-from mjlearn.objectives import make_objective
-from mjlearn.planners import make_planner
-from mjlearn.recorder import Recorder
+from mjlearn.mpc.controller import MPCController
+from mjlearn.mpc.dynamics import ModelDynamics, OffsetEstimate, OffsetFreeDynamics, make_dynamics
+from mjlearn.mpc.planners import make_planner
 from mjlearn.robots import load_robot
-from mjlearn.state import STATE_NAMES
+from mjlearn.robots.state import STATE_NAMES
+from mjlearn.sim.loop import run_episode
+from mjlearn.sim.recorder import Recorder
+from mjlearn.suite.objectives import make_objective
 
 CRAZYFLIE = load_robot("crazyflie")
 BIAS = np.zeros(12)

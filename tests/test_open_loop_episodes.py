@@ -6,14 +6,14 @@ from mujoco import rollout as mj_rollout
 
 import mjlearn  # noqa: F401  (sets MUJOCO_GL first)
 from mjlearn import suite
-from mjlearn.collect import CollectConfig, collect, fast_chunks, open_loop_batch
 from mjlearn.controllers.registry import make_controller
 from mjlearn.errors import ConfigError
-from mjlearn.loop import run_episode
-from mjlearn.open_loop_episodes import OpenLoopRunner
-from mjlearn.recorder import Recorder
-from mjlearn.sensors import ObservationModel
-from mjlearn.state import state_from_qpos_qvel
+from mjlearn.experiments.collect import CollectConfig, collect, fast_chunks, open_loop_batch
+from mjlearn.robots.state import state_from_qpos_qvel
+from mjlearn.sim.loop import run_episode
+from mjlearn.sim.open_loop_episodes import OpenLoopRunner
+from mjlearn.sim.recorder import Recorder
+from mjlearn.sim.sensors import ObservationModel
 
 
 class Replay:

@@ -18,8 +18,8 @@ import pytest
 from processes import DEADLINE_S, Child, stderr_lines
 
 from mjlearn.cli import main
+from mjlearn.core.fileio import NONFINITE_KEY, atomic_write, dumps, is_partial, write_json
 from mjlearn.errors import EnvironmentIOError, OutputPathError
-from mjlearn.fileio import NONFINITE_KEY, atomic_write, dumps, is_partial, write_json
 
 
 def one_line(err: str) -> str:
@@ -207,7 +207,7 @@ def test_every_output_of_a_run_has_the_same_mode(tmp_path, capsys):
 
 WRITER = """
 import sys, time
-from mjlearn.fileio import atomic_write
+from mjlearn.core.fileio import atomic_write
 with atomic_write(sys.argv[1]) as handle:
     handle.write(b"half")
     handle.flush()

@@ -11,7 +11,7 @@ import pytest
 from rounding import EPS, sum_rounding
 
 from mjlearn.robots import load_robot
-from mjlearn.state import EULER, qpos_qvel_from_state, quat_to_matrix, state_from_qpos_qvel
+from mjlearn.robots.state import EULER, qpos_qvel_from_state, quat_to_matrix, state_from_qpos_qvel
 
 ROBOTS = ("crazyflie", "ionocraft")
 

@@ -16,10 +16,10 @@ from model_data import (
 )
 
 from mjlearn.data import Dataset, DatasetMeta
-from mjlearn.dynamics import ModelDynamics
 from mjlearn.errors import ConfigError, DatasetError, ModelFileError
 from mjlearn.evaluation import one_step, open_loop
 from mjlearn.models import load_model, make_model
+from mjlearn.mpc.dynamics import ModelDynamics
 from mjlearn.robots import load_robot
 from mjlearn.robots.pwm import CRAZYFLIE
 

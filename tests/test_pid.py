@@ -8,10 +8,10 @@ from rounding import EPS, sum_rounding
 
 from mjlearn import suite
 from mjlearn.controllers.pid import PIDController, thrust_patterns
-from mjlearn.loop import run_episode
-from mjlearn.recorder import Recorder
 from mjlearn.robots import load_robot
-from mjlearn.state import tilt
+from mjlearn.robots.state import tilt
+from mjlearn.sim.loop import run_episode
+from mjlearn.sim.recorder import Recorder
 
 # Eq. (9) as printed. The paper's "pitch" pattern torques about body x, which is roll in the ZYX
 # convention used here (and vice versa): see the docstring of mjlearn.controllers.pid.

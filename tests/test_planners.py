@@ -12,14 +12,14 @@ from toy_dynamics import DisagreeingEnsemble, LinearModel, double_integrator, in
 
 import mjlearn  # noqa: F401
 from mjlearn import suite
-from mjlearn.dynamics import ModelDynamics, OracleDynamics, Prediction
 from mjlearn.errors import ConfigError, UnknownNameError
-from mjlearn.loop import BaseCallback, run_episode
-from mjlearn.objectives import Objective, make_objective
-from mjlearn.planners import make_planner, planner_config
-from mjlearn.planners.icem import colored_noise
+from mjlearn.mpc.dynamics import ModelDynamics, OracleDynamics, Prediction
+from mjlearn.mpc.planners import make_planner, planner_config
+from mjlearn.mpc.planners.icem import colored_noise
 from mjlearn.robots import load_robot
-from mjlearn.state import STATE_NAMES
+from mjlearn.robots.state import STATE_NAMES
+from mjlearn.sim.loop import BaseCallback, run_episode
+from mjlearn.suite.objectives import Objective, make_objective
 
 CRAZYFLIE = load_robot("crazyflie")
 HOVER = torch.tensor(CRAZYFLIE.hover_thrust, dtype=torch.float64)
@@ -358,7 +358,7 @@ def test_every_planner_scales_its_noise_by_the_robots_command_scale(name):
 def test_float32_bounds_are_the_nearest_float32_numbers_inside_the_float64_range():
     """The clamp of float32 candidates: bounds whose nearest float32 lies outside the range (0.1 rounds
     up, 0.7 down) step one ulp inwards, those that round inside or exactly stay."""
-    from mjlearn.planners.base import _inward
+    from mjlearn.mpc.planners.base import _inward
 
     bounds = torch.tensor([0.1, 0.7, -0.1, 0.25, 0.0], dtype=torch.float64)
     for up in (True, False):  # a lower bound rounds up into the range, an upper one down

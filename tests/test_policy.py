@@ -19,7 +19,7 @@ from mjlearn.models import make_model
 from mjlearn.policies.imitation import fit_policy
 from mjlearn.policies.starts import StartSampler
 from mjlearn.robots import MODELS_XML, load_robot
-from mjlearn.state import ANGLE_NAMES, STATE_NAMES, wrap_angle
+from mjlearn.robots.state import ANGLE_NAMES, STATE_NAMES, wrap_angle
 
 CRAZYFLIE = load_robot("crazyflie")
 IONOCRAFT = load_robot("ionocraft")

@@ -14,7 +14,7 @@ from mjlearn.controllers.policy_file import load_policy
 from mjlearn.errors import ConfigError, UnknownNameError
 from mjlearn.experiments.compare import cells
 from mjlearn.experiments.config import CompareConfig, RunConfig
-from mjlearn.state import STATE_NAMES
+from mjlearn.robots.state import STATE_NAMES
 
 QUICK = {
     "distill": ["rounds=2", "rollouts=4", "rollout_steps=100", "steps=1500"],
@@ -150,7 +150,7 @@ def test_distill_on_a_model_with_history_is_refused_up_front():
 
 def test_the_distilled_policy_is_labelled_by_an_mpc_of_at_least_expert_samples():
     from mjlearn.experiments.flight import labelling_config
-    from mjlearn.planners import planner_config
+    from mjlearn.mpc.planners import planner_config
 
     def labeller_samples(**changes) -> int:
         config = RunConfig(robot="ionocraft", **changes).resolve()

@@ -8,19 +8,19 @@ import pytest
 import torch
 from model_data import flight, one_torch_thread  # noqa: F401  (fixture)
 
-from mjlearn.controllers.mpc import MPCController
 from mjlearn.controllers.policy import Policy
-from mjlearn.dynamics import ModelDynamics
 from mjlearn.errors import ConfigError, UnknownNameError
 from mjlearn.models import make_model
-from mjlearn.objectives import make_objective
-from mjlearn.planners import make_planner
+from mjlearn.mpc.controller import MPCController
+from mjlearn.mpc.dynamics import ModelDynamics
+from mjlearn.mpc.planners import make_planner
 from mjlearn.policies import BPTTConfig, DistillConfig, policy_configs
 from mjlearn.policies.bptt import predicted_cost, train_bptt
 from mjlearn.policies.dagger import distill
 from mjlearn.policies.starts import StartSampler
 from mjlearn.robots import load_robot
-from mjlearn.state import STATE_NAMES
+from mjlearn.robots.state import STATE_NAMES
+from mjlearn.suite.objectives import make_objective
 
 CRAZYFLIE = load_robot("crazyflie")
 TARGET = (0.0, 0.0, CRAZYFLIE.param("hover_height"))

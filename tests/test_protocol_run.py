@@ -13,9 +13,9 @@ import torch
 
 from mjlearn import suite
 from mjlearn.cli import main
-from mjlearn.collect import airframe
 from mjlearn.data import Dataset
 from mjlearn.errors import ConfigError
+from mjlearn.experiments.collect import airframe
 from mjlearn.experiments.config import RunConfig
 from mjlearn.experiments.flight import Flight
 from mjlearn.experiments.run import evaluation_metrics, run_experiment

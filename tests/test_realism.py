@@ -13,19 +13,19 @@ import torch
 from rounding import sum_rounding
 
 import mjlearn  # noqa: F401  (sets MUJOCO_GL first)
-from mjlearn import loop as loop_module
 from mjlearn import suite
-from mjlearn.collect import CollectConfig, collect
 from mjlearn.controllers.registry import make_controller
 from mjlearn.data import Dataset
-from mjlearn.dynamics import make_dynamics
 from mjlearn.errors import RobotSpecError
-from mjlearn.loop import ActionPipeline, BaseCallback, run_episode
-from mjlearn.recorder import Recorder
+from mjlearn.experiments.collect import CollectConfig, collect
+from mjlearn.mpc.dynamics import make_dynamics
 from mjlearn.robots import MODELS_XML, available_robots, load_robot
 from mjlearn.robots.params import REALISM_KEYS
-from mjlearn.sensors import IMU_NAMES, ObservationModel, robot_sensors
-from mjlearn.state import STATE_NAMES
+from mjlearn.robots.state import STATE_NAMES
+from mjlearn.sim import loop as loop_module
+from mjlearn.sim.loop import ActionPipeline, BaseCallback, run_episode
+from mjlearn.sim.recorder import Recorder
+from mjlearn.sim.sensors import IMU_NAMES, ObservationModel, robot_sensors
 
 VARIANTS = ("crazyflie_real", "ionocraft_real")
 IDEAL = {"crazyflie_real": "crazyflie", "ionocraft_real": "ionocraft"}

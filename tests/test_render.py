@@ -16,10 +16,10 @@ from processes import DEADLINE_S
 from mjlearn import suite
 from mjlearn.controllers.pid import PIDController
 from mjlearn.errors import ConfigError
-from mjlearn.gl import RenderBackendError, require_backend
-from mjlearn.loop import run_episode
-from mjlearn.render import VideoConfig, VideoRecorder, render_frame, write_still, write_video
 from mjlearn.robots import load_robot
+from mjlearn.sim.gl import RenderBackendError, require_backend
+from mjlearn.sim.loop import run_episode
+from mjlearn.sim.render import VideoConfig, VideoRecorder, render_frame, write_still, write_video
 
 
 def _hover_data(name: str) -> tuple[mujoco.MjModel, mujoco.MjData]:
@@ -111,7 +111,7 @@ def test_missing_backend_names_egl_and_osmesa(monkeypatch) -> None:
 
 
 _PROBE = (
-    "import os, mjlearn, mujoco; from mjlearn.render import render_frame; "
+    "import os, mjlearn, mujoco; from mjlearn.sim.render import render_frame; "
     "from mjlearn.robots import load_robot; m = load_robot('ionocraft').model(); d = mujoco.MjData(m); "
     "mujoco.mj_forward(m, d); f = render_frame(m, d, 'track', 32, 24); "
     "print(mjlearn.GL_BACKEND, os.environ['MUJOCO_GL'], f.shape, f.max() > 0)"

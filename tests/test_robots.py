@@ -197,7 +197,7 @@ def test_yaw_counts_only_when_independent_of_thrust_roll_and_pitch(tmp_path, yaw
     assert robot.yaw_authority_reason == reason
     from mjlearn.cli.robots import describe
     from mjlearn.controllers.pid import PIDController
-    from mjlearn.objectives import hover_weights
+    from mjlearn.suite.objectives import hover_weights
 
     expected = "yaw authority: yes" if authority else f"yaw authority: no ({reason})"
     assert describe(robot)[0].endswith(expected)

@@ -11,11 +11,11 @@ from mjlearn.cli import main
 from mjlearn.controllers.policy import Policy, PolicyConfig, PolicyController
 from mjlearn.controllers.policy_file import load_policy, save_policy
 from mjlearn.evaluation import flight_metrics
-from mjlearn.loop import run_episode
-from mjlearn.recorder import Recorder
 from mjlearn.robots import load_robot
-from mjlearn.sensors import ObservationModel
-from mjlearn.state import STATE_NAMES
+from mjlearn.robots.state import STATE_NAMES
+from mjlearn.sim.loop import run_episode
+from mjlearn.sim.recorder import Recorder
+from mjlearn.sim.sensors import ObservationModel
 
 ROBOT = "crazyflie_real"  # noisy, biased, filtered sensors
 SECONDS, SEED = 0.5, 5

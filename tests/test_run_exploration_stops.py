@@ -10,17 +10,17 @@ import dataclasses
 import pytest
 
 from mjlearn.cli import _report
-from mjlearn.collect import (
+from mjlearn.data import Dataset
+from mjlearn.experiments.collect import (
     STOPPED_BY_INTERRUPT,
     STOPPED_BY_MEMORY,
     CollectConfig,
     _recorded,
     collect,
 )
-from mjlearn.data import Dataset
 from mjlearn.experiments.run import _stop_if_cut_short
-from mjlearn.loop import EpisodeRecord
-from mjlearn.recorder import Recorder
+from mjlearn.sim.loop import EpisodeRecord
+from mjlearn.sim.recorder import Recorder
 
 
 @pytest.fixture(scope="module")

@@ -13,9 +13,9 @@ sb3 = pytest.importorskip(
 from model_data import one_torch_thread  # noqa: E402, F401  (fixture)
 
 from mjlearn.cli import main  # noqa: E402
-from mjlearn.collect import CollectConfig, collect  # noqa: E402
 from mjlearn.controllers.registry import make_controller  # noqa: E402
 from mjlearn.errors import PolicyFileError  # noqa: E402
+from mjlearn.experiments.collect import CollectConfig, collect  # noqa: E402
 from mjlearn.gym.model_env import ModelEnv  # noqa: E402
 from mjlearn.models import make_model  # noqa: E402
 from mjlearn.robots import load_robot  # noqa: E402

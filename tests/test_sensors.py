@@ -6,14 +6,14 @@ from rounding import sum_rounding
 
 import mjlearn  # noqa: F401  (sets MUJOCO_GL first)
 from mjlearn import suite
-from mjlearn.attitude_filter import AttitudeFilter
-from mjlearn.collect import CollectConfig, collect
 from mjlearn.controllers.registry import make_controller
 from mjlearn.errors import ConfigError, UnknownNameError
-from mjlearn.loop import BaseCallback, run_episode
+from mjlearn.experiments.collect import CollectConfig, collect
 from mjlearn.robots import load_robot
-from mjlearn.sensors import IMU_NAMES, ObservationModel
-from mjlearn.state import STATE_NAMES, quat_to_euler
+from mjlearn.robots.state import STATE_NAMES, quat_to_euler
+from mjlearn.sim.attitude_filter import AttitudeFilter
+from mjlearn.sim.loop import BaseCallback, run_episode
+from mjlearn.sim.sensors import IMU_NAMES, ObservationModel
 
 
 class SensorSpy(BaseCallback):

@@ -14,10 +14,10 @@ import torch
 from processes import Child, mjlearn_argv
 
 from mjlearn.cli import main
+from mjlearn.core.fileio import is_partial, write_json
 from mjlearn.data import Dataset
 from mjlearn.experiments.config import RunConfig
 from mjlearn.experiments.run import run_experiment
-from mjlearn.fileio import is_partial, write_json
 from mjlearn.models import load_model
 
 SMALL = dict(robot="crazyflie", model="mlp", seconds=2.0, explore_episodes=8, model_options=(("epochs", 40),))
@@ -66,7 +66,7 @@ def test_mjlearn_run_flies_the_crazyflie_on_a_learned_mlp(tmp_path, capsys):
 
 
 def test_run_defaults_match_the_packages_defaults():
-    from mjlearn.planners import DEFAULT_PLANNER
+    from mjlearn.mpc.planners import DEFAULT_PLANNER
 
     assert RunConfig().resolve().planner == DEFAULT_PLANNER  # the ideal Ionocraft has no stack planner
 

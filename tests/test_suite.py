@@ -13,7 +13,7 @@ from dm_env import test_utils
 
 from mjlearn import suite
 from mjlearn.controllers.pid import PIDController
-from mjlearn.loop import BaseCallback, run_episode
+from mjlearn.sim.loop import BaseCallback, run_episode
 
 
 def _falling_steps(env) -> int:

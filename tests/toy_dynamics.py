@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from mjlearn.state import STATE_NAMES
+from mjlearn.robots.state import STATE_NAMES
 
 
 class LinearModel:
@@ -33,7 +33,7 @@ class HoverLinearModel(LinearModel):
     x_next = x* + A (x - x*) + B (u - u*) + bias (a model that is exact near hover but for the bias)."""
 
     def __init__(self, robot, bias=None):
-        from mjlearn.linearize import hover_linearization
+        from mjlearn.sim.linearize import hover_linearization
 
         lin = hover_linearization(robot)
         super().__init__(torch.tensor(lin.A), torch.tensor(lin.B), lin.action, robot=robot.name)

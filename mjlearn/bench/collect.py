@@ -18,11 +18,11 @@ from mujoco import rollout as mj_rollout
 
 from mjlearn import suite
 from mjlearn.bench.timing import measure
-from mjlearn.collect import CollectConfig, collect, fast_chunks, open_loop_batch
 from mjlearn.controllers.exploration import RandomController
-from mjlearn.loop import run_episode
-from mjlearn.open_loop_episodes import OpenLoopRunner
-from mjlearn.recorder import Recorder
+from mjlearn.experiments.collect import CollectConfig, collect, fast_chunks, open_loop_batch
+from mjlearn.sim.loop import run_episode
+from mjlearn.sim.open_loop_episodes import OpenLoopRunner
+from mjlearn.sim.recorder import Recorder
 
 ROBOT = "ionocraft"  # Table I's robot: 10 physics steps per control step
 EPISODE_STEPS = 100  # control steps per episode (Table I)

@@ -2,7 +2,7 @@
 seed-era reference (Lambert et al. 2019: N = 8000, T = 7 above 150 Hz on a Titan XP).
 
 The model, its fused rollout and the objective run on the GPU; the planner draws its noise on the CPU
-(torch.randn's numbers there to float32 rounding, `mjlearn.planners.noise`) and sends the float32
+(torch.randn's numbers there to float32 rounding, `mjlearn.mpc.planners.noise`) and sends the float32
 candidates over, and each decision ends by reading its costs and plan back, so the draw, both
 transfers and the wait for the GPU are in its time, as in flight. The floor is the network's matrix products (as
 `mpc_floor_ms` counts them) at the GPU's own float32 matmul rate. Without CUDA the section says so
@@ -15,7 +15,7 @@ import torch
 
 from mjlearn.bench.mpc import ROBOT, _decision_ms, _fitted, _floor_ms, matmul_gflops, one_torch_thread
 from mjlearn.bench.timing import measure
-from mjlearn.planners import make_planner
+from mjlearn.mpc.planners import make_planner
 from mjlearn.robots import load_robot
 
 GPU_SIZES = ((1000, 10), (10_000, 10), (100_000, 10))  # (N, T)

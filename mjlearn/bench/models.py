@@ -16,7 +16,7 @@ from mjlearn.bench.common import near_hover
 from mjlearn.bench.timing import measure
 from mjlearn.models import available_models, make_model
 from mjlearn.robots import load_robot
-from mjlearn.state import STATE_NAMES
+from mjlearn.robots.state import STATE_NAMES
 
 ROBOT = "crazyflie"
 TRANSITIONS = 25_000  # training-set size of the s/epoch figures

@@ -16,13 +16,13 @@ import torch
 
 from mjlearn.bench.common import hover_state, near_hover
 from mjlearn.bench.timing import measure
-from mjlearn.controllers.mpc import MPCController
-from mjlearn.dynamics import ModelDynamics, OracleDynamics, is_oracle
 from mjlearn.models.fused import FusedRollout
-from mjlearn.objectives import make_objective
-from mjlearn.planners import make_planner
+from mjlearn.mpc.controller import MPCController
+from mjlearn.mpc.dynamics import ModelDynamics, OracleDynamics, is_oracle
+from mjlearn.mpc.planners import make_planner
 from mjlearn.robots import Robot, available_robots, load_robot
-from mjlearn.state import STATE_NAMES
+from mjlearn.robots.state import STATE_NAMES
+from mjlearn.suite.objectives import make_objective
 
 SIZES = ((1000, 10), (5000, 20))  # (N candidates, T horizon steps)
 PLANNERS = ("shooting", "cem", "random", "mppi")
@@ -222,7 +222,7 @@ def _stack_robots() -> list[str]:
 def _stack_controller(robot_name: str, model_name: str, quick: bool):
     """The flight's MPC controller at the stack's defaults for this robot, on a model fitted to a
     little of the stack's own exploration data (the oracle needs none); and the observations to feed it."""
-    from mjlearn.collect import CollectConfig, collect
+    from mjlearn.experiments.collect import CollectConfig, collect
     from mjlearn.experiments.config import RunConfig
     from mjlearn.experiments.flight import make_flight_controller
     from mjlearn.models import make_model

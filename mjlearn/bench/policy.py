@@ -10,7 +10,7 @@ from mjlearn.bench.common import hover_state
 from mjlearn.bench.timing import measure
 from mjlearn.controllers.policy import Policy, PolicyConfig, PolicyController
 from mjlearn.robots import load_robot
-from mjlearn.state import STATE_NAMES
+from mjlearn.robots.state import STATE_NAMES
 
 NETWORKS = {"1x32": PolicyConfig(hidden=32, layers=1), "2x64": PolicyConfig(hidden=64, layers=2)}
 

@@ -20,11 +20,11 @@ import numpy as np
 from mjlearn import suite
 from mjlearn.bench.timing import measure
 from mjlearn.controllers.pid import PIDController
-from mjlearn.loop import run_episode
-from mjlearn.recorder import Recorder
-from mjlearn.render import make_renderer, write_video
 from mjlearn.robots import load_robot
-from mjlearn.state import qpos_qvel_from_state
+from mjlearn.robots.state import qpos_qvel_from_state
+from mjlearn.sim.loop import run_episode
+from mjlearn.sim.recorder import Recorder
+from mjlearn.sim.render import make_renderer, write_video
 
 WIDTH, HEIGHT = 320, 240  # the default video size
 ROBOTS = ("crazyflie", "ionocraft")

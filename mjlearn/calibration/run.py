@@ -12,11 +12,11 @@ import numpy as np
 from mjlearn.calibration.identify import CalibrationConfig, Fit, identify, kstep_nmse, warm_rows
 from mjlearn.calibration.shooting import Shooter, nominal
 from mjlearn.calibration.twin import twin_spec, write_twin
+from mjlearn.core.fileio import write_json
 from mjlearn.data import Dataset
 from mjlearn.errors import ConfigError
-from mjlearn.fileio import write_json
 from mjlearn.robots import Robot
-from mjlearn.sensors import VARIABLES
+from mjlearn.sim.sensors import VARIABLES
 
 HELD_OUT = 0.25  # fraction of the flights kept back
 

@@ -23,7 +23,7 @@ from mjlearn.data import Dataset
 from mjlearn.errors import ConfigError
 from mjlearn.robots import Robot
 from mjlearn.robots.pwm import motor_order, pwm_map, rotor_quadrants
-from mjlearn.state import qpos_qvel_from_state, quat_to_euler, wrap_angle
+from mjlearn.robots.state import qpos_qvel_from_state, quat_to_euler, wrap_angle
 
 NEEDED = ("gx", "gy", "gz", "roll", "pitch", "yaw")  # what starts a window
 ANGLES = ("roll", "pitch", "yaw")

@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from mjlearn.calibration.shooting import Parameters
-from mjlearn.fileio import atomic_write
+from mjlearn.core.fileio import atomic_write
 from mjlearn.robots import Robot
 
 

@@ -12,8 +12,8 @@ import importlib
 import sys
 import traceback
 
-from mjlearn.budgets import allocation_failure  # imports nothing heavy
 from mjlearn.cli.interrupts import Interrupts, caused_by_interrupt  # before anything heavy is imported
+from mjlearn.core.budgets import allocation_failure  # imports nothing heavy
 from mjlearn.errors import EXIT_ENVIRONMENT, EXIT_INTERNAL, EXIT_INTERRUPTED, MjlearnError
 
 # verb -> module under mjlearn.cli; each module defines HELP, add_arguments(parser) and main(args) -> int,
@@ -102,12 +102,12 @@ def _run(argv: list[str] | None, call: argparse.Namespace, interrupts: Interrupt
 
             apply_config_file(args, args._parser)
             if args.print_config:
-                from mjlearn.fileio import dumps
+                from mjlearn.core.fileio import dumps
 
                 print(dumps(args._resolved_config(args), indent=2))
                 return 0
         from mjlearn.cli.args import input_files
-        from mjlearn.fileio import protected_inputs
+        from mjlearn.core.fileio import protected_inputs
 
         with protected_inputs(input_files(args)):  # no output of the verb replaces one of its inputs
             return int(args._main(args) or 0)
@@ -129,7 +129,7 @@ def _report(call: argparse.Namespace, run) -> int:
     except OSError as error:  # what no check could foresee: the disk filled, a file vanished
         if call.debug:
             traceback.print_exc()
-        from mjlearn.fileio import (
+        from mjlearn.core.fileio import (
             describe_os_error,
         )  # not at the top: nothing slows the way to Ctrl-C handling
 

@@ -46,7 +46,7 @@ def check_seed(seed: int, flag: str = "--seed") -> int:
 
 def check_outputs(folder: Path | None, *files: Path) -> None:
     """Before any work: the output folder (if any) and each output file may be written (fileio checks)."""
-    from mjlearn.fileio import check_output_dir, check_output_file
+    from mjlearn.core.fileio import check_output_dir, check_output_file
 
     if folder is not None:
         check_output_dir(folder)
@@ -62,7 +62,7 @@ INPUT_FLAGS = ("file", "data", "val_data", "test_data", "model", "policy", "robo
 
 def input_files(args: argparse.Namespace) -> list[str | os.PathLike[str]]:
     """What the command's input flags name (given on the command line or in its --config): the files
-    no output of the command may replace (`mjlearn.fileio.protected_inputs`)."""
+    no output of the command may replace (`mjlearn.core.fileio.protected_inputs`)."""
     paths = []
     for dest in INPUT_FLAGS:
         value = getattr(args, dest, None)
@@ -283,7 +283,7 @@ def _load_toml(path: Path) -> dict:
     hang the read, /dev/zero fill the memory), with every way TOML can fail as a ConfigError."""
     import tomllib
 
-    from mjlearn.fileio import CONFIG_MAX_BYTES, read_input
+    from mjlearn.core.fileio import CONFIG_MAX_BYTES, read_input
 
     data = read_input(path, "config file", "a TOML file", ConfigError, CONFIG_MAX_BYTES)
     try:

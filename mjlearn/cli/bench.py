@@ -23,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from mjlearn.bench.runner import SECTIONS, run_sections, table
-    from mjlearn.fileio import write_json
+    from mjlearn.core.fileio import write_json
 
     for key in args.only:
         if key not in SECTIONS:

@@ -38,8 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     from mjlearn.calibration.identify import CalibrationConfig
     from mjlearn.calibration.run import calibrate
+    from mjlearn.core.fileio import make_dir, remove_outputs
     from mjlearn.data import Dataset
-    from mjlearn.fileio import make_dir, remove_outputs
     from mjlearn.robots import load_robot
 
     check_seed(args.seed)

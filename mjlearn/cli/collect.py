@@ -69,7 +69,7 @@ def parse_noise(text: str | None) -> float | tuple[float, ...] | None:
 
 def config_from_args(args: argparse.Namespace):
     """The CollectConfig the flags describe (flags left out take its defaults)."""
-    from mjlearn.collect import CollectConfig, check_collection
+    from mjlearn.experiments.collect import CollectConfig, check_collection
 
     resolve_threads(args, "collect")
     if args.seed is not None:
@@ -99,7 +99,7 @@ def resolved_config(args: argparse.Namespace) -> dict:
 
 
 def main(args: argparse.Namespace) -> int:
-    from mjlearn.collect import STOPPED_BY_MEMORY, collect
+    from mjlearn.experiments.collect import STOPPED_BY_MEMORY, collect
 
     config = config_from_args(args)
     dataset, summary = collect(config, progress=not args.no_progress)

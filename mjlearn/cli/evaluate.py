@@ -6,8 +6,8 @@ import argparse
 from pathlib import Path
 
 from mjlearn.cli.args import check_outputs, check_seed
+from mjlearn.core.fileio import make_dir, remove_outputs, write_json
 from mjlearn.data import Dataset
-from mjlearn.fileio import make_dir, remove_outputs, write_json
 
 OUTPUTS = ("kstep.json", "trajectories.png", "kstep.png")
 

@@ -40,9 +40,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    from mjlearn.core.fileio import check_output_file
     from mjlearn.data.importers import import_log
     from mjlearn.data.log_import import ImportOptions
-    from mjlearn.fileio import check_output_file
 
     negate = None if args.negate is None else tuple(n for n in args.negate if n != "none")
     options = ImportOptions(

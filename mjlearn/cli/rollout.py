@@ -10,20 +10,20 @@ from __future__ import annotations
 import argparse
 
 from mjlearn import suite
-from mjlearn.budgets import check_memory, flight_needs
 from mjlearn.cli.args import check_seed
 from mjlearn.controllers.policy import PolicyController
 from mjlearn.controllers.policy_file import policy_robot
 from mjlearn.controllers.registry import CONTROLLERS, FILE_CONTROLLERS, make_controller
 from mjlearn.controllers.timing import TimedController
+from mjlearn.core.budgets import check_memory, flight_needs
 from mjlearn.errors import ConfigError, check_positive
 from mjlearn.evaluation import flight_metrics
-from mjlearn.loop import run_episode
-from mjlearn.recorder import Recorder
-from mjlearn.render import VideoConfig, VideoRecorder, check_video, check_video_path
 from mjlearn.robots import load_robot
-from mjlearn.sensors import ObservationModel
-from mjlearn.state import STATE_NAMES
+from mjlearn.robots.state import STATE_NAMES
+from mjlearn.sim.loop import run_episode
+from mjlearn.sim.recorder import Recorder
+from mjlearn.sim.render import VideoConfig, VideoRecorder, check_video, check_video_path
+from mjlearn.sim.sensors import ObservationModel
 
 HELP = "fly one episode (e.g. PID hover), print how it went and optionally write an mp4"
 

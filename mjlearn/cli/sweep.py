@@ -22,9 +22,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     import dataclasses
 
+    from mjlearn.core.fileio import write_json
     from mjlearn.evaluation.experiment_plots import plot_sweep
     from mjlearn.experiments.sweep import QUICK, SweepConfig, sweep
-    from mjlearn.fileio import write_json
     from mjlearn.robots import load_robot
 
     check_seed(args.seed)

@@ -17,9 +17,9 @@ from mjlearn.cli.args import (
     parse_options,
     resolve_threads,
 )
+from mjlearn.core.fileio import make_dir, remove_output, write_json
 from mjlearn.data import Dataset
 from mjlearn.data.dataset import SPLIT_GAP
-from mjlearn.fileio import make_dir, remove_output, write_json
 from mjlearn.models.train_log import TRAIN_LOG, require_tensorboard, tensorboard_logging
 
 HELP = "fit a dynamics model (lstsq, mlp, ensemble, structured, gp, physics, residual) to a dataset; write DIR/model.pt"

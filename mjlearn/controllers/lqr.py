@@ -2,7 +2,7 @@
 
 The classical baseline beside the MPC: u = u* + du_ss - K (xi - xi_ss), with K from the discrete
 algebraic Riccati equation (`scipy.linalg.solve_discrete_are`) of a control step's (A, B). The model
-is either MuJoCo's linearisation at hover (`mjlearn.linearize.hover_linearization`, mjd_transitionFD
+is either MuJoCo's linearisation at hover (`mjlearn.sim.linearize.hover_linearization`, mjd_transitionFD
 composed over the control step) or a least-squares fit x_{t+1} - x_t = A x + B u + c (the seed's
 sec. III.D idea of controlling a fitted linear model).
 
@@ -37,14 +37,14 @@ import numpy as np
 import scipy.linalg
 import torch
 
-from mjlearn.dynamics.base import TrajectoryDynamics
-from mjlearn.dynamics.offset import OffsetEstimate
 from mjlearn.errors import ConfigError, check_positive
-from mjlearn.linearize import Linearization
-from mjlearn.loop import observation_key
-from mjlearn.objectives import hover_weights
+from mjlearn.mpc.dynamics.base import TrajectoryDynamics
+from mjlearn.mpc.dynamics.offset import OffsetEstimate
 from mjlearn.robots import Robot
-from mjlearn.state import ANGLE_NAMES, STATE_NAMES, wrap_angle
+from mjlearn.robots.state import ANGLE_NAMES, STATE_NAMES, wrap_angle
+from mjlearn.sim.linearize import Linearization
+from mjlearn.sim.loop import observation_key
+from mjlearn.suite.objectives import hover_weights
 
 _POSITION = np.arange(3)
 _YAW, _YAW_RATE = STATE_NAMES.index("yaw"), STATE_NAMES.index("wz")

@@ -20,9 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjlearn.errors import ConfigError, check_positive
-from mjlearn.loop import observation_key
 from mjlearn.robots import Robot
-from mjlearn.state import STATE_NAMES, wrap_angle
+from mjlearn.robots.state import STATE_NAMES, wrap_angle
+from mjlearn.sim.loop import observation_key
 
 AXES = ("z", "roll", "pitch", "yaw")
 _WRENCH_ROW = {"z": 0, "yaw": 1, "pitch": 2, "roll": 3}  # rows of the mixer [T_z, tau_z, tau_y, tau_x]

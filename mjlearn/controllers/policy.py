@@ -26,11 +26,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from mjlearn.budgets import check_sizes, layer_parameters
+from mjlearn.core.budgets import check_sizes, layer_parameters
 from mjlearn.errors import ConfigError
-from mjlearn.loop import observation_key
 from mjlearn.robots import Robot
-from mjlearn.state import ANGLE_NAMES, wrap_angle
+from mjlearn.robots.state import ANGLE_NAMES, wrap_angle
+from mjlearn.sim.loop import observation_key
 
 POLICY_KINDS = ("distill", "bptt")  # how a policy was trained (mjlearn.policies)
 _SCALE_FLOOR = 1e-12  # a feature whose spread is below this is not rescaled

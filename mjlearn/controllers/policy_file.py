@@ -23,16 +23,16 @@ import torch
 
 import mjlearn
 from mjlearn.controllers.policy import Policy, PolicyConfig, PolicyFeatures, PolicyNetwork
-from mjlearn.errors import MjlearnError, PolicyFileError
-from mjlearn.fileio import (
+from mjlearn.core.fileio import (
     atomic_write,
     check_described_size,
     check_metadata,
     missing_input,
     read_tagged_torch_file,
 )
+from mjlearn.errors import MjlearnError, PolicyFileError
 from mjlearn.robots import Robot, available_robots, load_robot
-from mjlearn.sensors import ObservationModel
+from mjlearn.sim.sensors import ObservationModel
 
 FORMAT = "mjlearn.policy"
 VERSION = 1

@@ -1,7 +1,7 @@
 """The one registry of controllers by name: what `collect`, `mjlearn rollout` and the stack's exploration use.
 
 `lqr` is the LQR on MuJoCo's linearisation at hover, a baseline to fly, not to explore with. In a
-flight every controller reads what the robot's sensors give (`mjlearn.loop.controller_view`): the
+flight every controller reads what the robot's sensors give (`mjlearn.sim.loop.controller_view`): the
 feedback laws (`pid`, `pid-noise`, `lqr`) the loop's `estimate` (the 12-state as the sensors give
 it), a policy the `measured` reading it was trained on.
 
@@ -26,9 +26,9 @@ from mjlearn.controllers.pid import PIDController
 from mjlearn.controllers.policy import PolicyController
 from mjlearn.controllers.policy_file import load_policy
 from mjlearn.errors import ConfigError, EnvironmentIOError, UnknownNameError
-from mjlearn.linearize import hover_linearization
-from mjlearn.loop import Controller
 from mjlearn.robots import Robot
+from mjlearn.sim.linearize import hover_linearization
+from mjlearn.sim.loop import Controller
 
 ControllerFactory = Callable[[Robot, "np.ndarray | None", "float | None", int], Controller]
 

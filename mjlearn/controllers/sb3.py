@@ -21,11 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
+from mjlearn.core.fileio import missing_input
 from mjlearn.errors import EnvironmentIOError, PolicyFileError
-from mjlearn.fileio import missing_input
 from mjlearn.gym.spaces import ThrustScale, observation_bounds, rl_observation
-from mjlearn.loop import observation_key
 from mjlearn.robots import Robot
+from mjlearn.sim.loop import observation_key
 
 STATE_SIZE = 12
 INSTALL = 'pip install "mjlearn[rl]" (or pip install stable-baselines3)'

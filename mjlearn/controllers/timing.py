@@ -7,7 +7,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from mjlearn.loop import Controller
+from mjlearn.sim.loop import Controller
 
 
 class TimedController:

@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mjlearn.core.fileio import MiB, read_input
 from mjlearn.errors import LogFileError
-from mjlearn.fileio import MiB, read_input
 
 # The largest log read: the shared Crazyflie log is 3 MB; parsed, a CSV takes about 5x its size in memory.
 LOG_MAX_BYTES = 256 * MiB

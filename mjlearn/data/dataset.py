@@ -35,9 +35,9 @@ from typing import Literal
 
 import numpy as np
 
+from mjlearn.core.fileio import atomic_write, check_input_file, dumps
 from mjlearn.data.meta import DatasetMeta
 from mjlearn.errors import ConfigError, DatasetError, check_steps
-from mjlearn.fileio import atomic_write, check_input_file, dumps
 from mjlearn.robots.digest import RobotIdentity
 
 FORMAT = "mjlearn.dataset"

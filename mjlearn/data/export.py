@@ -25,9 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
+from mjlearn.core.fileio import atomic_write
 from mjlearn.data.dataset import Dataset
 from mjlearn.errors import ConfigError, DatasetError, UnknownNameError
-from mjlearn.fileio import atomic_write
 
 FORMATS: tuple[str, ...] = ("mbrl", "mbrl-0.1")
 MBRL_KEYS = ("obs", "action", "next_obs", "reward", "terminated", "truncated", "trajectory_indices")

@@ -36,7 +36,7 @@ from mjlearn.data.meta import DatasetMeta
 from mjlearn.errors import ConfigError, LogFileError
 from mjlearn.robots import load_robot
 from mjlearn.robots.pwm import PWM_MAPS, airframe
-from mjlearn.state import wrap_angle
+from mjlearn.robots.state import wrap_angle
 
 FORMAT = "lambert-sas"
 WHAT = "a lambert-sas log (columns <var>_0tx, m<i>pwm_0tu, <var>_1fx)"

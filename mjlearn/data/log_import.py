@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from typing import Literal, get_args
 
 from mjlearn.errors import ConfigError
-from mjlearn.sensors import IMU_NAMES
+from mjlearn.robots.state import IMU_NAMES
 
 AccelUnits = Literal["g", "m/s2"]
 ACCEL_UNITS: tuple[str, ...] = get_args(AccelUnits)

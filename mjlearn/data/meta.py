@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 from mjlearn.errors import DatasetError
 from mjlearn.robots.digest import RobotIdentity
-from mjlearn.state import STATE_NAMES, STATE_UNITS
+from mjlearn.robots.state import STATE_NAMES, STATE_UNITS
 
 THRUST_NAMES = ("thrust_1", "thrust_2", "thrust_3", "thrust_4")  # simulated actions: thrusts in newtons
 NEWTONS = "N"  # the action unit of simulated data, and the one MPC, the mixer and the MJCF expect

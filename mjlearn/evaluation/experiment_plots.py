@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mjlearn.dynamics import ORACLE
 from mjlearn.evaluation.figures import pyplot, save_figure
+from mjlearn.mpc.dynamics import ORACLE
 
 
 def plot_comparison(path: Path, rows: list[dict]) -> Path:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from mjlearn.fileio import atomic_write
+from mjlearn.core.fileio import atomic_write
 
 DPI = 110
 

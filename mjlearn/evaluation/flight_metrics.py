@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjlearn.loop import EpisodeRecord
 from mjlearn.robots import Robot
-from mjlearn.state import tilt
+from mjlearn.robots.state import tilt
+from mjlearn.sim.loop import EpisodeRecord
 
 FLY_OUT_ALTITUDE_BAND_M = 0.05  # fly-out must hold altitude within this of the hover height
 FLY_OUT_TILT_LIMIT_RAD = np.deg2rad(30.0)  # and stay below this tilt

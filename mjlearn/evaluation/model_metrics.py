@@ -9,7 +9,7 @@
   predicted standard deviations (0.683 and 0.954 for a calibrated Gaussian) and the mean z^2 (1);
 Variables whose true change is pure rounding (see models.features.informative) are reported as None
 and left out of averages. States are accumulated in float64. A model with history is fed each step's
-true window (mjlearn.history); in k-step rollouts the window starts from the true rows before the
+true window (mjlearn.data.history); in k-step rollouts the window starts from the true rows before the
 start point and then shifts through the model's own predictions.
 """
 
@@ -21,11 +21,11 @@ import numpy as np
 import torch
 
 from mjlearn.data import Dataset
+from mjlearn.data.history import pad, shift, window_at
 from mjlearn.errors import ConfigError, DatasetError
-from mjlearn.history import pad, shift, window_at
 from mjlearn.models.base import DynamicsModel
 from mjlearn.models.features import informative
-from mjlearn.state import STATE_NAMES, wrap_angle
+from mjlearn.robots.state import STATE_NAMES, wrap_angle
 
 GROUPS = {
     "position": STATE_NAMES[0:3],
@@ -145,7 +145,7 @@ def episode_open_loop(
     model: DynamicsModel, observations, actions, start: int, horizon: int, channels=None
 ) -> np.ndarray:
     """Open-loop prediction from step `start` of one episode along its true actions, fed the true
-    history window before `start` (mjlearn.history) and the episode's (T + 1, k) `channels` for a
+    history window before `start` (mjlearn.data.history) and the episode's (T + 1, k) `channels` for a
     model that takes some: (horizon + 1, d) states, start included.
 
     `actions` are the decided ones (as recorded); a model fitted with an action delay L is fed the

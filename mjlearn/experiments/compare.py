@@ -11,13 +11,13 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from mjlearn.dynamics import ORACLE
 from mjlearn.evaluation.experiment_plots import plot_comparison
 from mjlearn.experiments.config import CompareConfig, options_for_model
 from mjlearn.experiments.grid import Cell, GridOptions
 from mjlearn.experiments.study import Axis, StudyConfig, run_study
 from mjlearn.experiments.study import cells as study_cells
 from mjlearn.experiments.study_outputs import OUTPUTS as STUDY_OUTPUTS
+from mjlearn.mpc.dynamics import ORACLE
 
 OUTPUTS = (*STUDY_OUTPUTS, "compare.png")  # results.json first removed, then written last
 

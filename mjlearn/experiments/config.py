@@ -284,7 +284,7 @@ class RunConfig:
         return self.controller == "mpc" and bool(defaults.get(name))
 
     def _planner(self, robot: Robot) -> str:
-        from mjlearn.planners import DEFAULT_PLANNER
+        from mjlearn.mpc.planners import DEFAULT_PLANNER
 
         if self.planner:
             return self.planner
@@ -295,14 +295,14 @@ class RunConfig:
 
     def _check_names(self, robot: Robot) -> None:
         from mjlearn.controllers.registry import EXPLORATION
-        from mjlearn.device import resolve_device
-        from mjlearn.dynamics import ORACLE, is_oracle
+        from mjlearn.core.device import resolve_device
         from mjlearn.models import MODELS, config_from_dict
-        from mjlearn.objectives import make_objective
-        from mjlearn.planners import planner_config
-        from mjlearn.render import camera_id
-        from mjlearn.sensors import ObservationModel
+        from mjlearn.mpc.dynamics import ORACLE, is_oracle
+        from mjlearn.mpc.planners import planner_config
+        from mjlearn.sim.render import camera_id
+        from mjlearn.sim.sensors import ObservationModel
         from mjlearn.suite import TASKS
+        from mjlearn.suite.objectives import make_objective
 
         if self.task not in TASKS:
             raise UnknownNameError("task", self.task, TASKS)
@@ -328,7 +328,7 @@ class RunConfig:
             camera_id(robot.model(), self.camera)
 
     def _check_controller(self) -> None:
-        from mjlearn.dynamics import is_oracle
+        from mjlearn.mpc.dynamics import is_oracle
 
         if self.controller not in FLIGHT_CONTROLLERS:
             raise UnknownNameError("flight controller", self.controller, FLIGHT_CONTROLLERS)
@@ -378,8 +378,8 @@ class RunConfig:
                 "--controller lqr needs a linear model: --model oracle (MuJoCo's linearisation at hover) "
                 f"or --model lstsq (the least-squares fit), got {self.model!r}"
             )
-        from mjlearn.sensors import ObservationModel
-        from mjlearn.state import STATE_NAMES
+        from mjlearn.robots.state import STATE_NAMES
+        from mjlearn.sim.sensors import ObservationModel
 
         if tuple(ObservationModel(self.obs).variables) != STATE_NAMES:
             raise ConfigError(
@@ -439,8 +439,8 @@ class CompareConfig:
         return (*self.base.model_options, *self.model_options)
 
     def _check_model_options(self) -> None:
-        from mjlearn.dynamics import ORACLE, is_oracle
         from mjlearn.models import MODELS
+        from mjlearn.mpc.dynamics import ORACLE, is_oracle
 
         for model in self.models:
             if not is_oracle(model) and model not in MODELS:

@@ -26,26 +26,26 @@ import numpy as np
 import torch
 
 from mjlearn import suite
-from mjlearn.collect import task_options
 from mjlearn.controllers.lqr import HoverModel, LQRConfig, LQRController, terminal_matrix
-from mjlearn.controllers.mpc import MPCController
 from mjlearn.controllers.pid import PIDController
 from mjlearn.controllers.policy import Policy, PolicyController
 from mjlearn.controllers.timing import TimedController
 from mjlearn.data import Dataset, DatasetMeta
-from mjlearn.dynamics import ModelDynamics, make_dynamics
-from mjlearn.dynamics.offset import default_window
 from mjlearn.evaluation import flight_metrics
+from mjlearn.experiments.collect import task_options
 from mjlearn.experiments.config import RunConfig
 from mjlearn.experiments.seeds import EpisodeSeeds
-from mjlearn.linearize import hover_linearization
-from mjlearn.loop import Controller, run_episode
-from mjlearn.objectives import make_objective
-from mjlearn.planners import make_planner
-from mjlearn.recorder import Recorder
+from mjlearn.mpc.controller import MPCController
+from mjlearn.mpc.dynamics import ModelDynamics, make_dynamics
+from mjlearn.mpc.dynamics.offset import default_window
+from mjlearn.mpc.planners import make_planner
 from mjlearn.robots import Robot
-from mjlearn.sensors import ObservationModel
-from mjlearn.state import STATE_NAMES
+from mjlearn.robots.state import STATE_NAMES
+from mjlearn.sim.linearize import hover_linearization
+from mjlearn.sim.loop import Controller, run_episode
+from mjlearn.sim.recorder import Recorder
+from mjlearn.sim.sensors import ObservationModel
+from mjlearn.suite.objectives import make_objective
 
 EXPERT_SEED_STRIDE = 1_000  # a distilled policy's labelling MPCs: planner seed = seed + stride * (slot + 1)
 
@@ -131,7 +131,7 @@ def make_mpc(
 def labelling_config(config: RunConfig, robot: Robot) -> RunConfig:
     """The run config of the MPC a distilled policy imitates: the flight's, with at least the distill
     trainer's `expert_samples` samples (DistillConfig says why); the flight's own for other controllers."""
-    from mjlearn.planners import planner_config
+    from mjlearn.mpc.planners import planner_config
     from mjlearn.policies import policy_configs
 
     if config.controller != "distill":
@@ -146,7 +146,7 @@ def train_flight_policy(
     config: RunConfig, robot: Robot, model, device: torch.device, data, log=None
 ) -> Policy:
     """The config's policy (distill or bptt) trained on `model`, starting from the data's states."""
-    from mjlearn.planners import planner_config
+    from mjlearn.mpc.planners import planner_config
     from mjlearn.policies import train_policy
 
     flight_planner = planner_config(config.planner, robot, **dict(config.planner_options))
@@ -266,7 +266,7 @@ def _fly_once(
     recorder = Recorder(_flight_meta(config, robot, observer))
     callbacks = [recorder]
     if video:
-        from mjlearn.render import VideoConfig, VideoRecorder
+        from mjlearn.sim.render import VideoConfig, VideoRecorder
 
         camera = VideoRecorder(VideoConfig(config.camera, config.fps, config.width, config.height))
         callbacks.append(camera)

@@ -31,8 +31,8 @@ from typing import Literal, get_args
 
 from tqdm import tqdm
 
+from mjlearn.core.fileio import make_dir, read_json_input, remove_output, strict_json, write_json
 from mjlearn.errors import ConfigError, EnvironmentIOError, MjlearnError
-from mjlearn.fileio import make_dir, read_json_input, remove_output, strict_json, write_json
 
 Backend = Literal["local", "ray"]  # a process pool on this machine, or Ray
 BACKENDS: tuple[str, ...] = get_args(Backend)

@@ -26,11 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
+from mjlearn.core.fileio import atomic_write, remove_outputs, write_json
 from mjlearn.data import Dataset
 from mjlearn.errors import ConfigError, MjlearnError, check_seed
 from mjlearn.evaluation import kstep, kstep_data, one_step, plot_kstep, variable_groups
 from mjlearn.evaluation.statistics import finite, quartiles, success_summary
-from mjlearn.fileio import atomic_write, remove_outputs, write_json
 from mjlearn.models import MODELS, make_model, model_class
 from mjlearn.robots import load_robot
 

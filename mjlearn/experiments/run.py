@@ -27,19 +27,19 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mjlearn.collect import STOPPED_BY_MEMORY, CollectConfig, CollectSummary, collect
 from mjlearn.controllers.policy_file import save_policy
+from mjlearn.core.device import resolve_device
+from mjlearn.core.fileio import check_output_dir, check_output_file, make_dir, remove_output, write_json
 from mjlearn.data import Dataset
-from mjlearn.device import resolve_device
-from mjlearn.dynamics import is_oracle
 from mjlearn.errors import EnvironmentIOError, MjlearnError
 from mjlearn.evaluation import episode_open_loop, flight_plots
+from mjlearn.experiments.collect import STOPPED_BY_MEMORY, CollectConfig, CollectSummary, collect
 from mjlearn.experiments.config import RunConfig
 from mjlearn.experiments.flight import Flight, fly, hover_target
 from mjlearn.experiments.seeds import RunSeeds, run_seeds
-from mjlearn.fileio import check_output_dir, check_output_file, make_dir, remove_output, write_json
 from mjlearn.models import make_model
 from mjlearn.models.train_log import require_tensorboard, tensorboard_logging
+from mjlearn.mpc.dynamics import is_oracle
 from mjlearn.robots import Robot
 
 OUTPUTS = (
@@ -68,7 +68,7 @@ def check_run(config: RunConfig, out_dir: Path) -> None:
     for name in OUTPUTS:
         check_output_file(Path(out_dir) / name)
     if config.video:
-        from mjlearn.render import VideoConfig, check_video
+        from mjlearn.sim.render import VideoConfig, check_video
 
         check_video(
             config.robot_spec().model(), VideoConfig(config.camera, config.fps, config.width, config.height)
@@ -257,7 +257,7 @@ def _late_outputs(config: RunConfig, robot: Robot, model, flight, out_dir: Path,
     states, _, actions = flight.dataset.episode(0)
     steps = {}
     if flight.frames:
-        from mjlearn.render import write_video
+        from mjlearn.sim.render import write_video
 
         steps["flight.mp4"] = lambda path: write_video(path, flight.frames, fps=config.fps)
     steps["flight.png"] = lambda path: flight_plots.plot_flight(

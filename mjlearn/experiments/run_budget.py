@@ -1,5 +1,5 @@
 """A run's budget (`mjlearn run`, each cell of `study` and `compare`), checked as its config is made,
-before anything is explored or fitted: every count in range (mjlearn.budgets.SIZE_LIMITS), and for a
+before anything is explored or fitted: every count in range (mjlearn.core.budgets.SIZE_LIMITS), and for a
 resolved config the memory of each stage against what the machine has available: the exploration
 data, the model's fit (its config's `memory_needs`), the planner's decisions, the policy's training
 (its trainer's `memory_needs`) and the flights' records and video frames.
@@ -7,7 +7,7 @@ data, the model's fit (its config's `memory_needs`), the planner's decisions, th
 
 from __future__ import annotations
 
-from mjlearn.budgets import (
+from mjlearn.core.budgets import (
     Need,
     check_memory,
     check_sizes,
@@ -23,7 +23,7 @@ _NO_PLANNER = ("lqr", "pid")  # flight controllers that read no planner config (
 def check_run(config) -> None:
     """A RunConfig's sizes, and for a resolved one (every default filled) the memory of its stages.
     Raises ConfigError."""
-    from mjlearn.sensors import ObservationModel
+    from mjlearn.sim.sensors import ObservationModel
 
     check_sizes(config)
     unresolved = (config.planner, config.explore_episodes, config.explore_steps, config.seconds)
@@ -52,9 +52,9 @@ def check_run(config) -> None:
 
 def _learning_needs(config, robot, d: int, rows: int) -> list[Need]:
     """The model's fit, the planner's decisions and the policy's training of a resolved RunConfig."""
-    from mjlearn.dynamics import is_oracle
     from mjlearn.models import MODELS, config_from_dict
-    from mjlearn.planners import planner_config
+    from mjlearn.mpc.dynamics import is_oracle
+    from mjlearn.mpc.planners import planner_config
 
     needs, units = [], 0
     if not is_oracle(config.model):

@@ -1,7 +1,7 @@
 """A run's seed streams: the episodes it trains on and the flights it reports, disjoint by construction.
 
 Every episode of a run draws its (task, controller, sensor) seeds from one `numpy.random.SeedSequence`
-under the run's `seed` (`mjlearn.collect.stream_seeds`: the task seed fixes the initial state, the
+under the run's `seed` (`mjlearn.experiments.collect.stream_seeds`: the task seed fixes the initial state, the
 sensor seed the noise and per-episode bias of the sensors, the controller seed an explorer's noise),
 and each kind of episode has spawn keys of its own, so no two episodes share a SeedSequence:
 - exploration episode i: (i,), as `mjlearn collect` draws it;
@@ -11,7 +11,7 @@ Distinct SeedSequences could still, with odds of about 2^-32 a pair, give equal 
 candidate training or evaluation episode sharing any seed with an episode before it is skipped, so
 no evaluation flight shares its initial state's seed or its sensor stream with an episode the model
 was trained on. The robot's control latency is a fixed number of steps (nothing is drawn for it);
-a randomising robot's physics is one airframe per robot seed (`mjlearn.collect.airframe`), the same
+a randomising robot's physics is one airframe per robot seed (`mjlearn.experiments.collect.airframe`), the same
 robot in training and evaluation by design.
 """
 
@@ -20,8 +20,8 @@ from __future__ import annotations
 import itertools
 from dataclasses import dataclass
 
-from mjlearn.collect import episode_seeds, stream_seeds
 from mjlearn.errors import ConfigError
+from mjlearn.experiments.collect import episode_seeds, stream_seeds
 
 TRAINING, EVALUATION = 1, 2  # spawn_key[0] of a run's training flights and evaluation flights
 

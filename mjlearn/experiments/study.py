@@ -9,6 +9,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from mjlearn.core.fileio import check_output_dir, make_dir, remove_output
 from mjlearn.experiments.config import RunConfig
 from mjlearn.experiments.grid import GridOptions, resume_plan, run_grid
 from mjlearn.experiments.run import run_experiment
@@ -23,7 +24,6 @@ from mjlearn.experiments.study_config import (
 )
 from mjlearn.experiments.study_outputs import RESULTS_FILE, write_outputs
 from mjlearn.experiments.study_table import records
-from mjlearn.fileio import check_output_dir, make_dir, remove_output
 
 
 def run_cell(config: RunConfig, folder: Path) -> dict:

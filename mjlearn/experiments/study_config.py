@@ -24,11 +24,11 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
-from mjlearn.dynamics import is_oracle
 from mjlearn.errors import MAX_SEED, ConfigError, UnknownNameError, check_seed
 from mjlearn.experiments.config import PLANNER_FREE, POLICY_CONTROLLERS, RunConfig
 from mjlearn.experiments.grid import Cell
 from mjlearn.experiments.protocol import REPORT_SEEDS
+from mjlearn.mpc.dynamics import is_oracle
 
 MODEL_PREFIX, PLANNER_PREFIX = "model.", "planner."
 NOT_AXES = {  # RunConfig fields a study sets another way
@@ -191,7 +191,7 @@ class StudyConfig:
         return field != "video" and value != getattr(defaults, field) and value not in self.values(field)
 
     def _check_options(self) -> None:
-        from mjlearn.planners.base import PlannerConfig
+        from mjlearn.mpc.planners.base import PlannerConfig
         from mjlearn.policies import TRAINERS, policy_fields
 
         policies = [c for c in self.values("controller") if c in TRAINERS]

@@ -14,10 +14,10 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from mjlearn.dynamics import is_oracle
 from mjlearn.experiments.config import RunConfig
 from mjlearn.experiments.grid import GridOptions, completed, config_hash
 from mjlearn.experiments.study_config import StudyCell
+from mjlearn.mpc.dynamics import is_oracle
 
 CELL_FIXED_S = 2.0  # loading the robot and task, writing data, model and flight, two plots
 STEP_S, PHYSICS_STEP_S = 4e-4, 1e-5  # exploration: per control step (PID, recorder), per physics step
@@ -37,7 +37,7 @@ WORKER_START_S = 6.0  # a fresh worker process importing torch, mujoco and dm_co
 def cell_seconds(config: RunConfig) -> float:
     """The cost model's seconds for one cell (its config resolved)."""
     from mjlearn.models import MODELS, config_from_dict
-    from mjlearn.planners import planner_config
+    from mjlearn.mpc.planners import planner_config
 
     config = config.resolve()
     robot = config.robot_spec()

@@ -12,6 +12,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import mjlearn
+from mjlearn.core.fileio import atomic_write, remove_output, write_json
 from mjlearn.evaluation.study_plots import plot_curves, plot_heatmap
 from mjlearn.experiments.protocol import seed_set
 from mjlearn.experiments.study_config import StudyConfig
@@ -23,7 +24,6 @@ from mjlearn.experiments.study_table import (
     table_cells,
     table_fields,
 )
-from mjlearn.fileio import atomic_write, remove_output, write_json
 
 RESULTS_FILE = "results.json"
 OUTPUTS = (RESULTS_FILE, "table.md", "curves.png", "heatmap.png", "index.html")

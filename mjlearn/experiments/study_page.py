@@ -11,8 +11,8 @@ import html
 from pathlib import Path
 from urllib.parse import quote
 
+from mjlearn.core.fileio import atomic_write
 from mjlearn.experiments.study_table import TABLE_COLUMNS, axis_text, failure_reason
-from mjlearn.fileio import atomic_write
 
 STYLE = """
 body { font-family: system-ui, sans-serif; margin: 1.5em; color: #222; }

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from collections import Counter
 
-from mjlearn.dynamics import is_oracle
 from mjlearn.evaluation.statistics import finite, quartiles, success_summary
 from mjlearn.experiments.study_config import NAMED_AXES, StudyCell, StudyConfig
+from mjlearn.mpc.dynamics import is_oracle
 
 NOT_APPLICABLE = "—"  # an axis the combination's cells do not depend on (the oracle on data size)
 RMS_KEYS = ("pos_rms_m", "tilt_rms_rad")  # a flight with either non-finite failed

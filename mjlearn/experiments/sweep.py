@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 from tqdm import tqdm
 
-from mjlearn.collect import CollectConfig, collect
 from mjlearn.data import Dataset
 from mjlearn.evaluation import one_step
+from mjlearn.experiments.collect import CollectConfig, collect
 from mjlearn.models import make_model
 
 PANELS = ("layers", "hidden", "lr", "epochs")

@@ -15,8 +15,8 @@ from mjlearn.errors import ConfigError, UnknownNameError
 from mjlearn.gym.rewards import REWARD_TYPES, DenseReward
 from mjlearn.gym.sensing import Sensors
 from mjlearn.gym.spaces import ThrustScale, interface_spaces, observation_bounds, rl_observation
-from mjlearn.loop import ActionPipeline
 from mjlearn.robots import load_robot
+from mjlearn.sim.loop import ActionPipeline
 from mjlearn.suite.flyer import check_action
 
 ENTRY_NAMES = {
@@ -103,8 +103,8 @@ class FlyerEnv(gymnasium.Env):
         self._ended = True  # no episode running (none yet, or it ended): step needs a reset first
         self._pipeline, self._steps = None, 0  # set by reset()
         if render_mode is not None:
-            from mjlearn.gl import require_backend
-            from mjlearn.render import camera_id
+            from mjlearn.sim.gl import require_backend
+            from mjlearn.sim.render import camera_id
 
             require_backend()  # a missing or bad GL backend fails now, not at render()
             camera_id(self._env.physics.model.ptr, camera)  # an unknown camera too
@@ -182,7 +182,7 @@ class FlyerEnv(gymnasium.Env):
     def render(self):
         if self.render_mode is None:
             return None
-        from mjlearn.render import camera_id, make_renderer
+        from mjlearn.sim.render import camera_id, make_renderer
 
         physics = self._env.physics
         if self._renderer is None:

@@ -38,10 +38,10 @@ from mjlearn.errors import ConfigError, ModelFileError, UnknownNameError
 from mjlearn.gym.env import _time_limit, acting_action
 from mjlearn.gym.rewards import REWARD_TYPES, DenseReward
 from mjlearn.gym.spaces import ThrustScale, interface_spaces, observation_bounds, rl_observation
-from mjlearn.loop import ActionPipeline
 from mjlearn.models import DynamicsModel, load_model
 from mjlearn.robots import load_robot
-from mjlearn.state import STATE_NAMES
+from mjlearn.robots.state import STATE_NAMES
+from mjlearn.sim.loop import ActionPipeline
 from mjlearn.suite.flyer import TERMINATIONS, termination_codes
 
 

@@ -3,7 +3,7 @@
 `tolerance` (the raw ids' default): the dm_control task's reward, in [0, 1] each step (hover: 1 within a
 robot length of the target, decaying outside, times uprightness).
 `dense` (the normalised ids' default): minus the per-step cost of the MPC objective of the task
-(`mjlearn.objectives.make_objective(task, robot, STATE_NAMES, target)`: hover's position, attitude,
+(`mjlearn.suite.objectives.make_objective(task, robot, STATE_NAMES, target)`: hover's position, attitude,
 velocity, rate and effort terms with the robot-scaled weights the MPC flies with; fly-out's outward
 term on top of them) on the true state after the step and the thrusts that acted in it. A step that
 ends the episode (tilt, left the box, physics diverged) also pays its cost, where positive, for each
@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from mjlearn.robots import Robot
-from mjlearn.state import STATE_NAMES
+from mjlearn.robots.state import STATE_NAMES
 
 REWARD_TYPES = ("tolerance", "dense")
 
@@ -28,7 +28,7 @@ class DenseReward:
     def __init__(self, robot: Robot, task: str, target: np.ndarray):
         import torch  # with the objectives: only ids with a dense reward pay for the import
 
-        from mjlearn.objectives import make_objective
+        from mjlearn.suite.objectives import make_objective
 
         self._torch = torch
         self.objective = make_objective(task, robot, STATE_NAMES, target=target)

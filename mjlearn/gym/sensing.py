@@ -1,6 +1,6 @@
 """What a realistic robot's gymnasium observation holds: its sensors' readings, not the simulator's truth.
 
-Each observation entry is read through `mjlearn.sensors.ObservationModel.for_robot`, the sensor model
+Each observation entry is read through `mjlearn.sim.sensors.ObservationModel.for_robot`, the sensor model
 that `mjlearn collect` and `mjlearn run` record and learn on: `state` through the `full` set (motion
 capture's position, velocity and attitude noise, the attitude filter's error on roll, pitch and yaw, the
 gyro's rates), `gyro` and `accelerometer` through the IMU's variables (noise, a bias drawn per episode,
@@ -16,10 +16,10 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from mjlearn.robots import Robot
-from mjlearn.sensors import ObservationModel
-from mjlearn.state import euler_to_quat
+from mjlearn.robots.state import euler_to_quat
+from mjlearn.sim.sensors import ObservationModel
 
-SENSOR_SETS = {  # observation entry -> the observation set (mjlearn.sensors) that reads it
+SENSOR_SETS = {  # observation entry -> the observation set (mjlearn.sim.sensors) that reads it
     "state": "full",
     "gyro": "gx,gy,gz",
     "accelerometer": "ax,ay,az",

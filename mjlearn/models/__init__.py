@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, Sequence
 
-from mjlearn.budgets import check_memory
+from mjlearn.core.budgets import check_memory
 from mjlearn.models import ensemble, gp, lstsq, mlp, physics, residual, structured  # noqa: F401  (registers)
 from mjlearn.models.base import MODELS, DynamicsModel, config_from_dict, model_class, register_model
 

@@ -6,7 +6,7 @@ that moves 1e-5 m per step at 0.5 m altitude loses its motion to float32 roundin
 (roll/pitch/yaw) are learned as wrapped differences and wrapped into [-pi, pi) on output.
 
 Every model takes `history=K` (`ModelConfig.history`, default 0): it then sees, beside x_t and u_t,
-the window of the K previous observations and actions within the episode (mjlearn.history: the
+the window of the K previous observations and actions within the episode (mjlearn.data.history: the
 first K steps of an episode are padded by repeating its first row), passed as `context` (N, K, d + 4).
 On a robot whose decisions act later (`control_latency`), `action_delay=L` makes a model learn each step
 from the action that acted in it, not the one decided then (`Dataset.acting`): a decision then changes
@@ -39,10 +39,19 @@ import numpy as np
 import torch
 
 import mjlearn
-from mjlearn.budgets import Need, check_sizes
+from mjlearn.core.budgets import Need, check_sizes
+from mjlearn.core.device import resolve_device
+from mjlearn.core.fileio import (
+    atomic_write,
+    check_described_size,
+    check_metadata,
+    dumps,
+    missing_input,
+    read_tagged_torch_file,
+)
 from mjlearn.data import Dataset
+from mjlearn.data.history import check_history, dataset_windows, pad
 from mjlearn.data.meta import NEWTONS
-from mjlearn.device import resolve_device
 from mjlearn.errors import (
     ConfigError,
     DatasetError,
@@ -51,18 +60,9 @@ from mjlearn.errors import (
     UnknownNameError,
     check_steps,
 )
-from mjlearn.fileio import (
-    atomic_write,
-    check_described_size,
-    check_metadata,
-    dumps,
-    missing_input,
-    read_tagged_torch_file,
-)
-from mjlearn.history import check_history, dataset_windows, pad
 from mjlearn.models.features import angle_mask
 from mjlearn.robots.digest import RobotIdentity
-from mjlearn.state import wrap_angle
+from mjlearn.robots.state import wrap_angle
 
 FORMAT = "mjlearn.model"
 VERSION = 1
@@ -84,7 +84,7 @@ class ModelConfig:
     history: int = 0  # K: previous (observation, action) rows of the episode fed beside the current ones
     # control steps from a decision to the step it acts in on the data's robot (its control_latency):
     # the model learns each step from the action that acted in it (Dataset.acting), and MPC on it
-    # plans after the actions already on their way (mjlearn.dynamics.delay); 0: the decided actions
+    # plans after the actions already on their way (mjlearn.mpc.dynamics.delay); 0: the decided actions
     action_delay: int = 0
 
     def __post_init__(self) -> None:
@@ -94,7 +94,7 @@ class ModelConfig:
 
     def memory_needs(self, n_variables: int, n_channels: int = 0, rows: int | None = None) -> list[Need]:
         """What fitting this model to `n_variables` observations (and `rows` transitions, where known)
-        holds in memory at once (mjlearn.budgets); nothing worth counting for closed forms and physics."""
+        holds in memory at once (mjlearn.core.budgets); nothing worth counting for closed forms and physics."""
         return []
 
     @property
@@ -110,7 +110,7 @@ class Transitions:
     x: np.ndarray  # (n, d) observations before the step
     u: np.ndarray  # (n, 4 + k) actions, then the k channels the model takes
     dx: np.ndarray  # (n, d) change over the step, angles wrapped
-    context: np.ndarray  # (n, K, d + 4) the K rows [x, u] before each step (mjlearn.history)
+    context: np.ndarray  # (n, K, d + 4) the K rows [x, u] before each step (mjlearn.data.history)
 
 
 class DynamicsModel(ABC):
@@ -229,7 +229,7 @@ class DynamicsModel(ABC):
     ) -> torch.Tensor:
         """(N, d) states and (N, 4) actions -> (N, d) next states, in x's dtype.
 
-        `context`: the (N, K, d + 4) history window of each row (mjlearn.history), for a model with
+        `context`: the (N, K, d + 4) history window of each row (mjlearn.data.history), for a model with
         history K > 0; None is a step with no past (an episode's first), padded by repeating (x, u).
         `channels` (N, k): the values of the channels the model takes (default: their training medians).
         """

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from mjlearn.state import ANGLE_NAMES
+from mjlearn.robots.state import ANGLE_NAMES
 
 CONSTANT_RATIO = 1e-9  # a target with std below this fraction of the largest target std is constant
 INPUT_FLOOR = 1e-12  # an input with std below this (relative to 1 + |mean|) is not rescaled
@@ -37,7 +37,7 @@ def encode_window(
 ) -> torch.Tensor:
     """Eq. (15) features of each history row (oldest first), then of (x, u): (N, (K + 1) * width).
 
-    `context` (N, K, d + 4) holds rows [x_s, u_s] (mjlearn.history); `keep` masks the observation
+    `context` (N, K, d + 4) holds rows [x_s, u_s] (mjlearn.data.history); `keep` masks the observation
     columns fed (all, or all but the invariant ones), in the window's rows as in x. The current u may
     carry channels after its 4 actions (the window's rows hold actions only).
     """

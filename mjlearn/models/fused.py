@@ -45,7 +45,7 @@ calls per step, and on a CPU the per-call overhead, not the arithmetic, is the c
   the members ran one by one; the same offsets to the bit). Narrower tiles (the Ionocraft's 50 rows)
   keep one first product a step.
 
-An offset-free correction d (mjlearn.dynamics.offset) is added to the last layer's bias, so every
+An offset-free correction d (mjlearn.mpc.dynamics.offset) is added to the last layer's bias, so every
 step's change carries it at no cost per step. Results equal `predict`'s to float32 rounding
 (tests/test_fused.py compares states, costs and plans).
 """
@@ -224,7 +224,7 @@ class FusedRollout:
     ) -> torch.Tensor:
         """(R, T, 4) actions from x0 (d,) -> (R, T, d) float32 offsets x_t - x0 after each step.
 
-        `window`: the (K, d + 4) float64 rows before x0 (mjlearn.history), shared by every row, or
+        `window`: the (K, d + 4) float64 rows before x0 (mjlearn.data.history), shared by every row, or
         (R, K, d + 4) one per row, or None to pad each row with [x0, its first action]. `blocks`:
         the rows are E consecutive blocks of R / E rows, block e predicted by member e (TS-inf); 1
         for an MLP. `shared`: instead, every block is all R rows (and a per-row window's), so R E rows

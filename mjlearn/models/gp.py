@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import torch
 from tqdm import tqdm
 
-from mjlearn.budgets import FLOAT64, Need
+from mjlearn.core.budgets import FLOAT64, Need
 from mjlearn.errors import ConfigError
 from mjlearn.models.base import DynamicsModel, ModelConfig, Transitions, register_model
 from mjlearn.models.features import Normalizer, encode_window

@@ -2,7 +2,7 @@
 
 Columns are centred and scaled before the least-squares solve (thrusts of 1e-4 N beside positions of
 0.5 m would otherwise make it ill-conditioned); `A` and `B` are mapped back to state coordinates, so
-they compare directly with a linearisation of the physics (mjlearn.linearize). With `history=K`, the
+they compare directly with a linearisation of the physics (mjlearn.sim.linearize). With `history=K`, the
 window's K rows [x_s, u_s] enter linearly too, through `H` (d, K (d + 4)), oldest row first.
 """
 

@@ -18,7 +18,7 @@ simulator's: the sim-to-real gap, per variable.
   each logged motor driving the MJCF rotor at its position in the body frame.
 - Duration: a row is integrated for its own logged duration (the data's `dt` channel, which the
   model takes whenever the data has it) in physics steps of the MJCF; otherwise for control_dt.
-- Readings follow the simulator's IMU (mjlearn.open_loop_episodes): gyro and orientation at the
+- Readings follow the simulator's IMU (mjlearn.sim.open_loop_episodes): gyro and orientation at the
   new state, the accelerometer from the last physics step.
 
 `identify` (a model option, comma-separated) fits chosen gains by least squares, each the ratio of
@@ -56,8 +56,8 @@ from mjlearn.errors import ConfigError
 from mjlearn.models.base import DynamicsModel, ModelConfig, Transitions, register_model
 from mjlearn.robots import Robot, load_robot
 from mjlearn.robots.pwm import airframe, motor_order, pwm_map, rotor_quadrants
-from mjlearn.sensors import IMU_NAMES
-from mjlearn.state import (
+from mjlearn.robots.state import (
+    IMU_NAMES,
     STATE_NAMES,
     qpos_qvel_from_state,
     quat_to_euler,

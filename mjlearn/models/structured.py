@@ -18,7 +18,7 @@ from mjlearn.models.kinematics import integrate
 from mjlearn.models.neural import NeuralModel
 from mjlearn.models.training import NetworkConfig
 from mjlearn.robots import load_robot
-from mjlearn.state import STATE_NAMES, wrap_angle
+from mjlearn.robots.state import STATE_NAMES, wrap_angle
 
 
 @dataclass(frozen=True)

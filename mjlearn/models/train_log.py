@@ -18,8 +18,8 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import astuple, dataclass, fields
 from pathlib import Path
 
+from mjlearn.core.fileio import atomic_write, check_output_dir
 from mjlearn.errors import ConfigError, OutputPathError
-from mjlearn.fileio import atomic_write, check_output_dir
 
 TRAIN_LOG = "train_log.csv"  # the file name beside model.pt
 

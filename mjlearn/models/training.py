@@ -16,7 +16,7 @@ from typing import ClassVar
 import torch
 from tqdm import tqdm
 
-from mjlearn.budgets import FLOAT32, Need, layer_parameters, training_need
+from mjlearn.core.budgets import FLOAT32, Need, layer_parameters, training_need
 from mjlearn.errors import ConfigError, check_positive
 from mjlearn.models.base import ModelConfig
 from mjlearn.models.features import n_features

@@ -19,11 +19,11 @@ import torch
 from mjlearn.controllers.policy import POLICY_KINDS, Policy, PolicyConfig
 from mjlearn.data import Dataset
 from mjlearn.errors import ConfigError, UnknownNameError
-from mjlearn.objectives import Objective
 from mjlearn.policies.bptt import BPTTConfig, train_bptt
 from mjlearn.policies.dagger import DistillConfig, ExpertFactory, distill
 from mjlearn.policies.starts import StartSampler
 from mjlearn.robots import Robot
+from mjlearn.suite.objectives import Objective
 
 TRAINERS: dict[str, type] = {"distill": DistillConfig, "bptt": BPTTConfig}
 # The network each kind trains unless --policy-option says otherwise. An MPC's labels are noisy (a

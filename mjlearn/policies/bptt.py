@@ -2,7 +2,7 @@
 
 Each iteration draws a batch of starts (like the task's and the data's), flies the policy through the
 differentiable model over the horizon, and takes an Adam step on the mean of the task's cost over the
-predicted trajectory: the MPC's own objective (`mjlearn.objectives`), the same terms and weights, so
+predicted trajectory: the MPC's own objective (`mjlearn.suite.objectives`), the same terms and weights, so
 the policy is asked exactly what the MPC is asked. For an ensemble each trajectory follows one
 randomly drawn member throughout (trajectory sampling, as PETS and PILCO-style particle methods do),
 so the policy must work on every member, not only on their mean. The loss is divided by the hover
@@ -19,12 +19,12 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from mjlearn.budgets import FLOAT64, Need, check_sizes, training_need
 from mjlearn.controllers.policy import Policy, PolicyConfig
+from mjlearn.core.budgets import FLOAT64, Need, check_sizes, training_need
+from mjlearn.data.history import pad, shift
 from mjlearn.errors import ConfigError, check_positive
-from mjlearn.history import pad, shift
-from mjlearn.objectives import Objective
 from mjlearn.policies.starts import StartSampler
+from mjlearn.suite.objectives import Objective
 
 
 @dataclass(frozen=True)
@@ -76,7 +76,7 @@ def predicted_cost(
     """(N,) the objective over the trajectory the model predicts under the policy from x0 (N, d).
 
     A model with history sees each step's window shifted along the trajectory, starting from a
-    start with no past (mjlearn.history's padding), as a flight's first step has none.
+    start with no past (mjlearn.data.history's padding), as a flight's first step has none.
     """
     x, states, actions, context = x0, [], [], None
     for _ in range(horizon):

@@ -19,13 +19,13 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from mjlearn.budgets import FLOAT64, Need, check_sizes, planner_need, training_need
 from mjlearn.controllers.policy import Policy, PolicyConfig
-from mjlearn.dynamics import OneStepModel
+from mjlearn.core.budgets import FLOAT64, Need, check_sizes, planner_need, training_need
 from mjlearn.errors import ConfigError, check_positive
-from mjlearn.loop import Controller
+from mjlearn.mpc.dynamics import OneStepModel
 from mjlearn.policies.imitation import fit_policy
 from mjlearn.policies.starts import StartSampler
+from mjlearn.sim.loop import Controller
 
 
 @dataclass(frozen=True)
@@ -66,7 +66,7 @@ class DistillConfig:
     ) -> list[Need]:
         """What distilling a policy of `network` on `n_variables` observations holds at once: its training
         (float64), the labels of every round, and the labelling MPCs' candidates (one per rollout) on a
-        model of `model_units` units per row (mjlearn.budgets)."""
+        model of `model_units` units per row (mjlearn.core.budgets)."""
         labelling = f"labelling MPC ({self.rollouts} rollouts)"
         expert = planner_need(self.expert_samples, mpc_horizon, n_variables, model_units, labelling)
         return [

@@ -16,7 +16,7 @@ from mjlearn import suite
 from mjlearn.data import Dataset
 from mjlearn.errors import ConfigError, UnknownNameError
 from mjlearn.robots import Robot
-from mjlearn.state import STATE_NAMES
+from mjlearn.robots.state import STATE_NAMES
 
 
 class StartSampler:

@@ -19,8 +19,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from mjlearn.core.fileio import missing_input
 from mjlearn.errors import RobotSpecError, UnknownNameError
-from mjlearn.fileio import missing_input
 from mjlearn.robots.checks import (
     check_imu,
     check_mixer,

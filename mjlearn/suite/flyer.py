@@ -18,9 +18,9 @@ from dm_control.suite import base
 from dm_control.utils import rewards
 from dm_env import specs
 
-from mjlearn import state as state_lib
 from mjlearn.errors import ActionError
 from mjlearn.robots import Robot
+from mjlearn.robots import state as state_lib
 from mjlearn.robots.variation import NOMINAL, PhysicsDraw, Variation, draw_physics, randomises
 
 TASKS: dict[str, Callable[..., base.Task]] = {}

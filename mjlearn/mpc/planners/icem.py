@@ -14,9 +14,9 @@ import math
 
 import torch
 
-from mjlearn.dynamics.base import TrajectoryDynamics
-from mjlearn.objectives import Objective
-from mjlearn.planners.base import Plan, Planner
+from mjlearn.mpc.dynamics.base import TrajectoryDynamics
+from mjlearn.mpc.planners.base import Plan, Planner
+from mjlearn.suite.objectives import Objective
 
 
 def colored_noise(

@@ -26,10 +26,10 @@ from dm_control.rl import control
 from mujoco import rollout as mj_rollout
 
 from mjlearn.errors import ConfigError
-from mjlearn.loop import EpisodeRecord, Observer
-from mjlearn.recorder import Recorder
+from mjlearn.robots.state import qpos_qvel_from_state, state_from_qpos_qvel
 from mjlearn.robots.variation import NOMINAL, PhysicsDraw
-from mjlearn.state import qpos_qvel_from_state, state_from_qpos_qvel
+from mjlearn.sim.loop import EpisodeRecord, Observer
+from mjlearn.sim.recorder import Recorder
 from mjlearn.suite.flyer import TERMINATIONS, set_hover_activation, termination_codes
 
 _SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS  # time, qpos, qvel, act, ... (what rollout records)

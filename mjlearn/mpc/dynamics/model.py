@@ -3,7 +3,7 @@
 A model with history K sees at each horizon step the window of the K rows before it, shifted along
 the horizon: step k's window is the last K rows of (the window before x0, [x0, u0], ..., [x_{k-1},
 u_{k-1}]), predicted states included. Without a window (x0 has no past) each candidate's is padded
-with its own first row [x0, u0], as the first step of a training episode is (mjlearn.history).
+with its own first row [x0, u0], as the first step of a training episode is (mjlearn.data.history).
 
 A model that predicts whole horizons itself (`HorizonModel`: mjlearn's mlp and ensemble) is asked
 once per call for float32 offsets from x0 (mjlearn.models.fused); any other model, and an ensemble's
@@ -16,11 +16,11 @@ from typing import Literal, get_args
 
 import torch
 
+from mjlearn.data.history import pad, shift
 from mjlearn.data.meta import NEWTONS
-from mjlearn.dynamics.base import HorizonModel, OneStepModel, Prediction, TrajectoryDynamics
 from mjlearn.errors import ConfigError, ModelFileError
-from mjlearn.history import pad, shift
-from mjlearn.state import ANGLE_NAMES
+from mjlearn.mpc.dynamics.base import HorizonModel, OneStepModel, Prediction, TrajectoryDynamics
+from mjlearn.robots.state import ANGLE_NAMES
 
 Propagation = Literal[
     "mean", "ts1", "tsinf"

@@ -6,9 +6,9 @@ import math
 
 import torch
 
-from mjlearn.dynamics.base import TrajectoryDynamics
-from mjlearn.objectives import Objective
-from mjlearn.planners.base import Plan, Planner
+from mjlearn.mpc.dynamics.base import TrajectoryDynamics
+from mjlearn.mpc.planners.base import Plan, Planner
+from mjlearn.suite.objectives import Objective
 
 
 class MPPIPlanner(Planner):

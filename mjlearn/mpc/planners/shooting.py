@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import torch
 
-from mjlearn.dynamics.base import TrajectoryDynamics
 from mjlearn.errors import ConfigError
-from mjlearn.objectives import Objective
-from mjlearn.planners.base import Plan, Planner
+from mjlearn.mpc.dynamics.base import TrajectoryDynamics
+from mjlearn.mpc.planners.base import Plan, Planner
+from mjlearn.suite.objectives import Objective
 
 
 class ShootingPlanner(Planner):

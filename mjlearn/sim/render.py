@@ -1,6 +1,6 @@
 """Headless rendering: still frames, a video-recording rollout callback and atomic mp4 export.
 
-The GL backend (MUJOCO_GL) is settled in `mjlearn.gl` when mjlearn is imported, before mujoco; here
+The GL backend (MUJOCO_GL) is settled in `mjlearn.sim.gl` when mjlearn is imported, before mujoco; here
 a renderer that cannot start becomes a `RenderBackendError` naming both EGL and OSMesa.
 Video frames are taken on simulation time, frame k at t = k / fps after the episode start: at the
 first control step at or after that time, or at physics steps when fps exceeds the control rate.
@@ -18,11 +18,11 @@ import mediapy
 import mujoco
 import numpy as np
 
+from mjlearn.core.fileio import atomic_path, check_output_file
 from mjlearn.errors import ConfigError, EnvironmentIOError, check_positive
-from mjlearn.fileio import atomic_path, check_output_file
-from mjlearn.gl import RenderBackendError, require_backend
-from mjlearn.loop import BaseCallback, Transition
 from mjlearn.robots import Robot
+from mjlearn.sim.gl import RenderBackendError, require_backend
+from mjlearn.sim.loop import BaseCallback, Transition
 
 _TIME_TOLERANCE = 1e-9  # seconds: physics time accumulates rounding error over many steps
 # x264 "superfast" at mediapy's default quality (qp 20): ~3x the frames/s of the default "medium"

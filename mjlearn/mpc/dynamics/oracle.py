@@ -22,11 +22,11 @@ import numpy as np
 import torch
 from mujoco import rollout as mj_rollout
 
-from mjlearn.dynamics.base import Prediction, TrajectoryDynamics
 from mjlearn.errors import ConfigError
+from mjlearn.mpc.dynamics.base import Prediction, TrajectoryDynamics
 from mjlearn.robots import Robot
+from mjlearn.robots.state import STATE_NAMES, qpos_qvel_from_state, state_from_qpos_qvel
 from mjlearn.robots.variation import PhysicsDraw, Variation, randomises
-from mjlearn.state import STATE_NAMES, qpos_qvel_from_state, state_from_qpos_qvel
 from mjlearn.suite.flyer import FULL_STATE, set_hover_activation
 
 _SPEC = FULL_STATE

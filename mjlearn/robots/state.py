@@ -16,6 +16,9 @@ import numpy as np
 STATE_NAMES = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "wx", "wy", "wz")
 STATE_UNITS = ("m", "m", "m", "m/s", "m/s", "m/s", "rad", "rad", "rad", "rad/s", "rad/s", "rad/s")
 ANGLE_NAMES = ("roll", "pitch", "yaw")
+# the IMU channels (`mjlearn.sim.sensors`), named here so that logs and datasets share them without the sensor model
+IMU_NAMES = ("ax", "ay", "az", "gx", "gy", "gz", "roll", "pitch", "yaw")
+IMU_UNITS = ("m/s^2", "m/s^2", "m/s^2", "rad/s", "rad/s", "rad/s", "rad", "rad", "rad")
 POSITION = slice(0, 3)
 VELOCITY = slice(3, 6)
 EULER = slice(6, 9)

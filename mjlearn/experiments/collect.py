@@ -24,7 +24,8 @@ import numpy as np
 from tqdm import tqdm
 
 from mjlearn import suite
-from mjlearn.budgets import (
+from mjlearn.controllers.registry import EXPLORATION, OPEN_LOOP, make_controller
+from mjlearn.core.budgets import (
     AddressReserve,
     allocation_failure,
     check_disk,
@@ -32,16 +33,15 @@ from mjlearn.budgets import (
     check_sizes,
     data_need,
 )
-from mjlearn.controllers.registry import EXPLORATION, OPEN_LOOP, make_controller
+from mjlearn.core.fileio import dumps
 from mjlearn.data import Dataset, DatasetMeta
 from mjlearn.errors import ConfigError, UnknownNameError
-from mjlearn.fileio import dumps
-from mjlearn.loop import run_episode
-from mjlearn.open_loop_episodes import OpenLoopRunner
-from mjlearn.recorder import Recorder
 from mjlearn.robots import Robot, load_robot
 from mjlearn.robots.variation import PhysicsDraw, draw_physics
-from mjlearn.sensors import ObservationModel
+from mjlearn.sim.loop import run_episode
+from mjlearn.sim.open_loop_episodes import OpenLoopRunner
+from mjlearn.sim.recorder import Recorder
+from mjlearn.sim.sensors import ObservationModel
 
 
 @dataclass(frozen=True)
@@ -98,7 +98,7 @@ class CollectConfig:
 
 
 def check_collection(config: CollectConfig, out: str | os.PathLike[str] | None = None) -> None:
-    """A collection's counts in range (mjlearn.budgets), the memory of the episodes it records (the
+    """A collection's counts in range (mjlearn.core.budgets), the memory of the episodes it records (the
     recorder's and the dataset's copies) within what the machine has available, and with `out` the
     dataset file within its disk's free space. Raises ConfigError."""
     check_sizes(config)

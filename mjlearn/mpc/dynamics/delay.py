@@ -4,7 +4,7 @@ On a robot whose decisions act `delay` control steps later, the next `delay` ste
 (the rollout loop's `pending_actions`). A model fitted with `action_delay = delay` predicts each step
 from the action acting in it, so `DelayedDynamics` rolls it out through the pending actions first and
 then through each candidate's: the predicted states are those after each candidate action, as the
-oracle's are (mjlearn.dynamics.oracle). The controller's history rows and offset estimate see the
+oracle's are (mjlearn.mpc.dynamics.oracle). The controller's history rows and offset estimate see the
 acting action of each step too (`acting`), so every window the model is given is built as in training.
 """
 
@@ -16,8 +16,8 @@ from collections.abc import Mapping
 import numpy as np
 import torch
 
-from mjlearn.dynamics.base import Prediction, TrajectoryDynamics
 from mjlearn.errors import ConfigError, check_steps
+from mjlearn.mpc.dynamics.base import Prediction, TrajectoryDynamics
 
 
 class DelayedDynamics(TrajectoryDynamics):

@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 
 from mjlearn.robots import Robot
-from mjlearn.state import STATE_NAMES
+from mjlearn.robots.state import STATE_NAMES
 
 # 12-state index of each tangent coordinate: [p (3), rotation vector (3), world velocity (3), omega (3)]
 _TANGENT_TO_STATE = np.array([0, 1, 2, 6, 7, 8, 3, 4, 5, 9, 10, 11])

@@ -33,7 +33,7 @@ import numpy as np
 from dm_control.rl import control
 
 from mjlearn.errors import ActionError, ConfigError
-from mjlearn.state import STATE_NAMES
+from mjlearn.robots.state import STATE_NAMES
 
 END_REASONS = ("time_limit", "tilt", "left_box", "physics_divergence", "invalid_action", "interrupted")
 
@@ -222,7 +222,7 @@ def _sensors(robot, observer: Observer | None, estimator: Observer | None):
     robot's own full-state sensors when no observer is given, no estimator where the observer reads
     the 12-state (`estimate` is `measured` there)."""
     if observer is None and robot is not None:
-        from mjlearn.sensors import ObservationModel
+        from mjlearn.sim.sensors import ObservationModel
 
         observer = ObservationModel.for_robot(robot, "full")
     reads_state = tuple(getattr(observer, "variables", ())) == STATE_NAMES

@@ -5,7 +5,7 @@ of dynamics answered. A learned model enters through `OneStepModel`, the slice o
 interface that prediction needs, so that neither planners nor dynamics import `mjlearn.models`.
 
 Dynamics with `history` K > 0 also condition on the window of the K (observation, action) rows
-before x0 (mjlearn.history); the MPC controller keeps that window and hands planners
+before x0 (mjlearn.data.history); the MPC controller keeps that window and hands planners
 `dynamics.with_history(window)`, the same dynamics bound to it, so planners never see a window.
 """
 
@@ -20,7 +20,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 import torch
 
-from mjlearn.state import wrap_angle
+from mjlearn.robots.state import wrap_angle
 
 
 @runtime_checkable
@@ -117,7 +117,7 @@ class TrajectoryDynamics(ABC):
     device: torch.device  # where the tensors live
     history: int = 0  # K: past (observation, action) rows the prediction conditions on
     # plans from the simulator's truth (the oracle: MuJoCo's state, the episode's physics), so the
-    # controller flying it is handed the whole observation (mjlearn.loop.controller_view)
+    # controller flying it is handed the whole observation (mjlearn.sim.loop.controller_view)
     privileged: bool = False
 
     @abstractmethod
@@ -135,7 +135,7 @@ class TrajectoryDynamics(ABC):
     def acting(self, decided: np.ndarray) -> np.ndarray:
         """The action that acts in this control step, as the model's history rows and one-step errors
         hold it: the one just decided, except on dynamics that plan through a control latency
-        (mjlearn.dynamics.delay), where it was decided steps ago."""
+        (mjlearn.mpc.dynamics.delay), where it was decided steps ago."""
         return decided
 
     def with_history(self, window: torch.Tensor | None) -> TrajectoryDynamics:

@@ -1,6 +1,6 @@
 """Model-predictive control: at each control step, plan on a dynamics model and apply the first action.
 
-The controller sees dynamics only through `TrajectoryDynamics.trajectories` (`mjlearn.dynamics.
+The controller sees dynamics only through `TrajectoryDynamics.trajectories` (`mjlearn.mpc.dynamics.
 make_dynamics` wraps a learned model or names the oracle), so the same code flies on a learned model
 and on true physics. It never steps the simulator: the rollout loop calls `act` once per control step.
 
@@ -8,7 +8,7 @@ On dynamics with history K (a model fitted with `history=K`), the controller kee
 (observation, action) rows of the episode, its own decisions included, and plans on
 `dynamics.with_history(window)`; before K decisions have been made the window is padded with the
 episode's first row, and at the first decision (no past at all) each candidate's own first row pads
-it, exactly as the training data's windows are built (mjlearn.history). On dynamics that plan
+it, exactly as the training data's windows are built (mjlearn.data.history). On dynamics that plan
 through the robot's control latency (a model fitted with `action_delay`), each row holds the action
 that acted in its step (`TrajectoryDynamics.acting`), as that model's training rows do.
 
@@ -25,12 +25,12 @@ from collections.abc import Callable, Mapping
 import numpy as np
 import torch
 
-from mjlearn.dynamics.base import TrajectoryDynamics
 from mjlearn.errors import ConfigError
-from mjlearn.loop import observation_key
-from mjlearn.objectives import Objective
-from mjlearn.planners import Planner
+from mjlearn.mpc.dynamics.base import TrajectoryDynamics
+from mjlearn.mpc.planners import Planner
 from mjlearn.robots import Robot
+from mjlearn.sim.loop import observation_key
+from mjlearn.suite.objectives import Objective
 
 
 class MPCController:
@@ -56,7 +56,7 @@ class MPCController:
         device: str | torch.device = "cpu",
         guide: Callable[[np.ndarray], np.ndarray] | None = None,
     ):
-        """`dynamics`: what the planner predicts through (`mjlearn.dynamics.make_dynamics`); `guide`:
+        """`dynamics`: what the planner predicts through (`mjlearn.mpc.dynamics.make_dynamics`); `guide`:
         the observation -> a (T, 4) plan scored among the candidates at each decision;
         `observation_key`: what it plans from (None: the rollout loop's "measured", what the sensors
         give, or "state" in an observation without it).
@@ -66,7 +66,7 @@ class MPCController:
         """
         if not isinstance(dynamics, TrajectoryDynamics):
             raise ConfigError(
-                f"MPCController needs a TrajectoryDynamics (mjlearn.dynamics.make_dynamics), got "
+                f"MPCController needs a TrajectoryDynamics (mjlearn.mpc.dynamics.make_dynamics), got "
                 f"{type(dynamics).__name__}"
             )
         self.robot, self.planner, self.objective = robot, planner, objective

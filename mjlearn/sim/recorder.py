@@ -7,10 +7,10 @@ from collections.abc import Mapping
 import numpy as np
 
 import mjlearn
-from mjlearn.budgets import AddressReserve
+from mjlearn.core.budgets import AddressReserve
 from mjlearn.data import Dataset, DatasetMeta
-from mjlearn.loop import BaseCallback, EpisodeRecord, Transition
 from mjlearn.robots.variation import PhysicsDraw
+from mjlearn.sim.loop import BaseCallback, EpisodeRecord, Transition
 
 RESERVE_FACTOR = 2  # a dataset's arrays and the checks and copies of building and writing it
 RESERVE_SLACK = 16 << 20  # bytes: the metadata, a write's buffers

@@ -23,7 +23,7 @@ import torch
 
 from mjlearn.errors import ConfigError, UnknownNameError, check_positive
 from mjlearn.robots import Robot
-from mjlearn.state import ANGLE_NAMES, STATE_NAMES, wrap_angle
+from mjlearn.robots.state import ANGLE_NAMES, STATE_NAMES, wrap_angle
 
 Sense = Literal["min", "max"]
 FlyOutVariant = Literal["a", "b", "c"]

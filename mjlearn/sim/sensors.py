@@ -4,11 +4,11 @@ An `ObservationModel` is the rollout loop's `Observer`. It picks variables from 
 observation (the true 12-state and the raw IMU sensors), adds a constant offset drawn once per episode
 (bias) and Gaussian noise, and samples at its own measurement rate, holding the last measurement in
 between (zero-order hold), like the Ionocraft's 9-axis IMU at 100 Hz. With an onboard attitude filter
-(`mjlearn.attitude_filter`) roll, pitch and yaw carry the filter's low-passed error instead of each
+(`mjlearn.sim.attitude_filter`) roll, pitch and yaw carry the filter's low-passed error instead of each
 reading's white noise. `ObservationModel.for_robot` takes all of these from the robot file
 (`robot_sensors`): its IMU rate, noise and bias, the motion-capture noise of the full state and the
 attitude filter's time constant. Sets:
-- `full`: the ground-truth 12-state of eq. (10) (`mjlearn.state.STATE_NAMES`);
+- `full`: the ground-truth 12-state of eq. (10) (`mjlearn.robots.state.STATE_NAMES`);
 - `imu`: accelerometer (ax, ay, az), gyro (gx, gy, gz) and the Euler angles roll, pitch, yaw
   computed from the IMU's framequat sensor;
 - any comma-separated subset of the variables below. In a named subset roll/pitch/yaw are the IMU's
@@ -22,13 +22,18 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from mjlearn.attitude_filter import AttitudeFilter
 from mjlearn.errors import ConfigError, UnknownNameError
 from mjlearn.robots import Robot
-from mjlearn.state import ANGLE_NAMES, STATE_NAMES, STATE_UNITS, quat_to_euler
+from mjlearn.robots.state import (
+    ANGLE_NAMES,
+    IMU_NAMES,
+    IMU_UNITS,
+    STATE_NAMES,
+    STATE_UNITS,
+    quat_to_euler,
+)
+from mjlearn.sim.attitude_filter import AttitudeFilter
 
-IMU_NAMES = ("ax", "ay", "az", "gx", "gy", "gz", "roll", "pitch", "yaw")
-IMU_UNITS = ("m/s^2", "m/s^2", "m/s^2", "rad/s", "rad/s", "rad/s", "rad", "rad", "rad")
 _IMU_SOURCES = [("accelerometer", i) for i in range(3)] + [("gyro", i) for i in range(3)]
 _IMU_SOURCES += [("euler", i) for i in range(3)]
 

@@ -18,11 +18,11 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from mjlearn.dynamics.base import HorizonModel, OneStepModel, Prediction, TrajectoryDynamics
-from mjlearn.dynamics.model import ModelDynamics, Propagation
 from mjlearn.errors import ConfigError
+from mjlearn.mpc.dynamics.base import HorizonModel, OneStepModel, Prediction, TrajectoryDynamics
+from mjlearn.mpc.dynamics.model import ModelDynamics, Propagation
 from mjlearn.robots import Robot
-from mjlearn.state import ANGLE_NAMES, wrap_angle
+from mjlearn.robots.state import ANGLE_NAMES, wrap_angle
 
 WINDOW_TIME_SCALES = 1.0  # the default window, in the robot's time scale 4 sqrt(L / g) (see default_window)
 

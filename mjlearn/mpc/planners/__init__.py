@@ -1,7 +1,7 @@
 """Sampling planners for MPC: shooting (Algorithm 1), random, CEM, MPPI and iCEM, on any trajectory dynamics.
 
 `make_planner(name, robot, **overrides)` builds one with the robot's defaults (`planner_config`); the
-dynamics they plan through (a learned model or the oracle) come from `mjlearn.dynamics`.
+dynamics they plan through (a learned model or the oracle) come from `mjlearn.mpc.dynamics`.
 """
 
 from __future__ import annotations
@@ -10,11 +10,11 @@ import dataclasses
 from dataclasses import dataclass
 
 from mjlearn.errors import ConfigError, UnknownNameError
-from mjlearn.planners.base import Plan, Planner, PlannerConfig
-from mjlearn.planners.cem import CEMPlanner
-from mjlearn.planners.icem import ICEMPlanner
-from mjlearn.planners.mppi import MPPIPlanner
-from mjlearn.planners.shooting import RandomPlanner, ShootingPlanner
+from mjlearn.mpc.planners.base import Plan, Planner, PlannerConfig
+from mjlearn.mpc.planners.cem import CEMPlanner
+from mjlearn.mpc.planners.icem import ICEMPlanner
+from mjlearn.mpc.planners.mppi import MPPIPlanner
+from mjlearn.mpc.planners.shooting import RandomPlanner, ShootingPlanner
 from mjlearn.robots import Robot
 
 PLANNERS: dict[str, type[Planner]] = {

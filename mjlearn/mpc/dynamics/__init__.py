@@ -7,12 +7,12 @@ true MuJoCo physics and needs no data or model; a fitted one-step model is itera
 
 from __future__ import annotations
 
-from mjlearn.dynamics.base import OneStepModel, Prediction, TrajectoryDynamics
-from mjlearn.dynamics.delay import DelayedDynamics
-from mjlearn.dynamics.model import PROPAGATIONS, ModelDynamics, Propagation
-from mjlearn.dynamics.offset import OffsetEstimate, OffsetFreeDynamics, OffsetModel, default_window
-from mjlearn.dynamics.oracle import OracleDynamics
 from mjlearn.errors import ConfigError
+from mjlearn.mpc.dynamics.base import OneStepModel, Prediction, TrajectoryDynamics
+from mjlearn.mpc.dynamics.delay import DelayedDynamics
+from mjlearn.mpc.dynamics.model import PROPAGATIONS, ModelDynamics, Propagation
+from mjlearn.mpc.dynamics.offset import OffsetEstimate, OffsetFreeDynamics, OffsetModel, default_window
+from mjlearn.mpc.dynamics.oracle import OracleDynamics
 from mjlearn.robots import Robot
 
 ORACLE = "oracle"  # the model name that means true MuJoCo physics (the upper bound of any comparison)

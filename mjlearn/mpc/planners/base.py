@@ -18,12 +18,12 @@ from dataclasses import dataclass
 
 import torch
 
-from mjlearn.budgets import check_sizes
-from mjlearn.dynamics.base import TrajectoryDynamics, absolute
+from mjlearn.core.budgets import check_sizes
 from mjlearn.errors import ConfigError, check_positive
-from mjlearn.objectives import Objective
-from mjlearn.planners.noise import Gaussian
+from mjlearn.mpc.dynamics.base import TrajectoryDynamics, absolute
+from mjlearn.mpc.planners.noise import Gaussian
 from mjlearn.robots import Robot
+from mjlearn.suite.objectives import Objective
 
 
 @dataclass(frozen=True)
