@@ -8,17 +8,10 @@ from mjlearn.data import Dataset, DatasetMeta
 from mjlearn.robots import Robot
 
 
-def hover_state(robot: Robot) -> np.ndarray:
-    """The 12-state at the robot's hover point, level and at rest."""
-    x = np.zeros(12)
-    x[2] = robot.param("hover_height")
-    return x
-
-
 def near_hover(robot: Robot, episodes: int, steps: int, seed: int = 0) -> Dataset:
     """Random states and actions near hover: enough to fit a model whose speed, not skill, is measured."""
     rng = np.random.default_rng(seed)
-    states = hover_state(robot) + 0.05 * rng.standard_normal((episodes * (steps + 1), 12))
+    states = robot.hover_state + 0.05 * rng.standard_normal((episodes * (steps + 1), 12))
     actions = robot.hover_thrust + robot.param("exploration_sigma") * rng.standard_normal(
         (episodes * steps, 4)
     )

@@ -14,7 +14,7 @@ import time
 import numpy as np
 import torch
 
-from mjlearn.bench.common import hover_state, near_hover
+from mjlearn.bench.common import near_hover
 from mjlearn.bench.timing import measure
 from mjlearn.models.fused import FusedRollout
 from mjlearn.mpc.controller import MPCController
@@ -70,7 +70,7 @@ def _decision(model, planner_name: str, n: int, horizon: int, repeats: int) -> d
     planner = make_planner(planner_name, robot, samples=n, horizon=horizon, elites=min(50, n))
     objective = make_objective("hover", robot, STATE_NAMES)
     controller = MPCController(robot, ModelDynamics(model), planner, objective, device=model.device)
-    return _latency(controller, hover_state(robot), repeats)
+    return _latency(controller, robot.hover_state, repeats)
 
 
 def _decision_ms(model, planner_name: str, n: int, horizon: int, repeats: int) -> float:
@@ -292,8 +292,8 @@ def oracle_ms(quick: bool = False) -> dict:
     controller = MPCController(robot, dynamics, planner, make_objective("hover", robot, STATE_NAMES))
     repeats = 3 if quick else 7
     with one_torch_thread():
-        decision = _latency_ms(controller, hover_state(robot), repeats)
-    initial = dynamics.initial_state(hover_state(robot))
+        decision = _latency_ms(controller, robot.hover_state, repeats)
+    initial = dynamics.initial_state(robot.hover_state)
     controls = np.tile(robot.hover_thrust, (n, horizon * robot.n_substeps, 1))
     states = np.empty((n, horizon * robot.n_substeps, initial.size))
     sensors = np.empty((n, horizon * robot.n_substeps, dynamics.model.nsensordata))

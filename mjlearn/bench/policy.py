@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import torch
 
-from mjlearn.bench.common import hover_state
 from mjlearn.bench.timing import measure
 from mjlearn.controllers.policy import Policy, PolicyConfig, PolicyController
 from mjlearn.robots import load_robot
@@ -30,7 +29,7 @@ def policy_us(quick: bool = False) -> dict:
 def _measure(robot_name: str, calls: int) -> dict:
     results = {}
     robot = load_robot(robot_name)
-    x = hover_state(robot) + 1e-3
+    x = robot.hover_state + 1e-3
     for size, config in NETWORKS.items():
         policy = Policy(robot, STATE_NAMES, config)
         with torch.no_grad():  # non-zero weights, so no branch is trivial

@@ -243,9 +243,7 @@ class LQRController:
         sensors give), or "state" in an observation without one. Raises ConfigError when the model
         admits no stabilising LQR."""
         self.robot, self.model, self.config, self.key = robot, model, config, observation_key
-        self.target = (
-            np.array([0.0, 0.0, robot.param("hover_height")]) if target is None else np.asarray(target, float)
-        )
+        self.target = robot.hover_position.copy() if target is None else np.asarray(target, float)
         self.gain = lqr_gain(robot, model, config)
         self._design = self.gain.design
         self._free = np.array([i for i in self._design if i not in _POSITION])  # xi_ss's unknowns

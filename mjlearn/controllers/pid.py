@@ -107,9 +107,7 @@ class PIDController:
         sensors give), or "state" in an observation without one (called directly on a state)."""
         self.robot = robot
         self.config = config
-        self.target = (
-            np.array([0.0, 0.0, robot.param("hover_height")]) if target is None else np.asarray(target)
-        )
+        self.target = robot.hover_position.copy() if target is None else np.asarray(target)
         self.key = observation_key
         gains = derived_gains(robot, config)
         gains.update(dict(config.gains))

@@ -187,7 +187,7 @@ class Policy:
         """Raises ConfigError for an unknown kind or a target that is not a 3-vector."""
         if kind not in POLICY_KINDS:
             raise ConfigError(f"policy kind must be one of {', '.join(POLICY_KINDS)}, got {kind!r}")
-        target = (0.0, 0.0, robot.param("hover_height")) if target is None else tuple(map(float, target))
+        target = tuple(robot.hover_position) if target is None else tuple(map(float, target))
         if len(target) != 3:
             raise ConfigError(f"policy target must be a 3-vector (x, y, z) in metres, got {target!r}")
         self.robot, self.variables, self.config = robot, tuple(variables), config

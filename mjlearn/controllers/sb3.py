@@ -88,7 +88,7 @@ def _check_spaces(path: Path, agent, robot: Robot, target: np.ndarray | None) ->
     action, observation = agent.action_space, agent.observation_space
     if not (np.all(action.low == -1.0) and np.all(action.high == 1.0)):
         raise PolicyFileError(f"{path.name}: its actions are not the normalised interface's [-1, 1]")
-    target = np.array([0.0, 0.0, robot.param("hover_height")]) if target is None else np.asarray(target)
+    target = robot.hover_position if target is None else np.asarray(target)
     low, high = observation_bounds(("state",), {"state": STATE_SIZE}, robot, target)
     if not (
         np.allclose(observation.low, low.astype(np.float32))

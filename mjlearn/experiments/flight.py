@@ -22,7 +22,6 @@ import functools
 import time
 from collections.abc import Callable, Sequence
 
-import numpy as np
 import torch
 
 from mjlearn import suite
@@ -56,11 +55,6 @@ def realtime_factor(control_dt: float, decision_ms: float) -> float | None:
     return float(control_dt * 1e3 / decision_ms) if decision_ms > 0 else None
 
 
-def hover_target(robot: Robot) -> np.ndarray:
-    """The position the hover task holds: above the origin at the robot's hover height."""
-    return np.array([0.0, 0.0, robot.param("hover_height")])
-
-
 @dataclasses.dataclass(frozen=True)
 class Flight:
     """One flight of the true robot."""
@@ -89,7 +83,7 @@ def planning_hover_model(config: RunConfig, robot: Robot, model) -> HoverModel |
     if model is None:
         return HoverModel.from_linearization(hover_linearization(robot))
     return HoverModel.from_dynamics(
-        ModelDynamics(model, propagation="mean"), robot, hover_target(robot), config.model
+        ModelDynamics(model, propagation="mean"), robot, robot.hover_position, config.model
     )
 
 
@@ -105,7 +99,7 @@ def make_mpc(
     None), reading `observation_key`; `seed` replaces the planner's seed (default: the config's). The
     hover terminal cost and the offset-free correction join when the config asks for them."""
     variables = model.variables if model is not None else None
-    objective = make_objective(config.objective, robot, variables=variables, target=hover_target(robot))
+    objective = make_objective(config.objective, robot, variables=variables, target=robot.hover_position)
     hover = planning_hover_model(config, robot, model) if config.terminal_cost or config.lqr_guide else None
     if config.terminal_cost and hover is not None:
         objective = objective.with_terminal(terminal_matrix(robot, hover))
@@ -121,7 +115,7 @@ def make_mpc(
     )
     guide = None
     if config.lqr_guide and hover is not None:
-        lqr = LQRController(robot, hover, hover_target(robot))
+        lqr = LQRController(robot, hover, robot.hover_position)
         guide = functools.partial(lqr.plan, horizon=planner.config.horizon)
     return MPCController(
         robot, dynamics, planner, objective, observation_key=observation_key, device=device, guide=guide
@@ -163,12 +157,12 @@ def train_flight_policy(
         data=data,
         task=config.task,
         objective=make_objective(
-            config.objective, robot, variables=model.variables, target=hover_target(robot)
+            config.objective, robot, variables=model.variables, target=robot.hover_position
         ),
         expert=expert,
         mpc_horizon=flight_planner.horizon,
         observation=config.obs,
-        target=hover_target(robot),
+        target=robot.hover_position,
         options=dict(config.policy_options),
         seed=config.seed,
         log=log,
@@ -177,7 +171,7 @@ def train_flight_policy(
 
 def _lqr_builder(config, robot, model, device, data, log) -> Controller:
     """The LQR on MuJoCo's linearisation at hover (`model` None: the oracle) or on the fitted lstsq model."""
-    target = hover_target(robot)
+    target = robot.hover_position
     if model is None:
         hover = HoverModel.from_linearization(hover_linearization(robot))
     else:
@@ -191,7 +185,7 @@ def _lqr_builder(config, robot, model, device, data, log) -> Controller:
 def _pid_builder(config, robot, model, device, data, log) -> Controller:
     """The PID hover controller of eqs. (7)-(9) (`--model oracle`: it needs no model), on the robot's
     sensors of the 12-state."""
-    return PIDController(robot, target=hover_target(robot), observation_key="estimate")
+    return PIDController(robot, target=robot.hover_position, observation_key="estimate")
 
 
 FlightBuilder = Callable[..., Controller]  # (config, robot, model, device, data, log) -> Controller

@@ -35,7 +35,7 @@ from mjlearn.errors import EnvironmentIOError, MjlearnError
 from mjlearn.evaluation import episode_open_loop, flight_plots
 from mjlearn.experiments.collect import STOPPED_BY_MEMORY, CollectConfig, CollectSummary, collect
 from mjlearn.experiments.config import RunConfig
-from mjlearn.experiments.flight import Flight, fly, hover_target
+from mjlearn.experiments.flight import Flight, fly
 from mjlearn.experiments.seeds import RunSeeds, run_seeds
 from mjlearn.models import make_model
 from mjlearn.models.train_log import require_tensorboard, tensorboard_logging
@@ -261,7 +261,7 @@ def _late_outputs(config: RunConfig, robot: Robot, model, flight, out_dir: Path,
 
         steps["flight.mp4"] = lambda path: write_video(path, flight.frames, fps=config.fps)
     steps["flight.png"] = lambda path: flight_plots.plot_flight(
-        path, robot, states, actions, hover_target(robot), title
+        path, robot, states, actions, robot.hover_position, title
     )
     if model is not None:
         steps["prediction.png"] = lambda path: _plot_prediction(path, robot, model, flight.dataset, title)

@@ -103,6 +103,21 @@ class Robot:
         return scale
 
     @functools.cached_property
+    def hover_position(self) -> np.ndarray:
+        """(3,) the point the hover task holds: above the origin at the robot's hover height. Read-only."""
+        position = np.array([0.0, 0.0, self.param("hover_height")])
+        position.flags.writeable = False
+        return position
+
+    @functools.cached_property
+    def hover_state(self) -> np.ndarray:
+        """(12,) the 12-state at the hover point, level and at rest (held by `hover_thrust`). Read-only."""
+        state = np.zeros(12)
+        state[:3] = self.hover_position
+        state.flags.writeable = False
+        return state
+
+    @functools.cached_property
     def digest(self) -> str:
         """The MJCF digest of the compiled model (mjlearn.robots.digest): what models and datasets record."""
         return mjcf_digest(self.model())

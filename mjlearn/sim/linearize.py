@@ -6,6 +6,12 @@ held (zero-order hold), A_c = A^n and B_c = sum_k A^k B. At hover (level attitud
 tangent maps to the 12-state without rotation: body velocity = world velocity and the ZYX Euler-angle
 changes = the rotation vector, so the map is a permutation. The result predicts x_{t+1} - x_hover,
 and `delta_form` gives the change delta-x = (A_c - I) dx + B_c du that `lstsq` learns.
+
+Integrators. The finite differences support Euler, implicit and implicitfast, not RK4
+("mjd_transitionFD: RK4 integrator is not supported"; Menagerie's cf2 flies RK4): a robot on RK4 is
+linearised on a copy of its model on the Euler integrator, at the same physics step. At hover both
+integrate the same linear ODE, and a physics step's Jacobians agree to O(h^2) of its rates (h the
+physics step; `Linearization.integrator` says which one the Jacobians are of).
 """
 
 from __future__ import annotations
@@ -27,9 +33,10 @@ class Linearization:
     """x_{t+1} - x* = A (x_t - x*) + B (u_t - u*) over one control step, at hover x*, u*."""
 
     A: np.ndarray  # (12, 12) state Jacobian over one control step
-    B: np.ndarray  # (12, 4) action Jacobian over one control step
+    B: np.ndarray  # (12, nu) action Jacobian over one control step
     state: np.ndarray  # (12,) the hover state x*
-    action: np.ndarray  # (4,) the hover thrusts u*
+    action: np.ndarray  # (nu,) the hover thrusts u*
+    integrator: str = "EULER"  # MuJoCo's integrator the Jacobians are of (RK4 is linearised on Euler)
 
     def delta_form(self) -> tuple[np.ndarray, np.ndarray]:
         """(A - I, B): the Jacobians of the change x_{t+1} - x_t, as `lstsq` fits them."""
@@ -38,7 +45,9 @@ class Linearization:
 
 def hover_linearization(robot: Robot, eps: float = 1e-6) -> Linearization:
     """Centred finite-difference linearisation of one control step at hover (see module docstring)."""
-    model = robot.model()
+    model = robot.model()  # a fresh copy: its integrator may be changed
+    if model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
+        model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER  # the module docstring's "Integrators"
     data = mujoco.MjData(model)
     height = robot.param("hover_height")
     data.qpos[0:7] = (0.0, 0.0, height, 1.0, 0.0, 0.0, 0.0)
@@ -63,6 +72,7 @@ def hover_linearization(robot: Robot, eps: float = 1e-6) -> Linearization:
         B=to_state @ b_control,
         state=state,
         action=robot.hover_thrust.copy(),
+        integrator=mujoco.mjtIntegrator(model.opt.integrator).name.removeprefix("mjINT_"),
     )
 
 

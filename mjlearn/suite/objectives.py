@@ -410,7 +410,7 @@ def hover_weights(robot: Robot) -> HoverWeights:
 
 def references_for(robot: Robot, target: Sequence[float] | None = None) -> dict[str, float]:
     """Offsets are from the target position (default: the robot's hover point) and from hover thrust."""
-    target = (0.0, 0.0, robot.param("hover_height")) if target is None else tuple(float(v) for v in target)
+    target = tuple(robot.hover_position) if target is None else tuple(float(v) for v in target)
     if len(target) != 3:
         raise ConfigError(f"target must be a 3-vector (x, y, z) in metres, got {target!r}")
     references = dict(zip(POSITION_NAMES, target))
