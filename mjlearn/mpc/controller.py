@@ -12,6 +12,10 @@ it, exactly as the training data's windows are built (mjlearn.data.history). On 
 through the robot's control latency (a model fitted with `action_delay`), each row holds the action
 that acted in its step (`TrajectoryDynamics.acting`), as that model's training rows do.
 
+On a tracking task the observation holds the reference's next points (`reference`, (H + 1, 3)): the
+objective follows them (`Objective.follow`) at each decision, so the planner costs each predicted
+step against where the reference will be then.
+
 A `guide` (observation -> (T, 4) thrusts, such as `LQRController.plan`) proposes one candidate per
 decision; the planner scores it among its own samples.
 """
@@ -29,7 +33,7 @@ from mjlearn.errors import ConfigError
 from mjlearn.mpc.dynamics.base import TrajectoryDynamics
 from mjlearn.mpc.planners import Planner
 from mjlearn.robots import Robot
-from mjlearn.sim.loop import observation_key
+from mjlearn.sim.loop import REFERENCE, observation_key
 from mjlearn.suite.objectives import Objective
 
 
@@ -86,9 +90,12 @@ class MPCController:
         self.device = torch.device(device)
         self.hover = np.asarray(robot.hover_thrust, dtype=np.float64)
         self.history = int(dynamics.history)
+        variables = tuple(objective.variables)
+        self._yaw = variables.index("yaw") if "yaw" in variables else None  # a target's heading frame
         self.reset()
 
     def reset(self) -> None:
+        self.objective.follow(None)  # until a tracking task's observation says otherwise
         self.planner.reset()
         self.dynamics.reset()
         self._last: tuple | None = None  # the last decision's (x, action, history window)
@@ -119,6 +126,10 @@ class MPCController:
         if self._last is not None:  # adaptive dynamics (an offset estimate) hear the transition
             last_x, last_action, last_window = self._last
             self.dynamics.observe_transition(last_x, last_action, x, last_window)
+        reference = observation.get(REFERENCE)
+        if reference is not None:  # a tracking task: cost each step against where the reference will be
+            yaw = float(x[self._yaw]) if self._yaw is not None else 0.0
+            self.objective.follow(reference, self.robot.control_dt, yaw)
         window = self.window()
         dynamics = self.dynamics.with_history(window)
         guide = None if self.guide is None else torch.from_numpy(self.guide(x))

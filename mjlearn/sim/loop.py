@@ -15,9 +15,10 @@ rate. Each observation carries the actions already decided but not yet applied (
 A controller sees only what the robot's sensors give (`controller_view`): the sensors' reading
 (`measured`: the observer's, by default the robot file's own full-state sensors), the 12-state as the
 robot's sensors give it (`estimate`: `measured` itself when the observer reads the 12-state, else
-the `estimator`'s reading) and its own pending actions. The true state (`state`) joins them on an
-ideal robot, whose sensors are exact; the simulator's truth (`physics`, `physics_params`, the raw
-true IMU) reaches only a controller that says it needs it (`privileged = True`: the oracle MPC).
+the `estimator`'s reading), its own pending actions and a tracking task's command (`reference`).
+The true state (`state`) joins them on an ideal robot, whose sensors are exact; the simulator's
+truth (`physics`, `physics_params`, the raw true IMU) reaches only a controller that says it needs
+it (`privileged = True`: the oracle MPC).
 Callbacks (recorders, video, metrics: the lab's instruments) see the whole observation.
 """
 
@@ -73,7 +74,8 @@ class Controller(Protocol):
     def act(self, observation: Mapping[str, np.ndarray]) -> np.ndarray: ...
 
 
-SENSED = ("measured", "estimate", "pending_actions")  # what any controller may read
+REFERENCE = "reference"  # a tracking task's command: (H + 1, 3) world positions now and next
+SENSED = ("measured", "estimate", "pending_actions", REFERENCE)  # what any controller may read
 IDEAL_SENSED = (*SENSED, "state")  # on an ideal robot, whose sensors read the true state exactly
 
 

@@ -22,11 +22,14 @@ from mjlearn.errors import ActionError
 from mjlearn.robots import Robot
 from mjlearn.robots import state as state_lib
 from mjlearn.robots.variation import NOMINAL, PhysicsDraw, Variation, draw_physics, randomises
+from mjlearn.suite.disturbances import DisturbanceConfig, Disturbances
+from mjlearn.suite.references import DEFAULT_REFERENCE, Reference, make_reference
 
 TASKS: dict[str, Callable[..., base.Task]] = {}
 TERMINATIONS = ("physics_divergence", "tilt", "left_box")  # end reasons, in order of precedence
 FULL_STATE = mj.mjtState.mjSTATE_FULLPHYSICS  # what the "physics" observation holds (mj_getState)
 PRIVILEGED_OBSERVATIONS = ("physics", "physics_params")  # the simulator's truth for the oracle: no sensor
+REFERENCE_POINTS = 30  # H: a tracking task observes its reference now and at the next H control steps
 
 
 def register_task(name: str):
@@ -124,7 +127,7 @@ class FlyerTask(base.Task):
 
     def action_spec(self, physics: Physics) -> specs.BoundedArray:
         return specs.BoundedArray(
-            shape=(4,),
+            shape=(self.robot.nu,),
             dtype=np.float64,
             minimum=self.robot.ctrl_low,
             maximum=self.robot.ctrl_high,
@@ -175,7 +178,7 @@ class FlyerTask(base.Task):
 
     def before_step(self, action, physics: Physics) -> None:
         """Refuse malformed actions before MuJoCo sees them; clip out-of-range ones and count them."""
-        action = check_action(action)
+        action = check_action(action, self.robot.nu)
         clipped = self.robot.clip(action)
         if np.any(clipped != action):
             self.clipped_actions += 1
@@ -231,11 +234,92 @@ class FlyOut(FlyerTask):
         return float(outward * height) * self._upright(physics)
 
 
-def check_action(action) -> np.ndarray:
-    """`action` as a (4,) float array; raises ActionError for another shape or a value not finite."""
+@register_task("track")
+class Track(Hover):
+    """Follow a named reference (mjlearn.suite.references) around the hover target, starting at its
+    start point: reward 1 within a robot length of the reference's current point, decaying outside.
+
+    The observation gains `reference`, the (H + 1, 3) world positions the reference holds now and at
+    the next H control steps (a command, which any controller may read), and `reference_offset`, the
+    same minus the robot's true position (the relative view, ground truth as `state` is). Robots
+    without yaw authority track position alone (no task holds yaw).
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        reference: str = DEFAULT_REFERENCE,
+        size: float | None = None,
+        period: float | None = None,
+        points: int = REFERENCE_POINTS,
+        **kwargs,
+    ):
+        """Raises ConfigError for a reference that leaves the flight box (see `make_reference`)."""
+        super().__init__(robot, **kwargs)
+        self.reference: Reference = make_reference(reference, robot, size, period, center=self.target)
+        self.points = int(points)
+
+    def initial_state(self) -> np.ndarray:
+        """The hover task's draw around the reference's start point."""
+        x0 = super().initial_state()
+        x0[state_lib.POSITION] += self.reference.position(0.0) - self.target
+        return x0
+
+    def horizon_points(self, time: float) -> np.ndarray:
+        """(H + 1, 3) the reference now (`time`, s into the episode) and at the next H control steps."""
+        return self.reference.points(time, self.points + 1, self.robot.control_dt)
+
+    def get_observation(self, physics: Physics) -> collections.OrderedDict:
+        obs = super().get_observation(physics)
+        obs["reference"] = self.horizon_points(physics.data.time)
+        obs["reference_offset"] = obs["reference"] - physics.position()
+        return obs
+
+    def get_reward(self, physics: Physics) -> float:
+        scale = self.robot.param("length_scale")
+        distance = np.linalg.norm(physics.position() - self.reference.position(physics.data.time))
+        near = rewards.tolerance(distance, bounds=(0.0, scale), margin=10 * scale, sigmoid="gaussian")
+        return float(near) * self._upright(physics)
+
+
+@register_task("disturb")
+class Disturb(Hover):
+    """Hover under wind with gusts, a push at a random time and a payload added mid-flight
+    (mjlearn.suite.disturbances); the reward is the hover task's. Options: `wind` (mean speed along
+    +x, m/s) and any DisturbanceConfig field."""
+
+    def __init__(self, robot: Robot, wind: float | None = None, disturbance: dict | None = None, **kwargs):
+        super().__init__(robot, **kwargs)
+        self.disturbances = Disturbances(
+            DisturbanceConfig.for_robot(robot, wind, **(disturbance or {})), robot
+        )
+        self.applied_force = np.zeros(3)  # N, world: the last control step's disturbance force
+
+    def initialize_episode(self, physics: Physics) -> None:
+        """The hover start, then this episode's push drawn from the task's seed (after x0 and physics)."""
+        self.disturbances.restore(physics.model.ptr)  # the payload off before the physics draw
+        super().initialize_episode(physics)
+        model = physics.model.ptr
+        body = model.body(self.robot.body).id
+        bodies = np.flatnonzero(model.body_rootid == body)
+        self.disturbances.start(self.random, model, body, bodies)
+        physics.data.xfrc_applied[:] = 0.0
+        self.applied_force = np.zeros(3)
+
+    def before_step(self, action, physics: Physics) -> None:
+        super().before_step(action, physics)
+        dt = self.robot.control_dt
+        self.applied_force = self.disturbances.apply(
+            self.random, physics.model.ptr, physics.data.ptr, float(physics.data.time), dt
+        )
+
+
+def check_action(action, size: int) -> np.ndarray:
+    """`action` as a (size,) float array (one thrust per actuator); raises ActionError for another
+    shape or a value not finite."""
     action = np.asarray(action, dtype=float)
-    if action.shape != (4,):
-        raise ActionError(f"action must have shape (4,) (one thrust per actuator), got {action.shape}")
+    if action.shape != (size,):
+        raise ActionError(f"action must have shape ({size},) (one thrust per actuator), got {action.shape}")
     if not np.all(np.isfinite(action)):
         raise ActionError(f"action must be finite, got {action.tolist()}")
     return action

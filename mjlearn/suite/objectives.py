@@ -9,6 +9,11 @@ in float64 from absolute states, so positions are measured from the target witho
 problems (the Ionocraft moves ~1e-5 m per control step); planners pass states as offsets from the
 current state x0 instead (`relative_cost`), and then (x0 - reference) is taken once in float64 and the
 float32 offsets ride on it.
+
+An objective may follow a time-varying position target (`follow`): an (H + 1, 3) array of the world
+positions the reference holds now and at the next H control steps, which the MPC controller sets
+before each plan from the observation's `reference`; predicted step t (1..T) is then measured from
+row t (the last row held beyond H), and the hover references are the special case of no target.
 """
 
 from __future__ import annotations
@@ -27,8 +32,17 @@ from mjlearn.robots.state import ANGLE_NAMES, STATE_NAMES, wrap_angle
 
 Sense = Literal["min", "max"]
 FlyOutVariant = Literal["a", "b", "c"]
-ACTION_NAMES = ("u1", "u2", "u3", "u4")  # the thrusts, in actuator order; offsets are taken from hover
+
+
+def action_names(n: int) -> tuple[str, ...]:
+    """The action columns of an objective on a robot with `n` actuators: u1 .. un, in actuator order
+    (offsets are taken from hover)."""
+    return tuple(f"u{i}" for i in range(1, n + 1))
+
+
+ACTION_NAMES = action_names(4)  # a four-actuator robot's
 POSITION_NAMES = ("x", "y", "z")
+VELOCITY_NAMES = ("vx", "vy", "vz")
 _INVERSE_EPS = 1e-9  # keeps an inverse norm finite at zero offset
 
 
@@ -55,7 +69,7 @@ class Term:
 
 
 class Objective:
-    """A sum of terms over the horizon: callable (states (N,T,d), actions (N,T,4)) -> cost (N,)."""
+    """A sum of terms over the horizon: callable (states (N,T,d), actions (N,T,nu)) -> cost (N,)."""
 
     def __init__(
         self,
@@ -64,8 +78,10 @@ class Objective:
         references: Mapping[str, float] | None = None,
         name: str = "custom",
         terminal: np.ndarray | None = None,
+        actions: Sequence[str] = ACTION_NAMES,
     ):
         """`references`: value each variable's offset is taken from (default 0; see `references_for`).
+        `actions`: the action columns' names, one per actuator (`action_names`).
 
         `terminal`: (d, d) symmetric matrix P adding e_T' P e_T for the last predicted step's state
         offsets e_T, with the x-y offsets in the heading frame (rotated by -yaw) when x, y and yaw are
@@ -75,12 +91,13 @@ class Objective:
         self.terms = tuple(t for t in terms if t.weight > 0)
         self.variables = tuple(variables)
         self.name = name
-        columns = self.variables + ACTION_NAMES
+        self.actions = tuple(actions)
+        columns = self.variables + self.actions
         missing = sorted({n for t in self.terms for n in t.names if n not in columns})
         if missing:
             raise ConfigError(
                 f"objective {name!r} uses variables {missing} that the observation set lacks: "
-                f"expected names among {list(self.variables)} or the actions {list(ACTION_NAMES)}"
+                f"expected names among {list(self.variables)} or the actions {list(self.actions)}"
             )
         references = dict(references or {})
         self._reference = torch.tensor([float(references.get(n, 0.0)) for n in columns], dtype=torch.float64)
@@ -109,6 +126,51 @@ class Objective:
         self.terminal = None if terminal is None else self._check_terminal(terminal)
         heading = all(n in self.variables for n in ("x", "y", "yaw"))
         self._heading = [self.variables.index(n) for n in ("x", "y", "yaw")] if heading else None
+        followed = POSITION_NAMES + VELOCITY_NAMES
+        self._followed = [(i, followed.index(n)) for i, n in enumerate(columns) if n in followed]
+        self.target: np.ndarray | None = None  # (H + 1, 3) a time-varying position target (`follow`)
+        self._target_rows: np.ndarray | None = None  # (H + 1, 6) its positions and body velocities
+
+    def follow(self, points: np.ndarray | None, step_s: float | None = None, yaw: float = 0.0) -> None:
+        """Measure positions from a time-varying target from now on: (H + 1, 3) world positions now and
+        at the next H control steps (None: the fixed references again). With `step_s` (the points'
+        spacing, s) velocities are measured from the target's too (central differences, into the body
+        frame of a robot at `yaw`): a robot on the reference moves with it. Raises ConfigError for
+        another shape or values not finite."""
+        if points is None:
+            self.target = self._target_rows = None
+            return
+        points = np.asarray(points, dtype=np.float64)
+        if points.ndim != 2 or points.shape[1] != 3 or len(points) < 2 or not np.all(np.isfinite(points)):
+            raise ConfigError(
+                f"objective {self.name!r}: a target must be a finite (H + 1, 3) array of positions with "
+                f"H >= 1, got shape {points.shape}"
+            )
+        velocity = np.zeros_like(points)
+        if step_s is not None:
+            check_positive("the target's step", step_s)
+            c, s = math.cos(yaw), math.sin(yaw)
+            world = np.gradient(points, step_s, axis=0)
+            velocity = np.stack(
+                [c * world[:, 0] + s * world[:, 1], c * world[:, 1] - s * world[:, 0], world[:, 2]], -1
+            )
+        self.target, self._target_rows = points, np.concatenate([points, velocity], axis=1)
+
+    def _shift(self, first: int, horizon: int) -> np.ndarray | None:
+        """(horizon, d + 4) what the target adds to the fixed references at steps first.., or None."""
+        if self._target_rows is None or not self._followed:
+            return None
+        rows = self._target_rows[np.minimum(np.arange(first, first + horizon), len(self.target) - 1)]
+        shift = np.zeros((horizon, len(self._reference)))
+        for column, axis in self._followed:
+            shift[:, column] = rows[:, axis] - self._reference[column].item()
+        return shift
+
+    def _reference_rows(self, first: int, horizon: int, device) -> torch.Tensor:
+        """(d + 4,) the fixed references, or (horizon, d + 4) with the target's positions."""
+        reference = self._reference.to(device)
+        shift = self._shift(first, horizon)
+        return reference if shift is None else reference + torch.from_numpy(shift).to(device)
 
     def _check_terminal(self, matrix) -> torch.Tensor:
         matrix = np.asarray(matrix, dtype=np.float64)
@@ -124,14 +186,18 @@ class Objective:
 
     def with_terminal(self, matrix: np.ndarray) -> Objective:
         """This objective plus the terminal cost e_T' `matrix` e_T (see __init__)."""
-        return Objective(self.terms, self.variables, self._references, self.name, terminal=matrix)
+        return Objective(
+            self.terms, self.variables, self._references, self.name, terminal=matrix, actions=self.actions
+        )
 
-    def terminal_cost(self, states: torch.Tensor) -> torch.Tensor:
-        """(N,) the terminal cost of each candidate's last predicted state (zeros without one)."""
+    def terminal_cost(self, states: torch.Tensor, step: int | None = None) -> torch.Tensor:
+        """(N,) the terminal cost of each candidate's last predicted state (zeros without one), which is
+        predicted step `step` (default: the states' length) when following a target."""
         last = states[:, -1:]
         if self.terminal is None:
             return torch.zeros(last.shape[0], dtype=torch.float64, device=last.device)
-        offsets = self.offsets(last, torch.zeros(*last.shape[:2], 4, dtype=last.dtype, device=last.device))
+        zeros = torch.zeros(*last.shape[:2], len(self.actions), dtype=last.dtype, device=last.device)
+        offsets = self.offsets(last, zeros, first=states.shape[1] if step is None else step)
         error = offsets[:, 0, : len(self.variables)]
         if self._heading is not None:
             x, y, yaw = self._heading
@@ -143,19 +209,20 @@ class Objective:
     def __repr__(self) -> str:
         return f"Objective({self.name!r}, terms={list(self.terms)})"
 
-    def offsets(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """(N, T, d + 4) float64 offsets of every state and action column from its reference."""
+    def offsets(self, states: torch.Tensor, actions: torch.Tensor, first: int = 1) -> torch.Tensor:
+        """(N, T, d + nu) float64 offsets of every state and action column from its reference; the
+        states are predicted steps first.. (1: the state after the first action)."""
         values = torch.cat([states.to(torch.float64), actions.to(torch.float64)], dim=-1)
-        return self._wrapped(values.sub_(self._reference.to(values.device)))
+        return self._wrapped(values.sub_(self._reference_rows(first, values.shape[-2], values.device)))
 
     def relative_offsets(
         self, origin: torch.Tensor | float, offsets: torch.Tensor, actions: torch.Tensor
     ) -> torch.Tensor:
         """`offsets` but for states given as `origin` (d,) plus (N, T, d) offsets, in the offsets' dtype."""
-        reference = self._reference.to(offsets.device)
+        reference = self._reference_rows(1, offsets.shape[-2], offsets.device)
         d = len(self.variables)
         origin = torch.as_tensor(origin, dtype=torch.float64, device=offsets.device)
-        start = torch.cat([origin - reference[:d], -reference[d:]])  # float64: (x0 - target) is exact
+        start = torch.cat([origin - reference[..., :d], -reference[..., d:]], -1)  # float64: exact
         values = torch.cat([offsets, actions.to(offsets.dtype)], dim=-1)
         return self._wrapped(values.add_(start.to(offsets.dtype)))
 
@@ -188,7 +255,7 @@ class Objective:
         if self.terminal is None:
             return cost
         last = torch.as_tensor(origin, dtype=torch.float64, device=offsets.device) + offsets[:, -1:].double()
-        terminal = self.terminal_cost(last)
+        terminal = self.terminal_cost(last, step=offsets.shape[1])
         return cost + (terminal.view(-1, particles).mean(dim=1) if particles > 1 else terminal)
 
     def _relative_steps(
@@ -207,8 +274,9 @@ class Objective:
         # and two products over them, which float32 holds to its own precision however small e is
         weights = self._repeated("quadratic", 0, d, horizon, offsets)
         steps = _steps_by_rows(offsets)  # (T d, R): one view for both products
-        twice = torch.tensor([2.0 * v for v in start], dtype=offsets.dtype, device=offsets.device)
-        linear = torch.mul(weights.view(horizon, d), twice)
+        twice = torch.tensor(start, dtype=torch.float64).mul_(2.0).to(offsets.device, offsets.dtype)
+        linear = torch.mul(weights.view(horizon, d), twice)  # twice: (d,), or (T, d) with a target
+        start = start[0] if isinstance(start[0], list) else start  # the angles' start: the same each step
         state = linear.view(-1) @ steps
         state += weights @ steps.square()
         at_angles = [start[i] for i in self._angle_list]
@@ -224,17 +292,20 @@ class Objective:
             state = state.view(-1, particles).mean(dim=1)
         if actions.stride(1) == 0:  # one action held over the horizon (Algorithm 1): cost it once
             # (a pass over the stride-0 horizon is ~7x slower than over contiguous actions)
-            moves = torch.sub(actions[:, 0], self._repeated("reference", d, d + 4, 1, actions)).square_()
-            effort = horizon * (moves @ self._repeated("quadratic", d, d + 4, 1, moves))
+            end = d + len(self.actions)
+            moves = torch.sub(actions[:, 0], self._repeated("reference", d, end, 1, actions)).square_()
+            effort = horizon * (moves @ self._repeated("quadratic", d, end, 1, moves))
         else:
-            hover = self._repeated("reference", d, d + 4, horizon, actions).view(horizon, 4)
+            end = d + len(self.actions)
+            hover = self._repeated("reference", d, end, horizon, actions).view(horizon, -1)
             moves = torch.sub(actions, hover).square_()
-            effort = _over_horizon(moves, self._repeated("quadratic", d, d + 4, horizon, moves))
+            effort = _over_horizon(moves, self._repeated("quadratic", d, end, horizon, moves))
         return effort.double().add_(state).add_(still)
 
-    def _start(self, origin: torch.Tensor | float, horizon: int) -> tuple[list[float], float]:
+    def _start(self, origin: torch.Tensor | float, horizon: int) -> tuple[list, float]:
         """s = x0 - reference over the state columns (angles wrapped) and T sum w s^2, the cost of staying
-        at x0: float64, as Python floats (a dozen numbers, cheaper in Python than in a dozen torch calls)."""
+        at x0: float64, as Python floats (a dozen numbers, cheaper in Python than in a dozen torch calls);
+        with a target, s per predicted step (T lists) and the sum over them."""
         d = len(self.variables)
         x0 = origin.tolist() if isinstance(origin, torch.Tensor) else np.asarray(origin, dtype=float).tolist()
         x0 = x0 if isinstance(x0, list) else [x0] * d  # a scalar origin: every column's
@@ -245,7 +316,11 @@ class Objective:
         start = [x - r for x, r in zip(x0, self._state_reference)]
         for i in self._angle_list:
             start[i] = wrap_angle(start[i])
-        return start, horizon * sum(w * v * v for w, v in zip(self._state_weights, start))
+        shift = self._shift(1, horizon)
+        if shift is None:
+            return start, horizon * sum(w * v * v for w, v in zip(self._state_weights, start))
+        steps = np.asarray(start) - shift[:, :d]  # s_t = x0 - target_t on the position columns
+        return steps.tolist(), float(np.sum(np.square(steps) @ np.asarray(self._state_weights)))
 
     def _repeated(
         self,
@@ -264,14 +339,14 @@ class Objective:
         return self._tiled[key]
 
     def _check(self, states: torch.Tensor, actions: torch.Tensor) -> None:
-        if states.shape[-1] != len(self.variables) or actions.shape[-1] != len(ACTION_NAMES):
+        if states.shape[-1] != len(self.variables) or actions.shape[-1] != len(self.actions):
             raise ConfigError(
                 f"objective {self.name!r} expects states (N, T, {len(self.variables)}) and actions "
-                f"(N, T, 4), got {tuple(states.shape)} and {tuple(actions.shape)}"
+                f"(N, T, {len(self.actions)}), got {tuple(states.shape)} and {tuple(actions.shape)}"
             )
 
     def _cost(self, offsets: torch.Tensor) -> torch.Tensor:
-        """(N, T) cost of each step from the (N, T, d + 4) offsets from the references."""
+        """(N, T) cost of each step from the (N, T, d + nu) offsets from the references."""
         cost = offsets.square() @ self._quadratic.to(offsets.device, offsets.dtype)
         for term, index in zip(self._others, self._index):
             part = offsets[..., index.to(offsets.device)]
@@ -305,7 +380,11 @@ class Objective:
 
     @classmethod
     def from_spec(
-        cls, spec: str, variables: Sequence[str], references: Mapping[str, float] | None = None
+        cls,
+        spec: str,
+        variables: Sequence[str],
+        references: Mapping[str, float] | None = None,
+        actions: Sequence[str] = ACTION_NAMES,
     ) -> Objective:
         """From a spec string: terms "sense:names[:weight[:norm[:power]]]" joined by commas.
 
@@ -330,7 +409,7 @@ class Objective:
             terms.append(Term(fields[0], tuple(fields[1].split("+")), *numbers))
         if not terms:
             raise ConfigError(f"objective spec {spec!r} holds no terms")
-        return cls(terms, variables, references, name=spec)
+        return cls(terms, variables, references, name=spec, actions=actions)
 
 
 def _leaving(offsets: torch.Tensor, start_reach: float) -> torch.Tensor | None:
@@ -414,8 +493,13 @@ def references_for(robot: Robot, target: Sequence[float] | None = None) -> dict[
     if len(target) != 3:
         raise ConfigError(f"target must be a 3-vector (x, y, z) in metres, got {target!r}")
     references = dict(zip(POSITION_NAMES, target))
-    references.update(zip(ACTION_NAMES, (float(u) for u in robot.hover_thrust)))
+    references.update(zip(action_names(robot.nu), (float(u) for u in robot.hover_thrust), strict=True))
     return references
+
+
+def _is_action(name: str) -> bool:
+    """Whether `name` is an action column (u1, u2, ...: `action_names`)."""
+    return name[:1] == "u" and name[1:].isdigit() and name[1:2] != "0"
 
 
 def _controllable_angles(robot: Robot) -> tuple[str, ...]:
@@ -424,7 +508,7 @@ def _controllable_angles(robot: Robot) -> tuple[str, ...]:
 
 def _observed(names: Iterable[str], variables: Sequence[str], weight: float) -> list[Term]:
     """A min term on those of `names` that are observed (or actions); none if none are."""
-    names = tuple(n for n in names if n in variables or n in ACTION_NAMES)
+    names = tuple(n for n in names if n in variables or _is_action(n))
     return [Term("min", names, weight)] if names and weight > 0 else []
 
 
@@ -435,7 +519,7 @@ def _stabilising_terms(robot: Robot, weights: HoverWeights, variables: Sequence[
         *_observed(("vx", "vy", "vz"), variables, weights.velocity),
         *_observed(("wx", "wy"), variables, weights.rate),
         *_observed(("wz",), variables, weights.yaw_rate),
-        *_observed(ACTION_NAMES, variables, weights.effort),
+        *_observed(action_names(robot.nu), variables, weights.effort),
     ]
 
 
@@ -446,7 +530,7 @@ def _hover(robot: Robot, variables: Sequence[str], target=None, **weights: float
     """
     chosen = HoverWeights(**{**hover_weights(robot).__dict__, **weights})
     terms = [*_observed(POSITION_NAMES, variables, 1.0), *_stabilising_terms(robot, chosen, variables)]
-    return Objective(terms, variables, references_for(robot, target), name="hover")
+    return Objective(terms, variables, references_for(robot, target), "hover", actions=action_names(robot.nu))
 
 
 def _paper(robot: Robot, variables: Sequence[str], target=None, angle: float = 1.0) -> Objective:
@@ -455,7 +539,7 @@ def _paper(robot: Robot, variables: Sequence[str], target=None, angle: float = 1
         *_observed(POSITION_NAMES, variables, 1.0),
         *_observed(_controllable_angles(robot), variables, angle),
     ]
-    return Objective(terms, variables, references_for(robot, target), name="paper")
+    return Objective(terms, variables, references_for(robot, target), "paper", actions=action_names(robot.nu))
 
 
 def _fly_out(
@@ -488,10 +572,17 @@ def _fly_out(
     }[variant]
     terms.append(Term("min", ("z",), height))
     terms += _stabilising_terms(robot, hover_weights(robot), variables)
-    return Objective(terms, variables, references_for(robot, target), name=f"fly-out-{variant}{norm}")
+    name = f"fly-out-{variant}{norm}"
+    return Objective(terms, variables, references_for(robot, target), name, actions=action_names(robot.nu))
 
 
-OBJECTIVES: dict[str, Callable[..., Objective]] = {"hover": _hover, "paper": _paper, "fly-out": _fly_out}
+# the track and disturb tasks are costed as hover: a tracking target joins at run time (Objective.follow)
+HOVER_COSTED = ("hover", "track", "disturb")
+OBJECTIVES: dict[str, Callable[..., Objective]] = {
+    **{name: _hover for name in HOVER_COSTED},
+    "paper": _paper,
+    "fly-out": _fly_out,
+}
 
 
 def register_objective(name: str, factory: Callable[..., Objective]) -> None:
@@ -506,7 +597,7 @@ def make_objective(
     a name holding ':' is read as a spec string."""
     variables = STATE_NAMES if variables is None else tuple(variables)
     if ":" in name:
-        return Objective.from_spec(name, variables, references_for(robot, target))
+        return Objective.from_spec(name, variables, references_for(robot, target), action_names(robot.nu))
     if name not in OBJECTIVES:
         raise UnknownNameError("objective", name, OBJECTIVES)
     try:
