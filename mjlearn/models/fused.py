@@ -231,6 +231,8 @@ class FusedRollout:
         come out, block e's row i at i E + e. `offset` (d,): a constant added to every step's change
         (offset-free MPC's disturbance estimate), folded into the last layer's bias. `destinations`
         (R,): for E blocks, the result's row that each input row's prediction goes to (None: the same).
+        Per block (lockstep flights, mjlearn.mpc.lockstep: block e is episode e's candidates through its
+        own model): `x0` (E, d), `offset` (E, d) and `window` (E, K, d + 4), one of each per block.
         The result is a new tensor, laid out step-major (a (T, d, R) tensor's view) for one block and
         for E blocks whose rows interleave (`shared`, or `destinations` i E + e), candidate-major for
         other E blocks.
@@ -251,15 +253,19 @@ class FusedRollout:
         b.actions.copy_(b.columns(actions, shared))
         if net.history:
             self._fill_window(b, x0, window, shared)
-        theta0 = x0.index_select(0, net.angles)
-        at = torch.cat([x0.new_ones(1), x0, torch.cos(theta0), torch.sin(theta0)])
-        b.moving.copy_((net.moving @ at).view(b.moving.shape))  # the first layer's columns for this x0
+        theta0 = x0.index_select(-1, net.angles)
+        at = torch.cat([x0.new_ones(*x0.shape[:-1], 1), x0, torch.cos(theta0), torch.sin(theta0)], dim=-1)
+        if x0.dim() == 1:
+            moving = net.moving @ at
+        else:  # an x0 per block: each block's columns from its own
+            moving = torch.bmm(net.moving.view(blocks, -1, at.shape[-1]), at.unsqueeze(-1))
+        b.moving.copy_(moving.view(b.moving.shape))  # the first layer's columns for this x0
         bias = net.last[..., :, -1]
         if offset is None:
             b.bias.copy_(bias)
         else:
             offset = offset.to(bias.dtype)
-            torch.add(bias, torch.cat([offset, offset @ net.select]), out=b.bias)
+            torch.add(bias, torch.cat([offset, offset @ net.select], dim=-1), out=b.bias)
         for tile in b.tiles:  # each through the whole horizon, its activations kept in cache
             layers, scratch = tile.layers, tile.scratch
             product, accumulate, hidden, last = layers.product, layers.accumulate, layers.hidden, layers.last
@@ -299,12 +305,13 @@ class FusedRollout:
             if b.past_trig is not None:
                 b.past_trig.zero_()
             return
-        # one (K, d + 4) window for every row (broadcast over the rows), or one per row
-        past = window[..., None] if window.dim() == 2 else b.columns(window, shared)
-        b.past_offsets.copy_(past[..., :d, :] - x0[:, None])
+        # one (K, d + 4) window for every row (broadcast over the rows), or one per row; with an x0 per
+        # block, one (E, K, d + 4) window per block
+        past = window[..., None] if window.dim() == x0.dim() + 1 else b.columns(window, shared)
+        b.past_offsets.copy_(past[..., :d, :] - x0[..., None, :, None])
         b.past_actions.copy_(past[..., d:, :])
         if b.past_trig is not None:
-            e = past[..., net.angles, :] - x0[net.angles, None]
+            e = past[..., net.angles, :] - x0.index_select(-1, net.angles)[..., None, :, None]
             b.past_trig.copy_(torch.cat([torch.sin(e / 2).square(), torch.sin(e)], dim=-2))
 
 

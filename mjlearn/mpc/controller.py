@@ -31,7 +31,7 @@ import torch
 
 from mjlearn.errors import ConfigError
 from mjlearn.mpc.dynamics.base import TrajectoryDynamics
-from mjlearn.mpc.planners import Planner
+from mjlearn.mpc.planners import Plan, Planner
 from mjlearn.robots import Robot
 from mjlearn.sim.loop import REFERENCE, observation_key
 from mjlearn.suite.objectives import Objective
@@ -115,6 +115,24 @@ class MPCController:
 
     def act(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
         start = time.perf_counter()
+        x, window, guide = self.prepare(observation)
+        with torch.inference_mode():
+            plan = self.planner.plan(
+                self.dynamics.with_history(window),
+                self.objective,
+                torch.from_numpy(x).to(self.device),
+                guide,
+            )
+        return self.finish(plan, x, window, start)
+
+    def prepare(
+        self, observation: Mapping[str, np.ndarray]
+    ) -> tuple[np.ndarray, torch.Tensor | None, torch.Tensor | None]:
+        """What a decision plans from: (x, the history window, the guide's plan), the dynamics having
+        seen the observation and the last transition (`act` = prepare, plan, `finish`; lockstep flights,
+        mjlearn.mpc.lockstep, plan K controllers' decisions in one call between the two).
+
+        Raises ConfigError for an observation of the wrong shape."""
         key = self.key or observation_key(observation, "measured")
         x = np.asarray(observation[key], dtype=np.float64)
         if x.shape != (len(self.dynamics.variables),):
@@ -130,11 +148,12 @@ class MPCController:
         if reference is not None:  # a tracking task: cost each step against where the reference will be
             yaw = float(x[self._yaw]) if self._yaw is not None else 0.0
             self.objective.follow(reference, self.robot.control_dt, yaw)
-        window = self.window()
-        dynamics = self.dynamics.with_history(window)
         guide = None if self.guide is None else torch.from_numpy(self.guide(x))
-        with torch.inference_mode():
-            plan = self.planner.plan(dynamics, self.objective, torch.from_numpy(x).to(self.device), guide)
+        return x, self.window(), guide
+
+    def finish(self, plan: Plan, x: np.ndarray, window: torch.Tensor | None, start: float) -> np.ndarray:
+        """The action of `plan` (hover when it has no finite cost), remembered with x and the window for
+        the next decision; its latency counted from `start` (perf_counter seconds)."""
         if plan.finite:
             action = self.robot.clip(plan.actions[0].cpu().numpy())
             self.predicted.append(plan.states.cpu().numpy())

@@ -256,98 +256,161 @@ def run_episode(
     `control_latency`; `compute_delay` delays each action by the whole control periods its decision
     took (wall time of `controller.act`). Raises ConfigError when the episode length is unknown.
     """
-    physics, task = env.physics, env.task
-    robot = getattr(task, "robot", None)
-    observer, estimator, reads_state = _sensors(robot, observer, estimator)
-    sensed = sensed_keys(controller, robot)  # what the controller may read, once an episode
-    control_dt = env.control_timestep()
-    n_sub = int(round(control_dt / physics.timestep()))
-    latency = robot_latency(env) if latency is None else latency
-    if seconds is None:
-        seconds = getattr(env, "time_limit", None)
-        if seconds is None:
-            raise ConfigError("run_episode needs `seconds` for an environment without a public time_limit")
-    limit = seconds / control_dt
-    max_steps = int(round(limit)) if np.isfinite(limit) else np.iinfo(np.int64).max
+    episode = Episode(
+        env,
+        controller,
+        callbacks,
+        seconds=seconds,
+        observer=observer,
+        observer_seed=observer_seed,
+        latency=latency,
+        compute_delay=compute_delay,
+        estimator=estimator,
+    )
+    episode.start()
+    while not episode.done:
+        started = time.perf_counter()
+        action = controller.act(episode.view())
+        episode.step(action, time.perf_counter() - started)
+    return episode.record()
 
-    def observe(obs, step: int) -> Mapping[str, np.ndarray]:
+
+class Episode:
+    """One episode stepped a control step at a time: `start`, then `step` with each decision on `view`
+    until `done`, then `record`. `run_episode` flies one; lockstep flights (mjlearn.sim.lockstep) step
+    several side by side, their decisions made together. The arguments are run_episode's."""
+
+    def __init__(
+        self,
+        env: control.Environment,
+        controller: Controller,
+        callbacks: Sequence[BaseCallback] = (),
+        *,
+        seconds: float | None = None,
+        observer: Observer | None = None,
+        observer_seed: int | None = None,
+        latency: int | None = None,
+        compute_delay: bool = False,
+        estimator: Observer | None = None,
+    ):
+        """Raises ConfigError when the episode length is unknown."""
+        self.env, self.controller, self.callbacks = env, controller, tuple(callbacks)
+        self.physics, self.task = env.physics, env.task
+        self.robot = getattr(self.task, "robot", None)
+        self.observer, self.estimator, self._reads_state = _sensors(self.robot, observer, estimator)
+        self.observer_seed, self.compute_delay = observer_seed, compute_delay
+        self.sensed = sensed_keys(controller, self.robot)  # what the controller may read, once an episode
+        self.control_dt = env.control_timestep()
+        self.n_sub = int(round(self.control_dt / self.physics.timestep()))
+        self.latency = robot_latency(env) if latency is None else latency
+        if seconds is None:
+            seconds = getattr(env, "time_limit", None)
+            if seconds is None:
+                raise ConfigError(
+                    "run_episode needs `seconds` for an environment without a public time_limit"
+                )
+        limit = seconds / self.control_dt
+        self.max_steps = int(round(limit)) if np.isfinite(limit) else np.iinfo(np.int64).max
+
+    def _observe(self, obs, step: int) -> Mapping[str, np.ndarray]:
         """The observation before control step `step`, with the sensors' reading and pending actions."""
         obs = dict(obs)
-        if observer is not None:
-            obs["measured"] = observer(obs, physics.data.time)
-            if reads_state:
+        if self.observer is not None:
+            obs["measured"] = self.observer(obs, self.physics.data.time)
+            if self._reads_state:
                 obs["estimate"] = obs["measured"]
-        if estimator is not None:
-            obs["estimate"] = estimator(obs, physics.data.time)
-        obs["pending_actions"] = pipeline.pending(step)
+        if self.estimator is not None:
+            obs["estimate"] = self.estimator(obs, self.physics.data.time)
+        obs["pending_actions"] = self.pipeline.pending(step)
         return obs
 
-    timestep = env.reset()
-    pipeline = ActionPipeline(latency, physics.data.ctrl)  # until the first decision lands: hover
-    steps, total_reward, reason, message, late = 0, 0.0, "time_limit", "", 0
-    if observer is not None:
-        observer.reset(observer_seed)
-    if estimator is not None:
-        estimator.reset(estimator_seed(observer_seed))
-    controller.reset()
-    observation = observe(timestep.observation, 0)
-    for cb in callbacks:
-        cb.on_episode_start(env, observation)
-    per_physics = [cb for cb in callbacks if getattr(cb, "wants_physics_steps", False)]  # read after start
+    def start(self) -> None:
+        """Reset the task, the sensors and the controller; the callbacks see the first observation."""
+        timestep = self.env.reset()
+        self.pipeline = ActionPipeline(self.latency, self.physics.data.ctrl)  # until a decision lands: hover
+        self.steps, self.total_reward, self.reason, self.message, self.late = 0, 0.0, "time_limit", "", 0
+        if self.observer is not None:
+            self.observer.reset(self.observer_seed)
+        if self.estimator is not None:
+            self.estimator.reset(estimator_seed(self.observer_seed))
+        self.controller.reset()
+        self.observation = self._observe(timestep.observation, 0)
+        for cb in self.callbacks:
+            cb.on_episode_start(self.env, self.observation)
+        self.per_physics = [cb for cb in self.callbacks if getattr(cb, "wants_physics_steps", False)]
+        self.done = self.steps >= self.max_steps
 
-    while steps < max_steps:
-        started = time.perf_counter()
-        action = controller.act(controller_view(observation, sensed, robot))
-        delay = math.floor((time.perf_counter() - started) / control_dt) if compute_delay else 0
-        late += delay > 0
-        applied = pipeline.push(steps, action, delay) if latency or compute_delay else action
-        try:
-            task.before_step(applied, physics)
-        except ActionError as error:
-            if np.shape(applied) != (4,):
-                raise
-            reason, message = "invalid_action", str(error)
-            break
-        try:
-            if per_physics:
-                for _ in range(n_sub):
-                    physics.step()
-                    for cb in per_physics:
-                        cb.after_physics_step(physics)
-            else:
-                physics.step(n_sub)
-        except control.PhysicsError as error:
-            reason, message = "physics_divergence", str(error)
-            break
+    def view(self) -> Mapping[str, np.ndarray]:
+        """What the controller may read of the current observation (`controller_view`)."""
+        return controller_view(self.observation, self.sensed, self.robot)
+
+    def step(self, action, decision_s: float = 0.0) -> None:
+        """Apply the decision `action` (which took `decision_s` seconds of wall time) through the
+        latency, step physics over one control step, call the callbacks; `done` once the episode ends."""
+        delay = math.floor(decision_s / self.control_dt) if self.compute_delay else 0
+        self.late += delay > 0
+        applied = (
+            self.pipeline.push(self.steps, action, delay) if self.latency or self.compute_delay else action
+        )
+        if not self._physics_step(applied):
+            self.done = True
+            return
+        task, physics = self.task, self.physics
         task.after_step(physics)
         reward = task.get_reward(physics)
-        next_observation = observe(task.get_observation(physics), steps + 1)
-        total_reward += reward
+        next_observation = self._observe(task.get_observation(physics), self.steps + 1)
+        self.total_reward += reward
         transition = Transition(
-            observation,
+            self.observation,
             np.asarray(action, float),
             next_observation,
             reward,
-            steps,
+            self.steps,
             np.asarray(applied, float),
         )
-        for cb in callbacks:
+        for cb in self.callbacks:
             cb.after_control_step(transition)
-        steps += 1
-        observation = next_observation
+        self.steps += 1
+        self.observation = next_observation
         if task.get_termination(physics) is not None:
-            reason = task.end_reason or "terminated"
-            break
+            self.reason = task.end_reason or "terminated"
+            self.done = True
+        self.done = self.done or self.steps >= self.max_steps
 
-    record = EpisodeRecord(
-        steps=steps,
-        seconds=steps * control_dt,
-        end_reason=reason,
-        clipped_actions=getattr(task, "clipped_actions", 0),
-        total_reward=total_reward,
-        message=message,
-        late_actions=int(late),
-    )
-    for cb in callbacks:
-        cb.on_episode_end(record)
-    return record
+    def _physics_step(self, applied) -> bool:
+        """The task's action and the control step's physics steps; False when the episode ended there
+        (an invalid action, a physics divergence)."""
+        try:
+            self.task.before_step(applied, self.physics)
+        except ActionError as error:
+            if np.shape(applied) != (self.robot.nu,):
+                raise
+            self.reason, self.message = "invalid_action", str(error)
+            return False
+        try:
+            if self.per_physics:
+                for _ in range(self.n_sub):
+                    self.physics.step()
+                    for cb in self.per_physics:
+                        cb.after_physics_step(self.physics)
+            else:
+                self.physics.step(self.n_sub)
+        except control.PhysicsError as error:
+            self.reason, self.message = "physics_divergence", str(error)
+            return False
+        return True
+
+    def record(self) -> EpisodeRecord:
+        """What happened; the callbacks see it (call once, when `done`)."""
+        record = EpisodeRecord(
+            steps=self.steps,
+            seconds=self.steps * self.control_dt,
+            end_reason=self.reason,
+            clipped_actions=getattr(self.task, "clipped_actions", 0),
+            total_reward=self.total_reward,
+            message=self.message,
+            late_actions=int(self.late),
+        )
+        for cb in self.callbacks:
+            cb.on_episode_end(record)
+        return record

@@ -47,6 +47,11 @@ class DelayedDynamics(TrajectoryDynamics):
         self._pending = pending
         self.dynamics.observe(observation)
 
+    @property
+    def pending(self) -> np.ndarray | None:
+        """(delay, 4) the actions that act before a candidate's first, as last observed (None before)."""
+        return self._pending
+
     def acting(self, decided: np.ndarray) -> np.ndarray:
         """The action that acts in this step (the oldest pending one), which the model's rows hold."""
         if self._pending is None:

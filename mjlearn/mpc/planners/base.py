@@ -20,7 +20,7 @@ import torch
 
 from mjlearn.core.budgets import check_sizes
 from mjlearn.errors import ConfigError, check_positive
-from mjlearn.mpc.dynamics.base import TrajectoryDynamics, absolute
+from mjlearn.mpc.dynamics.base import Prediction, TrajectoryDynamics, absolute
 from mjlearn.mpc.planners.noise import Gaussian
 from mjlearn.robots import Robot
 from mjlearn.suite.objectives import Objective
@@ -165,11 +165,16 @@ class Planner(ABC):
         if key not in self._white:
             self._white[key] = Gaussian(math.prod(key))
         white = self._white[key].draw(self.generator).view(key)  # torch.randn's numbers (planners.noise)
+        return white if len(shape) < 2 else self.correlated(white)
+
+    def correlated(self, white: torch.Tensor) -> torch.Tensor:
+        """White unit noise (..., T, 4) made AR(1) along its horizon with the configured correlation
+        (`white` itself when that is 0): `noise` does it to its draw, lockstep flights to K draws at once."""
         c = self.config.correlation
-        if len(shape) < 2 or c == 0.0:
+        if c == 0.0:
             return white
-        n, horizon = math.prod(shape[:-1]), shape[-1]
-        return torch.mm(white.view(n, horizon * 4), self._filter(horizon, c)).view(key)
+        horizon = white.shape[-2]
+        return torch.mm(white.reshape(-1, horizon * 4), self._filter(horizon, c)).view(white.shape)
 
     def _filter(self, horizon: int, c: float) -> torch.Tensor:
         """(4T, 4T) float32 matrix F with (w F)_t = c (w F)_{t-1} + sqrt(1 - c^2) w_t, (w F)_0 = w_0,
@@ -235,8 +240,13 @@ class Planner(ABC):
         self, dynamics: TrajectoryDynamics, objective: Objective, x0: torch.Tensor, actions: torch.Tensor
     ) -> tuple[torch.Tensor, CandidateStates]:
         """(N,) float64 costs (inf where not finite) and the (N, T, d) predicted states of the candidates."""
+        return self.costed(dynamics.trajectories(x0, actions), objective, actions)
+
+    def costed(
+        self, prediction: Prediction, objective: Objective, actions: torch.Tensor
+    ) -> tuple[torch.Tensor, CandidateStates]:
+        """`score` of candidates whose prediction is made (lockstep flights predict K flights' at once)."""
         self.candidates_scored += actions.shape[0]
-        prediction = dynamics.trajectories(x0, actions)
         particles, offsets = prediction.particles, prediction.offsets
         moves = actions.to(offsets.device)  # sampling stays on the CPU; a model may not
         cost = objective.relative_cost(prediction.origin, offsets, moves, particles)

@@ -44,6 +44,21 @@ class Gaussian:
         return self.out
 
 
+def draw_rows(generators: list[torch.Generator], n: int) -> torch.Tensor | None:
+    """(K, n) float32 normals, row k the next n of generator k as `Gaussian(n).draw` gives them, with
+    one transform for all K rows (lockstep flights: each flight's planner noise from its own stream);
+    None unless n is a multiple of 16 (a tail would need redrawing row by row: use Gaussian)."""
+    if n < 16 or n % 16:
+        return None
+    uniform = torch.empty(len(generators), n, dtype=torch.float64)
+    for row, generator in zip(uniform, generators):
+        torch.rand(n, generator=generator, dtype=torch.float64, out=row)
+    out = torch.empty(len(generators), n, dtype=torch.float32)
+    scratch = torch.empty(3, uniform.numel() // 16, 8, dtype=torch.float32)
+    _box_muller(*_halves(uniform.view(-1), out.view(-1)), *scratch)
+    return out
+
+
 def _halves(uniform: torch.Tensor, normal: torch.Tensor) -> tuple[torch.Tensor, ...]:
     """The (B, 8) halves of blocks of 16: the uniforms for r and theta, the normals r cos and r sin."""
     u, z = uniform.view(-1, 2, 8), normal.view(-1, 2, 8)
