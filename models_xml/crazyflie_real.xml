@@ -77,6 +77,28 @@
     <numeric name="inertia_range" data="-0.05 0.05"/>
     <numeric name="thrust_gain_range" data="-0.03 0.03"/>
     <numeric name="motor_tau_range" data="-0.1 0.1"/>
+    <!-- settings whose best value differs from the rule that derives it (mjlearn.robots.settings;
+      `mjlearn robots` lists every setting and its source). Measured on seeds 0-9 (docs/notebook/2026-12-14-tuning-seeds.md):
+      - MPPI with 10 steps and sigma 2 mN for every planner (random samples around the nominal hover thrust
+        rarely reach the steady offset that motors differing by a few percent need: oracle, seed 0, 2 s,
+        39.9 cm with random, 4.6 cm with MPPI); the MPC flight's N 100, no terminal cost and no LQR guide
+        (the settings measured, before those existed; the rules would give 583 samples over 12 steps).
+      - no invariant inputs: its yaw drifts 0.5-0.9 rad while exploring, and a network without yaw cannot
+        turn body velocities into x-y changes (MLP 0/5 -> 1/5, ensemble 0/5 -> 2/5, seeds 0-4).
+      - 8 rounds of model-based RL for the networks: no planner setting, network size or input set lifts
+        the MLP MPC above 3/10 seeds within 5 cm on the exploration data alone, its own flights do (rounds
+        0, 1, 3, 5, 8: 3, 4, 7, 8, 10 of 10 within 5 cm); least squares does better without them. -->
+    <text name="planner" data="mppi"/>
+    <numeric name="planner_horizon" data="10"/>
+    <numeric name="planner_sigma" data="0.002"/>
+    <numeric name="mpc_samples" data="100"/>
+    <numeric name="mpc_horizon" data="10"/>
+    <numeric name="mpc_sigma" data="0.002"/>
+    <numeric name="terminal_cost" data="0"/>
+    <numeric name="lqr_guide" data="0"/>
+    <numeric name="invariant_inputs" data="0"/>
+    <numeric name="iterations_mlp" data="8"/>
+    <numeric name="iterations_ensemble" data="8"/>
   </custom>
 
   <asset>

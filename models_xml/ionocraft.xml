@@ -28,6 +28,25 @@
     <numeric name="length_scale" data="0.01"/>
     <numeric name="episode_seconds" data="5.0"/>
     <numeric name="hover_bound" data="0.05"/>
+    <!-- settings whose best value differs from the rule that derives it (mjlearn.robots.settings;
+      `mjlearn robots` lists every setting and its source): Table I of Lambert et al. 2019, which the
+      docs' results were measured with. Exploration: 25 episodes of 100 steps (2500 transitions). Every
+      planner, the MPC flight's included: random shooting, N = 50, 20 steps (20 ms), sigma 25 uN, white
+      noise, no offset-free correction, terminal cost or LQR guide. The derived MPC flight (MPPI, 7 steps,
+      sigma 2.5 uN, the three on) held tuning seed 0 at 0.11 cm (0.43 cm with these) but took 15 ms per
+      decision of a 1 ms control period (2 ms with these): docs/robots-and-tasks.md, "Derived settings". -->
+    <numeric name="explore_transitions" data="2500"/>
+    <numeric name="planner_samples" data="50"/>
+    <numeric name="planner_horizon" data="20"/>
+    <numeric name="planner_sigma" data="2.5e-5"/>
+    <numeric name="planner_correlation" data="0"/>
+    <text name="mpc_planner" data="random"/>
+    <numeric name="mpc_samples" data="50"/>
+    <numeric name="mpc_horizon" data="20"/>
+    <numeric name="mpc_sigma" data="2.5e-5"/>
+    <numeric name="offset_free" data="0"/>
+    <numeric name="terminal_cost" data="0"/>
+    <numeric name="lqr_guide" data="0"/>
   </custom>
 
   <visual>

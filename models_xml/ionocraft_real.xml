@@ -68,6 +68,29 @@
     <numeric name="inertia_range" data="-0.05 0.05"/>
     <numeric name="thrust_gain_range" data="-0.03 0.03"/>
     <numeric name="motor_tau_range" data="-0.1 0.1"/>
+    <!-- settings whose best value differs from the rule that derives it (mjlearn.robots.settings;
+      `mjlearn robots` lists every setting and its source). Measured on seeds 0-9 (docs/notebook/2026-12-14-tuning-seeds.md):
+      - exploration in episodes of 10 steps (0.1 s each, as the ideal's 100 steps of 1 ms): the PID does not
+        hold x-y, and 100-step episodes of 10 ms drift out of the flight box; 1000 transitions (10 s): with
+        2.5 s no learned model holds any seed, with 5 s least squares tips over in 2 of 10.
+      - MPPI for every planner, 10 steps (100 ms), N = 50 (Table I's) and sigma 2.5 uN (one control step of
+        10 ms turns a 2.5 uN thrust difference into 0.2 rad/s of body rate); 15 steps let least squares
+        stray or tip in 3 of 10 seeds, 10 steps none (0.32-0.65 cm); no terminal cost and no LQR guide (the
+        settings measured, before those existed).
+      - the oracle integrates 1 ms steps (10 per control step, not 100: position error 0.13 mm over 150 ms
+        against the exact oracle, and 10x cheaper). -->
+    <numeric name="explore_steps" data="10"/>
+    <numeric name="explore_transitions" data="1000"/>
+    <text name="planner" data="mppi"/>
+    <numeric name="planner_samples" data="50"/>
+    <numeric name="planner_horizon" data="10"/>
+    <numeric name="planner_sigma" data="2.5e-6"/>
+    <numeric name="mpc_samples" data="50"/>
+    <numeric name="mpc_horizon" data="10"/>
+    <numeric name="mpc_sigma" data="2.5e-6"/>
+    <numeric name="terminal_cost" data="0"/>
+    <numeric name="lqr_guide" data="0"/>
+    <numeric name="oracle_physics_steps" data="10"/>
   </custom>
 
   <visual>

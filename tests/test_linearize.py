@@ -12,16 +12,22 @@ thrust -> vz 0.02 %, torques -> rates < 0.001 %. Tolerances sit above these with
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 from model_data import flight, one_torch_thread  # noqa: F401  (fixture)
 from rounding import sum_rounding
 
+from mjlearn import suite
+from mjlearn.controllers.lqr import HoverModel, LQRController
 from mjlearn.models import make_model
 from mjlearn.robots import load_robot
 from mjlearn.robots.state import STATE_NAMES
 from mjlearn.sim.linearize import dominant_couplings, expected_couplings, hover_linearization
+from mjlearn.sim.loop import run_episode
+from mjlearn.sim.recorder import Recorder
 
 # robot -> (data: episodes, steps, sigma), tolerance per coupling kind
 CASES = {
@@ -68,3 +74,55 @@ def test_lstsq_on_hover_data_agrees_with_mujoco_linearization(robot_name):
     errors = _relative(learned, dominant_couplings(*hover_linearization(robot).delta_form(), robot))
     for name, error in errors.items():
         assert error < tolerance[KIND[name]], (name, f"{error:.2%}", errors)
+
+
+def test_an_rk4_robot_is_linearised_on_euler_and_its_lqr_holds_hover():
+    """Menagerie's cf2 flies RK4, which mjd_transitionFD refuses: its copy on Euler gives the control
+    step's velocity and rate Jacobians of the RK4 steps it flies, and an LQR on them hovers it."""
+    path = Path(__file__).parent / "menagerie" / "cf2.xml"
+    robot = load_robot(path)
+    model = robot.model()
+    assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
+    lin = hover_linearization(robot)
+    assert lin.integrator == "EULER"
+    data = mujoco.MjData(model)
+    actuators = [model.actuator(name).id for name in robot.actuators]
+
+    def control_step(ctrl: np.ndarray) -> np.ndarray:  # (world velocity, body rates) after one RK4 step
+        mujoco.mj_resetData(model, data)
+        data.qpos[0:7] = (*lin.state[:3], 1.0, 0.0, 0.0, 0.0)
+        data.ctrl[actuators] = ctrl
+        for _ in range(robot.n_substeps):
+            mujoco.mj_step(model, data)
+        return data.qvel[0:6].copy()
+
+    steps = 1e-4 * (robot.ctrl_high - robot.ctrl_low)
+    rk4 = np.stack(
+        [
+            (
+                control_step(lin.action + np.eye(4)[i] * steps[i])
+                - control_step(lin.action - np.eye(4)[i] * steps[i])
+            )
+            / (2 * steps[i])
+            for i in range(4)
+        ],
+        axis=1,
+    )
+    # A command's direct effect (thrust on vz, a moment on its rate) is a constant acceleration over the
+    # step, which both integrators carry alike (measured 1e-6 relative); a chained one (a moment through
+    # the tilt it builds on vx, vy) is integrated twice more, where Euler is off by O(1 / substeps)
+    # (measured 1 %)
+    direct = [STATE_NAMES.index(n) for n in ("vz", "wx", "wy", "wz")]
+    chained = [STATE_NAMES.index(n) for n in ("vx", "vy")]
+    for rows, tolerance in ((direct, 1e-4), (chained, 1.0 / robot.n_substeps)):
+        velocity = [STATE_NAMES.index(n) for n in ("vx", "vy", "vz", "wx", "wy", "wz")]
+        measured = rk4[[velocity.index(r) for r in rows]]
+        error = np.abs(lin.B[rows] - measured).max(axis=1)
+        assert np.all(error <= tolerance * np.abs(measured).max(axis=1))
+    env = suite.load(str(path), "hover", task_kwargs={"random": 0}, environment_kwargs={"time_limit": 3.0})
+    recorder = Recorder()
+    record = run_episode(env, LQRController(robot, HoverModel.from_linearization(lin)), [recorder])
+    offsets = recorder.dataset().states[:, :3] - env.task.target
+    assert record.end_reason == "time_limit"
+    last_second = offsets[-round(1.0 / robot.control_dt) :]  # after the approach from its random start
+    assert np.sqrt(np.mean(np.sum(last_second**2, axis=1))) <= robot.size / 2

@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 import torch
-from rounding import sum_rounding
+from rounding import EPS, sum_rounding
 from toy_dynamics import HoverLinearModel
 
 from mjlearn import suite
@@ -61,8 +61,13 @@ def test_gains_from_mujocos_linearisation_put_every_designed_eigenvalue_inside_t
     assert radius < 1.0 and radius == pytest.approx(gain.spectral_radius, abs=1e-9)
     q, r = lqr_weights(robot)
     weights = hover_weights(robot)
-    assert q[0] == 1.0 and q[3] == weights.velocity and q[6] == weights.angle  # the hover cost's scaling
-    assert r[0] == pytest.approx((robot.param("length_scale") / robot.hover_thrust.mean()) ** 2)
+    # Bryson's rule at a 45-degree tilt limit is the hover cost's scaling (each a few roundings apart)
+    assert q[0] == 1.0
+    assert q[3] == pytest.approx(weights.velocity, rel=8 * EPS) and q[6] == pytest.approx(
+        weights.angle, rel=8 * EPS
+    )
+    headroom = np.minimum(robot.hover_thrust - robot.ctrl_low, robot.ctrl_high - robot.hover_thrust)
+    np.testing.assert_allclose(r, (robot.param("length_scale") / headroom) ** 2, rtol=8 * EPS)
 
 
 def test_the_ionocrafts_unactuated_yaw_mode_is_left_out_of_the_design():

@@ -3,13 +3,19 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 import numpy as np
 
 from mjlearn.robots import WRENCH_NAMES, Robot, available_robots, load_robot
 from mjlearn.robots.params import REALISM_KEYS
+from mjlearn.robots.settings import robot_settings
+from mjlearn.suite.objectives import hover_weights
 
-HELP = "list robots with their derived mass, hover thrust, timesteps and thrust-to-wrench mixer"
+HELP = (
+    "list robots with their derived mass, hover thrust, timesteps, thrust-to-wrench mixer and every "
+    "setting, derived or read from the file"
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -46,6 +52,23 @@ def describe(robot: Robot) -> list[str]:
         lines.append(f"  not in the file, scaled to its size ({robot.size * 100:.3g} cm) and mass:")
         lines += [f"    {name:<20} {' '.join(f'{v:.4g}' for v in robot.params[name])}" for name in scaled]
     lines += [f"  completed: {note}" for note in robot.notes]
+    return lines + settings_lines(robot)
+
+
+def settings_lines(robot: Robot) -> list[str]:
+    """Each derived setting (mjlearn.robots.settings) with its value and source, then the MPC's cost
+    weights (derived from the robot's length and hover thrust by objectives.hover_weights)."""
+    entries = robot_settings(robot).entries
+    width = max(len(s.name) for s in entries)
+    lines = ["  settings (derived from the compiled model, or read from the file's <custom>):"]
+    for entry in entries:
+        value = f"{entry.value:.4g}" if isinstance(entry.value, float) else str(entry.value).lower()
+        lines.append(f"    {entry.name:<{width}}  {value} {entry.unit}".rstrip() + f"  {entry.source}")
+    weights = hover_weights(robot)
+    cells = ", ".join(f"{f.name} {getattr(weights, f.name):.4g}" for f in dataclasses.fields(weights))
+    lines.append(
+        f"  MPC cost weights: {cells}  derived (objectives.hover_weights: length_scale, hover thrust)"
+    )
     return lines
 
 

@@ -9,7 +9,10 @@ torque about body x and K_roll = (1, 1, -1, -1) a pure torque about body y: the 
 roll names are swapped relative to the ZYX convention used here (roll about x). The K vectors are
 therefore derived from the robot's mixer (the thrust pattern that moves one wrench component alone),
 and tests check that they are eq. (9)'s up to scale. Default gains are derived from the compiled
-model's mass and inertia for chosen closed-loop frequencies, so any robot gets working gains.
+model's mass and inertia for closed-loop frequencies placed by the robot's derived settings
+(`mjlearn.robots.settings`: a fixed angle per control period, lowered where the actuator lag would
+cost too much phase), so doubling the inertia doubles the gains and leaves the loops' bandwidth
+where it was placed; any robot gets working gains.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import numpy as np
 
 from mjlearn.errors import ConfigError, check_positive
 from mjlearn.robots import Robot
+from mjlearn.robots.settings import DAMPING, robot_settings
 from mjlearn.robots.state import STATE_NAMES, wrap_angle
 from mjlearn.sim.loop import observation_key
 
@@ -42,9 +46,11 @@ class PIDGains:
 class PIDConfig:
     """Closed-loop design targets from which gains are derived; explicit gains override them."""
 
-    z_frequency: float = 0.04  # altitude loop natural frequency, in radians per control step
-    attitude_frequency: float = 0.15  # roll/pitch/yaw natural frequency, in radians per control step
-    damping: float = 0.9  # damping ratio of every loop
+    # altitude and roll/pitch/yaw natural frequencies in radians per control step; None: the robot's
+    # settings (pid_altitude_bandwidth, pid_attitude_bandwidth)
+    z_frequency: float | None = None
+    attitude_frequency: float | None = None
+    damping: float = DAMPING  # damping ratio of every loop
     integral_ratio: float = 0.1  # k_i / k_p, in multiples of the loop's natural frequency
     filter_per_step: float = 0.5  # N * T_s of the derivative filter
     yaw: bool = True  # hold yaw too, when the robot has yaw authority
@@ -56,7 +62,8 @@ class PIDConfig:
                 f"filter_per_step must lie in (0, 2) for a stable filter, got {self.filter_per_step}"
             )
         for name in ("z_frequency", "attitude_frequency", "damping"):
-            check_positive(name, getattr(self, name))
+            if getattr(self, name) is not None:
+                check_positive(name, getattr(self, name))
         check_positive("integral_ratio", self.integral_ratio, allow_zero=True)
 
 
@@ -76,12 +83,21 @@ def derived_gains(robot: Robot, config: PIDConfig) -> dict[str, PIDGains]:
     dt = robot.control_dt
     patterns = thrust_patterns(robot)
     inertia = {"roll": robot.inertia[0], "pitch": robot.inertia[1], "yaw": robot.inertia[2]}
+    settings = robot_settings(robot)
+    frequency = {
+        "z": settings["pid_altitude_bandwidth"] if config.z_frequency is None else config.z_frequency / dt,
+        "attitude": (
+            settings["pid_attitude_bandwidth"]
+            if config.attitude_frequency is None
+            else config.attitude_frequency / dt
+        ),
+    }
     gains = {}
     for axis in AXES:
         effect = robot.mixer[_WRENCH_ROW[axis]] @ patterns[axis]  # wrench per unit loop output
         if effect == 0.0:
             continue
-        omega = (config.z_frequency if axis == "z" else config.attitude_frequency) / dt
+        omega = float(frequency["z" if axis == "z" else "attitude"])  # rad/s
         plant = robot.mass if axis == "z" else inertia[axis]
         kp = plant * omega**2 / effect
         gains[axis] = PIDGains(
