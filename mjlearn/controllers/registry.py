@@ -25,6 +25,7 @@ from mjlearn.controllers.lqr import HoverModel, LQRController
 from mjlearn.controllers.pid import PIDController
 from mjlearn.controllers.policy import PolicyController
 from mjlearn.controllers.policy_file import load_policy
+from mjlearn.controllers.position_pid import PositionPIDController
 from mjlearn.errors import ConfigError, EnvironmentIOError, UnknownNameError
 from mjlearn.robots import Robot
 from mjlearn.sim.linearize import hover_linearization
@@ -34,6 +35,7 @@ ControllerFactory = Callable[[Robot, "np.ndarray | None", "float | None", int], 
 
 CONTROLLERS: dict[str, ControllerFactory] = {
     "pid": lambda robot, target, sigma, seed: PIDController(robot, target=target),
+    "position-pid": lambda robot, target, sigma, seed: PositionPIDController(robot, target=target),
     "random": lambda robot, target, sigma, seed: RandomController(robot, sigma, seed),
     "pid-noise": lambda robot, target, sigma, seed: PIDNoiseController(robot, sigma, seed, target=target),
     "uniform": lambda robot, target, sigma, seed: UniformController(robot, sigma, seed),

@@ -154,3 +154,28 @@ def make_reference(
     )
     reference.check_inside(robot.params["flight_box"])
     return reference
+
+
+def feedforward(points: np.ndarray, step_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(3,) position, velocity and acceleration of a reference now, from its (H + 1, 3) points spaced
+    `step_s` apart (an observation's `reference`): second-order one-sided differences (exact for a
+    quadratic), so a controller reads no future it is not given. Raises ConfigError for fewer than 4
+    points or points not finite."""
+    points = np.asarray(points, dtype=float)
+    if points.ndim != 2 or points.shape[1] != 3 or len(points) < 4 or not np.all(np.isfinite(points)):
+        raise ConfigError(f"a reference must be a finite (H + 1, 3) array with H >= 3, got {points.shape}")
+    p0, p1, p2, p3 = points[:4]
+    velocity = (-3.0 * p0 + 4.0 * p1 - p2) / (2.0 * step_s)
+    acceleration = (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) / step_s**2
+    return p0.copy(), velocity, acceleration
+
+
+def tilt_setpoints(acceleration: np.ndarray, yaw: float, gravity: float) -> tuple[float, float]:
+    """(roll, pitch), rad, that tilt the thrust to give a horizontal `acceleration` (world, m/s^2) at
+    heading `yaw` (ZYX angles: body z = (a_x, a_y, g) / |.|, exactly)."""
+    ax, ay, az = (float(v) for v in acceleration)
+    c, s = math.cos(yaw), math.sin(yaw)
+    forward, left, up = c * ax + s * ay, -s * ax + c * ay, gravity + az  # in the heading frame
+    pitch = math.atan2(forward, up)
+    roll = math.atan2(-left, math.hypot(forward, up))
+    return roll, pitch
