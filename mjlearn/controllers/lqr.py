@@ -15,11 +15,16 @@ unactuated yaw / yaw-rate pair, a double integrator at eigenvalue 1 that no gain
 not stabilisable and the Riccati equation has no solution. Those two states are left out of the
 design (their gains are zero); yaw still enters through the heading frame.
 
-Weights. Q is the hover objective's per-step state cost (`objectives.hover_weights`: position 1 per
-m^2, roll/pitch (and yaw) (2L)^2, velocity (4 sqrt(L/g))^2, rates, yaw rate), so the LQR and the MPC
-minimise the same state cost. R: a thrust offset of one hover thrust on one actuator costs like a
-position error of `effort_lengths` robot lengths L (the MPC's effort term, 0.1 L, is only a tiebreak
-among sampled candidates; as an LQR weight it makes gains that saturate the thrusters).
+Weights. Bryson's rule: each state's and input's weight is one over the square of its largest
+acceptable value, taken from the robot's derived settings (`mjlearn.robots.settings`: position the
+robot's length L, velocity sqrt(g L) / 4, roll and pitch (and yaw) the tilt limit x 2 / pi, rates 1.5
+per falling time 4 sqrt(L / g), yaw rate the tilt scale per second, each actuator's command its
+headroom min(u* - low, high - u*) from hover), normalised so a position error costs 1 per m^2: the
+hover objective's units, so the cost-to-go can serve as the MPC's terminal cost. For a tilt limit of 45
+degrees and a hover thrust at most half the range these are the hover objective's own state weights
+(`objectives.hover_weights`), so the LQR and the MPC minimise the same state cost there.
+`effort_lengths` scales the input weights (the MPC's effort term, 0.1 L, is only a tiebreak among
+sampled candidates; as an LQR weight it makes gains that saturate the thrusters).
 
 Steady state. A model that drifts at hover (lstsq's constant c evaluated there, or the offset-free
 estimate d of its one-step error) hovers at its own equilibrium: the cheapest state and thrust offsets
@@ -41,11 +46,11 @@ from mjlearn.errors import ConfigError, check_positive
 from mjlearn.mpc.dynamics.base import TrajectoryDynamics
 from mjlearn.mpc.dynamics.offset import OffsetEstimate
 from mjlearn.robots import Robot
+from mjlearn.robots.settings import robot_settings, thrust_headroom
 from mjlearn.robots.state import ANGLE_NAMES, STATE_NAMES, wrap_angle
 from mjlearn.sim.linearize import Linearization
 from mjlearn.sim.loop import REFERENCE, observation_key
 from mjlearn.suite.references import feedforward, tilt_setpoints
-from mjlearn.suite.objectives import hover_weights
 
 _POSITION = np.arange(3)
 _YAW, _YAW_RATE = STATE_NAMES.index("yaw"), STATE_NAMES.index("wz")
@@ -57,9 +62,7 @@ _FOLLOWED = np.arange(3, 8)  # velocity, roll and pitch: what a tracking referen
 class LQRConfig:
     """The LQR's effort weight and its optional offset-free correction."""
 
-    effort_lengths: float = (
-        1.0  # one hover thrust of offset on one actuator costs like this many robot lengths of position error
-    )
+    effort_lengths: float = 1.0  # an actuator's full headroom costs like this many lqr_position of error
     offset_window: int | None = (
         None  # None: plain LQR; k: hover at the model's equilibrium under its mean one-step error over the last k steps
     )
@@ -181,12 +184,15 @@ def design_states(robot: Robot) -> np.ndarray:
 
 
 def lqr_weights(robot: Robot, config: LQRConfig = LQRConfig()) -> tuple[np.ndarray, np.ndarray]:
-    """(q (12,), r (4,)): diagonal state and thrust weights (see the module docstring)."""
-    w = hover_weights(robot)
-    yaw = w.angle if robot.has_yaw_authority else 0.0
-    q = np.array([1.0, 1.0, 1.0, *[w.velocity] * 3, w.angle, w.angle, yaw, w.rate, w.rate, w.yaw_rate])
-    effort = (config.effort_lengths * robot.param("length_scale") / float(robot.hover_thrust.mean())) ** 2
-    return q, np.full(4, effort)
+    """(q (12,), r (4,)): Bryson's diagonal state and input weights (see the module docstring)."""
+    s = robot_settings(robot)
+    position = float(s["lqr_position"])
+    tilt, rate = float(s["lqr_tilt"]), float(s["lqr_rate"])
+    yaw, yaw_rate = (tilt, float(s["lqr_yaw_rate"])) if robot.has_yaw_authority else (np.inf, np.inf)
+    largest = [*[position] * 3, *[float(s["lqr_velocity"])] * 3, tilt, tilt, yaw, rate, rate, yaw_rate]
+    q = (position / np.array(largest)) ** 2
+    headroom = float(s["lqr_headroom"]) * thrust_headroom(robot)
+    return q, (config.effort_lengths * position / headroom) ** 2
 
 
 def lqr_gain(robot: Robot, model: HoverModel, config: LQRConfig = LQRConfig()) -> LQRGain:
