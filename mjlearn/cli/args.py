@@ -15,6 +15,7 @@ import os
 import sys
 from pathlib import Path
 
+from mjlearn.core.settings import declared
 from mjlearn.errors import ConfigError
 from mjlearn.errors import check_seed as _check_seed
 
@@ -92,10 +93,8 @@ def parse_options(pairs: list[str], flag: str) -> tuple[tuple[str, object], ...]
     return tuple(options)
 
 
-def add_option_flags(
-    parser: argparse.ArgumentParser, model: bool = True, planner: bool = True, policy: bool = False
-) -> None:
-    """--model-option and --planner-option (and --policy-option), repeatable."""
+def add_option_flags(parser: argparse.ArgumentParser, model: bool = True, planner: bool = True) -> None:
+    """--model-option and --planner-option, repeatable (the verbs without a RunConfig: train)."""
     if model:
         parser.add_argument(
             "--model-option",
@@ -112,57 +111,54 @@ def add_option_flags(
             metavar="KEY=VALUE",
             help="planner config field (repeatable)",
         )
-    if policy:
-        parser.add_argument(
-            "--policy-option",
-            action="append",
-            default=[],
-            metavar="KEY=VALUE",
-            help="policy network or training field, for --controller distill or bptt (repeatable)",
-        )
 
 
-def add_mpc_correction_flags(parser: argparse.ArgumentParser) -> None:
-    """--offset-free, --offset-window, --terminal-cost and --lqr-guide, as `run`, `compare` and `study` read them
-    into RunConfig (docs/mpc.md says what each default rests on)."""
-    parser.add_argument(
-        "--offset-free",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="plan on the model plus the mean of its recent one-step errors (default: on for the LQR "
-        "and the MPC of crazyflie, crazyflie_real and ionocraft_real, off for other MPC)",
-    )
-    parser.add_argument(
-        "--offset-window",
-        type=int,
-        default=None,
-        metavar="STEPS",
-        help="control steps that mean averages over (default: the robot's)",
-    )
-    parser.add_argument(
-        "--terminal-cost",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="hover MPC adds the LQR cost-to-go of its model's linearisation at the horizon's end "
-        "(default: on for the MPC of crazyflie, off otherwise)",
-    )
-    parser.add_argument(
-        "--lqr-guide",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="hover MPC scores the plan of an LQR on its model's linearisation among its samples "
-        "(default: on for the MPC of crazyflie, off otherwise)",
-    )
+def add_setting_flags(
+    parser: argparse.ArgumentParser,
+    config_class: type,
+    only: tuple[str, ...] | None = None,
+    exclude: tuple[str, ...] = (),
+    helps: dict[str, str] | None = None,
+    defaults: dict[str, object] | None = None,
+) -> None:
+    """One flag per declared setting of `config_class` (mjlearn.core.settings), in field order (`only`:
+    those fields, in that order), with a verb's own help text or default where `helps` / `defaults`
+    name the field: a bool is `--X/--no-X`, KEY=VALUE options repeat, a Literal gives choices."""
+    settings = declared(config_class)
+    for name in only or [n for n in settings if n not in exclude]:
+        item = settings[name]
+        flag = dict(help=(helps or {}).get(name, item.spec.help), metavar=item.spec.metavar)
+        flag["default"] = (defaults or {}).get(name, item.default)
+        if item.kind is bool:
+            flag["action"] = argparse.BooleanOptionalAction
+        elif item.kind is tuple:
+            flag.update(action="append", default=[])
+        else:
+            flag.update(type=item.kind if item.kind in (int, float) else None, choices=item.choices)
+        parser.add_argument(f"--{item.flag}", **{k: v for k, v in flag.items() if v is not None})
+
+
+def settings_from_args(
+    config_class: type, args: argparse.Namespace, only: tuple[str, ...] | None = None
+) -> dict[str, object]:
+    """The constructor keywords that the flags of `add_setting_flags` (the same `only`; default: every
+    setting with a flag in `args`) parsed: KEY=VALUE options parsed (ConfigError for a pair without
+    `=`), the rest as given. A flag's dest is its long name with underscores (`model_option`)."""
+    settings = declared(config_class)
+    values = {}
+    for name, item in settings.items():
+        dest = item.flag.replace("-", "_")
+        if (only is None and hasattr(args, dest)) or (only is not None and name in only):
+            value = getattr(args, dest)
+            values[name] = parse_options(value, f"--{item.flag}") if item.kind is tuple else value
+    return values
 
 
 def add_thread_flags(
-    parser: argparse.ArgumentParser,
-    torch_default: int | None = None,
-    sim_help: str | None = None,
-    deprecated_threads: str | None = None,
+    parser: argparse.ArgumentParser, torch_default: int | None = None, sim_help: str | None = None
 ) -> None:
-    """--torch-threads (when torch_default is given or None-able), --sim-threads (when sim_help), and the
-    deprecated --threads meaning `deprecated_threads` ("torch" or "sim")."""
+    """--torch-threads (when torch_default is given or None-able) and --sim-threads (when sim_help), for
+    the verbs without a RunConfig (whose flags are its settings)."""
     parser.add_argument(
         "--torch-threads",
         type=int,
@@ -172,9 +168,13 @@ def add_thread_flags(
     )
     if sim_help:
         parser.add_argument("--sim-threads", type=int, default=None, metavar="N", help=sim_help)
-    if deprecated_threads:
-        parser.add_argument("--threads", type=int, default=None, help=argparse.SUPPRESS)
-        parser.set_defaults(_threads_mean=deprecated_threads)
+
+
+def add_deprecated_threads(parser: argparse.ArgumentParser, meaning: str) -> None:
+    """The deprecated --threads, hidden, meaning --torch-threads or --sim-threads (`meaning`: "torch"
+    or "sim"), folded into it by resolve_threads."""
+    parser.add_argument("--threads", type=int, default=None, help=argparse.SUPPRESS)
+    parser.set_defaults(_threads_mean=meaning)
 
 
 def resolve_threads(args: argparse.Namespace, verb: str) -> None:
@@ -306,9 +306,10 @@ def _read_config_file(args: argparse.Namespace, parser: argparse.ArgumentParser,
                 f"unknown key {key!r} in config file {str(path)!r}: expected some of {', '.join(sorted(keys))}"
             )
         if action.dest in given:
+            first = given[action.dest]  # the flag as its first key spells it (--no-video, not --video)
+            flag = f"--{first.replace('_', '-')}" if action.option_strings else key
             raise ConfigError(
-                f"config file {str(path)!r} sets {action.option_strings[0] if action.option_strings else key} "
-                f"twice, as {given[action.dest]!r} and {key!r}: keep one"
+                f"config file {str(path)!r} sets {flag} twice, as {first!r} and {key!r}: keep one"
             )
         given[action.dest] = key
         converted = _convert(action, key, value, path)

@@ -7,17 +7,16 @@ import shlex
 import sys
 from pathlib import Path
 
+from mjlearn.cli import study as study_cli
 from mjlearn.cli.args import (
     add_grid_flags,
-    add_mpc_correction_flags,
-    add_option_flags,
-    add_thread_flags,
+    add_setting_flags,
     check_outputs,
     defaults,
     grid_options,
     names,
-    parse_options,
     resolve_threads,
+    settings_from_args,
 )
 from mjlearn.experiments.config import CompareConfig, RunConfig
 from mjlearn.experiments.protocol import DEFAULT_SEEDS, parse_seeds
@@ -26,6 +25,16 @@ HELP = (
     "compare models x planners on robots over seeds (a preset of study); writes table.md, results.json, "
     "compare.png, curves.png and index.html"
 )
+
+
+# The run settings compare exposes, each as `mjlearn run`'s flag, in these groups of --help
+_CORRECTIONS = ("offset_free", "offset_window", "terminal_cost", "lqr_guide")
+_FLIGHT = ("task", "seconds", "explore_episodes", "iterations")
+_OPTIONS = ("model_options", "planner_options", "policy_options")
+_THREADS = ("torch_threads", "sim_threads")
+_AFTER_GRID = ("video", "device")
+# compare's own: the task, model and policy options go to CompareConfig, the rest to its base run
+_NOT_BASE = ("task", "model_options", "policy_options")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -39,7 +48,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--planners", type=names, default=d.planners, help="comma-separated (default: shooting,cem)"
     )
-    add_mpc_correction_flags(parser)
+    add_setting_flags(parser, RunConfig, only=_CORRECTIONS)
     parser.add_argument(
         "--controllers",
         type=names,
@@ -53,21 +62,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="seeds per combination: report (1000-1019), tuning (0-9), a count N (0..N-1) or a list "
         "like 0,3,5-9 (default: %(default)s; docs/protocol.md)",
     )
-    parser.add_argument("--task", default=d.task)
-    parser.add_argument(
-        "--seconds", type=float, default=None, help="flight length (default: each robot's episode)"
-    )
-    parser.add_argument("--explore-episodes", type=int, default=None)
-    parser.add_argument(
-        "--iterations",
-        type=int,
-        default=None,
-        help="model-based RL rounds (default: each robot's, as for run)",
-    )
-    add_option_flags(parser, policy=True)
-    add_thread_flags(parser, torch_default=1, sim_help="MuJoCo threads per cell for the oracle (default: 1)")
+    add_setting_flags(parser, RunConfig, only=_FLIGHT + _OPTIONS + _THREADS, helps=study_cli.CELL_HELPS)
     add_grid_flags(parser)
-    parser.add_argument("--device", default="cpu", help="cpu, cuda or auto (models and MPC)")
+    add_setting_flags(
+        parser, RunConfig, only=_AFTER_GRID, helps=study_cli.CELL_HELPS, defaults={"video": False}
+    )
     parser.add_argument("--out", type=Path, default=Path("runs/compare"))
 
 
@@ -76,30 +75,20 @@ def main(args: argparse.Namespace) -> int:
 
     seeds = parse_seeds(args.seeds)
     resolve_threads(args, "compare")
-    base = RunConfig(
-        video=False,
-        seconds=args.seconds,
-        explore_episodes=args.explore_episodes,
-        iterations=args.iterations,
-        offset_free=args.offset_free,
-        offset_window=args.offset_window,
-        terminal_cost=args.terminal_cost,
-        lqr_guide=args.lqr_guide,
-        device=args.device,
-        torch_threads=args.torch_threads,
-        sim_threads=args.sim_threads,
-        planner_options=parse_options(args.planner_option, "--planner-option"),
+    settings = settings_from_args(
+        RunConfig, args, only=_CORRECTIONS + _FLIGHT + _OPTIONS + _THREADS + _AFTER_GRID
     )
+    base = RunConfig(**{k: v for k, v in settings.items() if k not in _NOT_BASE})
     config = CompareConfig(
         robots=args.robots,
         models=args.models,
         planners=args.planners,
         controllers=args.controllers,
-        policy_options=parse_options(args.policy_option, "--policy-option"),
+        policy_options=settings["policy_options"],
         seeds=len(seeds),
         task=args.task,
         base=base,
-        model_options=parse_options(args.model_option, "--model-option"),
+        model_options=settings["model_options"],
     )
     options = grid_options(args)
     check_outputs(args.out, *(Path(name) for name in OUTPUTS))  # every cell is checked in compare()

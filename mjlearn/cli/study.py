@@ -11,14 +11,27 @@ import time
 from pathlib import Path
 
 from mjlearn.cli import run as run_cli
-from mjlearn.cli.args import add_grid_flags, check_outputs, grid_options, parse_options, resolve_threads
+from mjlearn.cli.args import (
+    add_grid_flags,
+    add_setting_flags,
+    check_outputs,
+    grid_options,
+    parse_options,
+    resolve_threads,
+)
 from mjlearn.errors import EXIT_ENVIRONMENT
+from mjlearn.experiments.config import RunConfig
 from mjlearn.experiments.protocol import DEFAULT_SEEDS, parse_seeds
 
 HELP = (
     "vary any run settings (--vary FIELD=V1,V2,...) over seeds; writes results.json, table.md, "
     "curves.png, heatmap.png and index.html"
 )
+# The run settings whose help says what they mean for a grid's cells (study's and compare's)
+CELL_HELPS = {
+    "sim_threads": "MuJoCo threads of each cell's oracle rollouts (default: 1 per cell)",
+    "video": "film every cell's flight: flight.mp4 (default: off)",
+}
 
 
 class _Default:
@@ -47,14 +60,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "or a list like 0,3,5-9 (default: %(default)s; docs/protocol.md)",
     )
     first = len(parser._actions)
-    run_cli.add_config_arguments(parser)  # every `mjlearn run` flag: the fixed base of every cell
+    run_cli.add_config_arguments(parser, helps=CELL_HELPS)  # every `mjlearn run` flag: each cell's base
     for action in parser._actions[first:]:
         if not isinstance(action, argparse._AppendAction):
             action.default = _Default(action.default)
-        if action.dest == "sim_threads":  # a study's cells share the cores
-            action.help = "MuJoCo threads of each cell's oracle rollouts (default: 1 per cell)"
     parser.set_defaults(_run_flags=[a.dest for a in parser._actions[first:]])
-    parser.add_argument("--video", action="store_true", help="film every cell's flight (flight.mp4)")
+    add_setting_flags(parser, RunConfig, only=("video",), helps=CELL_HELPS, defaults={"video": False})
     add_grid_flags(parser)
     parser.add_argument(
         "--dry-run", action="store_true", help="list the cells and estimate the wall time; run none"
@@ -86,7 +97,6 @@ def study_from_args(args: argparse.Namespace):
     seeds = parse_seeds(str(args.seeds), args.seed if "seed" in given else None)
     resolve_threads(args, "study")
     args.threads = None
-    args.no_video = not args.video
     axes = tuple(parse_axis(text) for text in args.vary)
     # fixed model and policy options go to each model and policy of the study that has them
     options = parse_options(args.model_option, "--model-option")

@@ -7,7 +7,8 @@ from dataclasses import dataclass
 from typing import Literal, get_args
 
 import mjlearn
-from mjlearn.errors import ConfigError, UnknownNameError, check_positive, check_seed
+from mjlearn.core.settings import check_settings, setting
+from mjlearn.errors import ConfigError, UnknownNameError
 from mjlearn.experiments.run_budget import check_run
 from mjlearn.robots import Robot, load_robot
 
@@ -120,59 +121,117 @@ def stack_defaults(robot: Robot) -> dict[str, object]:
 
 @dataclass(frozen=True)
 class RunConfig:
-    """Everything `mjlearn run` does; None fields are resolved from the robot (see `resolve`)."""
+    """Everything `mjlearn run` does; None fields are resolved from the robot (see `resolve`).
 
-    robot: str = "ionocraft"  # robot name or MJCF path
-    task: str = "hover"  # task flown by the MPC: hover or fly-out
-    model: str = "mlp"  # dynamics model (lstsq, mlp, ensemble, structured, gp) or "oracle" (true physics)
-    planner: str | None = None  # MPC planner: shooting (Algorithm 1), random, cem, mppi; default: the
-    # robot's stack default (STACK_ROBOT_DEFAULTS), else DEFAULT_PLANNER
-    # plan on the model plus its mean one-step error; None: on for the LQR, and for MPC flights where
-    # the robot's stack default says so (the Crazyflie's)
-    offset_free: bool | None = None
-    offset_window: int | None = None  # that mean's window in control steps; None: the robot's default
-    # hover MPC adds the LQR cost-to-go of its model's linearisation at the horizon's end; None: where
-    # the robot's stack default says so (the Crazyflie's MPC)
-    terminal_cost: bool | None = None
-    # hover MPC scores the plan of an LQR on its model's linearisation among its samples; None: where
-    # the robot's stack default says so (the Crazyflie's MPC)
-    lqr_guide: bool | None = None
-    objective: str | None = None  # MPC cost; default: the task's own (hover or fly-out)
-    seed: int = 0  # seeds exploration, training, the flights' initial states and the planner
-    # (mjlearn.experiments.seeds: the episodes trained on and the flights reported never share a seed)
-    robot_seed: int | None = None  # the airframe: a randomising robot's physics (mass, inertia, motor
-    # gains and time constants), drawn once and flown in every episode of the run; None: the seed
-    seconds: float | None = None  # flight length; default: the robot's episode_seconds
-    explore_controller: str = "pid-noise"  # exploration controller: pid-noise, pid, random, uniform
-    explore_episodes: int | None = None  # exploration episodes; default: the robot's budget / steps
-    explore_steps: int | None = None  # control steps per exploration episode; default: the robot's stack
-    # default, else 100 (Table I)
-    sigma: float | None = None  # exploration noise sigma_u in newtons; default: the robot's
-    obs: str = "full"  # observation set the model learns on: full, imu, or comma-separated variables
-    noise: float | None = (
-        None  # sensor noise std per variable (own units), exploring and flying; None: the robot's
+    Each field is a setting (mjlearn.core.settings): its flag of `mjlearn run` (and of `study`, and
+    those `compare` shares), its TOML key and its bounds are generated from it, in this order.
+    """
+
+    robot: str = setting("ionocraft", "robot name or MJCF path (default: %(default)s)")
+    task: str = setting("hover", "hover or fly-out (default: %(default)s)")  # the task flown
+    # a dynamics model or "oracle" (true physics)
+    model: str = setting(
+        "mlp", "lstsq, mlp, ensemble, structured, gp, physics, residual or oracle (default: %(default)s)"
     )
-    # model-based RL rounds after the first flight (add the flight to the data, refit, fly again);
+    # None: the robot's stack default (STACK_ROBOT_DEFAULTS), else DEFAULT_PLANNER
+    planner: str | None = setting(
+        None,
+        "shooting, random, cem, mppi or icem (default: the robot's stack default: mppi for the MPC of "
+        "crazyflie and the realistic variants, random otherwise)",
+    )
+    controller: FlightController = setting(
+        "mpc",
+        "what flies: mpc; a policy trained on the model: distill (DAgger from the MPC) or bptt "
+        "(gradient through the model); lqr (--model oracle: MuJoCo's linearisation; --model lstsq: the "
+        "fit); pid (--model oracle) (default: %(default)s)",
+    )
+    # None fields of the MPC's corrections: the robot's stack default (docs/mpc.md says what each rests on)
+    offset_free: bool | None = setting(
+        None,
+        "plan on the model plus the mean of its recent one-step errors (default: on for the LQR "
+        "and the MPC of crazyflie, crazyflie_real and ionocraft_real, off for other MPC)",
+    )
+    offset_window: int | None = setting(
+        None, "control steps that mean averages over (default: the robot's)", metavar="STEPS", low=1
+    )
+    terminal_cost: bool | None = setting(
+        None,
+        "hover MPC adds the LQR cost-to-go of its model's linearisation at the horizon's end "
+        "(default: on for the MPC of crazyflie, off otherwise)",
+    )
+    lqr_guide: bool | None = setting(
+        None,
+        "hover MPC scores the plan of an LQR on its model's linearisation among its samples "
+        "(default: on for the MPC of crazyflie, off otherwise)",
+    )
+    objective: str | None = setting(None, "MPC cost (default: the task's)")
+    # seeds exploration, training, the flights' initial states and the planner
+    # (mjlearn.experiments.seeds: the episodes trained on and the flights reported never share a seed)
+    seed: int = setting(0, seed=True)
+    robot_seed: int | None = setting(
+        None,
+        "the airframe: a realistic variant's randomised physics, drawn once from this seed and "
+        "flown in every episode (default: --seed)",
+        seed=True,
+    )
+    seconds: float | None = setting(None, "flight length (default: the robot's episode)", above=0)
     # None: the robot's stack default for this model's MPC (crazyflie_real's networks), else 0
-    iterations: int | None = None
-    # evaluation flights from held-out starts, after the last fit: the run succeeds when all succeed
-    eval_episodes: int = 3
-    video: bool = True  # render flight.mp4
-    camera: str = "track"  # video camera
-    fps: int = 30  # video frames per second
-    width: int = 320  # video width in pixels
-    height: int = 240  # video height in pixels
-    device: str = "cpu"  # torch device for the model and MPC: cpu, cuda or auto
-    torch_threads: int = 1  # torch CPU threads: MPC is many tiny ops, and OpenMP threads only contend
-    sim_threads: int | None = None  # MuJoCo threads of the oracle's mujoco.rollout (None: all cores)
-    model_options: tuple[tuple[str, object], ...] = ()  # model config overrides: (("epochs", 50),)
-    planner_options: tuple[tuple[str, object], ...] = ()  # planner config overrides: (("samples", 500),)
-    compute_delay: bool = False  # the MPC's measured decision time delays its action by whole control steps
-    oracle_physics_steps: int | None = None  # oracle integration steps per control step; default: the
-    # robot's stack default, else its own physics steps (exact)
-    # what flies: mpc, a policy trained on the model (distill, bptt), lqr (oracle or lstsq), pid (oracle)
-    controller: FlightController = "mpc"
-    policy_options: tuple[tuple[str, object], ...] = ()  # policy network/training overrides: (("rounds", 6),)
+    iterations: int | None = setting(
+        None,
+        "model-based RL rounds: each flies a training flight from a new start and refits on it "
+        "(default: the robot's stack default: 8 for the MLP and ensemble MPC of crazyflie_real, 0 otherwise)",
+        low=0,
+    )
+    eval_episodes: int = setting(
+        3,
+        "evaluation flights from held-out starts; the run succeeds when all K do (default: %(default)s)",
+        metavar="K",
+        low=1,
+    )
+    explore_controller: str = setting("pid-noise", "pid-noise, pid, random or uniform")
+    explore_episodes: int | None = setting(None, "default: the robot's exploration budget", low=1)
+    explore_steps: int | None = setting(None, "default: the robot's stack default, else 100", low=1)
+    sigma: float | None = setting(None, "exploration noise (N); default: the robot's", low=0)
+    obs: str = setting("full", "observation set the model learns on: full, imu or variables")
+    noise: float | None = setting(
+        None,
+        "sensor noise std in exploration and flight, each variable in its units (default: the robot's: "
+        "0 for the ideal robots)",
+        low=0,
+    )
+    device: str = setting("cpu", "cpu, cuda or auto")  # torch device for the model and MPC
+    # MPC is many tiny ops, and OpenMP threads only contend
+    torch_threads: int = setting(1, "torch CPU threads (default: %(default)s)", metavar="N", low=1)
+    sim_threads: int | None = setting(
+        None, "MuJoCo threads of the oracle's rollouts (default: all cores)", metavar="N", low=1
+    )
+    oracle_physics_steps: int | None = setting(
+        None,
+        "oracle integration steps per control step (default: the robot's stack default, else exact)",
+        metavar="N",
+        low=1,
+    )
+    compute_delay: bool = setting(
+        False, "delay each MPC action by the whole control periods its decision took (off by default)"
+    )
+    camera: str = setting("track")  # video camera
+    fps: int = setting(30, low=1)  # video frames per second
+    width: int = setting(320, low=1)  # video width in pixels
+    height: int = setting(240, low=1)  # video height in pixels
+    # (("epochs", 50),): each resolved over STACK_MODEL_OPTIONS and the robot's
+    model_options: tuple[tuple[str, object], ...] = setting(
+        (), "model config field (repeatable)", flag="model-option", metavar="KEY=VALUE"
+    )
+    planner_options: tuple[tuple[str, object], ...] = setting(
+        (), "planner config field (repeatable)", flag="planner-option", metavar="KEY=VALUE"
+    )
+    policy_options: tuple[tuple[str, object], ...] = setting(
+        (),
+        "policy network or training field, for --controller distill or bptt (repeatable)",
+        flag="policy-option",
+        metavar="KEY=VALUE",
+    )
+    video: bool = setting(True, "film the flight: flight.mp4 (default: on)")
 
     def __post_init__(self) -> None:
         """Every name and value is checked here, before any work: an invalid RunConfig cannot exist.
@@ -180,32 +239,7 @@ class RunConfig:
         Raises UnknownNameError for an unknown robot, task, model, planner, objective, exploration
         controller, observation variable or camera, and ConfigError for a value out of range.
         """
-        check_seed(self.seed)
-        if self.robot_seed is not None:
-            check_seed(self.robot_seed, "robot_seed")
-        for name in ("iterations", "eval_episodes", "fps", "width", "height", "torch_threads"):
-            value = getattr(self, name)
-            lowest = 0 if name == "iterations" else 1
-            if name == "iterations" and value is None:
-                continue
-            if not isinstance(value, int) or isinstance(value, bool) or value < lowest:
-                raise ConfigError(f"{name} must be a whole number >= {lowest}, got {value!r}")
-        for name in (
-            "explore_steps",
-            "explore_episodes",
-            "sim_threads",
-            "oracle_physics_steps",
-            "offset_window",
-        ):
-            value = getattr(self, name)
-            if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 1):
-                raise ConfigError(f"{name} must be a whole number >= 1, got {value!r}")
-        if self.seconds is not None:
-            check_positive("seconds", self.seconds)
-        if self.sigma is not None:
-            check_positive("sigma", self.sigma, allow_zero=True)
-        if self.noise is not None:
-            check_positive("noise", self.noise, allow_zero=True)
+        check_settings(self)
         self._check_names(load_robot(self.robot))
         check_run(self)  # sizes in range; a resolved run's data, fit, planner and policy within memory
 
