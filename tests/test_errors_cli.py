@@ -131,7 +131,7 @@ def _broken_robots(folder: Path) -> dict[str, tuple[Path, str]]:
         ),
         "three_actuators": (
             re.sub(r'\s*<motor name="thrust_4"[^>]*/>', "", re.sub(r' ctrl="[^"]*"', "", good)),
-            "expected four thrust actuators attached to sites",
+            "or on its edge",
         ),
         "rotors_on_the_axis": (  # (a file without an IMU is completed, not refused: robots.complete)
             re.sub(r'(<site name="rotor_\d") pos="[^"]*"', r'\1 pos="0 0 0"', good),

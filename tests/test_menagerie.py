@@ -153,7 +153,8 @@ def broken(tmp_path: Path, source: Path, old: str, new: str) -> Path:
     ("source", "old", "new", "message"),
     [
         (X2, "<freejoint/>", "", "free joint"),
-        (X2, '<motor class="x2" name="thrust4" site="thrust4" gear="0 0 1 0 0 -.0201"/>', "", "four"),
+        # three rotors: the one left beside the others idles at hover, with no authority to spare
+        (X2, '<motor class="x2" name="thrust4" site="thrust4" gear="0 0 1 0 0 -.0201"/>', "", "on its edge"),
         # every rotor on the centre line: thrust, and nothing to roll or pitch with
         (
             X2,

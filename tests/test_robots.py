@@ -136,7 +136,7 @@ def test_a_file_lacking_imu_parts_is_completed_and_says_so(tmp_path, breakage: d
     [
         ({"joint": ""}, "free joint"),
         ({"joint": '<joint name="slide" type="slide"/>'}, "free joint"),
-        ({"n_rotors": 3}, "four thrust actuators"),
+        ({"n_rotors": 3}, "or on its edge"),
         ({"control_dt": 0.005}, "whole number of physics steps"),
         ({"control_dt": 0.001}, "whole number of physics steps"),
     ],

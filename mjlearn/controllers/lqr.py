@@ -149,13 +149,14 @@ class HoverModel:
             ahead = step(hover_state + eye * state_steps[:, None], np.tile(action, (12, 1)))
             behind = step(hover_state - eye * state_steps[:, None], np.tile(action, (12, 1)))
             pushed = step(
-                np.tile(hover_state, (8, 1)), action + np.concatenate([np.eye(4), -np.eye(4)]) * action_step
+                np.tile(hover_state, (2 * nu, 1)),
+                action + np.concatenate([np.eye(nu), -np.eye(nu)]) * action_step,
             )
             still = step(hover_state[None], action[None])[0]
         change = ahead - behind
         change[:, _ANGLES] = wrap_angle(change[:, _ANGLES])
         A = (change / (2.0 * state_steps[:, None])).T
-        B = ((pushed[:4] - pushed[4:]) / (2.0 * action_step)).T
+        B = ((pushed[:nu] - pushed[nu:]) / (2.0 * action_step)).T
         drift = still - hover_state
         drift[_ANGLES] = wrap_angle(drift[_ANGLES])
         if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(drift))):
@@ -167,7 +168,7 @@ class HoverModel:
 class LQRGain:
     """The Riccati solution on the design states and the closed loop it makes."""
 
-    K: np.ndarray  # (4, 12) feedback gain; zero columns for states left out of the design
+    K: np.ndarray  # (nu, 12) feedback gain; zero columns for states left out of the design
     P: np.ndarray  # (n, n) cost-to-go on the design states
     design: np.ndarray  # indices of the design states in the 12-state
     eigenvalues: np.ndarray  # (n,) of A - B K on the design states: inside the unit circle
@@ -184,7 +185,7 @@ def design_states(robot: Robot) -> np.ndarray:
 
 
 def lqr_weights(robot: Robot, config: LQRConfig = LQRConfig()) -> tuple[np.ndarray, np.ndarray]:
-    """(q (12,), r (4,)): Bryson's diagonal state and input weights (see the module docstring)."""
+    """(q (12,), r (nu,)): Bryson's diagonal state and input weights (see the module docstring)."""
     s = robot_settings(robot)
     position = float(s["lqr_position"])
     tilt, rate = float(s["lqr_tilt"]), float(s["lqr_rate"])
@@ -218,7 +219,7 @@ def lqr_gain(robot: Robot, model: HoverModel, config: LQRConfig = LQRConfig()) -
             f"the LQR for the {model.source} model of {robot.name} does not stabilise it "
             f"(closed-loop spectral radius {np.abs(eigenvalues).max():.4g})"
         )
-    gain = np.zeros((4, 12))
+    gain = np.zeros((robot.nu, 12))
     gain[:, design] = k
     return LQRGain(K=gain, P=p, design=design, eigenvalues=eigenvalues)
 
@@ -300,7 +301,7 @@ class LQRController:
         self._goal = goal
 
     def steady_state(self, disturbance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(xi_ss (12,), du_ss (4,)): where the model hovers under drift r + `disturbance`."""
+        """(xi_ss (12,), du_ss (nu,)): where the model hovers under drift r + `disturbance`."""
         z = self._steady @ -(self.model.drift + disturbance)[self._design]
         xi = np.zeros(12)
         xi[self._free] = z[: self._free.size]
@@ -324,20 +325,21 @@ class LQRController:
         return action
 
     def plan(self, state: np.ndarray, horizon: int) -> np.ndarray:
-        """(horizon, 4) the thrusts this LQR would apply from `state` over the next steps, were its linear
+        """(horizon, nu) the thrusts this LQR would apply from `state` over the next steps, were its linear
         model exact: its closed loop rolled out in the frame of the state's heading. A guide for a
         sampling planner (`Planner.with_guide`): the hover linear feedback's plan as one candidate."""
         xi = self.error(np.asarray(state, dtype=np.float64))
         steady = self.steady_state(self.offset)
         disturbance = self.model.drift + self.offset
-        actions = np.empty((horizon, 4))
+        actions = np.empty((horizon, self.robot.nu))
         for step in range(horizon):
             actions[step] = self._feedback(xi, *steady)
             xi = self.model.A @ xi + self.model.B @ (actions[step] - self.model.action) + disturbance
         return actions
 
     def _feedback(self, xi: np.ndarray, xi_ss: np.ndarray, du_ss: np.ndarray) -> np.ndarray:
-        """u* + du_ss - K (xi - xi_ss), angles wrapped, inside the actuator range."""
+        """u* + du_ss - K (xi - xi_ss), angles wrapped; its wrench allocated inside the actuator range
+        (the same thrusts where they fit; where they do not, the nearest wrench: robots.allocation)."""
         offset = xi - xi_ss
         offset[_ANGLES] = wrap_angle(offset[_ANGLES])
         action = self.model.action + du_ss - self.gain.K @ offset

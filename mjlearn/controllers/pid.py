@@ -2,7 +2,8 @@
 
 Three discrete PIDs, on altitude, roll and pitch (plus yaw for robots with yaw authority), each
 k_p + k_i T_s / (z - 1) + k_d N / (1 + N T_s / (z - 1)) on the error, mapped to thrust changes around
-the hover equilibrium by the K vectors of eq. (9) and saturated to the actuator range.
+the hover equilibrium by the K vectors of eq. (9); the wrench they make is allocated to the
+actuators within their range (`robots.allocation`: for any number of rotors).
 
 With eq. (5)'s rotor layout, eq. (9)'s K_pitch = (1, -1, -1, 1) is the pattern that produces a pure
 torque about body x and K_roll = (1, 1, -1, -1) a pure torque about body y: the paper's pitch and

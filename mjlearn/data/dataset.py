@@ -90,6 +90,11 @@ class Dataset:
         if lengths.ndim != 1 or np.any(lengths < 0):
             raise DatasetError(f"lengths must be a 1-d array of non-negative step counts, got {lengths!r}")
         n_actions, n_states = int(lengths.sum()), int(lengths.sum() + lengths.size)
+        if self.actions.ndim != 2 or self.actions.shape[1] != len(self.meta.action_names):
+            raise DatasetError(
+                f"actions must have one column per named action {list(self.meta.action_names)}, got "
+                f"shape {self.actions.shape}"
+            )
         if self.actions.shape[0] != n_actions or self.states.shape[0] != n_states:
             raise DatasetError(
                 f"episode lengths {lengths.sum()} steps in {lengths.size} episodes need {n_actions} "
@@ -143,7 +148,7 @@ class Dataset:
             return cls(
                 np.zeros((0, n_state)),
                 np.zeros((0, width)),
-                np.zeros((0, 4)),
+                np.zeros((0, len(meta.action_names))),
                 np.zeros(0, np.int64),
                 meta,
                 np.zeros((0, k)),
@@ -485,7 +490,7 @@ def _check_shapes(path: Path, shapes: dict[str, tuple[int, ...]]) -> None:
     expected = {
         "states": len(states) == 2 and states[1] in (0, 12),  # 0 columns: a real log, no ground truth
         "observations": len(observations) == 2 and observations[0] == rows,
-        "actions": len(actions) == 2 and actions[1] == 4,
+        "actions": len(actions) == 2 and actions[1] >= 1,
         "lengths": len(lengths) == 1,
         "channels": len(channels) == 2 and channels[0] == rows,
         "metadata": shapes["metadata"] == (),
@@ -495,5 +500,5 @@ def _check_shapes(path: Path, shapes: dict[str, tuple[int, ...]]) -> None:
         raise DatasetError(
             f"{path.name}: array shapes do not fit together (states {states}, observations {observations}, "
             f"actions {actions}, lengths {lengths}, channels {channels}; expected (S, 12) or (S, 0), "
-            "(S, d), (A, 4), (E,) and (S, k) with S = A + E)"
+            "(S, d), (A, nu), (E,) and (S, k) with S = A + E)"
         )

@@ -26,7 +26,7 @@ def check_history(value) -> int:
 
 
 def episode_windows(observations: np.ndarray, actions: np.ndarray, k: int) -> np.ndarray:
-    """(T, k, d + 4) window of every step of one episode: (T + 1, d) observations, (T, 4) actions."""
+    """(T, k, d + nu) window of every step of one episode: (T + 1, d) observations, (T, nu) actions."""
     steps = actions.shape[0]
     rows = np.concatenate([observations[:steps], actions], axis=1)  # [x_s, u_s], s = 0 .. T - 1
     index = np.arange(steps)[:, None] + np.arange(-k, 0)[None, :]  # s = t - k .. t - 1
@@ -34,7 +34,7 @@ def episode_windows(observations: np.ndarray, actions: np.ndarray, k: int) -> np
 
 
 def window_at(observations: np.ndarray, actions: np.ndarray, t: int, k: int) -> np.ndarray:
-    """(k, d + 4) window of step t of one episode (padded with its first row where t < k)."""
+    """(k, d + nu) window of step t of one episode (padded with its first row where t < k)."""
     if k == 0:
         return np.zeros((0, observations.shape[1] + actions.shape[1]))
     if actions.shape[0] == 0:
@@ -43,8 +43,8 @@ def window_at(observations: np.ndarray, actions: np.ndarray, t: int, k: int) -> 
 
 
 def dataset_windows(data: Dataset, k: int, source: str = "observations") -> np.ndarray:
-    """(n_transitions, k, d + 4) windows, in the order of `Dataset.transitions` (episode by episode)."""
-    width = getattr(data, source).shape[1] + 4
+    """(n_transitions, k, d + nu) windows, in the order of `Dataset.transitions` (episode by episode)."""
+    width = getattr(data, source).shape[1] + data.actions.shape[1]
     parts = []
     for e in range(data.n_episodes):
         states, observations, actions = data.episode(e)
@@ -53,12 +53,12 @@ def dataset_windows(data: Dataset, k: int, source: str = "observations") -> np.n
 
 
 def rows(x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
-    """(N, d), (N, 4) -> (N, d + 4) window rows [x, u], in x's dtype."""
+    """(N, d), (N, nu) -> (N, d + nu) window rows [x, u], in x's dtype."""
     return torch.cat([x, u.to(x.dtype)], dim=-1)
 
 
 def pad(x: torch.Tensor, u: torch.Tensor, k: int) -> torch.Tensor:
-    """(N, k, d + 4): the window of a step with no past, k copies of (x, u) (see the module docstring)."""
+    """(N, k, d + nu): the window of a step with no past, k copies of (x, u) (see the module docstring)."""
     return rows(x, u).unsqueeze(1).expand(-1, k, -1).contiguous()
 
 

@@ -14,7 +14,13 @@ from mjlearn.errors import DatasetError
 from mjlearn.robots.digest import RobotIdentity
 from mjlearn.robots.state import STATE_NAMES, STATE_UNITS
 
-THRUST_NAMES = ("thrust_1", "thrust_2", "thrust_3", "thrust_4")  # simulated actions: thrusts in newtons
+
+def thrust_names(n: int) -> tuple[str, ...]:
+    """The action columns of simulated data on a robot with `n` actuators: thrust_1 .. thrust_n (N)."""
+    return tuple(f"thrust_{i}" for i in range(1, n + 1))
+
+
+THRUST_NAMES = thrust_names(4)  # simulated actions of a four-actuator robot: thrusts in newtons
 NEWTONS = "N"  # the action unit of simulated data, and the one MPC, the mixer and the MJCF expect
 
 # The kind each stored field must have (a hostile or damaged file is refused before use).
@@ -96,8 +102,8 @@ class DatasetMeta:
             raise DatasetError(
                 f"dataset metadata has {len(self.channels)} channels but {len(self.channel_units)} units"
             )
-        if len(self.action_names) != 4:
-            raise DatasetError(f"dataset metadata must name 4 action columns, got {list(self.action_names)}")
+        if not self.action_names:
+            raise DatasetError("dataset metadata must name its action columns (one per actuator), got none")
         if self.action_range is not None and not (
             len(self.action_range) == 2 and self.action_range[0] < self.action_range[1]
         ):

@@ -27,8 +27,8 @@ ENTRY_NAMES = {
 }
 
 
-def acting_action(action, ended: bool, scale, pipeline, step: int) -> np.ndarray:
-    """The (4,) thrusts that act at control step `step` for the decided `action` of an env: mapped from
+def acting_action(action, ended: bool, scale, pipeline, step: int, size: int) -> np.ndarray:
+    """The (size,) thrusts that act at control step `step` for the decided `action` of an env: mapped from
     [-1, 1] by `scale` (normalised ids), delayed by `pipeline` (the latency; None: none), not yet clipped.
     Shared by the MuJoCo and the learned-model envs.
 
@@ -40,7 +40,7 @@ def acting_action(action, ended: bool, scale, pipeline, step: int) -> np.ndarray
             "no episode is running (none was reset yet, or it terminated or was truncated): call reset() "
             "before stepping"
         )
-    thrust = check_action(action)
+    thrust = check_action(action, size)
     thrust = scale.thrust(thrust) if scale is not None else thrust
     return pipeline.push(step, thrust) if pipeline is not None else thrust
 
@@ -143,7 +143,7 @@ class FlyerEnv(gymnasium.Env):
         """Raises gymnasium's ResetNeeded before the first reset or after the episode ended (dm_control
         would silently start a new one, with no reward), ActionError for an action of the wrong shape or
         not finite."""
-        applied = acting_action(action, self._ended, self._scale, self._pipeline, self._steps)
+        applied = acting_action(action, self._ended, self._scale, self._pipeline, self._steps, self.robot.nu)
         self._steps += 1
         try:
             timestep = self._env.step(applied)

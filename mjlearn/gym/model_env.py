@@ -159,7 +159,7 @@ class ModelEnv(gymnasium.Env):
     def acting_thrust(self, action) -> np.ndarray:
         """The (4,) thrusts acting in this step for the decided `action`: mapped from [-1, 1] when
         normalised, through the action delay the model was fitted with, clipped to the actuator range."""
-        applied = acting_action(action, self._ended, self._scale, self._pipeline, self._steps)
+        applied = acting_action(action, self._ended, self._scale, self._pipeline, self._steps, self.robot.nu)
         clipped = self.robot.clip(applied)
         self._clipped += int(np.any(clipped != applied))
         return clipped

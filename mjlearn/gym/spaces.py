@@ -34,15 +34,21 @@ _EULER_LIMITS = np.array([math.pi, math.pi / 2, math.pi])  # |roll|, |pitch|, |y
 class ThrustScale:
     """Normalised actions -> thrusts: hover + a * half_width (see the module docstring)."""
 
-    hover: np.ndarray  # (4,) N, the thrust a = 0 gives
-    half_width: np.ndarray  # (4,) N, the thrust offset a = 1 gives
+    hover: np.ndarray  # (nu,) N, the thrust a = 0 gives
+    half_width: np.ndarray  # (nu,) N, the thrust offset a = 1 gives
 
     def __post_init__(self) -> None:
         for name in ("hover", "half_width"):
             value = np.asarray(getattr(self, name), dtype=np.float64)
-            if value.shape != (4,) or not np.all(np.isfinite(value)):
-                raise ConfigError(f"thrust scale {name} must be 4 finite numbers, got {value.tolist()}")
+            if value.ndim != 1 or value.size < 1 or not np.all(np.isfinite(value)):
+                raise ConfigError(
+                    f"thrust scale {name} must be finite numbers, one per actuator, got {value.tolist()}"
+                )
             object.__setattr__(self, name, value)
+        if self.half_width.shape != self.hover.shape:
+            raise ConfigError(
+                f"thrust scale: {self.hover.size} hover thrusts but {self.half_width.size} half-widths"
+            )
         if not np.all(self.half_width > 0):
             raise ConfigError(
                 f"normalised actions need room around hover in every actuator's range: the half-widths "
@@ -59,7 +65,7 @@ class ThrustScale:
         return cls(hover, np.minimum(hover - robot.ctrl_low, robot.ctrl_high - hover))
 
     def thrust(self, action: np.ndarray) -> np.ndarray:
-        """(4,) thrusts (N) of normalised action `action`."""
+        """(nu,) thrusts (N) of normalised action `action`."""
         return self.hover + np.asarray(action, dtype=np.float64) * self.half_width
 
 
@@ -79,7 +85,7 @@ def interface_spaces(
         low, high = (np.asarray(bound, np.float64) for bound in (robot.ctrl_low, robot.ctrl_high))
         return observation, spaces.Box(low=low, high=high, dtype=np.float64)
     low, high = (bound.astype(np.float32) for bound in bounds)
-    return spaces.Box(low, high, dtype=np.float32), spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
+    return spaces.Box(low, high, dtype=np.float32), spaces.Box(-1.0, 1.0, shape=(robot.nu,), dtype=np.float32)
 
 
 def entry_bounds(key: str, size: int, robot: Robot, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -130,7 +130,9 @@ class DynamicsModel(ABC):
         seed: int = 0,
         device: str = "cpu",
         channels: Sequence[str] = (),
+        actions: int = 4,
     ):
+        """`actions`: the robot's actuators (the width of u); `fit` takes it from the data."""
         self.robot = str(robot)
         self.variables = tuple(variables)
         if not self.variables:
@@ -138,7 +140,8 @@ class DynamicsModel(ABC):
         self.channels = tuple(channels)  # data channels taken as inputs beside the actions
         if len(set(self.channels)) != len(self.channels):
             raise ConfigError(f"{self.name}: channels must not repeat, got {list(self.channels)}")
-        self.n_inputs = 4 + len(self.channels)  # width of the u that _delta sees
+        self.n_actions = int(actions)  # actuators: the width of the actions (the robot's nu)
+        self.n_inputs = self.n_actions + len(self.channels)  # width of the u that _delta sees
         self.channel_defaults = torch.zeros(len(self.channels), dtype=torch.float64)  # training medians
         self.action_unit = NEWTONS  # the unit of the actions it was trained on (set by fit)
         self.action_range: tuple[float, float] | None = None
@@ -211,7 +214,12 @@ class DynamicsModel(ABC):
         return history
 
     def _adopt(self, train: Dataset) -> None:
-        """Take the training data's action unit and the channels' typical values."""
+        """Take the training data's action count (rebuilding the model for another width), action unit
+        and the channels' typical values."""
+        width = int(train.actions.shape[1])
+        if width != self.n_actions:
+            self.n_actions, self.n_inputs = width, width + len(self.channels)
+            self._build()
         self.action_unit = train.meta.action_unit
         self.action_range = train.meta.action_range
         channels = self._channel_rows(train)
@@ -286,6 +294,7 @@ class DynamicsModel(ABC):
             "variables": list(self.variables),
             "seed": self.seed,
             "channels": list(self.channels),
+            "actions": self.n_actions,
             "channel_defaults": self.channel_defaults.tolist(),
             "action_unit": self.action_unit,
             "action_range": None if self.action_range is None else list(self.action_range),
@@ -343,7 +352,13 @@ class DynamicsModel(ABC):
         _check_size(path, model_cls, meta, config, tensors)
         channels = tuple(meta.get("channels", ()))
         model = model_cls(
-            meta["robot"], meta["variables"], config, seed=meta["seed"], device=device, channels=channels
+            meta["robot"],
+            meta["variables"],
+            config,
+            seed=meta["seed"],
+            device=device,
+            channels=channels,
+            actions=int(meta.get("actions", 4)),  # files from before any robot had other than four
         )
         model.action_unit = meta.get("action_unit", NEWTONS)
         model.action_range = None if meta.get("action_range") is None else tuple(meta["action_range"])
@@ -411,17 +426,18 @@ class DynamicsModel(ABC):
             x = x.double()
         u = torch.as_tensor(u, device=self.device, dtype=x.dtype)
         d = len(self.variables)
-        if x.ndim != 2 or x.shape[1] != d or u.shape != (x.shape[0], 4):
+        a = self.n_actions
+        if x.ndim != 2 or x.shape[1] != d or u.shape != (x.shape[0], a):
             raise ConfigError(
-                f"{self.name}: expected x of shape (N, {d}) and u of shape (N, 4), "
+                f"{self.name}: expected x of shape (N, {d}) and u of shape (N, {a}), "
                 f"got {tuple(x.shape)} and {tuple(u.shape)}"
             )
         if context is None:
             context = pad(x, u, self.history)
         context = torch.as_tensor(context, device=self.device, dtype=x.dtype)
-        if context.shape != (x.shape[0], self.history, d + 4):
+        if context.shape != (x.shape[0], self.history, d + a):
             raise ConfigError(
-                f"{self.name}: expected a history window of shape (N, {self.history}, {d + 4}) = "
+                f"{self.name}: expected a history window of shape (N, {self.history}, {d + a}) = "
                 f"(rows, history, observation + action columns), got {tuple(context.shape)}"
             )
         k = len(self.channels)

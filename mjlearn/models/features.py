@@ -37,9 +37,9 @@ def encode_window(
 ) -> torch.Tensor:
     """Eq. (15) features of each history row (oldest first), then of (x, u): (N, (K + 1) * width).
 
-    `context` (N, K, d + 4) holds rows [x_s, u_s] (mjlearn.data.history); `keep` masks the observation
+    `context` (N, K, d + nu) holds rows [x_s, u_s] (mjlearn.data.history); `keep` masks the observation
     columns fed (all, or all but the invariant ones), in the window's rows as in x. The current u may
-    carry channels after its 4 actions (the window's rows hold actions only).
+    carry channels after its nu actions (the window's rows hold actions only).
     """
     current = encode(x[..., keep], u, angles[keep])
     if context.shape[1] == 0:
@@ -49,10 +49,12 @@ def encode_window(
     return torch.cat([past.flatten(-2), current], dim=-1)
 
 
-def n_features(n_variables: int, n_angles: int, history: int = 0, n_channels: int = 0) -> int:
-    """Width of `encode_window`'s output: d variables of which n_angles are angles, plus 4 actions,
+def n_features(
+    n_variables: int, n_angles: int, history: int = 0, n_channels: int = 0, n_actions: int = 4
+) -> int:
+    """Width of `encode_window`'s output: d variables of which n_angles are angles, plus the actions,
     for the current step and each of `history` past ones, plus the current step's channels."""
-    return (n_variables + n_angles + 4) * (history + 1) + n_channels
+    return (n_variables + n_angles + n_actions) * (history + 1) + n_channels
 
 
 def informative(std: np.ndarray) -> np.ndarray:

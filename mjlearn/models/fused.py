@@ -67,8 +67,8 @@ DIRECT_CARRY_ROWS = 500  # tiles this wide write the carry straight into the nex
 class FoldedNetwork:
     """A fitted network with its normalisations and biases folded in, for E members (E = 1: an MLP).
 
-    A step of the buffer (G = 4 + d + 2a + 1 features) is [u (4), e (d), sin^2(e/2) (a), sin e (a), 1]
-    for the 4 actions, d offsets and a fed angles. Layers are (out, in): they multiply the buffer's
+    A step of the buffer (G = m + d + 2a + 1 features) is [u (m), e (d), sin^2(e/2) (a), sin e (a), 1]
+    for the m actions (the robot's nu), d offsets and a fed angles. Layers are (out, in): they multiply the buffer's
     (in, R) columns from the left. For E > 1 every matrix carries a leading member axis; for E = 1 it
     does not, so that a member's matrices and an MLP's go through `torch.mm` alike.
     """
@@ -85,6 +85,7 @@ class FoldedNetwork:
     members: int  # E
     history: int  # K: slots S = K + 1 per step
     width: int  # G
+    actions: int = 4  # m: the actions' rows at the start of each slot
 
     @property
     def carry(self) -> int:
@@ -103,12 +104,13 @@ def fold(
     angle_mask: torch.Tensor,
     history: int,
     skip: torch.Tensor | None = None,
+    actions: int = 4,
 ) -> FoldedNetwork:
     """Fold a BatchedMLP's (E, in, out) layers and the Normalizers around it (see the module docstring).
 
     `weights`/`biases`: the network's layers, the last one's first d outputs being the normalised
     change of every observation column (an ensemble's log-variances after them are dropped); `skip`
-    (E, in, d): its linear skip to those outputs, folded into the carry;
+    (E, in, d): its linear skip to those outputs, folded into the carry; `actions`: the u columns (m);
     `keep`: fed observation columns; `angle_mask`: which columns are angles. Features per slot are
     encode_window's: [kept non-angle x, cos(kept angles), sin(kept angles), u].
     """
@@ -117,7 +119,8 @@ def fold(
     fed_plain = torch.nonzero(keep & ~angle_mask).flatten()
     fed_angles = torch.nonzero(keep & angle_mask).flatten()
     n_plain, a = fed_plain.numel(), fed_angles.numel()
-    per_slot, slots = n_plain + 2 * a + 4, history + 1
+    m = actions
+    per_slot, slots = n_plain + 2 * a + m, history + 1
     if weights[0].shape[1] != slots * per_slot:
         raise ConfigError(f"network input width {weights[0].shape[1]} is not {slots} x {per_slot} features")
     inverse = torch.where(inputs_scale > 0, 1.0 / inputs_scale, torch.zeros_like(inputs_scale))
@@ -129,8 +132,8 @@ def fold(
     w1 = torch.cat([carried, w1], dim=-1) * inverse[None, :, None]  # (E, S * per_slot, d + H): raw features
     b1 = torch.cat([torch.zeros_like(b1[:, :d]), b1], dim=-1) - torch.einsum("f,efh->eh", inputs_mean, w1)
     units = w1.shape[-1] + 1  # the constant unit
-    width = 4 + d + 2 * a + 1
-    plain_rows = 4 + fed_plain  # where the plain offsets sit among a slot's G rows
+    width = m + d + 2 * a + 1
+    plain_rows = m + fed_plain  # where the plain offsets sit among a slot's G rows
     f64 = {"dtype": torch.float64, "device": device}
     first = torch.zeros(members, slots, width, units, **f64)
     # the x0-dependent rows [sin^2(e/2) (a), sin e (a), 1] of each slot, linear in [1, x0, cos, sin]
@@ -138,9 +141,9 @@ def fold(
     constant = 2 * a  # the row of the constant 1 among the x0-dependent rows
     for s in range(slots):
         raw = w1[:, s * per_slot : (s + 1) * per_slot, :]  # [plain, cos, sin, u] rows
-        plain, cos_w, sin_w = raw[:, :n_plain], raw[:, n_plain : n_plain + a], raw[:, n_plain + a : -4]
+        plain, cos_w, sin_w = raw[:, :n_plain], raw[:, n_plain : n_plain + a], raw[:, n_plain + a : -m]
         first[:, s, plain_rows, :-1] = plain  # offsets of the plain columns
-        first[:, s, :4, :-1] = raw[:, -4:]  # actions
+        first[:, s, :m, :-1] = raw[:, -m:]  # actions
         # every slot's response to x0 (its offsets' origin) rides on the current slot's constant,
         # summed here in float64: in float32 the slots' large responses would cancel to noise
         moving[:, -1, constant, :-1, 1 + fed_plain] += plain.transpose(1, 2)
@@ -154,7 +157,7 @@ def fold(
             moving[:, s, a + i, :-1, sin_at] = -cos_w[:, i]
             moving[:, -1, constant, :-1, cos_at] += cos_w[:, i]
             moving[:, -1, constant, :-1, sin_at] += sin_w[:, i]
-    first[:, -1, 4 + torch.arange(d), torch.arange(d)] += 1.0  # the carry holds e_t itself too
+    first[:, -1, m + torch.arange(d), torch.arange(d)] += 1.0  # the carry holds e_t itself too
     moving[:, -1, constant, :-1, 0] = b1  # the bias rides on the current slot's constant
     moving[:, -1, constant, -1, 0] = 1.0  # ... and so does the unit: relu(1) = 1
     layers = [
@@ -177,6 +180,7 @@ def fold(
         members=members,
         history=history,
         width=width,
+        actions=m,
     )
 
 
@@ -329,13 +333,13 @@ class _Buffers:
         device: torch.device,
         by_member: bool,
     ):
-        k, width = net.history, net.width
-        a = (width - d - 5) // 2
+        k, width, m = net.history, net.width, net.actions
+        a = (width - d - m - 1) // 2
         lead = () if blocks == 1 else (blocks,)
         self.blocks, self.block = blocks, block
         self.data = torch.zeros(*lead, k + horizon + 1, width, block, dtype=torch.float32, device=device)
         self.data[..., -1, :] = 1.0  # the constant unit that carries the first layer's bias
-        moves, plain, trig = slice(0, 4), slice(4, 4 + d), slice(4 + d, 4 + d + 2 * a)
+        moves, plain, trig = slice(0, m), slice(m, m + d), slice(m + d, m + d + 2 * a)
         self.actions = self.data[..., k : k + horizon, moves, :]
         self.past_offsets = self.data[..., :k, plain, :]
         self.past_actions = self.data[..., :k, moves, :]
@@ -344,7 +348,7 @@ class _Buffers:
         self.last = net.last.clone()  # with a private bias column, shifted by a call's offset
         self.bias = self.last[..., :, -1]
         slots = self.first.view(*self.first.shape[:-1], k + 1, width)
-        self.moving = slots[..., 4 + d :]  # [sin^2(e/2), sin e, 1] columns of every slot
+        self.moving = slots[..., m + d :]  # [sin^2(e/2), sin e, 1] columns of every slot
         by_member = by_member and blocks > 1  # each member's block through its own layers
         parts = [(e, self.data[e]) for e in range(blocks)] if by_member else [(None, self.data)]
         batch = () if by_member else lead  # the activations' member axis
@@ -358,7 +362,7 @@ class _Buffers:
             for low, high in zip(bounds, bounds[1:]):
                 if high - low not in scratch:
                     scratch[high - low] = _Activations(net, batch, high - low, device)
-                steps = _step_views(data[..., low:high], k, horizon, d, a, net.carry)
+                steps = _step_views(data[..., low:high], k, horizon, d, a, net.carry, m)
                 self.tiles.append(_Tile(layers, scratch[high - low], steps))
         self._offsets = self.data[..., k + 1 :, plain, :]  # (.., T, d, R / E)
         rows = torch.arange(block * blocks, device=device)
@@ -450,14 +454,14 @@ class _Activations:
         self.activations = [torch.empty(*lead, w.shape[-2], n, **f32) for w in net.hidden]
 
 
-def _step_views(data: torch.Tensor, k: int, horizon: int, d: int, a: int, c: int) -> list[tuple]:
+def _step_views(data: torch.Tensor, k: int, horizon: int, d: int, a: int, c: int, m: int) -> list[tuple]:
     """Per step, a tile's views of the buffer: the first product's input (the window and the current
     step), the next step's carry rows (the last layer adds the change to them; in a tile that writes
     its carry directly, the first layer's carry product fills them first), and their sine rows (all
-    and sin(e/2))."""
+    and sin(e/2)); `m` actions lead each row."""
     steps = []
     for t in range(horizon):
-        after = data[..., k + t + 1, 4 : 4 + c, :]  # the next step's [e, [e / 2, e] of angles]
+        after = data[..., k + t + 1, m : m + c, :]  # the next step's [e, [e / 2, e] of angles]
         steps.append(
             (
                 data[..., t : t + k + 1, :, :].flatten(-3, -2),  # the window and the current step

@@ -44,7 +44,7 @@ class LstsqModel(DynamicsModel):
         self.A = torch.zeros(d, d, dtype=torch.float64, device=self.device)
         self.B = torch.zeros(d, self.n_inputs, dtype=torch.float64, device=self.device)
         self.c = torch.zeros(d, dtype=torch.float64, device=self.device)
-        self.H = torch.zeros(d, self.history * (d + 4), dtype=torch.float64, device=self.device)
+        self.H = torch.zeros(d, self.history * (d + self.n_actions), dtype=torch.float64, device=self.device)
 
     def _fit(self, train: Transitions, validation: Transitions | None, progress: bool) -> dict:
         inputs = self._inputs(train)

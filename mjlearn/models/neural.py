@@ -66,7 +66,9 @@ class NeuralModel(DynamicsModel):
         self.columns = torch.as_tensor(self._target_columns(), device=self.device)
         keep = np.array([not (self.config.invariant_inputs and v in INVARIANT) for v in self.variables])
         self._keep_t = torch.as_tensor(keep, device=self.device)
-        n_in = n_features(int(keep.sum()), int(self.angles[keep].sum()), self.history, self.n_inputs - 4)
+        n_in = n_features(
+            int(keep.sum()), int(self.angles[keep].sum()), self.history, len(self.channels), self.n_actions
+        )
         self.module = self._make_module(n_in, len(self.columns) * self.heads, self._generator).to(self.device)
         self.inputs: Normalizer | None = None
         self.targets: Normalizer | None = None
@@ -201,6 +203,7 @@ class DirectNeuralModel(NeuralModel):
                     self._angles_t,
                     self.history,
                     net.skip,
+                    self.n_actions,
                 )
             )
         return self._fused
@@ -230,9 +233,9 @@ class DirectNeuralModel(NeuralModel):
         fused = self._fused_rollout()
         d = len(self.variables)
         rows = actions.shape[0]
-        if x0.shape != (d,) or actions.ndim != 3 or actions.shape[2] != 4:
+        if x0.shape != (d,) or actions.ndim != 3 or actions.shape[2] != self.n_actions:
             raise ConfigError(
-                f"{self.name}: rollout expects x0 ({d},) and actions (R, T, 4), got "
+                f"{self.name}: rollout expects x0 ({d},) and actions (R, T, {self.n_actions}), got "
                 f"{tuple(x0.shape)} and {tuple(actions.shape)}"
             )
         if window is not None and window.dim() == 3 and window.shape[0] != rows:

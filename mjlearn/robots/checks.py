@@ -1,7 +1,8 @@
 """What an MJCF must have to be a flying robot: compiles, a positive timestep, gravity pointing down,
 every number finite and within MuJoCo's bounds (`check_values`: masses, inertias, positions, gears,
-ctrlranges, ... and the `<custom>` values), one free body, four thrust actuators on sites that can
-lift it and set thrust, roll and pitch independently, an IMU site with its sensors. Each check raises
+ctrlranges, ... and the `<custom>` values), one free body, site thrust actuators (any number: four
+rotors, six, eight, or a body thrust and moments) that can lift it, set thrust, roll and pitch
+independently with authority to spare at hover, an IMU site with its sensors. Each check raises
 RobotSpecError naming what is wrong, and the field.
 """
 
@@ -46,16 +47,20 @@ def free_body(model: mujoco.MjModel, path: Path) -> int:
 
 
 def thrust_actuators(model: mujoco.MjModel, path: Path) -> list[int]:
-    """The four site-attached, control-limited actuators, in mixer column order."""
+    """Every actuator, each attached to a site and control-limited, in mixer column order: at least
+    three (thrust, roll and pitch need as many independent commands; `mixer.missing_directions`)."""
     on_sites = [i for i in range(model.nu) if model.actuator_trntype[i] == mujoco.mjtTrn.mjTRN_SITE]
-    if model.nu != 4 or len(on_sites) != 4:
+    if model.nu < 3 or len(on_sites) != model.nu:
         raise RobotSpecError(
-            f"{path.name}: expected four thrust actuators attached to sites (<motor site=...>), found "
-            f"{len(on_sites)} site actuators among {model.nu}"
+            f"{path.name}: expected thrust actuators attached to sites (<motor site=...>), at least three "
+            f"and nothing else, found {len(on_sites)} site actuators among {model.nu}"
         )
     for i in on_sites:
-        if not model.actuator_ctrllimited[i]:
-            raise RobotSpecError(f"{path.name}: actuator {model.actuator(i).name!r} needs a ctrlrange")
+        low, high = model.actuator_ctrlrange[i]
+        if not model.actuator_ctrllimited[i] or not low < high:
+            raise RobotSpecError(
+                f"{path.name}: actuator {model.actuator(i).name!r} needs a ctrlrange with low < high"
+            )
     return on_sites
 
 

@@ -1,9 +1,10 @@
 """What a robot is: its MJCF file and everything derived from the compiled model.
 
-A robot is one MJCF file in `models_xml/` (or any path): a free-floating body with four site-attached
-actuators (four rotor thrusts, or Menagerie cf2's body thrust and three moments) that command thrust,
-roll and pitch independently, and an IMU. Mass, hover thrust, the thrust-to-wrench mixer of eqs.
-(5)-(6), actuator limits and timesteps are computed from the compiled `MjModel`, never retyped. A file
+A robot is one MJCF file in `models_xml/` (or any path): a free-floating body with site-attached
+actuators, any number of them (four rotor thrusts, six or eight, or Menagerie cf2's body thrust and
+three moments), that command thrust, roll and pitch independently, and an IMU. Mass, hover thrust,
+the thrust-to-wrench mixer of eqs. (5)-(6) and its bounded inverse (`allocation`), actuator limits
+and timesteps are computed from the compiled `MjModel`, never retyped. A file
 lacking what mjlearn reads (an IMU site, IMU sensors under mjlearn's names, a `track` camera) is
 completed through `mujoco.MjSpec` (`robots.complete`), its physics unchanged; `Robot.notes` says how.
 """
@@ -21,6 +22,7 @@ import numpy as np
 
 from mjlearn.core.fileio import missing_input
 from mjlearn.errors import RobotSpecError, UnknownNameError
+from mjlearn.robots.allocation import Allocation
 from mjlearn.robots.checks import (
     check_imu,
     check_mixer,
@@ -53,7 +55,7 @@ class Robot:
     name: str  # the file stem: the name load_robot finds it by in models_xml/
     xml_path: Path  # the MJCF file
     body: str  # the free-floating body
-    actuators: tuple[str, ...]  # the four actuators, in mixer column order
+    actuators: tuple[str, ...]  # the nu actuators, in mixer column order
     mass: float  # kg, the subtree mass of the free body
     gravity: float  # m/s^2, magnitude of the model's gravity
     inertia: np.ndarray  # kg m^2, principal moments of the free body
@@ -62,7 +64,7 @@ class Robot:
     ctrl_low: np.ndarray  # N, lower actuator limits
     ctrl_high: np.ndarray  # N, upper actuator limits
     hover_thrust: np.ndarray  # N per actuator: the thrusts that balance gravity with zero torque
-    mixer: np.ndarray  # 4x4: actuator forces -> [T_z, tau_z, tau_y, tau_x] in the body frame
+    mixer: np.ndarray  # 4 x nu: actuator forces -> [T_z, tau_z, tau_y, tau_x] in the body frame
     motor_tau: np.ndarray  # s per actuator: first-order lag (MuJoCo filter dynamics' dynprm), 0: none
     params: dict[str, tuple[float, ...]] = field(repr=False)  # the custom numerics, with defaults (params.py)
     size: float = 0.0  # metres: the reach of its thrust sites or of its inertia (params.robot_size)
@@ -79,24 +81,34 @@ class Robot:
         return int(round(self.control_dt / self.physics_dt))
 
     @property
+    def nu(self) -> int:
+        """The number of actuators: the width of every action (thrusts) the rest of mjlearn passes."""
+        return len(self.actuators)
+
+    @functools.cached_property
+    def allocation(self) -> Allocation:
+        """Wrench -> commands inside the actuator range (mjlearn.robots.allocation)."""
+        return Allocation(self.mixer, self.ctrl_low, self.ctrl_high)
+
+    @property
     def has_yaw_authority(self) -> bool:
         """Whether yaw torque can be commanded independently of thrust, roll and pitch (False for the
         Ionocraft, eq. 6, and for Menagerie's X2, whose yaw column follows its roll column)."""
         return not self.yaw_authority_reason
 
     def clip(self, thrust: np.ndarray) -> np.ndarray:
-        """Thrusts (..., 4) clipped to the actuator range: np.clip's result at a third of its cost on
-        four numbers (controllers and the task clip every control step)."""
+        """Thrusts (..., nu) clipped to the actuator range: np.clip's result at a third of its cost on
+        a few numbers (controllers and the task clip every control step)."""
         return np.minimum(np.maximum(thrust, self.ctrl_low), self.ctrl_high)
 
     @functools.cached_property
     def command_scale(self) -> np.ndarray:
-        """(4,) actuator commands per thrust-equivalent newton: 1 for a rotor's thrust; for an actuator
+        """(nu,) actuator commands per thrust-equivalent newton: 1 for a rotor's thrust; for an actuator
         that makes a torque (Menagerie cf2's moments), the command whose torque equals one newton at
         the robot's size. Exploration and planner noise (sigma, in newtons) is scaled by it. Read-only
         (computed once: every exploration episode asks)."""
         thrust = np.abs(self.mixer[0])
-        torque = np.abs(self.mixer[1:]).max(axis=0) / self.size if self.size > 0 else np.zeros(4)
+        torque = np.abs(self.mixer[1:]).max(axis=0) / self.size if self.size > 0 else np.zeros(self.nu)
         effect = np.maximum(thrust, torque)
         scale = np.where(effect > 0, 1.0 / np.where(effect > 0, effect, 1.0), 0.0)
         scale.flags.writeable = False
@@ -199,15 +211,16 @@ def _robot_from_path(path: Path) -> Robot:
     if missing:
         raise RobotSpecError(
             f"{path.name}: its actuators cannot command thrust, roll and pitch independently "
-            f"({'; '.join(missing)}): a flying robot needs four actuated directions, thrust, roll and "
-            f"pitch among them (actuators {[model.actuator(i).name for i in actuators]})"
+            f"({'; '.join(missing)}): a flying robot needs thrust, roll and pitch among its actuated "
+            f"directions (actuators {[model.actuator(i).name for i in actuators]})"
         )
     check_mixer(mixer, ctrl_high, mass * gravity, path)
-    hover = np.linalg.lstsq(mixer, np.array([mass * gravity, 0.0, 0.0, 0.0]), rcond=None)[0]
-    if np.any(hover < ctrl_low) or np.any(hover > ctrl_high):
+    hover = hover_thrusts(mixer, mass * gravity)
+    margin = 1e-9 * (ctrl_high - ctrl_low)  # at a limit, one way of moving it is gone
+    if np.any(hover < ctrl_low + margin) or np.any(hover > ctrl_high - margin):
         raise RobotSpecError(
             f"{path.name}: hover thrust {hover} N lies outside the actuator range "
-            f"[{ctrl_low}, {ctrl_high}]: the robot cannot hover"
+            f"[{ctrl_low}, {ctrl_high}] or on its edge: the robot cannot hover with authority to spare"
         )
     for array in (ctrl_low, ctrl_high, hover, mixer, motor_tau):
         array.setflags(write=False)
@@ -237,6 +250,16 @@ def _robot_from_path(path: Path) -> Robot:
         yaw_authority_reason=yaw_dependence(mixer) or "",
         completion=completion,
     )
+
+
+def hover_thrusts(mixer: np.ndarray, weight: float) -> np.ndarray:
+    """The least-norm thrusts that balance `weight` with no torque; where none cancel the yaw torque
+    as well (yaw that comes with thrust), the least-norm ones balancing thrust, roll and pitch."""
+    target = np.array([weight, 0.0, 0.0, 0.0])
+    hover = np.linalg.lstsq(mixer, target, rcond=None)[0]
+    balanced = [0, 2, 3]  # T_z, tau_y, tau_x
+    off = np.abs(mixer @ hover - target)[balanced] > 1e-9 * (np.abs(mixer) @ np.abs(hover))[balanced]
+    return np.linalg.lstsq(mixer[balanced], target[balanced], rcond=None)[0] if off.any() else hover
 
 
 def _check_substeps(control_dt: float, physics_dt: float, path: Path) -> None:

@@ -9,6 +9,7 @@ import numpy as np
 import mjlearn
 from mjlearn.core.budgets import AddressReserve
 from mjlearn.data import Dataset, DatasetMeta
+from mjlearn.data.meta import thrust_names
 from mjlearn.robots.variation import PhysicsDraw
 from mjlearn.sim.loop import BaseCallback, EpisodeRecord, Transition
 
@@ -73,7 +74,7 @@ class Recorder(BaseCallback):
         self._ep_states, self._ep_observations, self._ep_actions = [], [], []
 
     def on_episode_end(self, record: EpisodeRecord) -> None:
-        actions = np.stack(self._ep_actions) if self._ep_actions else np.zeros((0, 4))
+        actions = np.stack(self._ep_actions) if self._ep_actions else np.zeros((0, self._bounds[0].size))
         states, observations = np.stack(self._ep_states), np.stack(self._ep_observations)
         self.add_episode(states, observations, actions, record, self._ep_physics)
 
@@ -98,6 +99,9 @@ class Recorder(BaseCallback):
         if self.reserve is not None:
             self.reserve.release()
         draws = [episode[4] for episode in self._episodes]
+        widths = {episode[2].shape[1] for episode in self._episodes}
+        if len(widths) == 1 and "action_names" not in fields and len(self.meta.action_names) not in widths:
+            fields["action_names"] = thrust_names(widths.pop())  # the actuators it recorded
         meta = self.meta.replace(
             mjlearn_version=mjlearn.__version__,
             **fields,

@@ -74,7 +74,7 @@ class PlannerConfig:
 class Plan:
     """The chosen action sequence and what the dynamics predicted for it."""
 
-    actions: torch.Tensor  # (T, 4) float64 thrusts; actions[0] is applied now
+    actions: torch.Tensor  # (T, nu) float64 thrusts; actions[0] is applied now
     states: torch.Tensor  # (T, d) float64 predicted states after each step (mean over particles)
     cost: float  # its objective value; inf when no candidate had a finite cost
 
@@ -115,14 +115,15 @@ class CandidateStates:
 class Planner(ABC):
     """Chooses an action sequence from the state x0 by sampling candidates through the dynamics."""
 
-    guides = True  # whether `plan` scores a guide (a proposed (T, 4) sequence) among its candidates
+    guides = True  # whether `plan` scores a guide (a proposed (T, nu) sequence) among its candidates
 
     def __init__(self, robot: Robot, config: PlannerConfig):
         self.robot, self.config = robot, config
+        self.nu = robot.nu  # actuators: the last axis of every action tensor
         self.hover = torch.tensor(robot.hover_thrust, dtype=torch.float64)
         self.low = torch.tensor(robot.ctrl_low, dtype=torch.float64)
         self.high = torch.tensor(robot.ctrl_high, dtype=torch.float64)
-        # (4,) sigma_u per actuator: newtons for rotors, scaled for other actuators (Robot.command_scale)
+        # (nu,) sigma_u per actuator: newtons for rotors, scaled for other actuators (Robot.command_scale)
         self.sigma = config.sigma * torch.tensor(robot.command_scale, dtype=torch.float64)
         self.generator = torch.Generator()
         self._white: dict[tuple[int, ...], Gaussian] = {}  # noise buffers by shape
@@ -149,37 +150,37 @@ class Planner(ABC):
         x0: torch.Tensor,
         guide: torch.Tensor | None = None,
     ) -> Plan:
-        """The best action sequence found from x0 (d,) for this objective, `guide` (T, 4) among the
+        """The best action sequence found from x0 (d,) for this objective, `guide` (T, nu) among the
         candidates when given (planners whose `guides` is False refuse one)."""
 
     # -- shared pieces ---------------------------------------------------------------------------
     def noise(self, *shape: int) -> torch.Tensor:
-        """Unit Gaussian noise (*shape, 4), float32; along a horizon axis, AR(1) with the configured
+        """Unit Gaussian noise (*shape, nu), float32; along a horizon axis, AR(1) with the configured
         correlation, so a perturbation lasts long enough (a tilt held for a while) to move the robot
         somewhere.
 
         Drawn in one call into a buffer that the next call of the same shape reuses: use it (or a
         copy) before drawing again.
         """
-        key = (*shape, 4)
+        key = (*shape, self.nu)
         if key not in self._white:
             self._white[key] = Gaussian(math.prod(key))
         white = self._white[key].draw(self.generator).view(key)  # torch.randn's numbers (planners.noise)
         return white if len(shape) < 2 else self.correlated(white)
 
     def correlated(self, white: torch.Tensor) -> torch.Tensor:
-        """White unit noise (..., T, 4) made AR(1) along its horizon with the configured correlation
+        """White unit noise (..., T, nu) made AR(1) along its horizon with the configured correlation
         (`white` itself when that is 0): `noise` does it to its draw, lockstep flights to K draws at once."""
         c = self.config.correlation
         if c == 0.0:
             return white
         horizon = white.shape[-2]
-        return torch.mm(white.reshape(-1, horizon * 4), self._filter(horizon, c)).view(white.shape)
+        return torch.mm(white.reshape(-1, horizon * self.nu), self._filter(horizon, c)).view(white.shape)
 
     def _filter(self, horizon: int, c: float) -> torch.Tensor:
-        """(4T, 4T) float32 matrix F with (w F)_t = c (w F)_{t-1} + sqrt(1 - c^2) w_t, (w F)_0 = w_0,
-        for a row w of T steps x 4 actuators: the AR(1) lower-triangular L over the steps, as
-        kron(L', I_4), so that the filter is one product over (N, 4T) rows (a batched (T, T) product
+        """(nu T, nu T) float32 matrix F with (w F)_t = c (w F)_{t-1} + sqrt(1 - c^2) w_t, (w F)_0 = w_0,
+        for a row w of T steps x nu actuators: the AR(1) lower-triangular L over the steps, as
+        kron(L', I_nu), so that the filter is one product over (N, nu T) rows (a batched (T, T) product
         per candidate costs ~3x more)."""
         if horizon not in self._filters:
             t = torch.arange(horizon, dtype=torch.float64)
@@ -187,26 +188,26 @@ class Planner(ABC):
             gain = torch.full((horizon,), (1.0 - c * c) ** 0.5, dtype=torch.float64)
             gain[0] = 1.0
             steps = torch.where(lag >= 0, c ** lag.clamp(min=0) * gain, torch.zeros_like(lag))
-            kron = torch.kron(steps.T.contiguous(), torch.eye(4, dtype=torch.float64))
+            kron = torch.kron(steps.T.contiguous(), torch.eye(self.nu, dtype=torch.float64))
             self._filters[horizon] = kron.to(torch.float32)
         return self._filters[horizon]
 
     def sample(self, mean: torch.Tensor, sigma: torch.Tensor | float, *shape: int) -> torch.Tensor:
-        """Candidates (*shape, 4) float32: mean + sigma x noise(*shape), clamped to the actuator range,
+        """Candidates (*shape, nu) float32: mean + sigma x noise(*shape), clamped to the actuator range,
         in place (a learned model reads its actions in float32 anyway; a plan is float64 again)."""
         noise = self.noise(*shape)
         return self.clamp(noise.mul_(self._operand(sigma, noise)).add_(self._operand(mean, noise)), out=True)
 
     def with_guide(self, samples: torch.Tensor, guide: torch.Tensor | None) -> torch.Tensor:
-        """`samples` (n, T, 4) with the guide, clamped, in place of the last one (unchanged without).
+        """`samples` (n, T, nu) with the guide, clamped, in place of the last one (unchanged without).
 
-        Raises ConfigError for a guide that is not (T, 4).
+        Raises ConfigError for a guide that is not (T, nu).
         """
         if guide is None:
             return samples
         if tuple(guide.shape) != tuple(samples.shape[1:]):
             raise ConfigError(
-                f"a planner's guide must be a ({samples.shape[1]}, 4) action sequence, got {tuple(guide.shape)}"
+                f"a planner's guide must be a ({samples.shape[1]}, {self.nu}) action sequence, got {tuple(guide.shape)}"
             )
         samples[-1] = self.clamp(guide.to(samples.dtype))
         return samples
@@ -230,10 +231,10 @@ class Planner(ABC):
         return self._rows[key]
 
     def nominal(self) -> torch.Tensor:
-        """(T, 4) the last plan shifted one step (its last action repeated), or hover throughout."""
+        """(T, nu) the last plan shifted one step (its last action repeated), or hover throughout."""
         horizon = self.config.horizon
         if self.last is None or not self.config.warm_start:
-            return self.hover.expand(horizon, 4).clone()
+            return self.hover.expand(horizon, self.nu).clone()
         return torch.cat([self.last[1:], self.last[-1:]], dim=0)
 
     def score(

@@ -82,7 +82,9 @@ class ICEMPlanner(Planner):
         best_actions, best_cost, best_states = None, None, None
         elites = None
         for iteration in range(config.iterations):
-            noise = colored_noise(self.population(iteration), horizon, config.noise_beta, self.generator)
+            noise = colored_noise(
+                self.population(iteration), horizon, config.noise_beta, self.generator, self.nu
+            )
             samples = self.clamp(mean + std * noise)
             if iteration == config.iterations - 1:
                 samples[0] = mean

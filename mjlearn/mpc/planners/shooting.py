@@ -27,7 +27,7 @@ class ShootingPlanner(Planner):
             raise ConfigError("the shooting planner holds one action over the horizon and takes no guide")
         n, horizon = self.config.samples, self.config.horizon
         held = self.sample(self.hover, self.sigma, n)  # lines 1-3
-        actions = held.unsqueeze(1).expand(n, horizon, 4)  # line 4: tile to depth T
+        actions = held.unsqueeze(1).expand(n, horizon, self.nu)  # line 4: tile to depth T
         cost, states = self.score(dynamics, objective, x0, actions)  # lines 5-8
         return self.choose(actions, cost, states)  # lines 9-10
 
