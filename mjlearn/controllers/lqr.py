@@ -79,9 +79,9 @@ class HoverModel:
     """xi_{t+1} = A xi_t + B (u_t - u*) + r over one control step, around hover (12-state error xi)."""
 
     A: np.ndarray  # (12, 12)
-    B: np.ndarray  # (12, 4)
+    B: np.ndarray  # (12, nu)
     drift: np.ndarray  # (12,) r: the change the model predicts at the hover point with hover thrust
-    action: np.ndarray  # (4,) u*, the hover thrusts the model is linearised about
+    action: np.ndarray  # (nu,) u*, the hover thrusts the model is linearised about
     source: str  # what the model is: "mujoco" (the linearisation) or "lstsq"
 
     @classmethod
@@ -104,9 +104,9 @@ class HoverModel:
         Raises ConfigError for matrices of the wrong shape or with NaN/inf.
         """
         A, B, c = (np.asarray(m, dtype=np.float64) for m in (A, B, c))
-        if A.shape != (12, 12) or B.shape != (12, 4) or c.shape != (12,):
+        if A.shape != (12, 12) or B.shape != (12, robot.nu) or c.shape != (12,):
             raise ConfigError(
-                f"an LQR needs a linear model over the 12-state (A 12x12, B 12x4, c 12), got A {A.shape}, "
+                f"an LQR needs a linear model over the 12-state (A 12x12, B 12x{robot.nu}, c 12), got A {A.shape}, "
                 f"B {B.shape}, c {c.shape}: fit lstsq on the full observation set"
             )
         if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(c))):
@@ -137,7 +137,7 @@ class HoverModel:
         state_steps = 0.1 * np.repeat(noise, 3)
         action_step = 0.1 * robot.param("exploration_sigma")
 
-        def step(x: np.ndarray, u: np.ndarray) -> np.ndarray:  # (n, 12) states, (n, 4) thrusts, one each
+        def step(x: np.ndarray, u: np.ndarray) -> np.ndarray:  # (n, 12) states, (n, nu) thrusts, one each
             rows = [
                 dynamics.trajectories(torch.as_tensor(xi), torch.as_tensor(ui)[None, None])
                 for xi, ui in zip(x, u)
@@ -148,6 +148,7 @@ class HoverModel:
         with torch.inference_mode():
             ahead = step(hover_state + eye * state_steps[:, None], np.tile(action, (12, 1)))
             behind = step(hover_state - eye * state_steps[:, None], np.tile(action, (12, 1)))
+            nu = robot.nu
             pushed = step(
                 np.tile(hover_state, (2 * nu, 1)),
                 action + np.concatenate([np.eye(nu), -np.eye(nu)]) * action_step,
@@ -343,7 +344,7 @@ class LQRController:
         offset = xi - xi_ss
         offset[_ANGLES] = wrap_angle(offset[_ANGLES])
         action = self.model.action + du_ss - self.gain.K @ offset
-        return np.minimum(np.maximum(action, self.robot.ctrl_low), self.robot.ctrl_high)
+        return self.robot.allocation.commands(self.robot.mixer @ action)
 
     def _steady_state_map(self) -> np.ndarray:
         """The least-(Q, R)-cost solution map of (A - I) xi + B du = -drift over the design rows."""

@@ -133,7 +133,10 @@ class PIDController:
         self.gains = gains
         patterns = thrust_patterns(robot)
         self._axes = tuple(gains)
-        self._k = np.stack([patterns[a] for a in self._axes], axis=1)  # 4 x n_axes
+        # eqs. (8)-(9) in wrench space: the hover wrench plus each loop's output along its K vector,
+        # made by the robot's allocation (exactly, or as near as the actuator limits allow)
+        self._k = robot.mixer @ np.stack([patterns[a] for a in self._axes], axis=1)  # 4 x n_axes
+        self._hover_wrench = robot.mixer @ robot.hover_thrust
         self._kp = np.array([gains[a].kp for a in self._axes])
         self._ki = np.array([gains[a].ki for a in self._axes])
         self._kd = np.array([gains[a].kd for a in self._axes])
@@ -163,8 +166,7 @@ class PIDController:
         self._derivative = (1.0 - self._n * dt) * self._derivative + self._n * (error - self._last_error)
         self._last_error = error
         output = self._kp * error + self._ki * self._integral + self._kd * self._derivative
-        action = self.robot.hover_thrust + self._k @ output  # eqs. (8)-(9): sum of K_i u_i
-        saturated = self.robot.clip(action)
-        if np.array_equal(saturated, action):  # anti-windup: integrate only while unsaturated
+        action, exact = self.robot.allocation.solve(self._hover_wrench + self._k @ output)
+        if exact:  # anti-windup: integrate only while the limits do not bind
             self._integral = self._integral + dt * error
-        return saturated
+        return action
