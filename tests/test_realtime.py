@@ -1,46 +1,42 @@
-"""`mjlearn run` says when its MPC decided slower than the robot's control period."""
+"""Real-time MPC: the calibration keeps the configured N where it fits the period, halves it down to the
+floor where nothing does, and says which."""
 
 from __future__ import annotations
 
-import json
+import torch
+from model_data import flight, one_torch_thread  # noqa: F401 (one torch thread: a fixture)
 
-from mjlearn.cli import main
-from mjlearn.cli.run import slower_than_real_time
-
-
-def test_the_warning_reads_the_flights_realtime_factor():
-    def mpc(ms: float, factor: float | None) -> dict:
-        return {"mpc_ms_median": ms, "decision_ms_median": ms, "realtime_factor": factor}
-
-    assert slower_than_real_time(mpc(0.5, 2.0), control_dt=1e-3) == ""
-    warning = slower_than_real_time(mpc(4.0, 0.25), control_dt=1e-3)
-    assert "MPC slower than real time: 4.00 ms" in warning and "realtime_factor 0.25" in warning
-    assert "1 ms control period" in warning
-    assert slower_than_real_time(mpc(30.0, 1.2), 20e-3) == ""
-    assert slower_than_real_time(mpc(0.0, None), 20e-3) == ""  # no decision measured
-    policy = {"decision_ms_median": 2.0, "realtime_factor": 0.5}  # no MPC flew
-    assert "controller slower than real time" in slower_than_real_time(policy, 1e-3)
+from mjlearn.models import make_model
+from mjlearn.mpc.controller import MPCController
+from mjlearn.mpc.dynamics import make_dynamics
+from mjlearn.mpc.planners import make_planner
+from mjlearn.mpc.realtime import MIN_SAMPLES, calibrate
+from mjlearn.robots import load_robot
+from mjlearn.robots.state import STATE_NAMES
+from mjlearn.suite.objectives import make_objective
 
 
-def test_an_oracle_flight_of_the_ionocraft_warns_in_its_summary_line(tmp_path, capsys):
-    """The oracle integrates 10 physics steps per candidate step: far slower than the 1 ms period."""
-    out = tmp_path / "run"
-    code = main(
-        [
-            "run",
-            "--robot",
-            "ionocraft",
-            "--model",
-            "oracle",
-            "--seconds",
-            "0.01",
-            "--no-video",
-            "--out",
-            str(out),
-        ]
-    )
-    summary = capsys.readouterr().out
-    metrics = json.loads((out / "metrics.json").read_text())
-    assert code in (0, 1) and summary.startswith(("SUCCESS", "FAILED"))
-    assert metrics["mpc_ms_median"] > 1.0  # the premise: slower than the control period
-    assert "WARNING: MPC slower than real time" in summary
+def controller(samples: int) -> MPCController:
+    robot = load_robot("crazyflie")
+    model = make_model("lstsq", robot.name, STATE_NAMES)
+    model.fit(flight("crazyflie", episodes=2, steps=50))
+    planner = make_planner("mppi", robot, samples=samples, seed=3)
+    objective = make_objective("hover", robot, STATE_NAMES)
+    return MPCController(robot, make_dynamics(model, robot), planner, objective, device=torch.device("cpu"))
+
+
+def test_a_period_the_decision_fits_keeps_the_configured_samples():
+    mpc = controller(64)
+    calibration = calibrate(mpc, period_s=60.0)
+    assert calibration.meets_period and calibration.samples == 64 == mpc.planner.config.samples
+    assert [n for n, _ in calibration.tried] == [64]
+    assert mpc.planner.config.seed == 3 and not mpc.latencies_ms  # reset before the flight
+
+
+def test_a_period_nothing_fits_halves_to_the_floor_and_says_so():
+    mpc = controller(100)
+    calibration = calibrate(mpc, period_s=1e-9)
+    assert not calibration.meets_period
+    assert [n for n, _ in calibration.tried] == [100, 50, 25, MIN_SAMPLES]
+    assert calibration.samples == MIN_SAMPLES == mpc.planner.config.samples
+    assert calibration.to_json()["tried"]["100"] > 0

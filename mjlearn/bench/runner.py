@@ -33,6 +33,7 @@ SECTIONS = {
     "run_s": ("stack", "run_s"),
     "grid_cells_per_min": ("grid", "grid_cells_per_min"),
     "study_overhead": ("grid", "study_overhead"),
+    "lockstep_speedup": ("lockstep", "lockstep_speedup"),
 }
 
 
