@@ -41,8 +41,6 @@ from mjlearn.mpc.planners.base import CandidateStates
 from mjlearn.mpc.planners.noise import draw_rows
 from mjlearn.suite.objectives import Objective
 
-SMALL_BLOCK = 256  # candidates per flight up to which the stacked products run as one bmm per layer
-
 
 def stack_networks(networks: Sequence[FoldedNetwork]) -> FoldedNetwork:
     """K folded single networks (E = 1) of one architecture as the K members of one: member k is
@@ -110,7 +108,8 @@ class LockstepDynamics:
 
     def __init__(self, by_member: bool | None = None):
         """`by_member`: the stacked networks' blocks one after another (`torch.mm` each) rather than in
-        one `torch.bmm` per layer; None: one after another from SMALL_BLOCK candidates a flight up."""
+        one `torch.bmm` per layer; None: one after another on a CPU (at K = 32 x N = 50 the Ionocraft's
+        decisions took 0.7-0.9x the time of one bmm a layer), in one call on a GPU."""
         self.by_member = by_member
         self._rollouts: dict[tuple[int, ...], tuple[tuple[FoldedNetwork, ...], FusedRollout]] = {}
 
@@ -128,14 +127,13 @@ class LockstepDynamics:
             return self._fused(flights, windows, x0, actions)
         return [d.with_history(w).trajectories(x, a) for d, w, x, a in zip(dynamics, windows, x0, actions)]
 
-    def _rollout(self, flights: list[_FusedFlight], block: int) -> FusedRollout:
+    def _rollout(self, flights: list[_FusedFlight]) -> FusedRollout:
         networks = tuple(f.network for f in flights)
         key = tuple(id(net) for net in networks)
         if key not in self._rollouts:  # a flight that ends changes the stack: keep a few
             if len(self._rollouts) >= 4:
                 self._rollouts.pop(next(iter(self._rollouts)))
-            by_member = block > SMALL_BLOCK if self.by_member is None else self.by_member
-            self._rollouts[key] = (networks, FusedRollout(stack_networks(networks), by_member=by_member))
+            self._rollouts[key] = (networks, FusedRollout(stack_networks(networks), by_member=self.by_member))
         return self._rollouts[key][1]  # the networks kept with it: their ids stay theirs
 
     def _fused(
@@ -156,7 +154,7 @@ class LockstepDynamics:
         window = None if windows[0] is None else torch.stack(list(windows)).to(device, torch.float64)
         offset = None if flights[0].offset is None else torch.stack([f.offset for f in flights]).to(device)
         rows = moves.reshape(k * n, ahead + horizon, -1).to(device)
-        out = self._rollout(flights, n).run(x, rows, window, blocks=k, offset=offset)
+        out = self._rollout(flights).run(x, rows, window, blocks=k, offset=offset)
         out = out.view(k, n, ahead + horizon, -1)[:, :, ahead:]
         return [Prediction(out[i], 1, None, origin=x[i], angles=f.angles) for i, f in enumerate(flights)]
 
