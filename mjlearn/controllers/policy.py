@@ -136,16 +136,16 @@ class PolicyFeatures:
 
 
 class PolicyNetwork(nn.Module):
-    """Normalised features (N, k) -> (N, 4) thrust offsets in units of the action scale."""
+    """Normalised features (N, k) -> (N, nu) thrust offsets in units of the action scale."""
 
-    def __init__(self, n_features: int, config: PolicyConfig, generator: torch.Generator):
+    def __init__(self, n_features: int, config: PolicyConfig, generator: torch.Generator, actions: int = 4):
         super().__init__()
-        self.linear = nn.Linear(n_features, 4, dtype=torch.float64)
+        self.linear = nn.Linear(n_features, actions, dtype=torch.float64)
         sizes = [n_features, *([config.hidden] * config.layers)]
         self.hidden = nn.ModuleList(
             nn.Linear(a, b, dtype=torch.float64) for a, b in zip(sizes[:-1], sizes[1:])
         )
-        self.out = nn.Linear(sizes[-1], 4, dtype=torch.float64) if config.layers else None
+        self.out = nn.Linear(sizes[-1], actions, dtype=torch.float64) if config.layers else None
         with torch.no_grad():
             for layer in self.hidden:  # torch.nn.Linear's default ranges, drawn from our generator
                 bound = 1.0 / math.sqrt(layer.in_features)
@@ -193,7 +193,9 @@ class Policy:
         self.robot, self.variables, self.config = robot, tuple(variables), config
         self.target, self.observation, self.kind, self.seed = target, observation, kind, int(seed)
         self.features = PolicyFeatures(robot, self.variables, target, config.heading_frame)
-        self.network = PolicyNetwork(self.features.size, config, torch.Generator().manual_seed(self.seed))
+        self.network = PolicyNetwork(
+            self.features.size, config, torch.Generator().manual_seed(self.seed), robot.nu
+        )
         self.register("feature_mean", torch.zeros(self.features.size, dtype=torch.float64))
         self.register("feature_scale", torch.ones(self.features.size, dtype=torch.float64))
         self.action_scale = float(robot.param("exploration_sigma"))
@@ -214,13 +216,13 @@ class Policy:
         self.network.feature_scale.copy_(torch.from_numpy(np.where(std > _SCALE_FLOOR, std, 1.0)))
 
     def raw_actions(self, x: torch.Tensor) -> torch.Tensor:
-        """(N, d) observations -> (N, 4) thrusts before clipping to the actuator range."""
+        """(N, d) observations -> (N, nu) thrusts before clipping to the actuator range."""
         net = self.network
         features = (self.features.torch(x.to(torch.float64)) - net.feature_mean) / net.feature_scale
         return self.hover + self.action_scale * net(features)
 
     def actions(self, x: torch.Tensor) -> torch.Tensor:
-        """(N, d) observations -> (N, 4) thrusts inside the actuator range (differentiable)."""
+        """(N, d) observations -> (N, nu) thrusts inside the actuator range (differentiable)."""
         return torch.maximum(torch.minimum(self.raw_actions(x), self.high), self.low)
 
     def parameters(self) -> list[nn.Parameter]:
@@ -244,7 +246,7 @@ class Policy:
         )
         if net.out is not None:
             first_b[0] = first_b[0] + scale * bias(net.out)
-        w = inverse[:, None] * np.concatenate(first_w, axis=1)  # (k, 4 + h): normalisation folded in
+        w = inverse[:, None] * np.concatenate(first_w, axis=1)  # (k, nu + h): normalisation folded in
         b = np.concatenate(first_b) - mean @ w
         return NumpyPolicy(
             features=self.features,
@@ -275,18 +277,19 @@ class NumpyPolicy:
     """The policy's map on one observation, in float64 numpy: what a flight evaluates each step."""
 
     features: PolicyFeatures
-    first: tuple[np.ndarray, np.ndarray]  # (k, 4 + h) and (4 + h,): thrusts of the linear part | layer 1
+    first: tuple[np.ndarray, np.ndarray]  # (k, nu + h) and (nu + h,): thrusts of the linear part | layer 1
     hidden: tuple[tuple[np.ndarray, np.ndarray], ...]  # later hidden layers: (in, out) weights, biases
-    out: np.ndarray | None  # (h, 4) output layer, in newtons (None: the linear part alone)
-    low: np.ndarray  # (4,) actuator lower limits
-    high: np.ndarray  # (4,) actuator upper limits
+    out: np.ndarray | None  # (h, nu) output layer, in newtons (None: the linear part alone)
+    low: np.ndarray  # (nu,) actuator lower limits
+    high: np.ndarray  # (nu,) actuator upper limits
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        """(d,) observation -> (4,) thrusts."""
+        """(d,) observation -> (nu,) thrusts."""
         z = self.features.one(x) @ self.first[0] + self.first[1]
-        u = z[:4]
+        nu = self.low.size
+        u = z[:nu]
         if self.out is not None:
-            h = np.tanh(z[4:])
+            h = np.tanh(z[nu:])
             for weight, bias in self.hidden:
                 h = np.tanh(h @ weight + bias)
             u = u + h @ self.out

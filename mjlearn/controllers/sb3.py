@@ -115,7 +115,7 @@ class SB3Controller:
     def act(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
         x = rl_observation(observation[observation_key(observation, "estimate")], self._bounds)
         action, _ = self.agent.predict(x, deterministic=True)
-        return self.scale.thrust(np.asarray(action, np.float64).reshape(4))
+        return self.scale.thrust(np.asarray(action, np.float64).reshape(self.scale.hover.size))
 
 
 __all__ = ["SB3Controller", "load_sb3"]

@@ -93,8 +93,9 @@ def one_step(model: DynamicsModel, data: Dataset, reference: Dataset | None = No
 def _predict(model: DynamicsModel, x: np.ndarray, inputs: np.ndarray, context: np.ndarray) -> torch.Tensor:
     """One step from transitions' x, inputs (the actions, then the model's channels) and windows."""
     x, inputs = torch.as_tensor(x), torch.as_tensor(inputs)
-    channels = inputs[:, 4:] if model.channels else None
-    return model.predict(x, inputs[:, :4], context=context, channels=channels)
+    a = model.n_actions
+    channels = inputs[:, a:] if model.channels else None
+    return model.predict(x, inputs[:, :a], context=context, channels=channels)
 
 
 @torch.no_grad()
@@ -294,8 +295,9 @@ def calibration(model: DynamicsModel, data: Dataset) -> dict:
     """How well predicted variances match one-step errors (meaningful for ensemble and GP)."""
     t = model.transitions(data)
     inputs = torch.as_tensor(t.u)
+    a = model.n_actions
     mean, variance = model.predict_with_variance(
-        torch.as_tensor(t.x), inputs[:, :4], t.context, channels=inputs[:, 4:] if model.channels else None
+        torch.as_tensor(t.x), inputs[:, :a], t.context, channels=inputs[:, a:] if model.channels else None
     )
     error = difference(mean.cpu().numpy(), t.x + t.dx, model.angles)
     variance = variance.cpu().numpy()

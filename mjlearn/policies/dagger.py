@@ -113,8 +113,8 @@ def distill(
     experts = [expert(slot) for slot in range(config.rollouts)]
     held = round(config.validation * config.rollouts) if config.rollouts > 1 else 0
     d = len(policy.variables)
-    train = (np.empty((0, d)), np.empty((0, 4)))
-    val = (np.empty((0, d)), np.empty((0, 4)))
+    train = (np.empty((0, d)), np.empty((0, policy.robot.nu)))
+    val = (np.empty((0, d)), np.empty((0, policy.robot.nu)))
     rounds = []
     for index in range(config.rounds):
         flown, labelled, restarts = labelled_rollouts(policy, index > 0, model, experts, starts, config)
@@ -162,7 +162,7 @@ def labelled_rollouts(
     for controller in experts:
         controller.reset()
     visited = np.empty((steps, n, x.shape[1]))
-    labels = np.empty((steps, n, 4))
+    labels = np.empty((steps, n, policy.robot.nu))
     restarts = 0
     for t in range(steps):
         labels[t] = np.stack([controller.act({"state": row}) for controller, row in zip(experts, x)])

@@ -31,7 +31,7 @@ def fit_policy(
     held_out: tuple[np.ndarray, np.ndarray] | None = None,
     checks: int = 50,
 ) -> dict:
-    """Fit `policy` to thrust labels `actions` (n, 4) at `states` (n, d) in `steps` Adam steps (passes
+    """Fit `policy` to thrust labels `actions` (n, nu) at `states` (n, d) in `steps` Adam steps (passes
     over shuffled labels; a number of steps, not of epochs, trains as well on 300 labels as on 8000).
     With `held_out` (states, actions), the loss on them is checked `checks` times and the best weights
     kept. Return the losses ("loss": the last pass's mean training loss; "val_loss", "best_step").
@@ -77,9 +77,10 @@ def fit_policy(
 def _tensors(policy: Policy, states: np.ndarray, actions: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
     x = torch.as_tensor(np.asarray(states, dtype=np.float64))
     u = torch.as_tensor(np.asarray(actions, dtype=np.float64))
-    if x.ndim != 2 or x.shape[1] != len(policy.variables) or u.shape != (x.shape[0], 4) or not len(x):
+    nu = policy.robot.nu
+    if x.ndim != 2 or x.shape[1] != len(policy.variables) or u.shape != (x.shape[0], nu) or not len(x):
         raise ConfigError(
-            f"policy labels: expected states (n >= 1, {len(policy.variables)}) and actions (n, 4), got "
+            f"policy labels: expected states (n >= 1, {len(policy.variables)}) and actions (n, {nu}), got "
             f"{tuple(x.shape)} and {tuple(u.shape)}"
         )
     return x, u

@@ -19,7 +19,7 @@ import numpy as np
 from mjlearn.robots.params import RANGE_KEYS
 from mjlearn.robots.robot import Robot
 
-N_MOTORS = 4
+N_MOTORS = 4  # of the nominal draw; a randomising robot's draws have one factor per actuator (nu)
 
 
 @dataclass(frozen=True)
@@ -32,13 +32,15 @@ class PhysicsDraw:
     motor_tau: tuple[float, ...] = (1.0,) * N_MOTORS  # x each motor's time constant (dynprm)
 
     def vector(self) -> np.ndarray:
-        """(10,) [mass, inertia, 4 thrust gains, 4 time constants]: the observation's `physics_params`."""
+        """(2 + 2 nu,) [mass, inertia, nu thrust gains, nu time constants]: the observation's
+        `physics_params`."""
         return np.array([self.mass, self.inertia, *self.thrust_gain, *self.motor_tau])
 
     @classmethod
     def from_vector(cls, values: np.ndarray) -> PhysicsDraw:
         values = [float(v) for v in np.asarray(values, dtype=float)]
-        return cls(values[0], values[1], tuple(values[2:6]), tuple(values[6:10]))
+        n = (len(values) - 2) // 2  # motors
+        return cls(values[0], values[1], tuple(values[2 : 2 + n]), tuple(values[2 + n : 2 + 2 * n]))
 
     def to_json(self) -> dict:
         """As recorded per episode in dataset metadata."""
@@ -73,8 +75,8 @@ def draw_physics(robot: Robot, rng: np.random.RandomState) -> PhysicsDraw:
     return PhysicsDraw(
         mass=float(factor("mass_range")),
         inertia=float(factor("inertia_range")),
-        thrust_gain=tuple(float(v) for v in factor("thrust_gain_range", N_MOTORS)),
-        motor_tau=tuple(float(v) for v in factor("motor_tau_range", N_MOTORS)),
+        thrust_gain=tuple(float(v) for v in factor("thrust_gain_range", robot.nu)),
+        motor_tau=tuple(float(v) for v in factor("motor_tau_range", robot.nu)),
     )
 
 

@@ -42,10 +42,10 @@ class RolloutInputs:
 
     models: mujoco.MjModel | list[mujoco.MjModel]  # the task's model, or one per episode (its draw)
     start_states: np.ndarray  # (E, nstate) full physics states after the episode start
-    control_seq: np.ndarray  # (E, T n_sub + 1, 4) thrusts per physics step (+1: sensors at the end)
-    decided: np.ndarray  # (E, T, 4) the actions decided, clipped (recorded)
-    acting: np.ndarray  # (E, T, 4) the actions acting in each step (latency), before clipping
-    applied: np.ndarray  # (E, T, 4) the same, clipped (applied)
+    control_seq: np.ndarray  # (E, T n_sub + 1, nu) thrusts per physics step (+1: sensors at the end)
+    decided: np.ndarray  # (E, T, nu) the actions decided, clipped (recorded)
+    acting: np.ndarray  # (E, T, nu) the actions acting in each step (latency), before clipping
+    applied: np.ndarray  # (E, T, nu) the same, clipped (applied)
     draws: list[PhysicsDraw]  # each episode's physics draw
     first: dict[str, np.ndarray]  # the first observations, each with a leading E axis
 
@@ -105,21 +105,22 @@ class OpenLoopRunner:
         record them. Raises ConfigError for arrays of the wrong shapes."""
         initial_states, actions = np.asarray(initial_states, float), np.asarray(actions, float)
         n_ep, steps = actions.shape[:2]
-        if initial_states.shape != (n_ep, 12) or actions.shape != (n_ep, steps, 4) or steps < 1:
+        nu = self.task.robot.nu
+        if initial_states.shape != (n_ep, 12) or actions.shape != (n_ep, steps, nu) or steps < 1:
             raise ConfigError(
-                f"fast path needs (E, 12) initial states and (E, T >= 1, 4) actions, got "
+                f"fast path needs (E, 12) initial states and (E, T >= 1, {nu}) actions, got "
                 f"{initial_states.shape} and {actions.shape}"
             )
         robot = self.task.robot
         latency = robot.control_latency
-        hover = np.broadcast_to(robot.hover_thrust, (n_ep, latency, 4))
+        hover = np.broadcast_to(robot.hover_thrust, (n_ep, latency, nu))
         acting = np.concatenate([hover, actions[:, : steps - latency]], axis=1)[:, :steps]  # as requested
         applied = robot.clip(acting)
         draws = list(physics) if physics is not None else [NOMINAL] * n_ep
         models = self._models(draws) if self.randomises else None
         start_states, first = self.start(initial_states, models)
-        control_seq = np.empty((n_ep, steps * self.n_sub + 1, 4))  # +1 step: sensors at the end
-        control_seq[:, :-1].reshape(n_ep, steps, self.n_sub, 4)[:] = applied[:, :, None]
+        control_seq = np.empty((n_ep, steps * self.n_sub + 1, nu))  # +1 step: sensors at the end
+        control_seq[:, :-1].reshape(n_ep, steps, self.n_sub, nu)[:] = applied[:, :, None]
         control_seq[:, -1] = applied[:, -1]
         return RolloutInputs(
             models or self.model,
@@ -142,7 +143,7 @@ class OpenLoopRunner:
         observer_seeds=None,
         physics: list[PhysicsDraw] | None = None,
     ) -> list[EpisodeRecord]:
-        """Fly E episodes from (E, 12) `initial_states` under (E, T, 4) decided `actions`, adding them to
+        """Fly E episodes from (E, 12) `initial_states` under (E, T, nu) decided `actions`, adding them to
         `recorder`; `physics`: each episode's draw (`FlyerTask.draw_physics`) for a randomising robot."""
         batch = self.inputs(initial_states, actions, physics)
         start_states, decided, acting, applied = (

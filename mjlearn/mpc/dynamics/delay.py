@@ -27,7 +27,7 @@ class DelayedDynamics(TrajectoryDynamics):
         """Raises ConfigError unless `delay` is a whole number of control steps >= 1."""
         self.dynamics, self.delay = dynamics, check_steps("action delay", delay, lowest=1)
         self.variables, self.device, self.history = dynamics.variables, dynamics.device, dynamics.history
-        self._pending: np.ndarray | None = None  # (delay, 4): the actions acting in the next steps
+        self._pending: np.ndarray | None = None  # (delay, nu): the actions acting in the next steps
 
     def observe(self, observation: Mapping[str, np.ndarray]) -> None:
         """Take the pending actions; ConfigError when the observation carries another number of them
@@ -36,9 +36,9 @@ class DelayedDynamics(TrajectoryDynamics):
         if pending is None:
             raise ConfigError(
                 f"this model was fitted with action_delay {self.delay}: its MPC needs the rollout "
-                f"loop's pending_actions ({self.delay}, 4) in the observation"
+                f"loop's pending_actions ({self.delay}, nu) in the observation"
             )
-        pending = np.array(pending, dtype=np.float64).reshape(-1, 4)  # a copy the caller cannot change
+        pending = np.array(pending, dtype=np.float64, ndmin=2)  # (delay, nu), a copy the caller cannot change
         if pending.shape[0] != self.delay:
             raise ConfigError(
                 f"the robot has {pending.shape[0]} control step(s) of latency but the model was fitted "

@@ -62,7 +62,7 @@ class OracleDynamics(TrajectoryDynamics):
         self._variation = Variation(robot) if randomises(robot) else None
         self._params: np.ndarray | None = None  # the physics draw now in self.model
         self._start: np.ndarray | None = None  # the true MuJoCo state of the next decision
-        self._pending = np.zeros((0, 4))  # actions that act before a candidate's first
+        self._pending = np.zeros((0, robot.nu))  # actions that act before a candidate's first
 
     def observe(self, observation: Mapping[str, np.ndarray]) -> None:
         """Take the true state, the episode's physics and the pending actions of this decision."""
@@ -83,7 +83,9 @@ class OracleDynamics(TrajectoryDynamics):
                 self._params = params.copy()
         pending = observation.get("pending_actions")
         self._pending = (
-            np.zeros((0, 4)) if pending is None else np.asarray(pending, np.float64).reshape(-1, 4)
+            np.zeros((0, self.robot.nu))
+            if pending is None
+            else np.asarray(pending, np.float64).reshape(-1, self.robot.nu)
         )
 
     def initial_state(self, x0: np.ndarray) -> np.ndarray:
@@ -103,7 +105,9 @@ class OracleDynamics(TrajectoryDynamics):
         ahead = self._pending.shape[0]
         candidates = actions.detach().cpu().numpy().astype(np.float64)
         if ahead:
-            candidates = np.concatenate([np.broadcast_to(self._pending, (n, ahead, 4)), candidates], axis=1)
+            candidates = np.concatenate(
+                [np.broadcast_to(self._pending, (n, ahead, self.robot.nu)), candidates], axis=1
+            )
         controls = np.repeat(candidates, self._substeps, axis=1)
         key = (n, ahead + horizon)
         if key not in self._buffers:
