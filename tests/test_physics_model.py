@@ -16,18 +16,18 @@ from model_data import (
 )
 
 from mjlearn.data import Dataset, DatasetMeta
+from mjlearn.data.lambert_sas import pwm_map
 from mjlearn.errors import ConfigError, DatasetError, ModelFileError
 from mjlearn.evaluation import one_step, open_loop
 from mjlearn.models import load_model, make_model
 from mjlearn.mpc.dynamics import ModelDynamics
 from mjlearn.robots import load_robot
-from mjlearn.robots.pwm import CRAZYFLIE
 
 IMU = ("gx", "gy", "gz", "roll", "pitch", "yaw", "ax", "ay", "az")
 
 
 def pwm_for(thrust_n: float) -> float:
-    a2, a1, a0 = CRAZYFLIE.thrust
+    a2, a1, a0 = pwm_map("crazyflie").thrust
     return (-a1 + np.sqrt(a1 * a1 - 4 * a2 * (a0 - thrust_n))) / (2 * a2)
 
 
@@ -217,4 +217,6 @@ def test_mpc_and_concatenation_refuse_pwm_data():
         simulated.concatenate(logged)
     with pytest.raises(DatasetError, match="needs actions that are thrusts in newtons"):
         data.meta.require_newtons("the mixer")
-    assert load_robot("crazyflie").ctrl_high[0] < CRAZYFLIE.thrust_newtons(65535.0)  # the MJCF caps thrust
+    assert load_robot("crazyflie").ctrl_high[0] < pwm_map("crazyflie").thrust_newtons(
+        65535.0
+    )  # the MJCF caps thrust

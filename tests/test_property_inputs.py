@@ -21,9 +21,9 @@ from mjlearn.cli import build_parser, main
 from mjlearn.cli.args import config_keys
 from mjlearn.data import Dataset
 from mjlearn.data.importers import import_log
+from mjlearn.data.lambert_sas import pwm_map
 from mjlearn.data.log_import import ImportOptions
 from mjlearn.errors import ConfigError, LogFileError
-from mjlearn.robots.pwm import PWM_MAPS
 
 SETTINGS = settings(
     max_examples=120, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow]
@@ -138,7 +138,7 @@ CELLS = st.sampled_from(["", "nan", "inf", "-inf", "1e308", "-1e308", "1e309", "
 
 def _valid_rows(n: int, rng: np.random.Generator) -> list[list[str]]:
     """A lambert-sas log of `n` chained rows with plausible values (one flight, 20 ms steps)."""
-    low, high = PWM_MAPS["crazyflie"].low, PWM_MAPS["crazyflie"].high
+    low, high = pwm_map("crazyflie").low, pwm_map("crazyflie").high
     states = rng.normal(0.0, 5.0, (n + 1, 9)) + np.array([0, 0, 0, 0, 0, 0, 0, 0, 9.8])
     rows = []
     for i in range(n):

@@ -20,9 +20,10 @@ import numpy as np
 from mujoco import rollout as mj_rollout
 
 from mjlearn.data import Dataset
+from mjlearn.data.lambert_sas import pwm_map, pwm_motor_order
 from mjlearn.errors import ConfigError
 from mjlearn.robots import Robot
-from mjlearn.robots.pwm import motor_order, pwm_map, rotor_quadrants
+from mjlearn.robots.pwm import rotor_quadrants
 from mjlearn.robots.state import qpos_qvel_from_state, quat_to_euler, wrap_angle
 
 NEEDED = ("gx", "gy", "gz", "roll", "pitch", "yaw")  # what starts a window
@@ -81,7 +82,7 @@ class Shooter:
         self.nominal_inertia = self._inertia.copy()  # principal moments of the starting MJCF
         self.h = float(self.model.opt.timestep)
         self.pwm = not data.meta.actions_in_newtons
-        self._order = motor_order(robot.name, rotor_quadrants(self.model)) if self.pwm else None
+        self._order = pwm_motor_order(robot.name, rotor_quadrants(self.model)) if self.pwm else None
         self._rows(data)
         self._sensor = {
             name: slice(self.model.sensor(name).adr[0], self.model.sensor(name).adr[0] + 3)

@@ -19,12 +19,28 @@ Read from the files themselves (the shared Crazyflie 2.0 log, RA-L 2019, and the
 `_1fx` equals the next row's `_0tx` exactly (2588 of 2588 rows), so the episodes chain; `_0dx`
 disagrees with `_1fx - _0tx` in 554 of 2802 rows, mostly where the step is long (it is ~0.6 of the
 `_1fx` change there, as if taken to a sample the log dropped). The importer records how often they
-disagree. The Crazyflie firmware logs pitch with the opposite sign of a right-handed body frame
-(its pitch angle falls while the y gyro reads positive), so pitch is negated for the Crazyflie.
+disagree.
+
+The airframes this format has logged (`AIRFRAMES`), each naming the MJCF file it applies to (and that
+file's realistic variant and calibrated twin, `pwm.airframe`), with its motors' PWM map and its
+firmware's sign conventions:
+- crazyflie.xml (Crazyflie 2.0). Thrust: J. Förster, "System Identification of the Crazyflie 2.0 Nano
+  Quadrocopter", BSc thesis, ETH Zurich (IDSC), 2015: a2 = 2.130295e-11, a1 = 1.032633e-6,
+  a0 = 5.484560e-4, p the 16-bit command 0..65535. Checked against Bitcraze's own thrust-stand table
+  (their "PWM to thrust" page, 2015, 3.7-4.0 V): the map gives 23.4 g for the whole robot at 50 %
+  against 24.4 g measured, and 58.9 g at 93.75 % against the 57 g measured maximum. At 65535 it gives
+  0.160 N per motor, above the MJCF's actuator limit of 0.149 N (cf2x's kf * max_rpm^2). Motors: M1
+  front right, M2 back right, M3 back left, M4 front left (Bitcraze's layout); the signs of the roll,
+  pitch and yaw accelerations each motor causes in the shared real log agree (docs/real-data.md), and
+  M1 / M3 turn the body clockwise seen from above (negative yaw torque). The firmware logs pitch with
+  the opposite sign of a right-handed body frame (its pitch angle falls while the y gyro reads
+  positive), so pitch is negated.
+- ionocraft.xml: the log's own command range 0..3000; no thrust map or motor layout is published.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -33,9 +49,9 @@ from mjlearn.data.csvlog import CsvTable, read_csv
 from mjlearn.data.dataset import Dataset
 from mjlearn.data.log_import import STANDARD_GRAVITY, ImportOptions, ImportReport
 from mjlearn.data.meta import DatasetMeta
-from mjlearn.errors import ConfigError, LogFileError
+from mjlearn.errors import ConfigError, LogFileError, UnknownNameError
 from mjlearn.robots import load_robot
-from mjlearn.robots.pwm import PWM_MAPS, airframe
+from mjlearn.robots.pwm import PwmMap, airframe, motor_order
 from mjlearn.robots.state import wrap_angle
 
 FORMAT = "lambert-sas"
@@ -57,12 +73,69 @@ ALIASES = {"linaz_0tx": "linyz_0tx", "linaz_0dx": "linyz_0dx"}  # the header's s
 ACTIONS = tuple(f"m{i}pwm_0tu" for i in range(1, 5))
 ACTION_NAMES = ("u1", "u2", "u3", "u4")
 INDEX, STEP_MS, FLIGHT_MS, VBAT_MV = "", "timesteps", "flight times", "vbat"
-NEGATE = {"crazyflie": ("pitch",)}  # the Crazyflie firmware's pitch sign, by airframe (module docstring)
 ACCEL_UNITS = "m/s2"
 LONG_STEP = 1.5  # a step longer than this many control periods is counted as long
 _CHAIN_TOLERANCE = 1e-6  # relative: _1fx of a row and _0tx of the next are the same logged numbers
 EMPTY_CELLS = "with empty or non-numeric cells"  # the reasons a row is dropped (ImportReport.rows_dropped)
 OUT_OF_RANGE = "with values not finite in mjlearn's units"
+
+
+@dataclass(frozen=True)
+class LogAirframe:
+    """What this format's log of one airframe means: its motors' PWM map and its firmware's signs."""
+
+    file: str  # the MJCF file it applies to (models_xml/), with its _real and _twin variants
+    pwm: PwmMap
+    negate: tuple[str, ...] = ()  # variables the firmware logs with the opposite sign
+
+    def __post_init__(self) -> None:
+        if Path(self.file).stem != self.pwm.robot:
+            raise ValueError(f"{self.file}: its PWM map is the {self.pwm.robot}'s")
+
+
+AIRFRAMES = (  # the module docstring gives each one's sources
+    LogAirframe(
+        "crazyflie.xml",
+        PwmMap(
+            robot="crazyflie",
+            low=0.0,
+            high=65535.0,
+            motor_xy=((1, -1), (-1, -1), (-1, 1), (1, 1)),
+            thrust=(2.130295e-11, 1.032633e-6, 5.484560e-4),
+            source="Förster 2015, System Identification of the Crazyflie 2.0 Nano Quadrocopter (ETH Zurich)",
+        ),
+        negate=("pitch",),
+    ),
+    LogAirframe(
+        "ionocraft.xml",
+        PwmMap(
+            robot="ionocraft",
+            low=0.0,
+            high=3000.0,
+            motor_xy=None,
+            thrust=None,
+            source="the Ionocraft log's own command range (Lambert et al.); no thrust map is published",
+        ),
+    ),
+)
+
+
+def log_airframe(robot: str) -> LogAirframe | None:
+    """The airframe description whose file `robot` (a name or a file stem) is, or its variant's."""
+    return next((a for a in AIRFRAMES if Path(a.file).stem == airframe(robot)), None)
+
+
+def pwm_map(robot: str) -> PwmMap:
+    """The PWM map of `robot`'s airframe (UnknownNameError for a robot without one)."""
+    known = log_airframe(robot)
+    if known is None:
+        raise UnknownNameError("robot with a known PWM range", robot, [Path(a.file).stem for a in AIRFRAMES])
+    return known.pwm
+
+
+def pwm_motor_order(robot: str, rotor_xy: list[tuple[int, int]]) -> list[int]:
+    """The actuator each of `robot`'s logged motors drives (ConfigError where none can be said)."""
+    return motor_order(pwm_map(robot), rotor_xy)
 
 
 def import_lambert_sas(path, options: ImportOptions) -> tuple[Dataset, ImportReport]:
@@ -87,7 +160,8 @@ def import_lambert_sas(path, options: ImportOptions) -> tuple[Dataset, ImportRep
 
     # Units: degrees to radians, the accelerometer to m/s^2, the format's sign conventions.
     accel_units = options.accel_units or ACCEL_UNITS
-    negate = NEGATE.get(airframe(robot), ()) if options.negate is None else options.negate
+    known = log_airframe(robot)
+    negate = (known.negate if known else ()) if options.negate is None else options.negate
     names = [v[1] for v in VARIABLES]
     factor = np.array([_factor(kind, accel_units) for _, _, kind in VARIABLES])
     factor *= np.where(np.isin(names, negate), -1.0, 1.0)
@@ -299,10 +373,10 @@ def _bad_rows(
 def _action_range(options: ImportOptions, robot: str) -> tuple[float, float]:
     if options.action_range is not None:
         return float(options.action_range[0]), float(options.action_range[1])
-    known = PWM_MAPS.get(airframe(robot))
+    known = log_airframe(robot)
     if known is None:
         raise ConfigError(f"no known PWM range for robot {robot!r}: give one with --action-range LOW,HIGH")
-    return known.low, known.high
+    return known.pwm.low, known.pwm.high
 
 
 def _check_actions(actions: np.ndarray, lines: np.ndarray, low: float, high: float, name: str) -> None:

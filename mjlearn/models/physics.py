@@ -14,7 +14,7 @@ simulator's: the sim-to-real gap, per variable.
   the robot up as the ground held the real one while its motors spun up; their attitude changes by
   what the simulation turned it. The accelerometer is an output only: MuJoCo computes it.
 - Actions: thrusts in newtons are applied as they are. A real log's PWM commands go through the
-  robot's published PWM-to-thrust map (mjlearn.robots.pwm: Förster 2015 for the Crazyflie 2.0),
+  robot's published PWM-to-thrust map (mjlearn.data.lambert_sas.AIRFRAMES: Förster 2015 for the Crazyflie 2.0),
   each logged motor driving the MJCF rotor at its position in the body frame.
 - Duration: a row is integrated for its own logged duration (the data's `dt` channel, which the
   model takes whenever the data has it) in physics steps of the MJCF; otherwise for control_dt.
@@ -51,11 +51,12 @@ import torch
 from mujoco import rollout as mj_rollout
 
 from mjlearn.data import Dataset
+from mjlearn.data.lambert_sas import pwm_map, pwm_motor_order
 from mjlearn.data.meta import NEWTONS
 from mjlearn.errors import ConfigError
 from mjlearn.models.base import DynamicsModel, ModelConfig, Transitions, register_model
 from mjlearn.robots import Robot, load_robot
-from mjlearn.robots.pwm import airframe, motor_order, pwm_map, rotor_quadrants
+from mjlearn.robots.pwm import airframe, rotor_quadrants
 from mjlearn.robots.state import (
     IMU_NAMES,
     STATE_NAMES,
@@ -303,7 +304,7 @@ class PhysicsModel(DynamicsModel):
         return thrust * self.gains["thrust"]
 
     def _motor_order(self) -> list[int]:
-        return motor_order(self.robot, self._rotor_xy)
+        return pwm_motor_order(self.robot, self._rotor_xy)
 
     def _mj_model(self) -> mujoco.MjModel:
         """The robot's MjModel with the identified torque gains applied."""

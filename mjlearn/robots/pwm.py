@@ -1,20 +1,10 @@
-"""Motor commands of real robots: PWM ranges, motor layouts and published PWM-to-thrust maps.
+"""Motor commands of real robots: what a PWM map is, and which MJCF rotor each logged motor drives.
 
 A real flight log records what the flight computer sent the motors (16-bit PWM duty cycles on the
-Crazyflie 2.x), not thrusts in newtons. A `PwmMap` says, per robot, the command range, where each
-logged motor sits in the body frame (x forward, y left, z up) and, where one is published, the
-per-motor static thrust curve f(p) = a2 p^2 + a1 p + a0 (N).
-
-Crazyflie 2.0 (`CRAZYFLIE`):
-- Thrust: J. Förster, "System Identification of the Crazyflie 2.0 Nano Quadrocopter", BSc thesis,
-  ETH Zurich (IDSC), 2015: a2 = 2.130295e-11, a1 = 1.032633e-6, a0 = 5.484560e-4, p the 16-bit
-  command 0..65535. Checked against Bitcraze's own thrust-stand table (their "PWM to thrust" page,
-  2015, 3.7-4.0 V): the map gives 23.4 g for the whole robot at 50 % against 24.4 g measured, and
-  58.9 g at 93.75 % against the 57 g measured maximum. At 65535 it gives 0.160 N per motor, above
-  the MJCF's actuator limit of 0.149 N (cf2x's kf * max_rpm^2).
-- Motors: M1 front right, M2 back right, M3 back left, M4 front left (Bitcraze's layout); the
-  signs of the roll, pitch and yaw accelerations each motor causes in the shared real log agree
-  (docs/real-data.md), and M1 / M3 turn the body clockwise seen from above (negative yaw torque).
+Crazyflie 2.x), not thrusts in newtons. A `PwmMap` says, for one airframe, the command range, where
+each logged motor sits in the body frame (x forward, y left, z up) and, where one is published, the
+per-motor static thrust curve f(p) = a2 p^2 + a1 p + a0 (N). The maps themselves belong to the log
+format that records them: `mjlearn.data.lambert_sas.AIRFRAMES` names the airframe file each applies to.
 """
 
 from __future__ import annotations
@@ -23,14 +13,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjlearn.errors import ConfigError, UnknownNameError
+from mjlearn.errors import ConfigError
 
 
 @dataclass(frozen=True)
 class PwmMap:
     """A robot's motor commands: range, layout and (if published) the thrust curve."""
 
-    robot: str  # robot name (its MJCF file stem)
+    robot: str  # the airframe's name: the stem of the MJCF file it applies to
     low: float  # lowest command
     high: float  # highest command
     motor_xy: (
@@ -57,25 +47,6 @@ class PwmMap:
         return a2 * p * p + a1 * p + a0
 
 
-CRAZYFLIE = PwmMap(
-    robot="crazyflie",
-    low=0.0,
-    high=65535.0,
-    motor_xy=((1, -1), (-1, -1), (-1, 1), (1, 1)),
-    thrust=(2.130295e-11, 1.032633e-6, 5.484560e-4),
-    source="Förster 2015, System Identification of the Crazyflie 2.0 Nano Quadrocopter (ETH Zurich)",
-)
-IONOCRAFT = PwmMap(
-    robot="ionocraft",
-    low=0.0,
-    high=3000.0,
-    motor_xy=None,
-    thrust=None,
-    source="the Ionocraft log's own command range (Lambert et al.); no thrust map is published",
-)
-PWM_MAPS: dict[str, PwmMap] = {m.robot: m for m in (CRAZYFLIE, IONOCRAFT)}
-
-
 def airframe(robot: str) -> str:
     """The airframe a robot name flies (a realistic variant's is its ideal robot's: crazyflie_real ->
     crazyflie; a calibrated twin's, crazyflie_twin, too), which sets its PWM map and its firmware's conventions."""
@@ -90,21 +61,12 @@ def rotor_quadrants(model) -> list[tuple[int, int]]:
     ]
 
 
-def motor_order(robot: str, rotor_xy: list[tuple[int, int]]) -> list[int]:
+def motor_order(pwm: PwmMap, rotor_xy: list[tuple[int, int]]) -> list[int]:
     """The actuator each logged motor drives: the rotor whose site lies in that motor's quadrant.
-    Raises ConfigError for a robot without a known layout or an MJCF whose rotors sit elsewhere."""
-    layout = pwm_map(robot).motor_xy
-    if layout is None:
-        raise ConfigError(f"the {robot}'s motor layout is unknown: its PWM columns cannot be mapped")
-    missing = [m + 1 for m, xy in enumerate(layout) if xy not in rotor_xy]
+    Raises ConfigError for a map without a known layout or an MJCF whose rotors sit elsewhere."""
+    if pwm.motor_xy is None:
+        raise ConfigError(f"the {pwm.robot}'s motor layout is unknown: its PWM columns cannot be mapped")
+    missing = [m + 1 for m, xy in enumerate(pwm.motor_xy) if xy not in rotor_xy]
     if missing:
-        raise ConfigError(f"no MJCF rotor of the {robot} sits where logged motor(s) {missing} do")
-    return [rotor_xy.index(xy) for xy in layout]
-
-
-def pwm_map(robot: str) -> PwmMap:
-    """The PWM map of `robot`'s airframe (UnknownNameError for a robot without one)."""
-    known = PWM_MAPS.get(airframe(robot))
-    if known is None:
-        raise UnknownNameError("robot with a known PWM range", robot, PWM_MAPS)
-    return known
+        raise ConfigError(f"no MJCF rotor of the {pwm.robot} sits where logged motor(s) {missing} do")
+    return [rotor_xy.index(xy) for xy in pwm.motor_xy]
