@@ -30,7 +30,7 @@ HELP = (
 # The run settings compare exposes, each as `mjlearn run`'s flag, in these groups of --help
 _CORRECTIONS = ("offset_free", "offset_window", "terminal_cost", "lqr_guide")
 _FLIGHT = ("task", "seconds", "explore_episodes", "iterations")
-_OPTIONS = ("model_options", "planner_options", "policy_options")
+_OPTIONS = ("model_options", "planner_options", "policy_options", "task_options")
 _THREADS = ("torch_threads", "sim_threads")
 _AFTER_GRID = ("video", "device")
 # compare's own: the task, model and policy options go to CompareConfig, the rest to its base run
@@ -53,8 +53,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--controllers",
         type=names,
         default=d.controllers,
-        help="comma-separated flight controllers: mpc, distill, bptt, lqr, pid (default: mpc; the oracle "
-        "flies mpc for a policy; lqr needs lstsq or the oracle, pid the oracle)",
+        help="comma-separated flight controllers: mpc, distill, bptt, lqr, pid, position-pid (default: mpc; "
+        "the oracle flies mpc for a policy; lqr needs lstsq or the oracle, pid and position-pid the oracle)",
     )
     parser.add_argument(
         "--seeds",

@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 
 from mjlearn import suite
-from mjlearn.cli.args import check_seed
+from mjlearn.cli.args import check_seed, parse_options
 from mjlearn.controllers.policy import PolicyController
 from mjlearn.controllers.policy_file import policy_robot
 from mjlearn.controllers.registry import CONTROLLERS, FILE_CONTROLLERS, make_controller
@@ -18,6 +18,7 @@ from mjlearn.controllers.timing import TimedController
 from mjlearn.core.budgets import check_memory, flight_needs
 from mjlearn.errors import ConfigError, check_positive
 from mjlearn.evaluation import flight_metrics
+from mjlearn.experiments.config import check_task_options
 from mjlearn.robots import load_robot
 from mjlearn.robots.state import STATE_NAMES
 from mjlearn.sim.loop import run_episode
@@ -36,6 +37,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="robot name or path to an MJCF .xml (default: crazyflie, or the policy's)",
     )
     parser.add_argument("--task", default="hover", help=f"task: {', '.join(sorted(suite.TASKS))}")
+    parser.add_argument(
+        "--task-option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="task field (repeatable): track's reference (circle, figure8, square, step), size, period; disturb's wind",
+    )
     parser.add_argument(
         "--controller", default="pid", help=f"controller: {', '.join([*CONTROLLERS, *FILE_CONTROLLERS])}"
     )
@@ -68,7 +76,9 @@ def main(args: argparse.Namespace) -> int:
     check_positive("--seconds", seconds)
     video = (args.fps, args.width, args.height) if args.video else None
     check_memory(flight_needs(seconds, robot.control_dt, len(STATE_NAMES), video=video))  # before flying
-    env = suite.load(robot_name, args.task, task_kwargs={"random": args.seed})
+    options = dict(parse_options(args.task_option, "--task-option"))
+    check_task_options(args.task, robot, options)
+    env = suite.load(robot_name, args.task, task_kwargs={"random": args.seed, **options})
     controller = make_controller(
         args.controller, robot, target=env.task.target, seed=args.seed, path=args.policy
     )
@@ -86,7 +96,10 @@ def main(args: argparse.Namespace) -> int:
         callbacks.append(video)
     record = run_episode(env, timed, callbacks, seconds=seconds, observer=observer, observer_seed=args.seed)
     flown = recorder.dataset()
-    metrics = flight_metrics(robot, args.task, flown.states, record, env.task.target, seconds, flown.actions)
+    inputs = env.task.metric_inputs(len(flown.states))
+    metrics = flight_metrics(
+        robot, args.task, flown.states, record, env.task.target, seconds, flown.actions, **inputs
+    )
     print(
         f"{robot.name} {args.task} with {args.controller} (seed {args.seed}): flew {record.seconds:.3f} s "
         f"of {seconds:.3f} s, ended by {record.end_reason}"
@@ -99,6 +112,12 @@ def main(args: argparse.Namespace) -> int:
         f"clipped actions {record.clipped_actions}, saturated {metrics['saturated_actions']}, "
         f"decision median {timed.decision_ms_median * 1e3:.0f} us"
     )
+    if "tracking_rms_m" in metrics:
+        print(f"tracking error RMS {metrics['tracking_rms_m']:.4g} m (max {metrics['tracking_max_m']:.4g} m)")
+    if "recover_s" in metrics:
+        print(
+            f"push at {metrics['push_s']:.3f} s, back within the hover bound after {metrics['recover_s']:.3g} s"
+        )
     if args.video:
         path = video.write(args.video)
         print(f"video {path}: {len(video.frames)} frames, {args.width}x{args.height}, {args.fps:g} fps")

@@ -5,7 +5,8 @@ position and velocity errors into a desired acceleration, a = a_ref + k_p e_p + 
 (a_ref, the reference's acceleration, is the feedforward), and the acceleration into the roll and
 pitch that tilt the thrust to make it (`tilt_setpoints`, at the robot's current heading); the
 altitude, roll, pitch and yaw PIDs of eqs. (7)-(9) (`PIDController`) then hold z, those angles and
-yaw 0. The outer loop's natural frequency is a fraction of the attitude loop's (OUTER_RATIO), so the
+yaw 0; an integral of the altitude error moves the altitude set-point (the inner altitude loop's own
+integral is slow, and a payload would sag it). The outer loop's natural frequency is a fraction of the attitude loop's (OUTER_RATIO), so the
 cascade's loops stay apart; on a robot without yaw authority the tilt is taken at the yaw it drifts
 to. On a tracking task it follows the observation's `reference` (its position, velocity and
 acceleration now: `feedforward`); elsewhere it holds its target.
@@ -25,6 +26,7 @@ from mjlearn.suite.references import feedforward, tilt_setpoints
 
 OUTER_RATIO = 0.25  # the position loop's natural frequency per unit attitude-loop frequency
 INTEGRAL_RATIO = 0.1  # k_i / k_p of the position loop, in multiples of its natural frequency
+ALTITUDE_INTEGRAL_RATIO = 0.5  # the altitude set-point's integral rate, per unit outer-loop frequency
 TILT_LIMIT_FRACTION = 0.5  # the set-points stay within this fraction of the task's tilt limit
 _ROLL_ROW = 3  # tau_x among the mixer's rows [T_z, tau_z, tau_y, tau_x]
 
@@ -42,6 +44,7 @@ class PositionPIDController(PIDController):
         super().__init__(robot, target, config, observation_key)
         omega = OUTER_RATIO * self.attitude_frequency()
         self.kp, self.kd, self.ki = omega**2, 2.0 * config.damping * omega, INTEGRAL_RATIO * omega**3
+        self.kz = ALTITUDE_INTEGRAL_RATIO * omega  # 1/s: the altitude set-point moves by kz int e_z
         self.max_tilt = TILT_LIMIT_FRACTION * robot.param("tilt_limit")
 
     def attitude_frequency(self) -> float:
@@ -52,6 +55,7 @@ class PositionPIDController(PIDController):
     def reset(self) -> None:
         super().reset()
         self._position_integral = np.zeros(2)
+        self._altitude_integral = 0.0
         self._setpoint = np.zeros(len(self._axes))
 
     def error(self, state: np.ndarray) -> np.ndarray:
@@ -85,5 +89,7 @@ class PositionPIDController(PIDController):
             roll, pitch = roll * self.max_tilt / tilt, pitch * self.max_tilt / tilt
         else:  # anti-windup: integrate only while the tilt is not at its limit
             self._position_integral += self.robot.control_dt * error_p
-        values = {"z": float(position[2]), "roll": roll, "pitch": pitch, "yaw": 0.0}
+        self._altitude_integral += self.robot.control_dt * float(position[2] - state[2])
+        altitude = float(position[2]) + self.kz * self._altitude_integral
+        values = {"z": altitude, "roll": roll, "pitch": pitch, "yaw": 0.0}
         return np.array([values[a] for a in self._axes])

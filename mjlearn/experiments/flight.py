@@ -28,6 +28,7 @@ from mjlearn import suite
 from mjlearn.controllers.lqr import HoverModel, LQRConfig, LQRController, terminal_matrix
 from mjlearn.controllers.pid import PIDController
 from mjlearn.controllers.policy import Policy, PolicyController
+from mjlearn.controllers.position_pid import PositionPIDController
 from mjlearn.controllers.timing import TimedController
 from mjlearn.data import Dataset, DatasetMeta
 from mjlearn.evaluation import flight_metrics
@@ -44,7 +45,7 @@ from mjlearn.sim.linearize import hover_linearization
 from mjlearn.sim.loop import Controller, run_episode
 from mjlearn.sim.recorder import Recorder
 from mjlearn.sim.sensors import ObservationModel
-from mjlearn.suite.objectives import make_objective
+from mjlearn.suite.objectives import HOVER_COSTED, make_objective
 
 EXPERT_SEED_STRIDE = 1_000  # a distilled policy's labelling MPCs: planner seed = seed + stride * (slot + 1)
 
@@ -76,9 +77,10 @@ def offset_window(config: RunConfig, robot: Robot) -> int | None:
 def planning_hover_model(config: RunConfig, robot: Robot, model) -> HoverModel | None:
     """The planning model's own linearisation at hover (MuJoCo's for the oracle, finite differences of
     the fitted model's mean prediction otherwise), which the MPC's terminal cost and LQR guide are
-    designed on; None when the flight is not the hover objective on the 12-state."""
+    designed on; None when the flight is not costed by the hover objective (hover, track, disturb) on
+    the 12-state."""
     variables = STATE_NAMES if model is None else tuple(model.variables)
-    if config.objective != "hover" or variables != STATE_NAMES:
+    if config.objective not in HOVER_COSTED or variables != STATE_NAMES:
         return None
     if model is None:
         return HoverModel.from_linearization(hover_linearization(robot))
@@ -183,9 +185,10 @@ def _lqr_builder(config, robot, model, device, data, log) -> Controller:
 
 
 def _pid_builder(config, robot, model, device, data, log) -> Controller:
-    """The PID hover controller of eqs. (7)-(9) (`--model oracle`: it needs no model), on the robot's
-    sensors of the 12-state."""
-    return PIDController(robot, target=robot.hover_position, observation_key="estimate")
+    """The PID hover controller of eqs. (7)-(9), or the cascaded position PID around it
+    (`position-pid`; `--model oracle`: they need no model), on the robot's sensors of the 12-state."""
+    kind = PositionPIDController if config.controller == "position-pid" else PIDController
+    return kind(robot, target=robot.hover_position, observation_key="estimate")
 
 
 FlightBuilder = Callable[..., Controller]  # (config, robot, model, device, data, log) -> Controller
@@ -205,6 +208,7 @@ FLIGHT_BUILDERS: dict[str, FlightBuilder] = {
     "bptt": _policy_builder,
     "lqr": _lqr_builder,
     "pid": _pid_builder,
+    "position-pid": _pid_builder,
 }
 
 
@@ -231,7 +235,7 @@ def fly(
     env = suite.load(
         config.robot,
         config.task,
-        task_kwargs=task_options(robot, config.robot_seed),
+        task_kwargs={**task_options(robot, config.robot_seed), **dict(config.task_options)},
         environment_kwargs={"time_limit": config.seconds},
     )
     started = time.perf_counter()
@@ -275,7 +279,16 @@ def _fly_once(
     )
     dataset = recorder.dataset()
     states, _, actions = dataset.episode(0)
-    metrics = flight_metrics(robot, config.task, states, record, env.task.target, config.seconds, actions)
+    metrics = flight_metrics(
+        robot,
+        config.task,
+        states,
+        record,
+        env.task.target,
+        config.seconds,
+        actions,
+        **env.task.metric_inputs(len(states)),
+    )
     metrics.update(_controller_metrics(config, robot, controller, timed, train_s))
     metrics["late_actions"] = int(record.late_actions)
     frames = list(camera.frames) if video else []

@@ -288,6 +288,7 @@ def describe_controller(config: RunConfig) -> str:
         "bptt": f"bptt policy on {config.model}",
         "lqr": f"LQR on {config.model}",
         "pid": "PID",
+        "position-pid": "position PID",
     }.get(config.controller, mpc)
 
 

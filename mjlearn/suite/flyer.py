@@ -205,6 +205,11 @@ class FlyerTask(base.Task):
         self.end_reason = TERMINATIONS[code - 1]
         return 0.0
 
+    def metric_inputs(self, states: int) -> dict:
+        """What `evaluation.flight_metrics` needs of this episode beyond the flight, for `states` states
+        (one per control step from the start): nothing for a hover."""
+        return {}
+
     def _upright(self, physics: Physics) -> float:
         tilt = state_lib.tilt(physics.state()[6:9])
         return float(rewards.tolerance(tilt, bounds=(0.0, 0.05), margin=self.robot.param("tilt_limit")))
@@ -269,6 +274,10 @@ class Track(Hover):
         """(H + 1, 3) the reference now (`time`, s into the episode) and at the next H control steps."""
         return self.reference.points(time, self.points + 1, self.robot.control_dt)
 
+    def metric_inputs(self, states: int) -> dict:
+        """The reference at each of the flight's `states` control steps (what tracking is measured from)."""
+        return {"reference": self.reference.position(self.robot.control_dt * np.arange(states))}
+
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
         obs = super().get_observation(physics)
         obs["reference"] = self.horizon_points(physics.data.time)
@@ -305,6 +314,10 @@ class Disturb(Hover):
         self.disturbances.start(self.random, model, body, bodies)
         physics.data.xfrc_applied[:] = 0.0
         self.applied_force = np.zeros(3)
+
+    def metric_inputs(self, states: int) -> dict:
+        """When this episode's push landed (what the recovery is timed from)."""
+        return {"push_s": self.disturbances.push_time}
 
     def before_step(self, action, physics: Physics) -> None:
         super().before_step(action, physics)
