@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 import mjlearn  # noqa: F401  (settles MUJOCO_GL first)
-from mjlearn.errors import MjlearnError
+from mjlearn.errors import EXIT_ENVIRONMENT, MjlearnError
 from mjlearn.robots import load_robot
 from mjlearn.robots.family import LAYOUTS, Airframe, mjcf
 
@@ -60,7 +60,7 @@ def main(argv: list[str]) -> int:
         return error.exit_code
     except OSError as error:
         print(f"make_multirotor: cannot write {args.out}: {error.strerror}", file=sys.stderr)
-        return 4
+        return EXIT_ENVIRONMENT
     print(
         f"{args.out}: {robot.nu} rotors, {robot.mass:g} kg, hover {robot.hover_thrust.mean():.4g} N per "
         f"rotor, size {robot.size:.3g} m, control step {robot.control_dt:g} s"
