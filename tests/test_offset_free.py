@@ -117,7 +117,7 @@ def test_the_crazyflies_stack_mpc_is_offset_free_and_removes_the_bias_its_plain_
     Crazyflie's stack MPC (MPPI, terminal cost, LQR guide) on a biased model holds the target, the same
     MPC with the correction off settles where the biased model hovers."""
     from mjlearn.experiments.config import RunConfig
-    from mjlearn.experiments.flight import make_mpc
+    from mjlearn.mpc.build import make_mpc
 
     config = RunConfig(robot="crazyflie", planner_options=(("samples", 200),)).resolve()
     assert config.offset_free and config.terminal_cost and config.lqr_guide
@@ -148,7 +148,7 @@ def test_the_crazyflies_stack_mpc_is_offset_free_and_removes_the_bias_its_plain_
 def _flown_mpc(**fields):
     """The MPC `mjlearn run` flies for these fields, on the oracle (which needs no data)."""
     from mjlearn.experiments.config import RunConfig
-    from mjlearn.experiments.flight import make_mpc
+    from mjlearn.mpc.build import make_mpc
 
     config = RunConfig(model="oracle", sim_threads=1, **fields).resolve()
     return make_mpc(config, config.robot_spec(), None, torch.device("cpu"))

@@ -18,34 +18,29 @@ robot's sensors give (the rollout loop's `controller_view`); only the oracle's M
 from __future__ import annotations
 
 import dataclasses
-import functools
 import time
 from collections.abc import Callable, Sequence
 
 import torch
 
 from mjlearn import suite
-from mjlearn.controllers.lqr import HoverModel, LQRConfig, LQRController, terminal_matrix
+from mjlearn.controllers.lqr import HoverModel, LQRConfig, LQRController
 from mjlearn.controllers.pid import PIDController
 from mjlearn.controllers.policy import Policy, PolicyController
-from mjlearn.controllers.position_pid import PositionPIDController
 from mjlearn.controllers.timing import TimedController
 from mjlearn.data import Dataset, DatasetMeta
 from mjlearn.evaluation import flight_metrics
 from mjlearn.experiments.collect import task_options
 from mjlearn.experiments.config import RunConfig
 from mjlearn.experiments.seeds import EpisodeSeeds
+from mjlearn.mpc.build import make_mpc, offset_window
 from mjlearn.mpc.controller import MPCController
-from mjlearn.mpc.dynamics import ModelDynamics, make_dynamics
-from mjlearn.mpc.dynamics.offset import default_window
-from mjlearn.mpc.planners import make_planner
 from mjlearn.robots import Robot
-from mjlearn.robots.state import STATE_NAMES
 from mjlearn.sim.linearize import hover_linearization
 from mjlearn.sim.loop import Controller, run_episode
 from mjlearn.sim.recorder import Recorder
 from mjlearn.sim.sensors import ObservationModel
-from mjlearn.suite.objectives import HOVER_COSTED, make_objective
+from mjlearn.suite.objectives import make_objective
 
 EXPERT_SEED_STRIDE = 1_000  # a distilled policy's labelling MPCs: planner seed = seed + stride * (slot + 1)
 
@@ -67,72 +62,14 @@ class Flight:
     seeds: EpisodeSeeds = (0, 0, 0)  # its (task, controller, sensor) seeds
 
 
-def offset_window(config: RunConfig, robot: Robot) -> int | None:
-    """The offset-free window the flight uses: None when the correction is off."""
-    if not config.offset_free:
-        return None
-    return config.offset_window or default_window(robot)
-
-
-def planning_hover_model(config: RunConfig, robot: Robot, model) -> HoverModel | None:
-    """The planning model's own linearisation at hover (MuJoCo's for the oracle, finite differences of
-    the fitted model's mean prediction otherwise), which the MPC's terminal cost and LQR guide are
-    designed on; None when the flight is not costed by the hover objective (hover, track, disturb) on
-    the 12-state."""
-    variables = STATE_NAMES if model is None else tuple(model.variables)
-    if config.objective not in HOVER_COSTED or variables != STATE_NAMES:
-        return None
-    if model is None:
-        return HoverModel.from_linearization(hover_linearization(robot))
-    return HoverModel.from_dynamics(
-        ModelDynamics(model, propagation="mean"), robot, robot.hover_position, config.model
-    )
-
-
-def make_mpc(
-    config: RunConfig,
-    robot: Robot,
-    model,
-    device: torch.device,
-    observation_key: str = "measured",
-    seed: int | None = None,
-) -> MPCController:
-    """MPC with the config's planner and objective on `model`'s dynamics (the oracle when `model` is
-    None), reading `observation_key`; `seed` replaces the planner's seed (default: the config's). The
-    hover terminal cost and the offset-free correction join when the config asks for them."""
-    variables = model.variables if model is not None else None
-    objective = make_objective(config.objective, robot, variables=variables, target=robot.hover_position)
-    hover = planning_hover_model(config, robot, model) if config.terminal_cost or config.lqr_guide else None
-    if config.terminal_cost and hover is not None:
-        objective = objective.with_terminal(terminal_matrix(robot, hover))
-    planner_seed = config.seed if seed is None else seed
-    planner = make_planner(config.planner, robot, **{"seed": planner_seed, **dict(config.planner_options)})
-    dynamics = make_dynamics(
-        config.model if model is None else model,
-        robot,
-        oracle_threads=config.sim_threads,
-        oracle_physics_steps=config.oracle_physics_steps,
-        offset_window=None if model is None else offset_window(config, robot),
-        seed=planner_seed,
-    )
-    guide = None
-    if config.lqr_guide and hover is not None:
-        lqr = LQRController(robot, hover, robot.hover_position)
-        guide = functools.partial(lqr.plan, horizon=planner.config.horizon)
-    return MPCController(
-        robot, dynamics, planner, objective, observation_key=observation_key, device=device, guide=guide
-    )
-
-
 def labelling_config(config: RunConfig, robot: Robot) -> RunConfig:
     """The run config of the MPC a distilled policy imitates: the flight's, with at least the distill
     trainer's `expert_samples` samples (DistillConfig says why); the flight's own for other controllers."""
-    from mjlearn.mpc.planners import planner_config
     from mjlearn.policies import policy_configs
 
     if config.controller != "distill":
         return config
-    flown = planner_config(config.planner, robot, **dict(config.planner_options)).samples
+    flown = config.planner_settings(robot).samples
     wanted = policy_configs("distill", dict(config.policy_options))[1].expert_samples
     options = {**dict(config.planner_options), "samples": max(flown, wanted)}
     return dataclasses.replace(config, planner_options=tuple(options.items()))
@@ -142,10 +79,9 @@ def train_flight_policy(
     config: RunConfig, robot: Robot, model, device: torch.device, data, log=None
 ) -> Policy:
     """The config's policy (distill or bptt) trained on `model`, starting from the data's states."""
-    from mjlearn.mpc.planners import planner_config
     from mjlearn.policies import train_policy
 
-    flight_planner = planner_config(config.planner, robot, **dict(config.planner_options))
+    flight_planner = config.planner_settings(robot)
     labelling = labelling_config(config, robot)
 
     def expert(slot: int) -> MPCController:
@@ -185,10 +121,9 @@ def _lqr_builder(config, robot, model, device, data, log) -> Controller:
 
 
 def _pid_builder(config, robot, model, device, data, log) -> Controller:
-    """The PID hover controller of eqs. (7)-(9), or the cascaded position PID around it
-    (`position-pid`; `--model oracle`: they need no model), on the robot's sensors of the 12-state."""
-    kind = PositionPIDController if config.controller == "position-pid" else PIDController
-    return kind(robot, target=robot.hover_position, observation_key="estimate")
+    """The PID hover controller of eqs. (7)-(9) (`--model oracle`: it needs no model), on the robot's
+    sensors of the 12-state."""
+    return PIDController(robot, target=robot.hover_position, observation_key="estimate")
 
 
 FlightBuilder = Callable[..., Controller]  # (config, robot, model, device, data, log) -> Controller
@@ -208,7 +143,6 @@ FLIGHT_BUILDERS: dict[str, FlightBuilder] = {
     "bptt": _policy_builder,
     "lqr": _lqr_builder,
     "pid": _pid_builder,
-    "position-pid": _pid_builder,
 }
 
 
@@ -235,7 +169,7 @@ def fly(
     env = suite.load(
         config.robot,
         config.task,
-        task_kwargs={**task_options(robot, config.robot_seed), **dict(config.task_options)},
+        task_kwargs=task_options(robot, config.robot_seed),
         environment_kwargs={"time_limit": config.seconds},
     )
     started = time.perf_counter()
@@ -279,16 +213,7 @@ def _fly_once(
     )
     dataset = recorder.dataset()
     states, _, actions = dataset.episode(0)
-    metrics = flight_metrics(
-        robot,
-        config.task,
-        states,
-        record,
-        env.task.target,
-        config.seconds,
-        actions,
-        **env.task.metric_inputs(len(states)),
-    )
+    metrics = flight_metrics(robot, config.task, states, record, env.task.target, config.seconds, actions)
     metrics.update(_controller_metrics(config, robot, controller, timed, train_s))
     metrics["late_actions"] = int(record.late_actions)
     frames = list(camera.frames) if video else []

@@ -17,8 +17,7 @@ from mjlearn.core.budgets import (
     planner_need,
 )
 
-# flight controllers that read no planner config (bptt: the MPC's horizon)
-_NO_PLANNER = ("lqr", "pid", "position-pid")
+_NO_PLANNER = ("lqr", "pid")  # flight controllers that read no planner config (bptt: the MPC's horizon)
 
 
 def check_run(config) -> None:
@@ -55,7 +54,6 @@ def _learning_needs(config, robot, d: int, rows: int) -> list[Need]:
     """The model's fit, the planner's decisions and the policy's training of a resolved RunConfig."""
     from mjlearn.models import MODELS, config_from_dict
     from mjlearn.mpc.dynamics import is_oracle
-    from mjlearn.mpc.planners import planner_config
 
     needs, units = [], 0
     if not is_oracle(config.model):
@@ -63,7 +61,7 @@ def _learning_needs(config, robot, d: int, rows: int) -> list[Need]:
         needs, units = model.memory_needs(d, rows=rows), model.units_per_row
     if config.controller in _NO_PLANNER:
         return needs
-    planner = planner_config(config.planner, robot, **dict(config.planner_options))
+    planner = config.planner_settings(robot)
     if config.controller == "mpc":
         return [*needs, planner_need(planner.samples, planner.horizon, d, units)]
     from mjlearn.policies import policy_configs

@@ -37,11 +37,10 @@ WORKER_START_S = 6.0  # a fresh worker process importing torch, mujoco and dm_co
 def cell_seconds(config: RunConfig) -> float:
     """The cost model's seconds for one cell (its config resolved)."""
     from mjlearn.models import MODELS, config_from_dict
-    from mjlearn.mpc.planners import planner_config
 
     config = config.resolve()
     robot = config.robot_spec()
-    planner = planner_config(config.planner, robot, **dict(config.planner_options))
+    planner = config.planner_settings(robot)
     # the rounds' training flights and the evaluation flights
     decisions = (config.iterations + config.eval_episodes) * config.seconds / robot.control_dt
     if is_oracle(config.model):
