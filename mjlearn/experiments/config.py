@@ -42,10 +42,10 @@ STACK_MODEL_OPTIONS: dict[str, dict[str, object]] = {
 # What flies the true robot: MPC on the model, or a policy trained on the model (mjlearn.policies):
 # distilled from that MPC by DAgger, or by gradient through the model (bptt). Built by
 # experiments.flight.make_flight_controller.
-FlightController = Literal["mpc", "distill", "bptt", "lqr", "pid"]
+FlightController = Literal["mpc", "distill", "bptt", "lqr", "pid", "position-pid"]
 FLIGHT_CONTROLLERS: tuple[str, ...] = get_args(FlightController)
 POLICY_CONTROLLERS = ("distill", "bptt")  # the flight controllers that are trained policies
-PLANNER_FREE = ("bptt", "lqr", "pid")  # the flight controllers that use no planner
+PLANNER_FREE = ("bptt", "lqr", "pid", "position-pid")  # the flight controllers that use no planner
 LINEAR_MODELS = ("oracle", "lstsq")  # what an LQR can be designed on: MuJoCo's linearisation, the fit
 
 
@@ -117,6 +117,19 @@ STACK_ROBOT_DEFAULTS: dict[str, dict[str, object]] = {
 }
 
 
+def check_task_options(task: str, robot: Robot, options: dict[str, object]) -> None:
+    """Build the task once with `options`, so that an unknown option or a reference that leaves the
+    flight box is refused before any work. Raises UnknownNameError for an unknown task, ConfigError."""
+    from mjlearn.suite import TASKS
+
+    if task not in TASKS:
+        raise UnknownNameError("task", task, TASKS)
+    try:
+        TASKS[task](robot, **options)
+    except TypeError as error:
+        raise ConfigError(f"task {task!r} takes no such option {sorted(options)}: {error}") from None
+
+
 def stack_defaults(robot: Robot) -> dict[str, object]:
     """The full stack's defaults for this robot (empty for robots without any)."""
     return STACK_ROBOT_DEFAULTS.get(robot.name, {})
@@ -131,7 +144,10 @@ class RunConfig:
     """
 
     robot: str = setting("ionocraft", "robot name or MJCF path (default: %(default)s)")
-    task: str = setting("hover", "hover or fly-out (default: %(default)s)")  # the task flown
+    task: str = setting(
+        "hover",
+        "hover, fly-out, track (a reference: --task-option reference=circle) or disturb (default: %(default)s)",
+    )  # the task flown
     # a dynamics model or "oracle" (true physics)
     model: str = setting(
         "mlp", "lstsq, mlp, ensemble, structured, gp, physics, residual or oracle (default: %(default)s)"
@@ -146,7 +162,7 @@ class RunConfig:
         "mpc",
         "what flies: mpc; a policy trained on the model: distill (DAgger from the MPC) or bptt "
         "(gradient through the model); lqr (--model oracle: MuJoCo's linearisation; --model lstsq: the "
-        "fit); pid (--model oracle) (default: %(default)s)",
+        "fit); pid or position-pid (--model oracle) (default: %(default)s)",
     )
     # None fields of the MPC's corrections: the robot's stack default (docs/mpc.md says what each rests on)
     offset_free: bool | None = setting(
@@ -232,6 +248,13 @@ class RunConfig:
         (),
         "policy network or training field, for --controller distill or bptt (repeatable)",
         flag="policy-option",
+        metavar="KEY=VALUE",
+    )
+    task_options: tuple[tuple[str, object], ...] = setting(
+        (),
+        "task field (repeatable): track's reference (circle, figure8, square, step), size (m), period (s); "
+        "disturb's wind (m/s)",
+        flag="task-option",
         metavar="KEY=VALUE",
     )
     video: bool = setting(True, "film the flight: flight.mp4 (default: on)")
@@ -351,6 +374,7 @@ class RunConfig:
 
         if self.task not in TASKS:
             raise UnknownNameError("task", self.task, TASKS)
+        check_task_options(self.task, robot, dict(self.task_options))
         if not is_oracle(self.model):
             if self.model not in MODELS:
                 raise UnknownNameError("model", self.model, [*MODELS, ORACLE])
@@ -411,9 +435,9 @@ class RunConfig:
                 f"--iterations {self.iterations} refits a learned model between flights; the oracle "
                 "learns nothing (use --iterations 0, or a learned --model)"
             )
-        if self.controller == "pid" and self.model != "oracle":
+        if self.controller in ("pid", "position-pid") and self.model != "oracle":
             raise ConfigError(
-                "--controller pid flies no model: use --model oracle (no exploration, no fit), "
+                f"--controller {self.controller} flies no model: use --model oracle (no exploration, no fit), "
                 f"got {self.model!r}"
             )
         if self.controller != "lqr":
@@ -443,6 +467,7 @@ class RunConfig:
         data["model_options"] = dict(self.model_options)
         data["planner_options"] = dict(self.planner_options)
         data["policy_options"] = dict(self.policy_options)
+        data["task_options"] = dict(self.task_options)
         return data
 
     def record(self) -> dict:

@@ -27,6 +27,7 @@ from mjlearn import suite
 from mjlearn.controllers.lqr import HoverModel, LQRConfig, LQRController
 from mjlearn.controllers.pid import PIDController
 from mjlearn.controllers.policy import Policy, PolicyController
+from mjlearn.controllers.position_pid import PositionPIDController
 from mjlearn.controllers.timing import TimedController
 from mjlearn.data import Dataset, DatasetMeta
 from mjlearn.evaluation import flight_metrics
@@ -121,9 +122,10 @@ def _lqr_builder(config, robot, model, device, data, log) -> Controller:
 
 
 def _pid_builder(config, robot, model, device, data, log) -> Controller:
-    """The PID hover controller of eqs. (7)-(9) (`--model oracle`: it needs no model), on the robot's
-    sensors of the 12-state."""
-    return PIDController(robot, target=robot.hover_position, observation_key="estimate")
+    """The PID hover controller of eqs. (7)-(9), or the cascaded position PID around it
+    (`position-pid`; `--model oracle`: they need no model), on the robot's sensors of the 12-state."""
+    kind = PositionPIDController if config.controller == "position-pid" else PIDController
+    return kind(robot, target=robot.hover_position, observation_key="estimate")
 
 
 FlightBuilder = Callable[..., Controller]  # (config, robot, model, device, data, log) -> Controller
@@ -143,6 +145,7 @@ FLIGHT_BUILDERS: dict[str, FlightBuilder] = {
     "bptt": _policy_builder,
     "lqr": _lqr_builder,
     "pid": _pid_builder,
+    "position-pid": _pid_builder,
 }
 
 
@@ -169,7 +172,7 @@ def fly(
     env = suite.load(
         config.robot,
         config.task,
-        task_kwargs=task_options(robot, config.robot_seed),
+        task_kwargs={**task_options(robot, config.robot_seed), **dict(config.task_options)},
         environment_kwargs={"time_limit": config.seconds},
     )
     started = time.perf_counter()
@@ -213,7 +216,16 @@ def _fly_once(
     )
     dataset = recorder.dataset()
     states, _, actions = dataset.episode(0)
-    metrics = flight_metrics(robot, config.task, states, record, env.task.target, config.seconds, actions)
+    metrics = flight_metrics(
+        robot,
+        config.task,
+        states,
+        record,
+        env.task.target,
+        config.seconds,
+        actions,
+        **env.task.metric_inputs(len(states)),
+    )
     metrics.update(_controller_metrics(config, robot, controller, timed, train_s))
     metrics["late_actions"] = int(record.late_actions)
     frames = list(camera.frames) if video else []

@@ -17,7 +17,8 @@ from mjlearn.core.budgets import (
     planner_need,
 )
 
-_NO_PLANNER = ("lqr", "pid")  # flight controllers that read no planner config (bptt: the MPC's horizon)
+# flight controllers that read no planner config (bptt: the MPC's horizon)
+_NO_PLANNER = ("lqr", "pid", "position-pid")
 
 
 def check_run(config) -> None:
