@@ -11,19 +11,10 @@ from mjlearn.core.settings import check_settings, setting
 from mjlearn.errors import ConfigError, UnknownNameError
 from mjlearn.experiments.run_budget import check_run
 from mjlearn.robots import Robot, load_robot
+from mjlearn.robots.settings import RobotSettings, robot_settings
 
 if TYPE_CHECKING:
     from mjlearn.mpc.planners import PlannerConfig
-
-# Exploration flight budget per robot when not given: Table I for the Ionocraft (25 x 100 steps of
-# 1 ms = 2.5 s); 30 s for the Crazyflie (15 x 100 steps of 20 ms); the realistic variants get the same
-# budgets as their ideal robots.
-# ionocraft_real: four times the ideal's 2.5 s. Its 10 ms control step gives a tenth of the transitions
-# per second of the ideal's 1 ms (2.5 s: 250); with 10 s the MLP MPC holds seeds 0-9 within 1.3 cm,
-# with 2.5 s no learned model holds any, and with 5 s least squares tips over in 2 of 10 (docs/notebook/2026-12-14-tuning-seeds.md)
-EXPLORE_SECONDS = {"ionocraft": 2.5, "crazyflie": 30.0, "ionocraft_real": 10.0, "crazyflie_real": 30.0}
-DEFAULT_EXPLORE_SECONDS = 30.0
-DEFAULT_EXPLORE_STEPS = 100  # control steps per exploration episode (Table I)
 
 # What the full stack trains with unless --model-option says otherwise: what flies, not the paper's
 # letter. Invariant inputs (no X, Y, Z, yaw; the paper notes X, Y, Z "were not all necessary"): a
@@ -49,74 +40,6 @@ PLANNER_FREE = ("bptt", "lqr", "pid", "position-pid")  # the flight controllers 
 LINEAR_MODELS = ("oracle", "lstsq")  # what an LQR can be designed on: MuJoCo's linearisation, the fit
 
 
-# What the full stack flies a robot with unless flags say otherwise, per robot (a robot without an
-# entry flies the defaults above). "iterations" are model-based RL rounds per model (MPC flights only),
-# "planner" replaces DEFAULT_PLANNER, "planner_options" the planners' own
-# per-robot defaults ("mpc_planner" and "mpc_planner_options" only in MPC flights, not a policy's
-# labelling MPC: like "offset_free" and "terminal_cost", measured on those flights), "model_options"
-# apply to every model that has the field (after STACK_MODEL_OPTIONS), "oracle_physics_steps" is the
-# oracle's integration steps per control step, "explore_steps" control steps per exploration episode.
-# Measured (docs/notebook/2026-12-14-tuning-seeds.md, realistic robots):
-# - history 3 (Lambert et al. 2019 needed 3 past states and actions for a real Crazyflie): with the
-#   variants' latency and motor lag a decided action acts steps later, which a model without history
-#   cannot see (crazyflie_real, MLP, 10-step attitude / rate error 0.57 / 0.46 without, 0.063 / 0.041 with).
-# - ionocraft_real explores in 25 episodes of 10 steps (0.1 s each, as the ideal's 25 x 100 steps of
-#   1 ms): the PID does not hold x-y, and 100-step episodes of 10 ms drift out of the flight box.
-# - MPPI, not `random`: random samples around the nominal hover thrust, and a robot whose motors differ
-#   by a few percent needs a steady offset from it, which random samples reach too rarely (oracle,
-#   crazyflie_real seed 0, 2 s: position RMS 39.9 cm with random, 4.6 cm with MPPI); crazyflie_real
-#   keeps the ideal's 2 mN planner sigma (its exploration sigma is half the ideal's).
-# - ionocraft_real: 10 steps (100 ms) and sigma 2.5 uN (a tenth of Table I's: one control step of
-#   10 ms turns a 2.5 uN thrust difference into 0.2 rad/s of body rate), N = 50 as Table I; 15 steps
-#   let least squares (25 s of data, offset-free) stray or tip in 3 of 10 seeds, 10 steps none (0.32-0.65
-#   cm), 25 steps all; the oracle too is tighter at 10 (1.14 -> 0.2-0.4 cm). Offset-free: the thrusters'
-#   gain spread is a steady torque (10 s, 10 steps, seeds 0-9: lstsq 10/10 with it, 2/10 without; MLP
-#   10/10 and 4/10).
-#   Its oracle integrates 1 ms steps (10 per control step, not 100: position error 0.13 mm over 150 ms
-#   against the exact oracle, and 10x cheaper).
-STACK_ROBOT_DEFAULTS: dict[str, dict[str, object]] = {
-    # offset-free MPC: position RMS median 5.2 -> 3.4 cm over seeds 0-9, 10/10 both; then N = 1000 and
-    # sigma 1 mN (affordable once offset-free MPC took the fused path: ~6 ms of the 20 ms period):
-    # 3.4 -> 1.8 cm, 10/10, 7/10 within 2 cm (N = 2000: 1.6 cm at twice the time; docs/results.md)
-    # then the terminal cost (the LQR cost-to-go of the model's own linearisation), with the linear skip:
-    # 1.44 -> 1.22 cm, 10/10, 7/10 -> 8/10 within 2 cm; then MPPI over 7 steps (the terminal cost
-    # values what lies beyond; the MLP's errors compound over longer horizons): 1.22 -> 0.95 cm,
-    # 10/10 within 2 cm; then the LQR guide (its plan on the model's own linearisation scored among the
-    # samples: a faster approach from the random start): MLP 0.94 -> 0.85 cm, worst seed 1.90 -> 1.54,
-    # lstsq and the ensemble alike (docs/notebook/2026-12-14-tuning-seeds.md)
-    "crazyflie": {
-        "offset_free": True,
-        "terminal_cost": True,
-        "lqr_guide": True,
-        "mpc_planner": "mppi",
-        "mpc_planner_options": {"samples": 1000, "sigma": 0.001, "horizon": 7},
-    },
-    # crazyflie_real: offset-free (its motors' gain spread is a steady torque: lstsq 0/10 -> 5/10) and
-    # no invariant inputs (its yaw drifts 0.5-0.9 rad while exploring, and a network without yaw cannot
-    # turn body velocities into x-y changes: MLP 0/5 -> 1/5, ensemble 0/5 -> 2/5, seeds 0-4); 10 steps
-    # and, for the networks, 8 rounds of model-based RL: no planner setting, network size or input set
-    # lifts the MLP MPC above 3/10 seeds within 5 cm on the exploration data alone, its own flights do
-    # (rounds 0, 1, 3, 5, 8 at 10 steps: 3, 4, 7, 8, 10 of 10 within 5 cm; the ensemble 9/10 with 8,
-    # 1/10 at the defaults before); least squares does better without them (10 steps: 7/10 flights
-    # held, 4 within 5 cm; with 8 rounds 3/10, 2 within 5 cm; docs/results.md)
-    "crazyflie_real": {
-        "planner": "mppi",
-        "planner_options": {"sigma": 0.002, "horizon": 10},
-        "iterations": {"mlp": 8, "ensemble": 8},
-        "model_options": {"history": 3, "invariant_inputs": False},
-        "offset_free": True,
-    },
-    "ionocraft_real": {
-        "model_options": {"history": 3},
-        "explore_steps": 10,
-        "planner": "mppi",
-        "planner_options": {"samples": 50, "horizon": 10, "sigma": 2.5e-6},
-        "oracle_physics_steps": 10,
-        "offset_free": True,
-    },
-}
-
-
 def check_task_options(task: str, robot: Robot, options: dict[str, object]) -> None:
     """Build the task once with `options`, so that an unknown option or a reference that leaves the
     flight box is refused before any work. Raises UnknownNameError for an unknown task, ConfigError."""
@@ -128,11 +51,6 @@ def check_task_options(task: str, robot: Robot, options: dict[str, object]) -> N
         TASKS[task](robot, **options)
     except TypeError as error:
         raise ConfigError(f"task {task!r} takes no such option {sorted(options)}: {error}") from None
-
-
-def stack_defaults(robot: Robot) -> dict[str, object]:
-    """The full stack's defaults for this robot (empty for robots without any)."""
-    return STACK_ROBOT_DEFAULTS.get(robot.name, {})
 
 
 @dataclass(frozen=True)
@@ -152,11 +70,11 @@ class RunConfig:
     model: str = setting(
         "mlp", "lstsq, mlp, ensemble, structured, gp, physics, residual or oracle (default: %(default)s)"
     )
-    # None: the robot's stack default (STACK_ROBOT_DEFAULTS), else DEFAULT_PLANNER
+    # None: the robot's settings (mjlearn.robots.settings): mpc_planner for an MPC flight, else planner
     planner: str | None = setting(
         None,
-        "shooting, random, cem, mppi or icem (default: the robot's stack default: mppi for the MPC of "
-        "crazyflie and the realistic variants, random otherwise)",
+        "shooting, random, cem, mppi or icem (default: the robot's setting, see `mjlearn robots`: "
+        "mpc_planner for the MPC, mppi but for the Ionocraft's random; planner otherwise)",
     )
     controller: FlightController = setting(
         "mpc",
@@ -164,11 +82,11 @@ class RunConfig:
         "(gradient through the model); lqr (--model oracle: MuJoCo's linearisation; --model lstsq: the "
         "fit); pid or position-pid (--model oracle) (default: %(default)s)",
     )
-    # None fields of the MPC's corrections: the robot's stack default (docs/mpc.md says what each rests on)
+    # None fields of the MPC's corrections: the robot's settings (docs/mpc.md says what each rests on)
     offset_free: bool | None = setting(
         None,
         "plan on the model plus the mean of its recent one-step errors (default: on for the LQR "
-        "and the MPC of crazyflie, crazyflie_real and ionocraft_real, off for other MPC)",
+        "and, as the robot's setting says, the MPC: on but for the Ionocraft)",
     )
     offset_window: int | None = setting(
         None, "control steps that mean averages over (default: the robot's)", metavar="STEPS", low=1
@@ -176,12 +94,12 @@ class RunConfig:
     terminal_cost: bool | None = setting(
         None,
         "hover MPC adds the LQR cost-to-go of its model's linearisation at the horizon's end "
-        "(default: on for the MPC of crazyflie, off otherwise)",
+        "(default: the robot's setting: on for the MPC but for the Ionocraft and the realistic variants)",
     )
     lqr_guide: bool | None = setting(
         None,
         "hover MPC scores the plan of an LQR on its model's linearisation among its samples "
-        "(default: on for the MPC of crazyflie, off otherwise)",
+        "(default: the robot's setting: on for the MPC but for the Ionocraft and the realistic variants)",
     )
     objective: str | None = setting(None, "MPC cost (default: the task's)")
     # seeds exploration, training, the flights' initial states and the planner
@@ -194,11 +112,11 @@ class RunConfig:
         seed=True,
     )
     seconds: float | None = setting(None, "flight length (default: the robot's episode)", above=0)
-    # None: the robot's stack default for this model's MPC (crazyflie_real's networks), else 0
+    # None: the robot's setting for this model's MPC (iterations_<model>: crazyflie_real's networks), else 0
     iterations: int | None = setting(
         None,
         "model-based RL rounds: each flies a training flight from a new start and refits on it "
-        "(default: the robot's stack default: 8 for the MLP and ensemble MPC of crazyflie_real, 0 otherwise)",
+        "(default: the robot's setting: 8 for the MLP and ensemble MPC of crazyflie_real, 0 otherwise)",
         low=0,
     )
     eval_episodes: int = setting(
@@ -208,8 +126,12 @@ class RunConfig:
         low=1,
     )
     explore_controller: str = setting("pid-noise", "pid-noise, pid, random or uniform")
-    explore_episodes: int | None = setting(None, "default: the robot's exploration budget", low=1)
-    explore_steps: int | None = setting(None, "default: the robot's stack default, else 100", low=1)
+    explore_episodes: int | None = setting(
+        None, "default: the robot's explore_transitions / --explore-steps", low=1
+    )
+    explore_steps: int | None = setting(
+        None, "default: the robot's explore_steps (100 unless its file says otherwise)", low=1
+    )
     sigma: float | None = setting(None, "exploration noise (N); default: the robot's", low=0)
     obs: str = setting("full", "observation set the model learns on: full, imu or variables")
     noise: float | None = setting(
@@ -226,7 +148,7 @@ class RunConfig:
     )
     oracle_physics_steps: int | None = setting(
         None,
-        "oracle integration steps per control step (default: the robot's stack default, else exact)",
+        "oracle integration steps per control step (default: the robot's setting, else exact)",
         metavar="N",
         low=1,
     )
@@ -273,28 +195,23 @@ class RunConfig:
         """Fill robot-dependent defaults; the result is what runs and what is written."""
         robot = load_robot(self.robot)
         seconds = robot.param("episode_seconds") if self.seconds is None else self.seconds
-        defaults = stack_defaults(robot)
-        steps = self.explore_steps or int(defaults.get("explore_steps", DEFAULT_EXPLORE_STEPS))
+        settings = robot_settings(robot)  # derived from the compiled model, or read from its <custom>
+        steps = self.explore_steps or int(settings["explore_steps"])
         episodes = self.explore_episodes
         if episodes is None:
-            budget = EXPLORE_SECONDS.get(robot.name, DEFAULT_EXPLORE_SECONDS)
-            episodes = max(1, round(budget / (steps * robot.control_dt)))
+            episodes = max(1, round(int(settings["explore_transitions"]) / steps))
         sigma = robot.param("exploration_sigma") if self.sigma is None else self.sigma
         options = {
             **self._action_delay(robot),
             **STACK_MODEL_OPTIONS.get(self.model, {}),
-            **options_for_model(self.model, dict(defaults.get("model_options", {}))),
+            **options_for_model(self.model, robot_model_options(settings)),
             **dict(self.model_options),
         }
-        planner_options = {
-            **dict(defaults.get("planner_options", {})),
-            **(dict(defaults.get("mpc_planner_options", {})) if self.controller == "mpc" else {}),
-            **dict(self.planner_options),
-        }
+        planner_options = {**self._flight_planner_options(settings), **dict(self.planner_options)}
         return dataclasses.replace(
             self,
             planner=self._planner(robot),
-            oracle_physics_steps=self.oracle_physics_steps or defaults.get("oracle_physics_steps"),
+            oracle_physics_steps=self.oracle_physics_steps or int(settings["oracle_physics_steps"]),
             model_options=tuple(options.items()),
             planner_options=tuple(planner_options.items()),
             seconds=float(seconds),
@@ -302,10 +219,10 @@ class RunConfig:
             explore_episodes=int(episodes),
             sigma=float(sigma),
             objective=self.objective or self.task,
-            offset_free=self._offset_free(defaults),
-            terminal_cost=self._stack_switch("terminal_cost", defaults),
-            lqr_guide=self._lqr_guide(defaults, robot),
-            iterations=self._iterations(defaults),
+            offset_free=self._offset_free(settings),
+            terminal_cost=self._stack_switch("terminal_cost", settings),
+            lqr_guide=self._lqr_guide(settings, robot),
+            iterations=self._iterations(settings),
             robot_seed=self.seed if self.robot_seed is None else self.robot_seed,
         )
 
@@ -316,32 +233,37 @@ class RunConfig:
             return {}
         return {"action_delay": robot.control_latency}
 
-    def _offset_free(self, defaults: dict[str, object]) -> bool:
+    def _flight_planner_options(self, settings: RobotSettings) -> dict[str, object]:
+        """The MPC flight's own N, horizon and sigma (mpc_samples, mpc_horizon, mpc_sigma), over the
+        planners' (planner_config's planner_*): measured on MPC flights, not on a policy's labelling MPC."""
+        if self.controller != "mpc":
+            return {}
+        return {name: settings[f"mpc_{name}"] for name in ("samples", "horizon", "sigma")}
+
+    def _offset_free(self, settings: RobotSettings) -> bool:
         if self.offset_free is None and self.controller == "lqr":
             return True  # the LQR on a fit holds the fit's bias as an offset without it
-        return self._stack_switch("offset_free", defaults)
+        return self._stack_switch("offset_free", settings)
 
-    def _iterations(self, defaults: dict[str, object]) -> int:
-        """As given, else the stack default for this model where it was measured: its MPC flights."""
+    def _iterations(self, settings: RobotSettings) -> int:
+        """As given, else the robot's rounds for this model where they were measured: its MPC flights."""
         if self.iterations is not None:
             return self.iterations
-        if self.controller != "mpc":
-            return 0
-        return int(dict(defaults.get("iterations", {})).get(self.model, 0))
+        return settings.iterations(self.model) if self.controller == "mpc" else 0
 
-    def _lqr_guide(self, defaults: dict[str, object], robot: Robot) -> bool:
-        """As given, else the stack default where the planner takes a guide (not shooting's held action)."""
+    def _lqr_guide(self, settings: RobotSettings, robot: Robot) -> bool:
+        """As given, else the robot's setting where the planner takes a guide (not shooting's held action)."""
         if self.lqr_guide is not None:
             return self.lqr_guide
-        return self._planner(robot) != "shooting" and self._stack_switch("lqr_guide", defaults)
+        return self._planner(robot) != "shooting" and self._stack_switch("lqr_guide", settings)
 
-    def _stack_switch(self, name: str, defaults: dict[str, object]) -> bool:
-        """An on/off field as given, else the robot's stack default, which was measured on its MPC
-        flights (not on a policy's labelling MPC)."""
+    def _stack_switch(self, name: str, settings: RobotSettings) -> bool:
+        """An on/off field as given, else the robot's setting, which applies to its MPC flights (not to a
+        policy's labelling MPC)."""
         value = getattr(self, name)
         if value is not None:
             return value
-        return self.controller == "mpc" and bool(defaults.get(name))
+        return self.controller == "mpc" and bool(settings[name])
 
     def planner_settings(self, robot: Robot | None = None, **first: object) -> PlannerConfig:
         """The config of the planner this run plans with (the name as `resolve` gives it), built here
@@ -353,14 +275,10 @@ class RunConfig:
         return planner_config(self._planner(robot), robot, **{**first, **dict(self.planner_options)})
 
     def _planner(self, robot: Robot) -> str:
-        from mjlearn.mpc.planners import DEFAULT_PLANNER
-
+        """As given, else the robot's mpc_planner for an MPC flight and its planner otherwise."""
         if self.planner:
             return self.planner
-        defaults = stack_defaults(robot)
-        if self.controller == "mpc" and "mpc_planner" in defaults:
-            return str(defaults["mpc_planner"])
-        return str(defaults.get("planner", DEFAULT_PLANNER))
+        return str(robot_settings(robot)["mpc_planner" if self.controller == "mpc" else "planner"])
 
     def _check_names(self, robot: Robot) -> None:
         from mjlearn.controllers.registry import EXPLORATION
@@ -539,6 +457,15 @@ class CompareConfig:
                     f"policy options {unknown} belong to none of the compared policies "
                     f"({', '.join(c for c in self.controllers if c in TRAINERS) or 'none'})"
                 )
+
+
+def robot_model_options(settings: RobotSettings) -> dict[str, object]:
+    """The model options a robot's settings ask of every model that has the field: its history, and
+    no invariant inputs where its file turns them off (STACK_MODEL_OPTIONS turns them on)."""
+    options: dict[str, object] = {"history": settings["history"]} if settings["history"] else {}
+    if not settings["invariant_inputs"]:
+        options["invariant_inputs"] = False
+    return options
 
 
 def options_for_model(model: str, options: dict[str, object]) -> dict[str, object]:
