@@ -55,14 +55,14 @@ def plot_flight(
     if window > 1:
         low, high = actions.min(axis=1) * force, actions.max(axis=1) * force
         thrust.fill_between(t[:-1], low, high, step="post", color="0.8", lw=0, label="raw range")
-    for i in range(actions.shape[1]):
-        raw = actions[:, i] * force
+    for i in range(actions.shape[1]):  # one colour per actuator (matplotlib's cycle beyond four)
+        raw, colour = actions[:, i] * force, colours[i] if i < len(colours) else f"C{i}"
         if window == 1:
-            thrust.step(t[:-1], raw, where="post", color=colours[i], lw=0.8, label=f"u{i + 1}")
+            thrust.step(t[:-1], raw, where="post", color=colour, lw=0.8, label=f"u{i + 1}")
             continue
         mean = np.convolve(raw, np.ones(window) / window, mode="valid")
         centred = t[(window - 1) // 2 :][: mean.size]
-        thrust.plot(centred, mean, color=colours[i], lw=1.2, label=f"u{i + 1}")
+        thrust.plot(centred, mean, color=colour, lw=1.2, label=f"u{i + 1}")
     thrust.axhline(robot.hover_thrust.mean() * force, color="k", ls="--", lw=0.8, label="hover")
     low, high, with_limit = thrust_frame(robot, actions)
     if with_limit:
