@@ -54,12 +54,12 @@ FILE_CONTROLLERS: dict[str, FileControllerFactory] = {
 
 
 def _sb3_controller(path: str | os.PathLike[str], robot: Robot) -> Controller:
-    """The sb3 controller, imported only when flown (it needs the gym and rl extras)."""
+    """The sb3 controller, imported only when flown (it needs the gym extra, not stable-baselines3)."""
     try:
         from mjlearn.controllers.sb3 import SB3Controller, load_sb3
     except ImportError as error:
         raise EnvironmentIOError(
-            f'--controller sb3 needs the rl extra: pip install "mjlearn[rl]" ({error})'
+            f'--controller sb3 needs the gym extra: pip install "mjlearn[gym]" ({error})'
         ) from None
     return SB3Controller(load_sb3(path, robot), robot)
 
