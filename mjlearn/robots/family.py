@@ -83,10 +83,19 @@ class Airframe:
         return self.control_dt / steps
 
     def rotor_positions(self) -> list[tuple[float, float]]:
-        """(x, y) of each rotor, counter-clockwise from the nose (+x)."""
+        """(x, y) of each rotor, counter-clockwise from the nose (+x); a coordinate within 1e-12 arm of
+        zero is zero (cos 90 degrees is 6e-17, not 0)."""
         offset = math.pi / self.rotors if self.layout == "x" else 0.0
         angles = [offset + 2.0 * math.pi * k / self.rotors for k in range(self.rotors)]
-        return [(self.arm * math.cos(a), self.arm * math.sin(a)) for a in angles]
+        return [
+            (_snapped(self.arm * math.cos(a), self.arm), _snapped(self.arm * math.sin(a), self.arm))
+            for a in angles
+        ]
+
+
+def _snapped(value: float, scale: float) -> float:
+    """`value`, or 0 within 1e-12 `scale` of it."""
+    return 0.0 if abs(value) < 1e-12 * scale else value
 
 
 def mjcf(frame: Airframe) -> str:
