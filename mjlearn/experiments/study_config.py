@@ -19,11 +19,11 @@ import dataclasses
 import itertools
 import json
 import re
-import typing
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
+from mjlearn.core.settings import declared
 from mjlearn.errors import MAX_SEED, ConfigError, UnknownNameError, check_seed
 from mjlearn.experiments.config import PLANNER_FREE, POLICY_CONTROLLERS, RunConfig
 from mjlearn.experiments.grid import Cell
@@ -102,11 +102,10 @@ def parse_value(field: str, text: str):
             return json.loads(text)
         except json.JSONDecodeError:
             return text
-    hint = typing.get_type_hints(RunConfig)[field]
-    kinds = typing.get_args(hint) or (hint,)
-    if text.lower() == "none" and type(None) in kinds:
+    setting = declared(RunConfig)[field]
+    if text.lower() == "none" and setting.optional:
         return None
-    kind = next(k for k in kinds if k is not type(None))
+    kind = setting.kind
     try:
         if kind is bool:
             return {"true": True, "false": False}[text.lower()]
@@ -119,7 +118,7 @@ def parse_value(field: str, text: str):
             return value
     except (KeyError, ValueError):
         expected = {bool: "true or false", int: "a whole number", float: "a finite number"}[kind]
-        none = " or none" if type(None) in kinds else ""
+        none = " or none" if setting.optional else ""
         raise ConfigError(f"--vary {field}: {text!r} is not {expected}{none}") from None
     return text
 
