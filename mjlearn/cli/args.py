@@ -93,24 +93,15 @@ def parse_options(pairs: list[str], flag: str) -> tuple[tuple[str, object], ...]
     return tuple(options)
 
 
-def add_option_flags(parser: argparse.ArgumentParser, model: bool = True, planner: bool = True) -> None:
-    """--model-option and --planner-option, repeatable (the verbs without a RunConfig: train)."""
-    if model:
-        parser.add_argument(
-            "--model-option",
-            action="append",
-            default=[],
-            metavar="KEY=VALUE",
-            help="model config field (repeatable)",
-        )
-    if planner:
-        parser.add_argument(
-            "--planner-option",
-            action="append",
-            default=[],
-            metavar="KEY=VALUE",
-            help="planner config field (repeatable)",
-        )
+def add_model_option_flag(parser: argparse.ArgumentParser) -> None:
+    """--model-option KEY=VALUE, repeatable, for a verb without a RunConfig (train; run's is a setting)."""
+    parser.add_argument(
+        "--model-option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="model config field (repeatable)",
+    )
 
 
 def add_setting_flags(

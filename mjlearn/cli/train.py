@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from mjlearn.cli.args import (
-    add_option_flags,
+    add_model_option_flag,
     add_thread_flags,
     check_outputs,
     check_seed,
@@ -35,7 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", required=True, choices=available_models(), help="model to fit")
     parser.add_argument("--out", required=True, type=Path, help="output directory")
     parser.add_argument("--val-data", help="separate validation dataset (then --data splits into train/test)")
-    add_option_flags(parser, planner=False)
+    add_model_option_flag(parser)
     parser.add_argument(
         "--channels", type=names, default=(), help="data channels the model takes as inputs (e.g. dt,vbat)"
     )
