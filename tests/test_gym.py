@@ -244,7 +244,10 @@ def test_the_dense_reward_is_minus_the_mpc_objectives_cost_and_a_crash_pays_the_
         if pilot is None:  # the last reward: the final step's cost for it and for each step left
             state = env.unwrapped.true_state()
             last = float(objective.per_step(torch_row(state), torch_row(spec.clip(thrust)))[0, 0])
-            assert terminated and last > 0 and reward == pytest.approx(-last * (1 + 50 - steps), rel=1e-12)
+            crash = DenseReward(spec, "hover", spec.hover_position).crash_cost
+            assert terminated and reward == pytest.approx(
+                -(last + (50 - steps) * max(last, crash)), rel=1e-12
+            )
     assert returns["pid"] > returns["crash"]  # ending early is no way out of the cost
     fly_out = DenseReward(spec, "fly-out", np.array([0.0, 0.0, spec.param("hover_height")]))
     far = np.zeros(12)

@@ -12,6 +12,7 @@ gymnasium = pytest.importorskip("gymnasium")  # the gym extra
 
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 from model_data import one_torch_thread  # noqa: E402, F401  (fixture)
+from rounding import EPS  # noqa: E402
 
 import mjlearn.gym as mjgym  # noqa: E402
 from mjlearn.errors import ConfigError, UnknownNameError  # noqa: E402
@@ -19,6 +20,8 @@ from mjlearn.experiments.collect import CollectConfig, collect  # noqa: E402
 from mjlearn.gym.model_env import ModelEnv, ModelVectorEnv, predict  # noqa: E402
 from mjlearn.gym.rewards import DenseReward  # noqa: E402
 from mjlearn.models import make_model  # noqa: E402
+from mjlearn.robots import load_robot  # noqa: E402
+from mjlearn.robots.state import STATE_NAMES  # noqa: E402
 from mjlearn.suite.flyer import termination_codes  # noqa: E402
 
 UNBOUNDED = "observation space m"  # velocities and rates have no physical bound (as on the MuJoCo ids)
@@ -103,7 +106,10 @@ def test_rewards_are_the_tasks_and_endings_its_termination(models):
     states, _, after, rewards, infos = fly(env, seed=1, steps=30)
     for state, reward in zip(after, rewards):
         mujoco.dm_env.physics.set_state12(state)
-        assert reward == mujoco.dm_env.task.get_reward(mujoco.dm_env.physics)
+        # MuJoCo holds the attitude as a quaternion: the Euler round trip rounds each angle by a few
+        # eps, and the reward's slope (~1 / its margin, 1e2 on the Crazyflie) carries that through
+        expected = mujoco.dm_env.task.get_reward(mujoco.dm_env.physics)
+        assert reward == pytest.approx(expected, rel=0, abs=1e4 * EPS)
     dense = ModelEnv(models["lstsq"], normalize_actions=True)
     env.reset(seed=2)
     dense.reset(seed=2)
@@ -118,7 +124,8 @@ def test_rewards_are_the_tasks_and_endings_its_termination(models):
     code = int(termination_codes(dense._state, dense.robot, dense.task.target))
     assert info["end_reason"] == ("physics_divergence", "tilt", "left_box")[code - 1]
     cost = objective.cost(dense._state, thrust)
-    assert reward == pytest.approx(-(cost + (dense._max_steps - steps) * max(cost, 0.0)), rel=1e-12)
+    crash = objective.crash_cost
+    assert reward == pytest.approx(-(cost + (dense._max_steps - steps) * max(cost, crash)), rel=1e-12)
     with pytest.raises(gymnasium.error.ResetNeeded):
         dense.step(np.zeros(4, np.float32))
 
@@ -196,3 +203,20 @@ def test_models_it_cannot_fly_are_refused(data, models):
     other.fit(positions)
     with pytest.raises(ConfigError, match="12-state"):
         ModelEnv(other)
+
+
+def test_no_crash_scores_better_than_staying_anywhere_in_the_box():
+    """A tilt crash at the target once paid its own small cost for the steps left (a learner's best
+    move was to tip over at once); now it pays at least the costliest place the robot could stay."""
+    for name in ("crazyflie", "ionocraft"):
+        robot = load_robot(name)
+        reward = DenseReward(robot, "hover", robot.hover_position)
+        tipped = np.array(robot.hover_state, dtype=np.float64)
+        tipped[STATE_NAMES.index("roll")] = robot.param("tilt_limit")
+        box = np.asarray(robot.params["flight_box"], np.float64)
+        rng = np.random.default_rng(0)
+        for _ in range(50):  # level, at rest, anywhere in the box, any thrust in range
+            state = np.array(robot.hover_state, dtype=np.float64)
+            state[0:3] += rng.uniform(-1.0, 1.0, 3) * box
+            thrust = rng.uniform(robot.ctrl_low, robot.ctrl_high)
+            assert reward(tipped, robot.hover_thrust, steps_left=100) < 101 * reward(state, thrust)

@@ -6,10 +6,15 @@ robot length of the target, decaying outside, times uprightness).
 (`mjlearn.suite.objectives.make_objective(task, robot, STATE_NAMES, target)`: hover's position, attitude,
 velocity, rate and effort terms with the robot-scaled weights the MPC flies with; fly-out's outward
 term on top of them) on the true state after the step and the thrusts that acted in it. A step that
-ends the episode (tilt, left the box, physics diverged) also pays its cost, where positive, for each
-step left to the time limit, as if the robot stayed there: without it, ending early would cut the sum
-of negative rewards short and a crash would score better than a long, imperfect hover; where the cost
-is negative (fly-out's outward term outweighing the rest), ending earns nothing for the steps not flown.
+ends the episode (tilt, left the box, physics diverged) also pays, for each step left to the time
+limit, the larger of its own cost and the crash cost: the cost of the worst place the robot could have
+stayed (level with the flight box's corner, tipped to the tilt limit, at the hover thrust, at rest),
+so that no crash scores better than staying at rest anywhere in the box. Without it, ending early would
+cut the sum of negative rewards short; with the step's own cost alone a tilt crash near the target
+would still win (the Crazyflie: 0.006 a step tipped at 45 degrees, against 0.04 hovering 20 cm off,
+so a learner was paid to tip over at once). An objective that rewards moving away (fly-out's outward term)
+has no crash cost: its ending step pays its own cost for the steps left where positive, and where
+negative ending earns nothing for the steps not flown.
 """
 
 from __future__ import annotations
@@ -22,6 +27,15 @@ from mjlearn.robots.state import STATE_NAMES
 REWARD_TYPES = ("tolerance", "dense")
 
 
+def worst_state(robot: Robot, target: np.ndarray) -> np.ndarray:
+    """The 12-state at rest at the flight box's corner above `target`, rolled to the tilt limit: the
+    costliest place an episode can stay (the crash cost's state)."""
+    state = np.zeros(len(STATE_NAMES))
+    state[0:3] = np.asarray(target, dtype=np.float64) + np.asarray(robot.params["flight_box"], np.float64)
+    state[STATE_NAMES.index("roll")] = robot.param("tilt_limit")
+    return state
+
+
 class DenseReward:
     """Minus the task's MPC objective per step (see the module docstring)."""
 
@@ -32,6 +46,10 @@ class DenseReward:
 
         self._torch = torch
         self.objective = make_objective(task, robot, STATE_NAMES, target=target)
+        rewards_leaving = any(term.sense == "max" for term in self.objective.terms)  # fly-out's
+        self.crash_cost = (
+            0.0 if rewards_leaving else self.cost(worst_state(robot, target), robot.hover_thrust)
+        )
 
     def cost(self, state: np.ndarray, thrust: np.ndarray) -> float:
         """The objective's cost of one step: 12-state `state` (after it) and the (4,) thrusts `thrust`."""
@@ -43,7 +61,7 @@ class DenseReward:
     def __call__(self, state: np.ndarray, thrust: np.ndarray, steps_left: int = 0) -> float:
         """The reward of a step; `steps_left`: steps to the time limit after an episode-ending step."""
         cost = self.cost(state, thrust)
-        return -(cost + steps_left * max(cost, 0.0))
+        return -(cost + steps_left * max(cost, self.crash_cost))
 
     def step(self, state: np.ndarray, thrust: np.ndarray, steps_to_limit: int, terminated: bool) -> float:
         """The reward of an episode's step, `steps_to_limit` steps before its time limit: an ending
@@ -51,4 +69,4 @@ class DenseReward:
         return self(state, thrust, max(steps_to_limit, 0) if terminated else 0)
 
 
-__all__ = ["REWARD_TYPES", "DenseReward"]
+__all__ = ["REWARD_TYPES", "DenseReward", "worst_state"]
