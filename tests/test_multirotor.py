@@ -11,13 +11,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from rounding import EPS
 
 from mjlearn import suite
 from mjlearn.cli import main
 from mjlearn.controllers.registry import make_controller
-from mjlearn.errors import ConfigError
+from mjlearn.errors import ActionError, ConfigError
 from mjlearn.evaluation import flight_metrics
+from mjlearn.models import load_model, make_model
 from mjlearn.robots import load_robot
 from mjlearn.robots.allocation import Allocation
 from mjlearn.robots.family import Airframe, mjcf
@@ -166,3 +168,42 @@ def test_the_lqr_holds_position_within_half_the_robot_size_once_settled(files, n
     held = offsets[len(offsets) // 2 :]
     assert np.sqrt(np.mean(np.sum(held**2, axis=1))) <= 0.5 * robot.size
     assert metrics["pos_rms_m"] <= robot.size
+
+
+def test_the_gym_interfaces_act_with_one_number_per_rotor(files) -> None:
+    gymnasium = pytest.importorskip("gymnasium")
+    import mjlearn.gym  # noqa: F401  (registers the ids)
+
+    for normalised in ("", "Norm"):
+        env = gymnasium.make(f"mjlearn/CrazyflieHover{normalised}-v0", robot=str(files["hexa_300g"]))
+        env.reset(seed=0)
+        assert env.action_space.shape == (6,)
+        _, reward, *_ = env.step(env.action_space.sample())
+        assert np.isfinite(reward)
+        with pytest.raises(ActionError, match=r"shape \(6,\)"):
+            env.step(np.zeros(4))
+
+
+def test_a_model_fitted_on_a_hexarotor_takes_its_six_actions_and_keeps_them_when_saved(
+    files, tmp_path
+) -> None:
+    robot = load_robot(files["hexa_300g"])
+    recorder = Recorder()
+    for seed in range(3):
+        env = suite.load(str(files["hexa_300g"]), "hover", task_kwargs={"random": seed})
+        noisy = make_controller("pid-noise", robot, target=env.task.target, seed=seed)
+        run_episode(env, noisy, [recorder], seconds=1.0, observer_seed=seed)
+    data = recorder.dataset()
+    assert data.actions.shape[1] == 6 and data.meta.action_names == tuple(f"thrust_{i}" for i in range(1, 7))
+    model = make_model("lstsq", robot.name, data.variables)
+    model.fit(data)
+    x, u = data.states[:5], data.actions[:5]
+    predicted = model.predict(torch.as_tensor(x), torch.as_tensor(u))
+    model.save(tmp_path / "model.pt")
+    loaded = load_model(tmp_path / "model.pt")
+    assert loaded.n_actions == 6
+    torch.testing.assert_close(
+        loaded.predict(torch.as_tensor(x), torch.as_tensor(u)), predicted, rtol=0, atol=0
+    )
+    with pytest.raises(ConfigError, match=r"u of shape \(N, 6\)"):
+        model.predict(torch.as_tensor(x), torch.as_tensor(u[:, :4]))
