@@ -105,7 +105,9 @@ def test_identify_recovers_a_known_motor_lag():
     lagging = Dataset.from_episodes(episodes, data.meta.replace(end_reasons=()))
     instant = make_model("physics", "crazyflie", data.variables)
     instant.fit(lagging)
-    model = make_model("physics", "crazyflie", data.variables, history=1, identify="roll_torque,motor_tau")
+    # the flights carry the lag from row to row: a window of 6 commands leaves the start's thrust
+    # within 0.5^5 of the command changes
+    model = make_model("physics", "crazyflie", data.variables, history=6, identify="roll_torque,motor_tau")
     fitted = model.fit(lagging)
     assert fitted["identified"]["motor_tau"] == 0.03
     assert fitted["identified"]["roll_torque"] == pytest.approx(1.0, abs=0.02)

@@ -35,10 +35,12 @@ REPORT_K = (1, 3, 10, 25)
 _BOUNDS = {
     "thrust_scale": (0.3, 3.0),
     "curvature": (-0.9, 3.0),
-    "inertia_scale": (0.2, 5.0),
+    "inertia_scale": (0.2, 20.0),
     "gyro_bias": (-1.0, 1.0),
 }
 MAX_TAU = 0.5  # s: the lag's upper bound
+MIN_RATE_TAU = 0.005  # s: the rate damping's upper bound, mean nominal moment / d >= this
+SCALARS = ("curvature", "motor_tau", "rate_damping")
 YAW_RATIO = (0.05, 1.0)  # bounds of I_z / (I_x + I_y): a rigid body's triangle inequality
 
 
@@ -83,13 +85,20 @@ def layout(shooter: Shooter) -> list[tuple[str, int]]:
     """(parameter, size) of the continuous vector, in order."""
     nu = shooter.model.nu
     parts = [("thrust_scale", nu), ("curvature", 1 if shooter.pwm else 0), ("inertia_scale", 3)]
-    return [p for p in [*parts, ("motor_tau", 1), ("gyro_bias", 3)] if p[1]]
+    return [p for p in [*parts, ("motor_tau", 1), ("gyro_bias", 3), ("rate_damping", 1)] if p[1]]
 
 
 def _yaw_ratio(shooter: Shooter, scale) -> float:
     """I_z / (I_x + I_y) of the body at these inertia scales: a rigid body's is at most 1."""
     moments = shooter.nominal_inertia * np.asarray(scale)
     return float(moments[2] / (moments[0] + moments[1]))
+
+
+def _damping_unit(shooter: Shooter) -> float:
+    """N m s/rad per unit of the fitted rate damping: the nominal mean principal moment, so that the
+    fitted number is a rate (1/s, the inverse of the body-rate time constant at nominal inertia) of
+    order 1-100 whatever the robot's size."""
+    return float(shooter.nominal_inertia.mean())
 
 
 def to_vector(p: Parameters, shooter: Shooter) -> np.ndarray:
@@ -99,6 +108,8 @@ def to_vector(p: Parameters, shooter: Shooter) -> np.ndarray:
         value = np.atleast_1d(np.asarray(getattr(p, name), float)).copy()
         if name == "inertia_scale":
             value[2] = _yaw_ratio(shooter, value)
+        elif name == "rate_damping":
+            value = value / _damping_unit(shooter)
         parts.append(value)
     return np.concatenate(parts)
 
@@ -110,7 +121,9 @@ def from_vector(x: np.ndarray, shooter: Shooter, latency: int) -> Parameters:
         if name == "inertia_scale":
             moments = shooter.nominal_inertia
             chunk[2] = chunk[2] * (chunk[0] * moments[0] + chunk[1] * moments[1]) / moments[2]
-        values[name] = chunk[0] if name in ("curvature", "motor_tau") else tuple(chunk)
+        elif name == "rate_damping":
+            chunk[0] *= _damping_unit(shooter)
+        values[name] = chunk[0] if name in SCALARS else tuple(chunk)
         i += size
     values.setdefault("curvature", 0.0)
     return Parameters(latency=latency, **values)
@@ -119,7 +132,12 @@ def from_vector(x: np.ndarray, shooter: Shooter, latency: int) -> Parameters:
 def bounds(shooter: Shooter) -> tuple[np.ndarray, np.ndarray]:
     low, high = [], []
     for name, size in layout(shooter):
-        lo, hi = (MIN_TAU_STEPS * shooter.h, MAX_TAU) if name == "motor_tau" else _BOUNDS[name]
+        if name == "motor_tau":
+            lo, hi = MIN_TAU_STEPS * shooter.h, MAX_TAU
+        elif name == "rate_damping":  # up to a body-rate time constant of MIN_RATE_TAU (nominal inertia)
+            lo, hi = 0.0, 1.0 / MIN_RATE_TAU
+        else:
+            lo, hi = _BOUNDS[name]
         low += [lo] * size
         high += [hi] * size
         if name == "inertia_scale":
@@ -199,6 +217,8 @@ def _intervals(result, shooter: Shooter, latency: int) -> dict:
             z = from_vector(result.x, shooter, latency).inertia_scale[2]
             ratio = result.x[i + 2]
             out[name][2] = [z * (ratio - half[i + 2]) / ratio, z * (ratio + half[i + 2]) / ratio]
+        elif name == "rate_damping":  # in N m s/rad, as the parameter
+            out[name] = [[bound * _damping_unit(shooter) for bound in out[name][0]]]
         i += size
     out["latency"] = [[latency, latency]]
     return out

@@ -42,19 +42,33 @@ class Parameters:
     motor_tau: float  # s, first-order lag of every motor
     latency: int  # control steps from a logged command to the step it first acts in
     gyro_bias: tuple[float, float, float]  # rad/s, logged gyro minus the true body rate
+    rate_damping: float = 0.0  # N m s/rad: the free joint's damping, -d w on the body rates (rotor drag)
 
     def __post_init__(self) -> None:
         if not (isinstance(self.latency, int) and self.latency >= 0):
             raise ConfigError(f"latency must be a whole number of control steps >= 0, got {self.latency!r}")
         if not self.motor_tau > 0:
             raise ConfigError(f"motor_tau must be > 0 s, got {self.motor_tau!r}")
+        if not self.rate_damping >= 0:
+            raise ConfigError(f"rate_damping must be >= 0 N m s/rad, got {self.rate_damping!r}")
 
 
 def nominal(robot: Robot, latency: int = 0) -> Parameters:
-    """The starting MJCF's own parameters (its motor lag, or one of a control step without one)."""
+    """The starting MJCF's own parameters (its motor lag, or one of a control step without one; its
+    free joint's damping)."""
     taus = robot.motor_tau[robot.motor_tau > 0]
     tau = float(taus.mean()) if taus.size else robot.control_dt
-    return Parameters((1.0,) * len(robot.actuators), 0.0, (1.0, 1.0, 1.0), tau, latency, (0.0, 0.0, 0.0))
+    model = robot.model()
+    damping = float(model.dof_damping[free_dofs(model, model.body(robot.body).id)][-1])
+    return Parameters(
+        (1.0,) * len(robot.actuators), 0.0, (1.0, 1.0, 1.0), tau, latency, (0.0, 0.0, 0.0), damping
+    )
+
+
+def free_dofs(model: mujoco.MjModel, body: int) -> slice:
+    """The six degrees of freedom of the body's free joint (its damping acts on all six)."""
+    start = int(model.body_dofadr[body])
+    return slice(start, start + 6)
 
 
 @dataclass(frozen=True)
@@ -142,9 +156,8 @@ class Shooter:
         """(n, nu) commanded force per actuator (nominal N, before the thrust scale) acting in each row."""
         u = self.actions
         if self.pwm:
-            a2, a1, a0 = pwm_map(self.robot.name).thrust
             thrust = np.empty_like(u)
-            thrust[:, self._order] = a2 * (1.0 + p.curvature) * u * u + a1 * u + a0
+            thrust[:, self._order] = pwm_map(self.robot.name).thrust_newtons(u, p.curvature)
         else:
             thrust = u
         lag = np.minimum(self.position, p.latency)  # an episode's first command holds until then
@@ -162,11 +175,12 @@ class Shooter:
         return act
 
     def apply(self, p: Parameters) -> mujoco.MjModel:
-        """The filtered model with `p`'s thrust scale, inertia and lag."""
+        """The filtered model with `p`'s thrust scale, inertia, lag and rate damping."""
         model = self.model
         model.actuator_gear[:] = self._gear * np.asarray(p.thrust_scale)[:, None]
         model.body_inertia[self._body] = self._inertia * np.asarray(p.inertia_scale)
         model.actuator_dynprm[:, 0] = p.motor_tau
+        model.dof_damping[free_dofs(model, self._body)] = p.rate_damping
         # a free body's mass matrix is precomputed (dof_M0): recompute it, on scratch data
         mujoco.mj_setConst(model, mujoco.MjData(model))
         return model

@@ -2,7 +2,8 @@
 
 Copied from the starting MJCF through `mujoco.MjSpec`: each thrust actuator's gear scaled by its
 thrust scale (force and yaw reaction alike), the body's principal moments by the inertia scales, a
-first-order motor lag (dyntype filter, dynprm tau), and the realism numerics the `*_real` files use:
+first-order motor lag (dyntype filter, dynprm tau), the rate damping as the free joint's damping,
+the PWM map's curvature as `pwm_curvature` (read by the physics model for PWM logs), and the realism numerics the `*_real` files use:
 control_latency, gyro_noise, accel_noise, imu_attitude_noise (the identified noise), gyro_bias (the
 identified offset's size per axis, drawn per episode as the simulator does) and the randomisation
 ranges thrust_gain_range, inertia_range, motor_tau_range (the fit's 95 % intervals, relative).
@@ -18,6 +19,7 @@ import numpy as np
 
 from mjlearn.calibration.shooting import Parameters
 from mjlearn.core.fileio import atomic_write
+from mjlearn.models.physics import CURVATURE
 from mjlearn.robots import Robot
 
 
@@ -33,11 +35,18 @@ def twin_spec(
         actuator.dynprm[0] = p.motor_tau
     body = spec.body(robot.body)
     body.inertia = np.asarray(body.inertia) * np.asarray(p.inertia_scale)
+    free = [j for j in body.joints if j.type == mujoco.mjtJoint.mjJNT_FREE]
+    for joint in free:  # MJCF damps a free joint's six dofs alike: the linear part is negligible drag
+        joint.damping[0] = p.rate_damping
     hover = np.asarray(robot.hover_thrust) / scales
     for key in spec.keys:
         key.ctrl = hover.tolist()
         key.act = hover.tolist()
-    values = {"control_latency": [float(p.latency)], "gyro_bias": [abs(b) for b in p.gyro_bias]}
+    values = {
+        "control_latency": [float(p.latency)],
+        "gyro_bias": [abs(b) for b in p.gyro_bias],
+        CURVATURE: [float(p.curvature)],
+    }
     values.update(_noise_numerics(noise or {}))
     values.update(_range_numerics(p, intervals or {}))
     for name, data in values.items():

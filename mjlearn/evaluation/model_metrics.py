@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from mjlearn.data import Dataset
-from mjlearn.data.history import pad, shift, window_at
+from mjlearn.data.history import window_at
 from mjlearn.errors import ConfigError, DatasetError
 from mjlearn.models.base import DynamicsModel
 from mjlearn.models.features import informative
@@ -106,28 +106,18 @@ def open_loop_batch(
 
     `context`: the (N, K, d + 4) history windows of the starts, for a model with history (None: the
     starts have no past); the window then shifts through the predictions. `channels` (N, T, k): the
-    model's channels at each step (default: their training medians).
+    model's channels at each step (default: their training medians). The model's own `open_loop`
+    (what one step hands the next, such as the physics model's motor activations, carried along).
     """
     x = torch.as_tensor(np.asarray(x0, np.float64), device=model.device)
     actions = torch.as_tensor(np.asarray(actions, np.float64), device=model.device)
-    if not model.history:
+    if not model.history or context is None:
         context = None
-    elif context is None:
-        context = pad(x, actions[:, 0], model.history)
     else:
         context = torch.as_tensor(np.asarray(context, np.float64), device=model.device)
     if channels is not None:
         channels = torch.as_tensor(np.asarray(channels, np.float64), device=model.device)
-    states = [x]
-    for k in range(actions.shape[1]):
-        x_next = model.predict(
-            x, actions[:, k], member, context, channels=None if channels is None else channels[:, k]
-        )
-        if context is not None:
-            context = shift(context, x, actions[:, k])
-        x = x_next
-        states.append(x)
-    return torch.stack(states, 1).cpu().numpy()
+    return model.open_loop(x, actions, member, context, channels).cpu().numpy()
 
 
 def open_loop(

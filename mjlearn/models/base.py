@@ -50,7 +50,7 @@ from mjlearn.core.fileio import (
     read_tagged_torch_file,
 )
 from mjlearn.data import Dataset
-from mjlearn.data.history import check_history, dataset_windows, pad
+from mjlearn.data.history import check_history, dataset_windows, pad, shift
 from mjlearn.data.meta import NEWTONS
 from mjlearn.errors import (
     ConfigError,
@@ -255,14 +255,55 @@ class DynamicsModel(ABC):
         context), so a policy can be trained by gradient through the learned model (its parameters are
         left as they are)."""
         x, u, context = self._check(x, u, context, channels)
-        if member is not None:
-            member = torch.as_tensor(member, device=self.device).long()
-            if member.shape != x.shape[:1] or member.min() < 0 or member.max() >= self.n_members:
-                raise ConfigError(
-                    f"{self.name}: member must be (N,) = ({x.shape[0]},) indices in [0, {self.n_members}), "
-                    f"got shape {tuple(member.shape)}"
-                )
-        return self._step(x, self._delta(x, u, member, context))
+        return self._step(x, self._delta(x, u, self._member(member, x), context))
+
+    def _member(self, member, x: torch.Tensor) -> torch.Tensor | None:
+        """The (N,) member indices as a tensor; ConfigError for another shape or an index out of range."""
+        if member is None:
+            return None
+        member = torch.as_tensor(member, device=self.device).long()
+        if member.shape != x.shape[:1] or member.min() < 0 or member.max() >= self.n_members:
+            raise ConfigError(
+                f"{self.name}: member must be (N,) = ({x.shape[0]},) indices in [0, {self.n_members}), "
+                f"got shape {tuple(member.shape)}"
+            )
+        return member
+
+    @torch.no_grad()
+    def open_loop(
+        self,
+        x0: torch.Tensor,
+        actions: torch.Tensor,
+        member: torch.Tensor | None = None,
+        context: torch.Tensor | None = None,
+        channels: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """(N, T + 1, d) states predicted from (N, d) starts along (N, T, nu) actions, the starts
+        included, in x0's dtype: `predict` iterated. `context`: the starts' (N, K, d + nu) windows
+        (None: no past), shifted through the predictions; `channels` (N, T, k): each step's (None: the
+        training medians). What one step hands the next beyond the predicted row (the physics model's
+        motor activations, `_carried_delta`) is carried along, not restarted at every step."""
+        x = torch.as_tensor(x0, device=self.device)
+        actions = torch.as_tensor(actions, device=self.device, dtype=x.dtype)
+        member = self._member(member, x)
+        states, carry = [x], None
+        for t in range(actions.shape[1]):
+            step = None if channels is None else channels[:, t]
+            x, u, context = self._check(x, actions[:, t], context, step)
+            delta, carry = self._carried_delta(x, u, member, context, carry)
+            if self.history:
+                context = shift(context, x, actions[:, t])
+            x = self._step(x, delta)
+            states.append(x)
+        return torch.stack(states, 1)
+
+    def _carried_delta(
+        self, x: torch.Tensor, u: torch.Tensor, member: torch.Tensor | None, context: torch.Tensor, carry
+    ) -> tuple[torch.Tensor, object]:
+        """`_delta` in an open-loop rollout, with what the step before handed on (None at the first
+        step): (change, what to hand the next step). A model whose change is a function of the row and
+        its window alone hands on nothing."""
+        return self._delta(x, u, member, context), None
 
     @torch.no_grad()
     def predict_with_variance(

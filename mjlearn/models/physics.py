@@ -28,14 +28,19 @@ about x and y, from gx and gy) and `yaw_torque` (the rotors' yaw reaction coeffi
 negative gain means the MJCF's rotors spin the wrong way). Only the torque-to-inertia ratio is
 observable, so a torque gain g equally means an inertia 1/g times the MJCF's. The thrust gain is
 fitted first, then the three torque gains together. Actuator states, where an MJCF has them
-(filter dynamics), are not observed by the log: they start at the previous row's command (with
-history >= 1; else at the row's own), and MuJoCo's filter is the motor lag.
+(filter dynamics), are not observed by the log: a row's motors start at the thrust its history
+window's commands leave them delivering (the oldest settled, each later one approached for a
+control period; with history 1 the previous row's command, without a window the row's own), and
+MuJoCo's filter is the motor lag. In an open-loop rollout (`open_loop`: evaluate's and
+compare-models' k-step errors) each row's motors start where the row before left them, so a lagged
+motor's state is carried through the window, not restarted at every row.
 
 `robot=PATH` flies another MJCF of the data's airframe in place of the data's robot: a calibrated
-twin (`mjlearn calibrate`), with its thrust, inertia and (filter) motor lag.
+twin (`mjlearn calibrate`), with its thrust, inertia, (filter) motor lag, rate damping (the free
+joint's) and, for PWM data, its PWM map's curvature (`pwm_curvature`).
 
 `motor_tau` (s) adds what the ideal MJCF lacks, a first-order lag of each rotor's thrust: with a
-history window (history >= 1) a row's thrust starts at the previous row's command and approaches
+history window (history >= 1) a row's thrust starts where the window leaves it and approaches
 its own with that time constant (applied step by step as MuJoCo controls). `identify=...,motor_tau`
 picks it from a grid (MOTOR_TAU_GRID) by the gyro and az error after fitting the gains at each value.
 """
@@ -75,13 +80,14 @@ _TARGET = {"thrust": "az", "roll_torque": "gx", "pitch_torque": "gy", "yaw_torqu
 _SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 DT_CHANNEL = "dt"
 AIRBORNE_CHANNEL = "airborne"
+CURVATURE = "pwm_curvature"  # a twin's PWM-map curvature (mjlearn.calibration.twin writes it)
 SETTLE_STEPS = 50  # physics steps a grounded row settles on the floor under its thrust (0.1 s at 2 ms)
 
 
 @dataclass(frozen=True)
 class PhysicsConfig(ModelConfig):
     """The physics model: what it identifies from the data (nothing by default). Of a history
-    window it uses only the previous row's command, for a motor lag: MuJoCo's state is the row's."""
+    window it uses only the commands, for a motor lag: MuJoCo's state is the row's."""
 
     identify: str = ""  # comma-separated: thrust, roll_torque, pitch_torque, yaw_torque, motor_tau
     motor_tau: float = 0.0  # s, rotor thrust lag (needs history >= 1 for the previous command); 0: none
@@ -135,7 +141,7 @@ class PhysicsModel(DynamicsModel):
         self._rotor_xy = rotor_quadrants(model)
         self._mjcf_lag = (
             model.na > 0
-        )  # filter-type motors: the MJCF's own lag, started from the previous command
+        )  # filter-type motors: the MJCF's own lag, started from the history window's commands
         if self._mjcf_lag and (self.config.motor_tau > 0 or LAG in self.config.parameters):
             raise ConfigError(
                 f"{self.sim.name} has its own motor lag (filter actuators); motor_tau and identify=motor_tau "
@@ -170,12 +176,11 @@ class PhysicsModel(DynamicsModel):
         for parameter, target in _TARGET.items():
             if parameter in self.config.parameters and target not in self.variables:
                 raise ConfigError(f"identifying {parameter} needs {target} among the observations")
-        previous = self._previous(train.context)
         taus = MOTOR_TAU_GRID if LAG in self.config.parameters else (float(self.config.motor_tau),)
         fits = {}
         for tau in taus:
             self.motor_tau = tau
-            fits[tau] = self._fit_gains(train, previous)
+            fits[tau] = self._fit_gains(train)
         best = min(fits, key=lambda tau: fits[tau][1])
         self.motor_tau, self.gains = best, fits[best][0]
         identified = {p: self.gains[p] for p in IDENTIFIABLE if p in self.config.parameters}
@@ -186,7 +191,7 @@ class PhysicsModel(DynamicsModel):
             history["motor_tau_error"] = {str(tau): fits[tau][1] for tau in taus}
         return history
 
-    def _fit_gains(self, train: Transitions, previous: np.ndarray | None) -> tuple[dict, float]:
+    def _fit_gains(self, train: Transitions) -> tuple[dict, float]:
         """The gains named in `identify` at the current motor lag, and the normalised error of the
         columns they were fitted on (gyro, az): ({gain: value}, error)."""
         self.gains = {p: 1.0 for p in IDENTIFIABLE}
@@ -195,10 +200,10 @@ class PhysicsModel(DynamicsModel):
             chosen = [p for p in group if p in self.config.parameters]
             if not chosen:
                 continue
-            nominal = self._simulate(train.x, train.u, previous)
+            nominal = self._simulate(train.x, train.u, self._window_thrust(train.context))[0]
             for p in chosen:
                 self.gains[p] = 0.0
-            without = self._simulate(train.x, train.u, previous)
+            without = self._simulate(train.x, train.u, self._window_thrust(train.context))[0]
             for p in chosen:
                 column = self.variables.index(_TARGET[p])
                 scaled = nominal[:, column] - without[:, column]  # the change the gain scales, at gain 1
@@ -210,37 +215,69 @@ class PhysicsModel(DynamicsModel):
                 )
         return dict(self.gains), error
 
-    def _previous(self, context) -> np.ndarray | None:
-        """(n, 4) the previous row's actions from a history window, when a motor lag needs them."""
-        lagged = self.motor_tau > 0 or LAG in self.config.parameters or self._mjcf_lag
-        if self.history < 1 or context is None or not lagged:
+    def _lags(self) -> bool:
+        return self.motor_tau > 0 or self._mjcf_lag
+
+    def _window_thrust(self, context) -> np.ndarray | None:
+        """(n, 4) the thrust each motor delivers as a row starts, from its history window's commands:
+        the oldest settled, each later one approached with the motor lag for a control period (with
+        history 1, the previous row's command); None without a lag or a window."""
+        if self.history < 1 or context is None or not self._lags():
             return None
         context = context.detach().cpu().numpy() if isinstance(context, torch.Tensor) else np.asarray(context)
-        return context[:, -1, len(self.variables) : len(self.variables) + 4].astype(np.float64)
+        d = len(self.variables)
+        commands = self.thrusts(context[:, :, d : d + 4].reshape(-1, 4).astype(np.float64))
+        commands = commands.reshape(context.shape[0], context.shape[1], 4)
+        delivered = commands[:, 0]
+        remaining = self._remaining(self.control_dt)
+        for j in range(1, commands.shape[1]):
+            delivered = commands[:, j] + (delivered - commands[:, j]) * remaining
+        return delivered
+
+    def _remaining(self, seconds) -> np.ndarray:
+        """The share of a step change of command a motor has still to make after `seconds` (per
+        actuator; MuJoCo's filter integrated by Euler steps, an added lag exactly)."""
+        h = self._mj_model().opt.timestep
+        steps = np.round(np.asarray(seconds, dtype=float) / h)[..., None]
+        if self._mjcf_lag:
+            tau = self._mj_model().actuator_dynprm[:, 0]
+            return np.where(tau > 0, 1.0 - h / np.where(tau > 0, tau, 1.0), 0.0) ** steps
+        return np.exp(-steps * h / self.motor_tau)
 
     def _delta(
         self, x: torch.Tensor, u: torch.Tensor, member: torch.Tensor | None, context=None
     ) -> torch.Tensor:
+        return self._carried_delta(x, u, member, context, None)[0]
+
+    def _carried_delta(self, x, u, member, context, carry):
+        """One row's change, the motors starting at the thrust the row before left them delivering
+        (`carry`; at an open loop's first row, from the history window): (change, thrust delivered at
+        the row's end)."""
         x_np = x.detach().cpu().numpy().astype(np.float64)
         inputs = u.detach().cpu().numpy().astype(np.float64)
-        predicted = self._simulate(x_np, inputs, self._previous(context))
+        predicted, delivered = self._simulate(
+            x_np, inputs, self._window_thrust(context) if carry is None else carry
+        )
         delta = predicted - x_np
         delta[:, self.angles] = wrap_angle(delta[:, self.angles])
-        return torch.as_tensor(delta, dtype=x.dtype, device=x.device)
+        return torch.as_tensor(delta, dtype=x.dtype, device=x.device), delivered
 
     # -- the simulation --------------------------------------------------------------------------
-    def _simulate(self, x: np.ndarray, inputs: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
-        """(n, d) observations and (n, 4 + k) inputs -> (n, d) observations one row later; `previous`
-        (n, 4): the actions of the rows before, where the motor lag starts from them."""
+    def _simulate(
+        self, x: np.ndarray, inputs: np.ndarray, delivered: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(n, d) observations and (n, 4 + k) inputs -> (n, d) observations one row later, and (n, 4)
+        the thrust each motor delivers at its end; `delivered` (n, 4): what they deliver as the row
+        starts, where a motor lag starts from it (None: the row's own command)."""
         model = self._mj_model()
         n = x.shape[0]
-        if n == 0:
-            return x.copy()
         thrust = self.thrusts(inputs[:, :4])
+        if n == 0:
+            return x.copy(), thrust
         duration = self._channel(inputs, DT_CHANNEL, self.control_dt)
         steps = np.maximum(1, np.round(duration / model.opt.timestep)).astype(int)
         grounded = self._channel(inputs, AIRBORNE_CHANNEL, 1.0) < 0.5
-        before_thrust = thrust if previous is None else self.thrusts(previous)
+        before_thrust = thrust if delivered is None else delivered
         start = self._initial_states(model, x, before_thrust if self._mjcf_lag else thrust, grounded)
         if grounded.any():
             settle = np.repeat(thrust[grounded, None, :], SETTLE_STEPS, axis=1)
@@ -254,6 +291,24 @@ class PhysicsModel(DynamicsModel):
             states, sensordata = self._run(model, start[batch], control)
             end[batch] = states[:, count - 1]
             readings[batch] = sensordata[:, count - 1 : count + 1]
+        return self._observe(x, start, end, readings), self._delivered(thrust, before_thrust, end, steps)
+
+    def _delivered(self, thrust, before, end: np.ndarray, steps: np.ndarray) -> np.ndarray:
+        """(n, 4) the thrust delivered at the rows' ends: the MJCF filter's activations, an added lag's
+        value after the rows' physics steps, or the command itself without a lag."""
+        model = self._mj_model()
+        if self._mjcf_lag:
+            state = 1 + model.nq + model.nv
+            delivered = thrust.copy()
+            delivered[:, model.actuator_actadr >= 0] = end[:, state : state + model.na]
+            return delivered
+        if self.motor_tau > 0:
+            return thrust + (before - thrust) * self._remaining(steps * model.opt.timestep)
+        return thrust
+
+    def _observe(self, x: np.ndarray, start: np.ndarray, end: np.ndarray, readings: np.ndarray) -> np.ndarray:
+        """The observations after the rows, from their start and end states and their sensor readings."""
+        model = self._mj_model()
         nq = model.nq
         before = state_from_qpos_qvel(start[:, 1 : 1 + 7], start[:, 1 + nq : 1 + nq + 6])
         after = state_from_qpos_qvel(end[:, 1 : 1 + 7], end[:, 1 + nq : 1 + nq + 6])
@@ -300,7 +355,8 @@ class PhysicsModel(DynamicsModel):
             thrust = actions
         else:
             thrust = np.empty_like(actions)
-            thrust[:, self._motor_order()] = pwm_map(self.robot).thrust_newtons(actions)
+            curvature = self.sim.params.get(CURVATURE, (0.0,))[0]  # a calibrated twin's
+            thrust[:, self._motor_order()] = pwm_map(self.robot).thrust_newtons(actions, curvature)
         return thrust * self.gains["thrust"]
 
     def _motor_order(self) -> list[int]:

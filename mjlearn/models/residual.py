@@ -105,7 +105,7 @@ class ResidualModel(DynamicsModel):
     def _residuals(self, data: Transitions) -> Transitions:
         """The correction's training transitions: its inputs, and the change physics does not predict."""
         x, u = torch.as_tensor(data.x), torch.as_tensor(data.u)
-        physics = self._physics_delta(x, u, torch.as_tensor(data.context))
+        physics = self._physics_delta(x, u, torch.as_tensor(data.context))[0]
         return Transitions(
             x=data.x,
             u=self._correction_inputs(u, physics).numpy(),
@@ -113,9 +113,12 @@ class ResidualModel(DynamicsModel):
             context=data.context,
         )
 
-    def _physics_delta(self, x: torch.Tensor, u: torch.Tensor, context: torch.Tensor) -> torch.Tensor:
+    def _physics_delta(
+        self, x: torch.Tensor, u: torch.Tensor, context: torch.Tensor, carry=None
+    ) -> tuple[torch.Tensor, object]:
+        """The physics model's change, and the motor thrust it hands the next row of an open loop."""
         columns = [0, 1, 2, 3, *(4 + self.channels.index(c) for c in self.physics.channels)]
-        return self.physics._delta(x.double(), u.double()[:, columns], None, context)
+        return self.physics._carried_delta(x.double(), u.double()[:, columns], None, context, carry)
 
     def _correction_inputs(self, u: torch.Tensor, physics: torch.Tensor) -> torch.Tensor:
         parts = [u.double()]
@@ -124,13 +127,19 @@ class ResidualModel(DynamicsModel):
         return torch.cat(parts, dim=1)
 
     def _delta(self, x: torch.Tensor, u: torch.Tensor, member: torch.Tensor | None, context) -> torch.Tensor:
-        physics = self._physics_delta(x, u, context).to(x.device)
+        return self._carried_delta(x, u, member, context, None)[0]
+
+    def _carried_delta(self, x, u, member, context, carry):
+        """Physics (its motors carried from the row before, as the physics model's open loop) plus
+        the correction."""
+        physics, carry = self._physics_delta(x, u, context, carry)
+        physics = physics.to(x.device)
         inputs = self._correction_inputs(u, physics).to(x.dtype)
         correction = self.correction._delta(x, inputs, member, context)
-        return physics.to(x.dtype) + correction.to(x.dtype)
+        return physics.to(x.dtype) + correction.to(x.dtype), carry
 
     def _delta_variance(self, x: torch.Tensor, u: torch.Tensor, context) -> tuple[torch.Tensor, torch.Tensor]:
-        physics = self._physics_delta(x, u, context).to(x.device)
+        physics = self._physics_delta(x, u, context)[0].to(x.device)
         inputs = self._correction_inputs(u, physics).to(x.dtype)
         mean, variance = self.correction._delta_variance(x, inputs, context)
         return physics.to(x.dtype) + mean.to(x.dtype), variance

@@ -35,8 +35,9 @@ class PwmMap:
         if self.motor_xy is not None and len(self.motor_xy) != 4:
             raise ConfigError(f"{self.robot}: motor_xy must place 4 motors, got {self.motor_xy!r}")
 
-    def thrust_newtons(self, pwm: np.ndarray) -> np.ndarray:
-        """Per-motor static thrust (N) for commands `pwm` (any shape). Raises ConfigError without a map."""
+    def thrust_newtons(self, pwm: np.ndarray, curvature: float = 0.0) -> np.ndarray:
+        """Per-motor static thrust (N) for commands `pwm` (any shape), the quadratic term times
+        (1 + `curvature`) (a calibrated twin's, mjlearn calibrate). Raises ConfigError without a map."""
         if self.thrust is None:
             raise ConfigError(
                 f"no published PWM-to-thrust map for the {self.robot}: its PWM data cannot be turned "
@@ -44,7 +45,7 @@ class PwmMap:
             )
         a2, a1, a0 = self.thrust
         p = np.asarray(pwm, dtype=np.float64)
-        return a2 * p * p + a1 * p + a0
+        return a2 * (1.0 + curvature) * p * p + a1 * p + a0
 
 
 def airframe(robot: str) -> str:
