@@ -121,19 +121,20 @@ def attitude_bandwidth(robot: Robot) -> float:
 
 
 def thrust_headroom(robot: Robot) -> np.ndarray:
-    """Per actuator, its command's room on the nearer side of hover: min(u* - low, high - u*)
-    (positive: a robot whose hover lies on a limit is refused when loaded, or has no room at all)."""
+    """Per actuator, its command's room on the nearer side of hover: min(u* - low, high - u*), at least
+    a billionth of its range (Bryson's weight stays finite; a hover on a limit is refused on loading)."""
     room = np.minimum(robot.hover_thrust - robot.ctrl_low, robot.ctrl_high - robot.hover_thrust)
     return np.maximum(room, 1e-9 * (robot.ctrl_high - robot.ctrl_low))
 
 
-def _closed_loop_seconds(robot: Robot, settings: Mapping[str, object]) -> float:
+def _closed_loop_seconds(settings: Mapping[str, object]) -> float:
+    """The attitude loop's closed-loop time constant 1 / (zeta omega)."""
     return 1.0 / (DAMPING * float(settings["pid_attitude_bandwidth"]))
 
 
 def _horizon(robot: Robot, settings: Mapping[str, object], time_constants: float) -> int:
     """Control steps covering `time_constants` closed-loop time constants, the motor lag and the latency."""
-    seconds = time_constants * _closed_loop_seconds(robot, settings) + float(np.max(robot.motor_tau))
+    seconds = time_constants * _closed_loop_seconds(settings) + float(np.max(robot.motor_tau))
     return max(1, round(seconds / robot.control_dt)) + robot.control_latency
 
 
@@ -146,103 +147,99 @@ def _has_lag(robot: Robot) -> bool:
     return actuator_lag(robot) > 0
 
 
-def _rule(name, kind, unit, text, derive, minimum=1) -> Rule:
-    return Rule(name, kind, unit, text, derive, minimum)
-
-
 RULES: tuple[Rule, ...] = (
     # -- exploration ---------------------------------------------------------------------------------
-    _rule(
+    Rule(
         "explore_steps", "count", "steps", f"{EXPLORE_STEPS} control steps per episode (Table I)",
         lambda r, s: EXPLORE_STEPS,
     ),
-    _rule(
+    Rule(
         "explore_transitions", "count", "transitions",
         f"{PER_COEFFICIENT} per coefficient of each output's linear fit (12 states, the inputs, a constant)",
         lambda r, s: PER_COEFFICIENT * (12 + len(r.actuators) + 1),
     ),
-    _rule(
+    Rule(
         "exploration_sigma", "param", "N",
         "the Crazyflie's 10 mN scaled with the weight (params.scaled_defaults)",
         lambda r, s: r.param("exploration_sigma"),
     ),
     # -- PID (eqs. 7-9) -------------------------------------------------------------------------------
-    _rule(
+    Rule(
         "pid_attitude_bandwidth", "number", "rad/s",
         f"{ATTITUDE_PER_STEP} rad per control step, at most {PHASE_BUDGET} rad / actuator lag",
         lambda r, s: attitude_bandwidth(r),
     ),
-    _rule(
+    Rule(
         "pid_altitude_bandwidth", "number", "rad/s",
         f"{ALTITUDE_PER_STEP} rad per control step, at most {ALTITUDE_RATIO:.3g} x the attitude bandwidth",
         lambda r, s: min(ALTITUDE_PER_STEP / r.control_dt, ALTITUDE_RATIO * float(s["pid_attitude_bandwidth"])),
     ),
     # -- LQR: Bryson's rule, the largest acceptable value of each state and input -------------------------
-    _rule(
+    Rule(
         "lqr_position", "number", "m", "length_scale (the hover's precision)",
         lambda r, s: r.param("length_scale"),
     ),
-    _rule(
+    Rule(
         "lqr_velocity", "number", "m/s", "sqrt(g L) / 4: L per falling time scale 4 sqrt(L / g)",
         lambda r, s: math.sqrt(r.gravity * r.param("length_scale")) / 4.0,
     ),
-    _rule(
+    Rule(
         "lqr_tilt", "number", "rad", "tilt_limit x 2 / pi (0.5 rad at 45 degrees)",
         lambda r, s: r.param("tilt_limit") * 2.0 / math.pi,
     ),
-    _rule(
+    Rule(
         "lqr_rate", "number", "rad/s", "1.5 per falling time scale 4 sqrt(L / g)",
         lambda r, s: 1.5 / (4.0 * math.sqrt(r.param("length_scale") / r.gravity)),
     ),
-    _rule(
+    Rule(
         "lqr_yaw_rate", "number", "rad/s", "lqr_tilt turned in a second",
         lambda r, s: float(s["lqr_tilt"]),
     ),
-    _rule(
+    Rule(
         "lqr_headroom", "number", "", "1: each actuator's full room min(u* - low, high - u*) from hover",
         lambda r, s: 1.0,
     ),
     # -- planners outside the MPC flight (a policy's labelling MPC, a grid's planners) --------------------
-    _rule("planner", "name", "", f"{DEFAULT_PLANNER}", lambda r, s: DEFAULT_PLANNER),
-    _rule("planner_samples", "count", "", f"{PLANNER_SAMPLES}", lambda r, s: PLANNER_SAMPLES),
-    _rule(
+    Rule("planner", "name", "", f"{DEFAULT_PLANNER}", lambda r, s: DEFAULT_PLANNER),
+    Rule("planner_samples", "count", "", f"{PLANNER_SAMPLES}", lambda r, s: PLANNER_SAMPLES),
+    Rule(
         "planner_horizon", "count", "steps", "2 closed-loop time constants + motor lag + latency",
         lambda r, s: _horizon(r, s, 2.0),
     ),
-    _rule(
+    Rule(
         "planner_sigma", "number", "N", f"{PLANNER_SIGMA} x exploration_sigma",
         lambda r, s: PLANNER_SIGMA * float(s["exploration_sigma"]),
     ),
-    _rule(
+    Rule(
         "planner_correlation", "fraction", "", f"{CORRELATION}: a tilt held long enough to move",
         lambda r, s: CORRELATION,
     ),
     # -- the MPC flight -------------------------------------------------------------------------------
-    _rule("mpc_planner", "name", "", f"{MPC_PLANNER}: reaches a steady thrust offset", lambda r, s: MPC_PLANNER),
-    _rule(
+    Rule("mpc_planner", "name", "", f"{MPC_PLANNER}: reaches a steady thrust offset", lambda r, s: MPC_PLANNER),
+    Rule(
         "mpc_horizon", "count", "steps", "1 closed-loop time constant + motor lag + latency (terminal cost beyond)",
         lambda r, s: _horizon(r, s, 1.0),
     ),
-    _rule(
+    Rule(
         "mpc_samples", "count", "",
         f"{SAMPLE_STEPS_PER_SECOND:.3g} model steps per second / horizon, in {MPC_SAMPLES[0]}..{MPC_SAMPLES[1]}",
         _mpc_samples,
     ),
-    _rule(
+    Rule(
         "mpc_sigma", "number", "N", f"{MPC_SIGMA} x exploration_sigma",
         lambda r, s: MPC_SIGMA * float(s["exploration_sigma"]),
     ),
-    _rule("offset_free", "switch", "", "on", lambda r, s: True),
-    _rule("terminal_cost", "switch", "", "on", lambda r, s: True),
-    _rule("lqr_guide", "switch", "", "on", lambda r, s: True),
-    _rule("iterations", "count", "rounds", "0 (iterations_<model> per model)", lambda r, s: 0, minimum=0),
+    Rule("offset_free", "switch", "", "on", lambda r, s: True),
+    Rule("terminal_cost", "switch", "", "on", lambda r, s: True),
+    Rule("lqr_guide", "switch", "", "on", lambda r, s: True),
+    Rule("iterations", "count", "rounds", "0 (iterations_<model> per model)", lambda r, s: 0, minimum=0),
     # -- models ---------------------------------------------------------------------------------------
-    _rule(
+    Rule(
         "history", "count", "steps", f"{HISTORY} with actuator lag (Lambert et al. 2019), else 0",
         lambda r, s: HISTORY if _has_lag(r) else 0, minimum=0,
     ),
-    _rule("invariant_inputs", "switch", "", "on: no x, y, z, yaw inputs", lambda r, s: True),
-    _rule(
+    Rule("invariant_inputs", "switch", "", "on: no x, y, z, yaw inputs", lambda r, s: True),
+    Rule(
         "oracle_physics_steps", "count", "steps", "the robot's own physics steps (exact)",
         lambda r, s: r.n_substeps,
     ),

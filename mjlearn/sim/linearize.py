@@ -9,9 +9,11 @@ and `delta_form` gives the change delta-x = (A_c - I) dx + B_c du that `lstsq` l
 
 Integrators. The finite differences support Euler, implicit and implicitfast, not RK4
 ("mjd_transitionFD: RK4 integrator is not supported"; Menagerie's cf2 flies RK4): a robot on RK4 is
-linearised on a copy of its model on the Euler integrator, at the same physics step. At hover both
-integrate the same linear ODE, and a physics step's Jacobians agree to O(h^2) of its rates (h the
-physics step; `Linearization.integrator` says which one the Jacobians are of).
+linearised on a copy of its model on the Euler integrator, at the same physics step
+(`Linearization.integrator` says which one the Jacobians are of). At hover a command's direct effect
+(thrust on the vertical velocity, a moment on its rate) is a constant acceleration, which both carry
+alike (cf2: 1e-6 relative); a chained one (a moment through the tilt it builds on the horizontal
+velocity) is off by O(1 / substeps) (cf2: 1 %).
 """
 
 from __future__ import annotations
