@@ -102,6 +102,8 @@ GRID = (
     "random",
     "--seeds",
     "8",  # 16 cells: far more than can finish while the test acts
+    "--lockstep",
+    "off",  # one cell a task: a lockstep batch would finish its cells together
     "--seconds",
     "0.1",
     "--explore-episodes",

@@ -4,6 +4,7 @@ gives alone (to float32 rounding), end on their own, and refuse what they cannot
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
@@ -17,6 +18,8 @@ from mjlearn.errors import ConfigError
 from mjlearn.experiments.collect import task_options
 from mjlearn.experiments.config import RunConfig
 from mjlearn.experiments.flight import make_flight_controller
+from mjlearn.experiments.grid import GridOptions
+from mjlearn.experiments.study import StudyConfig, run_study
 from mjlearn.models import make_model
 from mjlearn.models.fused import FusedRollout
 from mjlearn.mpc.lockstep import LockstepMPC, stack_networks
@@ -173,3 +176,34 @@ def test_each_row_of_noise_is_its_own_generators_stream():
         np.testing.assert_allclose(row.numpy(), expected.numpy(), rtol=4 * EPS32, atol=4 * EPS32)
         assert torch.equal(generator.get_state(), own.get_state())  # the same numbers consumed
     assert draw_rows(generators, 40) is None  # not a multiple of 16: each planner draws its own
+
+
+def _study(tmp_path, lockstep: str) -> dict[str, dict]:
+    """Two seeds of short runs of the MLP; each cell's metrics."""
+    base = RunConfig(
+        robot="ionocraft",
+        video=False,
+        seconds=0.02,
+        explore_episodes=2,
+        explore_steps=20,
+        eval_episodes=2,
+        model_options=(("epochs", 2),),
+    )
+    study = StudyConfig(seeds=(0, 1), base=base)
+    out = tmp_path / lockstep
+    run_study(study, out, GridOptions(workers=1, progress=False, lockstep=lockstep))
+    return {p.parent.name: json.loads(p.read_text()) for p in sorted((out / "cells").glob("*/metrics.json"))}
+
+
+@pytest.mark.slow  # ~30 s: two studies of two runs; the flights' own equality is tested fast above
+def test_a_study_in_lockstep_gives_each_cell_the_flights_it_flies_alone(tmp_path):
+    batched, alone_cells = _study(tmp_path, "auto"), _study(tmp_path, "off")
+    assert sorted(batched) == sorted(alone_cells) and len(batched) == 2
+    for name, metrics in batched.items():
+        assert metrics["lockstep"] == 4  # both seeds' two flights of one model in one batch
+        assert "lockstep" not in alone_cells[name]
+        for ours, theirs in zip(metrics["eval_flights"], alone_cells[name]["eval_flights"]):
+            assert ours["end_reason"] == theirs["end_reason"] and ours["seeds"] == theirs["seeds"]
+            # the flown positions agree to float32 rounding of HIDDEN-term sums per step (20 steps), at 1 m
+            bound = sum_rounding(1.0, 20 * HIDDEN, EPS32)
+            assert abs(ours["pos_rms_m"] - theirs["pos_rms_m"]) <= bound

@@ -3,9 +3,15 @@ floor where nothing does, and says which."""
 
 from __future__ import annotations
 
+import dataclasses
+
+import pytest
 import torch
 from model_data import flight, one_torch_thread  # noqa: F401 (one torch thread: a fixture)
 
+from mjlearn.errors import ConfigError
+from mjlearn.experiments.config import RunConfig
+from mjlearn.experiments.run import run_experiment
 from mjlearn.models import make_model
 from mjlearn.mpc.controller import MPCController
 from mjlearn.mpc.dynamics import make_dynamics
@@ -40,3 +46,27 @@ def test_a_period_nothing_fits_halves_to_the_floor_and_says_so():
     assert [n for n, _ in calibration.tried] == [100, 50, 25, MIN_SAMPLES]
     assert calibration.samples == MIN_SAMPLES == mpc.planner.config.samples
     assert calibration.to_json()["tried"]["100"] > 0
+
+
+def test_a_realtime_run_records_the_samples_it_flew_and_whether_they_met_the_period(tmp_path):
+    config = RunConfig(
+        robot="ionocraft",
+        model="lstsq",
+        video=False,
+        seconds=0.01,
+        explore_episodes=2,
+        explore_steps=20,
+        eval_episodes=1,
+        realtime=True,
+    )
+    metrics = run_experiment(config, tmp_path / "run")
+    realtime = metrics["realtime"]
+    assert metrics["mpc_samples"] == realtime["samples"] <= realtime["configured"] == 50
+    assert realtime["meets_period"] == (realtime["decision_ms"] <= realtime["margin"] * realtime["period_ms"])
+    fixed = run_experiment(dataclasses.replace(config, realtime=False), tmp_path / "fixed")
+    assert fixed["mpc_samples"] == 50 and "realtime" not in fixed
+
+
+def test_realtime_is_refused_for_a_controller_without_samples():
+    with pytest.raises(ConfigError, match="--realtime"):
+        RunConfig(robot="crazyflie", model="oracle", controller="pid", realtime=True)

@@ -376,7 +376,7 @@ def _scalar(action: argparse.Action, value, where: str) -> object:
 
 
 def add_grid_flags(parser: argparse.ArgumentParser) -> None:
-    """How a grid of cells runs: --backend, --workers, --address, --resume, --gpus-per-cell."""
+    """How a grid of cells runs: --backend, --workers, --address, --resume, --gpus-per-cell, --lockstep."""
     from mjlearn.experiments.grid import BACKENDS
 
     parser.add_argument("--backend", choices=BACKENDS, default="local", help="local processes or Ray")
@@ -386,6 +386,13 @@ def add_grid_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray instance)")
     parser.add_argument("--resume", action="store_true", help="skip cells already complete in --out")
     parser.add_argument("--gpus-per-cell", type=float, default=0.0, help="Ray GPU resources per cell")
+    parser.add_argument(
+        "--lockstep",
+        choices=("auto", "off"),
+        default="auto",
+        help="auto: cells that share robot, model class, planner and flight settings fly their "
+        "evaluation flights together, one batched plan a step; off: every cell alone (default: %(default)s)",
+    )
 
 
 def grid_options(args: argparse.Namespace):
@@ -399,5 +406,6 @@ def grid_options(args: argparse.Namespace):
         address=args.address,
         gpus_per_cell=args.gpus_per_cell,
         threads_per_cell=args.torch_threads,
+        lockstep=args.lockstep,
         progress=sys.stderr.isatty(),
     )

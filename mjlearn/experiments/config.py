@@ -33,10 +33,10 @@ STACK_MODEL_OPTIONS: dict[str, dict[str, object]] = {
 # What flies the true robot: MPC on the model, or a policy trained on the model (mjlearn.policies):
 # distilled from that MPC by DAgger, or by gradient through the model (bptt). Built by
 # experiments.flight.make_flight_controller.
-FlightController = Literal["mpc", "distill", "bptt", "lqr", "pid", "position-pid"]
+FlightController = Literal["mpc", "distill", "bptt", "lqr", "pid", "position-pid", "sb3"]
 FLIGHT_CONTROLLERS: tuple[str, ...] = get_args(FlightController)
 POLICY_CONTROLLERS = ("distill", "bptt")  # the flight controllers that are trained policies
-PLANNER_FREE = ("bptt", "lqr", "pid", "position-pid")  # the flight controllers that use no planner
+PLANNER_FREE = ("bptt", "lqr", "pid", "position-pid", "sb3")  # the flight controllers that use no planner
 LINEAR_MODELS = ("oracle", "lstsq")  # what an LQR can be designed on: MuJoCo's linearisation, the fit
 
 
@@ -80,7 +80,14 @@ class RunConfig:
         "mpc",
         "what flies: mpc; a policy trained on the model: distill (DAgger from the MPC) or bptt "
         "(gradient through the model); lqr (--model oracle: MuJoCo's linearisation; --model lstsq: the "
-        "fit); pid or position-pid (--model oracle) (default: %(default)s)",
+        "fit); pid or position-pid (--model oracle); sb3 (--model oracle --sb3-policy FILE: a "
+        "stable-baselines3 policy) (default: %(default)s)",
+    )
+    sb3_policy: str | None = setting(
+        None,
+        "stable-baselines3 .zip flown by --controller sb3; {seed} in it becomes the run's seed "
+        "(mjlearn baselines writes them) (default: none)",
+        metavar="FILE",
     )
     # None fields of the MPC's corrections: the robot's settings (docs/mpc.md says what each rests on)
     offset_free: bool | None = setting(
@@ -154,6 +161,11 @@ class RunConfig:
     )
     compute_delay: bool = setting(
         False, "delay each MPC action by the whole control periods its decision took (off by default)"
+    )
+    realtime: bool = setting(
+        False,
+        "size the MPC's samples to the control period from a short calibration on this machine "
+        "(off by default: a seed flies the same everywhere)",
     )
     camera: str = setting("track")  # video camera
     fps: int = setting(30, low=1)  # video frames per second
@@ -319,6 +331,10 @@ class RunConfig:
 
         if self.controller not in FLIGHT_CONTROLLERS:
             raise UnknownNameError("flight controller", self.controller, FLIGHT_CONTROLLERS)
+        if self.realtime and self.controller != "mpc":
+            raise ConfigError(
+                f"--realtime sizes the MPC's samples; --controller {self.controller} plans none"
+            )
         self._check_classical()
         if self.controller in POLICY_CONTROLLERS:
             from mjlearn.policies import policy_configs
@@ -353,7 +369,9 @@ class RunConfig:
                 f"--iterations {self.iterations} refits a learned model between flights; the oracle "
                 "learns nothing (use --iterations 0, or a learned --model)"
             )
-        if self.controller in ("pid", "position-pid") and self.model != "oracle":
+        if (self.sb3_policy is None) != (self.controller != "sb3"):
+            raise ConfigError("--controller sb3 flies the file --sb3-policy names: give both or neither")
+        if self.controller in ("pid", "position-pid", "sb3") and self.model != "oracle":
             raise ConfigError(
                 f"--controller {self.controller} flies no model: use --model oracle (no exploration, no fit), "
                 f"got {self.model!r}"

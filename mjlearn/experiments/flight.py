@@ -21,6 +21,7 @@ import dataclasses
 import time
 from collections.abc import Callable, Sequence
 
+import numpy as np
 import torch
 
 from mjlearn import suite
@@ -28,6 +29,7 @@ from mjlearn.controllers.lqr import HoverModel, LQRConfig, LQRController
 from mjlearn.controllers.pid import PIDController
 from mjlearn.controllers.policy import Policy, PolicyController
 from mjlearn.controllers.position_pid import PositionPIDController
+from mjlearn.controllers.registry import make_controller
 from mjlearn.controllers.timing import TimedController
 from mjlearn.data import Dataset, DatasetMeta
 from mjlearn.evaluation import flight_metrics
@@ -36,9 +38,10 @@ from mjlearn.experiments.config import RunConfig
 from mjlearn.experiments.seeds import EpisodeSeeds
 from mjlearn.mpc.build import make_mpc, offset_window
 from mjlearn.mpc.controller import MPCController
+from mjlearn.mpc.realtime import calibrate
 from mjlearn.robots import Robot
 from mjlearn.sim.linearize import hover_linearization
-from mjlearn.sim.loop import Controller, run_episode
+from mjlearn.sim.loop import Controller, Episode, EpisodeRecord
 from mjlearn.sim.recorder import Recorder
 from mjlearn.sim.sensors import ObservationModel
 from mjlearn.suite.objectives import make_objective
@@ -139,6 +142,11 @@ def _policy_builder(config, robot, model, device, data, log) -> Controller:
     return PolicyController(train_flight_policy(config, robot, model, device, data, log), "measured")
 
 
+def _sb3_builder(config, robot, model, device, data, log) -> Controller:
+    """A stable-baselines3 policy file (mjlearn.controllers.sb3), `{seed}` in its path the run's seed."""
+    return make_controller("sb3", robot, path=str(config.sb3_policy).replace("{seed}", str(config.seed)))
+
+
 FLIGHT_BUILDERS: dict[str, FlightBuilder] = {
     "mpc": _mpc_builder,
     "distill": _policy_builder,
@@ -146,6 +154,7 @@ FLIGHT_BUILDERS: dict[str, FlightBuilder] = {
     "lqr": _lqr_builder,
     "pid": _pid_builder,
     "position-pid": _pid_builder,
+    "sb3": _sb3_builder,
 }
 
 
@@ -155,6 +164,16 @@ def make_flight_controller(
     """The controller the stack flies for `config.controller`, on `model` (None: the oracle), reading
     the sensors' "measured" observation; policies are trained here, on the model, from `data`'s states."""
     return FLIGHT_BUILDERS[config.controller](config, robot, model, device, data, log)
+
+
+def flight_env(config: RunConfig, robot: Robot):
+    """The task the config's flights fly, on the run's airframe."""
+    return suite.load(
+        config.robot,
+        config.task,
+        task_kwargs={**task_options(robot, config.robot_seed), **dict(config.task_options)},
+        environment_kwargs={"time_limit": config.seconds},
+    )
 
 
 def fly(
@@ -168,69 +187,104 @@ def fly(
     log=None,
 ) -> list[Flight]:
     """Flights of the true robot under the config's controller on `model` (None for the oracle), built
-    once, one from each of `starts`; the first filmed when `video`."""
-    env = suite.load(
-        config.robot,
-        config.task,
-        task_kwargs={**task_options(robot, config.robot_seed), **dict(config.task_options)},
-        environment_kwargs={"time_limit": config.seconds},
-    )
+    once, one from each of `starts`; the first filmed when `video`. With `config.realtime` the MPC's
+    samples are first sized to the control period (mjlearn.mpc.realtime)."""
+    env = flight_env(config, robot)
     started = time.perf_counter()
     controller = make_flight_controller(config, robot, model, device, data, log)
     train_s = time.perf_counter() - started
-    return [
-        _fly_once(config, robot, env, controller, seeds, video and index == 0, train_s)
-        for index, seeds in enumerate(starts)
-    ]
+    sizing = size_samples(config, robot, controller, log)
+    flights = []
+    for index, seeds in enumerate(starts):
+        timed = TimedController(controller)
+        flying = flight_episode(config, robot, env, timed, seeds, video and index == 0)
+        record = flying.episode.run()
+        flights.append(flight_result(config, robot, flying, record, controller, timed.latencies_ms, train_s))
+        flights[-1].metrics.update(sizing)
+    return flights
 
 
-def _fly_once(
-    config: RunConfig,
-    robot: Robot,
-    env,
-    controller: Controller,
-    seeds: EpisodeSeeds,
-    video: bool,
-    train_s: float,
-) -> Flight:
-    """One flight from the start and with the sensor stream of `seeds`."""
+def size_samples(config: RunConfig, robot: Robot, controller: Controller, log=None) -> dict:
+    """The MPC's samples as metrics (`mpc_samples`): in real-time mode sized to the control period by a
+    short calibration (`realtime`: what it measured), saying so when even the fewest miss the period."""
+    if not isinstance(controller, MPCController):
+        return {}
+    if not config.realtime:
+        return {"mpc_samples": controller.planner.config.samples}
+    calibration = calibrate(controller, robot.control_dt)
+    if not calibration.meets_period and log is not None:
+        log(
+            f"--realtime: even N = {calibration.samples} takes {calibration.decision_ms:.2f} ms a decision "
+            f"against the {calibration.period_ms:g} ms control period: no N flies in real time here"
+        )
+    return {"mpc_samples": calibration.samples, "realtime": calibration.to_json()}
+
+
+@dataclasses.dataclass(frozen=True)
+class FlightEpisode:
+    """One flight about to fly: its episode and the instruments recording it."""
+
+    episode: Episode
+    recorder: Recorder
+    camera: object | None  # a VideoRecorder when filmed
+    seeds: EpisodeSeeds
+
+
+def flight_episode(
+    config: RunConfig, robot: Robot, env, controller: Controller, seeds: EpisodeSeeds, video: bool
+) -> FlightEpisode:
+    """The flight from the start and with the sensor stream of `seeds` in `env`, under `controller`."""
     task_seed, _, sensor_seed = seeds
     env.task.seed(task_seed)
     observer = ObservationModel.for_robot(robot, config.obs, config.noise)  # what the model was trained on
-    timed = TimedController(controller)
     recorder = Recorder(_flight_meta(config, robot, observer))
-    callbacks = [recorder]
+    callbacks, camera = [recorder], None
     if video:
         from mjlearn.sim.render import VideoConfig, VideoRecorder
 
         camera = VideoRecorder(VideoConfig(config.camera, config.fps, config.width, config.height))
         callbacks.append(camera)
-    record = run_episode(
+    episode = Episode(
         env,
-        timed,
+        controller,
         callbacks,
         observer=observer,
         observer_seed=sensor_seed,
         compute_delay=config.compute_delay,
         estimator=ObservationModel.for_robot(robot),  # the PID's 12-state beside another observation set
     )
-    dataset = recorder.dataset()
+    return FlightEpisode(episode, recorder, camera, tuple(seeds))
+
+
+def flight_result(
+    config: RunConfig,
+    robot: Robot,
+    flying: FlightEpisode,
+    record: EpisodeRecord,
+    controller: Controller,
+    latencies_ms: Sequence[float],
+    train_s: float,
+) -> Flight:
+    """The flown flight: its data, metrics (with `controller`'s statistics and its decisions' wall
+    times `latencies_ms`) and frames."""
+    dataset = flying.recorder.dataset()
     states, _, actions = dataset.episode(0)
+    task = flying.episode.task
     metrics = flight_metrics(
         robot,
         config.task,
         states,
         record,
-        env.task.target,
+        task.target,
         config.seconds,
         actions,
-        **env.task.metric_inputs(len(states)),
+        **task.metric_inputs(len(states)),
     )
-    metrics.update(_controller_metrics(config, robot, controller, timed, train_s))
+    metrics.update(_controller_metrics(config, robot, controller, latencies_ms, train_s))
     metrics["late_actions"] = int(record.late_actions)
-    frames = list(camera.frames) if video else []
+    frames = list(flying.camera.frames) if flying.camera is not None else []
     policy = controller.policy if isinstance(controller, PolicyController) else None
-    return Flight(dataset=dataset, metrics=metrics, frames=frames, policy=policy, seeds=tuple(seeds))
+    return Flight(dataset=dataset, metrics=metrics, frames=frames, policy=policy, seeds=flying.seeds)
 
 
 def _flight_meta(config: RunConfig, robot: Robot, observer: ObservationModel) -> DatasetMeta:
@@ -254,9 +308,11 @@ def _flight_meta(config: RunConfig, robot: Robot, observer: ObservationModel) ->
     )
 
 
-def _controller_metrics(config: RunConfig, robot: Robot, controller, timed, train_s: float) -> dict:
+def _controller_metrics(
+    config: RunConfig, robot: Robot, controller, latencies_ms: Sequence[float], train_s: float
+) -> dict:
     """The flight controller's statistics of one flight: decision times, a policy's training, the MPC's."""
-    decision_ms = timed.decision_ms_median if timed.latencies_ms else 0.0
+    decision_ms = float(np.median(latencies_ms)) if len(latencies_ms) else 0.0
     metrics = {
         "controller": config.controller,
         "decision_ms_median": decision_ms,

@@ -60,6 +60,8 @@ class GridOptions:
     threads_per_cell: int = 1  # torch threads inside each cell (fixed, for identical results)
     gpus_per_cell: float = 0.0  # Ray GPU resources per cell
     progress: bool = True  # show a progress bar over cells
+    # "auto": a caller's batches of cells run together (a study's lockstep flights); "off": each alone
+    lockstep: str = "auto"
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
@@ -70,6 +72,8 @@ class GridOptions:
             raise ConfigError(f"threads per cell must be >= 1, got {self.threads_per_cell}")
         if not self.gpus_per_cell >= 0:
             raise ConfigError(f"--gpus-per-cell must be >= 0, got {self.gpus_per_cell}")
+        if self.lockstep not in ("auto", "off"):
+            raise ConfigError(f"--lockstep must be auto or off, got {self.lockstep!r}")
 
 
 def config_fingerprint(config) -> object:
@@ -100,12 +104,36 @@ def _run_cell(
 
     torch.set_num_threads(threads)
     try:
-        make_dir(folder)
-        remove_output(folder / METRICS_FILE)
-        write_json(folder / CELL_FILE, {"config_hash": digest, "config": config_fingerprint(cell.config)})
+        _start_cell(cell, folder, digest)
         return fn(cell.config, folder)
     except MjlearnError as error:
         return {"error": f"{type(error).__name__}: {error}"}
+
+
+def _run_task(fns: tuple, task: Sequence[Cell], out_dir: Path, threads: int) -> list[tuple[str, dict]]:
+    """One task of the grid: a cell alone, or a batch of cells through the batch function; (name,
+    metrics) of each. A batch that raises fails each of its cells with the error."""
+    fn, batch_fn = fns
+    if len(task) == 1 or batch_fn is None:
+        return [(c.name, _run_cell(fn, c, out_dir / c.name, threads, config_hash(c.config))) for c in task]
+    import torch
+
+    torch.set_num_threads(threads)
+    folders = [out_dir / c.name for c in task]
+    try:
+        for cell, folder in zip(task, folders):
+            _start_cell(cell, folder, config_hash(cell.config))
+        results = batch_fn([c.config for c in task], folders)
+    except MjlearnError as error:
+        results = [{"error": f"{type(error).__name__}: {error}"}] * len(task)
+    return [(c.name, result) for c, result in zip(task, results)]
+
+
+def _start_cell(cell: Cell, folder: Path, digest: str) -> None:
+    """The cell's folder without its old metrics.json and with the config hash it runs (see _run_cell)."""
+    make_dir(folder)
+    remove_output(folder / METRICS_FILE)
+    write_json(folder / CELL_FILE, {"config_hash": digest, "config": config_fingerprint(cell.config)})
 
 
 class _UnreadableRecord(Exception):
@@ -179,13 +207,22 @@ def resume_plan(cells: Sequence[Cell], out_dir: Path) -> ResumePlan:
     return ResumePlan(tuple(reused), tuple(rerun), tuple(missing), tuple(unreadable))
 
 
+Batcher = Callable[[Sequence[Cell], int], list[list[Cell]]]  # (cells to run, workers) -> batches
+BatchFn = Callable[[Sequence[object], Sequence[Path]], list[dict]]  # (configs, folders) -> metrics
+
+
 def run_grid(
     cells: Sequence[Cell],
     fn: Callable[[object, Path], dict],
     out_dir: Path,
     options: GridOptions = GridOptions(),
+    batches: tuple[Batcher, BatchFn] | None = None,
 ) -> dict[str, dict]:
-    """Run `fn(cell.config, out_dir / cell.name)` for every cell; return metrics by cell name."""
+    """Run `fn(cell.config, out_dir / cell.name)` for every cell; return metrics by cell name.
+
+    `batches` (with `options.lockstep` "auto"): (batcher, batch_fn): the cells still to run are split by
+    `batcher(cells, workers)`, and a batch of several runs as one task, `batch_fn(configs, folders)`
+    returning each cell's metrics (a study's lockstep flights: mjlearn.experiments.lockstep)."""
     names = [c.name for c in cells]
     if len(set(names)) != len(names):
         raise ConfigError("grid cells must have unique names")
@@ -201,35 +238,38 @@ def run_grid(
     bar = tqdm(
         total=len(cells), initial=len(results), desc="cells", disable=not options.progress, unit="cell"
     )
+    workers = options.workers or os.cpu_count() or 1
+    tasks = [[cell] for cell in todo]
+    batch_fn = None
+    if batches is not None and options.lockstep == "auto":
+        batcher, batch_fn = batches
+        tasks = batcher(todo, workers)
     runner = _run_ray if options.backend == "ray" else _run_local
-    for name, metrics in runner(todo, fn, out_dir, options):
+    for name, metrics in runner(tasks, (fn, batch_fn), out_dir, options):
         results[name] = metrics
         bar.update(1)
     bar.close()
     return {name: results[name] for name in names}
 
 
-def _run_local(cells, fn, out_dir: Path, options: GridOptions):
+def _run_local(tasks, fns, out_dir: Path, options: GridOptions):
     workers = options.workers or os.cpu_count() or 1
     threads = options.threads_per_cell
-    if workers == 1 or len(cells) <= 1:
-        for cell in cells:
-            yield cell.name, _run_cell(fn, cell, out_dir / cell.name, threads, config_hash(cell.config))
+    if workers == 1 or len(tasks) <= 1:
+        for task in tasks:
+            yield from _run_task(fns, task, out_dir, threads)
         return
     context = multiprocessing.get_context("spawn")  # no forked torch/OpenMP/GL state
     before = set(multiprocessing.active_children())
     pool = concurrent.futures.ProcessPoolExecutor(
         max_workers=workers, mp_context=context, initializer=_worker_init, initargs=(os.getpid(),)
     )
-    futures: dict[concurrent.futures.Future, str] = {}
+    futures: list[concurrent.futures.Future] = []
     try:
         with _sigint_ignored():  # workers start with SIGINT ignored (inherited), before any import
-            for c in cells:
-                futures[pool.submit(_run_cell, fn, c, out_dir / c.name, threads, config_hash(c.config))] = (
-                    c.name
-                )
+            futures = [pool.submit(_run_task, fns, task, out_dir, threads) for task in tasks]
         for future in concurrent.futures.as_completed(futures):
-            yield futures[future], future.result()
+            yield from future.result()
     except BaseException as error:  # Ctrl-C, an error, or the consumer stopped: nothing more starts
         for future in futures:
             future.cancel()
@@ -279,7 +319,7 @@ def _exit_with_parent(parent: int) -> None:
     os._exit(1)
 
 
-def _run_ray(cells, fn, out_dir: Path, options: GridOptions):
+def _run_ray(tasks, fns, out_dir: Path, options: GridOptions):
     try:
         import ray
     except ImportError:
@@ -300,15 +340,11 @@ def _run_ray(cells, fn, out_dir: Path, options: GridOptions):
         started = True
     pending = []
     try:
-        remote = ray.remote(num_cpus=options.threads_per_cell, num_gpus=options.gpus_per_cell)(_run_cell)
-        refs = {
-            remote.remote(fn, c, out_dir / c.name, options.threads_per_cell, config_hash(c.config)): c.name
-            for c in cells
-        }
-        pending = list(refs)
+        remote = ray.remote(num_cpus=options.threads_per_cell, num_gpus=options.gpus_per_cell)(_run_task)
+        pending = [remote.remote(fns, task, out_dir, options.threads_per_cell) for task in tasks]
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
-            yield refs[ready[0]], ray.get(ready[0])
+            yield from ray.get(ready[0])
     except BaseException:  # Ctrl-C or an error: stop every cell not finished, on a cluster too
         for ref in pending:
             with contextlib.suppress(Exception):

@@ -22,6 +22,8 @@ steps (video, plots) cannot cost the results: a failure there is recorded in met
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -87,6 +89,32 @@ def run_experiment(
     (see `check_run`), KeyboardInterrupt when interrupted (exploration included), and
     EnvironmentIOError when memory ran out while exploring (the episodes flown kept in data.npz).
     """
+    run = prepare_run(config, out_dir, progress, log, tensorboard)
+    return finish_run(run, evaluate(run))
+
+
+@dataclass
+class PreparedRun:
+    """A run up to its evaluation flights: explored, fitted, its rounds of model-based RL flown."""
+
+    config: RunConfig  # resolved
+    robot: Robot
+    device: torch.device
+    out_dir: Path
+    seeds: RunSeeds
+    model: object | None  # the fitted model (None for the oracle)
+    data: Dataset | None
+    fit_info: dict
+    rounds: list[dict]
+    started: float  # perf_counter at the start of the work
+    say: Callable[[str], None]
+
+
+def prepare_run(
+    config: RunConfig, out_dir: Path, progress: bool = False, log=None, tensorboard: Path | None = None
+) -> PreparedRun:
+    """Everything of `run_experiment` before the evaluation flights (which `evaluate` flies, or
+    lockstep flights fly several runs' of together: mjlearn.experiments.lockstep); raises as it does."""
     say = log or (lambda message: None)
     if tensorboard is not None:
         require_tensorboard(tensorboard)
@@ -114,11 +142,32 @@ def run_experiment(
     rounds, model, data, fit_info = _rounds(
         config, seeds, model, data, fit_info, out_dir, device, progress, tensorboard, say
     )
-    flights = _evaluate(config, robot, model, device, seeds, data, out_dir, say)
-    failed = _late_outputs(config, robot, model, flights[0], out_dir, say)
+    return PreparedRun(config, robot, device, out_dir, seeds, model, data, fit_info, rounds, started, say)
+
+
+def evaluate(run: PreparedRun) -> list[Flight]:
+    """The evaluation flights from held-out starts, one after another."""
+    config = run.config
+    run.say(
+        f"flying {config.eval_episodes} evaluation flight(s) of {config.seconds:g} s with "
+        f"{describe_controller(config)} from held-out starts"
+    )
+    return fly(
+        config, run.robot, run.model, run.device, run.seeds.evaluation, config.video, run.data, run.say
+    )
+
+
+def finish_run(run: PreparedRun, flights: list[Flight]) -> dict:
+    """Save the evaluation flights (flight.npz, a policy's policy.pt), the video and plots, and the
+    metrics (metrics.json, last); return the metrics."""
+    config, robot, data, out_dir, say = run.config, run.robot, run.data, run.out_dir, run.say
+    if flights[0].policy is not None:
+        save_policy(flights[0].policy, out_dir / "policy.pt")
+    flights[0].dataset.concatenate(*(f.dataset for f in flights[1:])).save(out_dir / "flight.npz")
+    failed = _late_outputs(config, robot, run.model, flights[0], out_dir, say)
     metrics = {
         **flights[0].metrics,
-        **evaluation_metrics(flights, seeds),
+        **evaluation_metrics(flights, run.seeds),
         "model": config.model,
         "planner": config.planner,
         "controller": config.controller,
@@ -129,10 +178,10 @@ def run_experiment(
         "robot_seed": config.robot_seed,
         "data_seconds": float(data.seconds) if data is not None else 0.0,
         "data_transitions": int(data.n_transitions) if data is not None else 0,
-        "fit": fit_info,
-        "rounds": rounds,
+        "fit": run.fit_info,
+        "rounds": run.rounds,
         "failed_outputs": failed,
-        "wall_s": time.perf_counter() - started,
+        "wall_s": time.perf_counter() - run.started,
     }
     write_json(out_dir / METRICS_FILE, metrics)
     return metrics
@@ -164,28 +213,6 @@ def _rounds(
         model, fit_info = _fit(config, data, device, progress, tensorboard, round_index + 1)
         model.save(out_dir / "model.pt")
     return rounds, model, data, fit_info
-
-
-def _evaluate(
-    config: RunConfig,
-    robot: Robot,
-    model,
-    device: torch.device,
-    seeds: RunSeeds,
-    data: Dataset | None,
-    out_dir: Path,
-    say,
-) -> list[Flight]:
-    """The evaluation flights from held-out starts, saved as flight.npz (with the policy that flew them)."""
-    say(
-        f"flying {config.eval_episodes} evaluation flight(s) of {config.seconds:g} s with "
-        f"{describe_controller(config)} from held-out starts"
-    )
-    flights = fly(config, robot, model, device, seeds.evaluation, video=config.video, data=data, log=say)
-    if flights[0].policy is not None:
-        save_policy(flights[0].policy, out_dir / "policy.pt")
-    flights[0].dataset.concatenate(*(f.dataset for f in flights[1:])).save(out_dir / "flight.npz")
-    return flights
 
 
 def _explore(config: RunConfig, out_dir: Path, progress: bool, say) -> Dataset:
@@ -289,6 +316,7 @@ def describe_controller(config: RunConfig) -> str:
         "lqr": f"LQR on {config.model}",
         "pid": "PID",
         "position-pid": "position PID",
+        "sb3": f"stable-baselines3 policy {config.sb3_policy}",
     }.get(config.controller, mpc)
 
 

@@ -12,6 +12,7 @@ from pathlib import Path
 from mjlearn.core.fileio import check_output_dir, make_dir, remove_output
 from mjlearn.experiments.config import RunConfig
 from mjlearn.experiments.grid import GridOptions, resume_plan, run_grid
+from mjlearn.experiments.lockstep import lockstep_batches, run_in_lockstep
 from mjlearn.experiments.run import run_experiment
 from mjlearn.experiments.study_config import (
     Axis,
@@ -56,7 +57,8 @@ def run_study(
     if plan is not None and log is not None:
         log(plan.line())
     started = time.perf_counter()
-    results = run_grid([c.cell for c in grid], run_cell, out_dir / "cells", options)
+    batches = (lockstep_batches, run_in_lockstep)  # cells that allow it fly their evaluation together
+    results = run_grid([c.cell for c in grid], run_cell, out_dir / "cells", options, batches)
     timing = {"grid_s": time.perf_counter() - started}
     resume = None if plan is None else {k: len(getattr(plan, k)) for k in ("reused", "rerun", "missing")}
     rows, failed = write_outputs(

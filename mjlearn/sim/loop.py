@@ -267,12 +267,7 @@ def run_episode(
         compute_delay=compute_delay,
         estimator=estimator,
     )
-    episode.start()
-    while not episode.done:
-        started = time.perf_counter()
-        action = controller.act(episode.view())
-        episode.step(action, time.perf_counter() - started)
-    return episode.record()
+    return episode.run()
 
 
 class Episode:
@@ -339,6 +334,15 @@ class Episode:
             cb.on_episode_start(self.env, self.observation)
         self.per_physics = [cb for cb in self.callbacks if getattr(cb, "wants_physics_steps", False)]
         self.done = self.steps >= self.max_steps
+
+    def run(self) -> EpisodeRecord:
+        """Fly the whole episode, its controller deciding each step (what `run_episode` does)."""
+        self.start()
+        while not self.done:
+            started = time.perf_counter()
+            action = self.controller.act(self.view())
+            self.step(action, time.perf_counter() - started)
+        return self.record()
 
     def view(self) -> Mapping[str, np.ndarray]:
         """What the controller may read of the current observation (`controller_view`)."""
