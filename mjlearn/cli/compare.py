@@ -29,7 +29,7 @@ HELP = (
 
 # The run settings compare exposes, each as `mjlearn run`'s flag, in these groups of --help
 _CORRECTIONS = ("offset_free", "offset_window", "terminal_cost", "lqr_guide")
-_FLIGHT = ("task", "seconds", "explore_episodes", "iterations")
+_FLIGHT = ("task", "seconds", "explore_episodes", "iterations", "sb3_policy")
 _OPTIONS = ("model_options", "planner_options", "policy_options", "task_options")
 _THREADS = ("torch_threads", "sim_threads")
 _AFTER_GRID = ("video", "device")

@@ -369,8 +369,9 @@ class RunConfig:
                 f"--iterations {self.iterations} refits a learned model between flights; the oracle "
                 "learns nothing (use --iterations 0, or a learned --model)"
             )
-        if (self.sb3_policy is None) != (self.controller != "sb3"):
-            raise ConfigError("--controller sb3 flies the file --sb3-policy names: give both or neither")
+        # other controllers ignore --sb3-policy (compare's base run serves every controller's cells)
+        if self.controller == "sb3" and self.sb3_policy is None:
+            raise ConfigError("--controller sb3 flies the file --sb3-policy names: give one")
         if self.controller in ("pid", "position-pid", "sb3") and self.model != "oracle":
             raise ConfigError(
                 f"--controller {self.controller} flies no model: use --model oracle (no exploration, no fit), "

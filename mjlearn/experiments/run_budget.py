@@ -18,7 +18,7 @@ from mjlearn.core.budgets import (
 )
 
 # flight controllers that read no planner config (bptt: the MPC's horizon)
-_NO_PLANNER = ("lqr", "pid", "position-pid")
+_NO_PLANNER = ("lqr", "pid", "position-pid", "sb3")
 
 
 def check_run(config) -> None:
