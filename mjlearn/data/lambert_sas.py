@@ -40,6 +40,7 @@ firmware's sign conventions:
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -72,6 +73,7 @@ UNITS = {"rate": "rad/s", "angle": "rad", "accel": "m/s^2"}
 ALIASES = {"linaz_0tx": "linyz_0tx", "linaz_0dx": "linyz_0dx"}  # the header's spelling of the z column
 ACTIONS = tuple(f"m{i}pwm_0tu" for i in range(1, 5))
 ACTION_NAMES = ("u1", "u2", "u3", "u4")
+NAMES = tuple(v[1] for v in VARIABLES)  # the mjlearn variables, in the order of VARIABLES
 INDEX, STEP_MS, FLIGHT_MS, VBAT_MV = "", "timesteps", "flight times", "vbat"
 ACCEL_UNITS = "m/s2"
 LONG_STEP = 1.5  # a step longer than this many control periods is counted as long
@@ -146,67 +148,189 @@ def import_lambert_sas(path, options: ImportOptions) -> tuple[Dataset, ImportRep
     ConfigError for options the log cannot honour (no timestamps and no --dt, say).
     """
     robot = load_robot(options.robot).name
-
-    def check_header(names: tuple[str, ...]) -> None:
-        if not any(n.endswith("_0tx") for n in names):
-            raise LogFileError(f"{Path(path).name} is not {WHAT}: no column is named like <var>_0tx")
-
-    table = read_csv(path, WHAT, check_header)
-    name = table.path.name
+    table = read_csv(path, WHAT, functools.partial(_check_header, Path(path).name))
     columns = _columns(table)
-    low, high = _action_range(options, robot)
+    action_range = _action_range(options, robot)
     if not table.has(STEP_MS) and options.dt is None:
-        raise ConfigError(f"{name} has no {STEP_MS!r} column: give the control period with --dt SECONDS")
-
-    # Units: degrees to radians, the accelerometer to m/s^2, the format's sign conventions.
-    accel_units = options.accel_units or ACCEL_UNITS
-    known = log_airframe(robot)
-    negate = (known.negate if known else ()) if options.negate is None else options.negate
-    names = [v[1] for v in VARIABLES]
-    factor = np.array([_factor(kind, accel_units) for _, _, kind in VARIABLES])
-    factor *= np.where(np.isin(names, negate), -1.0, 1.0)
-
+        raise ConfigError(
+            f"{table.path.name} has no {STEP_MS!r} column: give the control period with --dt SECONDS"
+        )
+    units = _Units.of(options, robot)
     used = [INDEX, *columns["x0"], *columns["x1"], *ACTIONS]
     used += [c for c in (STEP_MS, FLIGHT_MS, VBAT_MV) if table.has(c)]
+    log, rows_dropped = _read_rows(table, columns, used, units.factor, options.bad_rows)
+    _check_actions(log.actions, log.lines, *action_range, table.path.name)
+    _check_steps(log, table.path.name)
+    runs = _episode_runs(log, table.path.name)
+    x0, x1 = units.convert(log.x0), units.convert(log.x1)
+    dropped: dict[str, str] = {}
+    kept = _varying_variables(x0, x1, dropped, table.path.name)
+    channels = _channels(table, log, dropped)
+    timing = _timing(options, log)
+    episodes, episode_channels = _episodes(runs, x0[:, kept], x1[:, kept], log.actions, channels.values)
+    checks = _checks(table, log.rows, columns, x0, x1, units.factor, log.step_s, NAMES, dropped)
+    ignored = [n for n in table.names if n not in used and n not in columns["dx"]]
+    notes = _notes(dropped, checks.pop("notes"), timing, ignored)
+    report = ImportReport(
+        file=table.path.name,
+        format=FORMAT,
+        robot=robot,
+        rows=int(table.values.shape[0]),
+        rows_dropped=rows_dropped,
+        flights=int(runs.flight_of_run[-1]) + 1,
+        episodes=len(episodes),
+        transitions=int(log.rows.size),
+        seconds=timing.seconds,
+        airborne_seconds=timing.airborne_seconds,
+        control_dt=timing.control_dt,
+        dt_source=timing.source,
+        dt_spread=timing.spread,
+        long_steps=timing.long_steps,
+        episode_ends={r: runs.ends.count(r) for r in dict.fromkeys(runs.ends)},
+        columns_dropped=dropped,
+        checks={**checks, "ignored_columns": ignored},
+        notes=notes,
+    )
+    meta = _meta(robot, table, options, units, kept, action_range, channels, runs, report)
+    return Dataset.from_episodes(episodes, meta, channels=episode_channels), report
+
+
+@dataclass(frozen=True)
+class _Rows:
+    """A log's usable rows, read out of its table in the log's own units."""
+
+    rows: np.ndarray  # which table rows these are
+    lines: np.ndarray  # their lines in the file (for messages)
+    index: np.ndarray  # the log's own row index (a jump marks trimmed rows)
+    x0: np.ndarray  # (rows, variables) the state at t
+    x1: np.ndarray  # (rows, variables) the state at t + 1
+    actions: np.ndarray  # (rows, 4) motor commands
+    step_s: np.ndarray | None  # each row's step duration (s); None where the log has none
+    flight_ms: np.ndarray | None  # the flight clock; None where the log has none
+
+
+@dataclass(frozen=True)
+class _Runs:
+    """A log's episodes: runs of rows [start, stop) that chain, why each ended, and its flight."""
+
+    starts: np.ndarray
+    stops: np.ndarray
+    ends: list[str]
+    flight_of_run: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Units:
+    """How the log's variables become mjlearn's: degrees to radians, the accelerometer to m/s^2, and
+    the signs the airframe's firmware flips (the options override the airframe's defaults)."""
+
+    accel_units: str
+    negate: tuple[str, ...]
+
+    @classmethod
+    def of(cls, options: ImportOptions, robot: str) -> _Units:
+        known = log_airframe(robot)
+        negate = (known.negate if known else ()) if options.negate is None else options.negate
+        return cls(options.accel_units or ACCEL_UNITS, tuple(negate))
+
+    @property
+    def factor(self) -> np.ndarray:
+        """(variables,) what each log variable is multiplied by."""
+        factor = np.array([_factor(kind, self.accel_units) for _, _, kind in VARIABLES])
+        return factor * np.where(np.isin(NAMES, self.negate), -1.0, 1.0)
+
+    def convert(self, x: np.ndarray) -> np.ndarray:
+        """Log readings in mjlearn's units, angles wrapped (finite: rows that would not be are bad rows)."""
+        x = x * self.factor
+        angles = np.array([kind == "angle" for _, _, kind in VARIABLES])
+        x[:, angles] = wrap_angle(x[:, angles])
+        return x
+
+
+@dataclass(frozen=True)
+class _Channels:
+    """The per-row inputs beyond the state (dt, vbat, airborne) that vary, with their units."""
+
+    values: np.ndarray  # (rows, channels)
+    names: tuple[str, ...]
+    units: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class _Timing:
+    """The control period (from --dt or the timestamps) and how the logged steps spread around it."""
+
+    control_dt: float
+    source: str  # "--dt" or "timestamps"
+    spread: dict[str, float]  # quantiles of the logged step durations (s); {} without step times
+    long_steps: int  # steps longer than LONG_STEP control periods
+    seconds: float  # the time the transitions cover
+    airborne_seconds: float | None  # of it, the time the flight clock marks in flight (None: no clock)
+
+
+def _check_header(name: str, names: tuple[str, ...]) -> None:
+    """Refuse file `name` by its header `names` when it is not this format, before its rows are read."""
+    if not any(n.endswith("_0tx") for n in names):
+        raise LogFileError(f"{name} is not {WHAT}: no column is named like <var>_0tx")
+
+
+def _read_rows(
+    table: CsvTable, columns: dict[str, list[str]], used: list[str], factor: np.ndarray, policy: str
+) -> tuple[_Rows, dict[str, int]]:
+    """The rows without bad cells in `used` (see _bad_rows), and how many were dropped for each reason."""
     scale = dict(zip([*columns["x0"], *columns["x1"]], [*factor, *factor]))
-    bad, rows_dropped = _bad_rows(table, used, scale, options.bad_rows)
+    bad, rows_dropped = _bad_rows(table, used, scale, policy)
     keep = np.ones(table.values.shape[0], dtype=bool)
     keep[bad] = False
     rows = np.flatnonzero(keep)
     if rows.size == 0:
-        raise LogFileError(f"{name} holds no usable rows (of {table.values.shape[0]})")
-    lines = table.lines[rows]
-    actions = np.stack([table.column(c)[rows] for c in ACTIONS], axis=1)
-    _check_actions(actions, lines, low, high, name)
-    x0 = np.stack([table.column(c)[rows] for c in columns["x0"]], axis=1)
-    x1 = np.stack([table.column(c)[rows] for c in columns["x1"]], axis=1)
-    index = table.column(INDEX)[rows]
-    step_s = table.column(STEP_MS)[rows] / 1e3 if table.has(STEP_MS) else None
-    flight_ms = table.column(FLIGHT_MS)[rows] if table.has(FLIGHT_MS) else None
-    if step_s is not None and np.any(step_s <= 0):
-        row = int(np.argmax(step_s <= 0))
+        raise LogFileError(f"{table.path.name} holds no usable rows (of {table.values.shape[0]})")
+    log = _Rows(
+        rows=rows,
+        lines=table.lines[rows],
+        index=table.column(INDEX)[rows],
+        x0=np.stack([table.column(c)[rows] for c in columns["x0"]], axis=1),
+        x1=np.stack([table.column(c)[rows] for c in columns["x1"]], axis=1),
+        actions=np.stack([table.column(c)[rows] for c in ACTIONS], axis=1),
+        step_s=table.column(STEP_MS)[rows] / 1e3 if table.has(STEP_MS) else None,
+        flight_ms=table.column(FLIGHT_MS)[rows] if table.has(FLIGHT_MS) else None,
+    )
+    return log, rows_dropped
+
+
+def _check_steps(log: _Rows, name: str) -> None:
+    """Refuse a step that does not move time forward (LogFileError naming its line)."""
+    if log.step_s is not None and np.any(log.step_s <= 0):
+        row = int(np.argmax(log.step_s <= 0))
         raise LogFileError(
-            f"{name} line {lines[row]}: {STEP_MS} is {1e3 * step_s[row]:g} ms: time must move forward"
+            f"{name} line {log.lines[row]}: {STEP_MS} is {1e3 * log.step_s[row]:g} ms: time must move forward"
         )
 
-    # Episodes: runs of rows that follow one another in the index, in one flight, and chain.
-    follows = np.diff(index) == 1
-    if flight_ms is not None:
-        backwards = np.diff(flight_ms) < 0
-        inside = np.flatnonzero(backwards & follows)
-        if inside.size:
-            row = int(inside[0]) + 1
-            raise LogFileError(
-                f"{name} line {lines[row]}: {FLIGHT_MS!r} goes back from {flight_ms[row - 1]:g} to "
-                f"{flight_ms[row]:g} ms inside a continuous run of rows (a new flight starts only "
-                "after a row-index jump)"
-            )
-        new_flight = backwards
-    else:
-        new_flight = ~follows  # no flight clock: every continuous run counts as its own flight
-    scale = np.maximum(np.abs(x1[:-1]), np.abs(x0[1:])) + 1.0
-    chains = np.all(np.abs(x1[:-1] - x0[1:]) <= _CHAIN_TOLERANCE * scale, axis=1)
-    skipped_between = np.diff(rows) != 1  # a dropped bad row lies between them
+
+def _new_flights(log: _Rows, follows: np.ndarray, name: str) -> np.ndarray:
+    """Where a new flight starts between consecutive rows: the flight clock falling back (LogFileError
+    where it does so inside a continuous run), or without a clock every row-index jump."""
+    if log.flight_ms is None:
+        return ~follows  # no flight clock: every continuous run counts as its own flight
+    backwards = np.diff(log.flight_ms) < 0
+    inside = np.flatnonzero(backwards & follows)
+    if inside.size:
+        row = int(inside[0]) + 1
+        raise LogFileError(
+            f"{name} line {log.lines[row]}: {FLIGHT_MS!r} goes back from {log.flight_ms[row - 1]:g} to "
+            f"{log.flight_ms[row]:g} ms inside a continuous run of rows (a new flight starts only "
+            "after a row-index jump)"
+        )
+    return backwards
+
+
+def _episode_runs(log: _Rows, name: str) -> _Runs:
+    """Episodes: runs of rows that follow one another in the index, in one flight, and chain."""
+    follows = np.diff(log.index) == 1
+    new_flight = _new_flights(log, follows, name)
+    scale = np.maximum(np.abs(log.x1[:-1]), np.abs(log.x0[1:])) + 1.0
+    chains = np.all(np.abs(log.x1[:-1] - log.x0[1:]) <= _CHAIN_TOLERANCE * scale, axis=1)
+    skipped_between = np.diff(log.rows) != 1  # a dropped bad row lies between them
     breaks = ~follows | new_flight | ~chains | skipped_between
     reasons = np.where(
         new_flight,
@@ -214,113 +338,126 @@ def import_lambert_sas(path, options: ImportOptions) -> tuple[Dataset, ImportRep
         np.where(skipped_between, "bad_row", np.where(~follows, "row_index_jump", "chain_break")),
     )
     starts = np.concatenate([[0], np.flatnonzero(breaks) + 1])
-    stops = np.concatenate([np.flatnonzero(breaks) + 1, [rows.size]])
+    stops = np.concatenate([np.flatnonzero(breaks) + 1, [log.rows.size]])
     ends = [str(reasons[s - 1]) for s in stops[:-1]] + ["end_of_log"]
     flight_of_run = np.cumsum(np.concatenate([[0], new_flight[starts[1:] - 1]]))
+    return _Runs(starts, stops, ends, flight_of_run)
 
-    x0, x1 = x0 * factor, x1 * factor  # finite: rows that would not be are bad rows (_bad_rows)
-    angles = np.array([kind == "angle" for _, _, kind in VARIABLES])
-    x0[:, angles], x1[:, angles] = wrap_angle(x0[:, angles]), wrap_angle(x1[:, angles])
 
-    dropped: dict[str, str] = {}
-    constant = [
-        i
-        for i in range(len(names))
-        if np.ptp(np.concatenate([x0[:, i], x1[:, i]])) == 0.0  # every reading the same
-    ]
+def _varying_variables(x0: np.ndarray, x1: np.ndarray, dropped: dict[str, str], name: str) -> list[int]:
+    """The variables whose readings vary (a constant one teaches nothing), recording the others in
+    `dropped`; LogFileError when none varies."""
+    constant = [i for i in range(x0.shape[1]) if np.ptp(np.concatenate([x0[:, i], x1[:, i]])) == 0.0]
     for i in constant:
-        dropped[names[i]] = f"constant {x0[0, i]:g} {UNITS[VARIABLES[i][2]]} in every row"
-    kept = [i for i in range(len(names)) if i not in constant]
+        dropped[VARIABLES[i][1]] = f"constant {x0[0, i]:g} {UNITS[VARIABLES[i][2]]} in every row"
+    kept = [i for i in range(x0.shape[1]) if i not in constant]
     if not kept:
         raise LogFileError(f"{name}: every observation column is constant; nothing to learn from")
+    return kept
 
-    channel_values, channel_names, channel_units = [], [], []
-    for channel, unit, values in (
-        ("dt", "s", step_s),
-        ("vbat", "V", table.column(VBAT_MV)[rows] / 1e3 if table.has(VBAT_MV) else None),
-        ("airborne", "", None if flight_ms is None else (flight_ms >= 0).astype(np.float64)),
+
+def _channels(table: CsvTable, log: _Rows, dropped: dict[str, str]) -> _Channels:
+    """The logged step duration, battery voltage and airborne flag that vary (the constant ones are
+    recorded in `dropped`)."""
+    values, names, units = [], [], []
+    for channel, unit, column in (
+        ("dt", "s", log.step_s),
+        ("vbat", "V", table.column(VBAT_MV)[log.rows] / 1e3 if table.has(VBAT_MV) else None),
+        ("airborne", "", None if log.flight_ms is None else (log.flight_ms >= 0).astype(np.float64)),
     ):
-        if values is None:
+        if column is None:
             continue
-        if np.ptp(values) == 0.0:
-            dropped[channel] = f"constant {values[0]:g}{' ' + unit if unit else ''} in every row"
+        if np.ptp(column) == 0.0:
+            dropped[channel] = f"constant {column[0]:g}{' ' + unit if unit else ''} in every row"
             continue
-        channel_values.append(values)
-        channel_names.append(channel)
-        channel_units.append(unit)
-    channels = np.stack(channel_values, axis=1) if channel_values else np.zeros((rows.size, 0))
+        values.append(column)
+        names.append(channel)
+        units.append(unit)
+    stacked = np.stack(values, axis=1) if values else np.zeros((log.rows.size, 0))
+    return _Channels(stacked, tuple(names), tuple(units))
 
+
+def _timing(options: ImportOptions, log: _Rows) -> _Timing:
+    """The control period (--dt, else the median logged step) and the spread of the logged steps."""
     if options.dt is not None:
-        control_dt, dt_source = float(options.dt), "--dt"
+        control_dt, source = float(options.dt), "--dt"
     else:
-        control_dt, dt_source = float(np.median(step_s)), "timestamps"
-    episodes, episode_channels = [], []
-    for a, b in zip(starts, stops):
-        obs = np.concatenate([x0[a:b, kept], x1[b - 1 : b, kept]])
-        episodes.append((np.zeros((b - a + 1, 0)), obs, actions[a:b]))
-        episode_channels.append(np.concatenate([channels[a:b], channels[b - 1 : b]]))  # last row held
+        control_dt, source = float(np.median(log.step_s)), "timestamps"
+    airborne = (
+        None if log.flight_ms is None else _airborne_seconds(log.flight_ms >= 0, log.step_s, control_dt)
+    )
+    if log.step_s is None:
+        return _Timing(control_dt, source, {}, 0, float(log.rows.size * control_dt), airborne)
+    quantiles = np.quantile(log.step_s, [0.0, 0.05, 0.25, 0.5, 0.75, 0.95, 1.0])
+    spread = dict(zip(("min", "p5", "q25", "median", "q75", "p95", "max"), quantiles.tolist()))
+    long_steps = int(np.sum(log.step_s > LONG_STEP * control_dt))
+    return _Timing(control_dt, source, spread, long_steps, float(log.step_s.sum()), airborne)
 
-    spread, long_steps, seconds = {}, 0, (rows.size * control_dt)
-    if step_s is not None:
-        quantiles = np.quantile(step_s, [0.0, 0.05, 0.25, 0.5, 0.75, 0.95, 1.0])
-        spread = dict(zip(("min", "p5", "q25", "median", "q75", "p95", "max"), quantiles.tolist()))
-        long_steps = int(np.sum(step_s > LONG_STEP * control_dt))
-        seconds = float(step_s.sum())
-    checks = _checks(table, rows, columns, x0, x1, factor, step_s, names, dropped)
-    notes = [f"dropped {n}: {why}" for n, why in dropped.items()]
-    notes += checks.pop("notes")
-    if dt_source == "--dt" and spread and not 0.5 <= control_dt / spread["median"] <= 2.0:
+
+def _episodes(
+    runs: _Runs, x0: np.ndarray, x1: np.ndarray, actions: np.ndarray, channels: np.ndarray
+) -> tuple[list, list]:
+    """Each run as an episode (no state, observations x0 then the last x1, the actions) and its
+    channels (the last row's held for the final observation)."""
+    episodes, episode_channels = [], []
+    for a, b in zip(runs.starts, runs.stops):
+        obs = np.concatenate([x0[a:b], x1[b - 1 : b]])
+        episodes.append((np.zeros((b - a + 1, 0)), obs, actions[a:b]))
+        episode_channels.append(np.concatenate([channels[a:b], channels[b - 1 : b]]))
+    return episodes, episode_channels
+
+
+def _notes(
+    dropped: dict[str, str], check_notes: list[str], timing: _Timing, ignored: list[str]
+) -> tuple[str, ...]:
+    """What a user should know about the import, one line each."""
+    notes = [f"dropped {n}: {why}" for n, why in dropped.items()] + check_notes
+    spread, control_dt = timing.spread, timing.control_dt
+    if timing.source == "--dt" and spread and not 0.5 <= control_dt / spread["median"] <= 2.0:
         notes.append(
             f"--dt {control_dt:g} s is {control_dt / spread['median']:.3g}x the log's median step "
             f"({1e3 * spread['median']:.1f} ms): --dt is in seconds"
         )
-    ignored = [n for n in table.names if n not in used and n not in columns["dx"]]
     if ignored:
         notes.append(
             f"not imported: {len(ignored)} column(s) ({_abbreviate(ignored)}); the next state is _1fx, "
             "history comes from the episodes themselves"
         )
-    report = ImportReport(
-        file=name,
-        format=FORMAT,
+    return tuple(notes)
+
+
+def _meta(
+    robot: str,
+    table: CsvTable,
+    options: ImportOptions,
+    units: _Units,
+    kept: list[int],
+    action_range: tuple[float, float],
+    channels: _Channels,
+    runs: _Runs,
+    report: ImportReport,
+) -> DatasetMeta:
+    """The imported dataset's metadata: what was kept, in which units, and where it came from."""
+    return DatasetMeta(
         robot=robot,
-        rows=int(table.values.shape[0]),
-        rows_dropped=rows_dropped,
-        flights=int(flight_of_run[-1]) + 1,
-        episodes=len(episodes),
-        transitions=int(rows.size),
-        seconds=float(seconds),
-        airborne_seconds=None if flight_ms is None else _airborne_seconds(flight_ms >= 0, step_s, control_dt),
-        control_dt=control_dt,
-        dt_source=dt_source,
-        dt_spread=spread,
-        long_steps=long_steps,
-        episode_ends={r: ends.count(r) for r in dict.fromkeys(ends)},
-        columns_dropped=dropped,
-        checks={**checks, "ignored_columns": ignored},
-        notes=tuple(notes),
-    )
-    meta = DatasetMeta(
-        robot=robot,
-        control_dt=control_dt,
-        variables=tuple(names[i] for i in kept),
+        control_dt=report.control_dt,
+        variables=tuple(VARIABLES[i][1] for i in kept),
         units=tuple(UNITS[VARIABLES[i][2]] for i in kept),
         state_variables=(),
         controller=None,
-        end_reasons=tuple(ends),
+        end_reasons=tuple(runs.ends),
         action_names=ACTION_NAMES,
         action_unit="pwm",
-        action_range=(low, high),
-        channels=tuple(channel_names),
-        channel_units=tuple(channel_units),
-        flights=tuple(int(f) for f in flight_of_run),
-        source_file=name,
+        action_range=action_range,
+        channels=channels.names,
+        channel_units=channels.units,
+        flights=tuple(int(f) for f in runs.flight_of_run),
+        source_file=table.path.name,
         source_sha256=table.sha256,
         source_format=FORMAT,
-        import_options={**options.to_json(), "accel_units": accel_units, "negate": list(negate)},
+        import_options={**options.to_json(), "accel_units": units.accel_units, "negate": list(units.negate)},
         import_report=report.to_json(),
     )
-    return Dataset.from_episodes(episodes, meta, channels=episode_channels), report
 
 
 def _columns(table: CsvTable) -> dict[str, list[str]]:
