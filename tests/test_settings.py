@@ -12,6 +12,7 @@ from scaled_quad import quad_xml
 from mjlearn.cli import main
 from mjlearn.controllers.pid import PIDConfig, PIDController
 from mjlearn.errors import RobotSpecError
+from mjlearn.experiments.config import RunConfig
 from mjlearn.robots import load_robot
 from mjlearn.robots.settings import READ, robot_settings
 from mjlearn.robots.state import STATE_NAMES
@@ -114,3 +115,28 @@ def test_a_bad_override_is_refused_in_one_line_naming_key_and_file(tmp_path, cap
     assert "bad_quad.xml" in str(error.value)
     assert main(["robots", str(robot.xml_path)]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_a_run_resolves_its_defaults_from_the_robots_settings(tmp_path):
+    """What the file overrides reaches the resolved run, the rest is derived; flags still win."""
+    custom = (
+        '<numeric name="explore_steps" data="40"/><numeric name="explore_transitions" data="400"/>'
+        '<text name="mpc_planner" data="cem"/><numeric name="mpc_horizon" data="12"/>'
+        '<numeric name="lqr_guide" data="0"/><numeric name="iterations_lstsq" data="2"/>'
+    )
+    robot = _quad(tmp_path, "run_quad", custom=custom)
+    settings = robot_settings(robot)
+    run = RunConfig(robot=str(robot.xml_path), model="lstsq", video=False).resolve()
+    assert (run.explore_steps, run.explore_episodes, run.planner, run.iterations) == (40, 10, "cem", 2)
+    assert dict(run.planner_options) == {
+        "samples": settings["mpc_samples"],
+        "horizon": 12,
+        "sigma": settings["mpc_sigma"],
+    }
+    assert run.offset_free and run.terminal_cost and not run.lqr_guide
+    labelling = RunConfig(robot=str(robot.xml_path), model="mlp", controller="distill", video=False).resolve()
+    assert (
+        labelling.planner == settings["planner"] and not labelling.terminal_cost and labelling.iterations == 0
+    )
+    flagged = RunConfig(robot=str(robot.xml_path), model="lstsq", planner="mppi", lqr_guide=True, video=False)
+    assert flagged.resolve().planner == "mppi" and flagged.resolve().lqr_guide
