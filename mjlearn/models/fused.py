@@ -113,70 +113,123 @@ def fold(
     (E, in, d): its linear skip to those outputs, folded into the carry; `actions`: the u columns (m);
     `keep`: fed observation columns; `angle_mask`: which columns are angles. Features per slot are
     encode_window's: [kept non-angle x, cos(kept angles), sin(kept angles), u].
+
+    Raises ConfigError when the network's input width is not that of `history` + 1 such slots.
     """
-    members, device = weights[0].shape[0], weights[0].device
     d = keep.numel()
     fed_plain = torch.nonzero(keep & ~angle_mask).flatten()
     fed_angles = torch.nonzero(keep & angle_mask).flatten()
-    n_plain, a = fed_plain.numel(), fed_angles.numel()
-    m = actions
-    per_slot, slots = n_plain + 2 * a + m, history + 1
+    per_slot, slots = fed_plain.numel() + 2 * fed_angles.numel() + actions, history + 1
     if weights[0].shape[1] != slots * per_slot:
         raise ConfigError(f"network input width {weights[0].shape[1]} is not {slots} x {per_slot} features")
-    inverse = torch.where(inputs_scale > 0, 1.0 / inputs_scale, torch.zeros_like(inputs_scale))
-    w1, b1 = weights[0].double(), biases[0].double()[:, 0]
-    # [carry of the offsets (in state units), hidden]: one product, the carry kept out of the ReLU
-    carried = (
-        torch.zeros_like(w1[..., :d]) if skip is None else skip.double()[..., :d] * targets_scale.double()
-    )
-    w1 = torch.cat([carried, w1], dim=-1) * inverse[None, :, None]  # (E, S * per_slot, d + H): raw features
-    b1 = torch.cat([torch.zeros_like(b1[:, :d]), b1], dim=-1) - torch.einsum("f,efh->eh", inputs_mean, w1)
-    units = w1.shape[-1] + 1  # the constant unit
-    width = m + d + 2 * a + 1
-    plain_rows = m + fed_plain  # where the plain offsets sit among a slot's G rows
-    f64 = {"dtype": torch.float64, "device": device}
-    first = torch.zeros(members, slots, width, units, **f64)
-    # the x0-dependent rows [sin^2(e/2) (a), sin e (a), 1] of each slot, linear in [1, x0, cos, sin]
-    moving = torch.zeros(members, slots, 2 * a + 1, units, 1 + d + 2 * a, **f64)
-    constant = 2 * a  # the row of the constant 1 among the x0-dependent rows
-    for s in range(slots):
-        raw = w1[:, s * per_slot : (s + 1) * per_slot, :]  # [plain, cos, sin, u] rows
-        plain, cos_w, sin_w = raw[:, :n_plain], raw[:, n_plain : n_plain + a], raw[:, n_plain + a : -m]
-        first[:, s, plain_rows, :-1] = plain  # offsets of the plain columns
-        first[:, s, :m, :-1] = raw[:, -m:]  # actions
-        # every slot's response to x0 (its offsets' origin) rides on the current slot's constant,
-        # summed here in float64: in float32 the slots' large responses would cancel to noise
-        moving[:, -1, constant, :-1, 1 + fed_plain] += plain.transpose(1, 2)
-        # cos(theta0 + e) W_c + sin(theta0 + e) W_s = (cos W_c + sin W_s)(1 - 2 sin^2(e/2))
-        #                                           + (cos W_s - sin W_c) sin e
-        for i in range(a):
-            cos_at, sin_at = 1 + d + i, 1 + d + a + i  # where cos theta0_i, sin theta0_i sit in the input
-            moving[:, s, i, :-1, cos_at] = -2.0 * cos_w[:, i]
-            moving[:, s, i, :-1, sin_at] = -2.0 * sin_w[:, i]
-            moving[:, s, a + i, :-1, cos_at] = sin_w[:, i]
-            moving[:, s, a + i, :-1, sin_at] = -cos_w[:, i]
-            moving[:, -1, constant, :-1, cos_at] += cos_w[:, i]
-            moving[:, -1, constant, :-1, sin_at] += sin_w[:, i]
-    first[:, -1, m + torch.arange(d), torch.arange(d)] += 1.0  # the carry holds e_t itself too
-    moving[:, -1, constant, :-1, 0] = b1  # the bias rides on the current slot's constant
-    moving[:, -1, constant, -1, 0] = 1.0  # ... and so does the unit: relu(1) = 1
+    w1, b1 = _raw_first_layer(weights[0], biases[0], skip, inputs_mean, inputs_scale, targets_scale, d)
+    first, moving = _slot_layers(w1, b1, fed_plain, fed_angles, slots, actions, d)
     layers = [
         _with_unit(torch.cat([w.double(), b.double()], dim=1)) for w, b in zip(weights[1:-1], biases[1:-1])
     ]  # each takes the previous layer's [hidden, unit]: the first layer's carry stays out
     last = torch.cat([weights[-1].double()[..., :d], biases[-1].double()[..., :d]], dim=1) * targets_scale
     last[:, -1] += targets_mean  # the bias row: bias x scale + mean
-    select = torch.zeros(d, 2 * a, **f64)
-    select[fed_angles, torch.arange(a, device=device)] = 0.5
-    select[fed_angles, torch.arange(a, 2 * a, device=device)] = 1.0
+    select = torch.zeros(d, 2 * fed_angles.numel(), dtype=torch.float64, device=w1.device)
+    select[fed_angles, torch.arange(fed_angles.numel(), device=w1.device)] = 0.5
+    select[fed_angles, torch.arange(fed_angles.numel(), 2 * fed_angles.numel(), device=w1.device)] = 1.0
     first, moving, last = (_with_angles(t, select, d) for t in (first, moving.transpose(-1, -2), last))
+    return _packed(first, moving, layers, last, select, fed_angles, history, actions)
+
+
+def _raw_first_layer(
+    weight: torch.Tensor,
+    bias: torch.Tensor,
+    skip: torch.Tensor | None,
+    inputs_mean: torch.Tensor,
+    inputs_scale: torch.Tensor,
+    targets_scale: torch.Tensor,
+    d: int,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The first layer on raw (unnormalised) features, float64, with the carry's d outputs before
+    the hidden ones: (E, S * per_slot, d + H) weights and (E, d + H) biases. The carry is a linear
+    skip's change in state units (zero without a skip), one product with the hidden units but kept
+    out of the ReLU."""
+    inverse = torch.where(inputs_scale > 0, 1.0 / inputs_scale, torch.zeros_like(inputs_scale))
+    w1, b1 = weight.double(), bias.double()[:, 0]
+    carried = (
+        torch.zeros_like(w1[..., :d]) if skip is None else skip.double()[..., :d] * targets_scale.double()
+    )
+    w1 = torch.cat([carried, w1], dim=-1) * inverse[None, :, None]
+    b1 = torch.cat([torch.zeros_like(b1[:, :d]), b1], dim=-1) - torch.einsum("f,efh->eh", inputs_mean, w1)
+    return w1, b1
+
+
+def _slot_layers(
+    w1: torch.Tensor,
+    b1: torch.Tensor,
+    fed_plain: torch.Tensor,
+    fed_angles: torch.Tensor,
+    slots: int,
+    m: int,
+    d: int,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The first layer laid out on the buffer's slots, float64: `first` (E, S, G, units) from each
+    slot's [u, e, .., 1] rows, and `moving` (E, S, 2a + 1, units, 1 + d + 2a), the x0-dependent rows
+    [sin^2(e/2) (a), sin e (a), 1] of each slot as linear in [1, x0, cos theta0, sin theta0]."""
+    members, units = w1.shape[0], w1.shape[-1] + 1  # + the constant unit
+    n_plain, a = fed_plain.numel(), fed_angles.numel()
+    f64 = {"dtype": torch.float64, "device": w1.device}
+    first = torch.zeros(members, slots, m + d + 2 * a + 1, units, **f64)
+    moving = torch.zeros(members, slots, 2 * a + 1, units, 1 + d + 2 * a, **f64)
+    constant = 2 * a  # the row of the constant 1 among the x0-dependent rows
+    per_slot = n_plain + 2 * a + m
+    for s in range(slots):
+        raw = w1[:, s * per_slot : (s + 1) * per_slot, :]  # [plain, cos, sin, u] rows
+        plain, cos_w, sin_w = raw[:, :n_plain], raw[:, n_plain : n_plain + a], raw[:, n_plain + a : -m]
+        first[:, s, m + fed_plain, :-1] = plain  # offsets of the plain columns
+        first[:, s, :m, :-1] = raw[:, -m:]  # actions
+        # every slot's response to x0 (its offsets' origin) rides on the current slot's constant,
+        # summed here in float64: in float32 the slots' large responses would cancel to noise
+        moving[:, -1, constant, :-1, 1 + fed_plain] += plain.transpose(1, 2)
+        _angle_columns(moving, s, cos_w, sin_w, d)
+    first[:, -1, m + torch.arange(d), torch.arange(d)] += 1.0  # the carry holds e_t itself too
+    moving[:, -1, constant, :-1, 0] = b1  # the bias rides on the current slot's constant
+    moving[:, -1, constant, -1, 0] = 1.0  # ... and so does the unit: relu(1) = 1
+    return first, moving
+
+
+def _angle_columns(moving: torch.Tensor, s: int, cos_w: torch.Tensor, sin_w: torch.Tensor, d: int) -> None:
+    """Write slot `s`'s angle weights, turned by theta0, into `moving` (in place), using
+    cos(theta0 + e) W_c + sin(theta0 + e) W_s = (cos W_c + sin W_s)(1 - 2 sin^2(e/2))
+                                              + (cos W_s - sin W_c) sin e."""
+    a = cos_w.shape[1]
+    constant = 2 * a
+    for i in range(a):
+        cos_at, sin_at = 1 + d + i, 1 + d + a + i  # where cos theta0_i, sin theta0_i sit in the input
+        moving[:, s, i, :-1, cos_at] = -2.0 * cos_w[:, i]
+        moving[:, s, i, :-1, sin_at] = -2.0 * sin_w[:, i]
+        moving[:, s, a + i, :-1, cos_at] = sin_w[:, i]
+        moving[:, s, a + i, :-1, sin_at] = -cos_w[:, i]
+        moving[:, -1, constant, :-1, cos_at] += cos_w[:, i]
+        moving[:, -1, constant, :-1, sin_at] += sin_w[:, i]
+
+
+def _packed(
+    first: torch.Tensor,
+    moving: torch.Tensor,
+    layers: list[torch.Tensor],
+    last: torch.Tensor,
+    select: torch.Tensor,
+    angles: torch.Tensor,
+    history: int,
+    m: int,
+) -> FoldedNetwork:
+    """The folded float64 layers as the float32 (out, in) matrices a step multiplies; an MLP's
+    (E = 1) without the member axis, so that it and an ensemble's member go through `torch.mm` alike."""
+    members, slots, width = first.shape[:3]
     squeeze = (lambda t: t[0]) if members == 1 else (lambda t: t)  # noqa: E731
     return FoldedNetwork(
         first=squeeze(first.reshape(members, slots * width, -1).transpose(1, 2)).float().contiguous(),
-        moving=moving.permute(0, 4, 1, 2, 3).reshape(-1, 1 + d + 2 * a),  # (E, units, S, 2a + 1) rows
+        moving=moving.permute(0, 4, 1, 2, 3).reshape(-1, moving.shape[-2]),  # (E, units, S, 2a + 1) rows
         hidden=tuple(squeeze(w.transpose(1, 2)).float().contiguous() for w in layers),
         last=squeeze(last.transpose(1, 2)).float().contiguous(),
         select=select.float(),
-        angles=fed_angles,
+        angles=angles,
         members=members,
         history=history,
         width=width,
@@ -241,56 +294,49 @@ class FusedRollout:
         for E blocks whose rows interleave (`shared`, or `destinations` i E + e), candidate-major for
         other E blocks.
         """
-        net = self.net
         rows, horizon, _ = actions.shape
-        if shared:
-            rows *= blocks
-        key = (rows, horizon, actions.device)
-        if key not in self._buffers:
-            tile = self.tile_rows or rows_per_tile(net, actions.device)
-            by_member = actions.device.type == "cpu" if self.by_member is None else self.by_member
-            self._buffers[key] = _Buffers(
-                net, blocks, rows // blocks, horizon, x0.shape[-1], tile, actions.device, by_member
-            )
-        b = self._buffers[key]
+        b = self._buffers_for(
+            rows * blocks if shared else rows, horizon, blocks, x0.shape[-1], actions.device
+        )
         x0 = x0.double()
         b.actions.copy_(b.columns(actions, shared))
-        if net.history:
+        if self.net.history:
             self._fill_window(b, x0, window, shared)
-        theta0 = x0.index_select(-1, net.angles)
+        self._set_origin(b, x0, blocks)
+        self._set_offset(b, offset)
+        for tile in b.tiles:  # each through the whole horizon, its activations kept in cache
+            _run_tile(tile)
+        return b.result(b.interleaved if shared else destinations)
+
+    def _buffers_for(self, rows: int, horizon: int, blocks: int, d: int, device: torch.device) -> _Buffers:
+        """The buffers of runs of this shape, made at the first such run and kept."""
+        key = (rows, horizon, device)
+        if key not in self._buffers:
+            tile = self.tile_rows or rows_per_tile(self.net, device)
+            by_member = device.type == "cpu" if self.by_member is None else self.by_member
+            self._buffers[key] = _Buffers(
+                self.net, blocks, rows // blocks, horizon, d, tile, device, by_member
+            )
+        return self._buffers[key]
+
+    def _set_origin(self, b: _Buffers, x0: torch.Tensor, blocks: int) -> None:
+        """The first layer's x0-dependent columns for this x0 (or one x0 per block), in float64."""
+        theta0 = x0.index_select(-1, self.net.angles)
         at = torch.cat([x0.new_ones(*x0.shape[:-1], 1), x0, torch.cos(theta0), torch.sin(theta0)], dim=-1)
         if x0.dim() == 1:
-            moving = net.moving @ at
+            moving = self.net.moving @ at
         else:  # an x0 per block: each block's columns from its own
-            moving = torch.bmm(net.moving.view(blocks, -1, at.shape[-1]), at.unsqueeze(-1))
-        b.moving.copy_(moving.view(b.moving.shape))  # the first layer's columns for this x0
-        bias = net.last[..., :, -1]
+            moving = torch.bmm(self.net.moving.view(blocks, -1, at.shape[-1]), at.unsqueeze(-1))
+        b.moving.copy_(moving.view(b.moving.shape))
+
+    def _set_offset(self, b: _Buffers, offset: torch.Tensor | None) -> None:
+        """The last layer's bias shifted by an offset-free correction (and [e / 2, e] of its angles)."""
+        bias = self.net.last[..., :, -1]
         if offset is None:
             b.bias.copy_(bias)
         else:
             offset = offset.to(bias.dtype)
-            torch.add(bias, torch.cat([offset, offset @ net.select], dim=-1), out=b.bias)
-        for tile in b.tiles:  # each through the whole horizon, its activations kept in cache
-            layers, scratch = tile.layers, tile.scratch
-            product, accumulate, hidden, last = layers.product, layers.accumulate, layers.hidden, layers.last
-            first, carried, unit_rows = layers.first, layers.carried, layers.units
-            entry, units, carry = scratch.entry, scratch.units, scratch.carry
-            activations, direct = scratch.activations, scratch.direct_carry
-            for features, after, trig, half in tile.steps:
-                if direct:  # the carry straight into the next step's rows (see DIRECT_CARRY_ROWS)
-                    product(carried, features, out=after)
-                    h = product(unit_rows, features, out=units).relu_()
-                else:
-                    product(first, features, out=entry)
-                    h = units.relu_()
-                for weight, out in zip(hidden, activations):
-                    h = product(weight, h, out=out).relu_()
-                # e_{t+1} and [e / 2, e] of its angles: the carry plus the change
-                accumulate(after if direct else carry, last, h, out=after)
-                if trig is not None:  # [sin^2(e/2), sin e] in place, on contiguous rows
-                    trig.sin_()
-                    half.mul_(half)
-        return b.result(b.interleaved if shared else destinations)
+            torch.add(bias, torch.cat([offset, offset @ self.net.select], dim=-1), out=b.bias)
 
     def tiles(self, rows: int, horizon: int, device: torch.device) -> list[_Tile]:
         """The tiles that runs of R = `rows` rows over `horizon` steps on `device` (the actions'
@@ -317,6 +363,30 @@ class FusedRollout:
         if b.past_trig is not None:
             e = past[..., net.angles, :] - x0.index_select(-1, net.angles)[..., None, :, None]
             b.past_trig.copy_(torch.cat([torch.sin(e / 2).square(), torch.sin(e)], dim=-2))
+
+
+def _run_tile(tile: _Tile) -> None:
+    """One tile's rows through the whole horizon: 1 + 2 x hidden layers calls a step (see the module
+    docstring), writing each step's offsets into the next step's rows."""
+    layers, scratch = tile.layers, tile.scratch
+    product, accumulate, hidden, last = layers.product, layers.accumulate, layers.hidden, layers.last
+    first, carried, unit_rows = layers.first, layers.carried, layers.units
+    entry, units, carry = scratch.entry, scratch.units, scratch.carry
+    activations, direct = scratch.activations, scratch.direct_carry
+    for features, after, trig, half in tile.steps:
+        if direct:  # the carry straight into the next step's rows (see DIRECT_CARRY_ROWS)
+            product(carried, features, out=after)
+            h = product(unit_rows, features, out=units).relu_()
+        else:
+            product(first, features, out=entry)
+            h = units.relu_()
+        for weight, out in zip(hidden, activations):
+            h = product(weight, h, out=out).relu_()
+        # e_{t+1} and [e / 2, e] of its angles: the carry plus the change
+        accumulate(after if direct else carry, last, h, out=after)
+        if trig is not None:  # [sin^2(e/2), sin e] in place, on contiguous rows
+            trig.sin_()
+            half.mul_(half)
 
 
 class _Buffers:
