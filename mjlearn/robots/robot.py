@@ -181,6 +181,7 @@ def load_robot(name_or_path: str | os.PathLike[str]) -> Robot:
 
 @functools.cache
 def _robot_from_path(path: Path) -> Robot:
+    """The robot of an MJCF file, checked whole (cached: a file is read and checked once a process)."""
     completion = complete(path)
     model = completion.compile()
     check_values(model, path)
@@ -197,35 +198,11 @@ def _robot_from_path(path: Path) -> Robot:
     control_dt = params["control_timestep"][0]
     _check_substeps(control_dt, physics_dt, path)
     check_params(params, physics_dt, path)
-    motor_tau = motor_time_constants(model, actuators, physics_dt, path)
-    if any(params["motor_tau_range"]) and not np.all(motor_tau > 0):
-        raise RobotSpecError(
-            f"{path.name}: <numeric name='motor_tau_range'> varies the motors' time constant, but the "
-            f'actuators have no filter dynamics (dyntype="filter" dynprm="tau")'
-        )
-    ctrl_low = model.actuator_ctrlrange[actuators, 0].copy()
-    ctrl_high = model.actuator_ctrlrange[actuators, 1].copy()
-    mixer = thrust_mixer(model, body_id, actuators)
-    check_wrench(mixer, ctrl_low, ctrl_high, [model.actuator(i).name for i in actuators], path)
-    missing = missing_directions(mixer)
-    if missing:
-        raise RobotSpecError(
-            f"{path.name}: its actuators cannot command thrust, roll and pitch independently "
-            f"({'; '.join(missing)}): a flying robot needs thrust, roll and pitch among its actuated "
-            f"directions (actuators {[model.actuator(i).name for i in actuators]})"
-        )
-    check_mixer(mixer, ctrl_high, mass * gravity, path)
-    hover = hover_thrusts(mixer, mass * gravity)
-    margin = 1e-9 * (ctrl_high - ctrl_low)  # at a limit, one way of moving it is gone
-    if np.any(hover < ctrl_low + margin) or np.any(hover > ctrl_high - margin):
-        raise RobotSpecError(
-            f"{path.name}: hover thrust {hover} N lies outside the actuator range "
-            f"[{ctrl_low}, {ctrl_high}] or on its edge: the robot cannot hover with authority to spare"
-        )
-    for array in (ctrl_low, ctrl_high, hover, mixer, motor_tau):
-        array.setflags(write=False)
+    motor_tau = _motor_tau(model, actuators, params, physics_dt, path)
+    ctrl_low, ctrl_high, mixer, hover = _thrust_authority(model, body_id, actuators, mass * gravity, path)
     inertia = model.body_inertia[body_id].copy()
-    inertia.setflags(write=False)
+    for array in (ctrl_low, ctrl_high, hover, mixer, motor_tau, inertia):
+        array.setflags(write=False)
     for message in completion.warnings:  # collected while parsing; the robot is sound, so shown now
         warnings.warn(f"{path.name}: MuJoCo: {message}", RuntimeWarning, stacklevel=2)
     return Robot(
@@ -250,6 +227,45 @@ def _robot_from_path(path: Path) -> Robot:
         yaw_authority_reason=yaw_dependence(mixer) or "",
         completion=completion,
     )
+
+
+def _motor_tau(model: mujoco.MjModel, actuators, params: dict, physics_dt: float, path: Path) -> np.ndarray:
+    """Each motor's time constant (s), refusing a file that varies it on motors without filter dynamics."""
+    motor_tau = motor_time_constants(model, actuators, physics_dt, path)
+    if any(params["motor_tau_range"]) and not np.all(motor_tau > 0):
+        raise RobotSpecError(
+            f"{path.name}: <numeric name='motor_tau_range'> varies the motors' time constant, but the "
+            f'actuators have no filter dynamics (dyntype="filter" dynprm="tau")'
+        )
+    return motor_tau
+
+
+def _thrust_authority(
+    model: mujoco.MjModel, body_id: int, actuators, weight: float, path: Path
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The actuators' ranges, the mixer and the hover thrusts, refusing (RobotSpecError) actuators that
+    cannot command thrust, roll and pitch, or hover only at or beyond a range's edge."""
+    ctrl_low = model.actuator_ctrlrange[actuators, 0].copy()
+    ctrl_high = model.actuator_ctrlrange[actuators, 1].copy()
+    names = [model.actuator(i).name for i in actuators]
+    mixer = thrust_mixer(model, body_id, actuators)
+    check_wrench(mixer, ctrl_low, ctrl_high, names, path)
+    missing = missing_directions(mixer)
+    if missing:
+        raise RobotSpecError(
+            f"{path.name}: its actuators cannot command thrust, roll and pitch independently "
+            f"({'; '.join(missing)}): a flying robot needs thrust, roll and pitch among its actuated "
+            f"directions (actuators {names})"
+        )
+    check_mixer(mixer, ctrl_high, weight, path)
+    hover = hover_thrusts(mixer, weight)
+    margin = 1e-9 * (ctrl_high - ctrl_low)  # at a limit, one way of moving it is gone
+    if np.any(hover < ctrl_low + margin) or np.any(hover > ctrl_high - margin):
+        raise RobotSpecError(
+            f"{path.name}: hover thrust {hover} N lies outside the actuator range "
+            f"[{ctrl_low}, {ctrl_high}] or on its edge: the robot cannot hover with authority to spare"
+        )
+    return ctrl_low, ctrl_high, mixer, hover
 
 
 def hover_thrusts(mixer: np.ndarray, weight: float) -> np.ndarray:
