@@ -21,6 +21,18 @@ from mjlearn.calibration.twin import twin_spec, write_twin
 from mjlearn.experiments.collect import CollectConfig, collect
 from mjlearn.robots import load_robot
 
+RUN_TWIN = [
+    "run",
+    "--model",
+    "lstsq",
+    "--controller",
+    "mpc",
+    "--explore-episodes",
+    "2",
+    "--explore-steps",
+    "50",
+]
+RUN_TWIN += ["--seconds", "0.5"]  # explores, fits and flies the twin, briefly
 TRUE = Parameters((1.15, 0.85, 1.1, 0.9), 0.0, (1.25, 0.75, 1.2), 0.035, 1, (0.0, 0.0, 0.0))
 NOISE = dict(
     zip(
@@ -106,9 +118,14 @@ def test_calibrate_cli_writes_a_twin_every_verb_loads(tmp_path):
     for verb in (
         ["robots", str(out / "crazyflie_twin.xml")],
         ["rollout", "--robot", str(out / "crazyflie_twin.xml"), "--seconds", "0.2"],
+        [*RUN_TWIN, "--robot", str(out / "crazyflie_twin.xml"), "--out", str(tmp_path / "flown")],
     ):
         done = subprocess.run([*run, *verb], capture_output=True, text=True, cwd=tmp_path)
-        assert done.returncode == 0, (verb, done.stderr)
+        # run exits 1 when its flights fail the task: from 100 transitions they may; it flew all the same
+        assert done.returncode in ((0, 1) if verb[0] == "run" else (0,)), (verb, done.stderr)
+    flown = json.loads((tmp_path / "flown" / "metrics.json").read_text())  # explored, fitted and flew
+    assert flown["robot"] == "crazyflie_twin" and flown["data_transitions"] == 100
+    assert len(flown["eval_flights"]) >= 1 and flown["seconds_aloft"] > 0
 
 
 def test_calibrate_refuses_data_without_gyro(tmp_path):
