@@ -92,24 +92,14 @@ def train(
     """
     params = [p for p in module.parameters() if p.requires_grad]
     optimizer = torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay, fused=True)
-    n = index_sets.shape[1]
-    steps = math.ceil(n / config.batch_size)
     history: dict = {"train_loss": [], "val_loss": [], "log": []}
     best, best_state = math.inf, None
     started = time.perf_counter()
     bar = tqdm(range(config.epochs), desc=description, disable=not progress, leave=False)
     for epoch in bar:
-        order = torch.argsort(torch.rand(index_sets.shape, generator=generator), dim=1).to(index_sets.device)
-        shuffled = torch.gather(index_sets, 1, order)
-        total = torch.zeros((), device=index_sets.device)
-        module.train()
-        for step in range(steps):
-            loss = batch_loss(shuffled[:, step * config.batch_size : (step + 1) * config.batch_size])
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            total += loss.detach()
-        history["train_loss"].append(float(total) / steps)
+        history["train_loss"].append(
+            _epoch(module, batch_loss, index_sets, config.batch_size, optimizer, generator)
+        )
         if not math.isfinite(history["train_loss"][-1]):
             raise ConfigError(
                 f"{description}: training diverged (loss {history['train_loss'][-1]}); lower lr"
@@ -142,3 +132,26 @@ def train(
         history["best_val_loss"] = best
     history["final_train_loss"] = history["train_loss"][-1] if history["train_loss"] else math.nan
     return history
+
+
+def _epoch(
+    module: torch.nn.Module,
+    batch_loss: Callable[[torch.Tensor], torch.Tensor],
+    index_sets: torch.Tensor,
+    batch_size: int,
+    optimizer: torch.optim.Optimizer,
+    generator: torch.Generator,
+) -> float:
+    """One pass over `index_sets` (E, n) in a fresh random order, each member's own: the mean batch loss."""
+    steps = math.ceil(index_sets.shape[1] / batch_size)
+    order = torch.argsort(torch.rand(index_sets.shape, generator=generator), dim=1).to(index_sets.device)
+    shuffled = torch.gather(index_sets, 1, order)
+    total = torch.zeros((), device=index_sets.device)
+    module.train()
+    for step in range(steps):
+        loss = batch_loss(shuffled[:, step * batch_size : (step + 1) * batch_size])
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        total += loss.detach()
+    return float(total) / steps
