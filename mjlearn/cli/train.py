@@ -112,11 +112,7 @@ def main(args: argparse.Namespace) -> int:
     if args.torch_threads:
         torch.set_num_threads(args.torch_threads)
     data = Dataset.load(args.data)
-    if args.val_data:
-        validation = Dataset.load(args.val_data, robot=data.meta.robot_identity)
-        train, test = _split(data, (0.9, 0.1), args.seed)
-    else:
-        train, validation, test = _split(data, (0.8, 0.1, 0.1), args.seed)
+    train, validation, test = _parts(args, data)
     model = make_model(
         args.model,
         data.robot,
@@ -133,34 +129,53 @@ def main(args: argparse.Namespace) -> int:
     make_dir(args.out)
     remove_output(args.out / "metrics.json")  # written last: the folder is complete when it is back
     model.save(args.out / "model.pt")
-    write_json(
-        args.out / "metrics.json",
-        {
-            "model": model.name,
-            "config": dataclasses.asdict(model.config),
-            "robot": model.robot,
-            "variables": list(model.variables),
-            "channels": list(model.channels),
-            "action_unit": model.action_unit,
-            "seed": args.seed,
-            "data": str(args.data),
-            "episodes": {
-                "train": train.n_episodes,
-                "validation": validation.n_episodes,
-                "test": test.n_episodes,
-            },
-            "flights": {"train": train.n_flights, "validation": validation.n_flights, "test": test.n_flights},
-            **_flight_ids(data, train=train, validation=validation, test=test),
-            "fit": history,
-            "validation": one_step(model, validation),
-            "test": test_metrics,
-        },
-    )
+    parts = {"train": train, "validation": validation, "test": test}
+    write_json(args.out / "metrics.json", _metrics(args, model, data, parts, history, test_metrics))
     print(format_one_step(test_metrics, f"{model.name} on {test.n_episodes} held-out episodes"))
     written = [args.out / "model.pt", args.out / "metrics.json"]
     written += [args.out / TRAIN_LOG] if (args.out / TRAIN_LOG).is_file() else []
     print(f"wrote {', '.join(map(str, written))}")
     return 0
+
+
+def _parts(args: argparse.Namespace, data: Dataset) -> tuple[Dataset, Dataset, Dataset]:
+    """Train, validation and test data: --val-data for validation (checked to be the same robot's)
+    and 90/10 of the data, or 80/10/10 of the data."""
+    if args.val_data:
+        validation = Dataset.load(args.val_data, robot=data.meta.robot_identity)
+        train, test = _split(data, (0.9, 0.1), args.seed)
+        return train, validation, test
+    train, validation, test = _split(data, (0.8, 0.1, 0.1), args.seed)
+    return train, validation, test
+
+
+def _metrics(
+    args: argparse.Namespace,
+    model,
+    data: Dataset,
+    parts: dict[str, Dataset],
+    history: dict,
+    test_metrics: dict,
+) -> dict:
+    """metrics.json: the model, the data's parts, the fit's history and the one-step errors."""
+    from mjlearn.evaluation import one_step
+
+    return {
+        "model": model.name,
+        "config": dataclasses.asdict(model.config),
+        "robot": model.robot,
+        "variables": list(model.variables),
+        "channels": list(model.channels),
+        "action_unit": model.action_unit,
+        "seed": args.seed,
+        "data": str(args.data),
+        "episodes": {name: part.n_episodes for name, part in parts.items()},
+        "flights": {name: part.n_flights for name, part in parts.items()},
+        **_flight_ids(data, **parts),
+        "fit": history,
+        "validation": one_step(model, parts["validation"]),
+        "test": test_metrics,
+    }
 
 
 def _split(data: Dataset, fractions: tuple[float, ...], seed: int) -> tuple[Dataset, ...]:
