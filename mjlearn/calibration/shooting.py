@@ -22,6 +22,7 @@ from mujoco import rollout as mj_rollout
 from mjlearn.data import Dataset
 from mjlearn.data.lambert_sas import pwm_map, pwm_motor_order
 from mjlearn.errors import ConfigError
+from mjlearn.models.physics import CURVATURE, GYRO_OFFSET
 from mjlearn.robots import Robot
 from mjlearn.robots.pwm import rotor_quadrants
 from mjlearn.robots.state import qpos_qvel_from_state, quat_to_euler, wrap_angle
@@ -55,13 +56,15 @@ class Parameters:
 
 def nominal(robot: Robot, latency: int = 0) -> Parameters:
     """The starting MJCF's own parameters (its motor lag, or one of a control step without one; its
-    free joint's damping)."""
+    free joint's damping; a twin's PWM curvature and gyro offset)."""
     taus = robot.motor_tau[robot.motor_tau > 0]
     tau = float(taus.mean()) if taus.size else robot.control_dt
     model = robot.model()
     damping = float(model.dof_damping[free_dofs(model, model.body(robot.body).id)][-1])
+    curvature = robot.params.get(CURVATURE, (0.0,))[0]
+    offset = tuple(robot.params.get(GYRO_OFFSET, (0.0, 0.0, 0.0)))
     return Parameters(
-        (1.0,) * len(robot.actuators), 0.0, (1.0, 1.0, 1.0), tau, latency, (0.0, 0.0, 0.0), damping
+        (1.0,) * len(robot.actuators), curvature, (1.0, 1.0, 1.0), tau, latency, offset, damping
     )
 
 

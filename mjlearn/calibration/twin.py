@@ -3,7 +3,9 @@
 Copied from the starting MJCF through `mujoco.MjSpec`: each thrust actuator's gear scaled by its
 thrust scale (force and yaw reaction alike), the body's principal moments by the inertia scales, a
 first-order motor lag (dyntype filter, dynprm tau), the rate damping as the free joint's damping,
-the PWM map's curvature as `pwm_curvature` (read by the physics model for PWM logs), and the realism numerics the `*_real` files use:
+the PWM map's curvature as `pwm_curvature` (read by the physics model for PWM logs), the gyro
+offset itself as `gyro_offset` (read by the physics model; the simulator draws a bias of its size
+per episode instead), and the realism numerics the `*_real` files use:
 control_latency, gyro_noise, accel_noise, imu_attitude_noise (the identified noise), gyro_bias (the
 identified offset's size per axis, drawn per episode as the simulator does) and the randomisation
 ranges thrust_gain_range, inertia_range, motor_tau_range (the fit's 95 % intervals, relative).
@@ -19,7 +21,7 @@ import numpy as np
 
 from mjlearn.calibration.shooting import Parameters
 from mjlearn.core.fileio import atomic_write
-from mjlearn.models.physics import CURVATURE
+from mjlearn.models.physics import CURVATURE, GYRO_OFFSET
 from mjlearn.robots import Robot
 
 
@@ -46,6 +48,7 @@ def twin_spec(
         "control_latency": [float(p.latency)],
         "gyro_bias": [abs(b) for b in p.gyro_bias],
         CURVATURE: [float(p.curvature)],
+        GYRO_OFFSET: [float(b) for b in p.gyro_bias],
     }
     values.update(_noise_numerics(noise or {}))
     values.update(_range_numerics(p, intervals or {}))

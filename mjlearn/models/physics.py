@@ -37,7 +37,9 @@ motor's state is carried through the window, not restarted at every row.
 
 `robot=PATH` flies another MJCF of the data's airframe in place of the data's robot: a calibrated
 twin (`mjlearn calibrate`), with its thrust, inertia, (filter) motor lag, rate damping (the free
-joint's) and, for PWM data, its PWM map's curvature (`pwm_curvature`).
+joint's), gyro offset (`gyro_offset`: the reading less the body rate, taken off the logged gyro at
+a row's start and added to the predicted one) and, for PWM data, its PWM map's curvature
+(`pwm_curvature`).
 
 `motor_tau` (s) adds what the ideal MJCF lacks, a first-order lag of each rotor's thrust: with a
 history window (history >= 1) a row's thrust starts where the window leaves it and approaches
@@ -81,6 +83,7 @@ _SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 DT_CHANNEL = "dt"
 AIRBORNE_CHANNEL = "airborne"
 CURVATURE = "pwm_curvature"  # a twin's PWM-map curvature (mjlearn.calibration.twin writes it)
+GYRO_OFFSET = "gyro_offset"  # a twin's identified gyro offset, rad/s per axis (likewise)
 SETTLE_STEPS = 50  # physics steps a grounded row settles on the floor under its thrust (0.1 s at 2 ms)
 
 
@@ -312,7 +315,7 @@ class PhysicsModel(DynamicsModel):
         nq = model.nq
         before = state_from_qpos_qvel(start[:, 1 : 1 + 7], start[:, 1 + nq : 1 + nq + 6])
         after = state_from_qpos_qvel(end[:, 1 : 1 + 7], end[:, 1 + nq : 1 + nq + 6])
-        gyro = self._read(readings[:, 1], "gyro")
+        gyro = self._read(readings[:, 1], "gyro") + self._gyro_offset()
         accelerometer = self._read(readings[:, 0], "accelerometer")
         turned = wrap_angle(quat_to_euler(self._read(readings[:, 1], "orientation")) - before[:, 6:9])
         values = dict(zip(STATE_NAMES, after.T))
@@ -325,6 +328,10 @@ class PhysicsModel(DynamicsModel):
         return np.stack(
             [x[:, i] + moved[v] if v in moved else values[v] for i, v in enumerate(self.variables)], axis=1
         )
+
+    def _gyro_offset(self) -> np.ndarray:
+        """(3,) rad/s a calibrated twin's gyro reads above the body rate (0 for other MJCFs)."""
+        return np.asarray(self.sim.params.get(GYRO_OFFSET, (0.0, 0.0, 0.0)), dtype=float)
 
     def _channel(self, inputs: np.ndarray, channel: str, default: float) -> np.ndarray:
         if channel not in self.channels:
@@ -377,8 +384,8 @@ class PhysicsModel(DynamicsModel):
         for i, name in enumerate(self.variables):
             if name in STATE_NAMES:
                 state[:, STATE_NAMES.index(name)] = x[:, i]
-            elif name in ("gx", "gy", "gz"):
-                state[:, 9 + "xyz".index(name[1])] = x[:, i]
+            elif name in ("gx", "gy", "gz"):  # the body rate: the reading less the twin's gyro offset
+                state[:, 9 + "xyz".index(name[1])] = x[:, i] - self._gyro_offset()["xyz".index(name[1])]
         state[grounded, 0:2] = 0.0
         state[grounded, 3:8] = 0.0  # at rest and level (the yaw is kept)
         state[grounded, 9:12] = 0.0
