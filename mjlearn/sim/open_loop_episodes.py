@@ -146,55 +146,54 @@ class OpenLoopRunner:
         """Fly E episodes from (E, 12) `initial_states` under (E, T, nu) decided `actions`, adding them to
         `recorder`; `physics`: each episode's draw (`FlyerTask.draw_physics`) for a randomising robot."""
         batch = self.inputs(initial_states, actions, physics)
-        start_states, decided, acting, applied = (
-            batch.start_states,
-            batch.decided,
-            batch.acting,
-            batch.applied,
-        )
-        n_ep, steps = decided.shape[:2]
+        n_ep, steps = batch.decided.shape[:2]
         with mj_rollout.Rollout(nthread=self.nthread) as runner:
             physics_states, sensordata = runner.rollout(
-                batch.models, self.datas, start_states, batch.control_seq
+                batch.models, self.datas, batch.start_states, batch.control_seq
             )
         after = np.arange(1, steps + 1) * self.n_sub - 1  # rollout rows at the control-step boundaries
         boundary = physics_states[:, after]
         states = state_from_qpos_qvel(boundary[..., self._qpos], boundary[..., self._qvel])
-        readings = {
-            "gyro": self._read(sensordata[:, after + 1], "gyro"),
-            "accelerometer": self._read(sensordata[:, after], "accelerometer"),
-            "orientation": self._read(sensordata[:, after + 1], "orientation"),
-        }
-        lengths, reasons, diverged = self._ends(states, start_states, physics_states[:, : steps * self.n_sub])
+        lengths, reasons, diverged = self._ends(
+            states, batch.start_states, physics_states[:, : steps * self.n_sub]
+        )
+        whole = self._rows(batch, states, sensordata, after)
+        clock = np.concatenate([batch.start_states[:, :1], boundary[..., 0]], axis=1)
+        clipped_by = np.cumsum(np.any(batch.applied != batch.acting, axis=-1), axis=1)  # clipped up to a step
         records = []
-        readings["state"] = states
-        # every episode's rows from its first one (views of one array per reading, not a copy each)
-        whole = {k: np.concatenate([batch.first[k][:, None], v], axis=1) for k, v in readings.items()}
-        clock = np.concatenate([start_states[:, :1], boundary[..., 0]], axis=1)
-        clipped_by = np.cumsum(np.any(applied != acting, axis=-1), axis=1)  # clipped actions up to a step
         for e in range(n_ep):
             n = int(lengths[e])
             episode = {k: v[e, : n + 1] for k, v in whole.items()}
-            times = clock[e, : n + 1]
-            if observer is None:
-                seen = episode["state"]
-            else:
-                observer.reset(None if observer_seeds is None else observer_seeds[e])
-                seen = observer.measure(episode, times)
+            seed = None if observer_seeds is None else observer_seeds[e]
+            seen = _seen(episode, clock[e, : n + 1], observer, seed)
             tried = n + int(diverged[e])  # the loop clips (and counts) the action of a diverging step too
-            clipped = int(clipped_by[e, tried - 1]) if tried else 0
             record = EpisodeRecord(
                 steps=n,
                 seconds=n * self.env.control_timestep(),
                 end_reason=str(reasons[e]),
-                clipped_actions=clipped,
+                clipped_actions=int(clipped_by[e, tried - 1]) if tried else 0,
                 total_reward=float("nan"),
                 message="MuJoCo reset diverged physics inside the rollout" if diverged[e] else "",
             )
             draw = batch.draws[e] if self.randomises else None
-            recorder.add_episode(episode["state"], seen, decided[e, :n], record, draw)
+            recorder.add_episode(episode["state"], seen, batch.decided[e, :n], record, draw)
             records.append(record)
         return records
+
+    def _rows(
+        self, batch: RolloutInputs, states: np.ndarray, sensordata: np.ndarray, after: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        """Each reading (and the state) of every episode from its first row on: (E, T + 1, ..) arrays,
+        so an episode's rows are views of one array per reading, not a copy each. Read as dm_control's
+        stepping leaves them (see the module docstring): gyro and framequat at the new state, the
+        accelerometer from the last physics step's forward pass."""
+        readings = {
+            "gyro": self._read(sensordata[:, after + 1], "gyro"),
+            "accelerometer": self._read(sensordata[:, after], "accelerometer"),
+            "orientation": self._read(sensordata[:, after + 1], "orientation"),
+            "state": states,
+        }
+        return {k: np.concatenate([batch.first[k][:, None], v], axis=1) for k, v in readings.items()}
 
     def _models(self, physics: list[PhysicsDraw]) -> list[mujoco.MjModel]:
         """One MjModel per episode, carrying that episode's physics draw."""
@@ -236,3 +235,12 @@ class OpenLoopRunner:
         diverged = ~by_task & (kept_before_divergence < steps)
         reasons[diverged] = "physics_divergence"
         return lengths, reasons, diverged
+
+
+def _seen(episode: dict[str, np.ndarray], times: np.ndarray, observer: Observer | None, seed) -> np.ndarray:
+    """What the sensors report of one episode: the state itself without an observer, else its
+    measurements (the observer reset with the episode's seed first)."""
+    if observer is None:
+        return episode["state"]
+    observer.reset(seed)
+    return observer.measure(episode, times)
