@@ -62,7 +62,7 @@ def hover_linearization(robot: Robot, eps: float = 1e-6) -> Linearization:
     a_step, b_step = np.zeros((n, n)), np.zeros((n, model.nu))
     mujoco.mjd_transitionFD(model, data, eps, True, a_step, b_step, None, None)
     a_step, b_step = a_step[:12, :12], b_step[:12, actuators]
-    a_control, b_control = np.eye(12), np.zeros((12, 4))
+    a_control, b_control = np.eye(12), np.zeros((12, len(actuators)))
     for _ in range(robot.n_substeps):  # x_{k+1} = A x_k + B u with u held over the control step
         a_control, b_control = a_step @ a_control, a_step @ b_control + b_step
     to_state = np.zeros((12, 12))
