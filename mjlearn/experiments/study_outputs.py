@@ -69,6 +69,42 @@ def write_outputs(
     rows = summarise(cell_records)
     with atomic_write(out_dir / "table.md", "w") as handle:
         handle.write(markdown_table(study, rows))
+    figures, failed = _figures(out_dir, study, rows, extra_figures)
+    fields = table_fields(study)
+    try:
+        write_page(
+            out_dir,
+            f"mjlearn study: {out_dir.resolve().name}",
+            command,
+            [*fields, *TABLE_COLUMNS],
+            [table_cells(row, fields) for row in rows],
+            rows,
+            cell_records,
+            figures,
+        )
+    except Exception as error:
+        failed["index.html"] = _reason(error)
+    timing = {**(timing or {}), "cells_wall_s": sum(r["metrics"].get("wall_s", 0.0) for r in cell_records)}
+    results = {
+        "study": study_json(study, command),
+        "cells": cell_records,
+        "rows": rows,
+        "timing": timing,
+        "resume": resume,
+        "failed_outputs": failed,
+    }
+    write_json(out_dir / RESULTS_FILE, results)
+    return rows, failed
+
+
+def _figures(
+    out_dir: Path,
+    study: StudyConfig,
+    rows: list[dict],
+    extra_figures: dict[str, Callable[[Path, list[dict]], object]] | None,
+) -> tuple[list[str], dict[str, str]]:
+    """Draw curves.png, heatmap.png (two numeric axes) and `extra_figures`; return the files drawn and
+    the ones that failed (name -> reason). A figure not drawn leaves no stale file of an earlier study."""
     numeric = [a.field for a in study.axes if a.numeric]
     title = figure_title(study)
     steps: dict[str, Callable[[Path], object]] = {
@@ -83,35 +119,16 @@ def write_outputs(
         try:
             drawn = draw(out_dir / name)
         except Exception as error:  # a figure that cannot be drawn costs nothing else
-            failed[name], drawn = f"{type(error).__name__}: {' '.join(str(error).split())}", None
+            failed[name], drawn = _reason(error), None
         if drawn is None:  # not drawn (a heatmap with nothing on both axes): no stale one either
             remove_output(out_dir / name)
         else:
             figures.append(name)
     if "heatmap.png" not in steps:
         remove_output(out_dir / "heatmap.png")  # an earlier study's would mislead
-    fields = table_fields(study)
-    try:
-        write_page(
-            out_dir,
-            f"mjlearn study: {out_dir.resolve().name}",
-            command,
-            [*fields, *TABLE_COLUMNS],
-            [table_cells(row, fields) for row in rows],
-            rows,
-            cell_records,
-            figures,
-        )
-    except Exception as error:
-        failed["index.html"] = f"{type(error).__name__}: {' '.join(str(error).split())}"
-    timing = {**(timing or {}), "cells_wall_s": sum(r["metrics"].get("wall_s", 0.0) for r in cell_records)}
-    results = {
-        "study": study_json(study, command),
-        "cells": cell_records,
-        "rows": rows,
-        "timing": timing,
-        "resume": resume,
-        "failed_outputs": failed,
-    }
-    write_json(out_dir / RESULTS_FILE, results)
-    return rows, failed
+    return figures, failed
+
+
+def _reason(error: Exception) -> str:
+    """An output's failure as one line: the error's type and message."""
+    return f"{type(error).__name__}: {' '.join(str(error).split())}"
