@@ -33,8 +33,9 @@ _FLIGHT = ("task", "seconds", "explore_episodes", "iterations", "sb3_policy")
 _OPTIONS = ("model_options", "planner_options", "policy_options", "task_options")
 _THREADS = ("torch_threads", "sim_threads")
 _AFTER_GRID = ("video", "device")
-# compare's own: the task, model and policy options go to CompareConfig, the rest to its base run
-_NOT_BASE = ("task", "model_options", "policy_options")
+# compare's own: the model and policy options go to CompareConfig, the rest to its base run (the task
+# too, so that its task options are checked against it)
+_NOT_BASE = ("model_options", "policy_options")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

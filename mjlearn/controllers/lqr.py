@@ -273,15 +273,16 @@ class LQRController:
         """(12,) the model's one-step bias as estimated so far (zeros for a plain LQR)."""
         return np.zeros(12) if self._estimate is None else self._estimate.value.copy()
 
-    def error(self, state: np.ndarray, heading: float | None = None) -> np.ndarray:
+    def error(self, state: np.ndarray, heading: float | None = None, follow: bool = True) -> np.ndarray:
         """xi: `state` relative to hover at the target, its position error in the frame of `heading`
-        (default: the state's own yaw)."""
+        (default: the state's own yaw); while tracking, from the reference's position and (`follow`)
+        its velocity and tilt."""
         heading = state[_YAW] if heading is None else heading
         xi = np.asarray(state, dtype=np.float64).copy()
         c, s = np.cos(heading), np.sin(heading)
         dx, dy, dz = xi[_POSITION] - (self.target if self._goal is None else self._goal[_POSITION])
         xi[_POSITION] = (c * dx + s * dy, -s * dx + c * dy, dz)
-        if self._goal is not None:  # tracking: velocity, roll and pitch from the reference's too
+        if follow and self._goal is not None:  # tracking: velocity, roll and pitch from the reference's
             xi[_FOLLOWED] -= self._goal[_FOLLOWED]
         xi[_ANGLES] = wrap_angle(xi[_ANGLES])
         return xi
@@ -317,11 +318,13 @@ class LQRController:
         if self._estimate is not None and self._last is not None:
             xi_before, heading, du = self._last  # the step's error, both ends in the frame it started in
             predicted = self.model.A @ xi_before + self.model.B @ du + self.model.drift
-            self._estimate.update(self.error(state, heading), predicted)
+            self._estimate.update(self.error(state, heading, follow=False), predicted)
         self.track(observation.get(REFERENCE), float(state[_YAW]))
         xi = self.error(state)
         action = self._feedback(xi, *self.steady_state(self.offset))
-        self._last = (xi, float(state[_YAW]), action - self.model.action)
+        # the estimate's step measured from a fixed point (the reference's position then): the model's
+        # linearisation is about rest, so a moving reference's velocity and tilt would read as a bias
+        self._last = (self.error(state, follow=False), float(state[_YAW]), action - self.model.action)
         self.latencies_ms.append(1e3 * (time.perf_counter() - start))
         return action
 

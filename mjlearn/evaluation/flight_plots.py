@@ -32,18 +32,35 @@ def thrust_frame(robot: Robot, actions: np.ndarray) -> tuple[float, float, bool]
 
 
 def plot_flight(
-    path: Path, robot: Robot, states: np.ndarray, actions: np.ndarray, target: np.ndarray, title: str
+    path: Path,
+    robot: Robot,
+    states: np.ndarray,
+    actions: np.ndarray,
+    target: np.ndarray,
+    title: str,
+    reference: np.ndarray | None = None,
 ) -> None:
-    """Position error, attitude, body velocity and thrust inputs over time."""
+    """Position error, attitude, body velocity and thrust inputs over time; with a tracking task's
+    `reference` ((T+1, 3), the reference at each state) the error is from it, and a third row draws the
+    reference against the flown path in x-y and over time."""
     plt = pyplot()
     t = np.arange(states.shape[0]) * robot.control_dt
     length, length_unit = _length_unit(robot)
     force, force_unit = _force_unit(robot)
-    fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True)
+    rows = 2 if reference is None else 3
+    fig, grid = plt.subplots(rows, 2, figsize=(11, 3.25 * rows))
+    axes = grid[:2]
+    for ax in axes.flat[:-1]:  # the time panels share their axis (the x-y panel below has its own)
+        ax.sharex(axes[1, 1])
     colours = ("tab:red", "tab:green", "tab:blue", "tab:purple")
+    goal = np.broadcast_to(
+        np.asarray(target if reference is None else reference, float), states[:, 0:3].shape
+    )
     for i, name in enumerate(("x", "y", "z")):
-        axes[0, 0].plot(t, (states[:, i] - target[i]) * length, color=colours[i], label=name)
-    axes[0, 0].set_ylabel(f"position error ({length_unit})")
+        axes[0, 0].plot(t, (states[:, i] - goal[:, i]) * length, color=colours[i], label=name)
+    axes[0, 0].set_ylabel(
+        f"position error ({length_unit})" + ("" if reference is None else ", from the reference")
+    )
     for i, name in enumerate(("roll", "pitch", "yaw")):
         axes[0, 1].plot(t, np.rad2deg(np.unwrap(states[:, 6 + i])), color=colours[i], label=name)
     axes[0, 1].set_ylabel("attitude (deg)")
@@ -69,7 +86,9 @@ def plot_flight(
         thrust.axhline(robot.ctrl_high.max() * force, color="k", ls=":", lw=0.8, label="limit")
     thrust.set_ylim(low * force, high * force)
     thrust.set_ylabel(f"thrust ({force_unit})" + (f", {window}-step means" if window > 1 else ""))
-    for ax in axes.flat:  # legends above the panels, never over the traces
+    if reference is not None:
+        _reference_panels(grid[2], t, states, goal, colours)
+    for ax in grid.flat:  # legends above the panels, never over the traces
         ax.grid(alpha=0.3)
         entries = len(ax.get_legend_handles_labels()[0])
         ax.legend(
@@ -82,11 +101,26 @@ def plot_flight(
             handletextpad=0.4,
             columnspacing=1.0,
         )
-    for ax in axes[1]:
+    for ax in (*axes[1], *([grid[2, 1]] if reference is not None else [])):
         ax.set_xlabel("time (s)")
     fig.suptitle(title)
     fig.tight_layout()
     save_figure(fig, path)
+
+
+def _reference_panels(row, t: np.ndarray, states: np.ndarray, reference: np.ndarray, colours) -> None:
+    """The flown path against the reference: x-y (equal axes, metres) and x, y over time."""
+    plane, timeline = row
+    plane.plot(reference[:, 0], reference[:, 1], "k--", lw=1.0, label="reference")
+    plane.plot(states[:, 0], states[:, 1], color="tab:orange", lw=1.0, label="flown")
+    plane.plot(states[0, 0], states[0, 1], "o", color="tab:orange", ms=4, label="start")
+    plane.set_xlabel("x (m)")
+    plane.set_ylabel("y (m)")
+    plane.set_aspect("equal", adjustable="datalim")
+    for i, name in enumerate(("x", "y")):
+        timeline.plot(t, states[:, i], color=colours[i], lw=1.0, label=f"{name} flown")
+        timeline.plot(t, reference[:, i], color=colours[i], ls="--", lw=1.0, label=f"{name} reference")
+    timeline.set_ylabel("position (m)")
 
 
 def plot_prediction(

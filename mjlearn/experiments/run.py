@@ -43,6 +43,7 @@ from mjlearn.models import make_model
 from mjlearn.models.train_log import require_tensorboard, tensorboard_logging
 from mjlearn.mpc.dynamics import is_oracle
 from mjlearn.robots import Robot
+from mjlearn.suite import task_inputs
 
 OUTPUTS = (
     "config.json",
@@ -288,7 +289,13 @@ def _late_outputs(config: RunConfig, robot: Robot, model, flight, out_dir: Path,
 
         steps["flight.mp4"] = lambda path: write_video(path, flight.frames, fps=config.fps)
     steps["flight.png"] = lambda path: flight_plots.plot_flight(
-        path, robot, states, actions, robot.hover_position, title
+        path,
+        robot,
+        states,
+        actions,
+        robot.hover_position,
+        title,
+        reference=task_inputs(robot, config.task, dict(config.task_options), len(states)).get("reference"),
     )
     if model is not None:
         steps["prediction.png"] = lambda path: _plot_prediction(path, robot, model, flight.dataset, title)

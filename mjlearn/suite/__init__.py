@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from mjlearn.errors import UnknownNameError
-from mjlearn.robots import available_robots, load_robot
+from mjlearn.robots import Robot, available_robots, load_robot
 from mjlearn.suite.flyer import PRIVILEGED_OBSERVATIONS, TASKS, Environment, FlyerTask, Physics
 
 ALL_TASKS: tuple[tuple[str, str], ...] = tuple(
@@ -22,4 +22,24 @@ def load(
     return make_environment(load_robot(robot), task, task_kwargs, environment_kwargs)
 
 
-__all__ = ["ALL_TASKS", "PRIVILEGED_OBSERVATIONS", "TASKS", "Environment", "FlyerTask", "Physics", "load"]
+def task_inputs(robot: Robot, task: str, options: dict, steps: int) -> dict:
+    """What `evaluation.flight_metrics` and the flight plot need of a task beyond the flight, for a
+    flight of `steps` states (FlyerTask.metric_inputs: a track task's reference path; nothing for a
+    hover; a disturb task's push time is an episode's draw, so this gives none for it)."""
+    if task not in TASKS:
+        raise UnknownNameError("task", task, TASKS)
+    if task == "disturb":
+        return {}
+    return TASKS[task](robot, **options).metric_inputs(steps)
+
+
+__all__ = [
+    "ALL_TASKS",
+    "PRIVILEGED_OBSERVATIONS",
+    "TASKS",
+    "Environment",
+    "FlyerTask",
+    "Physics",
+    "load",
+    "task_inputs",
+]
