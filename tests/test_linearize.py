@@ -21,7 +21,7 @@ from model_data import flight, one_torch_thread  # noqa: F401  (fixture)
 from rounding import sum_rounding
 
 from mjlearn import suite
-from mjlearn.controllers.lqr import HoverModel, LQRController
+from mjlearn.controllers.lqr import HoverModel, LQRController, lqr_gain, lqr_weights
 from mjlearn.models import make_model
 from mjlearn.robots import load_robot
 from mjlearn.robots.state import STATE_NAMES
@@ -119,10 +119,19 @@ def test_an_rk4_robot_is_linearised_on_euler_and_its_lqr_holds_hover():
         measured = rk4[[velocity.index(r) for r in rows]]
         error = np.abs(lin.B[rows] - measured).max(axis=1)
         assert np.all(error <= tolerance * np.abs(measured).max(axis=1))
-    env = suite.load(str(path), "hover", task_kwargs={"random": 0}, environment_kwargs={"time_limit": 3.0})
-    recorder = Recorder()
-    record = run_episode(env, LQRController(robot, HoverModel.from_linearization(lin)), [recorder])
-    offsets = recorder.dataset().states[:, :3] - env.task.target
-    assert record.end_reason == "time_limit"
-    last_second = offsets[-round(1.0 / robot.control_dt) :]  # after the approach from its random start
-    assert np.sqrt(np.mean(np.sum(last_second**2, axis=1))) <= robot.size / 2
+    # its moments reach 1e-5 N m at full command: Bryson's weights alone ask more than that of them from
+    # the task's starts, and the LQR raises those weights until its commands fit (lqr_gain)
+    model = HoverModel.from_linearization(lin)
+    gain = lqr_gain(robot, model)
+    bryson = lqr_weights(robot)[1]
+    assert np.all(gain.r >= bryson) and gain.r[1] > 100 * bryson[1]
+    for seed in range(3):
+        env = suite.load(
+            str(path), "hover", task_kwargs={"random": seed}, environment_kwargs={"time_limit": 10.0}
+        )
+        recorder = Recorder()
+        record = run_episode(env, LQRController(robot, model), [recorder])
+        offsets = recorder.dataset().states[:, :3] - env.task.target
+        assert record.end_reason == "time_limit"
+        last_second = offsets[-round(1.0 / robot.control_dt) :]  # after the approach from its random start
+        assert np.sqrt(np.mean(np.sum(last_second**2, axis=1))) <= robot.size / 2

@@ -68,6 +68,7 @@ def test_gains_from_mujocos_linearisation_put_every_designed_eigenvalue_inside_t
     )
     headroom = np.minimum(robot.hover_thrust - robot.ctrl_low, robot.ctrl_high - robot.hover_thrust)
     np.testing.assert_allclose(r, (robot.param("length_scale") / headroom) ** 2, rtol=8 * EPS)
+    assert np.array_equal(gain.r, r)  # its commands from the task's starts fit: no weight raised
 
 
 def test_the_ionocrafts_unactuated_yaw_mode_is_left_out_of_the_design():

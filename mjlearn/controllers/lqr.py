@@ -24,7 +24,12 @@ hover objective's units, so the cost-to-go can serve as the MPC's terminal cost.
 degrees and a hover thrust at most half the range these are the hover objective's own state weights
 (`objectives.hover_weights`), so the LQR and the MPC minimise the same state cost there.
 `effort_lengths` scales the input weights (the MPC's effort term, 0.1 L, is only a tiebreak among
-sampled candidates; as an LQR weight it makes gains that saturate the thrusters).
+sampled candidates; as an LQR weight it makes gains that saturate the thrusters). The linear design
+knows no actuator limit, so an actuator whose RMS command at the task's initial-state noise (one std
+per state) would exceed its headroom has its weight raised by that ratio squared until it does not
+(`lqr_gain`, at most SATURATION_ROUNDS times): Menagerie's cf2, whose moments reach 1e-5 N m at full
+command, needs its roll and pitch moment weights ~1200x Bryson's to hold hover from its starts; the
+shipped robots' commands stay within their headroom (0.4-0.8 of it), their weights Bryson's.
 
 Steady state. A model that drifts at hover (lstsq's constant c evaluated there, or the offset-free
 estimate d of its one-step error) hovers at its own equilibrium: the cheapest state and thrust offsets
@@ -55,6 +60,7 @@ from mjlearn.suite.references import feedforward, tilt_setpoints
 _POSITION = np.arange(3)
 _YAW, _YAW_RATE = STATE_NAMES.index("yaw"), STATE_NAMES.index("wz")
 _ANGLES = np.array([STATE_NAMES.index(n) for n in ANGLE_NAMES])
+SATURATION_ROUNDS = 16  # at most this many raises of the input weights where the commands saturate
 _FOLLOWED = np.arange(3, 8)  # velocity, roll and pitch: what a tracking reference sets besides position
 
 
@@ -173,6 +179,7 @@ class LQRGain:
     P: np.ndarray  # (n, n) cost-to-go on the design states
     design: np.ndarray  # indices of the design states in the 12-state
     eigenvalues: np.ndarray  # (n,) of A - B K on the design states: inside the unit circle
+    r: np.ndarray  # (nu,) the input weights it was designed with (Bryson's, raised where they saturate)
 
     @property
     def spectral_radius(self) -> float:
@@ -193,21 +200,49 @@ def lqr_weights(robot: Robot, config: LQRConfig = LQRConfig()) -> tuple[np.ndarr
     yaw, yaw_rate = (tilt, float(s["lqr_yaw_rate"])) if robot.has_yaw_authority else (np.inf, np.inf)
     largest = [*[position] * 3, *[float(s["lqr_velocity"])] * 3, tilt, tilt, yaw, rate, rate, yaw_rate]
     q = (position / np.array(largest)) ** 2
-    headroom = float(s["lqr_headroom"]) * thrust_headroom(robot)
-    return q, (config.effort_lengths * position / headroom) ** 2
+    return q, (config.effort_lengths * position / input_limits(robot)) ** 2
+
+
+def input_limits(robot: Robot) -> np.ndarray:
+    """(nu,) Bryson's largest acceptable command offset per actuator: lqr_headroom x its headroom."""
+    return float(robot_settings(robot)["lqr_headroom"]) * thrust_headroom(robot)
+
+
+def start_spread(robot: Robot) -> np.ndarray:
+    """(12,) the task's initial-state noise, one std per state (position, velocity, angle, rate)."""
+    kinds = ("position", "velocity", "angle", "rate")
+    return np.repeat([robot.param(f"init_{kind}_noise") for kind in kinds], 3)
 
 
 def lqr_gain(robot: Robot, model: HoverModel, config: LQRConfig = LQRConfig()) -> LQRGain:
-    """The infinite-horizon discrete LQR gain of `model` with `lqr_weights`.
+    """The infinite-horizon discrete LQR gain of `model` with `lqr_weights`, each input's weight raised
+    while its RMS command at the task's initial-state noise exceeds its limit (the module docstring).
 
     Raises ConfigError when the model is not stabilisable on the design states (the Riccati equation
     has no stabilising solution).
     """
     design = design_states(robot)
-    a, b = model.A[np.ix_(design, design)], model.B[design]
     q, r = lqr_weights(robot, config)
+    spread = start_spread(robot)[design]
+    limits = input_limits(robot)
+    for _ in range(SATURATION_ROUNDS):
+        k, p, eigenvalues = _riccati(robot, model, design, np.diag(q[design]), r)
+        overshoot = np.sqrt(((k * spread) ** 2).sum(axis=1)) / limits
+        if np.all(overshoot <= 1.0):
+            break
+        r = r * np.maximum(overshoot, 1.0) ** 2
+    gain = np.zeros((robot.nu, 12))
+    gain[:, design] = k
+    return LQRGain(K=gain, P=p, design=design, eigenvalues=eigenvalues, r=r)
+
+
+def _riccati(
+    robot: Robot, model: HoverModel, design: np.ndarray, q: np.ndarray, r: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(K, P, eigenvalues of A - B K) on the design states; ConfigError where there is no stabilising one."""
+    a, b = model.A[np.ix_(design, design)], model.B[design]
     try:
-        p = scipy.linalg.solve_discrete_are(a, b, np.diag(q[design]), np.diag(r))
+        p = scipy.linalg.solve_discrete_are(a, b, q, np.diag(r))
     except (np.linalg.LinAlgError, ValueError) as error:
         raise ConfigError(
             f"no LQR for the {model.source} model of {robot.name}: (A, B) is not stabilisable on "
@@ -220,9 +255,7 @@ def lqr_gain(robot: Robot, model: HoverModel, config: LQRConfig = LQRConfig()) -
             f"the LQR for the {model.source} model of {robot.name} does not stabilise it "
             f"(closed-loop spectral radius {np.abs(eigenvalues).max():.4g})"
         )
-    gain = np.zeros((robot.nu, 12))
-    gain[:, design] = k
-    return LQRGain(K=gain, P=p, design=design, eigenvalues=eigenvalues)
+    return k, p, eigenvalues
 
 
 def terminal_matrix(robot: Robot, model: HoverModel, config: LQRConfig = LQRConfig()) -> np.ndarray:
@@ -352,7 +385,7 @@ class LQRController:
     def _steady_state_map(self) -> np.ndarray:
         """The least-(Q, R)-cost solution map of (A - I) xi + B du = -drift over the design rows."""
         design = self._design
-        q, r = lqr_weights(self.robot, self.config)
+        q, r = lqr_weights(self.robot, self.config)[0], self.gain.r
         scale = np.sqrt(np.concatenate([np.maximum(q[self._free], 1e-12 * q.max()), r]))
         m = np.concatenate([(self.model.A - np.eye(12))[np.ix_(design, self._free)], self.model.B[design]], 1)
         return np.linalg.pinv(m / scale) / scale[:, None]
