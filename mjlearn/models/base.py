@@ -371,21 +371,8 @@ class DynamicsModel(ABC):
             )
         meta, tensors = read_tagged_torch_file(path, ModelFileError, "model", FORMAT, VERSION)
         _check_meta(path, meta)
-        made_on = RobotIdentity(meta["robot"], meta.get("robot_digest", ""), meta.get("robot_file", ""))
-        if robot is not None:
-            wanted = robot if isinstance(robot, RobotIdentity) else RobotIdentity(str(robot))
-            wanted.check(made_on, path.name, ModelFileError)
-        if variables is not None and tuple(meta["variables"]) != tuple(variables):
-            raise ModelFileError(
-                f"{path.name} was trained on observations {meta['variables']}, not {list(variables)}"
-            )
-        if meta["model"] not in MODELS:
-            raise ModelFileError(
-                f"{path.name} holds an unknown model {meta['model']!r} (known: {sorted(MODELS)})"
-            )
-        model_cls = MODELS[meta["model"]]
-        if cls is not DynamicsModel and not issubclass(model_cls, cls):
-            raise ModelFileError(f"{path.name} holds a {meta['model']!r} model, not a {cls.name!r} model")
+        made_on = _check_made_for(path, meta, robot, variables)
+        model_cls = cls._stored_class(path, meta["model"])
         try:
             config = config_from_dict(model_cls, meta["config"])
         except (ConfigError, TypeError, ValueError) as error:
@@ -416,6 +403,16 @@ class DynamicsModel(ABC):
         model.robot_digest, model.robot_file = made_on.digest, made_on.file
         model.fitted = True
         return model
+
+    @classmethod
+    def _stored_class(cls, path: Path, name: str) -> type[DynamicsModel]:
+        """The model class a file names, refusing an unknown one or, loaded through a subclass, another."""
+        if name not in MODELS:
+            raise ModelFileError(f"{path.name} holds an unknown model {name!r} (known: {sorted(MODELS)})")
+        model_cls = MODELS[name]
+        if cls is not DynamicsModel and not issubclass(model_cls, cls):
+            raise ModelFileError(f"{path.name} holds a {name!r} model, not a {cls.name!r} model")
+        return model_cls
 
     # -- shared mechanics ----------------------------------------------------------------------------
     def transitions(self, data: Dataset) -> Transitions:
@@ -498,6 +495,22 @@ class DynamicsModel(ABC):
         x_next = x + delta.to(x.dtype)
         x_next[:, self._angles_t] = wrap_angle(x_next[:, self._angles_t])
         return x_next
+
+
+def _check_made_for(
+    path: Path, meta: dict, robot: str | RobotIdentity | None, variables: Sequence[str] | None
+) -> RobotIdentity:
+    """The robot a model file was fitted for, refusing (ModelFileError) one other than `robot` or
+    observations other than `variables` (None: any)."""
+    made_on = RobotIdentity(meta["robot"], meta.get("robot_digest", ""), meta.get("robot_file", ""))
+    if robot is not None:
+        wanted = robot if isinstance(robot, RobotIdentity) else RobotIdentity(str(robot))
+        wanted.check(made_on, path.name, ModelFileError)
+    if variables is not None and tuple(meta["variables"]) != tuple(variables):
+        raise ModelFileError(
+            f"{path.name} was trained on observations {meta['variables']}, not {list(variables)}"
+        )
+    return made_on
 
 
 def _check_meta(path: Path, meta: dict) -> None:
