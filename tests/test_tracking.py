@@ -216,3 +216,29 @@ def test_the_ionocraft_tracks_position_without_yaw() -> None:
     error = np.linalg.norm(states[:, 0:3] - env.task.metric_inputs(len(states))["reference"], axis=1)
     assert record.end_reason == "time_limit" and not ionocraft.has_yaw_authority
     assert error.max() <= ionocraft.param("hover_bound")
+
+
+def test_gym_registers_track_and_disturb_and_the_dense_reward_follows_the_reference(crazyflie) -> None:
+    import gymnasium
+
+    from mjlearn.gym import env_id
+    from mjlearn.gym.rewards import DenseReward
+    from mjlearn.robots import available_robots
+
+    for robot in available_robots():
+        for task in ("track", "disturb"):
+            assert {env_id(robot, task), env_id(robot, task, normalized=True)} <= set(gymnasium.registry)
+    reference = make_reference("circle", crazyflie)
+    dense = DenseReward(crazyflie, "track", crazyflie.hover_position)
+    position, velocity, _ = reference.sample(5.0)
+    on_reference = crazyflie.hover_state.copy()
+    on_reference[0:3], on_reference[3:6] = position, velocity  # at yaw 0: body = world velocity
+    away = dense.cost(on_reference, crazyflie.hover_thrust)  # measured from the fixed target
+    dense.follow(reference, 5.0, on_reference)
+    # central differences of the points leave a velocity error of O(dt^2 |p'''|): its weighted square
+    velocity_error = crazyflie.control_dt**2 * 0.5 * reference.size * (2 * math.pi / reference.period) ** 3
+    assert (
+        dense.cost(on_reference, crazyflie.hover_thrust)
+        <= 3 * velocity_error**2 + sum_rounding(away, 64)
+        < away
+    )

@@ -172,6 +172,8 @@ class FlyerEnv(gymnasium.Env):
     def _reward(self, tolerance: float, applied: np.ndarray, terminated: bool) -> float:
         if self._dense is None:
             return tolerance
+        reference = getattr(self._env.task, "reference", None)  # a tracking task's
+        self._dense.follow(reference, float(self._env.physics.data.time), self._last_state)
         return self._dense.step(
             self._last_state, self.robot.clip(applied), self._max_steps - self._steps, terminated
         )

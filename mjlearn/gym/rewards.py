@@ -5,7 +5,7 @@ robot length of the target, decaying outside, times uprightness).
 `dense` (the normalised ids' default): minus the per-step cost of the MPC objective of the task
 (`mjlearn.suite.objectives.make_objective(task, robot, STATE_NAMES, target)`: hover's position, attitude,
 velocity, rate and effort terms with the robot-scaled weights the MPC flies with; fly-out's outward
-term on top of them) on the true state after the step and the thrusts that acted in it. A step that
+term on top of them; track's position and velocity measured from the reference where it is then) on the true state after the step and the thrusts that acted in it. A step that
 ends the episode (tilt, left the box, physics diverged) also pays, for each step left to the time
 limit, the larger of its own cost and the crash cost: the cost of the worst place the robot could have
 stayed (level with the flight box's corner, tipped to the tilt limit, at the hover thrust, at rest),
@@ -45,11 +45,21 @@ class DenseReward:
         from mjlearn.suite.objectives import make_objective
 
         self._torch = torch
+        self.robot = robot
         self.objective = make_objective(task, robot, STATE_NAMES, target=target)
         rewards_leaving = any(term.sense == "max" for term in self.objective.terms)  # fly-out's
         self.crash_cost = (
             0.0 if rewards_leaving else self.cost(worst_state(robot, target), robot.hover_thrust)
         )
+
+    def follow(self, reference, time: float, state: np.ndarray) -> None:
+        """Measure the next step from a tracking task's reference (suite.references.Reference; None:
+        the fixed target) where it is at `time`, its velocity too, in the heading of 12-state `state`."""
+        if reference is not None:
+            dt = self.robot.control_dt
+            self.objective.follow(
+                reference.points(time - dt, 3, dt), dt, float(state[STATE_NAMES.index("yaw")])
+            )
 
     def cost(self, state: np.ndarray, thrust: np.ndarray) -> float:
         """The objective's cost of one step: 12-state `state` (after it) and the (4,) thrusts `thrust`."""

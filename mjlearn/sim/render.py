@@ -2,6 +2,7 @@
 
 The GL backend (MUJOCO_GL) is settled in `mjlearn.sim.gl` when mjlearn is imported, before mujoco; here
 a renderer that cannot start becomes a `RenderBackendError` naming both EGL and OSMesa.
+A tracking task's reference path is drawn into every frame (user geoms added to the scene).
 Video frames are taken on simulation time, frame k at t = k / fps after the episode start: at the
 first control step at or after that time, or at physics steps when fps exceeds the control rate.
 """
@@ -24,6 +25,9 @@ from mjlearn.robots import Robot
 from mjlearn.sim.gl import RenderBackendError, require_backend
 from mjlearn.sim.loop import BaseCallback, Transition
 
+PATH_SEGMENTS = 200  # a tracking task's reference drawn in the scene as this many capsules
+PATH_WIDTH = 0.05  # their radius, in robot lengths (length_scale)
+PATH_RGBA = np.array([1.0, 0.55, 0.0, 0.8], dtype=np.float32)
 _TIME_TOLERANCE = 1e-9  # seconds: physics time accumulates rounding error over many steps
 # x264 "superfast" at mediapy's default quality (qp 20): ~3x the frames/s of the default "medium"
 # preset for about the same file size on these flat-shaded scenes.
@@ -150,6 +154,29 @@ def write_still(
     return write_image(path, render_frame(model, data, camera, width, height))
 
 
+def reference_path(task) -> tuple[np.ndarray, float] | None:
+    """(points (PATH_SEGMENTS + 1, 3), capsule radius) of a tracking task's reference over its ramp and
+    one lap; None for a task without a reference."""
+    reference = getattr(task, "reference", None)
+    if reference is None:
+        return None
+    times = np.linspace(0.0, 1.25 * reference.period, PATH_SEGMENTS + 1)
+    return reference.position(times), PATH_WIDTH * task.robot.param("length_scale")
+
+
+def draw_path(scene: mujoco.MjvScene, points: np.ndarray, radius: float) -> None:
+    """Add the polyline through `points` to `scene` as capsules, as many as its free geoms allow."""
+    for start, end in zip(points[:-1], points[1:]):
+        if scene.ngeom >= scene.maxgeom:
+            return
+        geom = scene.geoms[scene.ngeom]
+        mujoco.mjv_initGeom(
+            geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), PATH_RGBA
+        )
+        mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, radius, start, end)
+        scene.ngeom += 1
+
+
 class VideoRecorder(BaseCallback):
     """Rollout callback collecting frames at `config.fps` of simulation time; `frames` after the episode."""
 
@@ -168,6 +195,7 @@ class VideoRecorder(BaseCallback):
         self.wants_physics_steps = self.config.fps * env.control_timestep() > 1.0 + _TIME_TOLERANCE
         self.frames = []
         self._start = float(physics.data.time)
+        self._path = reference_path(env.task)
         self._capture()
 
     def _capture(self) -> None:
@@ -177,6 +205,8 @@ class VideoRecorder(BaseCallback):
         due = math.floor((elapsed + _TIME_TOLERANCE) * self.config.fps) + 1 - len(self.frames)
         if due > 0:
             self._renderer.update_scene(self._data, camera=self._camera)
+            if self._path is not None:
+                draw_path(self._renderer.scene, *self._path)
             self.frames.extend([self._renderer.render()] * due)
 
     def after_physics_step(self, physics) -> None:
