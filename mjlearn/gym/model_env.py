@@ -88,8 +88,8 @@ def predict(model: DynamicsModel, states: np.ndarray, thrusts: np.ndarray, membe
     """(N, 12) next states of (N, 12) states and (N, 4) thrusts in one `predict` call, float64; `members`:
     each row's ensemble member (all None for a deterministic model)."""
     member = None if members[0] is None else torch.as_tensor(members, device=model.device)
-    x = torch.as_tensor(np.asarray(states, np.float64), device=model.device)
-    u = torch.as_tensor(np.asarray(thrusts, np.float64), device=model.device)
+    x = torch.as_tensor(np.array(states, np.float64), device=model.device)  # copies: inputs may be read-only
+    u = torch.as_tensor(np.array(thrusts, np.float64), device=model.device)
     return model.predict(x, u, member=member).cpu().numpy().astype(np.float64)
 
 
@@ -149,6 +149,17 @@ class ModelEnv(gymnasium.Env):
         self._pipeline = ActionPipeline(delay, self.robot.hover_thrust) if delay else None
         self._steps, self._ended, self._clipped = 0, False, 0
         return self._observe(), self._info()
+
+    def start_from(self, state: np.ndarray) -> np.ndarray:
+        """Restart the episode (after a `reset`) from the 12-state `state` at time 0: MBPO's rollouts
+        branch from real states. Returns its observation. Raises ConfigError for a state that is not
+        12 finite numbers."""
+        state = np.asarray(state, dtype=np.float64)
+        if state.shape != (12,) or not np.all(np.isfinite(state)):
+            raise ConfigError(f"a model env starts from 12 finite state values, got shape {state.shape}")
+        self._state = state.copy()
+        self._steps, self._ended, self._clipped = 0, False, 0
+        return self._observe()
 
     def step(self, action):
         """Raises gymnasium's ResetNeeded outside an episode, ActionError for an action of the wrong
@@ -241,6 +252,15 @@ class ModelVectorEnv(gymnasium.vector.VectorEnv):
             infos = self._add_info(infos, info, i)
         self._ended[:] = False
         return np.stack(observations), infos
+
+    def start_from(self, states: np.ndarray) -> np.ndarray:
+        """Restart every row (after a `reset`) from its row of (num_envs, 12) `states`, as
+        `ModelEnv.start_from`; returns the observations. Raises ConfigError for another shape."""
+        states = np.asarray(states, dtype=np.float64)
+        if states.shape != (self.num_envs, 12):
+            raise ConfigError(f"start_from needs ({self.num_envs}, 12) states, got {states.shape}")
+        self._ended[:] = False
+        return np.stack([env.start_from(state) for env, state in zip(self.envs, states)])
 
     def step(self, actions):
         """Raises ActionError for an action row of the wrong shape or not finite."""
