@@ -86,7 +86,7 @@ class RunConfig:
     sb3_policy: str | None = setting(
         None,
         "stable-baselines3 .zip flown by --controller sb3; {seed} in it becomes the run's seed "
-        "(mjlearn baselines writes them) (default: none)",
+        "(scripts/baselines.py writes them) (default: none)",
         metavar="FILE",
     )
     # None fields of the MPC's corrections: the robot's settings (docs/mpc.md says what each rests on)
