@@ -39,10 +39,13 @@ def fly_on(config: RunConfig, robot_path: str, controller, seeds) -> dict:
     return flight_result(flown, robot, flying, record, controller, [], 0.0).metrics
 
 
-def transfer(twin: str, seeds: list[int], seconds: float | None, out: Path) -> list[dict]:
-    """Every controller x seed on the nominal robot and on the twin; rows written as they finish."""
+def transfer(twin: str, seeds: list[int], seconds: float | None, out: Path, only=None) -> list[dict]:
+    """Every controller (of `only`, if given) x seed on the nominal robot and on the twin; rows
+    written as they finish."""
     rows = []
     for name, model in CONTROLLERS:
+        if only and name not in only:
+            continue
         for seed in seeds:
             config = RunConfig(robot="crazyflie", controller=name, model=model, seed=seed)
             config = dataclasses.replace(config, eval_episodes=1, video=False, seconds=seconds)
@@ -91,11 +94,13 @@ def main() -> None:
     parser.add_argument("--seeds", default="1000-1009", help="first-last seeds (default 1000-1009)")
     parser.add_argument("--seconds", type=float, default=None, help="flight length (default: the robot's)")
     parser.add_argument("--out", type=Path, required=True, help="results .json (run folders beside it)")
+    parser.add_argument("--controllers", default="pid,lqr,mpc", help="which of pid, lqr, mpc (default all)")
     args = parser.parse_args()
     first, _, last = args.seeds.partition("-")
     seeds = list(range(int(first), int(last or first) + 1))
     load_robot(args.twin)  # refuses a file that is not a robot before any flight
-    print(table(transfer(args.twin, seeds, args.seconds, args.out)))
+    only = [c.strip() for c in args.controllers.split(",")]
+    print(table(transfer(args.twin, seeds, args.seconds, args.out, only)))
 
 
 if __name__ == "__main__":

@@ -45,7 +45,7 @@ def calibrate(
     after = kstep_nmse(robot, held_out, fit.parameters, warm, threads=config.threads)
     record = _record(robot, data, train, held_out, fit, config, before, after)
     twin = out / f"{robot.name.removesuffix('_real')}_twin.xml"
-    spec = twin_spec(robot, fit.parameters, fit.noise, fit.intervals)
+    spec = twin_spec(robot, fit.parameters, fit.noise, fit.intervals, data.meta.control_dt)
     write_twin(spec, twin, _header(robot, record))
     write_json(out / "calibration.json", record)
     plot_heldout(robot, held_out, fit, warm, out / "calibration.png", config)

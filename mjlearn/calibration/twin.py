@@ -26,9 +26,15 @@ from mjlearn.robots import Robot
 
 
 def twin_spec(
-    robot: Robot, p: Parameters, noise: dict | None = None, intervals: dict | None = None
+    robot: Robot,
+    p: Parameters,
+    noise: dict | None = None,
+    intervals: dict | None = None,
+    data_dt: float | None = None,
 ) -> mujoco.MjSpec:
-    """The starting robot's MjSpec with the parameters `p` (and the noise and intervals) set."""
+    """The starting robot's MjSpec with the parameters `p` (and the noise and intervals) set. `p`'s
+    latency counts control steps of the log (`data_dt` s each; None: the robot's own control step);
+    the twin's `control_latency` counts its own control steps, the nearest whole number to it."""
     spec = mujoco.MjSpec.from_file(str(robot.xml_path))
     scales = np.asarray(p.thrust_scale, dtype=float)
     for actuator, scale in zip(spec.actuators, scales, strict=True):
@@ -45,7 +51,7 @@ def twin_spec(
         key.ctrl = hover.tolist()
         key.act = hover.tolist()
     values = {
-        "control_latency": [float(p.latency)],
+        "control_latency": [float(latency_steps(robot, p.latency, data_dt))],
         "gyro_bias": [abs(b) for b in p.gyro_bias],
         CURVATURE: [float(p.curvature)],
         GYRO_OFFSET: [float(b) for b in p.gyro_bias],
@@ -55,6 +61,11 @@ def twin_spec(
     for name, data in values.items():
         _set_numeric(spec, name, data)
     return spec
+
+
+def latency_steps(robot: Robot, latency: int, data_dt: float | None) -> int:
+    """A latency of `latency` log steps of `data_dt` s in the robot's control steps (nearest)."""
+    return latency if data_dt is None else int(round(latency * data_dt / robot.control_dt))
 
 
 def _noise_numerics(noise: dict) -> dict:

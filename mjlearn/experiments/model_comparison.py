@@ -143,7 +143,7 @@ def build(spec: ModelSpec, data: Dataset, history: int, seed: int, config: Model
     options = dict(spec.options)
     if history:
         options["history"] = history
-    options = {**twin_defaults(options), **options}
+    options = {**twin_defaults(options, data.meta.control_dt), **options}
     return make_model(
         spec.model,
         data.robot,
@@ -155,14 +155,16 @@ def build(spec: ModelSpec, data: Dataset, history: int, seed: int, config: Model
     )
 
 
-def twin_defaults(options: dict) -> dict:
+def twin_defaults(options: dict, data_dt: float | None = None) -> dict:
     """What a physics-based entry flying a robot file (`robot=PATH`, a calibrated twin) takes from that
-    file unless given: its latency as the action delay, and (for its motor lag, which starts from the
-    previous command) a history of 1. Raises RobotSpecError for a file that is not a robot."""
+    file unless given: its latency as the action delay (in the data's control steps of `data_dt` s,
+    the nearest whole number; the file's own steps when None), and (for its motor lag, which starts
+    from the history window) a history of 1. Raises RobotSpecError for a file that is not a robot."""
     if not options.get("robot"):
         return {}
     twin = load_robot(str(options["robot"]))
-    defaults = {"action_delay": twin.control_latency}
+    seconds = twin.control_latency * twin.control_dt
+    defaults = {"action_delay": twin.control_latency if not data_dt else int(round(seconds / data_dt))}
     if np.any(twin.motor_tau > 0):
         defaults["history"] = 1
     return defaults
