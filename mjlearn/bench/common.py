@@ -15,5 +15,5 @@ def near_hover(robot: Robot, episodes: int, steps: int, seed: int = 0) -> Datase
     actions = robot.hover_thrust + robot.param("exploration_sigma") * rng.standard_normal(
         (episodes * steps, 4)
     )
-    meta = DatasetMeta(robot=robot.name, control_dt=robot.control_dt)
+    meta = DatasetMeta.made_on(robot.identity, robot.control_dt)
     return Dataset(states, states.copy(), actions, np.full(episodes, steps), meta)

@@ -52,6 +52,7 @@ from mjlearn.data.log_import import STANDARD_GRAVITY, ImportOptions, ImportRepor
 from mjlearn.data.meta import DatasetMeta
 from mjlearn.errors import ConfigError, LogFileError, UnknownNameError
 from mjlearn.robots import load_robot
+from mjlearn.robots.digest import RobotIdentity
 from mjlearn.robots.pwm import PwmMap, airframe, motor_order
 from mjlearn.robots.state import wrap_angle
 
@@ -438,9 +439,9 @@ def _meta(
     report: ImportReport,
 ) -> DatasetMeta:
     """The imported dataset's metadata: what was kept, in which units, and where it came from."""
-    return DatasetMeta(
-        robot=robot,
-        control_dt=report.control_dt,
+    return DatasetMeta.made_on(
+        RobotIdentity(robot),  # real data: no MJCF made them, so no digest or file
+        report.control_dt,
         variables=tuple(VARIABLES[i][1] for i in kept),
         units=tuple(UNITS[VARIABLES[i][2]] for i in kept),
         state_variables=(),

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import Protocol
 
 from mjlearn.errors import DatasetError
 from mjlearn.robots.digest import RobotIdentity
@@ -50,6 +51,15 @@ _LIST_ITEMS = {  # what each list's items may be (default: names or null)
     "action_range": ((int, float), "numbers"),
     "flights": ((int,), "flight numbers"),
 }
+
+
+class Observing(Protocol):
+    """What a sensor model tells the metadata of the data it observed (mjlearn.sim.sensors.ObservationModel)."""
+
+    variables: tuple[str, ...]
+    units: tuple[str, ...]
+
+    def config(self) -> dict: ...
 
 
 @dataclass(frozen=True)
@@ -108,6 +118,38 @@ class DatasetMeta:
             len(self.action_range) == 2 and self.action_range[0] < self.action_range[1]
         ):
             raise DatasetError(f"action_range must be (low, high) with low < high, got {self.action_range!r}")
+
+    @classmethod
+    def made_on(
+        cls,
+        robot: RobotIdentity,
+        control_dt: float,
+        physics_dt: float | None = None,
+        observer: Observing | None = None,
+        **fields,
+    ) -> DatasetMeta:
+        """The metadata of data made on `robot`, stamped the same way by every producer (collection,
+        flights, importers, benchmarks): the robot's name, MJCF digest and file ("" where unknown, as for
+        real logs), the control and physics periods, and with `observer` the observation columns, their
+        units and the sensor model's settings. `fields`: the rest of what the producer records.
+
+        Raises DatasetError for fields that do not fit together (see __post_init__)."""
+        observed = {}
+        if observer is not None:
+            observed = {
+                "variables": observer.variables,
+                "units": observer.units,
+                "observation": observer.config(),
+            }
+        return cls(
+            robot=robot.name,
+            robot_digest=robot.digest,
+            robot_file=robot.file,
+            control_dt=control_dt,
+            physics_dt=physics_dt,
+            **observed,
+            **fields,
+        )
 
     @property
     def actions_in_newtons(self) -> bool:

@@ -178,18 +178,14 @@ def collect(config: CollectConfig, progress: bool = False) -> tuple[Dataset, Col
     observer = ObservationModel.for_robot(robot, config.obs, config.noise, config.rate_hz)
     sigma = getattr(make_controller(config.controller, robot, sigma=config.sigma), "sigma", 0.0)
     recorder = Recorder(  # with a reserve: memory running out still leaves room to write what was flown
-        DatasetMeta(
-            robot=robot.name,
-            robot_digest=robot.digest,
-            robot_file=str(robot.xml_path),
+        DatasetMeta.made_on(
+            robot.identity,
+            robot.control_dt,
+            robot.physics_dt,
+            observer,
             task=config.task,
-            physics_dt=robot.physics_dt,
-            control_dt=robot.control_dt,
-            variables=observer.variables,
-            units=observer.units,
             controller=config.controller,
             controller_config={"sigma": sigma},
-            observation=observer.config(),
             seed=config.seed,
             collect_config=json.loads(dumps(dataclasses.asdict(config))),  # plain JSON types
         ),

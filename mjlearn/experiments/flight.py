@@ -288,22 +288,19 @@ def flight_result(
 
 
 def _flight_meta(config: RunConfig, robot: Robot, observer: ObservationModel) -> DatasetMeta:
-    return DatasetMeta(
-        robot=robot.name,
-        robot_digest=robot.digest,
-        robot_file=str(robot.xml_path),
+    """A flight's metadata: the robot and sensors it flew with, and the controller that flew it."""
+    return DatasetMeta.made_on(
+        robot.identity,
+        robot.control_dt,
+        robot.physics_dt,
+        observer,
         task=config.task,
-        control_dt=robot.control_dt,
-        physics_dt=robot.physics_dt,
-        variables=observer.variables,
-        units=observer.units,
         controller=config.controller,
         controller_config={
             "planner": config.planner,
             "model": config.model,
             "offset_free": config.offset_free,
         },
-        observation=observer.config(),
         seed=config.seed,
     )
 
