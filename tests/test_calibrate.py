@@ -158,3 +158,17 @@ def test_calibrate_recovers_a_perturbed_ionocraft(tmp_path):
     np.testing.assert_allclose(fit.parameters.thrust_scale, true.thrust_scale, rtol=0.05)
     np.testing.assert_allclose(fit.parameters.inertia_scale[:2], true.inertia_scale[:2], rtol=0.05)
     assert fit.parameters.motor_tau == pytest.approx(true.motor_tau, rel=0.05)
+
+
+def test_the_twin_counts_latency_in_its_own_control_steps(tmp_path):
+    """A latency identified in a 25 Hz log's steps becomes the nearest whole number of the twin's
+    50 Hz steps, and compare-models' action delay for that twin is in the data's steps again."""
+    from mjlearn.experiments.model_comparison import twin_defaults
+
+    robot = load_robot("crazyflie")
+    log_dt = 2.02 * robot.control_dt  # the shared log's 40.4 ms against the MJCF's 20 ms
+    path = write_twin(twin_spec(robot, TRUE, data_dt=log_dt), tmp_path / "crazyflie_twin.xml", "test")
+    twin = load_robot(path)
+    assert twin.control_latency == 2 * TRUE.latency
+    assert twin_defaults({"robot": str(path)}, log_dt)["action_delay"] == TRUE.latency
+    assert twin_defaults({"robot": str(path)})["action_delay"] == 2 * TRUE.latency  # the file's steps
