@@ -78,7 +78,7 @@ def decision(package: str, case: str):
     )
     objective = mpc.make_objective("hover", robot, mpc.STATE_NAMES)
     controller = mpc.MPCController(
-        robot, mpc.ModelDynamics(mpc._fitted(model_name, robot)), planner, objective
+        robot, mpc.LearnedDynamics(mpc._fitted(model_name, robot)), planner, objective
     )
     observation = {"state": mpc.hover_state(robot)}
     return lambda: controller.act(observation)

@@ -18,7 +18,7 @@ from mjlearn.errors import ConfigError
 from mjlearn.experiments.config import RunConfig
 from mjlearn.models import load_model, make_model
 from mjlearn.mpc.controller import MPCController
-from mjlearn.mpc.dynamics import DelayedDynamics, ModelDynamics, make_dynamics
+from mjlearn.mpc.dynamics import DelayedDynamics, LearnedDynamics, make_dynamics
 from mjlearn.mpc.planners import make_planner
 from mjlearn.robots import load_robot
 from mjlearn.suite.objectives import make_objective
@@ -126,7 +126,7 @@ def test_delayed_dynamics_roll_out_through_the_pending_actions_first():
     window = torch.cat([torch.as_tensor(data.observations[1:3]), torch.as_tensor(pending)], dim=1)
     predicted = dynamics.with_history(window).trajectories(x0, candidates).states
     through = torch.cat([torch.as_tensor(pending).expand(5, -1, -1), candidates], dim=1)
-    expected = ModelDynamics(model).trajectories(x0, through, window).states[:, 2:]
+    expected = LearnedDynamics(model).trajectories(x0, through, window).states[:, 2:]
     torch.testing.assert_close(predicted, expected)
     assert predicted.shape == (5, 6, 12)
     with pytest.raises(ConfigError, match="1 control step.*action_delay 2"):

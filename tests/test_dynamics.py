@@ -15,7 +15,7 @@ from toy_dynamics import double_integrator
 import mjlearn  # noqa: F401
 from mjlearn.errors import ConfigError
 from mjlearn.mpc.controller import MPCController
-from mjlearn.mpc.dynamics import ORACLE, ModelDynamics, OracleDynamics, is_oracle, make_dynamics
+from mjlearn.mpc.dynamics import ORACLE, LearnedDynamics, OracleDynamics, is_oracle, make_dynamics
 from mjlearn.mpc.planners import make_planner
 from mjlearn.robots import load_robot
 from mjlearn.robots.state import STATE_NAMES, wrap_angle
@@ -28,7 +28,7 @@ def test_make_dynamics_names_the_oracle_wraps_models_and_passes_dynamics_through
     oracle = make_dynamics(ORACLE, CRAZYFLIE, oracle_threads=1)
     assert isinstance(oracle, OracleDynamics) and is_oracle("oracle") and not is_oracle("mlp")
     learned = make_dynamics(double_integrator(CRAZYFLIE), CRAZYFLIE)
-    assert isinstance(learned, ModelDynamics) and learned.variables == STATE_NAMES
+    assert isinstance(learned, LearnedDynamics) and learned.variables == STATE_NAMES
     assert make_dynamics(learned, CRAZYFLIE) is learned
     with pytest.raises(ConfigError, match="fit a model for 'mlp'"):
         make_dynamics("mlp", CRAZYFLIE)

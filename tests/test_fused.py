@@ -19,7 +19,7 @@ from mjlearn.data.history import pad, shift
 from mjlearn.errors import ConfigError
 from mjlearn.models import make_model
 from mjlearn.models.fused import DIRECT_CARRY_ROWS, FusedRollout
-from mjlearn.mpc.dynamics import ModelDynamics
+from mjlearn.mpc.dynamics import LearnedDynamics
 from mjlearn.mpc.dynamics.base import HorizonModel
 from mjlearn.mpc.dynamics.offset import OffsetFreeDynamics, OffsetModel
 from mjlearn.mpc.planners import make_planner
@@ -31,7 +31,7 @@ IONOCRAFT, CRAZYFLIE = load_robot("ionocraft"), load_robot("crazyflie")
 
 
 class StepByStep:
-    """The model seen only through `predict`: ModelDynamics then iterates it in float64, the
+    """The model seen only through `predict`: LearnedDynamics then iterates it in float64, the
     readable reference the fused path must match."""
 
     def __init__(self, model):
@@ -230,7 +230,7 @@ def _check_offset_free(data, robot_name, model):
     change = torch.from_numpy(np.diff(data[robot_name].observations[:6], axis=0)).abs().mean(0)
     fast.estimate.value = 0.1 * change.numpy() * np.sign(np.arange(change.numel()) % 3 - 1.0)
     fast.shifted.refresh()
-    reference = ModelDynamics(OffsetModel(model, fast.estimate))  # float64, through `predict`
+    reference = LearnedDynamics(OffsetModel(model, fast.estimate))  # float64, through `predict`
     x0 = torch.from_numpy(data[robot_name].observations[40])
     actions = candidates(robot, 20, 8)
     k = model.history
@@ -241,7 +241,7 @@ def _check_offset_free(data, robot_name, model):
     shifted = fast.with_history(window).trajectories(x0, actions)
     expected = reference.with_history(window).trajectories(x0, actions)
     assert shifted.offsets.dtype == torch.float32  # the fast path, not predict iterated
-    unshifted = ModelDynamics(model).with_history(window).trajectories(x0, actions)
+    unshifted = LearnedDynamics(model).with_history(window).trajectories(x0, actions)
     assert (shifted.offsets - unshifted.offsets).abs().max() > 0  # the offset moved the prediction
     scale = (expected.states - x0).abs().amax(dim=(0, 1)).clamp(min=1e-12)
     error = float(((shifted.states - expected.states).abs().amax(dim=(0, 1)) / scale).max())
@@ -257,7 +257,7 @@ def test_planners_choose_the_same_plan_on_the_fused_path_as_on_predict(models, p
         x0 = torch.zeros(len(model.variables), dtype=torch.float64)
         x0[2] = robot.param("hover_height") - 0.3 * robot.param("hover_bound")
         plans = []
-        for dynamics in (ModelDynamics(model), ModelDynamics(StepByStep(model))):
+        for dynamics in (LearnedDynamics(model), LearnedDynamics(StepByStep(model))):
             chooser = make_planner(planner, robot, samples=64, horizon=6, seed=3)
             plans.append([chooser.plan(dynamics.with_history(None), objective, x0) for _ in range(3)])
         for fast, reference in zip(*plans):  # three decisions: warm starts carry the plan along
@@ -285,8 +285,8 @@ def test_float32_offsets_resolve_the_ionocraft_steps_that_float32_states_lose(mo
     assert x0[2] > 0.4  # near the hover height, where float32 spacing is 3e-8 m
     nudge = torch.linspace(-1, 1, 9, dtype=torch.float64)[:, None, None] * 1e-8  # 10 nN apart
     actions = torch.tensor(IONOCRAFT.hover_thrust) + nudge.expand(9, 5, 4)
-    fast = ModelDynamics(model).trajectories(x0, actions)
-    exact = ModelDynamics(StepByStep(model)).trajectories(x0, actions).states
+    fast = LearnedDynamics(model).trajectories(x0, actions)
+    exact = LearnedDynamics(StepByStep(model)).trajectories(x0, actions).states
     z, horizon, d = 2, actions.shape[1], exact.shape[-1]
     eps32 = torch.finfo(torch.float32).eps
     spread = exact[:, -1, z] - exact[4, -1, z]  # how far the candidates' altitudes are apart
@@ -437,8 +437,8 @@ def test_ensemble_variance_on_the_fused_path_equals_it_on_predict(models):
     data, fitted = models
     model = fitted[("crazyflie", "ensemble", ("linear_skip", "layers"))]
     x0, actions = torch.from_numpy(data["crazyflie"].observations[40]), candidates(CRAZYFLIE, 12, 5)
-    fast = ModelDynamics(model, variance=True).trajectories(x0, actions)
-    reference = ModelDynamics(StepByStep(model), variance=True).trajectories(x0, actions)
+    fast = LearnedDynamics(model, variance=True).trajectories(x0, actions)
+    reference = LearnedDynamics(StepByStep(model), variance=True).trajectories(x0, actions)
     assert fast.offsets.dtype == torch.float32  # the fused path
     scale = reference.variance.amax(dim=(0, 1)).clamp(min=1e-20)
     assert float(((fast.variance - reference.variance).abs().amax(dim=(0, 1)) / scale).max()) < 1e-3
@@ -519,7 +519,7 @@ def test_float32_candidates_are_the_float64_draws_to_rounding_and_choose_the_sam
     objective = make_objective("hover", robot, model.variables)
     x0 = torch.zeros(len(model.variables), dtype=torch.float64)
     x0[2] = robot.param("hover_height") - 0.3 * robot.param("hover_bound")
-    dynamics = ModelDynamics(model)
+    dynamics = LearnedDynamics(model)
     costs = [planner.score(dynamics, objective, x0, actions)[0] for actions in (drawn.float(), reference)]
     assert int(torch.argmin(costs[0])) == int(torch.argmin(costs[1]))
     torch.testing.assert_close(costs[0], costs[1], rtol=1e-4, atol=0)

@@ -19,7 +19,7 @@ from mjlearn.experiments.config import RunConfig
 from mjlearn.experiments.run import run_experiment
 from mjlearn.models import load_model, make_model
 from mjlearn.mpc.controller import MPCController
-from mjlearn.mpc.dynamics import ModelDynamics, make_dynamics
+from mjlearn.mpc.dynamics import LearnedDynamics, make_dynamics
 from mjlearn.mpc.planners import make_planner
 from mjlearn.robots import load_robot
 from mjlearn.suite.objectives import make_objective
@@ -157,7 +157,7 @@ def test_model_dynamics_shift_the_window_along_the_horizon():
     x0, previous_u = rng.standard_normal(3), rng.standard_normal(4)
     actions = rng.standard_normal((5, 6, 4))
     window = torch.from_numpy(np.concatenate([rng.standard_normal(3), previous_u])[None])
-    dynamics = ModelDynamics(model)
+    dynamics = LearnedDynamics(model)
     assert dynamics.history == 1 and make_dynamics(model, load_robot("crazyflie")).history == 1
     predicted = dynamics.with_history(window).trajectories(torch.from_numpy(x0), torch.from_numpy(actions))
     for n in range(5):
@@ -181,7 +181,7 @@ def test_mpc_keeps_its_last_observations_and_actions_as_the_window():
     model.fit(data)
     controller = MPCController(
         robot,
-        ModelDynamics(model),
+        LearnedDynamics(model),
         make_planner("random", robot, samples=20, horizon=4),
         make_objective("hover", robot, data.variables),
     )

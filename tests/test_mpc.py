@@ -11,7 +11,7 @@ import mjlearn  # noqa: F401
 from mjlearn import suite
 from mjlearn.errors import ConfigError
 from mjlearn.mpc.controller import MPCController
-from mjlearn.mpc.dynamics import ModelDynamics, OracleDynamics
+from mjlearn.mpc.dynamics import LearnedDynamics, OracleDynamics
 from mjlearn.mpc.planners import DEFAULT_PLANNER, make_planner
 from mjlearn.robots import load_robot
 from mjlearn.robots.state import STATE_NAMES
@@ -35,7 +35,7 @@ def test_nan_model_falls_back_to_hover_and_counts_it():
     for name in ("shooting", "random", "cem", "mppi"):
         controller = MPCController(
             CRAZYFLIE,
-            ModelDynamics(model),
+            LearnedDynamics(model),
             make_planner(name, CRAZYFLIE, samples=20, horizon=3),
             make_objective("hover", CRAZYFLIE, STATE_NAMES),
         )
@@ -51,7 +51,7 @@ def test_learned_model_mpc_records_latency_and_the_chosen_plans_prediction():
     model = double_integrator(CRAZYFLIE, dt=CRAZYFLIE.control_dt)
     controller = MPCController(
         CRAZYFLIE,
-        ModelDynamics(model),
+        LearnedDynamics(model),
         make_planner("mppi", CRAZYFLIE, samples=50, horizon=6),
         make_objective("hover", CRAZYFLIE, STATE_NAMES),
     )

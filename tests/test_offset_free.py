@@ -15,7 +15,7 @@ from toy_dynamics import HoverLinearModel
 from mjlearn import suite
 from mjlearn.errors import ConfigError
 from mjlearn.mpc.controller import MPCController
-from mjlearn.mpc.dynamics import ModelDynamics, OffsetEstimate, OffsetFreeDynamics, make_dynamics
+from mjlearn.mpc.dynamics import LearnedDynamics, OffsetEstimate, OffsetFreeDynamics, make_dynamics
 from mjlearn.mpc.planners import make_planner
 from mjlearn.robots import load_robot
 from mjlearn.robots.state import STATE_NAMES
@@ -68,7 +68,7 @@ def test_corrected_dynamics_predict_the_biased_system_step_by_step():
         dynamics.observe_transition(x, u, x_next)
     x0 = nominal.hover_state + 0.01
     actions = torch.tensor(CRAZYFLIE.hover_thrust).expand(3, 8, 4) + 0.002 * torch.randn(3, 8, 4)
-    expected = ModelDynamics(biased).trajectories(x0, actions).states
+    expected = LearnedDynamics(biased).trajectories(x0, actions).states
     # 8 steps of x* + A (x - x*) + B (u - u*) + offset: 12 + 4 + 3 terms of size |x| each
     atol = sum_rounding(expected.numpy(), terms=actions.shape[1] * (12 + 4 + 3))
     torch.testing.assert_close(dynamics.trajectories(x0, actions).states, expected, atol=atol, rtol=0)

@@ -20,7 +20,7 @@ from mjlearn.data.lambert_sas import pwm_map
 from mjlearn.errors import ConfigError, DatasetError, ModelFileError
 from mjlearn.evaluation import one_step, open_loop
 from mjlearn.models import load_model, make_model
-from mjlearn.mpc.dynamics import ModelDynamics
+from mjlearn.mpc.dynamics import LearnedDynamics
 from mjlearn.robots import load_robot
 
 IMU = ("gx", "gy", "gz", "roll", "pitch", "yaw", "ax", "ay", "az")
@@ -209,7 +209,7 @@ def test_mpc_and_concatenation_refuse_pwm_data():
     model = make_model("lstsq", "crazyflie", IMU)
     model.fit(data)
     with pytest.raises(ModelFileError, match="trained on actions in pwm"):
-        ModelDynamics(model)
+        LearnedDynamics(model)
     simulated = flight("crazyflie", episodes=2, steps=5, obs="imu")
     logged = Dataset(
         *(getattr(simulated, a) for a in ("states", "observations", "actions", "lengths")),

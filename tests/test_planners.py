@@ -13,7 +13,7 @@ from toy_dynamics import DisagreeingEnsemble, LinearModel, double_integrator, in
 import mjlearn  # noqa: F401
 from mjlearn import suite
 from mjlearn.errors import ConfigError, UnknownNameError
-from mjlearn.mpc.dynamics import ModelDynamics, OracleDynamics, Prediction
+from mjlearn.mpc.dynamics import LearnedDynamics, OracleDynamics, Prediction
 from mjlearn.mpc.planners import make_planner, planner_config
 from mjlearn.mpc.planners.icem import colored_noise
 from mjlearn.robots import load_robot
@@ -31,7 +31,7 @@ def start(z: float = 1.0) -> torch.Tensor:
     return x0
 
 
-class Recording(ModelDynamics):
+class Recording(LearnedDynamics):
     """Model dynamics that keep the candidates they were asked to roll out."""
 
     def trajectories(self, x0, actions) -> Prediction:
@@ -62,7 +62,7 @@ def test_shooting_is_algorithm_1_it_returns_the_argmin_of_tiled_random_actions()
 def test_cem_and_mppi_lower_the_cost_of_a_quadratic_problem_against_shooting_at_equal_budget(name):
     # A double integrator in z from 10 cm low at rest: a held thrust overshoots or stays short, a
     # sequence (push, then brake) does better; both refiners get the same number of rollouts.
-    dynamics = ModelDynamics(double_integrator(CRAZYFLIE))
+    dynamics = LearnedDynamics(double_integrator(CRAZYFLIE))
     objective = make_objective("paper", CRAZYFLIE, STATE_NAMES)
     costs = {}
     for planner_name, samples, iterations in (("shooting", 300, 1), (name, 100, 3)):
@@ -86,7 +86,7 @@ def test_cem_and_mppi_lower_the_cost_of_a_quadratic_problem_against_shooting_at_
     assert costs[name] < 0.8 * costs["shooting"]
 
 
-class Batches(ModelDynamics):
+class Batches(LearnedDynamics):
     """Model dynamics that keep every batch of candidates they were asked to roll out."""
 
     def trajectories(self, x0, actions) -> Prediction:
@@ -136,7 +136,7 @@ def test_icem_population_decays_keeps_elites_and_shifts_them_into_the_next_decis
 
 
 def test_icem_lowers_the_cost_of_a_quadratic_problem_against_shooting_with_fewer_rollouts():
-    dynamics = ModelDynamics(double_integrator(CRAZYFLIE))
+    dynamics = LearnedDynamics(double_integrator(CRAZYFLIE))
     objective = make_objective("paper", CRAZYFLIE, STATE_NAMES)
     costs, scored = {}, {}
     for name, overrides in (("shooting", {"samples": 300}), ("icem", {"samples": 100, "iterations": 3})):
@@ -197,7 +197,7 @@ def test_a_guide_is_scored_among_the_candidates_and_wins_when_it_is_the_optimum(
 
 
 def test_shooting_and_a_misshapen_guide_are_refused():
-    dynamics = ModelDynamics(integrator(CRAZYFLIE))
+    dynamics = LearnedDynamics(integrator(CRAZYFLIE))
     objective = make_objective("hover", CRAZYFLIE, STATE_NAMES)
     with pytest.raises(ConfigError, match="no guide"):
         make_planner("shooting", CRAZYFLIE, samples=8, horizon=3).plan(
@@ -210,7 +210,7 @@ def test_shooting_and_a_misshapen_guide_are_refused():
 
 
 def test_warm_start_shifts_the_last_plan_and_reset_forgets_it():
-    dynamics = ModelDynamics(double_integrator(CRAZYFLIE))
+    dynamics = LearnedDynamics(double_integrator(CRAZYFLIE))
     objective = make_objective("paper", CRAZYFLIE, STATE_NAMES)
     planner = make_planner("random", CRAZYFLIE, samples=30, horizon=5, sigma=0.005)
     first = planner.plan(dynamics, objective, start(0.9))
@@ -225,28 +225,28 @@ def test_ensemble_particles_ts_inf_and_ts1_and_the_variance_cost():
     model = DisagreeingEnsemble(torch.eye(12), torch.zeros(12, 4), CRAZYFLIE.hover_thrust)
     actions = (HOVER + torch.tensor([0.0, 0.01])[:, None]).unsqueeze(1).expand(2, 3, 4)  # hover, and off it
     for propagation in ("tsinf", "ts1"):
-        prediction = ModelDynamics(model, propagation, particles=8, variance=True).trajectories(
+        prediction = LearnedDynamics(model, propagation, particles=8, variance=True).trajectories(
             start(), actions
         )
         assert prediction.states.shape == (16, 3, 12) and prediction.particles == 8
         # members agree at hover exactly: their disagreement is 10 (u - u*), and u - u* is 0.0 there
         assert float(prediction.variance[0].abs().max()) == 0.0
         assert float(prediction.variance[1].max()) > 0.0
-    steps = ModelDynamics(model, "tsinf", particles=8).trajectories(start(), actions).states[8:].diff(dim=1)
+    steps = LearnedDynamics(model, "tsinf", particles=8).trajectories(start(), actions).states[8:].diff(dim=1)
     torch.testing.assert_close(steps[:, 0], steps[:, 1])  # TS-inf: a particle keeps its member
     objective = Objective.from_terms([("max", "z", 1.0, 2, 1.0)], STATE_NAMES, {"z": 1.0})  # wants any |dz|
     for weight, expect_hover in ((0.0, False), (1e3, True)):
         planner = make_planner(
             "shooting", CRAZYFLIE, samples=40, horizon=3, sigma=0.01, variance_weight=weight
         )
-        plan = planner.plan(ModelDynamics(model, "tsinf", particles=4, variance=True), objective, start())
+        plan = planner.plan(LearnedDynamics(model, "tsinf", particles=4, variance=True), objective, start())
         off = abs(float((plan.actions[0] - HOVER).sum()))  # the members disagree in proportion to this
         assert (off < 0.01) == expect_hover, (weight, off)
 
 
 def test_ensemble_propagation_needs_an_ensemble():
     with pytest.raises(ConfigError, match="ensemble"):
-        ModelDynamics(integrator(CRAZYFLIE), "ts1")
+        LearnedDynamics(integrator(CRAZYFLIE), "ts1")
 
 
 class Play:
@@ -350,7 +350,7 @@ def test_every_planner_scales_its_noise_by_the_robots_command_scale(name):
     sigma = 0.05 * float(room.min())  # well inside the actuator range: clipping leaves the spread alone
     planner = make_planner(name, robot, samples=4000, horizon=3, sigma=sigma, warm_start=False)
     model = _FirstActions(robot.hover_thrust)
-    planner.plan(ModelDynamics(model), make_objective("hover", robot, STATE_NAMES), torch.zeros(12))
+    planner.plan(LearnedDynamics(model), make_objective("hover", robot, STATE_NAMES), torch.zeros(12))
     spread = model.seen.std(dim=0).numpy() / (sigma * scale)
     np.testing.assert_allclose(spread, 1.0, rtol=0.1)
 

@@ -12,7 +12,7 @@ from mjlearn.controllers.policy import Policy
 from mjlearn.errors import ConfigError, UnknownNameError
 from mjlearn.models import make_model
 from mjlearn.mpc.controller import MPCController
-from mjlearn.mpc.dynamics import ModelDynamics
+from mjlearn.mpc.dynamics import LearnedDynamics
 from mjlearn.mpc.planners import make_planner
 from mjlearn.policies import BPTTConfig, DistillConfig, policy_configs
 from mjlearn.policies.bptt import predicted_cost, train_bptt
@@ -48,7 +48,7 @@ def test_dagger_labels_the_planned_number_of_states_each_round(fitted):
 
     def expert(slot: int) -> MPCController:
         planner = make_planner("random", CRAZYFLIE, samples=40, horizon=6, seed=slot)
-        return MPCController(CRAZYFLIE, ModelDynamics(model), planner, objective)
+        return MPCController(CRAZYFLIE, LearnedDynamics(model), planner, objective)
 
     config = DistillConfig(rounds=3, rollouts=3, rollout_steps=7, steps=40, escape_std=3.0, validation=0.34)
     history = distill(policy, model, expert, starts, config, torch.Generator().manual_seed(0))

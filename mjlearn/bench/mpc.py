@@ -18,7 +18,7 @@ from mjlearn.bench.common import near_hover
 from mjlearn.bench.timing import measure
 from mjlearn.models.fused import FusedRollout
 from mjlearn.mpc.controller import MPCController
-from mjlearn.mpc.dynamics import ModelDynamics, OracleDynamics, is_oracle
+from mjlearn.mpc.dynamics import LearnedDynamics, OracleDynamics, is_oracle
 from mjlearn.mpc.planners import make_planner
 from mjlearn.robots import Robot, available_robots, load_robot
 from mjlearn.robots.state import STATE_NAMES
@@ -69,7 +69,7 @@ def _decision(model, planner_name: str, n: int, horizon: int, repeats: int) -> d
     robot = load_robot(ROBOT)
     planner = make_planner(planner_name, robot, samples=n, horizon=horizon, elites=min(50, n))
     objective = make_objective("hover", robot, STATE_NAMES)
-    controller = MPCController(robot, ModelDynamics(model), planner, objective, device=model.device)
+    controller = MPCController(robot, LearnedDynamics(model), planner, objective, device=model.device)
     return _latency(controller, robot.hover_state, repeats)
 
 

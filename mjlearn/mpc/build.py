@@ -15,7 +15,7 @@ import torch
 
 from mjlearn.controllers.lqr import HoverModel, LQRController, terminal_matrix
 from mjlearn.mpc.controller import MPCController
-from mjlearn.mpc.dynamics import ModelDynamics, make_dynamics
+from mjlearn.mpc.dynamics import LearnedDynamics, make_dynamics
 from mjlearn.mpc.dynamics.offset import default_window
 from mjlearn.mpc.planners import PLANNERS, PlannerConfig
 from mjlearn.robots import Robot
@@ -59,7 +59,7 @@ def planning_hover_model(settings: MPCSettings, robot: Robot, model) -> HoverMod
     if model is None:
         return HoverModel.from_linearization(hover_linearization(robot))
     return HoverModel.from_dynamics(
-        ModelDynamics(model, propagation="mean"), robot, robot.hover_position, settings.model
+        LearnedDynamics(model, propagation="mean"), robot, robot.hover_position, settings.model
     )
 
 

@@ -34,7 +34,7 @@ import torch
 from mjlearn.errors import ConfigError
 from mjlearn.models.fused import FoldedNetwork, FusedRollout
 from mjlearn.mpc.controller import MPCController
-from mjlearn.mpc.dynamics import DelayedDynamics, ModelDynamics, OffsetFreeDynamics, Prediction
+from mjlearn.mpc.dynamics import DelayedDynamics, LearnedDynamics, OffsetFreeDynamics, Prediction
 from mjlearn.mpc.dynamics.base import TrajectoryDynamics
 from mjlearn.mpc.planners import MPPIPlanner, Plan, Planner, RandomPlanner, ShootingPlanner
 from mjlearn.mpc.planners.base import CandidateStates
@@ -93,7 +93,7 @@ def _fused_flight(dynamics: TrajectoryDynamics) -> _FusedFlight | None:
     if isinstance(dynamics, OffsetFreeDynamics):
         offset = torch.as_tensor(dynamics.offset, dtype=torch.float64)
         inner, model = dynamics.dynamics, dynamics.model
-    elif isinstance(dynamics, ModelDynamics):
+    elif isinstance(dynamics, LearnedDynamics):
         inner, model = dynamics, dynamics.model
     else:
         return None

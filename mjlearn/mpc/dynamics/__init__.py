@@ -1,7 +1,7 @@
 """Trajectory dynamics: what planners plan through, a learned model or MuJoCo itself (the oracle).
 
 `make_dynamics(model_or_name, robot)` owns every "oracle" decision: the name `oracle` (ORACLE) means
-true MuJoCo physics and needs no data or model; a fitted one-step model is iterated by ModelDynamics
+true MuJoCo physics and needs no data or model; a fitted one-step model is iterated by LearnedDynamics
 (through the actions still on their way first, `DelayedDynamics`, for a model fitted with action_delay).
 """
 
@@ -10,7 +10,7 @@ from __future__ import annotations
 from mjlearn.errors import ConfigError
 from mjlearn.mpc.dynamics.base import OneStepModel, Prediction, TrajectoryDynamics
 from mjlearn.mpc.dynamics.delay import DelayedDynamics
-from mjlearn.mpc.dynamics.model import PROPAGATIONS, ModelDynamics, Propagation
+from mjlearn.mpc.dynamics.model import PROPAGATIONS, LearnedDynamics, Propagation
 from mjlearn.mpc.dynamics.offset import OffsetEstimate, OffsetFreeDynamics, OffsetModel, default_window
 from mjlearn.mpc.dynamics.oracle import OracleDynamics
 from mjlearn.robots import Robot
@@ -54,7 +54,7 @@ def make_dynamics(
         if offset_window is not None:
             dynamics = OffsetFreeDynamics(model_or_name, offset_window, propagation=propagation, seed=seed)
         else:
-            dynamics = ModelDynamics(model_or_name, propagation=propagation, seed=seed)
+            dynamics = LearnedDynamics(model_or_name, propagation=propagation, seed=seed)
         delay = int(getattr(model_or_name, "action_delay", 0))
         return DelayedDynamics(dynamics, delay) if delay else dynamics
     raise ConfigError(
@@ -65,8 +65,8 @@ def make_dynamics(
 __all__ = [
     "ORACLE",
     "DelayedDynamics",
+    "LearnedDynamics",
     "PROPAGATIONS",
-    "ModelDynamics",
     "OffsetEstimate",
     "OffsetFreeDynamics",
     "OffsetModel",

@@ -27,7 +27,7 @@ from mjlearn.robots.state import wrap_angle
 class OneStepModel(Protocol):
     """A fitted one-step model x_{t+1} = f(x_t, u_t), batched over rows (mjlearn.models implement it).
 
-    A model may say the unit of the actions it was trained on as `action_unit`; ModelDynamics plans
+    A model may say the unit of the actions it was trained on as `action_unit`; LearnedDynamics plans
     only through models whose actions are thrusts in newtons ("N", assumed when it says nothing).
     """
 
@@ -58,7 +58,7 @@ class OneStepModel(Protocol):
 @runtime_checkable
 class HorizonModel(OneStepModel, Protocol):
     """A one-step model that also predicts whole horizons at once, as float32 offsets from x0
-    (mjlearn's mlp and ensemble); ModelDynamics then uses `rollout` instead of iterating `predict`."""
+    (mjlearn's mlp and ensemble); LearnedDynamics then uses `rollout` instead of iterating `predict`."""
 
     def rollout(
         self,

@@ -28,7 +28,7 @@ Propagation = Literal[
 PROPAGATIONS: tuple[str, ...] = get_args(Propagation)
 
 
-class ModelDynamics(TrajectoryDynamics):
+class LearnedDynamics(TrajectoryDynamics):
     """A learned model's one-step `predict`, iterated over the horizon for all candidates at once."""
 
     def __init__(
@@ -161,9 +161,9 @@ class ModelDynamics(TrajectoryDynamics):
 
 
 class _WithHistory(TrajectoryDynamics):
-    """ModelDynamics bound to the window of rows before x0 (what `with_history` returns)."""
+    """LearnedDynamics bound to the window of rows before x0 (what `with_history` returns)."""
 
-    def __init__(self, dynamics: ModelDynamics, window: torch.Tensor | None):
+    def __init__(self, dynamics: LearnedDynamics, window: torch.Tensor | None):
         self.dynamics, self.window = dynamics, window
         self.variables, self.device, self.history = dynamics.variables, dynamics.device, dynamics.history
 

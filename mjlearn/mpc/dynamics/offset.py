@@ -20,7 +20,7 @@ import torch
 
 from mjlearn.errors import ConfigError
 from mjlearn.mpc.dynamics.base import HorizonModel, OneStepModel, Prediction, TrajectoryDynamics
-from mjlearn.mpc.dynamics.model import ModelDynamics, Propagation
+from mjlearn.mpc.dynamics.model import LearnedDynamics, Propagation
 from mjlearn.robots import Robot
 from mjlearn.robots.state import ANGLE_NAMES, wrap_angle
 
@@ -115,7 +115,7 @@ class OffsetHorizonModel(OffsetModel):
 
 
 class OffsetFreeDynamics(TrajectoryDynamics):
-    """`ModelDynamics` of `model` + d, with d re-estimated from each observed transition.
+    """`LearnedDynamics` of `model` + d, with d re-estimated from each observed transition.
 
     The offset enters every step of the recursion, so it feeds back through the model as a real
     disturbance would (a velocity bias also moves the predicted position).
@@ -124,12 +124,12 @@ class OffsetFreeDynamics(TrajectoryDynamics):
     def __init__(
         self, model: OneStepModel, window: int, propagation: Propagation | None = None, seed: int = 0
     ):
-        """`propagation`, `seed`: as for `ModelDynamics`. Raises ConfigError for a bad window."""
+        """`propagation`, `seed`: as for `LearnedDynamics`. Raises ConfigError for a bad window."""
         self.model = model
         self.estimate = OffsetEstimate(model.variables, window)
         shifted = OffsetHorizonModel if isinstance(model, HorizonModel) else OffsetModel
         self.shifted = shifted(model, self.estimate)
-        self.dynamics = ModelDynamics(self.shifted, propagation=propagation, seed=seed)
+        self.dynamics = LearnedDynamics(self.shifted, propagation=propagation, seed=seed)
         self.history = self.dynamics.history
         self.variables = tuple(model.variables)
         self.device = torch.device(model.device)
