@@ -10,7 +10,7 @@ from mjlearn.cli.args import check_outputs, check_seed
 OUTPUTS = ("calibration.json", "calibration.png")
 
 HELP = (
-    "identify a robot's thrust map, inertia, motor lag, latency, gyro bias and sensor noise from a "
+    "identify a robot's thrust map, inertia, motor lag, latency, rate damping, gyro bias and sensor noise from a "
     "flight log: OUT/<robot>_twin.xml, calibration.json and calibration.png"
 )
 
@@ -61,7 +61,7 @@ def main(args: argparse.Namespace) -> int:
     print(
         f"{robot.name}: thrust scale {', '.join(f'{v:.4g}' for v in p['thrust_scale'])}; inertia scale "
         f"{', '.join(f'{v:.4g}' for v in p['inertia_scale'])}; motor tau {p['motor_tau'] * 1e3:.3g} ms; "
-        f"latency {p['latency']} step(s)"
+        f"latency {p['latency']} step(s) of the log; rate damping {p['rate_damping']:.3g} N m s/rad"
     )
     for label, errors in record["kstep_nmse_held_out"].items():
         print(
