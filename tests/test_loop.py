@@ -1,4 +1,4 @@
-"""The rollout loop: callback order and counts, and what recorders see."""
+"""The episode loop: callback order and counts, and what recorders see."""
 
 import numpy as np
 import pytest

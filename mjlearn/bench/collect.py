@@ -1,4 +1,4 @@
-"""Speed of data collection: the rollout loop and the fast path, each beside its bare reference.
+"""Speed of data collection: the episode loop and the fast path, each beside its bare reference.
 
 - `loop_vs_dm_control`: control steps/s of `run_episode` with a controller and a Recorder over a
   bare dm_control `env.step` loop (constant hover thrust) on the same task (target >= 0.9).

@@ -114,7 +114,7 @@ def _bare_mj_step(model: mujoco.MjModel, steps: int) -> None:
 
 
 def rollout_throughput(quick: bool = False) -> dict:
-    """Control and physics steps/s of PID rollouts in the loop, and the bare mj_step rate."""
+    """Control and physics steps/s of PID flights in the episode loop (sim.loop), and the bare mj_step rate."""
     result: dict = {}
     for name in ROBOTS:
         robot = load_robot(name)

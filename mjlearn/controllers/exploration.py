@@ -8,7 +8,7 @@ PID hover controller, which keeps the robot aloft for longer and so explores fur
 Generator; `reset()` keeps its stream going, so a fresh controller per seed gives fresh noise.
 They are made by name through `mjlearn.controllers.registry`.
 
-The PID of `pid-noise` flies on what the robot's sensors give (the rollout loop's `estimate`: on a
+The PID of `pid-noise` flies on what the robot's sensors give (the episode loop's `estimate`: on a
 realistic variant motion-capture noise and the attitude filter's error), never the true state: the
 exploration a learned model is trained on is flown as the robot could fly it.
 """

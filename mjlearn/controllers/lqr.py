@@ -282,7 +282,7 @@ class LQRController:
         config: LQRConfig = LQRConfig(),
         observation_key: str | None = None,
     ):
-        """`observation_key`: the 12-state it reads; None: the rollout loop's "estimate" (what the robot's
+        """`observation_key`: the 12-state it reads; None: the episode loop's "estimate" (what the robot's
         sensors give), or "state" in an observation without one. Raises ConfigError when the model
         admits no stabilising LQR."""
         self.robot, self.model, self.config, self.key = robot, model, config, observation_key

@@ -120,7 +120,7 @@ class PIDController:
         config: PIDConfig = PIDConfig(),
         observation_key: str | None = None,
     ):
-        """`observation_key`: the 12-state it reads; None: the rollout loop's "estimate" (what the robot's
+        """`observation_key`: the 12-state it reads; None: the episode loop's "estimate" (what the robot's
         sensors give), or "state" in an observation without one (called directly on a state)."""
         self.robot = robot
         self.config = config

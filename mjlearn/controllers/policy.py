@@ -300,7 +300,7 @@ class PolicyController:
     """Flies a policy: `act` reads the observation under `observation_key` and evaluates the network."""
 
     def __init__(self, policy: Policy, observation_key: str | None = None):
-        """`observation_key`: what the policy reads; None: the rollout loop's "measured" (the sensors it
+        """`observation_key`: what the policy reads; None: the episode loop's "measured" (the sensors it
         was trained on), or "state" in an observation without it."""
         self.policy = policy
         self.key = observation_key

@@ -12,7 +12,7 @@ flies the same initial states through the same stack.
 `fly` builds (and for a policy trains) the controller once and flies it from each of the starts it is
 given (`mjlearn.experiments.seeds`: a round's training flight, or the run's evaluation flights), each
 with its own sensor stream, on the run's one airframe (`robot_seed`). Every controller reads what the
-robot's sensors give (the rollout loop's `controller_view`); only the oracle's MPC sees the truth.
+robot's sensors give (the episode loop's `controller_view`); only the oracle's MPC sees the truth.
 """
 
 from __future__ import annotations

@@ -20,7 +20,7 @@ The environment wraps the same dm_control task:
   ideal robots the entries are the simulator's truth; on the realistic variants (`*_real`) what the
   robot's sensors give (`mjlearn.gym.sensing`: noise, bias, IMU rate, attitude filter), the readings
   mjlearn's models are trained on, and each action first acts `control_latency` steps after it is
-  decided (the hover thrust acts until then), as in mjlearn's rollout loop;
+  decided (the hover thrust acts until then), as in mjlearn's episode loop;
 - `terminated`: the task ended the episode (tilt, left the flight box, physics diverged; the reason in
   `info["end_reason"]`); `truncated`: the time limit (`info["end_reason"] == "time_limit"`);
 - `reset(seed=s)` seeds the initial state exactly like `suite.load(robot, task, task_kwargs={"random": s})`

@@ -2,7 +2,7 @@
 
 The controller sees dynamics only through `TrajectoryDynamics.trajectories` (`mjlearn.mpc.dynamics.
 make_dynamics` wraps a learned model or names the oracle), so the same code flies on a learned model
-and on true physics. It never steps the simulator: the rollout loop calls `act` once per control step.
+and on true physics. It never steps the simulator: the episode loop calls `act` once per control step.
 
 On dynamics with history K (a model fitted with `history=K`), the controller keeps the last K
 (observation, action) rows of the episode, its own decisions included, and plans on
@@ -40,7 +40,7 @@ from mjlearn.suite.objectives import Objective
 class MPCController:
     """Receding-horizon control through a planner; records latency, predictions and fallbacks.
 
-    It plans from what the sensors give (the rollout loop hands a controller the true state only on an
+    It plans from what the sensors give (the episode loop hands a controller the true state only on an
     ideal robot); `privileged` (the oracle's dynamics) has the loop hand it the whole observation, from
     which the oracle takes the true MuJoCo state.
 
@@ -62,7 +62,7 @@ class MPCController:
     ):
         """`dynamics`: what the planner predicts through (`mjlearn.mpc.dynamics.make_dynamics`); `guide`:
         the observation -> a (T, 4) plan scored among the candidates at each decision;
-        `observation_key`: what it plans from (None: the rollout loop's "measured", what the sensors
+        `observation_key`: what it plans from (None: the episode loop's "measured", what the sensors
         give, or "state" in an observation without it).
 
         Raises ConfigError when it is not a TrajectoryDynamics, predicts other variables than the

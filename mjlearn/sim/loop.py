@@ -1,4 +1,4 @@
-"""The rollout loop: the only code that steps physics.
+"""The episode loop: the only code that steps physics.
 
 It runs episodes of a dm_control task and calls registered callbacks at episode start, before each
 control step (the controller chooses the action), after each control step (recorders see the

@@ -1,7 +1,7 @@
 """The fast path: open-loop exploration of many episodes at once through `mujoco.rollout`.
 
 Open-loop controllers (random, uniform) do not look at observations, so whole episodes can be
-stepped in C, one MjData per thread, instead of one control step at a time in the rollout loop. The
+stepped in C, one MjData per thread, instead of one control step at a time in the episode loop. The
 result is the loop's dataset for the same initial states and actions: the task still places the
 robot (`FlyerTask.place`), the states, the IMU readings (as dm_control's stepping leaves them: gyro
 and framequat at the new state, the accelerometer from the last physics step's forward pass) and the

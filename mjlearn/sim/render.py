@@ -178,7 +178,7 @@ def draw_path(scene: mujoco.MjvScene, points: np.ndarray, radius: float) -> None
 
 
 class VideoRecorder(BaseCallback):
-    """Rollout callback collecting frames at `config.fps` of simulation time; `frames` after the episode."""
+    """Episode-loop callback collecting frames at `config.fps` of simulation time; `frames` after the episode."""
 
     def __init__(self, config: VideoConfig = VideoConfig()):
         self.config = config

@@ -1,6 +1,6 @@
 """Observation sets and sensor models: what the robot's sensors report, beside the ground truth.
 
-An `ObservationModel` is the rollout loop's `Observer`. It picks variables from the task's
+An `ObservationModel` is the episode loop's `Observer`. It picks variables from the task's
 observation (the true 12-state and the raw IMU sensors), adds a constant offset drawn once per episode
 (bias) and Gaussian noise, and samples at its own measurement rate, holding the last measurement in
 between (zero-order hold), like the Ionocraft's 9-axis IMU at 100 Hz. With an onboard attitude filter
@@ -244,5 +244,5 @@ class ObservationModel:
         return errors
 
     def __call__(self, observation: Mapping[str, np.ndarray], time: float) -> np.ndarray:
-        """One measurement at `time` (the rollout loop's Observer protocol)."""
+        """One measurement at `time` (the episode loop's Observer protocol)."""
         return self.measure({k: np.asarray(v)[None] for k, v in observation.items()}, np.array([time]))[0]

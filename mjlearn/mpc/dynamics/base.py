@@ -125,7 +125,7 @@ class TrajectoryDynamics(ABC):
         """States after each of the T steps of every candidate's actions, from the state x0."""
 
     def observe(self, observation: Mapping[str, np.ndarray]) -> None:
-        """See the rollout loop's whole observation before a decision (the controller calls this).
+        """See the episode loop's whole observation before a decision (the controller calls this).
 
         Learned dynamics need nothing beyond x0; the oracle takes the true MuJoCo state, the episode's
         physics and the actions still on their way to the actuators from it.

@@ -1,7 +1,7 @@
 """Planning through control latency: the actions already on their way act before a candidate's first.
 
 On a robot whose decisions act `delay` control steps later, the next `delay` steps are already decided
-(the rollout loop's `pending_actions`). A model fitted with `action_delay = delay` predicts each step
+(the episode loop's `pending_actions`). A model fitted with `action_delay = delay` predicts each step
 from the action acting in it, so `DelayedDynamics` rolls it out through the pending actions first and
 then through each candidate's: the predicted states are those after each candidate action, as the
 oracle's are (mjlearn.mpc.dynamics.oracle). The controller's history rows and offset estimate see the
@@ -35,7 +35,7 @@ class DelayedDynamics(TrajectoryDynamics):
         pending = observation.get("pending_actions")
         if pending is None:
             raise ConfigError(
-                f"this model was fitted with action_delay {self.delay}: its MPC needs the rollout "
+                f"this model was fitted with action_delay {self.delay}: its MPC needs the episode "
                 f"loop's pending_actions ({self.delay}, nu) in the observation"
             )
         pending = np.array(pending, dtype=np.float64, ndmin=2)  # (delay, nu), a copy the caller cannot change
