@@ -1,4 +1,5 @@
-"""The one registry of controllers by name: what `collect`, `mjlearn rollout` and the stack's exploration use.
+"""The one registry of controllers by name: what `collect`, `mjlearn rollout`, the stack's exploration
+and (`FLIGHT_BUILDERS`) a run's flights use.
 
 `lqr` is the LQR on MuJoCo's linearisation at hover, a baseline to fly, not to explore with. In a
 flight every controller reads what the robot's sensors give (`mjlearn.sim.loop.controller_view`): the
@@ -11,6 +12,12 @@ hover point), `sigma` the exploration noise in newtons (None: the robot's `explo
 also draw whole episodes at once, which the batched collection path uses. Controllers read from a
 file (`FILE_CONTROLLERS`: a trained policy.pt, or a stable-baselines3 .zip for `sb3`) take its path
 as `path`.
+
+The controllers a run flies (`mjlearn run/study/compare --controller`, `FLIGHT_BUILDERS`) are built
+from the run's config and fitted model: an MPC on the model, a policy trained on it, the LQR designed
+on it. Building them needs the layers above this one (mpc, policies, experiments), so
+`mjlearn.experiments.flight` registers each with `register_flight_controller`, and
+`flight_builder(name)` is the one lookup (`experiments.flight.make_flight_controller` calls it).
 """
 
 from __future__ import annotations
@@ -52,6 +59,11 @@ FILE_CONTROLLERS: dict[str, FileControllerFactory] = {
     "sb3": lambda path, robot: _sb3_controller(path, robot),  # a stable-baselines3 .zip (controllers.sb3)
 }
 
+# (config, robot, model, device, data, log) -> Controller: a RunConfig, the true Robot, the fitted model
+# (None: the oracle), the torch device, the run's dataset and a progress log (mjlearn.experiments.flight)
+FlightBuilder = Callable[..., Controller]
+FLIGHT_BUILDERS: dict[str, FlightBuilder] = {}  # filled by mjlearn.experiments.flight
+
 
 def _sb3_controller(path: str | os.PathLike[str], robot: Robot) -> Controller:
     """The sb3 controller, imported only when flown (it needs the gym extra, not stable-baselines3)."""
@@ -67,6 +79,18 @@ def _sb3_controller(path: str | os.PathLike[str], robot: Robot) -> Controller:
 def register_controller(name: str, factory: ControllerFactory) -> None:
     """Add a controller factory(robot, target, sigma, seed) -> Controller under `name`."""
     CONTROLLERS[name] = factory
+
+
+def register_flight_controller(name: str, builder: FlightBuilder) -> None:
+    """Add the builder of flight controller `name` (what `--controller name` flies in a run)."""
+    FLIGHT_BUILDERS[name] = builder
+
+
+def flight_builder(name: str) -> FlightBuilder:
+    """The builder of flight controller `name`. Raises UnknownNameError for an unregistered one."""
+    if name not in FLIGHT_BUILDERS:
+        raise UnknownNameError("flight controller", name, list(FLIGHT_BUILDERS))
+    return FLIGHT_BUILDERS[name]
 
 
 def make_controller(

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -29,7 +29,7 @@ from mjlearn.controllers.lqr import HoverModel, LQRConfig, LQRController
 from mjlearn.controllers.pid import PIDController
 from mjlearn.controllers.policy import Policy, PolicyController
 from mjlearn.controllers.position_pid import PositionPIDController
-from mjlearn.controllers.registry import make_controller
+from mjlearn.controllers.registry import flight_builder, make_controller, register_flight_controller
 from mjlearn.controllers.timing import TimedController
 from mjlearn.data import Dataset, DatasetMeta
 from mjlearn.evaluation import flight_metrics
@@ -131,9 +131,6 @@ def _pid_builder(config, robot, model, device, data, log) -> Controller:
     return kind(robot, target=robot.hover_position, observation_key="estimate")
 
 
-FlightBuilder = Callable[..., Controller]  # (config, robot, model, device, data, log) -> Controller
-
-
 def _mpc_builder(config, robot, model, device, data, log) -> Controller:
     return make_mpc(config, robot, model, device)
 
@@ -147,15 +144,14 @@ def _sb3_builder(config, robot, model, device, data, log) -> Controller:
     return make_controller("sb3", robot, path=str(config.sb3_policy).replace("{seed}", str(config.seed)))
 
 
-FLIGHT_BUILDERS: dict[str, FlightBuilder] = {
-    "mpc": _mpc_builder,
-    "distill": _policy_builder,
-    "bptt": _policy_builder,
-    "lqr": _lqr_builder,
-    "pid": _pid_builder,
-    "position-pid": _pid_builder,
-    "sb3": _sb3_builder,
-}
+# every RunConfig controller (config.FLIGHT_CONTROLLERS), in the one registry (controllers.registry)
+register_flight_controller("mpc", _mpc_builder)
+register_flight_controller("distill", _policy_builder)
+register_flight_controller("bptt", _policy_builder)
+register_flight_controller("lqr", _lqr_builder)
+register_flight_controller("pid", _pid_builder)
+register_flight_controller("position-pid", _pid_builder)
+register_flight_controller("sb3", _sb3_builder)
 
 
 def make_flight_controller(
@@ -163,7 +159,7 @@ def make_flight_controller(
 ) -> Controller:
     """The controller the stack flies for `config.controller`, on `model` (None: the oracle), reading
     the sensors' "measured" observation; policies are trained here, on the model, from `data`'s states."""
-    return FLIGHT_BUILDERS[config.controller](config, robot, model, device, data, log)
+    return flight_builder(config.controller)(config, robot, model, device, data, log)
 
 
 def flight_env(config: RunConfig, robot: Robot):
