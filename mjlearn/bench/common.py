@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from mjlearn.data import Dataset, DatasetMeta
 from mjlearn.robots import Robot
+
+if TYPE_CHECKING:
+    from mjlearn.experiments.config import RunConfig
 
 
 def near_hover(robot: Robot, episodes: int, steps: int, seed: int = 0) -> Dataset:
@@ -17,3 +22,21 @@ def near_hover(robot: Robot, episodes: int, steps: int, seed: int = 0) -> Datase
     )
     meta = DatasetMeta.made_on(robot.identity, robot.control_dt)
     return Dataset(states, states.copy(), actions, np.full(episodes, steps), meta)
+
+
+def stack_exploration(robot_name: str, config: RunConfig, quick: bool) -> Dataset:
+    """A little of the stack's own exploration data on `robot_name` (the resolved run `config`'s
+    controller, episode length and observations): what the benchmarks fit a model of the stack to."""
+    from mjlearn.experiments.collect import CollectConfig, collect
+
+    data, _ = collect(
+        CollectConfig(
+            robot=robot_name,
+            controller=config.explore_controller,
+            episodes=2 if quick else 4,
+            steps=config.explore_steps,
+            obs=config.obs,
+            seed=0,
+        )
+    )
+    return data

@@ -18,8 +18,9 @@ import numpy as np
 import torch
 
 from mjlearn import suite
+from mjlearn.bench.common import stack_exploration
 from mjlearn.bench.mpc import matmul_gflops, one_torch_thread
-from mjlearn.experiments.collect import CollectConfig, collect, task_options
+from mjlearn.experiments.collect import task_options
 from mjlearn.experiments.config import RunConfig
 from mjlearn.experiments.flight import make_flight_controller
 from mjlearn.models import make_model
@@ -37,16 +38,7 @@ FLIGHT_SECONDS = {"ionocraft": 0.3, "crazyflie": 2.0}  # quick: a sixth of these
 def _stack(robot_name: str, quick: bool):
     """The run config and an MLP of the stack's architecture fitted a little to its exploration data."""
     config = RunConfig(robot=robot_name, video=False).resolve()
-    data, _ = collect(
-        CollectConfig(
-            robot=robot_name,
-            controller=config.explore_controller,
-            episodes=2 if quick else 4,
-            steps=config.explore_steps,
-            obs=config.obs,
-            seed=0,
-        )
-    )
+    data = stack_exploration(robot_name, config, quick)
     options = {**dict(config.model_options), "epochs": 5 if quick else 20}
     model = make_model(config.model, robot_name, data.variables, **options)
     model.fit(data)

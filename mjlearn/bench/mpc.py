@@ -14,7 +14,7 @@ import time
 import numpy as np
 import torch
 
-from mjlearn.bench.common import near_hover
+from mjlearn.bench.common import near_hover, stack_exploration
 from mjlearn.bench.timing import measure
 from mjlearn.models.fused import FusedRollout
 from mjlearn.mpc.controller import MPCController
@@ -222,23 +222,13 @@ def _stack_robots() -> list[str]:
 def _stack_controller(robot_name: str, model_name: str, quick: bool):
     """The flight's MPC controller at the stack's defaults for this robot, on a model fitted to a
     little of the stack's own exploration data (the oracle needs none); and the observations to feed it."""
-    from mjlearn.experiments.collect import CollectConfig, collect
     from mjlearn.experiments.config import RunConfig
     from mjlearn.experiments.flight import make_flight_controller
     from mjlearn.models import make_model
 
     config = RunConfig(robot=robot_name, model=model_name, video=False).resolve()
     robot = config.robot_spec()
-    data, _ = collect(
-        CollectConfig(
-            robot=robot_name,
-            controller=config.explore_controller,
-            episodes=2 if quick else 4,
-            steps=config.explore_steps,
-            obs=config.obs,
-            seed=0,
-        )
-    )
+    data = stack_exploration(robot_name, config, quick)
     model = None
     if not is_oracle(model_name):
         options = {**dict(config.model_options), "epochs": 20}  # the architecture of the stack's model
