@@ -26,12 +26,19 @@ from mjlearn.experiments.flight import flight_env, flight_episode, flight_result
 from mjlearn.experiments.run import prepare_run
 from mjlearn.robots import load_robot
 
-CONTROLLERS = (("pid", "oracle"), ("lqr", "oracle"), ("mpc", "lstsq"))  # (controller, model)
+CONTROLLERS = (
+    ("pid", "oracle"),
+    ("lqr", "oracle"),
+    ("mpc", "lstsq"),
+    ("distill", "lstsq"),
+)  # (controller, model)
 
 
 def fly_on(config: RunConfig, robot_path: str, controller, seeds) -> dict:
-    """One flight of `controller` (built for the nominal robot) on the robot at `robot_path`."""
-    flown = dataclasses.replace(config, robot=robot_path).resolve()
+    """One flight of `controller` (built for the nominal robot) on the robot at `robot_path`, with the
+    nominal run's resolved settings (not re-derived for the twin: its latency would give a model a
+    history the controller was not built with)."""
+    flown = dataclasses.replace(config, robot=robot_path)
     robot = flown.robot_spec()
     env = flight_env(flown, robot)
     flying = flight_episode(flown, robot, env, controller, seeds, False)
@@ -94,7 +101,9 @@ def main() -> None:
     parser.add_argument("--seeds", default="1000-1009", help="first-last seeds (default 1000-1009)")
     parser.add_argument("--seconds", type=float, default=None, help="flight length (default: the robot's)")
     parser.add_argument("--out", type=Path, required=True, help="results .json (run folders beside it)")
-    parser.add_argument("--controllers", default="pid,lqr,mpc", help="which of pid, lqr, mpc (default all)")
+    parser.add_argument(
+        "--controllers", default="pid,lqr,mpc,distill", help="which of pid, lqr, mpc, distill (default all)"
+    )
     args = parser.parse_args()
     first, _, last = args.seeds.partition("-")
     seeds = list(range(int(first), int(last or first) + 1))
