@@ -34,13 +34,13 @@ from mjlearn.core.budgets import (
     data_need,
 )
 from mjlearn.core.fileio import dumps
-from mjlearn.data import Dataset, DatasetMeta
+from mjlearn.data import Dataset
 from mjlearn.errors import ConfigError, UnknownNameError
 from mjlearn.robots import Robot, load_robot
 from mjlearn.robots.variation import PhysicsDraw, draw_physics
 from mjlearn.sim.loop import run_episode
 from mjlearn.sim.open_loop_episodes import OpenLoopRunner
-from mjlearn.sim.recorder import Recorder
+from mjlearn.sim.recorder import Recorder, simulated_meta
 from mjlearn.sim.sensors import ObservationModel
 
 
@@ -178,13 +178,11 @@ def collect(config: CollectConfig, progress: bool = False) -> tuple[Dataset, Col
     observer = ObservationModel.for_robot(robot, config.obs, config.noise, config.rate_hz)
     sigma = getattr(make_controller(config.controller, robot, sigma=config.sigma), "sigma", 0.0)
     recorder = Recorder(  # with a reserve: memory running out still leaves room to write what was flown
-        DatasetMeta.made_on(
-            robot.identity,
-            robot.control_dt,
-            robot.physics_dt,
+        simulated_meta(
+            robot,
             observer,
-            task=config.task,
-            controller=config.controller,
+            config.task,
+            config.controller,
             controller_config={"sigma": sigma},
             seed=config.seed,
             collect_config=json.loads(dumps(dataclasses.asdict(config))),  # plain JSON types

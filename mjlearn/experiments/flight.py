@@ -42,7 +42,7 @@ from mjlearn.mpc.realtime import calibrate
 from mjlearn.robots import Robot
 from mjlearn.sim.linearize import hover_linearization
 from mjlearn.sim.loop import Controller, Episode, EpisodeRecord
-from mjlearn.sim.recorder import Recorder
+from mjlearn.sim.recorder import Recorder, simulated_meta
 from mjlearn.sim.sensors import ObservationModel
 from mjlearn.suite.objectives import make_objective
 
@@ -285,13 +285,11 @@ def flight_result(
 
 def _flight_meta(config: RunConfig, robot: Robot, observer: ObservationModel) -> DatasetMeta:
     """A flight's metadata: the robot and sensors it flew with, and the controller that flew it."""
-    return DatasetMeta.made_on(
-        robot.identity,
-        robot.control_dt,
-        robot.physics_dt,
+    return simulated_meta(
+        robot,
         observer,
-        task=config.task,
-        controller=config.controller,
+        config.task,
+        config.controller,
         controller_config={
             "planner": config.planner,
             "model": config.model,

@@ -9,12 +9,30 @@ import numpy as np
 import mjlearn
 from mjlearn.core.budgets import AddressReserve
 from mjlearn.data import Dataset, DatasetMeta
-from mjlearn.data.meta import thrust_names
+from mjlearn.data.meta import Observing, thrust_names
+from mjlearn.robots import Robot
 from mjlearn.robots.variation import PhysicsDraw
 from mjlearn.sim.loop import BaseCallback, EpisodeRecord, Transition
 
 RESERVE_FACTOR = 2  # a dataset's arrays and the checks and copies of building and writing it
 RESERVE_SLACK = 16 << 20  # bytes: the metadata, a write's buffers
+
+
+def simulated_meta(
+    robot: Robot, observer: Observing, task: str | None, controller: str, **fields
+) -> DatasetMeta:
+    """The metadata of episodes simulated on `robot` under `controller` in `task`, seen through
+    `observer`: `DatasetMeta.made_on` with the robot's identity and its own control and physics periods
+    (what `collect` and a run's flights record); `fields`: the rest."""
+    return DatasetMeta.made_on(
+        robot.identity,
+        robot.control_dt,
+        robot.physics_dt,
+        observer,
+        task=task,
+        controller=controller,
+        **fields,
+    )
 
 
 class Recorder(BaseCallback):
