@@ -48,20 +48,10 @@ def stack_networks(networks: Sequence[FoldedNetwork]) -> FoldedNetwork:
 
     Raises ConfigError for an ensemble among them or networks of different shapes."""
     head = networks[0]
-    for net in networks:
-        same = (
-            net.members == 1
-            and (net.history, net.width) == (head.history, head.width)
-            and net.first.shape == head.first.shape
-            and net.moving.shape == head.moving.shape
-            and [w.shape for w in net.hidden] == [w.shape for w in head.hidden]
-            and net.last.shape == head.last.shape
-            and torch.equal(net.angles, head.angles)
+    if head.members != 1 or any(_architecture(net) != _architecture(head) for net in networks):
+        raise ConfigError(
+            "lockstep stacks single networks of one architecture (same inputs, layers, history)"
         )
-        if not same:
-            raise ConfigError(
-                "lockstep stacks single networks of one architecture (same inputs, layers, history)"
-            )
     return dataclasses.replace(
         head,
         first=torch.stack([net.first for net in networks]),
@@ -171,12 +161,17 @@ def _stackable(flights: list[_FusedFlight | None], windows: Sequence[torch.Tenso
             and (flight.pending is None or flight.pending.shape == head.pending.shape)
             and (window is None) == (windows[0] is None)
             and flight.device == head.device
-            and flight.network.first.shape == head.network.first.shape
-            and flight.network.history == head.network.history
+            and _architecture(flight.network) == _architecture(head.network)
         )
         if not alike:
             return False
     return True
+
+
+def _architecture(net: FoldedNetwork) -> tuple:
+    """What networks must share to be stacked (`stack_networks`)."""
+    shapes = tuple(w.shape for w in (net.first, net.moving, *net.hidden, net.last))
+    return (net.members, net.history, net.width, shapes, tuple(net.angles.tolist()))
 
 
 @dataclass
