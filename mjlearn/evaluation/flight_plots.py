@@ -46,7 +46,6 @@ def plot_flight(
     plt = pyplot()
     t = np.arange(states.shape[0]) * robot.control_dt
     length, length_unit = _length_unit(robot)
-    force, force_unit = _force_unit(robot)
     rows = 2 if reference is None else 3
     fig, grid = plt.subplots(rows, 2, figsize=(11, 3.25 * rows))
     axes = grid[:2]
@@ -67,8 +66,22 @@ def plot_flight(
     for i, name in enumerate(("vx", "vy", "vz")):
         axes[1, 0].plot(t, states[:, 3 + i] * length, color=colours[i], label=name)
     axes[1, 0].set_ylabel(f"body velocity ({length_unit}/s)")
+    _thrust_panel(axes[1, 1], t, robot, actions, colours)
+    if reference is not None:
+        _reference_panels(grid[2], t, states, goal, colours)
+    _legends_above(grid.flat)
+    for ax in (*axes[1], *([grid[2, 1]] if reference is not None else [])):
+        ax.set_xlabel("time (s)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def _thrust_panel(thrust, t: np.ndarray, robot: Robot, actions: np.ndarray, colours) -> None:
+    """Each actuator's thrust over time against the hover thrust (and the limit when the thrusts come
+    near it, `thrust_frame`); a long flight as moving means over its raw spread in grey."""
+    force, force_unit = _force_unit(robot)
     window = max(1, actions.shape[0] // 100)  # long flights: the raw spread in grey, moving means on top
-    thrust = axes[1, 1]
     if window > 1:
         low, high = actions.min(axis=1) * force, actions.max(axis=1) * force
         thrust.fill_between(t[:-1], low, high, step="post", color="0.8", lw=0, label="raw range")
@@ -86,9 +99,11 @@ def plot_flight(
         thrust.axhline(robot.ctrl_high.max() * force, color="k", ls=":", lw=0.8, label="limit")
     thrust.set_ylim(low * force, high * force)
     thrust.set_ylabel(f"thrust ({force_unit})" + (f", {window}-step means" if window > 1 else ""))
-    if reference is not None:
-        _reference_panels(grid[2], t, states, goal, colours)
-    for ax in grid.flat:  # legends above the panels, never over the traces
+
+
+def _legends_above(axes) -> None:
+    """A grid and a one-row legend above each panel, never over the traces."""
+    for ax in axes:
         ax.grid(alpha=0.3)
         entries = len(ax.get_legend_handles_labels()[0])
         ax.legend(
@@ -101,11 +116,6 @@ def plot_flight(
             handletextpad=0.4,
             columnspacing=1.0,
         )
-    for ax in (*axes[1], *([grid[2, 1]] if reference is not None else [])):
-        ax.set_xlabel("time (s)")
-    fig.suptitle(title)
-    fig.tight_layout()
-    save_figure(fig, path)
 
 
 def _reference_panels(row, t: np.ndarray, states: np.ndarray, reference: np.ndarray, colours) -> None:
