@@ -2,12 +2,13 @@
 
     python scripts/sample_efficiency.py --out docs/figures/sample-efficiency.png \\
         --point "SAC:1500:runs/eval/sac1500/results.json:runs/baselines" ... \\
-        --cited "MPC (MLP, MPPI):1500:20:20:0.0129:7.3"
+        --cited "MPC (MLP, MPPI):1500:20:20:0.0129:7.3:10"
 
 Each --point is METHOD:TRANSITIONS:RESULTS (a `mjlearn study` of the checkpoints flown with
 `--controller sb3`) and optionally :DIR (where scripts/baselines.py wrote `{method}_seed{seed}.json`,
-for the training wall time); each --cited is METHOD:TRANSITIONS:SUCCESSES:N:RMS_M:DECISION_MS of a
-result published elsewhere (drawn hollow). Prints the markdown table (Wilson 95 % intervals) and the
+for the training wall time); each --cited is METHOD:TRANSITIONS:SUCCESSES:N:RMS_M:DECISION_MS:ALOFT_S
+of a result published elsewhere (drawn hollow). The PNG draws the success rate and the median time
+aloft (a learner's progress before it succeeds); the table gives the RMS of the successes. Prints the markdown table (Wilson 95 % intervals) and the
 transitions at which each method first succeeds on >= 80 % of seeds.
 """
 
@@ -49,14 +50,14 @@ def study_point(method: str, transitions: str, results: str, train_dir: str | No
     return point
 
 
-def cited_point(method, transitions, successes, n, rms_m, decision_ms) -> dict:
+def cited_point(method, transitions, successes, n, rms_m, decision_ms, aloft_s) -> dict:
     return {
         "method": method,
         "transitions": int(transitions),
         "success": int(successes),
         "n": int(n),
         "rms_cm": 100 * float(rms_m),
-        "aloft_s": None,
+        "aloft_s": float(aloft_s),
         "decision_ms": float(decision_ms),
         "cited": True,
     }
@@ -108,14 +109,15 @@ def plot(points: list[dict], out: Path) -> None:
         errors = [[r - b[0] for r, b in zip(rates, bounds)], [b[1] - r for r, b in zip(rates, bounds)]]
         face = "none" if mine[0]["cited"] else colour
         top.errorbar(x, rates, yerr=errors, fmt="o-", color=colour, mfc=face, capsize=3, label=method)
-        rms = [(p["transitions"], p["rms_cm"]) for p in mine if p["rms_cm"] is not None]
-        if rms:
-            bottom.plot(*zip(*rms), "o-", color=colour, mfc=face, label=method)
+        aloft = [(p["transitions"], p["aloft_s"]) for p in mine if p["aloft_s"] is not None]
+        if aloft:
+            bottom.plot(*zip(*aloft), "o-", color=colour, mfc=face, label=method)
     top.set_ylabel("seeds succeeded (Wilson 95 %)")
     top.set_ylim(-0.05, 1.05)
     top.axhline(FIRST, color="grey", linestyle=":", linewidth=1)
     top.legend(fontsize=8)
-    bottom.set_ylabel("position RMS cm (successes)")
+    bottom.set_ylabel("median s aloft (first flight)")
+    bottom.set_yscale("log")
     bottom.set_xlabel("real-environment transitions")
     bottom.set_xscale("log")
     figure.suptitle("Crazyflie hover, report seeds")
@@ -126,7 +128,9 @@ def plot(points: list[dict], out: Path) -> None:
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--point", action="append", default=[], help="METHOD:TRANSITIONS:RESULTS[:DIR]")
-    parser.add_argument("--cited", action="append", default=[], help="METHOD:TRANSITIONS:SUCC:N:RMS_M:MS")
+    parser.add_argument(
+        "--cited", action="append", default=[], help="METHOD:TRANSITIONS:SUCC:N:RMS_M:MS:ALOFT_S"
+    )
     parser.add_argument("--out", type=Path, required=True, help="the PNG")
     args = parser.parse_args(argv)
     try:
