@@ -38,14 +38,12 @@ def study_point(method: str, transitions: str, results: str, train_dir: str | No
         "decision_ms": row["decision_ms_median"]["median"],
         "cited": False,
     }
-    if train_dir:
+    if train_dir:  # each seed's checkpoint nearest these transitions (MBPO's land where flights end)
         walls = []
         for record in Path(train_dir).glob(f"{method.lower()}_seed*.json"):
-            walls += [
-                c["wall_s"]
-                for c in json.loads(record.read_text())["checkpoints"]
-                if c["budget"] == int(transitions)
-            ]
+            checkpoints = json.loads(record.read_text())["checkpoints"]
+            nearest = min(checkpoints, key=lambda c: abs(c["transitions"] - int(transitions)))
+            walls.append(nearest["wall_s"])
         point["train_min"] = sum(walls) / len(walls) / 60 if walls else None
     return point
 
