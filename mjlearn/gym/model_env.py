@@ -20,6 +20,9 @@ earlier (the hover thrust until then), as it was fitted. On a realistic robot th
 sensors' reading it was trained on, so that is what the agent observes. Models with a history window
 (`history > 0`) or trained on PWM commands are refused.
 
+`start_from(state)` (after a reset) restarts the episode from a given 12-state at time 0, as MBPO
+branches its model rollouts from real states (`mjlearn.policies.sb3_baselines.branch`).
+
 `ModelVectorEnv(model, num_envs, task)` is the batched variant (`gymnasium.vector.VectorEnv`): all
 rows step in one `predict` call; row i behaves as a `ModelEnv` reset with seed + i.
 """
