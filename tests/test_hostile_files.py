@@ -103,7 +103,9 @@ def _meta(source: Path, **changes) -> dict:
         (lambda d: {"header": {"states": (10**11, 12)}}, "claims shape (100000000000, 12)"),
         (lambda d: {"arrays": {"states": np.full((33, 12), "a")}}, "array 'states' holds <U1"),
         (lambda d: {"arrays": {"lengths": np.array([10.0, 10.0, 10.0])}}, "array 'lengths' holds float64"),
-        (lambda d: {"arrays": {"actions": np.zeros((30, 5))}}, "array shapes do not fit together"),
+        (lambda d: {"arrays": {"actions": np.zeros((31, 4))}}, "array shapes do not fit together"),
+        # a fifth column on a four-rotor dataset: any width is a shape, but not the one its metadata names
+        (lambda d: {"arrays": {"actions": np.zeros((30, 5))}}, "one column per named action"),
         (lambda d: {"arrays": _meta(d, robot=5)}, "metadata 'robot' has the wrong type"),
         (lambda d: {"arrays": _meta(d, control_dt="fast")}, "metadata 'control_dt' has the wrong type"),
         (
