@@ -106,5 +106,7 @@ def test_no_import_circles():
 
 def test_only_entry_points_at_the_package_top():
     """Every module lives in the package of its layer; the top holds only the entry points and errors."""
-    loose = sorted(p.name for p in PACKAGE.glob("*.py") if p.name not in {"__init__.py", "__main__.py", "errors.py"})
+    loose = sorted(
+        p.name for p in PACKAGE.glob("*.py") if p.name not in {"__init__.py", "__main__.py", "errors.py"}
+    )
     assert not loose, f"move these into the package of their layer: {loose}"
