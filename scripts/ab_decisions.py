@@ -77,10 +77,12 @@ def decision(package: str, case: str):
         planner_name, robot, samples=int(n), horizon=int(horizon), elites=min(50, int(n))
     )
     objective = mpc.make_objective("hover", robot, mpc.STATE_NAMES)
-    controller = mpc.MPCController(
-        robot, mpc.LearnedDynamics(mpc._fitted(model_name, robot)), planner, objective
-    )
-    observation = {"state": mpc.hover_state(robot)}
+    # names as either side's package spells them (ModelDynamics before it was renamed LearnedDynamics)
+    dynamics = getattr(mpc, "LearnedDynamics", None) or mpc.ModelDynamics
+    controller = mpc.MPCController(robot, dynamics(mpc._fitted(model_name, robot)), planner, objective)
+    hover = np.zeros(12)  # level and at rest at the hover height, as every commit's robot defines it
+    hover[2] = robot.param("hover_height")
+    observation = {"state": hover}
     return lambda: controller.act(observation)
 
 

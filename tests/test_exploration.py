@@ -37,7 +37,8 @@ def test_every_controller_acts_in_range_and_is_seeded(name):
         assert actions.shape == (50, 4)
         assert np.all(actions >= robot.ctrl_low) and np.all(actions <= robot.ctrl_high)
     assert np.array_equal(runs[0], runs[1])
-    assert name in ("pid", "lqr") or not np.array_equal(runs[0], runs[2])  # feedback laws draw nothing
+    feedback_laws = ("pid", "position-pid", "lqr")  # they draw nothing: every seed acts alike
+    assert name in feedback_laws or not np.array_equal(runs[0], runs[2])
 
 
 @pytest.mark.parametrize("name", ["random", "uniform"])
