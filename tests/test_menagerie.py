@@ -19,6 +19,7 @@ from mjlearn.cli import main
 from mjlearn.controllers.pid import PIDController
 from mjlearn.errors import RobotSpecError
 from mjlearn.robots import load_robot
+from mjlearn.robots.settings import robot_settings
 from mjlearn.sim.loop import run_episode
 from mjlearn.sim.render import render_frame
 
@@ -131,7 +132,8 @@ def test_mjlearn_run_flies_the_x2_on_least_squares(tmp_path, capsys):
     code = main(["run", "--robot", str(X2), "--model", "lstsq", "--seconds", "3", "--out", str(out)])
     summary = capsys.readouterr().out
     assert code == 0, summary
-    assert summary.startswith("SUCCESS: x2 hover with random MPC on lstsq")
+    planner = robot_settings(load_robot(X2))["mpc_planner"]  # derived: no file name picks it
+    assert summary.startswith(f"SUCCESS: x2 hover with {planner} MPC on lstsq")
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["seconds_aloft"] == pytest.approx(3.0)
     assert json.loads((out / "config.json").read_text())["robot"] == str(X2)
