@@ -169,7 +169,7 @@ class Dataset:
         return state_start, action_start
 
     def episode(self, index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(states (T+1, 12), observations (T+1, d), actions (T, 4)) of one episode."""
+        """(states (T+1, 12), observations (T+1, d), actions (T, nu)) of one episode."""
         s0, a0 = (o[index] for o in self._offsets())
         t = int(self.lengths[index])
         return self.states[s0 : s0 + t + 1], self.observations[s0 : s0 + t + 1], self.actions[a0 : a0 + t]

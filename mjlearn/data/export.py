@@ -3,7 +3,7 @@
 `mbrl` (mbrl-lib 0.2.x, gymnasium's terminated/truncated): the file `ReplayBuffer.save` writes and
 `ReplayBuffer.load(DIR)` reads as DIR/replay_buffer.npz, an .npz of
 - `obs`      (N, d) float32: the observation before each transition (the dataset's `observations`)
-- `action`   (N, 4) float32: the actuator commands applied
+- `action`   (N, nu) float32: the actuator commands applied
 - `next_obs` (N, d) float32: the observation after it
 - `reward`   (N,)   float32: the task's reward after the step (`FlyerTask.get_reward` on the true state)
 - `terminated` (N,) bool:    True on the last transition of an episode the task ended (tilt, left the

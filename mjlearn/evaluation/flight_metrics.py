@@ -25,7 +25,7 @@ def flight_metrics(
     reference: np.ndarray | None = None,
     push_s: float | None = None,
 ) -> dict:
-    """Metrics of one flight: `states` (T+1, 12) ground truth, `actions` (T, 4) as applied, `record`
+    """Metrics of one flight: `states` (T+1, 12) ground truth, `actions` (T, nu) as applied, `record`
     from the episode loop. `saturated_actions` counts the steps with an actuator at a bound of its
     range (flight controllers keep their actions inside it, so `clipped_actions` never sees their
     saturation); "at" within SATURATION_TOLERANCE of the range, as a planner's float32 thrusts sit

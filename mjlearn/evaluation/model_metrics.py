@@ -102,7 +102,7 @@ def _predict(model: DynamicsModel, x: np.ndarray, inputs: np.ndarray, context: n
 def open_loop_batch(
     model: DynamicsModel, x0, actions, member=None, context=None, channels=None
 ) -> np.ndarray:
-    """Open-loop prediction: (N, d) starts and (N, T, 4) actions -> (N, T + 1, d) states, float64.
+    """Open-loop prediction: (N, d) starts and (N, T, nu) actions -> (N, T + 1, d) states, float64.
 
     `context`: the (N, K, d + 4) history windows of the starts, for a model with history (None: the
     starts have no past); the window then shifts through the predictions. `channels` (N, T, k): the
@@ -123,7 +123,7 @@ def open_loop_batch(
 def open_loop(
     model: DynamicsModel, x0: np.ndarray, actions: np.ndarray, context=None, channels=None
 ) -> np.ndarray:
-    """One trajectory: (d,) start and (T, 4) actions -> (T + 1, d) predicted states, start included;
+    """One trajectory: (d,) start and (T, nu) actions -> (T + 1, d) predicted states, start included;
     `context` the start's (K, d + 4) history window, for a model with history; `channels` (T, k)."""
     context = None if context is None else np.asarray(context)[None]
     channels = None if channels is None else np.asarray(channels)[None]

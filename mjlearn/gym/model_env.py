@@ -88,7 +88,7 @@ def env_model(model: DynamicsModel | str | os.PathLike[str], device: str = "cpu"
 
 
 def predict(model: DynamicsModel, states: np.ndarray, thrusts: np.ndarray, members: list) -> np.ndarray:
-    """(N, 12) next states of (N, 12) states and (N, 4) thrusts in one `predict` call, float64; `members`:
+    """(N, 12) next states of (N, 12) states and (N, nu) thrusts in one `predict` call, float64; `members`:
     each row's ensemble member (all None for a deterministic model)."""
     member = None if members[0] is None else torch.as_tensor(members, device=model.device)
     x = torch.as_tensor(np.array(states, np.float64), device=model.device)  # copies: inputs may be read-only
@@ -171,7 +171,7 @@ class ModelEnv(gymnasium.Env):
         return self.advance(predict(self.model, self._state[None], thrust[None], [self.member])[0], thrust)
 
     def acting_thrust(self, action) -> np.ndarray:
-        """The (4,) thrusts acting in this step for the decided `action`: mapped from [-1, 1] when
+        """The (nu,) thrusts acting in this step for the decided `action`: mapped from [-1, 1] when
         normalised, through the action delay the model was fitted with, clipped to the actuator range."""
         applied = acting_action(action, self._ended, self._scale, self._pipeline, self._steps, self.robot.nu)
         clipped = self.robot.clip(applied)

@@ -62,7 +62,7 @@ class DenseReward:
             )
 
     def cost(self, state: np.ndarray, thrust: np.ndarray) -> float:
-        """The objective's cost of one step: 12-state `state` (after it) and the (4,) thrusts `thrust`."""
+        """The objective's cost of one step: 12-state `state` (after it) and the (nu,) thrusts `thrust`."""
         tensor = self._torch.tensor  # a copy: the robot's hover thrust is a read-only array
         states = tensor(np.asarray(state, dtype=np.float64)).view(1, 1, -1)
         actions = tensor(np.asarray(thrust, dtype=np.float64)).view(1, 1, -1)

@@ -235,7 +235,7 @@ class DynamicsModel(ABC):
         context: torch.Tensor | None = None,
         channels: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """(N, d) states and (N, 4) actions -> (N, d) next states, in x's dtype.
+        """(N, d) states and (N, nu) actions -> (N, d) next states, in x's dtype.
 
         `context`: the (N, K, d + 4) history window of each row (mjlearn.data.history), for a model with
         history K > 0; None is a step with no past (an episode's first), padded by repeating (x, u).

@@ -279,7 +279,7 @@ class FusedRollout:
         destinations: torch.Tensor | None = None,
         shared: bool = False,
     ) -> torch.Tensor:
-        """(R, T, 4) actions from x0 (d,) -> (R, T, d) float32 offsets x_t - x0 after each step.
+        """(R, T, nu) actions from x0 (d,) -> (R, T, d) float32 offsets x_t - x0 after each step.
 
         `window`: the (K, d + 4) float64 rows before x0 (mjlearn.data.history), shared by every row, or
         (R, K, d + 4) one per row, or None to pad each row with [x0, its first action]. `blocks`:

@@ -218,7 +218,7 @@ class DirectNeuralModel(NeuralModel):
         offset: torch.Tensor | None = None,
         every_member: bool = False,
     ) -> torch.Tensor:
-        """(R, T, d) float32 offsets x_t - x0 after each of the T steps of R rows of (R, T, 4) actions
+        """(R, T, d) float32 offsets x_t - x0 after each of the T steps of R rows of (R, T, nu) actions
         from the state x0 (d,): the states `predict` iterated from x0 would give, to float32 rounding.
 
         `member` (R,): the member each row keeps for the whole horizon (TS-inf; each member must get

@@ -16,7 +16,7 @@ On a tracking task the observation holds the reference's next points (`reference
 objective follows them (`Objective.follow`) at each decision, so the planner costs each predicted
 step against where the reference will be then.
 
-A `guide` (observation -> (T, 4) thrusts, such as `LQRController.plan`) proposes one candidate per
+A `guide` (observation -> (T, nu) thrusts, such as `LQRController.plan`) proposes one candidate per
 decision; the planner scores it among its own samples.
 """
 
@@ -61,7 +61,7 @@ class MPCController:
         guide: Callable[[np.ndarray], np.ndarray] | None = None,
     ):
         """`dynamics`: what the planner predicts through (`mjlearn.mpc.dynamics.make_dynamics`); `guide`:
-        the observation -> a (T, 4) plan scored among the candidates at each decision;
+        the observation -> a (T, nu) plan scored among the candidates at each decision;
         `observation_key`: what it plans from (None: the episode loop's "measured", what the sensors
         give, or "state" in an observation without it).
 

@@ -110,7 +110,7 @@ class LockstepDynamics:
         x0: Sequence[torch.Tensor],
         actions: torch.Tensor,
     ) -> list[Prediction]:
-        """Flight k's prediction of its (N, T, 4) candidates `actions[k]` from `x0[k]` (d,), with the
+        """Flight k's prediction of its (N, T, nu) candidates `actions[k]` from `x0[k]` (d,), with the
         history window `windows[k]`, as `dynamics[k].with_history(windows[k]).trajectories` gives it."""
         flights = [_fused_flight(d) for d in dynamics]
         if len(flights) > 1 and _stackable(flights, windows):

@@ -156,7 +156,7 @@ def labelled_rollouts(
     config: DistillConfig,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """Fly `policy` (with `fly_policy`; else the experts themselves) in the model; return every visited
-    state with the expert's action there, (rollout_steps, rollouts, d) and (..., 4), and the restarts."""
+    state with the expert's action there, (rollout_steps, rollouts, d) and (..., nu), and the restarts."""
     n, steps = len(experts), config.rollout_steps
     x = starts.sample(n)
     for controller in experts:

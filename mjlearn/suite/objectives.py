@@ -1,6 +1,6 @@
 """Objectives J for MPC (section IV.C): predicted trajectories -> one cost per candidate.
 
-An objective maps predicted states (N, T, d) over named variables and actions (N, T, 4) to costs (N,),
+An objective maps predicted states (N, T, d) over named variables and actions (N, T, nu) to costs (N,),
 summed over the whole horizon (eq. 17), plus an optional terminal cost on the last predicted state
 (`with_terminal`: a quadratic form such as an LQR's cost-to-go, what the state is worth after the horizon). It is built from terms; each term takes the offsets of some
 variables from their references (position from the target, angles wrapped, thrusts from hover), a

@@ -1,6 +1,6 @@
 """What planners plan through: batched prediction of whole trajectories, from a learned model or physics.
 
-A planner asks `trajectories(x0 (d,), actions (N, T, 4)) -> Prediction` and never learns which kind
+A planner asks `trajectories(x0 (d,), actions (N, T, nu)) -> Prediction` and never learns which kind
 of dynamics answered. A learned model enters through `OneStepModel`, the slice of the model
 interface that prediction needs, so that neither planners nor dynamics import `mjlearn.models`.
 
@@ -44,7 +44,7 @@ class OneStepModel(Protocol):
         member: torch.Tensor | None = None,
         context: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """(N, d) states and (N, 4) actions -> (N, d) next states; `member` picks one member per row;
+        """(N, d) states and (N, nu) actions -> (N, d) next states; `member` picks one member per row;
         `context` is the (N, K, d + 4) history window (None: no past, padded with (x, u))."""
         ...
 
@@ -69,7 +69,7 @@ class HorizonModel(OneStepModel, Protocol):
         offset: torch.Tensor | None = None,
         every_member: bool = False,
     ) -> torch.Tensor:
-        """(R, T, d) offsets x_t - x0 for (R, T, 4) actions from x0 (d,); `member` (R,) kept per row;
+        """(R, T, d) offsets x_t - x0 for (R, T, nu) actions from x0 (d,); `member` (R,) kept per row;
         `offset` (d,) added to every step's predicted change; `every_member`: each row through every
         one of an ensemble's E members instead, (R E, T, d) out with member e's of row r at r E + e."""
         ...

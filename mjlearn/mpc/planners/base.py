@@ -1,11 +1,11 @@
 """What every sampling planner shares: its config, scoring of candidates, warm starts.
 
-All N candidates are scored at once: actions are (N, T, 4) tensors, rolled through the trajectory
+All N candidates are scored at once: actions are (N, T, nu) tensors, rolled through the trajectory
 dynamics in one batch and costed by the objective over the whole horizon; there is no loop over
 candidates (only over the T horizon steps, inside the dynamics). A decision's noise is drawn in one
 call into a buffer kept between decisions, and correlated along the horizon by one product; the
 predicted states are costed as offsets from x0 (float32 from learned models) and made absolute
-(float64) only for the chosen candidate. A `guide` (T, 4), a plan some other controller proposes from x0
+(float64) only for the chosen candidate. A `guide` (T, nu), a plan some other controller proposes from x0
 (the LQR's, `mjlearn.controllers.lqr.LQRController.plan`), takes the place of the last freshly drawn
 candidate of the first round, so a sampled plan has to beat it.
 """
