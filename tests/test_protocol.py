@@ -59,6 +59,7 @@ def test_seeds_are_a_set_a_count_or_a_list():
         ("5-3", None, "runs backwards"),
         ("1,,2", None, "expects report, tuning, a count N"),
         ("report", 4, "--seed 4 with --seeds report"),
+        ("1000", None, "a count of 1000 runs, not seed 1000: for that seed write --seeds 1000-1000"),
     ]:
         with pytest.raises(ConfigError, match=gist):
             parse_seeds(text, first)

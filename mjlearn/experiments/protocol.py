@@ -20,11 +20,12 @@ REPORT_SEEDS = range(1000, 1020)  # report here: no default was chosen on any of
 TUNING_SAMPLE = range(0, 10)  # what `--seeds tuning` flies: the seeds the defaults were chosen on
 SEED_SETS = {"report": REPORT_SEEDS, "tuning": TUNING_SAMPLE}  # the names --seeds takes
 DEFAULT_SEEDS = "report"
+MAX_COUNT = 100  # a larger count is far more likely a seed typed as a count (--seeds 1000) than a study
 
 
 def parse_seeds(text: str, first: int | None = None) -> tuple[int, ...]:
-    """`--seeds`: a set's name (report, tuning), a count N (seeds from `first`, 0 when None, as before),
-    or a list of seeds and inclusive ranges (`0,3,5-9`). `first` is --seed when the user gave it, which
+    """`--seeds`: a set's name (report, tuning), a count N <= MAX_COUNT (seeds from `first`, 0 when None,
+    as before), or a list of seeds and inclusive ranges (`0,3,5-9`). `first` is --seed when the user gave it, which
     only a count counts from. Raises ConfigError for anything else, a repeated seed, or a --seed
     that a name or list would ignore."""
     text = text.strip()
@@ -49,6 +50,11 @@ def parse_seeds(text: str, first: int | None = None) -> tuple[int, ...]:
 def _count(count: int, start: int) -> tuple[int, ...]:
     if count < 1:
         raise ConfigError(f"--seeds must be >= 1, got {count}")
+    if count > MAX_COUNT:
+        raise ConfigError(
+            f"--seeds {count} is a count of {count} runs, not seed {count}: for that seed write "
+            f"--seeds {count}-{count}; for that many seeds give the range (--seeds {start}-{start + count - 1})"
+        )
     check_seed(start + count - 1, "--seed + --seeds - 1")
     return tuple(range(start, start + count))
 
