@@ -14,7 +14,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from mjlearn.cli.args import check_outputs, check_seed, resolve_threads
+from mjlearn.cli.args import check_outputs, check_seed, parse_options, resolve_threads
 from mjlearn.errors import EXIT_ENVIRONMENT, EXIT_FAILED, EXIT_INTERRUPTED, ConfigError
 
 HELP = "fly exploration episodes (random, pid-noise or uniform) and write them as a dataset"
@@ -43,7 +43,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="sensor rate in Hz (default: the robot's imu_rate for IMU variables, else every control step)",
     )
     parser.add_argument("--seed", type=int, help="base seed (default: 0)")
-    parser.add_argument("--task", help="hover or fly-out: initial states and termination (default: hover)")
+    parser.add_argument(
+        "--task",
+        help="hover, fly-out, track or disturb: initial states, termination, a reference or disturbances "
+        "(default: hover)",
+    )
+    parser.add_argument(
+        "--task-option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="task field (repeatable): track's reference (circle, figure8, square, step), size, period; "
+        "disturb's wind, disturbance",
+    )
     parser.add_argument("--fast", action="store_true", help="batch open-loop episodes through mujoco.rollout")
     parser.add_argument(
         "--sim-threads", type=int, metavar="N", help="MuJoCo threads of the --fast path (default: all cores)"
@@ -87,6 +99,7 @@ def config_from_args(args: argparse.Namespace):
         "seed": args.seed,
         "task": args.task,
         "sim_threads": args.sim_threads,
+        "task_options": parse_options(args.task_option, "--task-option") or None,
     }
     config = CollectConfig(fast=args.fast, **{k: v for k, v in given.items() if v is not None})
     check_collection(config, args.out)  # the dataset file fits on its disk

@@ -227,6 +227,19 @@ class Dataset:
             channels=[self.episode_channels(i) for i in episodes],
         )
 
+    def with_channels(self, names: Sequence[str]) -> Dataset:
+        """The same episodes holding only the channels `names`, in that order: a tracking flight's
+        reference dropped, say, to join data recorded without one. Raises DatasetError for a channel
+        the dataset does not hold."""
+        names = tuple(names)
+        missing = sorted(set(names) - set(self.meta.channels))
+        if missing:
+            raise DatasetError(f"the dataset holds no channels {missing} (it has {list(self.meta.channels)})")
+        columns = [self.meta.channels.index(name) for name in names]
+        units = tuple(self.meta.channel_units[i] for i in columns)
+        meta = self.meta.replace(channels=names, channel_units=units)
+        return replace(self, meta=meta, channels=self.channels[:, columns])
+
     def acting(self, delay: int) -> Dataset:
         """The episodes with each step paired with the action that acted in it, not the one decided.
 

@@ -36,6 +36,7 @@ from mjlearn.core.budgets import (
 from mjlearn.core.fileio import dumps
 from mjlearn.data import Dataset
 from mjlearn.errors import ConfigError, UnknownNameError
+from mjlearn.experiments.config import check_task_options
 from mjlearn.robots import Robot, load_robot
 from mjlearn.robots.variation import PhysicsDraw, draw_physics
 from mjlearn.sim.loop import run_episode
@@ -62,6 +63,8 @@ class CollectConfig:
     robot_seed: int | None = None  # a randomising robot's airframe, flown in every episode; None: each
     # episode draws its own physics
     task: str = "hover"  # task whose initial states and termination the episodes use
+    # the task's options (track's reference, size, period; disturb's wind, disturbance): KEY, VALUE pairs
+    task_options: tuple[tuple[str, object], ...] = ()
     fast: bool = False  # step open-loop controllers (random, uniform) in batches through mujoco.rollout
     sim_threads: int | None = None  # MuJoCo threads of the batched path; None: all cores
 
@@ -92,6 +95,12 @@ class CollectConfig:
             raise ConfigError(
                 f"the fast path runs open-loop controllers ({', '.join(OPEN_LOOP)}), not {self.controller!r}"
             )
+        if self.fast and self.task not in FAST_TASKS:
+            raise ConfigError(
+                f"the fast path flies {' and '.join(FAST_TASKS)} only: task {self.task!r} acts (a reference "
+                "observed, disturbances applied) at every control step of the episode loop; leave out --fast"
+            )
+        check_task_options(self.task, load_robot(self.robot), dict(self.task_options))
         if self.sim_threads is not None and self.sim_threads < 1:
             raise ConfigError(f"sim_threads must be >= 1 (or None for all cores), got {self.sim_threads!r}")
         check_collection(self)  # counts in range, the episodes' memory within this machine's
@@ -109,6 +118,7 @@ def check_collection(config: CollectConfig, out: str | os.PathLike[str] | None =
         check_disk(data_need(field, value, config.episodes, config.steps, d, "the dataset file", 1), out)
 
 
+FAST_TASKS = ("hover", "fly-out")  # tasks whose episodes are their initial state and termination alone
 STOPPED_BY_INTERRUPT = "interrupted"  # Ctrl-C (SIGINT)
 STOPPED_BY_MEMORY = "out of memory"  # an allocation failed: the episodes finished before it are kept
 
@@ -174,7 +184,8 @@ def collect(config: CollectConfig, progress: bool = False) -> tuple[Dataset, Col
     `collect_report` gives the episodes asked for and gathered.
     """
     robot = load_robot(config.robot)
-    env = suite.load(config.robot, config.task, task_kwargs=task_options(robot, config.robot_seed))
+    kwargs = {**task_options(robot, config.robot_seed), **dict(config.task_options)}
+    env = suite.load(config.robot, config.task, task_kwargs=kwargs)
     observer = ObservationModel.for_robot(robot, config.obs, config.noise, config.rate_hz)
     sigma = getattr(make_controller(config.controller, robot, sigma=config.sigma), "sigma", 0.0)
     recorder = Recorder(  # with a reserve: memory running out still leaves room to write what was flown
