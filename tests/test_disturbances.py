@@ -140,3 +140,18 @@ def test_unknown_disturbance_options_are_refused() -> None:
 
     with pytest.raises(ConfigError, match="unknown disturbance options"):
         DisturbanceConfig.for_robot(load_robot("crazyflie"), gust=1.0)
+
+
+def test_the_scenario_is_reachable_by_plain_task_options_and_given_once() -> None:
+    """`wind`, `gust` and `push` (m/s) set the mean wind, the gusts' std and the push's velocity change,
+    so `--task-option push=1.0` needs no JSON; the same setting given twice is refused."""
+    from mjlearn.errors import ConfigError
+
+    env = suite.load("crazyflie", "disturb", task_kwargs={"random": 2, "wind": 1.5, "gust": 0.1, "push": 1.0})
+    config = env.task.disturbances.config
+    assert (config.wind, config.gust_std, config.push_speed) == ((1.5, 0.0, 0.0), 0.1, 1.0)
+    env.reset()
+    robot = env.task.robot
+    assert np.linalg.norm(env.task.disturbances.push_impulse) == pytest.approx(robot.mass * 1.0, rel=4 * EPS)
+    with pytest.raises(ConfigError, match="give one"):
+        suite.load("crazyflie", "disturb", task_kwargs={"push": 1.0, "disturbance": {"push_speed": 2.0}})

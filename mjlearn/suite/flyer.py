@@ -18,7 +18,7 @@ from dm_control.suite import base
 from dm_control.utils import rewards
 from dm_env import specs
 
-from mjlearn.errors import ActionError
+from mjlearn.errors import ActionError, ConfigError
 from mjlearn.robots import Robot
 from mjlearn.robots import state as state_lib
 from mjlearn.robots.variation import NOMINAL, PhysicsDraw, Variation, draw_physics, randomises
@@ -295,13 +295,28 @@ class Track(Hover):
 class Disturb(Hover):
     """Hover under wind with gusts, a push at a random time and a payload added mid-flight
     (mjlearn.suite.disturbances); the reward is the hover task's. Options: `wind` (mean speed along
-    +x, m/s) and any DisturbanceConfig field."""
+    +x, m/s), `gust` (the gusts' std per axis, m/s), `push` (the push's velocity change, m/s) and, in
+    `disturbance`, any DisturbanceConfig field."""
 
-    def __init__(self, robot: Robot, wind: float | None = None, disturbance: dict | None = None, **kwargs):
+    def __init__(
+        self,
+        robot: Robot,
+        wind: float | None = None,
+        gust: float | None = None,
+        push: float | None = None,
+        disturbance: dict | None = None,
+        **kwargs,
+    ):
+        """Raises ConfigError for an option given twice (`gust` or `push` and its field in
+        `disturbance`) and for an unknown or invalid DisturbanceConfig field."""
         super().__init__(robot, **kwargs)
-        self.disturbances = Disturbances(
-            DisturbanceConfig.for_robot(robot, wind, **(disturbance or {})), robot
-        )
+        options = dict(disturbance or {})
+        for name, field, value in (("gust", "gust_std", gust), ("push", "push_speed", push)):
+            if value is not None and field in options:
+                raise ConfigError(f"disturb's {name} and disturbance {field} say the same: give one")
+            if value is not None:
+                options[field] = float(value)
+        self.disturbances = Disturbances(DisturbanceConfig.for_robot(robot, wind, **options), robot)
         self.applied_force = np.zeros(3)  # N, world: the last control step's disturbance force
 
     def initialize_episode(self, physics: Physics) -> None:
