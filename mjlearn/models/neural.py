@@ -8,6 +8,7 @@ change becomes the next state.
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +40,26 @@ def least_squares(inputs: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
     x, y = inputs.double(), targets.double()
     gram = x.T @ x + 1e-6 * x.shape[0] * torch.eye(x.shape[1], dtype=x.dtype, device=x.device)
     return torch.linalg.solve(gram, x.T @ y).float()
+
+
+@dataclass(frozen=True)
+class FitTensors:
+    """A fit's normalised inputs (n, f) and targets (n, k), the learned columns' weights (k,), and the
+    validation's inputs and targets (None without validation data)."""
+
+    inputs: torch.Tensor
+    targets: torch.Tensor
+    weights: torch.Tensor
+    val_inputs: torch.Tensor | None
+    val_targets: torch.Tensor | None
+
+    def __post_init__(self) -> None:
+        if self.inputs.shape[0] != self.targets.shape[0] or (self.val_inputs is None) != (
+            self.val_targets is None
+        ):
+            raise ConfigError(
+                "fit tensors: inputs and targets must have the same rows, validation both or neither"
+            )
 
 
 class NeuralModel(DynamicsModel):
@@ -96,27 +117,18 @@ class NeuralModel(DynamicsModel):
         return self._encode(x, u, context), dx[:, self.columns]
 
     def _fit(self, train_data: Transitions, validation: Transitions | None, progress: bool) -> dict:
-        self._build()  # a refit starts afresh from the seed, like a new model
-        features, change = self._tensors(train_data)
-        self.inputs, self.targets = Normalizer.for_inputs(features), Normalizer.for_targets(change)
-        inputs = self.inputs.normalize(features).float()
-        targets = self.targets.normalize(change).float()
-        weights = self.targets.weights.float()
-        if self.config.linear_skip:
-            self._network().set_skip(least_squares(inputs, targets))
+        tensors = self.fit_tensors(train_data, validation)
+        inputs, targets, weights = tensors.inputs, tensors.targets, tensors.weights
 
         def batch_loss(index: torch.Tensor) -> torch.Tensor:
             return self._loss(self.module(inputs[index]), targets[index], weights)
 
         validate = None
-        if validation is not None:
-            val_features, val_change = self._tensors(validation)
-            val_inputs = self.inputs.normalize(val_features).float()
-            val_targets = self.targets.normalize(val_change).float()
+        if tensors.val_inputs is not None:
 
             def validate() -> float:
-                mean = self._means(self._forward(val_inputs)).mean(0)
-                return float(masked_mse(mean, val_targets, weights))
+                mean = self._means(self._forward(tensors.val_inputs)).mean(0)
+                return float(masked_mse(mean, tensors.val_targets, weights))
 
         history = train(
             self.module,
@@ -128,10 +140,32 @@ class NeuralModel(DynamicsModel):
             progress,
             description=self.name,
         )
-        self.train_log = history.pop("log")  # written beside the model file by save()
-        history["n_train"] = int(inputs.shape[0])
+        return self.fit_history(history, tensors)
+
+    def fit_tensors(self, train_data: Transitions, validation: Transitions | None) -> FitTensors:
+        """Start afresh from the seed, like a new model (a refit too), set the normalisations (and the
+        linear skip) from the training data, and return the fit's normalised tensors (a stacked fit
+        of several models, mjlearn.models.stacked, takes each model's from here)."""
+        self._build()
+        features, change = self._tensors(train_data)
+        self.inputs, self.targets = Normalizer.for_inputs(features), Normalizer.for_targets(change)
+        inputs = self.inputs.normalize(features).float()
+        targets = self.targets.normalize(change).float()
+        if self.config.linear_skip:
+            self._network().set_skip(least_squares(inputs, targets))
+        val_inputs = val_targets = None
+        if validation is not None:
+            val_features, val_change = self._tensors(validation)
+            val_inputs = self.inputs.normalize(val_features).float()
+            val_targets = self.targets.normalize(val_change).float()
+        return FitTensors(inputs, targets, self.targets.weights.float(), val_inputs, val_targets)
+
+    def fit_history(self, history: dict, tensors: FitTensors) -> dict:
+        """The fit's history as `fit` returns it; its epochs go to train_log.csv on save."""
+        self.train_log = history.pop("log")
+        history["n_train"] = int(tensors.inputs.shape[0])
         history["constant_targets"] = [
-            self.variables[int(c)] for c, w in zip(self.columns, weights) if w == 0
+            self.variables[int(c)] for c, w in zip(self.columns, tensors.weights) if w == 0
         ]
         return history
 
