@@ -11,7 +11,10 @@ bends it, and at initialisation (W and the MLP's output layer zero) the policy c
 Features are the observation's offsets from the hover target (angles wrapped). With `heading_frame`
 (default) they are invariant to heading, as the dynamics are: the x-y offset is rotated into the
 frame of the robot's yaw, and yaw itself is left out for a robot that cannot turn it (the Ionocraft's
-yaw drifts freely). `act` runs on numpy copies of the weights: for a network this small a torch call
+yaw drifts freely). A policy for a tracking task (`reference_steps`) measures the position offsets
+from the reference's current point instead, and reads the reference ahead too: the points it holds
+`reference_steps` control steps on, relative to the robot (in the heading frame with it), as the
+observation's `reference` gives them. `act` runs on numpy copies of the weights: for a network this small a torch call
 per layer costs more than the arithmetic.
 """
 
@@ -30,7 +33,7 @@ from mjlearn.core.budgets import check_sizes, layer_parameters
 from mjlearn.errors import ConfigError
 from mjlearn.robots import Robot
 from mjlearn.robots.state import ANGLE_NAMES, wrap_angle
-from mjlearn.sim.loop import observation_key
+from mjlearn.sim.loop import REFERENCE, observation_key
 
 POLICY_KINDS = ("distill", "bptt")  # how a policy was trained (mjlearn.policies)
 _SCALE_FLOOR = 1e-12  # a feature whose spread is below this is not rescaled
@@ -68,11 +71,24 @@ class PolicyFeatures:
     """Observation (d,) or (N, d) -> features (k,) or (N, k): offsets from the target, in numpy or torch.
 
     Features keep the observation's order; with the heading frame, x and y become the offsets along
-    and across the robot's heading ("x_heading", "y_heading").
+    and across the robot's heading ("x_heading", "y_heading"). With `reference_steps` the observation
+    comes with its reference ((H + 1, 3) or (N, H + 1, 3) world points, now and at the next H control
+    steps): position offsets are taken from its row 0, and each row k of `reference_steps` adds the
+    point minus the robot's position ("ref{k}_x", ...; in the heading frame like x and y).
     """
 
-    def __init__(self, robot: Robot, variables: Sequence[str], target: Sequence[float], heading_frame: bool):
+    def __init__(
+        self,
+        robot: Robot,
+        variables: Sequence[str],
+        target: Sequence[float],
+        heading_frame: bool,
+        reference_steps: Sequence[int] = (),
+    ):
+        """Raises ConfigError for reference steps that are not whole numbers >= 1 or observations
+        without the position (x, y, z) to measure a reference from."""
         self.variables = tuple(variables)
+        self.reference_steps = check_reference_steps(reference_steps, self.variables)
         reference = dict(zip(("x", "y", "z"), (float(v) for v in target)))
         self.reference = np.array([reference.get(v, 0.0) for v in self.variables])
         self.angles = np.array([i for i, v in enumerate(self.variables) if v in ANGLE_NAMES], dtype=int)
@@ -83,6 +99,9 @@ class PolicyFeatures:
         self.keep = np.array([i for i, v in enumerate(self.variables) if v not in dropped], dtype=int)
         renamed = {"x": "x_heading", "y": "y_heading"} if self.rotate else {}
         self.names = tuple(renamed.get(self.variables[i], self.variables[i]) for i in self.keep)
+        axes = ("x_heading", "y_heading", "z") if self.rotate else ("x", "y", "z")
+        self.names += tuple(f"ref{k}_{axis}" for k in self.reference_steps for axis in axes)
+        self._position = [self.variables.index(v) for v in ("x", "y", "z")] if self.reference_steps else []
         self._torch: dict[torch.device, tuple[torch.Tensor, ...]] = {}
         self._lists = (self.reference.tolist(), self.angles.tolist(), self.keep.tolist())
 
@@ -90,9 +109,32 @@ class PolicyFeatures:
     def size(self) -> int:
         return len(self.names)
 
-    def one(self, x: np.ndarray) -> np.ndarray:
+    def _points(self, reference, like) -> np.ndarray | torch.Tensor:
+        """The reference's rows 0 and `reference_steps`, (..., 1 + s, 3), checked against the shape
+        of the observations `like`. Raises ConfigError for a missing or misshapen reference."""
+        if reference is None:
+            raise ConfigError(
+                "this policy tracks a reference (it was trained on a tracking task): give it the "
+                "observation's reference"
+            )
+        rows = (0, *self.reference_steps)
+        shape = tuple(reference.shape)
+        if len(shape) != len(like.shape) + 1 or shape[:-2] != tuple(like.shape[:-1]) or shape[-1] != 3:
+            raise ConfigError(
+                f"a reference must be (..., H + 1, 3) beside observations {tuple(like.shape)}, got {shape}"
+            )
+        if shape[-2] <= rows[-1]:
+            raise ConfigError(
+                f"the policy reads the reference {rows[-1]} steps ahead; it holds {shape[-2] - 1}"
+            )
+        return reference[..., list(rows), :]
+
+    def one(self, x: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
         """One observation (d,) -> features (k,), in Python floats: for d ~ 12 that is several times
-        faster than numpy's per-call overhead (the flight's per-step path)."""
+        faster than numpy's per-call overhead (the flight's per-step path). `reference`: (H + 1, 3),
+        for a policy with reference steps."""
+        if self.reference_steps:
+            return self.numpy(x, reference)
         values = np.asarray(x, dtype=np.float64).tolist()
         reference, angles, keep = self._lists
         offsets = [v - r for v, r in zip(values, reference)]
@@ -105,26 +147,46 @@ class PolicyFeatures:
             offsets[ix], offsets[iy] = cos * px + sin * py, cos * py - sin * px
         return np.array([offsets[i] for i in keep])
 
-    def numpy(self, x: np.ndarray) -> np.ndarray:
-        """(d,) or (N, d) observations -> features, float64."""
+    def numpy(self, x: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
+        """(d,) or (N, d) observations (and their (..., H + 1, 3) reference, for a policy with reference
+        steps) -> features, float64."""
         x = np.asarray(x, dtype=np.float64)
         offsets = x - self.reference
+        ahead = None
+        if self.reference_steps:
+            points = self._points(np.asarray(reference, dtype=np.float64), x)
+            offsets[..., self._position] = x[..., self._position] - points[..., 0, :]
+            ahead = points[..., 1:, :] - x[..., None, self._position]
         offsets[..., self.angles] = wrap_angle(offsets[..., self.angles])
         if self.rotate:
             ix, iy, iyaw = self._xy
             cos, sin = np.cos(x[..., iyaw]), np.sin(x[..., iyaw])
             px, py = offsets[..., ix], offsets[..., iy]
             offsets[..., ix], offsets[..., iy] = cos * px + sin * py, cos * py - sin * px
-        return offsets[..., self.keep]
+            if ahead is not None:
+                px, py = ahead[..., 0].copy(), ahead[..., 1]
+                c, s = cos[..., None], sin[..., None]
+                ahead[..., 0], ahead[..., 1] = c * px + s * py, c * py - s * px
+        features = offsets[..., self.keep]
+        if ahead is None:
+            return features
+        return np.concatenate([features, ahead.reshape(*ahead.shape[:-2], -1)], axis=-1)
 
-    def torch(self, x: torch.Tensor) -> torch.Tensor:
-        """(N, d) observations -> (N, k) features, differentiable, in x's dtype."""
+    def torch(self, x: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
+        """(N, d) observations (and their (N, H + 1, 3) reference, for a policy with reference steps)
+        -> (N, k) features, differentiable, in x's dtype."""
         if x.device not in self._torch:
             self._torch[x.device] = tuple(
-                torch.as_tensor(a, device=x.device) for a in (self.reference, self.angles, self.keep)
+                torch.as_tensor(a, device=x.device)
+                for a in (self.reference, self.angles, self.keep, self._position)
             )
-        reference, angles, keep = self._torch[x.device]
-        offsets = x - reference.to(x.dtype)
+        target, angles, keep, position = self._torch[x.device]
+        offsets = x - target.to(x.dtype)
+        ahead = None
+        if self.reference_steps:
+            points = self._points(torch.as_tensor(reference, dtype=x.dtype, device=x.device), x)
+            offsets = offsets.index_copy(1, position, x[:, position] - points[:, 0])
+            ahead = points[:, 1:] - x[:, None, position]
         offsets = offsets.index_copy(1, angles, wrap_angle(offsets[:, angles]))
         if self.rotate:
             ix, iy, iyaw = self._xy
@@ -132,7 +194,29 @@ class PolicyFeatures:
             px, py = offsets[:, ix], offsets[:, iy]
             heading = torch.stack([cos * px + sin * py, cos * py - sin * px], dim=1)
             offsets = offsets.index_copy(1, torch.tensor([ix, iy], device=x.device), heading)
-        return offsets[:, keep]
+            if ahead is not None:
+                c, s = cos[:, None], sin[:, None]
+                px, py = ahead[..., 0], ahead[..., 1]
+                ahead = torch.stack([c * px + s * py, c * py - s * px, ahead[..., 2]], dim=-1)
+        features = offsets[:, keep]
+        return features if ahead is None else torch.cat([features, ahead.reshape(len(x), -1)], dim=1)
+
+
+def check_reference_steps(steps: Sequence[int], variables: Sequence[str]) -> tuple[int, ...]:
+    """`steps` as a tuple of increasing whole numbers >= 1 (the reference rows a policy reads ahead).
+    Raises ConfigError for other values, or for observations without x, y and z."""
+    steps = tuple(steps)
+    if any(not isinstance(k, int) or isinstance(k, bool) or k < 1 for k in steps) or list(steps) != sorted(
+        set(steps)
+    ):
+        raise ConfigError(
+            f"policy reference_steps must be increasing whole numbers >= 1, got {list(steps)!r}"
+        )
+    if steps and not {"x", "y", "z"} <= set(variables):
+        raise ConfigError(
+            f"a policy that tracks a reference needs the position (x, y, z) in its observations, got {list(variables)}"
+        )
+    return steps
 
 
 class PolicyNetwork(nn.Module):
@@ -183,8 +267,11 @@ class Policy:
         observation: str = "full",
         kind: str = "distill",
         seed: int = 0,
+        reference_steps: Sequence[int] = (),
     ):
-        """Raises ConfigError for an unknown kind or a target that is not a 3-vector."""
+        """`reference_steps`: the rows of a tracking task's reference the policy reads ahead (none: it
+        holds `target`; see PolicyFeatures). Raises ConfigError for an unknown kind, a target that is
+        not a 3-vector or reference steps PolicyFeatures refuses."""
         if kind not in POLICY_KINDS:
             raise ConfigError(f"policy kind must be one of {', '.join(POLICY_KINDS)}, got {kind!r}")
         target = tuple(robot.hover_position) if target is None else tuple(map(float, target))
@@ -192,7 +279,8 @@ class Policy:
             raise ConfigError(f"policy target must be a 3-vector (x, y, z) in metres, got {target!r}")
         self.robot, self.variables, self.config = robot, tuple(variables), config
         self.target, self.observation, self.kind, self.seed = target, observation, kind, int(seed)
-        self.features = PolicyFeatures(robot, self.variables, target, config.heading_frame)
+        self.features = PolicyFeatures(robot, self.variables, target, config.heading_frame, reference_steps)
+        self.reference_steps = self.features.reference_steps
         self.network = PolicyNetwork(
             self.features.size, config, torch.Generator().manual_seed(self.seed), robot.nu
         )
@@ -208,22 +296,24 @@ class Policy:
         """A normalisation buffer, saved and loaded with the network."""
         self.network.register_buffer(name, value)
 
-    def normalise_on(self, states: np.ndarray) -> None:
-        """Scale features to zero mean and unit spread over `states` (N, d), e.g. the training starts."""
-        features = self.features.numpy(np.asarray(states, dtype=np.float64))
+    def normalise_on(self, states: np.ndarray, references: np.ndarray | None = None) -> None:
+        """Scale features to zero mean and unit spread over `states` (N, d), e.g. the training starts
+        (with their (N, H + 1, 3) `references` for a policy that tracks one)."""
+        features = self.features.numpy(np.asarray(states, dtype=np.float64), references)
         std = features.std(0)
         self.network.feature_mean.copy_(torch.from_numpy(features.mean(0)))
         self.network.feature_scale.copy_(torch.from_numpy(np.where(std > _SCALE_FLOOR, std, 1.0)))
 
-    def raw_actions(self, x: torch.Tensor) -> torch.Tensor:
-        """(N, d) observations -> (N, nu) thrusts before clipping to the actuator range."""
+    def raw_actions(self, x: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
+        """(N, d) observations (and their (N, H + 1, 3) reference, for a policy that tracks one) ->
+        (N, nu) thrusts before clipping to the actuator range."""
         net = self.network
-        features = (self.features.torch(x.to(torch.float64)) - net.feature_mean) / net.feature_scale
-        return self.hover + self.action_scale * net(features)
+        features = self.features.torch(x.to(torch.float64), reference)
+        return self.hover + self.action_scale * net((features - net.feature_mean) / net.feature_scale)
 
-    def actions(self, x: torch.Tensor) -> torch.Tensor:
+    def actions(self, x: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
         """(N, d) observations -> (N, nu) thrusts inside the actuator range (differentiable)."""
-        return torch.maximum(torch.minimum(self.raw_actions(x), self.high), self.low)
+        return torch.maximum(torch.minimum(self.raw_actions(x, reference), self.high), self.low)
 
     def parameters(self) -> list[nn.Parameter]:
         return list(self.network.parameters())
@@ -267,6 +357,7 @@ class Policy:
             "observation": self.observation,
             "target": list(self.target),
             "features": list(self.features.names),
+            "reference_steps": list(self.reference_steps),
             "seed": self.seed,
             "training": self.training,
         }
@@ -283,9 +374,9 @@ class NumpyPolicy:
     low: np.ndarray  # (nu,) actuator lower limits
     high: np.ndarray  # (nu,) actuator upper limits
 
-    def __call__(self, x: np.ndarray) -> np.ndarray:
-        """(d,) observation -> (nu,) thrusts."""
-        z = self.features.one(x) @ self.first[0] + self.first[1]
+    def __call__(self, x: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
+        """(d,) observation (and its (H + 1, 3) reference, for a policy that tracks one) -> (nu,) thrusts."""
+        z = self.features.one(x, reference) @ self.first[0] + self.first[1]
         nu = self.low.size
         u = z[:nu]
         if self.out is not None:
@@ -297,7 +388,10 @@ class NumpyPolicy:
 
 
 class PolicyController:
-    """Flies a policy: `act` reads the observation under `observation_key` and evaluates the network."""
+    """Flies a policy: `act` reads the observation under `observation_key` (and a tracking policy the
+    task's `reference`) and evaluates the network. A tracking policy on a task without a reference, or
+    a hover policy on a task with one, is refused (ConfigError) at its first step: it would fly another
+    target than the task's."""
 
     def __init__(self, policy: Policy, observation_key: str | None = None):
         """`observation_key`: what the policy reads; None: the episode loop's "measured" (the sensors it
@@ -318,4 +412,21 @@ class PolicyController:
                 f"observation {key!r} has shape {np.shape(x)}, expected ({self._size},) for the "
                 f"policy's variables {list(self.policy.variables)}"
             )
-        return self._map(x)
+        reference = observation.get(REFERENCE)
+        check_policy_task(self.policy, reference is not None)
+        return self._map(x, reference)
+
+
+def check_policy_task(policy: Policy, tracking: bool) -> None:
+    """Raises ConfigError unless `policy` tracks a reference exactly when the task has one (`tracking`)."""
+    if bool(policy.reference_steps) == tracking:
+        return
+    if tracking:
+        raise ConfigError(
+            "this policy holds the hover target (trained without a reference); the task has a reference "
+            "to track: train one on the task (mjlearn run --task track --controller distill) or fly hover"
+        )
+    raise ConfigError(
+        f"this policy tracks a reference (trained on a tracking task, reading it {list(policy.reference_steps)} "
+        "steps ahead); the task has none: fly it on --task track"
+    )

@@ -2,7 +2,9 @@
 
 Like a model file, it unpickles nothing but tensors and plain containers. Its metadata names the robot,
 the MJCF it was trained for (file name and SHA-256 of the file's bytes), the observation variables and
-sensor set, the target, the network config and how it was trained. `load_policy` refuses a file for
+sensor set, the target, the reference steps it reads ahead on a tracking task (`reference_steps`;
+none, or absent in files written before it, for a policy that holds the target), the network config
+and how it was trained. `load_policy` refuses a file for
 another robot, another MJCF (the same name, edited since) or another observation set, and checks
 everything a model file's loading checks before it builds anything: the metadata's keys and types,
 tensors of float32/float64 only and finite, the network size the metadata describes against the
@@ -92,6 +94,11 @@ def read_policy_file(path: str | os.PathLike[str]) -> tuple[dict, dict[str, torc
         raise PolicyFileError(
             f"{path.name}: policy metadata 'target' must be 3 finite numbers, got {target!r}"
         )
+    steps = meta.get("reference_steps", [])
+    if not isinstance(steps, list) or not all(isinstance(k, int) and not isinstance(k, bool) for k in steps):
+        raise PolicyFileError(
+            f"{path.name}: policy metadata 'reference_steps' must be whole numbers, got {steps!r}"
+        )
     if not isinstance(meta.get("training", {}), dict):
         raise PolicyFileError(f"{path.name}: policy metadata 'training' must be an object")
     return meta, tensors
@@ -139,7 +146,8 @@ def load_policy(
                 f"it names {meta['variables']}"
             )
         config = PolicyConfig(**meta["config"])
-        features = PolicyFeatures(robot, meta["variables"], meta["target"], config.heading_frame)
+        steps = meta.get("reference_steps", [])
+        features = PolicyFeatures(robot, meta["variables"], meta["target"], config.heading_frame, steps)
         check_described_size(
             path,
             PolicyFileError,
@@ -155,6 +163,7 @@ def load_policy(
             observation=meta["observation"],
             kind=meta["kind"],
             seed=meta["seed"],
+            reference_steps=steps,
         )
         policy.network.load_state_dict(tensors, strict=True)
     except PolicyFileError:

@@ -5,7 +5,9 @@ observation variables, normalises its features on the training starts and trains
 - "distill": DAgger imitation of the MPC inside the learned model (`dagger.py`);
 - "bptt": gradient descent on the MPC's objective through the differentiable model (`bptt.py`).
 `policy_configs(kind, options)` splits `--policy-option` pairs into the network's and the trainer's
-settings, so a bad option is refused before any work.
+settings, so a bad option is refused before any work. On a tracking task (track) a distilled policy
+takes the reference in its input (REFERENCE_STEPS ahead, relative to the robot) and is trained along
+it; bptt, whose cost is the hover objective, is refused there.
 """
 
 from __future__ import annotations
@@ -34,6 +36,9 @@ NETWORKS: dict[str, PolicyConfig] = {
     "distill": PolicyConfig(hidden=32, layers=1),
     "bptt": PolicyConfig(hidden=64, layers=2),
 }
+# the rows of a tracking task's reference (mjlearn.suite.flyer.REFERENCE_POINTS = 30 ahead) a policy
+# reads: where the reference will be in 5 to 30 control steps gives its velocity and acceleration
+REFERENCE_STEPS = (5, 10, 20, 30)
 SEED_OFFSET = 20_000  # policy training's random streams never repeat the exploration's or the flight's
 NORMALISATION_STARTS = 4096  # starts drawn to set the features' scales
 
@@ -89,11 +94,28 @@ def train_policy(
     started = time.perf_counter()
     seed = seed + SEED_OFFSET
     generator = torch.Generator().manual_seed(seed)
-    policy = Policy(
-        robot, model.variables, network, target=target, observation=observation, kind=kind, seed=seed
-    )
     starts = StartSampler(robot, task, model.variables, data, seed=seed)
-    policy.normalise_on(starts.sample(NORMALISATION_STARTS))
+    if starts.tracking and kind != "distill":
+        raise ConfigError(
+            f"a {kind} policy is trained on the hover objective and cannot track task {task!r}'s "
+            "reference: use --controller distill (DAgger from the MPC that follows it)"
+        )
+    steps = REFERENCE_STEPS if starts.tracking else ()
+    policy = Policy(
+        robot,
+        model.variables,
+        network,
+        target=target,
+        observation=observation,
+        kind=kind,
+        seed=seed,
+        reference_steps=steps,
+    )
+    if starts.tracking:
+        states, times = starts.sample_along(NORMALISATION_STARTS)
+        policy.normalise_on(states, starts.reference(times))
+    else:
+        policy.normalise_on(starts.sample(NORMALISATION_STARTS))
     if kind == "distill":
         summary = distill(policy, model, expert, starts, trainer, generator, log)
     else:
@@ -109,6 +131,7 @@ def train_policy(
 
 __all__ = [
     "NETWORKS",
+    "REFERENCE_STEPS",
     "TRAINERS",
     "BPTTConfig",
     "DistillConfig",

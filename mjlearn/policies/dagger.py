@@ -7,7 +7,9 @@ and the policy is refitted on all of them (Ross et al., 2011), optionally keepin
 predict the labels of held-out rollouts. No flight of the true robot is used beyond the exploration data the
 model was fitted on. Each round labels exactly `rollouts x rollout_steps` states: a rollout whose
 features leave their training spread by `escape_std` standard deviations (or turn non-finite)
-restarts from a fresh start.
+restarts from a fresh start. On a tracking task each rollout starts at a random time of the reference
+(`StartSampler.sample_along`) and the policy and the labelling MPC see the reference as a flight's
+observation holds it at each step: the policy learns to follow it, not to hold the target.
 """
 
 from __future__ import annotations
@@ -112,27 +114,25 @@ def distill(
         )
     experts = [expert(slot) for slot in range(config.rollouts)]
     held = round(config.validation * config.rollouts) if config.rollouts > 1 else 0
-    d = len(policy.variables)
-    train = (np.empty((0, d)), np.empty((0, policy.robot.nu)))
-    val = (np.empty((0, d)), np.empty((0, policy.robot.nu)))
-    rounds = []
+    train, val, rounds = None, None, []
     for index in range(config.rounds):
-        flown, labelled, restarts = labelled_rollouts(policy, index > 0, model, experts, starts, config)
-        train = tuple(
-            np.concatenate([a, b[:, held:].reshape(-1, b.shape[-1])])
-            for a, b in zip(train, (flown, labelled))
+        flown, labelled, references, restarts = labelled_rollouts(
+            policy, index > 0, model, experts, starts, config
         )
-        val = tuple(
-            np.concatenate([a, b[:, :held].reshape(-1, b.shape[-1])]) for a, b in zip(val, (flown, labelled))
-        )
+        arrays = (flown, labelled) if references is None else (flown, labelled, references)
+        train = _aggregate(train, [a[:, held:] for a in arrays])
+        val = _aggregate(val, [a[:, :held] for a in arrays])
+        states, actions, *refs = train
         fit = fit_policy(
             policy,
-            *train,
+            states,
+            actions,
             steps=config.steps,
             batch_size=config.batch_size,
             lr=config.lr,
             generator=generator,
             held_out=val if held else None,
+            references=refs[0] if refs else None,
         )
         labels = len(train[0]) + len(val[0])
         rounds.append(
@@ -147,6 +147,36 @@ def distill(
     return {"rounds": rounds, "labels": rounds[-1]["labels"], "final_loss": rounds[-1]["loss"]}
 
 
+def _aggregate(kept: list[np.ndarray] | None, new: list[np.ndarray]) -> list[np.ndarray]:
+    """The labels so far with a round's (rollout_steps, rollouts, ...) arrays added, one row per label."""
+    rows = [a.reshape(-1, *a.shape[2:]) for a in new]
+    return rows if kept is None else [np.concatenate([a, b]) for a, b in zip(kept, rows)]
+
+
+class _Clock:
+    """Each rollout's time on a tracking task's reference (None: the task has none)."""
+
+    def __init__(self, starts: StartSampler, n: int):
+        self.starts = starts
+        self.x, self.times = starts.sample_along(n) if starts.tracking else (starts.sample(n), None)
+
+    def restart(self, slot: int) -> np.ndarray:
+        """A fresh start for rollout `slot` (and a fresh time on the reference)."""
+        if self.times is None:
+            return self.starts.sample(1)[0]
+        x, times = self.starts.sample_along(1)
+        self.times[slot] = times[0]
+        return x[0]
+
+    def reference(self) -> np.ndarray | None:
+        """(n, H + 1, 3) each rollout's reference now, then a control step on (None: no reference)."""
+        if self.times is None:
+            return None
+        points = self.starts.reference(self.times)
+        self.times = self.times + self.starts.control_dt
+        return points
+
+
 def labelled_rollouts(
     policy: Policy,
     fly_policy: bool,
@@ -154,33 +184,47 @@ def labelled_rollouts(
     experts: list[Controller],
     starts: StartSampler,
     config: DistillConfig,
-) -> tuple[np.ndarray, np.ndarray, int]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, int]:
     """Fly `policy` (with `fly_policy`; else the experts themselves) in the model; return every visited
-    state with the expert's action there, (rollout_steps, rollouts, d) and (..., nu), and the restarts."""
+    state with the expert's action there, (rollout_steps, rollouts, d) and (..., nu), the reference
+    each saw ((..., H + 1, 3); None on a task without one) and the restarts."""
     n, steps = len(experts), config.rollout_steps
-    x = starts.sample(n)
+    clock = _Clock(starts, n)
+    x = clock.x
     for controller in experts:
         controller.reset()
     visited = np.empty((steps, n, x.shape[1]))
     labels = np.empty((steps, n, policy.robot.nu))
+    seen = None if clock.times is None else np.empty((steps, n, starts.task.points + 1, 3))
     restarts = 0
     for t in range(steps):
-        labels[t] = np.stack([controller.act({"state": row}) for controller, row in zip(experts, x)])
+        reference = clock.reference()
+        views = [{"state": row} for row in x]
+        if reference is not None:
+            seen[t] = reference
+            for view, points in zip(views, reference):
+                view["reference"] = points
+        labels[t] = np.stack([controller.act(view) for controller, view in zip(experts, views)])
         visited[t] = x
         with torch.no_grad():
-            u = policy.actions(torch.from_numpy(x)).numpy() if fly_policy else labels[t]
+            refs = None if reference is None else torch.from_numpy(reference)
+            u = policy.actions(torch.from_numpy(x), refs).numpy() if fly_policy else labels[t]
             x = model.predict(torch.from_numpy(x), torch.from_numpy(u)).cpu().numpy()
-        for slot in np.flatnonzero(escaped(policy, x, config.escape_std)):
-            x[slot] = starts.sample(1)[0]
+        after = None if reference is None else starts.reference(clock.times)
+        for slot in np.flatnonzero(escaped(policy, x, config.escape_std, after)):
+            x[slot] = clock.restart(slot)
             experts[slot].reset()
             restarts += 1
-    return visited, labels, restarts
+    return visited, labels, seen, restarts
 
 
-def escaped(policy: Policy, x: np.ndarray, escape_std: float) -> np.ndarray:
-    """(n,) whether each state is non-finite or has a feature `escape_std` training stds from its mean."""
+def escaped(
+    policy: Policy, x: np.ndarray, escape_std: float, reference: np.ndarray | None = None
+) -> np.ndarray:
+    """(n,) whether each state is non-finite or has a feature `escape_std` training stds from its mean
+    (`reference`: each state's (H + 1, 3), for a policy that tracks one)."""
     finite = np.all(np.isfinite(x), axis=1)
-    features = policy.features.numpy(np.where(finite[:, None], x, 0.0))
+    features = policy.features.numpy(np.where(finite[:, None], x, 0.0), reference)
     net = policy.network
     spread = np.abs(features - net.feature_mean.numpy()) / net.feature_scale.numpy()
     return ~finite | np.any(spread > escape_std, axis=1)

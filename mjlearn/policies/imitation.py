@@ -28,21 +28,23 @@ def fit_policy(
     batch_size: int,
     lr: float,
     generator: torch.Generator,
-    held_out: tuple[np.ndarray, np.ndarray] | None = None,
+    held_out: tuple[np.ndarray, ...] | None = None,
     checks: int = 50,
+    references: np.ndarray | None = None,
 ) -> dict:
-    """Fit `policy` to thrust labels `actions` (n, nu) at `states` (n, d) in `steps` Adam steps (passes
-    over shuffled labels; a number of steps, not of epochs, trains as well on 300 labels as on 8000).
-    With `held_out` (states, actions), the loss on them is checked `checks` times and the best weights
-    kept. Return the losses ("loss": the last pass's mean training loss; "val_loss", "best_step").
+    """Fit `policy` to thrust labels `actions` (n, nu) at `states` (n, d) (with their (n, H + 1, 3)
+    `references`, for a policy that tracks one) in `steps` Adam steps (passes over shuffled labels; a
+    number of steps, not of epochs, trains as well on 300 labels as on 8000). With `held_out` (states,
+    actions[, references]), the loss on them is checked `checks` times and the best weights kept.
+    Return the losses ("loss": the last pass's mean training loss; "val_loss", "best_step").
 
     Raises ConfigError when the shapes disagree or training diverges.
     """
-    x, u = _tensors(policy, states, actions)
+    x, u, r = _tensors(policy, states, actions, references)
     val = _tensors(policy, *held_out) if held_out is not None and len(held_out[0]) else None
 
-    def loss_on(xs: torch.Tensor, us: torch.Tensor) -> torch.Tensor:
-        error = (policy.raw_actions(xs) - us) / policy.action_scale
+    def loss_on(xs: torch.Tensor, us: torch.Tensor, rs: torch.Tensor | None) -> torch.Tensor:
+        error = (policy.raw_actions(xs, rs) - us) / policy.action_scale
         return error.square().mean()
 
     optimizer = torch.optim.Adam(policy.parameters(), lr=lr)
@@ -55,7 +57,7 @@ def fit_policy(
         if position == 0:  # a fresh pass over the labels
             order, total, count = torch.randperm(x.shape[0], generator=generator), 0.0, 0
         index = order[position * batch_size : (position + 1) * batch_size]
-        loss = loss_on(x[index], u[index])
+        loss = loss_on(x[index], u[index], None if r is None else r[index])
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
@@ -74,13 +76,16 @@ def fit_policy(
     return history
 
 
-def _tensors(policy: Policy, states: np.ndarray, actions: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+def _tensors(
+    policy: Policy, states: np.ndarray, actions: np.ndarray, references: np.ndarray | None = None
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
     x = torch.as_tensor(np.asarray(states, dtype=np.float64))
     u = torch.as_tensor(np.asarray(actions, dtype=np.float64))
+    r = None if references is None else torch.as_tensor(np.asarray(references, dtype=np.float64))
     nu = policy.robot.nu
     if x.ndim != 2 or x.shape[1] != len(policy.variables) or u.shape != (x.shape[0], nu) or not len(x):
         raise ConfigError(
             f"policy labels: expected states (n >= 1, {len(policy.variables)}) and actions (n, {nu}), got "
             f"{tuple(x.shape)} and {tuple(u.shape)}"
         )
-    return x, u
+    return x, u, r
