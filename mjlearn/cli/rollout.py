@@ -42,7 +42,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="task field (repeatable): track's reference (circle, figure8, square, step), size, period; disturb's wind",
+        help="task field (repeatable): track's reference (circle, figure8, square, step), size, period; "
+        "disturb's wind, gust, push",
     )
     parser.add_argument(
         "--controller", default="pid", help=f"controller: {', '.join([*CONTROLLERS, *FILE_CONTROLLERS])}"

@@ -187,7 +187,7 @@ class RunConfig:
     task_options: tuple[tuple[str, object], ...] = setting(
         (),
         "task field (repeatable): track's reference (circle, figure8, square, step), size (m), period (s); "
-        "disturb's wind (m/s)",
+        "disturb's wind, gust, push (m/s)",
         flag="task-option",
         metavar="KEY=VALUE",
     )
