@@ -30,6 +30,12 @@ def arguments(argv: list[str]) -> argparse.Namespace:
     parser.add_argument("--rollout-length", type=int, default=1, help="mbpo: model steps a branch")
     parser.add_argument("--rollouts-per-step", type=int, default=20, help="mbpo: branches per real step")
     parser.add_argument("--updates-per-step", type=int, default=10, help="mbpo: SAC updates per real step")
+    parser.add_argument(
+        "--reward",
+        default="survival",
+        choices=("survival", "dense"),
+        help="the learner's reward: the dense reward's survival form or the dense form (default: %(default)s)",
+    )
     parser.add_argument("--out", default="runs/baselines")
     return parser.parse_args(argv)
 
@@ -52,6 +58,7 @@ def main(argv: list[str]) -> int:
                 args.rollout_length,
                 args.rollouts_per_step,
                 args.updates_per_step,
+                args.reward,
             )
             for seed in parse_seeds(args.seeds)
         ]

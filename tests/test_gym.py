@@ -273,7 +273,7 @@ def test_bad_options_are_refused_with_config_errors():
         make("mjlearn/CrazyflieHover-v0", observation_keys=("state", "state"))
     assert make("mjlearn/CrazyflieHover-v0", observation_keys="gyro").observation_space.shape == (3,)
     with pytest.raises(
-        UnknownNameError, match="unknown reward type 'sparse': expected one of dense, tolerance"
+        UnknownNameError, match="unknown reward type 'sparse': expected one of dense, survival, tolerance"
     ):
         make("mjlearn/CrazyflieHoverNorm-v0", reward_type="sparse")
 

@@ -6,7 +6,8 @@ One training run per seed writes the policy at several budgets of real-environme
 transitions it had used and the wall time it took, so a sample-efficiency curve evaluates checkpoints
 of one run rather than separate runs.
 - `sac`, `ppo`: model-free, on the true task (`mjlearn/<Robot><Task>Norm-v0` observing the 12-state,
-  the dense reward); every environment step is a real transition.
+  `reward`: the survival form of the dense reward by default, `mjlearn.policies.sb3_baselines`); every
+  environment step is a real transition.
 - `mbpo`: SAC on the learned model (mbrl-lib's MBPO loop): the run's own exploration (the data the
   MPC of `mjlearn run` gets, same seed) and the run's model fit, then rounds of: model rollouts of
   `rollout_length` steps from `rollouts_per_step` x `refit_every` real states into SAC's buffer,
@@ -35,12 +36,14 @@ from mjlearn.experiments.run import _explore, _fit
 from mjlearn.experiments.seeds import run_seeds
 from mjlearn.policies.sb3_baselines import (
     ALGORITHMS,
+    TRAINING_REWARD,
     branch,
     checkpoint_callback,
     make_agent,
     prepare_offline,
 )
 
+LEARNER_REWARDS = ("survival", "dense")  # the reward types a baseline can train on (not tolerance)
 TRAINING_STREAM = 3  # SeedSequence key of a model-free learner's environment (apart from a run's streams)
 
 
@@ -57,6 +60,7 @@ class BaselineConfig:
     rollout_length: int = 1  # mbpo: model steps a branch
     rollouts_per_step: int = 20  # mbpo: branches per real step (mbrl-lib: 400)
     updates_per_step: int = 10  # mbpo: SAC updates per real step (mbrl-lib: 20-40)
+    reward: str = TRAINING_REWARD  # the learner's reward_type (mjlearn.gym.rewards): survival or dense
 
     def __post_init__(self) -> None:
         if self.algorithm not in ALGORITHMS:
@@ -66,6 +70,10 @@ class BaselineConfig:
         if not self.budgets or any(not isinstance(b, int) or b < 1 for b in self.budgets):
             raise ConfigError(f"budgets must be whole numbers >= 1, got {list(self.budgets)}")
         object.__setattr__(self, "budgets", tuple(sorted(set(self.budgets))))
+        if self.reward not in LEARNER_REWARDS:
+            raise ConfigError(
+                f"a learner's reward must be one of {', '.join(LEARNER_REWARDS)}, got {self.reward!r}"
+            )
         for name in ("refit_every", "rollout_length", "rollouts_per_step", "updates_per_step"):
             if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
                 raise ConfigError(f"{name} must be a whole number >= 1, got {getattr(self, name)!r}")
@@ -109,7 +117,11 @@ def _train_model_free(config: BaselineConfig, out: Path, save, say) -> None:
     import mjlearn.gym  # noqa: F401  (registers the ids)
     from mjlearn.gym import env_id
 
-    env = gymnasium.make(env_id(config.robot, config.task, normalized=True), observation_keys=("state",))
+    env = gymnasium.make(
+        env_id(config.robot, config.task, normalized=True),
+        observation_keys=("state",),
+        reward_type=config.reward,
+    )
     env.reset(seed=int(np.random.SeedSequence([config.seed, TRAINING_STREAM]).generate_state(1)[0]))
     agent = make_agent(config.algorithm, env, config.seed)
     callback = checkpoint_callback(config.budgets, lambda model, budget: save(model, budget, budget))
@@ -123,9 +135,8 @@ def _train_mbpo(config: BaselineConfig, out: Path, save, say) -> None:
     device = torch.device("cpu")
     data = _explore(run, out, False, say)
     model, _ = _fit(run, data, device, False)
-    agent = make_agent(
-        "mbpo", ModelEnv(model, config.task, normalize_actions=True), config.seed, learning_starts=0
-    )
+    env = ModelEnv(model, config.task, normalize_actions=True, reward_type=config.reward)
+    agent = make_agent("mbpo", env, config.seed, learning_starts=0)
     prepare_offline(agent)
     rng = np.random.default_rng(config.seed)
     starts = iter(run_seeds(run.seed, run.explore_episodes, config.budgets[-1], run.eval_episodes).training)
@@ -137,7 +148,7 @@ def _train_mbpo(config: BaselineConfig, out: Path, save, say) -> None:
         rows = data.observations[
             rng.integers(len(data.observations), size=config.rollouts_per_step * config.refit_every)
         ]
-        branch(agent, model, rows, config.rollout_length, rng)
+        branch(agent, model, rows, config.rollout_length, rng, config.reward)
         agent.train(gradient_steps=config.updates_per_step * config.refit_every, batch_size=agent.batch_size)
         while pending and data.n_transitions >= pending[0]:
             save(agent, pending.pop(0), data.n_transitions)

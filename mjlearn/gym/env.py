@@ -65,11 +65,13 @@ class FlyerEnv(gymnasium.Env):
     ):
         """`robot`: name or MJCF path; `time_limit`: episode seconds (default: the robot's episode);
         `normalize_actions`: the RL interface (float32 [-1, 1] actions around hover, float32 bounded
-        observations); `reward_type`: "tolerance" or "dense" (default: dense when normalised).
+        observations); `reward_type`: "tolerance", "dense" or "survival" (`mjlearn.gym.rewards`;
+        default: dense when normalised).
 
         Raises UnknownNameError for an unknown robot, task, observation entry, render mode or reward
         type; ConfigError for a time limit that is not a finite number of seconds of at least one control
-        step, no observation entry, or a robot whose hover thrust leaves no band to normalise into;
+        step, no observation entry, a robot whose hover thrust leaves no band to normalise into, or the
+        survival reward of a task without a crash cost (fly-out);
         EnvironmentIOError (RenderBackendError) when rendering is asked for and no GL backend works.
         """
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -94,7 +96,11 @@ class FlyerEnv(gymnasium.Env):
             self.normalized, self._bounds, self.robot
         )
         self._sensors = None if self.robot.is_ideal else Sensors(self.robot, self._keys)
-        self._dense = DenseReward(self.robot, task, self._env.task.target) if reward_type == "dense" else None
+        self._dense = (
+            DenseReward(self.robot, task, self._env.task.target, survival=reward_type == "survival")
+            if reward_type != "tolerance"
+            else None
+        )
         self._max_steps = round(self._env.time_limit / self._env.control_timestep())
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self._env.control_timestep())}

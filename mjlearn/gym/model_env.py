@@ -132,7 +132,11 @@ class ModelEnv(gymnasium.Env):
             self.normalized, self._bounds, self.robot
         )
         self.observation_names = STATE_NAMES
-        self._dense = DenseReward(self.robot, task, self.task.target) if reward_type == "dense" else None
+        self._dense = (
+            DenseReward(self.robot, task, self.task.target, survival=reward_type == "survival")
+            if reward_type != "tolerance"
+            else None
+        )
         seconds = _time_limit(time_limit, self.robot.control_dt).get(
             "time_limit", self.robot.param("episode_seconds")
         )

@@ -15,16 +15,25 @@ would still win (the Crazyflie: 0.006 a step tipped at 45 degrees, against 0.04 
 so a learner was paid to tip over at once). An objective that rewards moving away (fly-out's outward term)
 has no crash cost: its ending step pays its own cost for the steps left where positive, and where
 negative ending earns nothing for the steps not flown.
+`survival`: the same objective in the form RL learners are trained on (mjlearn.policies.sb3_baselines):
+each step flown earns 1 - cost / crash cost, and an ending step nothing more. Over an episode of N steps
+whose ending step costs no more than the crash cost, the survival return is (dense return + N x crash
+cost) / crash cost: the same ranking of flights, but every step's reward is Markov in the state (the
+dense ending pays for the steps left, which no observation holds) and of order one (the dense ending
+pays up to N x crash cost, 7000 on the Crazyflie, in one step, against 0.01-0.3 a step flown: a critic
+fitted to that learns the crashes and nothing of the hover). Fly-out has no crash cost, so no survival
+form.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from mjlearn.errors import ConfigError
 from mjlearn.robots import Robot
 from mjlearn.robots.state import STATE_NAMES
 
-REWARD_TYPES = ("tolerance", "dense")
+REWARD_TYPES = ("tolerance", "dense", "survival")
 
 
 def worst_state(robot: Robot, target: np.ndarray) -> np.ndarray:
@@ -37,9 +46,10 @@ def worst_state(robot: Robot, target: np.ndarray) -> np.ndarray:
 
 
 class DenseReward:
-    """Minus the task's MPC objective per step (see the module docstring)."""
+    """Minus the task's MPC objective per step, or its survival form (see the module docstring)."""
 
-    def __init__(self, robot: Robot, task: str, target: np.ndarray):
+    def __init__(self, robot: Robot, task: str, target: np.ndarray, survival: bool = False):
+        """Raises ConfigError for the survival form of an objective without a crash cost (fly-out)."""
         import torch  # with the objectives: only ids with a dense reward pay for the import
 
         from mjlearn.suite.objectives import make_objective
@@ -51,6 +61,12 @@ class DenseReward:
         self.crash_cost = (
             0.0 if rewards_leaving else self.cost(worst_state(robot, target), robot.hover_thrust)
         )
+        if survival and not self.crash_cost > 0:
+            raise ConfigError(
+                f"the {task} objective rewards leaving and has no crash cost, so no survival reward: "
+                f"use reward_type='dense'"
+            )
+        self.survival = bool(survival)
 
     def follow(self, reference, time: float, state: np.ndarray) -> None:
         """Measure the next step from a tracking task's reference (suite.references.Reference; None:
@@ -75,7 +91,9 @@ class DenseReward:
 
     def step(self, state: np.ndarray, thrust: np.ndarray, steps_to_limit: int, terminated: bool) -> float:
         """The reward of an episode's step, `steps_to_limit` steps before its time limit: an ending
-        (`terminated`) step pays for the steps left, as in `__call__`."""
+        (`terminated`) step pays for the steps left, as in `__call__` (the survival form: nothing)."""
+        if self.survival:
+            return 1.0 - self.cost(state, thrust) / self.crash_cost
         return self(state, thrust, max(steps_to_limit, 0) if terminated else 0)
 
 

@@ -15,6 +15,14 @@ continuous-control tasks), each saved with the policy in the zip's `data`:
 - MBPO-style SAC: the SAC above trained on model rollouts only (mbrl-lib's MBPO: real_data_ratio 0),
   `updates_per_step` gradient steps per real step (mbrl-lib: 20-40; fewer here, CPU-bound).
 
+Every learner trains on TRAINING_REWARD, the survival form of the dense reward (`mjlearn.gym.rewards`:
+the same objective, 1 - cost / crash cost a step flown). The dense form pays a crash in one step, for
+every step left, the larger of the crash cost and the crash's own cost (up to 7000 on the Crazyflie,
+more for a spinning crash, against 0.01-0.3 a step flown, and depending on the time left, which the
+observation does not hold): SAC on it learnt to crash at low rates, its return rising from -20 000 to
+-7700 while its episodes shortened from 88 to 37 steps (steps 2000-3000 against 3000-4000 of one run),
+where on the survival form they grew to 100 steps and stayed there (docs/sample-efficiency.md).
+
 `branch` is MBPO's model rollout: from states of the real data, `length` steps of the current
 stochastic policy on the learned model (`ModelVectorEnv`, the task's dense reward and termination),
 each step stored in the agent's replay buffer.
@@ -32,6 +40,7 @@ from mjlearn.gym.model_env import ModelVectorEnv
 SAC_SETTINGS: dict = {"learning_rate": 1e-3, "learning_starts": 1000}  # zoo Pendulum-v1 (see above)
 PPO_SETTINGS: dict = {}  # zoo MuJoCo entries: stable-baselines3's defaults (see above)
 ALGORITHMS = ("sac", "ppo", "mbpo")
+TRAINING_REWARD = "survival"  # the reward_type the learners train on (see above)
 
 
 def make_agent(algorithm: str, env, seed: int, **overrides):
@@ -68,11 +77,18 @@ def checkpoint_callback(budgets: Sequence[int], save: Callable[[object, int], No
     return Checkpoints()
 
 
-def branch(agent, model, starts: np.ndarray, length: int, rng: np.random.Generator) -> int:
+def branch(
+    agent,
+    model,
+    starts: np.ndarray,
+    length: int,
+    rng: np.random.Generator,
+    reward_type: str = TRAINING_REWARD,
+) -> int:
     """MBPO's model rollouts: `length` steps of `agent`'s stochastic policy on `model` from each row of
-    `starts` ((B, 12) real states), stored in `agent.replay_buffer`; a row stops where its episode
-    ends. Returns the transitions stored."""
-    env = ModelVectorEnv(model, len(starts), normalize_actions=True)
+    `starts` ((B, 12) real states), rewarded by `reward_type`, stored in `agent.replay_buffer`; a row
+    stops where its episode ends. Returns the transitions stored."""
+    env = ModelVectorEnv(model, len(starts), normalize_actions=True, reward_type=reward_type)
     observations, _ = env.reset(seed=int(rng.integers(2**31)))
     observations = env.start_from(starts)
     alive, stored = np.ones(len(starts), bool), 0
@@ -108,6 +124,7 @@ __all__ = [
     "ALGORITHMS",
     "PPO_SETTINGS",
     "SAC_SETTINGS",
+    "TRAINING_REWARD",
     "branch",
     "checkpoint_callback",
     "make_agent",
