@@ -50,6 +50,22 @@ def _fly(robot, controller, seconds, seed=0):
     return metrics, states[:, :3] - env.task.target  # position offsets from the target
 
 
+def test_a_lagged_robots_lqr_is_designed_on_its_motors_and_pipeline_which_the_12_state_lacks():
+    """crazyflie_real: four motor activations and one control step of latency (four pending commands);
+    the 12-state pair alone has no stabilising LQR, the full one closes inside the unit circle."""
+    robot = load_robot("crazyflie_real")
+    lin = hover_linearization(robot)
+    assert (lin.lagged, lin.latency, lin.internal) == (4, 1, 8)
+    assert np.all(lin.B[:12] == 0) and np.array_equal(lin.B[-4:], np.eye(4))  # a command acts a step late
+    alone = HoverModel(lin.A[:12, :12], lin.B[:12], np.zeros(12), lin.action, "12-state")
+    with pytest.raises(ConfigError, match="not stabilisable"):
+        lqr_gain(robot, alone)
+    gain = lqr_gain(robot, HoverModel.from_linearization(lin))
+    closed = lin.A[np.ix_(gain.design, gain.design)] - lin.B[gain.design] @ gain.K[:, gain.design]
+    assert np.abs(np.linalg.eigvals(closed)).max() < 1.0
+    assert terminal_matrix(robot, HoverModel.from_linearization(lin)).shape == (12, 12)
+
+
 @pytest.mark.parametrize("name", ROBOTS)
 def test_gains_from_mujocos_linearisation_put_every_designed_eigenvalue_inside_the_unit_circle(name):
     robot = load_robot(name)

@@ -158,16 +158,40 @@ def test_the_pid_holds_altitude_and_tilt_on_every_airframe(files, name) -> None:
     assert metrics["tilt_max_rad"] <= 0.5 * robot.param("tilt_limit")
 
 
-@pytest.mark.parametrize("name", FRAMES)
+# with motor lag: the generated plus quad (30 ms, no latency) and the shipped realistic Crazyflie (69 ms
+# motors drawn +-10 %, 20 ms latency, noisy sensors, an attitude filter)
+LAGGED = ("plus_500g", "crazyflie_real")
+
+
+@pytest.mark.parametrize("name", [*FRAMES, *LAGGED])
 def test_the_lqr_holds_position_within_half_the_robot_size_once_settled(files, name) -> None:
-    robot = load_robot(files[name])
-    metrics, offsets = _fly(files[name], "lqr")
+    path = files.get(name, name)
+    robot = load_robot(path)
+    metrics, offsets = _fly(path, "lqr")
     assert metrics["end_reason"] == "time_limit"
     # from a start ~1.5 sizes off (the start noise scales with the size), settled in the first half of
     # the 10 s: the second half holds within half the size (RMS); the whole flight within the size
     held = offsets[len(offsets) // 2 :]
     assert np.sqrt(np.mean(np.sum(held**2, axis=1))) <= 0.5 * robot.size
     assert metrics["pos_rms_m"] <= robot.size
+
+
+def test_the_lqr_knows_its_motors_thrust_from_the_commands_it_sent(files) -> None:
+    """The lagged quad's LQR is designed on MuJoCo's activations too; the controller propagates them
+    from its own commands through the linearisation, which for MuJoCo's linear filter is exact."""
+    path = files["plus_500g"]
+    robot = load_robot(path)
+    env = suite.load(str(path), "hover", task_kwargs={"random": 0})
+    pilot = make_controller("lqr", robot, target=env.task.target, seed=0)
+    assert pilot.model.internal == robot.nu and pilot.gain.K.shape == (robot.nu, 12 + robot.nu)
+    run_episode(env, pilot, [], seconds=2.0, observer_seed=0)
+    act = env.physics.data.act
+    assert np.abs(act - robot.hover_thrust).max() > 1e-3 * robot.hover_thrust.max()  # the motors moved
+    # the filter's centred differences are exact but for rounding, ~EPS / 1e-6 per step (the
+    # linearisation's step), over the 100 control steps flown: within sqrt(EPS) of the thrust
+    np.testing.assert_allclose(
+        robot.hover_thrust + pilot.internal, act, rtol=0, atol=EPS**0.5 * robot.ctrl_high.max()
+    )
 
 
 def test_the_gym_interfaces_act_with_one_number_per_rotor(files) -> None:

@@ -31,6 +31,16 @@ per state) would exceed its headroom has its weight raised by that ratio squared
 command, needs its roll and pitch moment weights ~1200x Bryson's to hold hover from its starts; the
 shipped robots' commands stay within their headroom (0.4-0.8 of it), their weights Bryson's.
 
+Actuator dynamics. On a robot whose motors lag (`dyntype="filter"`) or whose commands act after a
+control latency, MuJoCo's linearisation has states beyond the twelve (`Linearization.internal`: each
+lagging motor's thrust, then the commands in the pipeline), and the LQR is designed on all of them
+(their state weight zero: they cost through the states they move). No sensor reads them; the
+controller knows them from what it sent: it propagates them through the linearisation's own rows from
+each command it gives (an observer of its own commands, exact for MuJoCo's linear filter and the
+pipeline's shift; a realistic variant's motors, each drawn up to 10 % off the file's time constant,
+follow it within that). Without that lag in the design the 12-state pair (A, B) of such a robot is
+not stabilisable ("(A, B) is not stabilisable").
+
 Steady state. A model that drifts at hover (lstsq's constant c evaluated there, or the offset-free
 estimate d of its one-step error) hovers at its own equilibrium: the cheapest state and thrust offsets
 (xi_ss, du_ss) under Q and R with zero position error and (A - I) xi_ss + B du_ss + r + d = 0 on the
@@ -82,17 +92,23 @@ class LQRConfig:
 
 @dataclass(frozen=True, eq=False)
 class HoverModel:
-    """xi_{t+1} = A xi_t + B (u_t - u*) + r over one control step, around hover (12-state error xi)."""
+    """z_{t+1} = A z_t + B (u_t - u*) + [r, 0] over one control step, around hover: z is the 12-state
+    error xi, then any internal states (motor activations, pending commands: the module docstring)."""
 
-    A: np.ndarray  # (12, 12)
-    B: np.ndarray  # (12, nu)
+    A: np.ndarray  # (n, n), n = 12 + internal states
+    B: np.ndarray  # (n, nu)
     drift: np.ndarray  # (12,) r: the change the model predicts at the hover point with hover thrust
     action: np.ndarray  # (nu,) u*, the hover thrusts the model is linearised about
     source: str  # what the model is: "mujoco" (the linearisation) or "lstsq"
 
+    @property
+    def internal(self) -> int:
+        """States beyond the twelve, known from the commands sent rather than measured."""
+        return self.A.shape[0] - 12
+
     @classmethod
     def from_linearization(cls, linearization: Linearization) -> HoverModel:
-        """MuJoCo's linearisation at hover: no drift by construction."""
+        """MuJoCo's linearisation at hover, its actuator states included: no drift by construction."""
         return cls(linearization.A, linearization.B, np.zeros(12), linearization.action.copy(), "mujoco")
 
     @classmethod
@@ -175,9 +191,9 @@ class HoverModel:
 class LQRGain:
     """The Riccati solution on the design states and the closed loop it makes."""
 
-    K: np.ndarray  # (nu, 12) feedback gain; zero columns for states left out of the design
+    K: np.ndarray  # (nu, 12 + internal) feedback gain; zero columns for states left out of the design
     P: np.ndarray  # (n, n) cost-to-go on the design states
-    design: np.ndarray  # indices of the design states in the 12-state
+    design: np.ndarray  # indices of the design states in the model's state (the internal ones last)
     eigenvalues: np.ndarray  # (n,) of A - B K on the design states: inside the unit circle
     r: np.ndarray  # (nu,) the input weights it was designed with (Bryson's, raised where they saturate)
 
@@ -186,10 +202,11 @@ class LQRGain:
         return float(np.abs(self.eigenvalues).max())
 
 
-def design_states(robot: Robot) -> np.ndarray:
-    """The states the LQR controls: all twelve, less yaw and yaw rate for a robot without yaw authority."""
+def design_states(robot: Robot, internal: int = 0) -> np.ndarray:
+    """The states the LQR controls: all twelve, less yaw and yaw rate for a robot without yaw authority,
+    then the `internal` ones."""
     left_out = () if robot.has_yaw_authority else (_YAW, _YAW_RATE)
-    return np.array([i for i in range(12) if i not in left_out])
+    return np.array([i for i in range(12 + internal) if i not in left_out])
 
 
 def lqr_weights(robot: Robot, config: LQRConfig = LQRConfig()) -> tuple[np.ndarray, np.ndarray]:
@@ -221,17 +238,17 @@ def lqr_gain(robot: Robot, model: HoverModel, config: LQRConfig = LQRConfig()) -
     Raises ConfigError when the model is not stabilisable on the design states (the Riccati equation
     has no stabilising solution).
     """
-    design = design_states(robot)
+    design = design_states(robot, model.internal)
     q, r = lqr_weights(robot, config)
-    spread = start_spread(robot)[design]
+    q, spread = (np.r_[v, np.zeros(model.internal)][design] for v in (q, start_spread(robot)))
     limits = input_limits(robot)
     for _ in range(SATURATION_ROUNDS):
-        k, p, eigenvalues = _riccati(robot, model, design, np.diag(q[design]), r)
+        k, p, eigenvalues = _riccati(robot, model, design, np.diag(q), r)
         overshoot = np.sqrt(((k * spread) ** 2).sum(axis=1)) / limits
         if np.all(overshoot <= 1.0):
             break
         r = r * np.maximum(overshoot, 1.0) ** 2
-    gain = np.zeros((robot.nu, 12))
+    gain = np.zeros((robot.nu, 12 + model.internal))
     gain[:, design] = k
     return LQRGain(K=gain, P=p, design=design, eigenvalues=eigenvalues, r=r)
 
@@ -259,11 +276,13 @@ def _riccati(
 
 
 def terminal_matrix(robot: Robot, model: HoverModel, config: LQRConfig = LQRConfig()) -> np.ndarray:
-    """(12, 12) the LQR's cost-to-go P on the design states (zeros elsewhere): a terminal cost for MPC
-    that makes a short horizon value what the state is worth after it."""
+    """(12, 12) the LQR's cost-to-go P on the design states of the 12-state (zeros elsewhere; a model's
+    internal states left at hover): a terminal cost for MPC that makes a short horizon value what the
+    state is worth after it."""
     gain = lqr_gain(robot, model, config)
+    outer = gain.design < 12
     matrix = np.zeros((12, 12))
-    matrix[np.ix_(gain.design, gain.design)] = 0.5 * (gain.P + gain.P.T)
+    matrix[np.ix_(gain.design[outer], gain.design[outer])] = 0.5 * (gain.P + gain.P.T)[np.ix_(outer, outer)]
     return matrix
 
 
@@ -271,7 +290,8 @@ class LQRController:
     """Hover at `target` with u = u* + du_ss - K (xi - xi_ss) (see the module docstring).
 
     `latencies_ms` holds each decision's wall time, as the MPC's does; `offset` is the current
-    disturbance estimate (zero without `config.offset_window`).
+    disturbance estimate (zero without `config.offset_window`); `internal` the model's internal states
+    (motor activations, pending commands) as known from the commands sent.
     """
 
     def __init__(
@@ -297,7 +317,8 @@ class LQRController:
     def reset(self) -> None:
         self._goal: np.ndarray | None = None  # (12,) a tracking reference's state now (`track`)
         self.latencies_ms: list[float] = []
-        self._last: tuple[np.ndarray, float, np.ndarray] | None = None  # (xi, heading, du) of the last step
+        self._last: tuple[np.ndarray, float, np.ndarray] | None = None  # (z, heading, du) of the last step
+        self.internal = np.zeros(self.model.internal)  # at hover, as an episode starts
         if self._estimate is not None:
             self._estimate.reset()
 
@@ -336,11 +357,15 @@ class LQRController:
         self._goal = goal
 
     def steady_state(self, disturbance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(xi_ss (12,), du_ss (nu,)): where the model hovers under drift r + `disturbance`."""
-        z = self._steady @ -(self.model.drift + disturbance)[self._design]
-        xi = np.zeros(12)
-        xi[self._free] = z[: self._free.size]
-        return xi, z[self._free.size :]
+        """(z_ss (12 + internal,), du_ss (nu,)): where the model hovers under drift r + `disturbance`."""
+        z = self._steady @ -self._pushed(disturbance)[self._design]
+        steady = np.zeros(12 + self.model.internal)
+        steady[self._free] = z[: self._free.size]
+        return steady, z[self._free.size :]
+
+    def _pushed(self, disturbance: np.ndarray) -> np.ndarray:
+        """(12 + internal,) the model's drift plus a 12-state `disturbance`; internal states have none."""
+        return np.r_[self.model.drift + disturbance, np.zeros(self.model.internal)]
 
     def act(self, observation: Mapping[str, np.ndarray]) -> np.ndarray:
         start = time.perf_counter()
@@ -349,15 +374,16 @@ class LQRController:
         if state.shape != (12,):
             raise ConfigError(f"the LQR needs the 12-state in {key!r}, got shape {state.shape}")
         if self._estimate is not None and self._last is not None:
-            xi_before, heading, du = self._last  # the step's error, both ends in the frame it started in
-            predicted = self.model.A @ xi_before + self.model.B @ du + self.model.drift
+            z_before, heading, du = self._last  # the step's error, both ends in the frame it started in
+            predicted = self.model.A[:12] @ z_before + self.model.B[:12] @ du + self.model.drift
             self._estimate.update(self.error(state, heading, follow=False), predicted)
         self.track(observation.get(REFERENCE), float(state[_YAW]))
-        xi = self.error(state)
-        action = self._feedback(xi, *self.steady_state(self.offset))
+        action = self._feedback(np.r_[self.error(state), self.internal], *self.steady_state(self.offset))
         # the estimate's step measured from a fixed point (the reference's position then): the model's
         # linearisation is about rest, so a moving reference's velocity and tilt would read as a bias
-        self._last = (self.error(state, follow=False), float(state[_YAW]), action - self.model.action)
+        z, du = np.r_[self.error(state, follow=False), self.internal], action - self.model.action
+        self._last = (z, float(state[_YAW]), du)
+        self.internal = self.model.A[12:] @ z + self.model.B[12:] @ du  # the observer of what it sent
         self.latencies_ms.append(1e3 * (time.perf_counter() - start))
         return action
 
@@ -365,27 +391,29 @@ class LQRController:
         """(horizon, nu) the thrusts this LQR would apply from `state` over the next steps, were its linear
         model exact: its closed loop rolled out in the frame of the state's heading. A guide for a
         sampling planner (`Planner.with_guide`): the hover linear feedback's plan as one candidate."""
-        xi = self.error(np.asarray(state, dtype=np.float64))
+        z = np.r_[self.error(np.asarray(state, dtype=np.float64)), self.internal]
         steady = self.steady_state(self.offset)
-        disturbance = self.model.drift + self.offset
+        disturbance = self._pushed(self.offset)
         actions = np.empty((horizon, self.robot.nu))
         for step in range(horizon):
-            actions[step] = self._feedback(xi, *steady)
-            xi = self.model.A @ xi + self.model.B @ (actions[step] - self.model.action) + disturbance
+            actions[step] = self._feedback(z, *steady)
+            z = self.model.A @ z + self.model.B @ (actions[step] - self.model.action) + disturbance
         return actions
 
-    def _feedback(self, xi: np.ndarray, xi_ss: np.ndarray, du_ss: np.ndarray) -> np.ndarray:
-        """u* + du_ss - K (xi - xi_ss), angles wrapped; its wrench allocated inside the actuator range
+    def _feedback(self, z: np.ndarray, z_ss: np.ndarray, du_ss: np.ndarray) -> np.ndarray:
+        """u* + du_ss - K (z - z_ss), angles wrapped; its wrench allocated inside the actuator range
         (the same thrusts where they fit; where they do not, the nearest wrench: robots.allocation)."""
-        offset = xi - xi_ss
+        offset = z - z_ss
         offset[_ANGLES] = wrap_angle(offset[_ANGLES])
         action = self.model.action + du_ss - self.gain.K @ offset
         return self.robot.allocation.commands(self.robot.mixer @ action)
 
     def _steady_state_map(self) -> np.ndarray:
         """The least-(Q, R)-cost solution map of (A - I) xi + B du = -drift over the design rows."""
-        design = self._design
-        q, r = lqr_weights(self.robot, self.config)[0], self.gain.r
+        design, size = self._design, 12 + self.model.internal
+        q, r = np.r_[lqr_weights(self.robot, self.config)[0], np.zeros(self.model.internal)], self.gain.r
         scale = np.sqrt(np.concatenate([np.maximum(q[self._free], 1e-12 * q.max()), r]))
-        m = np.concatenate([(self.model.A - np.eye(12))[np.ix_(design, self._free)], self.model.B[design]], 1)
+        m = np.concatenate(
+            [(self.model.A - np.eye(size))[np.ix_(design, self._free)], self.model.B[design]], 1
+        )
         return np.linalg.pinv(m / scale) / scale[:, None]

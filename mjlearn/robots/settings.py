@@ -31,8 +31,10 @@ from mjlearn.robots.robot import Robot
 ATTITUDE_PER_STEP = 0.15  # rad per control step: the attitude loop's natural frequency times the period
 ALTITUDE_PER_STEP = 0.04  # rad per control step: the altitude loop's natural frequency times the period
 ALTITUDE_RATIO = ALTITUDE_PER_STEP / ATTITUDE_PER_STEP  # at most this share of the attitude loop's
-PHASE_BUDGET = 0.7  # rad (40 deg): the phase the actuator lag may cost at the attitude loop's frequency
+PHASE_MARGIN = math.radians(35.0)  # the attitude loop's least phase margin (an ideal robot's: 37.8 deg)
 DAMPING = 0.9  # damping ratio of every PID loop
+INTEGRAL_RATIO = 0.1  # a PID's k_i / k_p, in multiples of its loop's natural frequency
+FILTER_PER_STEP = 0.5  # N T_s of a PID's derivative filter
 EXPLORE_STEPS = 100  # control steps per exploration episode (Table I)
 PER_COEFFICIENT = 90  # exploration transitions per coefficient of each output's linear fit
 PLANNER_SAMPLES = 100  # N of a planner outside the MPC flight (a policy's labelling MPC, a grid's planners)
@@ -113,11 +115,37 @@ def actuator_lag(robot: Robot) -> float:
 
 
 def attitude_bandwidth(robot: Robot) -> float:
-    """rad/s: ATTITUDE_PER_STEP per control period, lowered so the actuator lag costs at most
-    PHASE_BUDGET of phase there (a lag L costs omega L)."""
-    lag = actuator_lag(robot)
+    """rad/s: ATTITUDE_PER_STEP per control period, lowered until the loop keeps PHASE_MARGIN (an
+    ideal robot's loop has 37.8 degrees, so only an actuator lag lowers it; `phase_margin`)."""
     omega = ATTITUDE_PER_STEP / robot.control_dt
-    return min(omega, PHASE_BUDGET / lag) if lag > 0 else omega
+    if phase_margin(robot, omega) >= PHASE_MARGIN:
+        return omega
+    low, high = 0.0, omega
+    for _ in range(40):  # the margin falls as omega rises: bisect to 1e-12 of omega
+        middle = 0.5 * (low + high)
+        low, high = (middle, high) if phase_margin(robot, middle) >= PHASE_MARGIN else (low, middle)
+    return low
+
+
+def phase_margin(robot: Robot, omega: float) -> float:
+    """rad: the phase margin of the PID attitude loop placed at natural frequency `omega`, continuous
+    approximation: k_p + k_i / s + k_d s / (1 + s / N) on the inertia's 1 / (I s^2), behind the slowest
+    motor's first-order lag 1 / (1 + tau s) and a delay of the latency plus half a control period
+    (the zero-order hold). Raises RobotSpecError if the loop never crosses over."""
+    dt, tau = robot.control_dt, float(np.max(robot.motor_tau, initial=0.0))
+    delay = (robot.control_latency + 0.5) * dt
+    w = omega * np.logspace(-1, 2, 3001)  # the crossover lies near 2 zeta omega
+    s = 1j * w
+    pid = omega**2 * (1.0 + INTEGRAL_RATIO * omega / s) + 2.0 * DAMPING * omega * s / (
+        1.0 + s * dt / FILTER_PER_STEP
+    )
+    gain = np.abs(pid) / (w**2 * np.hypot(1.0, tau * w))
+    if gain[-1] >= 1.0:
+        raise RobotSpecError(
+            f"{robot.xml_path.name}: the PID attitude loop at {omega:.4g} rad/s never crosses over"
+        )
+    at = np.argmax(gain < 1.0)  # the phase, unwrapped: the PID's, less the lag's and the delay's
+    return float(np.angle(pid[at]) - np.arctan(tau * w[at]) - w[at] * delay)
 
 
 def thrust_headroom(robot: Robot) -> np.ndarray:
@@ -166,7 +194,8 @@ RULES: tuple[Rule, ...] = (
     # -- PID (eqs. 7-9) -------------------------------------------------------------------------------
     Rule(
         "pid_attitude_bandwidth", "number", "rad/s",
-        f"{ATTITUDE_PER_STEP} rad per control step, at most {PHASE_BUDGET} rad / actuator lag",
+        f"{ATTITUDE_PER_STEP} rad per control step, lowered to keep a {math.degrees(PHASE_MARGIN):.0f} degree"
+        " phase margin behind the motor lag and latency",
         lambda r, s: attitude_bandwidth(r),
     ),
     Rule(
