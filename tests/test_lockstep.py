@@ -201,7 +201,9 @@ def test_a_study_in_lockstep_gives_each_cell_the_flights_it_flies_alone(tmp_path
     assert sorted(batched) == sorted(alone_cells) and len(batched) == 2
     for name, metrics in batched.items():
         assert metrics["lockstep"] == 4  # both seeds' two flights of one model in one batch
-        assert "lockstep" not in alone_cells[name]
+        assert metrics["fit"]["stacked"] == 2  # both seeds' models in one fit (2 epochs: equal to rounding)
+        assert "lockstep" not in alone_cells[name] and "stacked" not in alone_cells[name]["fit"]
+        assert metrics["fit"]["best_epoch"] == alone_cells[name]["fit"]["best_epoch"]
         for ours, theirs in zip(metrics["eval_flights"], alone_cells[name]["eval_flights"]):
             assert ours["end_reason"] == theirs["end_reason"] and ours["seeds"] == theirs["seeds"]
             # the flown positions agree to float32 rounding of HIDDEN-term sums per step (20 steps), at 1 m

@@ -4,6 +4,8 @@ over a long one, each with its own data, seed, Adam steps and best epoch."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -11,6 +13,9 @@ from model_data import one_torch_thread, synthetic  # noqa: F401 (one torch thre
 from rounding import EPS32, sum_rounding
 
 from mjlearn.errors import ConfigError
+from mjlearn.experiments.config import RunConfig
+from mjlearn.experiments.lockstep import fit_together
+from mjlearn.experiments.run import explore_run, new_model
 from mjlearn.models import make_model
 from mjlearn.models.stacked import fit_stacked, stackable
 
@@ -94,3 +99,24 @@ def test_a_stacked_fit_refuses_models_that_do_not_stack():
         fit_stacked([ensemble], data[:1], [None])
     with pytest.raises(ConfigError, match="one training set"):
         fit_stacked(models(2), data[:1], [None])
+
+
+def test_a_batch_of_runs_fits_the_models_that_stack_in_one_fit_and_the_others_alone(tmp_path):
+    base = RunConfig(
+        robot="ionocraft", video=False, explore_episodes=3, explore_steps=20, model_options=(("epochs", 2),)
+    )
+    configs = [dataclasses.replace(base, seed=s) for s in (0, 1)]
+    configs.append(dataclasses.replace(base, model="lstsq", model_options=()))
+    runs = [explore_run(c, tmp_path / str(i)) for i, c in enumerate(configs)]
+    fits = fit_together(runs)
+    for run, (model, fit) in zip(runs[:2], fits[:2]):
+        assert fit["stacked"] == 2 and fit["n_train"] > 0
+        alone, train, validation = new_model(run.config, run.data, run.device)
+        expected = alone.fit(train, validation)
+        assert fit["best_epoch"] == expected["best_epoch"]
+        weights = parameters(alone)
+        steps = 2 * int(np.ceil(expected["n_train"] / alone.config.batch_size))
+        bound = sum_rounding(weights, steps * alone.config.batch_size, EPS32)
+        np.testing.assert_allclose(parameters(model).numpy(), weights.numpy(), rtol=0, atol=bound)
+    model, fit = fits[2]
+    assert model.name == "lstsq" and model.fitted and "stacked" not in fit

@@ -1,13 +1,21 @@
-"""Lockstep runs: the evaluation flights of several runs flown together, one batched plan per step.
+"""Lockstep runs: several runs' models fitted in one stacked fit and their evaluation flights flown
+together, one batched plan per step.
 
 `run_in_lockstep(configs, folders)` is a study's batch of cells (`--lockstep auto`, the default of
-`study` and `compare`, locally and inside each Ray task): each run explores, fits and flies its rounds
-on its own (`run.prepare_run`), then the evaluation flights of all of them (runs x eval_episodes)
-fly in lockstep (mjlearn.sim.lockstep, mjlearn.mpc.lockstep), each with its own controller, start and
-sensor stream, then each run writes its outputs (`run.finish_run`). Each flight is the one its run
-flies alone, to float32 rounding (tests/test_lockstep.py), so a cell's results do not depend on
-what shared its batch. A decision's wall time in a batch is its share of the batch's
-(`decision_ms_median`, `mpc_ms_median`); each flight's metrics say `lockstep` (flights in its batch).
+`study` and `compare`, locally and inside each Ray task): each run explores on its own
+(`run.explore_run`), then the runs' first fits run as one stacked network where their models stack
+(`fit_together`, mjlearn.models.stacked: one model class, config and device; each model with its own
+data, seed and best epoch), then each flies its rounds on its own (`run.fitted_run`), then the
+evaluation flights of all of them (runs x eval_episodes) fly in lockstep (mjlearn.sim.lockstep,
+mjlearn.mpc.lockstep), each with its own controller, start and sensor stream, then each run writes
+its outputs (`run.finish_run`). Each flight is the one its run flies alone on the same model, to
+float32 rounding (tests/test_lockstep.py). A stacked fit is the fit alone to float32 rounding at
+first, but over a long fit (the default 300 epochs) that rounding grows as it does between two
+machines: the models are then statistically indistinguishable from the fits alone, not equal
+(tests/test_lockstep_fit.py), so a cell's metrics match `--lockstep off` within the seed-to-seed
+spread. A decision's wall time in a batch is its share of the batch's (`decision_ms_median`,
+`mpc_ms_median`); each flight's metrics say `lockstep` (flights in its batch), each stacked fit's
+`fit` says `stacked` (models in the fit).
 
 Runs share a batch when `lockstep_key` matches: robot, task, model class, planner and its options,
 the flight's settings (objective, offset-free, terminal cost, guide, seconds, sensors, device). Runs
@@ -33,7 +41,16 @@ from mjlearn.experiments.flight import (
     make_flight_controller,
 )
 from mjlearn.experiments.grid import Cell
-from mjlearn.experiments.run import PreparedRun, evaluate, finish_run, prepare_run
+from mjlearn.experiments.run import (
+    PreparedRun,
+    evaluate,
+    explore_run,
+    finish_run,
+    fitted_run,
+    new_model,
+    summarise_fit,
+)
+from mjlearn.models.stacked import fit_stacked, stackable
 from mjlearn.mpc.lockstep import LockstepMPC
 from mjlearn.sim.lockstep import run_lockstep
 
@@ -84,15 +101,24 @@ def lockstep_batches(cells: Sequence[Cell], workers: int) -> list[list[Cell]]:
 
 
 def run_in_lockstep(configs: Sequence[RunConfig], folders: Sequence[Path]) -> list[dict]:
-    """Run each config into its folder, their evaluation flights in one lockstep batch; each run's
-    metrics, or {"error": ...} for a run that failed before its flights (the others fly on)."""
+    """Run each config into its folder, their first fits stacked and their evaluation flights in one
+    lockstep batch; each run's metrics, or {"error": ...} for a run that failed before its flights
+    (the others go on)."""
     results: list[dict | None] = [None] * len(configs)
-    prepared: list[tuple[int, PreparedRun]] = []
+    explored: list[tuple[int, PreparedRun]] = []
     for index, (config, folder) in enumerate(zip(configs, folders)):
         try:
-            prepared.append((index, prepare_run(config, folder)))
+            explored.append((index, explore_run(config, folder)))
         except MjlearnError as error:
-            results[index] = {"error": f"{type(error).__name__}: {error}"}
+            results[index] = _error(error)
+    prepared: list[tuple[int, PreparedRun]] = []
+    for (index, run), fitted in zip(explored, fit_together([run for _, run in explored])):
+        try:
+            if isinstance(fitted, MjlearnError):
+                raise fitted
+            prepared.append((index, fitted_run(run, *fitted)))
+        except MjlearnError as error:
+            results[index] = _error(error)
     if len(prepared) == 1:  # nothing to share a batch with
         flights = [evaluate(prepared[0][1])]
     else:
@@ -100,6 +126,46 @@ def run_in_lockstep(configs: Sequence[RunConfig], folders: Sequence[Path]) -> li
     for (index, run), flown in zip(prepared, flights):
         results[index] = finish_run(run, flown)
     return results
+
+
+def _error(error: MjlearnError) -> dict:
+    return {"error": f"{type(error).__name__}: {error}"}
+
+
+def fit_together(runs: Sequence[PreparedRun]) -> list[tuple[object, dict] | MjlearnError]:
+    """Each explored run's first fit: (model, fit summary), or the error that stopped it. Runs whose
+    models stack (mjlearn.models.stacked: one class, config and device) fit as one stacked network,
+    `fit["stacked"]` saying how many; the others (and a group of one) fit alone; the oracle fits nothing."""
+    fits: list[tuple[object, dict] | MjlearnError | None] = [None] * len(runs)
+    groups: dict[tuple, list[tuple[int, object, object, object]]] = {}
+    for index, run in enumerate(runs):
+        if run.data is None:
+            fits[index] = (None, {})
+            continue
+        try:
+            model, train, validation = new_model(run.config, run.data, run.device)
+        except MjlearnError as error:
+            fits[index] = error
+            continue
+        key = (type(model), model.config, str(model.device)) if stackable(model) else (index,)
+        groups.setdefault(key, []).append((index, model, train, validation))
+    for group in groups.values():
+        if len(group) == 1:
+            index, model, train, validation = group[0]
+            fits[index] = _fit_alone(model, train, validation)
+            continue
+        indices, models, trains, validations = zip(*group)
+        for index, model, outcome in zip(indices, models, fit_stacked(models, trains, validations)):
+            failed = isinstance(outcome, MjlearnError)
+            fits[index] = outcome if failed else (model, summarise_fit(outcome) | {"stacked": len(group)})
+    return fits  # type: ignore[return-value]
+
+
+def _fit_alone(model, train, validation) -> tuple[object, dict] | MjlearnError:
+    try:
+        return model, summarise_fit(model.fit(train, validation))
+    except MjlearnError as error:
+        return error
 
 
 def fly_together(runs: Sequence[PreparedRun]) -> list[list[Flight]]:

@@ -21,6 +21,7 @@ steps (video, plots) cannot cost the results: a failure there is recorded in met
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -116,6 +117,18 @@ def prepare_run(
 ) -> PreparedRun:
     """Everything of `run_experiment` before the evaluation flights (which `evaluate` flies, or
     lockstep flights fly several runs' of together: mjlearn.experiments.lockstep); raises as it does."""
+    run = explore_run(config, out_dir, progress, log, tensorboard)
+    model, fit_info = None, {}
+    if run.data is not None:
+        model, fit_info = _fit(run.config, run.data, run.device, progress, tensorboard, 0, run.say)
+    return fitted_run(run, model, fit_info, progress, tensorboard)
+
+
+def explore_run(
+    config: RunConfig, out_dir: Path, progress: bool = False, log=None, tensorboard: Path | None = None
+) -> PreparedRun:
+    """`prepare_run` up to its first fit: checked, config.json written, explored (data.npz; none for
+    the oracle), no model yet (lockstep batches fit several runs' models at once in between)."""
     say = log or (lambda message: None)
     if tensorboard is not None:
         require_tensorboard(tensorboard)
@@ -132,18 +145,30 @@ def prepare_run(
     started = time.perf_counter()
     explored = 0 if is_oracle(config.model) else config.explore_episodes
     seeds = run_seeds(config.seed, explored, config.iterations, config.eval_episodes)
+    data = None if is_oracle(config.model) else _explore(config, out_dir, progress, say)
+    return PreparedRun(config, robot, device, out_dir, seeds, None, data, {}, [], started, say)
 
-    model, data, fit_info = None, None, {}
-    if not is_oracle(config.model):
-        data = _explore(config, out_dir, progress, say)
-        say(f"fitting {config.model} on {data.n_transitions} transitions ({data.seconds:.2f} s of flight)")
-        model, fit_info = _fit(config, data, device, progress, tensorboard, 0)
-        model.save(out_dir / "model.pt")
 
+def fitted_run(
+    run: PreparedRun, model, fit_info: dict, progress: bool = False, tensorboard: Path | None = None
+) -> PreparedRun:
+    """An explored run after its first fit (`model`: None for the oracle): model.pt, then its rounds
+    of model-based RL."""
+    if model is not None:
+        model.save(run.out_dir / "model.pt")
     rounds, model, data, fit_info = _rounds(
-        config, seeds, model, data, fit_info, out_dir, device, progress, tensorboard, say
+        run.config,
+        run.seeds,
+        model,
+        run.data,
+        fit_info,
+        run.out_dir,
+        run.device,
+        progress,
+        tensorboard,
+        run.say,
     )
-    return PreparedRun(config, robot, device, out_dir, seeds, model, data, fit_info, rounds, started, say)
+    return dataclasses.replace(run, model=model, data=data, fit_info=fit_info, rounds=rounds)
 
 
 def evaluate(run: PreparedRun) -> list[Flight]:
@@ -335,7 +360,18 @@ def _fit(
     progress: bool,
     tensorboard: Path | None = None,
     round_index: int = 0,
+    say=None,
 ):
+    if say is not None:
+        say(f"fitting {config.model} on {data.n_transitions} transitions ({data.seconds:.2f} s of flight)")
+    model, train, validation = new_model(config, data, device)
+    with tensorboard_logging(Path(tensorboard) / f"round-{round_index}" if tensorboard else None):
+        history = model.fit(train, validation, progress=progress)
+    return model, summarise_fit(history)
+
+
+def new_model(config: RunConfig, data: Dataset, device: torch.device) -> tuple:
+    """The run's model, unfitted, and the data it fits to: (model, training, validation or None)."""
     train, validation = data.split((0.85, 0.15), seed=config.seed) if data.n_episodes >= 2 else (data, None)
     model = make_model(
         config.model,
@@ -345,12 +381,11 @@ def _fit(
         device=str(device),
         **dict(config.model_options),
     )
-    with tensorboard_logging(Path(tensorboard) / f"round-{round_index}" if tensorboard else None):
-        history = model.fit(train, validation, progress=progress)
-    return model, _summarise_fit(history)
+    return model, train, validation
 
 
-def _summarise_fit(history) -> dict:
+def summarise_fit(history) -> dict:
+    """A fit's history as metrics.json's `fit` records it: its scalars."""
     if not isinstance(history, dict):
         return {}
     return {k: v for k, v in history.items() if isinstance(v, (int, float, str, bool))}
