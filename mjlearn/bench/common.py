@@ -24,16 +24,19 @@ def near_hover(robot: Robot, episodes: int, steps: int, seed: int = 0) -> Datase
     return Dataset(states, states.copy(), actions, np.full(episodes, steps), meta)
 
 
-def stack_exploration(robot_name: str, config: RunConfig, quick: bool) -> Dataset:
+def stack_exploration(
+    robot_name: str, config: RunConfig, quick: bool, episodes: int | None = None
+) -> Dataset:
     """A little of the stack's own exploration data on `robot_name` (the resolved run `config`'s
-    controller, episode length and observations): what the benchmarks fit a model of the stack to."""
+    controller, episode length and observations; `episodes` of them, default 2, or 4 unless `quick`):
+    what the benchmarks fit a model of the stack to."""
     from mjlearn.experiments.collect import CollectConfig, collect
 
     data, _ = collect(
         CollectConfig(
             robot=robot_name,
             controller=config.explore_controller,
-            episodes=2 if quick else 4,
+            episodes=episodes or (2 if quick else 4),
             steps=config.explore_steps,
             obs=config.obs,
             seed=0,

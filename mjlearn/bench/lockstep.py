@@ -8,10 +8,17 @@ fitted a little to the stack's own exploration data, flown from its own start wi
 stream; the flights of a batch share the model (a study's seeds would each bring their own: the
 stacked products cost the same). The K = 1, 8 and 32 measurements alternate, so load from other work
 on the machine hits each alike.
+
+`fits` (each robot's, the Ionocraft's also at the top): fits per minute of K models of the stack's
+architecture, each with its own seed and split of the stack's exploration data (the default run's
+episodes), one at a time (K = 1, `model.fit`, as `mjlearn run` fits) and K = 8, 32 in one stacked fit
+(mjlearn.models.stacked, as a study's lockstep batch fits its seeds), at FIT_EPOCHS epochs (a fit's
+time is proportional to its epochs: the default 300 take 15 times as long).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -23,8 +30,10 @@ from mjlearn.bench.mpc import matmul_gflops, one_torch_thread
 from mjlearn.experiments.collect import task_options
 from mjlearn.experiments.config import RunConfig
 from mjlearn.experiments.flight import make_flight_controller
+from mjlearn.experiments.run import new_model
 from mjlearn.models import make_model
 from mjlearn.models.fused import FoldedNetwork
+from mjlearn.models.stacked import fit_stacked
 from mjlearn.mpc.lockstep import LockstepMPC
 from mjlearn.sim.lockstep import run_lockstep
 from mjlearn.sim.loop import Episode
@@ -33,6 +42,7 @@ from mjlearn.sim.sensors import ObservationModel
 SIZES = (1, 8, 32)  # flights in lockstep
 TARGET_K32 = 8.0  # the Ionocraft's flights per minute at K = 32 over K = 1 (issue #41)
 FLIGHT_SECONDS = {"ionocraft": 0.3, "crazyflie": 2.0}  # quick: a sixth of these
+FIT_EPOCHS = 20  # each fit's epochs in `fits` (quick: 2)
 
 
 def _stack(robot_name: str, quick: bool):
@@ -123,16 +133,50 @@ def _robot(robot_name: str, quick: bool) -> dict:
     return result
 
 
+def _fit_groups(config: RunConfig, data, k: int, epochs: int) -> list[tuple]:
+    """K unfitted models of the stack, seeds 0 .. K-1, each with its split of `data`, as a run makes them."""
+    options = tuple({**dict(config.model_options), "epochs": epochs}.items())
+    return [
+        new_model(dataclasses.replace(config, seed=seed, model_options=options), data, torch.device("cpu"))
+        for seed in range(k)
+    ]
+
+
+def _fits(robot_name: str, quick: bool) -> dict:
+    """Fits per minute at K = 1 (alone), 8 and 32 (stacked), and their ratios to K = 1."""
+    config = RunConfig(robot=robot_name, video=False).resolve()
+    episodes = 4 if quick else config.explore_episodes
+    data = stack_exploration(robot_name, config, quick, episodes)
+    epochs, rounds = (2, 1) if quick else (FIT_EPOCHS, 2)
+    walls: dict[int, list[float]] = {k: [] for k in SIZES}
+    _fit_groups(config, data, 1, 1)[0][0].fit(data)  # warm-up
+    for _ in range(rounds):
+        for k in SIZES:
+            models, trains, validations = zip(*_fit_groups(config, data, k, epochs))
+            start = time.perf_counter()
+            if k == 1:
+                models[0].fit(trains[0], validations[0])
+            else:
+                fit_stacked(models, trains, validations)
+            walls[k].append(time.perf_counter() - start)
+    per_minute = {k: 60.0 * k / float(np.median(walls[k])) for k in SIZES}
+    result: dict = {f"k{k}": per_minute[k] / per_minute[1] for k in SIZES[1:]}
+    result |= {f"fits_per_min_k{k}": per_minute[k] for k in SIZES}
+    return result | {"epochs": epochs, "transitions": int(data.n_transitions), "rounds": rounds}
+
+
 def lockstep_speedup(quick: bool = False) -> dict:
     """The Ionocraft's default stack's flights per minute at K = 8 and 32 over K = 1 (`k8`, `k32`), the
-    Crazyflie's beside them under its own key, with each robot's figures (see the module docstring)."""
+    Crazyflie's beside them under its own key, with each robot's figures and fits per minute (`fits`;
+    see the module docstring)."""
     with one_torch_thread():
-        ionocraft = _robot("ionocraft", quick)
-        crazyflie = _robot("crazyflie", quick)
+        ionocraft = _robot("ionocraft", quick) | {"fits": _fits("ionocraft", quick)}
+        crazyflie = _robot("crazyflie", quick) | {"fits": _fits("crazyflie", quick)}
     return {
         "k8": ionocraft["k8"],
         "k32": ionocraft["k32"],
         "target_k32": TARGET_K32,
+        "fits": ionocraft["fits"],
         "ionocraft": ionocraft,
         "crazyflie": crazyflie,
         "torch_threads": 1,
