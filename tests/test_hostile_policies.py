@@ -84,6 +84,9 @@ TENSOR_CASES = [
         (set_key("robot", "my_quad"), "which is not one mjlearn ships"),
         (set_key("observation", "imu"), "does not give the variables it names"),
         (lambda meta, tensors: meta["mjcf"].pop("sha256"), "'mjcf' must name the MJCF's file and sha256"),
+        (set_key("reference_steps", ["5"]), "'reference_steps' must be whole numbers"),
+        (set_key("reference_steps", [0]), "reference_steps must be increasing whole numbers >= 1"),
+        (set_key("reference_steps", [5, 10]), "describes 18 input features"),  # 6 more than its weights
     ],
 )
 def test_hostile_policy_files_are_refused_in_one_line(files, tmp_path, capsys, change, gist):

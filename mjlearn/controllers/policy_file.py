@@ -155,6 +155,12 @@ def load_policy(
             lambda: PolicyNetwork(features.size, config, torch.Generator()),
             tensors,
         )
+        stored = tuple(getattr(tensors.get("feature_mean"), "shape", ()))
+        if stored != (features.size,):
+            raise PolicyFileError(
+                f"{path.name}: its metadata describes {features.size} input features (variables and "
+                f"reference_steps {steps}), but the stored network's feature_mean has shape {stored}: corrupt or edited"
+            )
         policy = Policy(
             robot,
             meta["variables"],
