@@ -7,7 +7,7 @@
 Each --point is METHOD:TRANSITIONS:RESULTS (a `mjlearn study` of the checkpoints flown with
 `--controller sb3`) and optionally :DIR (where scripts/baselines.py wrote `{method}_seed{seed}.json`,
 for the training wall time); each --cited is METHOD:TRANSITIONS:SUCCESSES:N:RMS_M:DECISION_MS:ALOFT_S
-of a result published elsewhere (drawn hollow). The PNG draws the success rate and the median time
+of a result published elsewhere (drawn hollow; RMS_M "-" where no seed succeeded). The PNG draws the success rate and the median time
 aloft (a learner's progress before it succeeds); the table gives the RMS of the successes. Prints the markdown table (Wilson 95 % intervals) and the
 transitions at which each method first succeeds on >= 80 % of seeds.
 """
@@ -54,7 +54,7 @@ def cited_point(method, transitions, successes, n, rms_m, decision_ms, aloft_s) 
         "transitions": int(transitions),
         "success": int(successes),
         "n": int(n),
-        "rms_cm": 100 * float(rms_m),
+        "rms_cm": None if rms_m == "-" else 100 * float(rms_m),
         "aloft_s": float(aloft_s),
         "decision_ms": float(decision_ms),
         "cited": True,
@@ -91,7 +91,7 @@ def first_reached(points: list[dict]) -> dict[str, int | None]:
     return reached
 
 
-def plot(points: list[dict], out: Path) -> None:
+def plot(points: list[dict], out: Path, title: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -118,7 +118,7 @@ def plot(points: list[dict], out: Path) -> None:
     bottom.set_yscale("log")
     bottom.set_xlabel("real-environment transitions")
     bottom.set_xscale("log")
-    figure.suptitle("Crazyflie hover, report seeds")
+    figure.suptitle(title)
     figure.tight_layout()
     figure.savefig(out, dpi=110)
 
@@ -130,6 +130,7 @@ def main(argv: list[str]) -> int:
         "--cited", action="append", default=[], help="METHOD:TRANSITIONS:SUCC:N:RMS_M:MS:ALOFT_S"
     )
     parser.add_argument("--out", type=Path, required=True, help="the PNG")
+    parser.add_argument("--title", default="Crazyflie hover, report seeds")
     args = parser.parse_args(argv)
     try:
         points = [study_point(*text.split(":")) for text in args.point]
@@ -139,7 +140,7 @@ def main(argv: list[str]) -> int:
         return 2
     print(table(points))
     print("\nfirst >= 80 % of seeds:", first_reached(points))
-    plot(points, args.out)
+    plot(points, args.out, args.title)
     return 0
 
 
