@@ -16,6 +16,7 @@ from rounding import EPS
 
 from mjlearn import suite
 from mjlearn.cli import main
+from mjlearn.controllers.pid import motor_retention
 from mjlearn.controllers.registry import make_controller
 from mjlearn.errors import ActionError, ConfigError
 from mjlearn.evaluation import flight_metrics
@@ -147,7 +148,7 @@ def _fly(path: Path, controller: str, seed: int = 0) -> tuple[dict, np.ndarray]:
     return metrics, flown.states[:, :3] - env.task.target
 
 
-@pytest.mark.parametrize("name", FRAMES)
+@pytest.mark.parametrize("name", [*FRAMES, "plus_500g"])
 def test_the_pid_holds_altitude_and_tilt_on_every_airframe(files, name) -> None:
     robot = load_robot(files[name])
     metrics, _ = _fly(files[name], "pid")
@@ -192,6 +193,15 @@ def test_the_lqr_knows_its_motors_thrust_from_the_commands_it_sent(files) -> Non
     np.testing.assert_allclose(
         robot.hover_thrust + pilot.internal, act, rtol=0, atol=EPS**0.5 * robot.ctrl_high.max()
     )
+
+
+def test_the_pids_motor_retention_is_mujocos_filter_over_a_control_step(files) -> None:
+    """The lag compensation's r: MuJoCo's Euler step of act' = (c - act) / tau, n_substeps of them."""
+    robot = load_robot(files["plus_500g"])
+    expected = (1.0 - robot.physics_dt / 0.03) ** robot.n_substeps
+    # centred differences of a linear map: exact but for rounding, ~EPS / 1e-6 (the step) per entry
+    np.testing.assert_allclose(motor_retention(robot), expected, rtol=0, atol=1e-8)
+    assert np.all(motor_retention(load_robot(files["quad_300g"])) == 0.0)
 
 
 def test_the_gym_interfaces_act_with_one_number_per_rotor(files) -> None:

@@ -14,6 +14,15 @@ model's mass and inertia for closed-loop frequencies placed by the robot's deriv
 (`mjlearn.robots.settings`: a fixed angle per control period, lowered where the actuator lag would
 cost too much phase), so doubling the inertia doubles the gains and leaves the loops' bandwidth
 where it was placed; any robot gets working gains.
+
+Motor lag. Where the motors lag (a first-order filter, `dyntype="filter"`) and the robot's setting
+`pid_lag_compensation` is on (derived: wherever they lag), the thrusts the PIDs ask for are what the
+motors should reach by the end of the control step in which the command acts: the controller sends
+c = (u - r a) / (1 - r), r the filter's retention over a control step (MuJoCo's linearisation) and a
+the thrust the motor will have when c starts acting, known from the commands it sent before (through
+the latency's pipeline); c is clipped to the range. Without it a 69 ms motor (crazyflie_real) leaves
+the attitude loop 2.7 rad/s of bandwidth where it needs ~7 to hold a randomised airframe's thrust
+imbalance.
 """
 
 from __future__ import annotations
@@ -25,8 +34,9 @@ import numpy as np
 
 from mjlearn.errors import ConfigError, check_positive
 from mjlearn.robots import Robot
-from mjlearn.robots.settings import DAMPING, robot_settings
+from mjlearn.robots.settings import DAMPING, FILTER_PER_STEP, INTEGRAL_RATIO, robot_settings
 from mjlearn.robots.state import STATE_NAMES, wrap_angle
+from mjlearn.sim.linearize import hover_linearization
 from mjlearn.sim.loop import observation_key
 
 AXES = ("z", "roll", "pitch", "yaw")
@@ -52,8 +62,8 @@ class PIDConfig:
     z_frequency: float | None = None
     attitude_frequency: float | None = None
     damping: float = DAMPING  # damping ratio of every loop
-    integral_ratio: float = 0.1  # k_i / k_p, in multiples of the loop's natural frequency
-    filter_per_step: float = 0.5  # N * T_s of the derivative filter
+    integral_ratio: float = INTEGRAL_RATIO  # k_i / k_p, in multiples of the loop's natural frequency
+    filter_per_step: float = FILTER_PER_STEP  # N * T_s of the derivative filter
     yaw: bool = True  # hold yaw too, when the robot has yaw authority
     gains: tuple[tuple[str, PIDGains], ...] = ()  # explicit gains per axis, e.g. (("z", PIDGains(...)),)
 
@@ -142,12 +152,15 @@ class PIDController:
         self._kd = np.array([gains[a].kd for a in self._axes])
         self._n = np.array([gains[a].n for a in self._axes])
         self._index = np.array([STATE_NAMES.index(a) for a in self._axes])
+        compensate = robot_settings(robot)["pid_lag_compensation"] and np.any(robot.motor_tau > 0)
+        self._retention = motor_retention(robot) if compensate else None
         self.reset()
 
     def reset(self) -> None:
         self._integral = np.zeros(len(self._axes))
         self._derivative = np.zeros(len(self._axes))
         self._last_error: np.ndarray | None = None
+        self._thrust = self.robot.hover_thrust.copy()  # the motors' when the next command acts
 
     def error(self, state: np.ndarray) -> np.ndarray:
         desired = np.zeros(len(self._axes))
@@ -169,4 +182,19 @@ class PIDController:
         action, exact = self.robot.allocation.solve(self._hover_wrench + self._k @ output)
         if exact:  # anti-windup: integrate only while the limits do not bind
             self._integral = self._integral + dt * error
+        if self._retention is not None:  # the module docstring's "Motor lag"
+            r = self._retention
+            action = self.robot.clip((action - r * self._thrust) / (1.0 - r))
+            self._thrust = r * self._thrust + (1.0 - r) * action
         return action
+
+
+def motor_retention(robot: Robot) -> np.ndarray:
+    """(nu,) the share of each motor's thrust offset left after one control step of its first-order
+    filter (MuJoCo's own, from its hover linearisation); 0 for an actuator without lag."""
+    lin = hover_linearization(robot)
+    retention = np.zeros(robot.nu)
+    lagging = np.flatnonzero(robot.motor_tau > 0)
+    block = lin.A[12 : 12 + lin.lagged, 12 : 12 + lin.lagged]
+    retention[lagging] = np.diag(block)
+    return retention

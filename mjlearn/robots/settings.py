@@ -114,25 +114,28 @@ def actuator_lag(robot: Robot) -> float:
     return float(np.max(robot.motor_tau, initial=0.0)) + robot.control_latency * robot.control_dt
 
 
-def attitude_bandwidth(robot: Robot) -> float:
+def attitude_bandwidth(robot: Robot, compensated: bool = False) -> float:
     """rad/s: ATTITUDE_PER_STEP per control period, lowered until the loop keeps PHASE_MARGIN (an
     ideal robot's loop has 37.8 degrees, so only an actuator lag lowers it; `phase_margin`)."""
     omega = ATTITUDE_PER_STEP / robot.control_dt
-    if phase_margin(robot, omega) >= PHASE_MARGIN:
+    if phase_margin(robot, omega, compensated) >= PHASE_MARGIN:
         return omega
     low, high = 0.0, omega
     for _ in range(40):  # the margin falls as omega rises: bisect to 1e-12 of omega
         middle = 0.5 * (low + high)
-        low, high = (middle, high) if phase_margin(robot, middle) >= PHASE_MARGIN else (low, middle)
+        kept = phase_margin(robot, middle, compensated) >= PHASE_MARGIN
+        low, high = (middle, high) if kept else (low, middle)
     return low
 
 
-def phase_margin(robot: Robot, omega: float) -> float:
+def phase_margin(robot: Robot, omega: float, compensated: bool = False) -> float:
     """rad: the phase margin of the PID attitude loop placed at natural frequency `omega`, continuous
     approximation: k_p + k_i / s + k_d s / (1 + s / N) on the inertia's 1 / (I s^2), behind the slowest
-    motor's first-order lag 1 / (1 + tau s) and a delay of the latency plus half a control period
-    (the zero-order hold). Raises RobotSpecError if the loop never crosses over."""
-    dt, tau = robot.control_dt, float(np.max(robot.motor_tau, initial=0.0))
+    motor's first-order lag 1 / (1 + tau s) (none where the PID `compensated` it) and a delay of the
+    latency plus half a control period (the zero-order hold). Raises RobotSpecError if the loop never
+    crosses over."""
+    dt = robot.control_dt
+    tau = 0.0 if compensated else float(np.max(robot.motor_tau, initial=0.0))
     delay = (robot.control_latency + 0.5) * dt
     w = omega * np.logspace(-1, 2, 3001)  # the crossover lies near 2 zeta omega
     s = 1j * w
@@ -193,10 +196,15 @@ RULES: tuple[Rule, ...] = (
     ),
     # -- PID (eqs. 7-9) -------------------------------------------------------------------------------
     Rule(
+        "pid_lag_compensation", "switch", "",
+        "on where the motors lag: the PID commands what brings each motor's thrust to its ask in a step",
+        lambda r, s: bool(np.any(r.motor_tau > 0)),
+    ),
+    Rule(
         "pid_attitude_bandwidth", "number", "rad/s",
         f"{ATTITUDE_PER_STEP} rad per control step, lowered to keep a {math.degrees(PHASE_MARGIN):.0f} degree"
         " phase margin behind the motor lag and latency",
-        lambda r, s: attitude_bandwidth(r),
+        lambda r, s: attitude_bandwidth(r, bool(s["pid_lag_compensation"])),
     ),
     Rule(
         "pid_altitude_bandwidth", "number", "rad/s",
