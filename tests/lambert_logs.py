@@ -1,4 +1,5 @@
-"""Small lambert-sas logs written for the tests: simulated Crazyflie flights and an Ionocraft-style log.
+"""Small lambert-sas logs written for the tests: simulated Crazyflie and Ionocraft flights, and an
+Ionocraft-style log of random numbers.
 
 `crazyflie_log` flies the MJCF Crazyflie (noisy PID, the IMU observation set) and writes the
 flights as the real log is written (the column layout of the shared file): gyro in deg/s, angles in
@@ -48,9 +49,9 @@ def header(full: bool = True) -> list[str]:
     ]
 
 
-def pwm(thrust: np.ndarray) -> np.ndarray:
-    """Förster's map inverted: per-motor thrust (N) -> 16-bit command."""
-    a2, a1, a0 = FORSTER
+def pwm(thrust: np.ndarray, coefficients=FORSTER) -> np.ndarray:
+    """A thrust map a2 p^2 + a1 p + a0 inverted (Förster's unless given): per-motor thrust (N) -> command."""
+    a2, a1, a0 = coefficients
     return (-a1 + np.sqrt(a1 * a1 - 4 * a2 * (a0 - np.asarray(thrust)))) / (2 * a2)
 
 
@@ -123,6 +124,29 @@ def crazyflie_log(path: Path, flights: int = 3, steps: int = 12, seed: int = 0, 
         rows += rows_of_flight(states, commands, step_ms, index, trimmed if e == 0 else ())
         index += thrusts.shape[0] + 7  # the authors' trimming leaves gaps between flights too
     return write(path, rows, header())
+
+
+def ionocraft_flight_log(path: Path, robot: str, steps: int, seed: int = 1, curvature: float = 0.0) -> Path:
+    """One flight of `robot` (an Ionocraft MJCF: a perturbed one, say) by the noisy PID, written as
+    the Ionocraft's lambert-sas log (mjlearn.data.lambert_sas): no clock or vbat, gyro columns all
+    zero, angles in degrees, the accelerometer in g with z down, thruster i's command from the
+    format's Ionocraft map with the quadratic term x (1 + `curvature`), inverted (0..3000, whole)."""
+    from mjlearn.data.lambert_sas import pwm_map
+
+    data = collect(
+        CollectConfig(robot=robot, controller="pid-noise", episodes=1, steps=steps, seed=seed, obs="imu")
+    )[0]
+    _, observations, thrusts = data.episode(0)
+    states = to_log(observations, list(data.variables))
+    states[:, 0:3] = 0.0  # the Ionocraft's log has no gyro
+    states[:, 3] *= -1.0  # to_log writes the Crazyflie firmware's pitch; the Ionocraft logs it as is
+    states[:, 6:9] /= 9.80665
+    states[:, 8] *= -1.0
+    a2, a1, a0 = pwm_map("ionocraft").thrust
+    high = pwm_map("ionocraft").high
+    commands = np.clip(pwm(np.maximum(thrusts, 0.0), (a2 * (1.0 + curvature), a1, a0)), 0.0, high).round()
+    rows = rows_of_flight(states, commands, 1e3 * data.meta.control_dt, 0)
+    return write(path, rows, header(full=False))
 
 
 def ionocraft_log(path: Path, steps: int = 30, seed: int = 0) -> Path:

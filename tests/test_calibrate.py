@@ -41,8 +41,10 @@ NOISE = dict(
 )
 
 
-def perturbed_log(tmp_path: Path, episodes: int, steps: int):
-    """A perturbed Crazyflie (TRUE, NOISE) written as a twin MJCF, and its PID-flown IMU log."""
+def perturbed_log(tmp_path: Path, episodes: int, steps: int, least: int | None = None):
+    """A perturbed Crazyflie (TRUE, NOISE) written as a twin MJCF, and its PID-flown IMU log of at
+    least `least` transitions (default: every episode flown whole; the PID's flights on the perturbed
+    robot may drift out of the flight box before their end)."""
     robot = load_robot("crazyflie")
     noise = {v: {"std": s} for v, s in NOISE.items()}
     path = write_twin(twin_spec(robot, TRUE, noise), tmp_path / "perturbed.xml", "perturbed for a test")
@@ -56,7 +58,7 @@ def perturbed_log(tmp_path: Path, episodes: int, steps: int):
         sigma=0.003,
     )
     data, summary = collect(config)
-    assert summary.transitions == episodes * steps, summary.early_ends  # flown whole: 60 s
+    assert summary.transitions >= (least or episodes * steps), summary.early_ends
     return robot, data, path
 
 
@@ -76,7 +78,7 @@ def check_recovered(fit, tolerance: float = 0.05) -> None:
 
 
 def test_calibrate_recovers_a_perturbed_crazyflie_from_60_s_of_flight(tmp_path):
-    robot, data, _ = perturbed_log(tmp_path, episodes=12, steps=250)  # 12 x 5 s at 50 Hz
+    robot, data, _ = perturbed_log(tmp_path, episodes=15, steps=250, least=3000)  # 60 s or more at 50 Hz
     fit = identify(robot, data, CalibrationConfig(k=5, stride=10, max_nfev=20, max_latency=2))
     check_recovered(fit)
     assert min(fit.latency_cost, key=fit.latency_cost.get) == 1
@@ -128,11 +130,13 @@ def test_calibrate_cli_writes_a_twin_every_verb_loads(tmp_path):
     assert len(flown["eval_flights"]) >= 1 and flown["seconds_aloft"] > 0
 
 
-def test_calibrate_refuses_data_without_gyro(tmp_path):
+def test_calibrate_refuses_data_without_the_attitude(tmp_path):
+    """Windows start from the attitude (and, where the log has one, the gyro: the Ionocraft's has none,
+    tests/test_calibrate_ionocraft.py)."""
     robot, data, _ = perturbed_log(tmp_path, episodes=1, steps=50)
     from mjlearn.errors import ConfigError
 
-    names = ("ax", "ay", "az", "roll", "pitch", "yaw")
+    names = ("ax", "ay", "az", "gx", "gy", "gz")
     keep = [data.variables.index(v) for v in names]
     without = data.meta.replace(variables=names, units=tuple(data.meta.units[i] for i in keep))
     from mjlearn.data import Dataset
@@ -140,7 +144,7 @@ def test_calibrate_refuses_data_without_gyro(tmp_path):
     stripped = Dataset(
         data.states, data.observations[:, keep], data.actions, data.lengths, without, data.channels
     )
-    with pytest.raises(ConfigError, match="gyro"):
+    with pytest.raises(ConfigError, match=r"the data lacks \['roll', 'pitch', 'yaw'\]"):
         identify(robot, stripped, CalibrationConfig(k=5))
 
 

@@ -128,18 +128,20 @@ def test_ionocraft_style_log_reads_with_dt_and_accel_units(tmp_path):
     log = ionocraft_log(tmp_path / "iono.csv", steps=30)
     with pytest.raises(ConfigError, match="--dt"):
         import_log(log, "lambert-sas", ImportOptions(robot="ionocraft"))
-    data, report = import_log(log, "lambert-sas", ImportOptions(robot="ionocraft", dt=0.001, accel_units="g"))
+    data, report = import_log(log, "lambert-sas", ImportOptions(robot="ionocraft", dt=0.001))
     assert data.variables == ("roll", "pitch", "yaw", "ax", "ay", "az")  # the all-zero gyro is dropped
     assert {"gx", "gy", "gz"} <= set(report.columns_dropped)
     assert data.meta.channels == () and data.meta.action_range == (0.0, 3000.0)
     assert data.n_episodes == data.n_flights == 2  # no flight clock: each continuous run is a flight
+    assert data.meta.import_options["accel_units"] == "g" and data.meta.import_options["negate"] == ["az"]
     az = data.observations[:, data.variables.index("az")]
-    assert np.median(az) == pytest.approx(-9.80665, abs=0.3)  # g -> m/s^2; the sign is the log's
-    assert any("median az is -9." in n for n in report.notes)
-    flipped, _ = import_log(
-        log, "lambert-sas", ImportOptions(robot="ionocraft", dt=0.001, accel_units="g", negate=("az",))
+    assert np.median(az) == pytest.approx(9.80665, abs=0.3)  # the format's Ionocraft: g, z down
+    assert not any("median az" in n for n in report.notes)
+    as_logged, report = import_log(
+        log, "lambert-sas", ImportOptions(robot="ionocraft", dt=0.001, accel_units="m/s2", negate=())
     )
-    assert np.median(flipped.observations[:, -1]) == pytest.approx(9.80665, abs=0.3)
+    assert np.median(as_logged.observations[:, -1]) == pytest.approx(-1.0, abs=0.03)  # the log's numbers
+    assert any("median az is -1" in n for n in report.notes)
 
 
 def test_the_summary_tells_the_logged_time_from_the_airborne_time(cf_log, tmp_path):

@@ -161,17 +161,32 @@ def test_each_row_is_integrated_for_its_logged_duration():
     np.testing.assert_allclose(roll, [0.02, 0.06], rtol=1e-3)
 
 
-def test_physics_refuses_other_variables_and_robots_without_a_map():
+def test_physics_refuses_other_variables():
     with pytest.raises(ConfigError, match="predicts the 12-state and IMU variables"):
         make_model("physics", "crazyflie", ("gx", "rpm"))
     with pytest.raises(ConfigError, match="identify names unknown parameter"):
         make_model("physics", "crazyflie", IMU, identify="mass")
-    data = pwm_rows(np.zeros((1, 9)), np.full((1, 4), 100.0))
-    data = Dataset(
-        data.states, data.observations, data.actions, data.lengths, data.meta.replace(robot="ionocraft")
-    )
-    with pytest.raises(ConfigError, match="no published PWM-to-thrust map for the ionocraft"):
-        make_model("physics", "ionocraft", IMU).fit(data)
+
+
+def test_physics_flies_ionocraft_commands_through_the_formats_assumed_map():
+    """The lambert-sas Ionocraft map (mjlearn.data.lambert_sas): four thrusters at the command of the
+    hover thrust hold a level Ionocraft still; thruster 3 (front left, +x +y) raised rolls it
+    positive and pitches it negative, as its place in eq. (6) says."""
+    a2, a1, a0 = pwm_map("ionocraft").thrust
+    hover = load_robot("ionocraft").hover_thrust[0]
+    command = (-a1 + np.sqrt(a1 * a1 - 4 * a2 * (a0 - hover))) / (2 * a2)
+    level = np.zeros((2, 9))
+    level[:, IMU.index("az")] = 9.81
+    u = np.full((2, 4), command)
+    u[1, 2] += 100.0
+    data = pwm_rows(level, u)
+    meta = data.meta.replace(robot="ionocraft", control_dt=0.001, action_range=(0.0, 3000.0))
+    data = Dataset(data.states, data.observations, data.actions, data.lengths, meta)
+    model = make_model("physics", "ionocraft", IMU)
+    model.fit(data)
+    gyro = predict(model, data)[:, :3]
+    assert np.all(np.abs(gyro[0]) <= 1e-9 * np.abs(gyro[1, 0]))
+    assert gyro[1, 0] > 0 > gyro[1, 1]
 
 
 def test_residual_learns_what_the_simulator_misses(tmp_path):

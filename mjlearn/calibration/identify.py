@@ -11,8 +11,11 @@ their start, so the intervals are a lower bound on the uncertainty, not a guaran
 Sensor noise is read from the one-step residuals r_t at the optimum: var(r_t) + cov(r_t, r_t+1)
 per variable, which is the measurement noise's variance both where a row's own noise carries into
 the next prediction (gyro, attitude: r = n_t+1 - n_t) and where it does not (accelerometer: r = n_t+1).
-The z moment of inertia is fitted as I_z / (I_x + I_y) in [0.05, 1], so every candidate is a rigid
-body MuJoCo compiles; its interval is the ratio's at the identified I_x + I_y.
+Without a gyro a window's start rate comes from the angles' last rows, whose noise enters r too: the
+angles' estimate is divided by that gain (`Shooter.angle_noise_gain`).
+The z moment of inertia is fitted as its place in the interval a rigid body allows it,
+[|I_x - I_y|, I_x + I_y] (a fraction in [0.05, 1]), so every candidate is a rigid body MuJoCo
+compiles, whatever the x and y moments; its interval is the fraction's at the identified I_x, I_y.
 Its interval comes from 20 contiguous blocks of the residuals.
 """
 
@@ -41,7 +44,10 @@ _BOUNDS = {
 MAX_TAU = 0.5  # s: the lag's upper bound
 MIN_RATE_TAU = 0.005  # s: the rate damping's upper bound, mean nominal moment / d >= this
 SCALARS = ("curvature", "motor_tau", "rate_damping")
-YAW_RATIO = (0.05, 1.0)  # bounds of I_z / (I_x + I_y): a rigid body's triangle inequality
+YAW_FRACTION = (
+    0.05,
+    1.0,
+)  # bounds of I_z's place in [|I_x - I_y|, I_x + I_y]: a rigid body's triangle inequalities
 
 
 @dataclass(frozen=True)
@@ -85,13 +91,20 @@ def layout(shooter: Shooter) -> list[tuple[str, int]]:
     """(parameter, size) of the continuous vector, in order."""
     nu = shooter.model.nu
     parts = [("thrust_scale", nu), ("curvature", 1 if shooter.pwm else 0), ("inertia_scale", 3)]
-    return [p for p in [*parts, ("motor_tau", 1), ("gyro_bias", 3), ("rate_damping", 1)] if p[1]]
+    bias = ("gyro_bias", 3 if shooter.gyro else 0)  # without a gyro there is no bias to fit
+    return [p for p in [*parts, ("motor_tau", 1), bias, ("rate_damping", 1)] if p[1]]
 
 
-def _yaw_ratio(shooter: Shooter, scale) -> float:
-    """I_z / (I_x + I_y) of the body at these inertia scales: a rigid body's is at most 1."""
-    moments = shooter.nominal_inertia * np.asarray(scale)
-    return float(moments[2] / (moments[0] + moments[1]))
+def _yaw_room(shooter: Shooter, scale) -> tuple[float, float]:
+    """(lowest, highest) z moment a rigid body with these x and y inertia scales may have."""
+    x, y = shooter.nominal_inertia[:2] * np.asarray(scale)[:2]
+    return abs(x - y), x + y
+
+
+def _yaw_fraction(shooter: Shooter, scale) -> float:
+    """Where the z moment at these inertia scales lies between _yaw_room's ends (0 to 1)."""
+    low, high = _yaw_room(shooter, scale)
+    return float((shooter.nominal_inertia[2] * scale[2] - low) / (high - low))
 
 
 def _damping_unit(shooter: Shooter) -> float:
@@ -102,12 +115,12 @@ def _damping_unit(shooter: Shooter) -> float:
 
 
 def to_vector(p: Parameters, shooter: Shooter) -> np.ndarray:
-    """The continuous parameters; the z inertia enters as I_z / (I_x + I_y), bounded by 1."""
+    """The continuous parameters; the z inertia enters as its place between a rigid body's bounds."""
     parts = []
     for name, _ in layout(shooter):
         value = np.atleast_1d(np.asarray(getattr(p, name), float)).copy()
         if name == "inertia_scale":
-            value[2] = _yaw_ratio(shooter, value)
+            value[2] = _yaw_fraction(shooter, value)
         elif name == "rate_damping":
             value = value / _damping_unit(shooter)
         parts.append(value)
@@ -119,13 +132,14 @@ def from_vector(x: np.ndarray, shooter: Shooter, latency: int) -> Parameters:
     for name, size in layout(shooter):
         chunk = [float(v) for v in x[i : i + size]]
         if name == "inertia_scale":
-            moments = shooter.nominal_inertia
-            chunk[2] = chunk[2] * (chunk[0] * moments[0] + chunk[1] * moments[1]) / moments[2]
+            low, high = _yaw_room(shooter, chunk)
+            chunk[2] = float((low + chunk[2] * (high - low)) / shooter.nominal_inertia[2])
         elif name == "rate_damping":
             chunk[0] *= _damping_unit(shooter)
         values[name] = chunk[0] if name in SCALARS else tuple(chunk)
         i += size
     values.setdefault("curvature", 0.0)
+    values.setdefault("gyro_bias", (0.0, 0.0, 0.0))
     return Parameters(latency=latency, **values)
 
 
@@ -141,7 +155,7 @@ def bounds(shooter: Shooter) -> tuple[np.ndarray, np.ndarray]:
         low += [lo] * size
         high += [hi] * size
         if name == "inertia_scale":
-            low[-1], high[-1] = YAW_RATIO
+            low[-1], high[-1] = YAW_FRACTION
     return np.array(low), np.array(high)
 
 
@@ -160,7 +174,7 @@ def residuals(shooter: Shooter, p: Parameters, windows: Windows, scale: np.ndarr
 
 def identify(robot: Robot, train: Dataset, config: CalibrationConfig, progress=None) -> Fit:
     """Fit the robot's parameters to `train`'s flights. Raises ConfigError when the data has no window
-    of `config.k` airborne rows or lacks the gyro and attitude."""
+    of `config.k` airborne rows or lacks the attitude."""
     shooter = Shooter(robot, train, config.threads)
     warm = warm_rows(config, train.meta.control_dt)
     windows = shooter.windows(config.k, config.stride or config.k, warm=warm)
@@ -213,10 +227,12 @@ def _intervals(result, shooter: Shooter, latency: int) -> dict:
     out, i = {}, 0
     for name, size in layout(shooter):
         out[name] = [[float(result.x[j] - half[j]), float(result.x[j] + half[j])] for j in range(i, i + size)]
-        if name == "inertia_scale":  # the ratio's interval at the identified I_x + I_y
-            z = from_vector(result.x, shooter, latency).inertia_scale[2]
-            ratio = result.x[i + 2]
-            out[name][2] = [z * (ratio - half[i + 2]) / ratio, z * (ratio + half[i + 2]) / ratio]
+        if name == "inertia_scale":  # the fraction's interval at the identified I_x, I_y
+            low, high = _yaw_room(shooter, result.x[i : i + 2])
+            z = [
+                low + f * (high - low) for f in (result.x[i + 2] - half[i + 2], result.x[i + 2] + half[i + 2])
+            ]
+            out[name][2] = [float(v / shooter.nominal_inertia[2]) for v in z]
         elif name == "rate_damping":  # in N m s/rad, as the parameter
             out[name] = [[bound * _damping_unit(shooter) for bound in out[name][0]]]
         i += size
@@ -232,10 +248,11 @@ def sensor_noise(shooter: Shooter, p: Parameters, warm: int) -> dict:
     pair = np.flatnonzero(
         (start[1:] == start[:-1] + 1) & (shooter.episode[start[1:]] == shooter.episode[start[:-1]])
     )
-    out = {}
+    out, angles = {}, shooter.angle_columns()
     for i, name in enumerate(shooter.variables):
-        estimate = _noise_std(r[:, i], pair)
-        blocks = [_noise_std(r[:, i], b) for b in np.array_split(pair, NOISE_BLOCKS) if len(b) > 1]
+        gain = float(np.sqrt(shooter.angle_noise_gain())) if i in angles else 1.0
+        estimate = _noise_std(r[:, i], pair) / gain
+        blocks = [_noise_std(r[:, i], b) / gain for b in np.array_split(pair, NOISE_BLOCKS) if len(b) > 1]
         spread = Z95 * float(np.std(blocks)) / np.sqrt(len(blocks)) if len(blocks) > 1 else float("nan")
         out[name] = {"std": estimate, "interval": [max(estimate - spread, 0.0), estimate + spread]}
     return out

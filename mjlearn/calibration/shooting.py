@@ -2,7 +2,10 @@
 observation and flown open loop on the logged commands with candidate robot parameters.
 
 A window starts at a logged row: orientation from roll/pitch/yaw, body rates from the gyro less its
-bias; position and linear velocity (unobserved) at the hover height and zero, which without drag
+bias (or, for a log without a gyro, the Ionocraft's, from the attitude of the window's first row
+and the RATE_ROWS rows before it: the slope of a least-squares parabola in time through the Euler
+angles, exact under a constant angular acceleration and 4.5x less noisy than a three-point
+difference, turned into body rates); position and linear velocity (unobserved) at the hover height and zero, which without drag
 (density and viscosity 0) changes no predicted rate, attitude or specific force. The motors' state
 (MuJoCo's filter activations) is not observed either: it follows from the commands, so it is
 computed by running every episode's applied commands through the same first-order filter MuJoCo
@@ -27,8 +30,9 @@ from mjlearn.robots import Robot
 from mjlearn.robots.pwm import rotor_quadrants
 from mjlearn.robots.state import qpos_qvel_from_state, quat_to_euler, wrap_angle
 
-NEEDED = ("gx", "gy", "gz", "roll", "pitch", "yaw")  # what starts a window
-ANGLES = ("roll", "pitch", "yaw")
+ANGLES = ("roll", "pitch", "yaw")  # what starts a window
+GYRO = ("gx", "gy", "gz")  # the body rates a window starts from where the log has them
+RATE_ROWS = 7  # rows before a window's start that its body rates are read from without a gyro
 MIN_TAU_STEPS = 2.0  # the lag's lower bound in physics steps: MuJoCo's Euler filter is stable above 1
 _SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -86,12 +90,11 @@ class Shooter:
     """Predicts windows of a dataset's rows under candidate `Parameters`."""
 
     def __init__(self, robot: Robot, data: Dataset, threads: int = 1):
-        missing = [v for v in NEEDED if v not in data.variables]
+        missing = [v for v in ANGLES if v not in data.variables]
         if missing:
-            raise ConfigError(
-                f"calibration starts each window from the gyro and attitude; the data lacks {missing}"
-            )
+            raise ConfigError(f"calibration starts each window from the attitude; the data lacks {missing}")
         self.robot, self.variables, self.threads = robot, tuple(data.variables), threads
+        self.gyro = all(g in self.variables for g in GYRO)
         self.model = _filtered_model(robot)
         self._gear = self.model.actuator_gear.copy()
         self._body = self.model.body(robot.body).id
@@ -136,8 +139,10 @@ class Shooter:
 
     def windows(self, k: int, stride: int, warm: int = 4) -> Windows:
         """Windows of k airborne rows inside one episode, each `warm` rows or more after its start
-        (so the motor filter and the latency have history), every `stride` rows."""
+        (so the motor filter and the latency have history; without a gyro, RATE_ROWS or more, for the
+        body rates), every `stride` rows."""
         n, position = self.obs.shape[0], self.position
+        warm = warm if self.gyro else max(warm, RATE_ROWS)
         ok = []
         for s in range(n - k + 1):
             rows = slice(s, s + k)
@@ -202,7 +207,7 @@ class Shooter:
         for w in range(len(rows)):
             row_of_step = np.searchsorted(ends[w], np.arange(total), side="right")
             control[w] = commands[rows[w, np.minimum(row_of_step, windows.k - 1)]]
-        start = self._start_states(model, self.obs[windows.start], act[windows.start], p)
+        start = self._start_states(model, windows.start, act[windows.start], p)
         _, sensordata = self._run(model, start, control)
         w_index = np.arange(len(rows))[:, None]
         at_end = sensordata[w_index, ends]  # (W, k, nsensor): computed at each row's new state
@@ -221,13 +226,15 @@ class Shooter:
             raise ConfigError(f"calibration predicts the IMU variables; {unknown} are not among them")
         return np.stack([values[v] for v in self.variables], axis=-1)
 
-    def _start_states(self, model, obs: np.ndarray, act: np.ndarray, p: Parameters) -> np.ndarray:
+    def _start_states(self, model, starts: np.ndarray, act: np.ndarray, p: Parameters) -> np.ndarray:
+        obs = self.obs[starts]
         state = np.zeros((len(obs), 12))
         state[:, 2] = self.robot.param("hover_height")
-        for i, name in enumerate(("roll", "pitch", "yaw")):
-            state[:, 6 + i] = obs[:, self.variables.index(name)]
-        for i, name in enumerate(("gx", "gy", "gz")):
-            state[:, 9 + i] = obs[:, self.variables.index(name)] - p.gyro_bias[i]
+        state[:, 6:9] = obs[:, self.angle_columns()]
+        if self.gyro:
+            state[:, 9:12] = obs[:, [self.variables.index(g) for g in GYRO]] - np.asarray(p.gyro_bias)
+        else:
+            state[:, 9:12] = self.attitude_rates(starts)
         qpos, qvel = qpos_qvel_from_state(state)
         data = mujoco.MjData(model)
         template = np.empty(mujoco.mj_stateSize(model, _SPEC))
@@ -238,6 +245,37 @@ class Shooter:
         states[:, 1 + nq : 1 + nq + nv] = qvel
         states[:, 1 + nq + nv : 1 + nq + nv + model.na] = act
         return states
+
+    def attitude_rates(self, starts: np.ndarray) -> np.ndarray:
+        """(W, 3) body rates at rows `starts` from the Euler angles of each and the RATE_ROWS rows before
+        (same episode): the slope at the start of a parabola fitted by least squares in time, turned
+        into body rates."""
+        weights = rate_weights(self.steps[starts[:, None] - np.arange(1, RATE_ROWS + 1)] * self.h)
+        columns = self.angle_columns()
+        now = self.obs[starts][:, columns]
+        back = self.obs[starts[:, None] - np.arange(RATE_ROWS + 1)][:, :, columns]  # (W, rows, 3)
+        rates = np.einsum("wr,wra->wa", weights, wrap_angle(back - now[:, None]))
+        roll, pitch = now[:, 0], now[:, 1]
+        droll, dpitch, dyaw = rates.T
+        return np.stack(
+            [
+                droll - dyaw * np.sin(pitch),
+                dpitch * np.cos(roll) + dyaw * np.cos(pitch) * np.sin(roll),
+                -dpitch * np.sin(roll) + dyaw * np.cos(pitch) * np.cos(roll),
+            ],
+            axis=1,
+        )
+
+    def angle_noise_gain(self) -> float:
+        """What var(r_t) + cov(r_t, r_t+1) of an angle's one-step residuals is, per unit variance of
+        its white measurement noise: 1 where the window starts from the gyro (r = n_t - n_t+1), more
+        where the start rate comes from the noisy angles too (at the median step)."""
+        c = np.array([-1.0, 1.0])  # the residual's coefficients on n_t+1, n_t, n_t-1, ...
+        if not self.gyro:
+            h = float(np.median(self.steps)) * self.h
+            c = np.concatenate([c, np.zeros(RATE_ROWS)])
+            c[1:] += h * rate_weights(np.full((1, RATE_ROWS), h))[0]
+        return float(c @ c + c[:-1] @ c[1:])
 
     def _run(self, model, start: np.ndarray, control: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         datas = [mujoco.MjData(model) for _ in range(self.threads)]
@@ -258,6 +296,15 @@ class Shooter:
         columns = self.angle_columns()
         error[..., columns] = wrap_angle(error[..., columns])
         return error
+
+
+def rate_weights(durations: np.ndarray) -> np.ndarray:
+    """(W, RATE_ROWS + 1) weights that turn a row's angle and the RATE_ROWS angles before it (each
+    minus the row's) into the slope at the row of the least-squares parabola through them;
+    `durations` (W, RATE_ROWS): the steps back from the row, in s."""
+    times = -np.concatenate([np.zeros((len(durations), 1)), np.cumsum(durations, axis=1)], axis=1)
+    design = np.stack([np.ones_like(times), times, times * times], axis=-1)  # (W, rows, 3)
+    return np.linalg.pinv(design)[:, 1, :]
 
 
 def _filtered_model(robot: Robot) -> mujoco.MjModel:

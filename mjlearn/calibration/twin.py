@@ -24,6 +24,8 @@ from mjlearn.core.fileio import atomic_write
 from mjlearn.models.physics import CURVATURE, GYRO_OFFSET
 from mjlearn.robots import Robot
 
+RIGID_MARGIN = 1e-5  # relative: above the 5e-7 rounding of each of three moments written to 6 digits
+
 
 def twin_spec(
     robot: Robot,
@@ -42,7 +44,7 @@ def twin_spec(
         actuator.dyntype = mujoco.mjtDyn.mjDYN_FILTER
         actuator.dynprm[0] = p.motor_tau
     body = spec.body(robot.body)
-    body.inertia = np.asarray(body.inertia) * np.asarray(p.inertia_scale)
+    body.inertia = rigid_moments(np.asarray(body.inertia) * np.asarray(p.inertia_scale))
     free = [j for j in body.joints if j.type == mujoco.mjtJoint.mjJNT_FREE]
     for joint in free:  # MJCF damps a free joint's six dofs alike: the linear part is negligible drag
         joint.damping[0] = p.rate_damping
@@ -61,6 +63,16 @@ def twin_spec(
     for name, data in values.items():
         _set_numeric(spec, name, data)
     return spec
+
+
+def rigid_moments(moments: np.ndarray) -> np.ndarray:
+    """Principal moments with I_z held RIGID_MARGIN inside [|I_x - I_y|, I_x + I_y]: a body identified
+    on a bound (the Ionocraft's flat plate) would otherwise fail MuJoCo's A + B >= C check by
+    rounding, in the product or in the MJCF's 6 significant digits."""
+    out = np.array(moments, dtype=float)
+    low, high = abs(out[0] - out[1]), out[0] + out[1]
+    out[2] = np.clip(out[2], low + RIGID_MARGIN * high, high * (1.0 - RIGID_MARGIN))
+    return out
 
 
 def latency_steps(robot: Robot, latency: int, data_dt: float | None) -> int:

@@ -20,13 +20,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--dt", type=float, metavar="SECONDS", help="control period (default: median of the log's timestamps)"
     )
     parser.add_argument(
-        "--accel-units", help="the log's accelerometer unit: g or m/s2 (default: the format's)"
+        "--accel-units",
+        help="the log's accelerometer unit: g or m/s2 (default: the format's for the robot: m/s2 for the Crazyflie, g for the Ionocraft)",
     )
     parser.add_argument(
         "--negate",
         type=names,
         metavar="VARS",
-        help="comma-separated variables whose sign to flip (default: the format's; 'none' for none)",
+        help="comma-separated variables whose sign to flip (default: the format's for the robot: pitch for the Crazyflie, az for the Ionocraft; 'none' for none)",
     )
     parser.add_argument(
         "--action-range", metavar="LOW,HIGH", help="declared action range (default: the robot's PWM range)"

@@ -35,7 +35,20 @@ firmware's sign conventions:
   M1 / M3 turn the body clockwise seen from above (negative yaw torque). The firmware logs pitch with
   the opposite sign of a right-handed body frame (its pitch angle falls while the y gyro reads
   positive), so pitch is negated.
-- ionocraft.xml: the log's own command range 0..3000; no thrust map or motor layout is published.
+- ionocraft.xml (the Ionocraft, Drew, Lambert, Pister et al., RA-L 2018). Commands 0..3000: the
+  range of the shared-format Ionocraft log (ex_data/SAS/iono.csv of natolambert/dynamicslearn) and of
+  the PID configuration beside it (min_pwm 0, max_pwm 3000, equilibrium 1500). Motors m1..m4 are
+  the thrusters 1..4 of the seed paper's eq. (6), as the MJCF numbers them: 1 at (-l, -l), 2 at
+  (-l, +l), 3 at (+l, +l), 4 at (+l, -l). Thrust: no map is published. The nominal map is an assumed
+  shape, not a measurement: f(p) = F (x^2 + x) / 2 with x = p / 3000 and F = 0.25 mN (the MJCF's
+  force limit, the seed paper's "approximately 0.25 mN"), so that 0 gives no thrust, 3000 the full
+  force, and the quadratic term (which calibrate's curvature bends; EHD thrust grows faster than
+  linearly with the drive: current rises about quadratically with voltage above onset) carries half
+  of it. Only a calibrated twin's per-thruster scale and curvature make it the robot's. Axes: the
+  accelerometer is logged in g with z reading about -1 g at rest (z down where mjlearn's reads +g),
+  so az is negated and the accelerometer's default unit is g; the angles and x, y are taken as
+  logged (the log's gyro columns are all zero, so no angle rate can be checked against a gyro as on
+  the Crazyflie). The log has no timestamps: give the control period with --dt.
 """
 
 from __future__ import annotations
@@ -48,6 +61,7 @@ import numpy as np
 
 from mjlearn.data.csvlog import CsvTable, read_csv
 from mjlearn.data.dataset import Dataset
+from mjlearn.data.log_import import ACCEL_UNITS as LOG_ACCEL_UNITS
 from mjlearn.data.log_import import STANDARD_GRAVITY, ImportOptions, ImportReport
 from mjlearn.data.meta import DatasetMeta
 from mjlearn.errors import ConfigError, LogFileError, UnknownNameError
@@ -90,12 +104,18 @@ class LogAirframe:
     file: str  # the MJCF file it applies to (models_xml/), with its _real and _twin variants
     pwm: PwmMap
     negate: tuple[str, ...] = ()  # variables the firmware logs with the opposite sign
+    accel_units: str = ACCEL_UNITS  # the unit its accelerometer columns are logged in
 
     def __post_init__(self) -> None:
         if Path(self.file).stem != self.pwm.robot:
             raise ValueError(f"{self.file}: its PWM map is the {self.pwm.robot}'s")
+        if self.accel_units not in LOG_ACCEL_UNITS:
+            raise ValueError(
+                f"{self.file}: accel_units must be one of {LOG_ACCEL_UNITS}, got {self.accel_units!r}"
+            )
 
 
+IONOCRAFT_FORCE = 2.5e-4  # N: the Ionocraft MJCF's thruster limit, its assumed map's full-command thrust
 AIRFRAMES = (  # the module docstring gives each one's sources
     LogAirframe(
         "crazyflie.xml",
@@ -115,10 +135,13 @@ AIRFRAMES = (  # the module docstring gives each one's sources
             robot="ionocraft",
             low=0.0,
             high=3000.0,
-            motor_xy=None,
-            thrust=None,
-            source="the Ionocraft log's own command range (Lambert et al.); no thrust map is published",
+            motor_xy=((-1, -1), (-1, 1), (1, 1), (1, -1)),
+            thrust=(IONOCRAFT_FORCE / (2 * 3000.0**2), IONOCRAFT_FORCE / (2 * 3000.0), 0.0),
+            source="assumed (none is published): F (x^2 + x) / 2, x = p / 3000, F = 0.25 mN; a twin's "
+            "calibrated scale and curvature make it the robot's",
         ),
+        negate=("az",),
+        accel_units="g",
     ),
 )
 
@@ -232,7 +255,7 @@ class _Units:
     def of(cls, options: ImportOptions, robot: str) -> _Units:
         known = log_airframe(robot)
         negate = (known.negate if known else ()) if options.negate is None else options.negate
-        return cls(options.accel_units or ACCEL_UNITS, tuple(negate))
+        return cls(options.accel_units or (known.accel_units if known else ACCEL_UNITS), tuple(negate))
 
     @property
     def factor(self) -> np.ndarray:
