@@ -9,6 +9,7 @@ from model_data import flight, one_torch_thread  # noqa: F401  (fixture)
 from rounding import EPS
 
 from mjlearn import suite
+from mjlearn.cli import main
 from mjlearn.controllers.policy import Policy, PolicyController
 from mjlearn.controllers.policy_file import load_policy, save_policy
 from mjlearn.errors import ConfigError
@@ -150,3 +151,30 @@ def test_dagger_on_a_track_task_labels_along_the_reference(fitted):
     config = DistillConfig(rounds=1, rollouts=2, rollout_steps=4, steps=5)
     history = distill(policy, model, expert, starts, config, torch.Generator().manual_seed(0))
     assert history["labels"] == 8 and np.isfinite(history["final_loss"])
+
+
+@pytest.mark.slow
+def test_a_distilled_policy_trained_on_the_circle_flies_it_within_half_the_feedback_only_error(tmp_path):
+    """Trained in the MLP model of 30 s of hover exploration (DAgger cut to 2 rounds of 4 x 250 labels
+    by an MPC of 200 samples), the policy flies the true Crazyflie's circle: settled (after the ramp
+    and a second), its RMS distance from the reference is within half of what a position loop of the
+    position PID's bandwidth without feedforward would leave, as test_tracking asks of the PID and LQR."""
+    from test_tracking import feedback_only_error
+
+    from mjlearn.data import Dataset
+    from mjlearn.sim.recorder import recorded_reference
+
+    argv = ["run", "--robot", "crazyflie", "--task", "track", "--task-option", "reference=circle"]
+    argv += ["--controller", "distill", "--model", "mlp", "--seconds", "6", "--eval-episodes", "1"]
+    for option in ("rounds=2", "rollout_steps=250", "expert_samples=200"):
+        argv += ["--policy-option", option]
+    assert main([*argv, "--seed", "1", "--no-video", "--out", str(tmp_path)]) == 0
+    flight = Dataset.load(tmp_path / "flight.npz")
+    error = np.linalg.norm(recorded_reference(flight, 0)[:, 0], axis=1)
+    circle = suite.load("crazyflie", "track", task_kwargs={"reference": "circle"}).task.reference
+    times = CRAZYFLIE.control_dt * np.arange(len(error))
+    settled = times >= circle.period / 4 + 1.0
+    assert flight.n_transitions == round(6.0 / CRAZYFLIE.control_dt)  # it flew the whole time
+    assert np.sqrt(np.mean(error[settled] ** 2)) <= 0.5 * feedback_only_error(CRAZYFLIE, circle)
+    saved = load_policy(tmp_path / "policy.pt")
+    assert saved.reference_steps == REFERENCE_STEPS
