@@ -204,6 +204,20 @@ def test_the_pids_motor_retention_is_mujocos_filter_over_a_control_step(files) -
     assert np.all(motor_retention(load_robot(files["quad_300g"])) == 0.0)
 
 
+def test_the_hover_feasibility_bound_separates_a_weak_airframe_from_a_strong_one() -> None:
+    """scripts/hover_feasibility.py: Menagerie cf2's moments (1e-5 N m at full command) cannot hold some of
+    the task's starts within the bound under any command sequence; the Crazyflie's can hold all."""
+    tests = Path(__file__).resolve().parent
+    script = runpy.run_path(str(tests.parent / "scripts" / "hover_feasibility.py"))
+    shares = script["infeasible_shares"]
+    assert all(q == 0.0 for q in shares(load_robot("crazyflie"), 20, 4.0, 0).values())
+    assert all(q > 0.1 for q in shares(load_robot(tests / "menagerie" / "cf2.xml"), 20, 4.0, 0).values())
+    # from a pure position offset the least peak is that offset: staying put is feasible, nothing is less
+    offsets = np.array([[0.1, 0.0, 0.0, 0.0], [-0.03, 0.0, 0.0, 0.0]])
+    peaks = script["least_peaks"](0.4, 9.81, 0.02, 100, offsets)
+    np.testing.assert_allclose(peaks, np.abs(offsets[:, 0]), rtol=1e-6)
+
+
 def test_the_gym_interfaces_act_with_one_number_per_rotor(files) -> None:
     gymnasium = pytest.importorskip("gymnasium")
     import mjlearn.gym  # noqa: F401  (registers the ids)
