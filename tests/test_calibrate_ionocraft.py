@@ -21,6 +21,7 @@ from mjlearn.calibration.identify import CalibrationConfig, identify
 from mjlearn.calibration.run import split_flights
 from mjlearn.calibration.shooting import Parameters, Shooter
 from mjlearn.calibration.twin import twin_spec, write_twin
+from mjlearn.cli import main
 from mjlearn.data import Dataset
 from mjlearn.data.importers import import_log
 from mjlearn.data.lambert_sas import pwm_map
@@ -90,31 +91,27 @@ def test_without_a_gyro_windows_start_from_the_attitude_rates(tmp_path):
     assert np.sqrt(np.mean(error**2)) <= 0.03 * np.sqrt(np.mean(true**2))
 
 
-def test_calibrate_cli_imports_calibrates_and_flies_an_ionocraft_twin(tmp_path):
-    """import -> calibrate -> run --robot twin.xml on one long flight: split in time blocks."""
+def test_calibrate_cli_imports_calibrates_and_flies_an_ionocraft_twin(tmp_path, capsys):
+    """import -> calibrate -> run --robot twin.xml on one long flight (split in time blocks), and
+    train and evaluate on it as a new user would (in one process; run is flown as a new one)."""
     log = ionocraft_flight_log(
         tmp_path / "iono.csv", str(perturbed(tmp_path)), steps=600, curvature=TRUE.curvature
     )
-    npz, out = tmp_path / "iono.npz", tmp_path / "twin"
-    steps = [
-        [
-            "import",
-            "--format",
-            "lambert-sas",
-            str(log),
-            "--robot",
-            "ionocraft",
-            "--dt",
-            "0.001",
-            "--out",
-            str(npz),
-        ],
-        ["calibrate", "--data", str(npz), "--robot", "ionocraft", "--out", str(out), "--k", "5"]
-        + ["--max-nfev", "3", "--max-latency", "1"],
-    ]
-    for verb in steps:
-        done = subprocess.run([*MJLEARN, *verb], capture_output=True, text=True, cwd=tmp_path)
-        assert done.returncode == 0, (verb, done.stderr)
+    npz, out, model = tmp_path / "iono.npz", tmp_path / "twin", tmp_path / "m"
+    imports = ["import", "--format", "lambert-sas", str(log), "--robot", "ionocraft", "--dt", "0.001"]
+    calibrates = ["calibrate", "--data", str(npz), "--robot", "ionocraft", "--out", str(out), "--k", "5"]
+    for verb, said in (
+        ([*imports, "--out", str(npz)], "wrote"),
+        ([*calibrates, "--max-nfev", "3", "--max-latency", "1"], "latency 1"),
+        # one flight: train cuts time blocks, evaluate's default horizon fits the short test block
+        (["train", "--data", str(npz), "--model", "lstsq", "--out", str(model)], "contiguous time blocks"),
+        (
+            ["evaluate", "--model", str(model), "--data", str(npz), "--out", str(tmp_path / "ev")],
+            "(default: at most 50",
+        ),
+    ):
+        code, printed = main(verb), capsys.readouterr()
+        assert code == 0 and said in printed.out + printed.err, (verb, printed.err)
     record = json.loads((out / "calibration.json").read_text())
     assert record["flights"]["train"] == record["flights"]["held_out"] == [0]  # time blocks of one flight
     assert "gyro_bias" not in record["intervals_95"] and "roll" in record["noise"]
