@@ -28,6 +28,7 @@ from mjlearn.data.lambert_sas import pwm_map
 from mjlearn.data.log_import import STANDARD_GRAVITY, ImportOptions
 from mjlearn.experiments.collect import CollectConfig, collect
 from mjlearn.robots import load_robot
+from mjlearn.robots.state import euler_to_quat
 
 # thrust per thruster, PWM curvature, inertia (z: no yaw torque, not identifiable), tau, latency
 TRUE = Parameters((1.15, 0.85, 1.1, 0.9), 0.2, (1.25, 0.75, 1.0), 0.02, 2, (0.0, 0.0, 0.0))
@@ -66,29 +67,52 @@ def test_the_ionocraft_format_reads_a_flight_back_in_mjlearn_units(tmp_path):
     assert np.all(np.abs(thrust - np.clip(sim.actions, 0.0, 2.5e-4)) <= half_step * (1 + 1e-9))
 
 
-def test_without_a_gyro_windows_start_from_the_attitude_rates(tmp_path):
-    """A noise-free flight: the rates read off the attitude's last rows are the gyro's, to the
-    parabola's truncation over 7 ms of motors lagging by 20 ms."""
+def test_without_a_gyro_windows_start_from_the_attitude_rates():
+    """Euler angles quadratic in time (a constant angular acceleration of each angle): the rates read
+    off the attitude's last rows are the body rates, to float64 rounding; the body rate computed
+    independently, from the quaternion's derivative (w = 2 q* dq/dt)."""
     robot = load_robot("ionocraft")
-    path = write_twin(twin_spec(robot, TRUE), tmp_path / "lagging.xml", "test")
     data = collect(
-        CollectConfig(robot=str(path), controller="pid-noise", episodes=1, steps=400, seed=1, obs="imu")
+        CollectConfig(robot="ionocraft", controller="pid-noise", episodes=1, steps=40, seed=1, obs="imu")
     )[0]
-    gyro = Shooter(robot, data)
-    assert gyro.gyro
     keep = [data.variables.index(v) for v in ("roll", "pitch", "yaw", "ax", "ay", "az")]
     meta = data.meta.replace(
         variables=tuple(data.variables[i] for i in keep), units=tuple(data.meta.units[i] for i in keep)
     )
-    shooter = Shooter(
-        robot, Dataset(data.states, data.observations[:, keep], data.actions, data.lengths, meta)
-    )
+    t = np.arange(data.observations.shape[0]) * data.meta.control_dt
+    start, rate, accel = np.array([0.1, -0.2, 0.3]), np.array([2.0, -1.5, 0.7]), np.array([40.0, 25.0, -30.0])
+
+    def euler(time):
+        return start + rate * np.asarray(time)[..., None] + 0.5 * accel * np.asarray(time)[..., None] ** 2
+
+    observations = data.observations[:, keep].copy()
+    observations[:, :3] = euler(t)
+    shooter = Shooter(robot, Dataset(data.states, observations, data.actions, data.lengths, meta))
     assert not shooter.gyro
-    starts = shooter.windows(10, 10).start
-    assert starts.min() >= 7 and len(starts) > 30
-    true = gyro.obs[starts][:, [data.variables.index(g) for g in ("gx", "gy", "gz")]]
-    error = shooter.attitude_rates(starts) - true
-    assert np.sqrt(np.mean(error**2)) <= 0.03 * np.sqrt(np.mean(true**2))
+    starts = shooter.windows(5, 5).start
+    assert starts.min() >= 7 and len(starts) >= 5
+    delta = 1e-6  # s: the quaternion's derivative by central differences (error ~ delta^2)
+    q = euler_to_quat(euler(t[starts]))
+    dq = (euler_to_quat(euler(t[starts] + delta)) - euler_to_quat(euler(t[starts] - delta))) / (2 * delta)
+    conj = q * np.array([1.0, -1.0, -1.0, -1.0])
+    true = 2.0 * quat_multiply(conj, dq)[:, 1:]
+    scale = np.abs(true).max()
+    np.testing.assert_allclose(shooter.attitude_rates(starts), true, rtol=0, atol=1e6 * EPS * scale)
+
+
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of (..., 4) quaternions (w, x, y, z)."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
 
 
 def test_calibrate_cli_imports_calibrates_and_flies_an_ionocraft_twin(tmp_path, capsys):

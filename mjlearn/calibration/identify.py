@@ -269,7 +269,11 @@ def kstep_nmse(robot: Robot, data: Dataset, p: Parameters, warm: int, ks=REPORT_
     """Held-out k-step NMSE per variable and their mean, for each k the data has windows of: the
     error of the shot prediction k rows ahead over the variance of the true k-row change (as
     mjlearn.evaluation's k-step error normalises)."""
-    shooter = Shooter(robot, data, threads)
+    return shooter_kstep(Shooter(robot, data, threads), p, warm, ks)
+
+
+def shooter_kstep(shooter: Shooter, p: Parameters, warm: int, ks=REPORT_K) -> dict:
+    """`kstep_nmse` through a given shooter (its data, and its way of flying the windows)."""
     out = {}
     for k in ks:
         windows = shooter.windows(k, 1, warm=warm)
