@@ -6,7 +6,8 @@ Calibrate's twin damps its body rates through the free joint's damping, one numb
 are mostly a linear function of the rates and commands they start from. This refits, on
 calibrate's training windows and with its other parameters held, the three inertia scales and a
 damping per body axis in the compiled model (dof_damping), and reports the held-out k-step NMSE
-(calibrate's measure) before and after. A diagnostic: no twin file can carry the result yet.
+(calibrate's measure) before and after. A diagnostic: no twin file can carry the result yet. It
+prints first what the one-step residuals follow (`residual_look`).
 
     python scripts/twin_axis_damping.py --data real.npz --calibration twin/calibration.json
 """
@@ -73,6 +74,30 @@ def fit(shooter: AxisDamping, p: Parameters, windows, scale, nfev: int) -> tuple
     return unpack(result.x), shooter.axis_damping.copy()
 
 
+def residual_look(robot, train: Dataset, p: Parameters, warm: int) -> None:
+    """What the twin's one-step residuals on the training flights follow: the battery voltage (a
+    thrust drop over the flight would show in az), and a linear function of each window's start
+    rates and four commands (least squares; the share of each residual's variance it explains)."""
+    shooter = Shooter(robot, train)
+    windows = shooter.windows(1, 1, warm=warm)
+    r = shooter.difference(shooter.predict(p, windows), shooter.truth(windows))[:, 0]
+    channels = list(train.meta.channels)
+    vbat = np.concatenate(
+        [train.episode_channels(e)[: int(n), channels.index("vbat")] for e, n in enumerate(train.lengths)]
+    )[windows.start]
+    rates = shooter.obs[windows.start][:, [shooter.variables.index(g) for g in ("gx", "gy", "gz")]]
+    commands = shooter.actions[windows.start] / 65535.0
+    design = np.concatenate([np.ones((len(rates), 1)), rates, commands - commands.mean(0)], axis=1)
+    print(f"one-step residuals on {len(windows.start)} training rows:")
+    for name in ("gx", "gy", "gz", "az"):
+        y = r[:, shooter.variables.index(name)]
+        coef = np.linalg.lstsq(design, y, rcond=None)[0]
+        share = 1.0 - np.var(y - design @ coef) / np.var(y)
+        print(
+            f"  {name}: corr with vbat {np.corrcoef(y, vbat)[0, 1]:+.3f}; rates and commands explain {share:.0%}"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", required=True)
@@ -87,6 +112,7 @@ def main() -> None:
     warm = warm_rows(config, train.meta.control_dt)
     shooter = AxisDamping(robot, train)
     windows = shooter.windows(config.k, config.stride or config.k, warm=warm)
+    residual_look(robot, train, p, warm)
     before = shooter_kstep(Shooter(robot, held_out), p, warm)
     q, damping = fit(shooter, p, windows, change_scale(shooter), args.max_nfev)
     after = shooter_kstep(AxisDamping(robot, held_out, damping), q, warm)
