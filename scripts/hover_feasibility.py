@@ -25,16 +25,12 @@ import mjlearn  # noqa: F401  (settles MUJOCO_GL first)
 from mjlearn.errors import MjlearnError
 from mjlearn.robots import load_robot
 from mjlearn.robots.settings import thrust_headroom
+from mjlearn.robots.start_spread import AXES, axis_authorities
 
-AXES = {"x (pitch)": (2, 1), "y (roll)": (3, 0)}  # mixer row of the moment, inertia index
 
-
-def axis_authority(robot, row: int, inertia: int) -> float:
-    """rad/s^2 about one axis: the pure-moment thrust pattern scaled until an actuator meets its limit."""
-    pattern = np.linalg.pinv(robot.mixer)[:, row]
-    moving = np.abs(pattern) > 1e-12 * np.abs(pattern).max()
-    reach = float(np.min(thrust_headroom(robot)[moving] / np.abs(pattern[moving])))
-    return abs(float(robot.mixer[row] @ pattern)) * reach / float(robot.inertia[inertia])
+def axis_authority(robot, name: str) -> float:
+    """rad/s^2 about one axis (`start_spread.AXES`), as the start spread rule measures it."""
+    return axis_authorities(robot.mixer, thrust_headroom(robot), robot.inertia)[name]
 
 
 def least_peaks(alpha: float, g: float, dt: float, steps: int, starts: np.ndarray) -> np.ndarray:
@@ -78,8 +74,8 @@ def infeasible_shares(robot, samples: int, seconds: float, seed: int) -> dict[st
     spread = [0.0, *(robot.param(f"init_{kind}_noise") for kind in ("velocity", "angle", "rate"))]
     steps = round(seconds / robot.control_dt)
     shares = {}
-    for name, (row, inertia) in AXES.items():
-        alpha = axis_authority(robot, row, inertia)
+    for name in AXES:
+        alpha = axis_authority(robot, name)
         starts = rng.normal(0.0, spread, (samples, 4))  # symmetric: the tilt's sign convention is moot
         peaks = least_peaks(alpha, robot.gravity, robot.control_dt, steps, starts)
         shares[name] = float(np.mean(peaks > robot.param("hover_bound")))
@@ -100,8 +96,8 @@ def main(argv: list[str]) -> int:
         print(f"hover_feasibility: {error}", file=sys.stderr)
         return error.exit_code
     shares = infeasible_shares(robot, args.samples, args.seconds, args.seed)
-    for name, (row, inertia) in AXES.items():
-        alpha = axis_authority(robot, row, inertia)
+    for name in AXES:
+        alpha = axis_authority(robot, name)
         print(
             f"{robot.name} {name}: authority {alpha:.4g} rad/s^2, {shares[name]:.3f} of starts beyond the bound"
         )

@@ -19,11 +19,14 @@ HELP = (
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("paths", nargs="*", metavar="PATH.xml", help="MJCF files to describe as well")
+    parser.add_argument(
+        "paths", nargs="*", metavar="PATH.xml", help="MJCF files to describe (default: every shipped robot)"
+    )
 
 
 def describe(robot: Robot) -> list[str]:
-    """Lines describing one robot: a summary, the mixer's rows, its parameters and any completion."""
+    """Lines describing one robot: a summary, the mixer's rows, its parameters, any completion and a
+    narrowed start spread, then its settings."""
     yaw = "yes" if robot.has_yaw_authority else f"no ({robot.yaw_authority_reason})"
     thrusts = np.all(robot.mixer[0] == 1.0)  # four rotors: every command is a thrust in newtons
     if thrusts:
@@ -52,6 +55,8 @@ def describe(robot: Robot) -> list[str]:
         lines.append(f"  not in the file, scaled to its size ({robot.size * 100:.3g} cm) and mass:")
         lines += [f"    {name:<20} {' '.join(f'{v:.4g}' for v in robot.params[name])}" for name in scaled]
     lines += [f"  completed: {note}" for note in robot.notes]
+    if robot.start_spread:
+        lines.append(f"  start spread: {robot.start_spread}")
     return lines + settings_lines(robot)
 
 
@@ -90,7 +95,7 @@ def realism_summary(robot: Robot) -> str:
 
 
 def main(args: argparse.Namespace) -> int:
-    robots = [load_robot(target) for target in (*available_robots(), *args.paths)]  # all errors first
+    robots = [load_robot(target) for target in (args.paths or available_robots())]  # all errors first
     for robot in robots:
         print("\n".join(describe(robot)))
     return 0

@@ -44,6 +44,7 @@ from mjlearn.robots.params import (
     robot_size,
     scaled_defaults,
 )
+from mjlearn.robots.start_spread import recoverable_start, tilt_authority
 
 MODELS_XML = Path(os.environ.get("MJLEARN_MODELS_XML", Path(__file__).resolve().parents[2] / "models_xml"))
 
@@ -70,6 +71,7 @@ class Robot:
     size: float = 0.0  # metres: the reach of its thrust sites or of its inertia (params.robot_size)
     defaulted: tuple[str, ...] = ()  # params the file leaves out (scaled defaults, params.scaled_defaults)
     notes: tuple[str, ...] = ()  # what robots.complete added or renamed to make the file a robot
+    start_spread: str = ""  # how robots.start_spread narrowed the task's starts ("": it did not)
     yaw_authority_reason: str = (
         ""  # why yaw cannot be commanded on its own ("no yaw torque", ...); "": it can
     )
@@ -201,6 +203,11 @@ def _robot_from_path(path: Path) -> Robot:
     motor_tau = _motor_tau(model, actuators, params, physics_dt, path)
     ctrl_low, ctrl_high, mixer, hover = _thrust_authority(model, body_id, actuators, mass * gravity, path)
     inertia = model.body_inertia[body_id].copy()
+    in_file = {model.numeric(i).name for i in range(model.nnumeric)}
+    headroom = np.maximum(np.minimum(hover - ctrl_low, ctrl_high - hover), 1e-9 * (ctrl_high - ctrl_low))
+    params, start_spread = recoverable_start(
+        params, set(params) - in_file, gravity, tilt_authority(mixer, headroom, inertia)
+    )
     for array in (ctrl_low, ctrl_high, hover, mixer, motor_tau, inertia):
         array.setflags(write=False)
     for message in completion.warnings:  # collected while parsing; the robot is sound, so shown now
@@ -222,8 +229,9 @@ def _robot_from_path(path: Path) -> Robot:
         motor_tau=motor_tau,
         params=params,
         size=size,
-        defaulted=tuple(k for k in params if k not in {model.numeric(i).name for i in range(model.nnumeric)}),
+        defaulted=tuple(k for k in params if k not in in_file),
         notes=completion.notes,
+        start_spread=start_spread,
         yaw_authority_reason=yaw_dependence(mixer) or "",
         completion=completion,
     )
