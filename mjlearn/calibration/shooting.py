@@ -3,9 +3,8 @@ observation and flown open loop on the logged commands with candidate robot para
 
 A window starts at a logged row: orientation from roll/pitch/yaw, body rates from the gyro less its
 bias (or, for a log without a gyro, the Ionocraft's, from the attitude of the window's first row
-and the RATE_ROWS rows before it: the slope of a least-squares parabola in time through the Euler
-angles, exact under a constant angular acceleration and 4.5x less noisy than a three-point
-difference, turned into body rates); position and linear velocity (unobserved) at the hover height and zero, which without drag
+and the RATE_ROWS rows before it: mjlearn.robots.attitude_rates, which the physics model's starts
+share); position and linear velocity (unobserved) at the hover height and zero, which without drag
 (density and viscosity 0) changes no predicted rate, attitude or specific force. The motors' state
 (MuJoCo's filter activations) is not observed either: it follows from the commands, so it is
 computed by running every episode's applied commands through the same first-order filter MuJoCo
@@ -27,12 +26,12 @@ from mjlearn.data.lambert_sas import pwm_map, pwm_motor_order
 from mjlearn.errors import ConfigError
 from mjlearn.models.physics import CURVATURE, GYRO_OFFSET
 from mjlearn.robots import Robot
+from mjlearn.robots.attitude_rates import RATE_ROWS, attitude_rates, rate_weights
 from mjlearn.robots.pwm import rotor_quadrants
 from mjlearn.robots.state import qpos_qvel_from_state, quat_to_euler, wrap_angle
 
 ANGLES = ("roll", "pitch", "yaw")  # what starts a window
 GYRO = ("gx", "gy", "gz")  # the body rates a window starts from where the log has them
-RATE_ROWS = 7  # rows before a window's start that its body rates are read from without a gyro
 MIN_TAU_STEPS = 2.0  # the lag's lower bound in physics steps: MuJoCo's Euler filter is stable above 1
 _SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -247,24 +246,11 @@ class Shooter:
         return states
 
     def attitude_rates(self, starts: np.ndarray) -> np.ndarray:
-        """(W, 3) body rates at rows `starts` from the Euler angles of each and the RATE_ROWS rows before
-        (same episode): the slope at the start of a parabola fitted by least squares in time, turned
-        into body rates."""
-        weights = rate_weights(self.steps[starts[:, None] - np.arange(1, RATE_ROWS + 1)] * self.h)
-        columns = self.angle_columns()
-        now = self.obs[starts][:, columns]
-        back = self.obs[starts[:, None] - np.arange(RATE_ROWS + 1)][:, :, columns]  # (W, rows, 3)
-        rates = np.einsum("wr,wra->wa", weights, wrap_angle(back - now[:, None]))
-        roll, pitch = now[:, 0], now[:, 1]
-        droll, dpitch, dyaw = rates.T
-        return np.stack(
-            [
-                droll - dyaw * np.sin(pitch),
-                dpitch * np.cos(roll) + dyaw * np.cos(pitch) * np.sin(roll),
-                -dpitch * np.sin(roll) + dyaw * np.cos(pitch) * np.cos(roll),
-            ],
-            axis=1,
-        )
+        """(W, 3) body rates at rows `starts` read off the Euler angles of each and the RATE_ROWS rows
+        before (same episode; mjlearn.robots.attitude_rates)."""
+        durations = self.steps[starts[:, None] - np.arange(1, RATE_ROWS + 1)] * self.h
+        back = self.obs[starts[:, None] - np.arange(RATE_ROWS + 1)][:, :, self.angle_columns()]
+        return attitude_rates(back, durations)
 
     def angle_noise_gain(self) -> float:
         """What var(r_t) + cov(r_t, r_t+1) of an angle's one-step residuals is, per unit variance of
@@ -296,15 +282,6 @@ class Shooter:
         columns = self.angle_columns()
         error[..., columns] = wrap_angle(error[..., columns])
         return error
-
-
-def rate_weights(durations: np.ndarray) -> np.ndarray:
-    """(W, RATE_ROWS + 1) weights that turn a row's angle and the RATE_ROWS angles before it (each
-    minus the row's) into the slope at the row of the least-squares parabola through them;
-    `durations` (W, RATE_ROWS): the steps back from the row, in s."""
-    times = -np.concatenate([np.zeros((len(durations), 1)), np.cumsum(durations, axis=1)], axis=1)
-    design = np.stack([np.ones_like(times), times, times * times], axis=-1)  # (W, rows, 3)
-    return np.linalg.pinv(design)[:, 1, :]
 
 
 def _filtered_model(robot: Robot) -> mujoco.MjModel:

@@ -5,10 +5,16 @@ reads the next observation from the MJCF's own sensors, so its error on real dat
 simulator's: the sim-to-real gap, per variable.
 
 - State: roll/pitch/yaw set the orientation, the gyro (gx gy gz, or the state's wx wy wz) the body
-  rates. What the observations do not hold is set, not guessed: position (x, y, z) defaults to the
-  robot's hover height above the origin, in free air; linear velocity defaults to zero. With the
-  MJCF's air density and viscosity at 0 (no aerodynamic drag) neither changes the predicted rates,
-  attitude or specific force. Where the data has an `airborne` channel (a log's flight clock), rows
+  rates. Where the observations hold no body rate (a log without a gyro, the Ionocraft's), the rates
+  are read off the attitude of the row and the RATE_ROWS rows before it, as calibration's windows
+  start (mjlearn.robots.attitude_rates: a least-squares parabola through the Euler angles), so the
+  history window holds RATE_ROWS rows at least (a smaller `history` is raised to it; the window's
+  rows are taken a control period apart, and an episode's first rows, whose window repeats its first
+  row, read rates biased towards zero); in an open loop each row then starts from the rates the
+  row before left the simulation with. What the observations do not hold is set, not guessed:
+  position (x, y, z) defaults to the robot's hover height above the origin, in free air; linear
+  velocity defaults to zero. With the MJCF's air density and viscosity at 0 (no aerodynamic drag)
+  neither changes the predicted rates, attitude or specific force. Where the data has an `airborne` channel (a log's flight clock), rows
   with airborne = 0 start at rest on the MJCF's floor instead, level with the logged yaw and
   settled under the row's thrust (0.1 s: five contact time constants), so MuJoCo's contact holds
   the robot up as the ground held the real one while its motors spun up; their attitude changes by
@@ -49,6 +55,7 @@ picks it from a grid (MOTOR_TAU_GRID) by the gyro and az error after fitting the
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass
 
@@ -63,6 +70,7 @@ from mjlearn.data.meta import NEWTONS
 from mjlearn.errors import ConfigError
 from mjlearn.models.base import DynamicsModel, ModelConfig, Transitions, register_model
 from mjlearn.robots import Robot, load_robot
+from mjlearn.robots.attitude_rates import RATE_ROWS, attitude_rates
 from mjlearn.robots.pwm import airframe, rotor_quadrants
 from mjlearn.robots.state import (
     IMU_NAMES,
@@ -84,13 +92,15 @@ DT_CHANNEL = "dt"
 AIRBORNE_CHANNEL = "airborne"
 CURVATURE = "pwm_curvature"  # a twin's PWM-map curvature (mjlearn.calibration.twin writes it)
 GYRO_OFFSET = "gyro_offset"  # a twin's identified gyro offset, rad/s per axis (likewise)
+RATES = ("gx", "gy", "gz", "wx", "wy", "wz")  # observations that hold the body rates
 SETTLE_STEPS = 50  # physics steps a grounded row settles on the floor under its thrust (0.1 s at 2 ms)
 
 
 @dataclass(frozen=True)
 class PhysicsConfig(ModelConfig):
     """The physics model: what it identifies from the data (nothing by default). Of a history
-    window it uses only the commands, for a motor lag: MuJoCo's state is the row's."""
+    window it uses only the commands, for a motor lag (MuJoCo's state is the row's), and, where the
+    observations hold no body rates, the angles they are read off."""
 
     identify: str = ""  # comma-separated: thrust, roll_torque, pitch_torque, yaw_torque, motor_tau
     motor_tau: float = 0.0  # s, rotor thrust lag (needs history >= 1 for the previous command); 0: none
@@ -133,6 +143,11 @@ class PhysicsModel(DynamicsModel):
                 f"the physics model predicts the 12-state and IMU variables; {unknown} are neither"
             )
         self.sim = self._load_sim()
+        self.rates_from_attitude = not any(v in RATES for v in self.variables) and all(
+            a in self.variables for a in ("roll", "pitch", "yaw")
+        )
+        if self.rates_from_attitude and self.config.history < RATE_ROWS:
+            self.config = dataclasses.replace(self.config, history=RATE_ROWS)
         self.gains = {p: 1.0 for p in IDENTIFIABLE}  # identified scale factors (1: the MJCF as it is)
         self.motor_tau = float(self.config.motor_tau)
         self.control_dt = self.sim.control_dt
@@ -190,6 +205,8 @@ class PhysicsModel(DynamicsModel):
         if LAG in self.config.parameters:
             identified[LAG] = best
         history: dict = {"n_train": int(train.x.shape[0]), "identified": identified}
+        if self.rates_from_attitude:
+            history["start_rates"] = f"from the attitude (history {self.history})"
         if len(taus) > 1:
             history["motor_tau_error"] = {str(tau): fits[tau][1] for tau in taus}
         return history
@@ -198,15 +215,16 @@ class PhysicsModel(DynamicsModel):
         """The gains named in `identify` at the current motor lag, and the normalised error of the
         columns they were fitted on (gyro, az): ({gain: value}, error)."""
         self.gains = {p: 1.0 for p in IDENTIFIABLE}
+        rates = self.start_rates(train.x, train.context)
         error = 0.0
         for group in (("thrust",), _TORQUES):
             chosen = [p for p in group if p in self.config.parameters]
             if not chosen:
                 continue
-            nominal = self._simulate(train.x, train.u, self._window_thrust(train.context))[0]
+            nominal = self._simulate(train.x, train.u, self._window_thrust(train.context), rates)[0]
             for p in chosen:
                 self.gains[p] = 0.0
-            without = self._simulate(train.x, train.u, self._window_thrust(train.context))[0]
+            without = self._simulate(train.x, train.u, self._window_thrust(train.context), rates)[0]
             for p in chosen:
                 column = self.variables.index(_TARGET[p])
                 scaled = nominal[:, column] - without[:, column]  # the change the gain scales, at gain 1
@@ -227,7 +245,7 @@ class PhysicsModel(DynamicsModel):
         history 1, the previous row's command); None without a lag or a window."""
         if self.history < 1 or context is None or not self._lags():
             return None
-        context = context.detach().cpu().numpy() if isinstance(context, torch.Tensor) else np.asarray(context)
+        context = _numpy(context)
         d = len(self.variables)
         commands = self.thrusts(context[:, :, d : d + 4].reshape(-1, 4).astype(np.float64))
         commands = commands.reshape(context.shape[0], context.shape[1], 4)
@@ -236,6 +254,17 @@ class PhysicsModel(DynamicsModel):
         for j in range(1, commands.shape[1]):
             delivered = commands[:, j] + (delivered - commands[:, j]) * remaining
         return delivered
+
+    def start_rates(self, x, context) -> np.ndarray | None:
+        """(n, 3) body rates at the rows' start read off the attitude of each row and the RATE_ROWS
+        rows of its window before it, a control period apart; None where the observations hold them."""
+        if not self.rates_from_attitude:
+            return None
+        columns = [self.variables.index(a) for a in ("roll", "pitch", "yaw")]
+        now = _numpy(x)[:, None, columns]
+        before = _numpy(context)[:, ::-1][:, :RATE_ROWS, columns]  # newest first
+        durations = np.full((now.shape[0], RATE_ROWS), self.control_dt)
+        return attitude_rates(np.concatenate([now, before], axis=1), durations)
 
     def _remaining(self, seconds) -> np.ndarray:
         """The share of a step change of command a motor has still to make after `seconds` (per
@@ -254,34 +283,41 @@ class PhysicsModel(DynamicsModel):
 
     def _carried_delta(self, x, u, member, context, carry):
         """One row's change, the motors starting at the thrust the row before left them delivering
-        (`carry`; at an open loop's first row, from the history window): (change, thrust delivered at
-        the row's end)."""
+        and, where the observations hold no body rates, the body at the rates it left it with
+        (`carry`; at an open loop's first row, both from the history window): (change, (thrust
+        delivered, body rates) at the row's end)."""
         x_np = x.detach().cpu().numpy().astype(np.float64)
         inputs = u.detach().cpu().numpy().astype(np.float64)
-        predicted, delivered = self._simulate(
-            x_np, inputs, self._window_thrust(context) if carry is None else carry
-        )
+        if carry is None:
+            carry = (self._window_thrust(context), self.start_rates(x_np, context))
+        predicted, delivered, rates = self._simulate(x_np, inputs, *carry)
         delta = predicted - x_np
         delta[:, self.angles] = wrap_angle(delta[:, self.angles])
-        return torch.as_tensor(delta, dtype=x.dtype, device=x.device), delivered
+        carried = (delivered, rates if self.rates_from_attitude else None)
+        return torch.as_tensor(delta, dtype=x.dtype, device=x.device), carried
 
     # -- the simulation --------------------------------------------------------------------------
     def _simulate(
-        self, x: np.ndarray, inputs: np.ndarray, delivered: np.ndarray | None = None
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """(n, d) observations and (n, 4 + k) inputs -> (n, d) observations one row later, and (n, 4)
-        the thrust each motor delivers at its end; `delivered` (n, 4): what they deliver as the row
-        starts, where a motor lag starts from it (None: the row's own command)."""
+        self,
+        x: np.ndarray,
+        inputs: np.ndarray,
+        delivered: np.ndarray | None = None,
+        rates: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(n, d) observations and (n, 4 + k) inputs -> (n, d) observations one row later, (n, 4)
+        the thrust each motor delivers at its end and (n, 3) the body rates there; `delivered` (n, 4):
+        what the motors deliver as the row starts, where a motor lag starts from it (None: the row's
+        own command); `rates` (n, 3): the body rates it starts at where `x` holds none (None: zero)."""
         model = self._mj_model()
         n = x.shape[0]
         thrust = self.thrusts(inputs[:, :4])
         if n == 0:
-            return x.copy(), thrust
+            return x.copy(), thrust, np.zeros((0, 3))
         duration = self._channel(inputs, DT_CHANNEL, self.control_dt)
         steps = np.maximum(1, np.round(duration / model.opt.timestep)).astype(int)
         grounded = self._channel(inputs, AIRBORNE_CHANNEL, 1.0) < 0.5
         before_thrust = thrust if delivered is None else delivered
-        start = self._initial_states(model, x, before_thrust if self._mjcf_lag else thrust, grounded)
+        start = self._initial_states(model, x, before_thrust if self._mjcf_lag else thrust, grounded, rates)
         if grounded.any():
             settle = np.repeat(thrust[grounded, None, :], SETTLE_STEPS, axis=1)
             start[grounded] = self._run(model, start[grounded], settle)[0][:, -1]
@@ -294,7 +330,10 @@ class PhysicsModel(DynamicsModel):
             states, sensordata = self._run(model, start[batch], control)
             end[batch] = states[:, count - 1]
             readings[batch] = sensordata[:, count - 1 : count + 1]
-        return self._observe(x, start, end, readings), self._delivered(thrust, before_thrust, end, steps)
+        nq = model.nq
+        rates_end = state_from_qpos_qvel(end[:, 1 : 1 + 7], end[:, 1 + nq : 1 + nq + 6])[:, 9:12]
+        delivered_end = self._delivered(thrust, before_thrust, end, steps)
+        return self._observe(x, start, end, readings), delivered_end, rates_end
 
     def _delivered(self, thrust, before, end: np.ndarray, steps: np.ndarray) -> np.ndarray:
         """(n, 4) the thrust delivered at the rows' ends: the MJCF filter's activations, an added lag's
@@ -374,13 +413,20 @@ class PhysicsModel(DynamicsModel):
         return _scaled_model(self.sim, tuple(self.gains[p] for p in IDENTIFIABLE[1:]))
 
     def _initial_states(
-        self, model: mujoco.MjModel, x: np.ndarray, thrust: np.ndarray, grounded: np.ndarray
+        self,
+        model: mujoco.MjModel,
+        x: np.ndarray,
+        thrust: np.ndarray,
+        grounded: np.ndarray,
+        rates: np.ndarray | None = None,
     ) -> np.ndarray:
-        """(n, nstate) full physics states with what `x` observes set and the rest at its defaults;
-        `grounded` rows rest on the floor."""
+        """(n, nstate) full physics states with what `x` observes set and the rest at its defaults
+        (the body rates at `rates` where given); `grounded` rows rest on the floor."""
         n = x.shape[0]
         state = np.zeros((n, 12))
         state[:, 2] = self.sim.param("hover_height")
+        if rates is not None:
+            state[:, 9:12] = rates
         for i, name in enumerate(self.variables):
             if name in STATE_NAMES:
                 state[:, STATE_NAMES.index(name)] = x[:, i]
@@ -432,6 +478,13 @@ class PhysicsModel(DynamicsModel):
         self.gains = {p: float(stats["gains"][p]) for p in IDENTIFIABLE}
         self.motor_tau = float(stats["motor_tau"])
         self.control_dt = float(stats["control_dt"])
+
+
+def _numpy(values) -> np.ndarray:
+    """A tensor or array as a float64 numpy array."""
+    if isinstance(values, torch.Tensor):
+        values = values.detach().cpu().numpy()
+    return np.asarray(values, dtype=np.float64)
 
 
 @functools.cache

@@ -7,12 +7,14 @@ predicted change as well, so it can
 rescale a simulated effect instead of re-learning it. The physics model's gains are fitted first
 (`identify`: all four by default, the MJCF's torques being far off on the real Crazyflie,
 docs/real-data.md; add `motor_tau` with history >= 1 for the motor lag); see mjlearn.models.physics
-for what it sets, integrates and assumes.
+for what it sets, integrates and assumes. Where the observations hold no body rates, the physics
+model reads them off the angles of a history window of RATE_ROWS rows at least, and the residual's
+history (the correction's too) is raised with it.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import Literal
 
 import torch
@@ -73,6 +75,8 @@ class ResidualModel(DynamicsModel):
         self.physics = PhysicsModel(
             self.robot, self.variables, self.config.physics_config(), self.seed, "cpu"
         )
+        if self.physics.history > self.history:  # it reads body rates off the window's angles
+            self.config = replace(self.config, history=self.physics.history)
         self.correction = self._make_correction()
 
     def _make_correction(self) -> DynamicsModel:
