@@ -390,8 +390,9 @@ def add_grid_flags(parser: argparse.ArgumentParser) -> None:
         "--lockstep",
         choices=("auto", "off"),
         default="auto",
-        help="auto: cells that share robot, model class, planner and flight settings fly their "
-        "evaluation flights together, one batched plan a step; off: every cell alone (default: %(default)s)",
+        help="auto: cells that share robot, model class, planner and flight settings fit their models in "
+        "one stacked fit where the models stack and fly their evaluation flights together, one batched plan "
+        "a step; off: every cell alone, as mjlearn run (default: %(default)s)",
     )
 
 
