@@ -23,6 +23,7 @@ import mjlearn  # noqa: F401  (settles MUJOCO_GL first)
 from mjlearn.evaluation.statistics import wilson_interval
 
 FIRST = 0.8  # the success rate a method must reach
+DODGE = 0.012  # log10 x offset between methods drawn at one budget (1500 is drawn at 1430-1570)
 
 
 def study_point(method: str, transitions: str, results: str, train_dir: str | None = None) -> dict:
@@ -98,16 +99,18 @@ def plot(points: list[dict], out: Path, title: str) -> None:
     import matplotlib.pyplot as plt
 
     figure, (top, bottom) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
-    for index, method in enumerate(sorted({p["method"] for p in points})):
+    methods = sorted({p["method"] for p in points})
+    for index, method in enumerate(methods):
         mine = sorted((p for p in points if p["method"] == method), key=lambda p: p["transitions"])
         colour = f"C{index}"
-        x = [p["transitions"] for p in mine]
+        dodge = 10 ** (DODGE * (index - (len(methods) - 1) / 2))  # methods at one budget side by side
+        x = [p["transitions"] * dodge for p in mine]
         rates = [p["success"] / p["n"] for p in mine]
         bounds = [wilson_interval(p["success"], p["n"]) for p in mine]
         errors = [[r - b[0] for r, b in zip(rates, bounds)], [b[1] - r for r, b in zip(rates, bounds)]]
         face = "none" if mine[0]["cited"] else colour
         top.errorbar(x, rates, yerr=errors, fmt="o-", color=colour, mfc=face, capsize=3, label=method)
-        aloft = [(p["transitions"], p["aloft_s"]) for p in mine if p["aloft_s"] is not None]
+        aloft = [(p["transitions"] * dodge, p["aloft_s"]) for p in mine if p["aloft_s"] is not None]
         if aloft:
             bottom.plot(*zip(*aloft), "o-", color=colour, mfc=face, label=method)
     top.set_ylabel("seeds succeeded (Wilson 95 %)")
@@ -116,7 +119,7 @@ def plot(points: list[dict], out: Path, title: str) -> None:
     top.legend(fontsize=8)
     bottom.set_ylabel("median s aloft (first flight)")
     bottom.set_yscale("log")
-    bottom.set_xlabel("real-environment transitions")
+    bottom.set_xlabel("real-environment transitions (methods at one budget drawn side by side)")
     bottom.set_xscale("log")
     figure.suptitle(title)
     figure.tight_layout()
