@@ -116,3 +116,40 @@ def test_gpu_section_measures_on_the_device_it_is_given_and_skips_without_cuda()
     seed = results["seed_reference"]
     assert seed["reference_hz"] == SEED_HZ
     assert seed["shooting_hz"] == pytest.approx(1e3 / results[f"mlp.shooting.N{n}_T{horizon}"]["mpc_ms"])
+
+
+TICK_S = 0.02  # two ticks of the coarsest file-time clock (HZ = 100): mtimes are stamped per tick
+
+
+def test_study_overhead_times_a_lockstep_batch_once(tmp_path):
+    """A study's batch of 2 cells (one robot, model and noise, 2 seeds, flown in lockstep) is one task:
+    its span covers each cell's own wall time and fits in the study's, and `--lockstep off` makes each
+    cell its own task. Tasks with set file times sum their spans, first cell.json to newest file."""
+    import dataclasses
+    import os
+    import time
+
+    from mjlearn.bench.grid import _short_runs, grid_tasks, tasks_seconds
+    from mjlearn.experiments.grid import CELL_FILE, GridOptions
+    from mjlearn.experiments.study import Axis, StudyConfig, run_study
+    from mjlearn.experiments.study import cells as study_cells
+
+    study = StudyConfig(axes=(Axis("robot", ("crazyflie",)),), seeds=2, base=_short_runs(True))
+    grid = [c.cell for c in study_cells(study)]
+    options = GridOptions(workers=1, progress=False, lockstep="auto")
+    tasks = grid_tasks(grid, options)
+    assert [len(task) for task in tasks] == [2]
+    assert grid_tasks(grid, dataclasses.replace(options, lockstep="off")) == [[c] for c in grid]
+    start = time.perf_counter()
+    run_study(study, tmp_path / "study", options)
+    seconds = time.perf_counter() - start
+    cells_dir = tmp_path / "study" / "cells"
+    walls = [json.loads((cells_dir / c.name / "metrics.json").read_text())["wall_s"] for c in grid]
+    span = tasks_seconds(tasks, cells_dir)
+    assert max(walls) - TICK_S <= span <= seconds + TICK_S
+    for index, cell in enumerate(grid):  # cell.json at 1 and 2 s, every other file at 10 and 11 s
+        for path in (cells_dir / cell.name).rglob("*"):
+            os.utime(path, (10.0 + index, 10.0 + index))
+        os.utime(cells_dir / cell.name / CELL_FILE, (1.0 + index, 1.0 + index))
+    assert tasks_seconds(tasks, cells_dir) == 11.0 - 1.0
+    assert tasks_seconds([[c] for c in grid], cells_dir) == (10.0 - 1.0) + (11.0 - 2.0)
