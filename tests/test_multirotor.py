@@ -204,18 +204,23 @@ def test_the_pids_motor_retention_is_mujocos_filter_over_a_control_step(files) -
     assert np.all(motor_retention(load_robot(files["quad_300g"])) == 0.0)
 
 
-def test_the_hover_feasibility_bound_separates_a_weak_airframe_from_a_strong_one() -> None:
-    """scripts/hover_feasibility.py: Menagerie cf2's moments (1e-5 N m at full command) cannot hold some of
-    the task's starts within the bound under any command sequence; the Crazyflie's can hold all."""
+def test_the_hover_feasibility_bound_follows_the_physics_and_holds_the_task_starts() -> None:
+    """scripts/hover_feasibility.py: the least peak excursion from a tilted start grows as g theta^2 /
+    alpha (the small-angle chain's one length), from a pure offset it is that offset (staying put is
+    feasible, nothing is less), and the task's starts (narrowed by robots.start_spread where the
+    authority is weak) are all holdable on Menagerie cf2 (0.42 rad/s^2) as on the Crazyflie."""
     tests = Path(__file__).resolve().parent
     script = runpy.run_path(str(tests.parent / "scripts" / "hover_feasibility.py"))
-    shares = script["infeasible_shares"]
-    assert all(q == 0.0 for q in shares(load_robot("crazyflie"), 20, 4.0, 0).values())
-    assert all(q > 0.1 for q in shares(load_robot(tests / "menagerie" / "cf2.xml"), 20, 4.0, 0).values())
-    # from a pure position offset the least peak is that offset: staying put is feasible, nothing is less
+    least_peaks, shares = script["least_peaks"], script["infeasible_shares"]
+    tilted = np.array([[0.0, 0.0, 0.05, 0.0], [0.0, 0.0, 0.1, 0.0]])
+    weak, strong = (least_peaks(alpha, 9.81, 0.02, 200, tilted) for alpha in (0.4175, 0.835))
+    # the 20 ms hold against time scales sqrt(theta / alpha) of 0.25-0.5 s: within a few per cent
+    np.testing.assert_allclose(weak[1] / weak[0], 4.0, rtol=0.05)
+    np.testing.assert_allclose(weak / strong, 2.0, rtol=0.05)
     offsets = np.array([[0.1, 0.0, 0.0, 0.0], [-0.03, 0.0, 0.0, 0.0]])
-    peaks = script["least_peaks"](0.4, 9.81, 0.02, 100, offsets)
-    np.testing.assert_allclose(peaks, np.abs(offsets[:, 0]), rtol=1e-6)
+    np.testing.assert_allclose(least_peaks(0.4, 9.81, 0.02, 100, offsets), np.abs(offsets[:, 0]), rtol=1e-6)
+    for robot in (load_robot("crazyflie"), load_robot(tests / "menagerie" / "cf2.xml")):
+        assert all(q == 0.0 for q in shares(robot, 20, 4.0, 0).values())
 
 
 def test_the_gym_interfaces_act_with_one_number_per_rotor(files) -> None:
