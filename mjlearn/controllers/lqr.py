@@ -28,8 +28,9 @@ sampled candidates; as an LQR weight it makes gains that saturate the thrusters)
 knows no actuator limit, so an actuator whose RMS command at the task's initial-state noise (one std
 per state) would exceed its headroom has its weight raised by that ratio squared until it does not
 (`lqr_gain`, at most SATURATION_ROUNDS times): Menagerie's cf2, whose moments reach 1e-5 N m at full
-command, needs its roll and pitch moment weights ~1200x Bryson's to hold hover from its starts; the
-shipped robots' commands stay within their headroom (0.4-0.8 of it), their weights Bryson's.
+command, gets its roll and pitch moment weights 1.6x Bryson's from the starts `robots.start_spread`
+narrows for it (~1200x from the unnarrowed ones); the shipped robots' commands stay within their
+headroom (0.4-0.8 of it), their weights Bryson's.
 
 Actuator dynamics. On a robot whose motors lag (`dyntype="filter"`) or whose commands act after a
 control latency, MuJoCo's linearisation has states beyond the twelve (`Linearization.internal`: each
