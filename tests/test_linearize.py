@@ -119,12 +119,13 @@ def test_an_rk4_robot_is_linearised_on_euler_and_its_lqr_holds_hover():
         measured = rk4[[velocity.index(r) for r in rows]]
         error = np.abs(lin.B[rows] - measured).max(axis=1)
         assert np.all(error <= tolerance * np.abs(measured).max(axis=1))
-    # its moments reach 1e-5 N m at full command: Bryson's weights alone ask more than that of them from
-    # the task's starts, and the LQR raises those weights until its commands fit (lqr_gain)
+    # its moments reach 1e-5 N m at full command: Bryson's weights alone ask more than that of them even
+    # from the starts robots.start_spread narrows for it, and the LQR raises those weights until its
+    # commands fit (lqr_gain)
     model = HoverModel.from_linearization(lin)
     gain = lqr_gain(robot, model)
     bryson = lqr_weights(robot)[1]
-    assert np.all(gain.r >= bryson) and gain.r[1] > 100 * bryson[1]
+    assert np.all(gain.r >= bryson) and gain.r[1] > bryson[1]
     for seed in range(3):
         env = suite.load(
             str(path), "hover", task_kwargs={"random": seed}, environment_kwargs={"time_limit": 10.0}
