@@ -134,7 +134,7 @@ class MPCController:
 
         Raises ConfigError for an observation of the wrong shape."""
         key = self.key or observation_key(observation, "measured")
-        x = np.asarray(observation[key], dtype=np.float64)
+        x = np.array(observation[key], dtype=np.float64)  # our own: the caller's may be read-only or reused
         if x.shape != (len(self.dynamics.variables),):
             raise ConfigError(
                 f"observation {key!r} has shape {x.shape}, expected ({len(self.dynamics.variables)},) "
