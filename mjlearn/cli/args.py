@@ -104,6 +104,14 @@ def add_model_option_flag(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_task_option_flag(parser: argparse.ArgumentParser) -> None:
+    """--task-option KEY=VALUE, repeatable, for a verb without a RunConfig (rollout, collect): RunConfig's
+    setting, so every verb's help names the same options."""
+    from mjlearn.experiments.config import RunConfig  # imported when the verb's parser is built
+
+    add_setting_flags(parser, RunConfig, only=("task_options",))
+
+
 def add_setting_flags(
     parser: argparse.ArgumentParser,
     config_class: type,

@@ -14,7 +14,13 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from mjlearn.cli.args import check_outputs, check_seed, parse_options, resolve_threads
+from mjlearn.cli.args import (
+    add_task_option_flag,
+    check_outputs,
+    check_seed,
+    parse_options,
+    resolve_threads,
+)
 from mjlearn.errors import EXIT_ENVIRONMENT, EXIT_FAILED, EXIT_INTERRUPTED, ConfigError
 
 HELP = "fly exploration episodes (random, pid-noise or uniform) and write them as a dataset"
@@ -48,14 +54,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="hover, fly-out, track or disturb: initial states, termination, a reference or disturbances "
         "(default: hover)",
     )
-    parser.add_argument(
-        "--task-option",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="task field (repeatable): track's reference (circle, figure8, square, step), size, period; "
-        "disturb's wind, disturbance",
-    )
+    add_task_option_flag(parser)
     parser.add_argument("--fast", action="store_true", help="batch open-loop episodes through mujoco.rollout")
     parser.add_argument(
         "--sim-threads", type=int, metavar="N", help="MuJoCo threads of the --fast path (default: all cores)"

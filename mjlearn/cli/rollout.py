@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 
 from mjlearn import suite
-from mjlearn.cli.args import check_seed, parse_options
+from mjlearn.cli.args import add_task_option_flag, check_seed, parse_options
 from mjlearn.controllers.policy import PolicyController
 from mjlearn.controllers.policy_file import policy_robot
 from mjlearn.controllers.registry import CONTROLLERS, FILE_CONTROLLERS, make_controller
@@ -37,14 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="robot name or path to an MJCF .xml (default: crazyflie, or the policy's)",
     )
     parser.add_argument("--task", default="hover", help=f"task: {', '.join(sorted(suite.TASKS))}")
-    parser.add_argument(
-        "--task-option",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="task field (repeatable): track's reference (circle, figure8, square, step), size, period; "
-        "disturb's wind, gust, push",
-    )
+    add_task_option_flag(parser)
     parser.add_argument(
         "--controller", default="pid", help=f"controller: {', '.join([*CONTROLLERS, *FILE_CONTROLLERS])}"
     )
