@@ -158,7 +158,8 @@ def _train_mbpo(config: BaselineConfig, out: Path, save, say) -> None:
         gathered = 0
         while gathered < config.refit_every:
             (flight,) = fly(flying, run.robot_spec(), None, device, [next(starts)], video=False)
-            data, gathered = data.concatenate(flight.dataset), gathered + flight.dataset.n_transitions
+            joined = flight.dataset.with_channels(data.meta.channels)  # a track flight's reference dropped
+            data, gathered = data.concatenate(joined), gathered + joined.n_transitions
         say(f"mbpo seed {config.seed}: {data.n_transitions} real transitions, refitting")
         model, _ = _fit(run, data, device, False)
     (out / "current.zip").unlink(missing_ok=True)
